@@ -1,0 +1,34 @@
+# Two commands do everything on a fresh machine (see README):
+#   make demo   - set up .venv on first use, then run the main job
+#   make test   - set up .venv on first use, then run the test suite
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test test-all bench robot-files clean
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/breve robot ur3_box
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow"
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python bench/dynamics_cost.py
+
+# Regenerate the shipped reference robot files (a test checks they match).
+robot-files: $(STAMP)
+	$(BIN)/python -m breve.model.reference_robot
+
+clean:
+	rm -rf $(VENV) .pytest_cache build src/*.egg-info

@@ -1,0 +1,120 @@
+"""The ``breve`` command line. Thin: each command calls one importable, tested function."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+import typer
+
+from breve.errors import BreveError
+
+app = typer.Typer(
+    name="breve",
+    help="Free-flying space manipulator inspection in circumcentroidal (breve) coordinates.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """Conditioning of a configuration (all at zero velocity).
+
+    Attributes:
+        s_min_G: smallest singular value of Gamma.
+        s_min_J: smallest singular value of the circumcentroidal EE Jacobian J_e.
+        cond_G: 2-norm condition number of Gamma.
+        M_breve_eig: (nb,) eigenvalues of M_breve, ascending [kg m^2 / kg mixed units].
+    """
+
+    s_min_G: float
+    s_min_J: float
+    cond_G: float
+    M_breve_eig: np.ndarray
+
+    def as_dict(self) -> dict:
+        return {
+            "s_min_G": self.s_min_G,
+            "s_min_J": self.s_min_J,
+            "cond_G": self.cond_G,
+            "M_breve_eig_min": float(self.M_breve_eig[0]),
+            "M_breve_eig_max": float(self.M_breve_eig[-1]),
+        }
+
+
+def nominal_conditioning(robot) -> Conditioning:
+    """Conditioning of ``robot.q_nominal``."""
+    from breve.dynamics import circumcentroidal
+
+    d = circumcentroidal(robot, robot.q_nominal, np.zeros(robot.nv))
+    s = np.linalg.svd(d.Gamma, compute_uv=False)
+    return Conditioning(d.s_min_G, d.s_min_J, float(s[0] / s[-1]), np.linalg.eigvalsh(d.M_breve))
+
+
+def robot_report(source: str = "ur3_box", as_json: bool = False) -> str:
+    """Text (or JSON) summary of a robot and the conditioning of its nominal configuration."""
+    from breve.model import load_robot
+
+    robot = load_robot(source)
+    cond = nominal_conditioning(robot)
+    if as_json:
+        return json.dumps(
+            {
+                "name": robot.name,
+                "source": str(robot.source),
+                "nq": robot.nq,
+                "nv": robot.nv,
+                "mass": robot.mass,
+                "frames": {"bus": robot.bus_frame, "ee": robot.ee_frame, "camera": robot.camera_frame},
+                "q_nominal": robot.q_nominal.tolist(),
+                "conditioning": cond.as_dict(),
+            },
+            indent=2,
+        )
+    arm = ", ".join(f"{x:+.4f}" for x in robot.q_nominal[7:])
+    lines = [
+        robot.summary(),
+        f"  nominal arm angles [rad]: [{arm}]",
+        "  conditioning at the nominal configuration:",
+        f"    s_min(Gamma) = {cond.s_min_G:.5f}   s_min(J_e) = {cond.s_min_J:.5f}   cond(Gamma) = {cond.cond_G:.1f}",
+        f"    eig(M_breve) in [{cond.M_breve_eig[0]:.4g}, {cond.M_breve_eig[-1]:.4g}]",
+    ]
+    return "\n".join(lines)
+
+
+@app.command("robot")
+def robot_cmd(
+    source: str = typer.Argument("ur3_box", help="Shipped robot name (ur3_box, ur5_box, ur10_box) or URDF/MJCF path."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
+) -> None:
+    """Load a robot, print its summary and the conditioning of its nominal configuration."""
+    typer.echo(robot_report(source, as_json))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code (0 ok, 2 bad input)."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except BreveError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        return 2
+    except typer.Exit as exc:
+        return exc.exit_code
+    except Exception as exc:  # click usage errors
+        import click
+
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            return exc.exit_code
+        if isinstance(exc, click.exceptions.Abort):
+            return 1
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,260 @@
+"""The circumcentroidal ("breve") change of velocity coordinates and the transformed dynamics.
+
+Following Giordano, Ott, Albu-Schaeffer, "Coordinated control of spacecraft's attitude and
+end-effector for space robots", IEEE RA-L 2019, the generalized velocity
+``v = [v_B; omega_B; theta_dot]`` (Pinocchio free-flyer, base twist in the bus frame) is mapped to
+
+    y = [v_c_W; omega_B; nu_e+] = Gamma(q) v                                            (1)
+
+    v_c_W    (3,)  world-frame velocity of the system centre of mass
+    omega_B  (3,)  bus angular velocity, bus frame (= v[3:6])
+    nu_e+    (6,)  camera twist in LOCAL_WORLD_ALIGNED with the linear part taken relative to
+                   the CoM: nu_e+ = nu_e - [v_c_W; 0]
+
+With rows ``Gamma = [J_com; [0 I 0]; J_cam - [J_com; 0]]`` the camera row does not depend on the
+bus's linear velocity, so ``Gamma = [[R_WB, X, J_c], [0, I, 0], [0, A, J_e]]`` and
+``det Gamma = det J_e``: Gamma is singular exactly where the circumcentroidal end-effector
+Jacobian ``J_e`` (6 x n) is. The transformed dynamics are
+
+    M_hat = Gamma^-T M Gamma^-1 = blkdiag(m I3, M_breve)                                (2)
+    C_hat = Gamma^-T (C - M Gamma^-1 Gamma_dot) Gamma^-1                                (3)
+    m v_c_dot = f_c,   M_breve v_breve_dot + C_breve v_breve + C_c v_c = F_breve        (4)
+    tau = [f_B; tau_B; tau_arm] = Gamma^T [f_c; F_breve]                                (5)
+
+with ``v_breve = y[3:]``, ``C_breve = C_hat[3:, 3:]`` and ``C_c = C_hat[3:, :3]``. Since M_hat's CoM
+block is the constant ``m I3``, ``dM_breve/dt - 2 C_breve`` inherits the skew-symmetry of
+``dM/dt - 2 C`` (Pinocchio's Coriolis matrix is the Christoffel one).
+
+Gamma_dot comes from Pinocchio's Jacobian time variations (no finite differences).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from breve.model.loader import RobotModel
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True, eq=False, slots=True)
+class Circumcentroidal:
+    """Every kinematic and dynamic term of one state, from one Pinocchio pass.
+
+    Shapes are for nv = 6 + n; the reduced ("breve") block has nb = nv - 3 rows.
+
+    Attributes:
+        q: (nq,) configuration the terms were computed at.
+        v: (nv,) generalized velocity.
+        Gamma: (nv, nv) map v -> y of eq. (1).
+        Gamma_dot: (nv, nv) its time derivative along v.
+        Gamma_inv: (nv, nv) its inverse (exact solve; see ``singular``).
+        y: (nv,) circumcentroidal velocity ``Gamma v`` = [v_c_W, omega_B, nu_e+].
+        M: (nv, nv) joint-space mass matrix (symmetric).
+        C: (nv, nv) Pinocchio's Coriolis matrix.
+        M_hat: (nv, nv) eq. (2), symmetrized.
+        C_hat: (nv, nv) eq. (3).
+        M_breve: (nb, nb) reduced inertia, symmetric positive definite away from singularity.
+        C_breve: (nb, nb) reduced Coriolis matrix.
+        C_c: (nb, 3) coupling of the CoM velocity into the reduced dynamics.
+        J_com: (3, nv) world-frame CoM Jacobian.
+        J_e: (6, n) circumcentroidal end-effector (camera) Jacobian, the arm block of Gamma.
+        A_e: (6, 3) dependence of nu_e+ on omega_B (Gamma[6:, 3:6]).
+        s_min_G: smallest singular value of Gamma.
+        s_min_J: smallest singular value of J_e.
+        mass: total mass m [kg].
+        com: (3,) system CoM in the world frame [m] (``p_c_W``).
+        oMcam: camera pose in the world frame (``pin.SE3``).
+        oMbus: bus pose in the world frame (``pin.SE3``).
+        singular: True when Gamma could not be inverted exactly (Gamma_inv is then a
+            pseudo-inverse and M_hat, C_hat are not meaningful).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    Gamma: np.ndarray
+    Gamma_dot: np.ndarray
+    Gamma_inv: np.ndarray
+    y: np.ndarray
+    M: np.ndarray
+    C: np.ndarray
+    M_hat: np.ndarray
+    C_hat: np.ndarray
+    M_breve: np.ndarray
+    C_breve: np.ndarray
+    C_c: np.ndarray
+    J_com: np.ndarray
+    J_e: np.ndarray
+    A_e: np.ndarray
+    s_min_G: float
+    s_min_J: float
+    mass: float
+    com: np.ndarray
+    oMcam: pin.SE3
+    oMbus: pin.SE3
+    singular: bool
+
+    @property
+    def v_c(self) -> np.ndarray:
+        """(3,) world-frame CoM velocity [m/s]."""
+        return self.y[:3]
+
+    @property
+    def v_breve(self) -> np.ndarray:
+        """(nv - 3,) reduced velocity [omega_B; nu_e+]."""
+        return self.y[3:]
+
+    @property
+    def omega_B(self) -> np.ndarray:
+        """(3,) bus angular velocity in the bus frame [rad/s]."""
+        return self.y[3:6]
+
+    @property
+    def nu_e_plus(self) -> np.ndarray:
+        """(6,) CoM-relative camera twist, LOCAL_WORLD_ALIGNED [m/s, rad/s]."""
+        return self.y[6:]
+
+
+def assemble_gamma(J_com: np.ndarray, J_cam_lwa: np.ndarray) -> np.ndarray:
+    """Gamma (nv, nv) of eq. (1) from the CoM Jacobian (3, nv) and camera Jacobian (6, nv).
+
+    Also used with the time variations (dJ_com, dJ_cam) to build Gamma_dot: the bus-rate rows
+    are a constant selector, so their derivative is zero.
+    """
+    nv = J_com.shape[1]
+    G = np.empty((nv, nv))
+    G[0:3] = J_com
+    G[3:6] = 0.0
+    G[6:12] = J_cam_lwa
+    G[6:9] -= J_com
+    return G
+
+
+def _selector_rows(G: np.ndarray) -> None:
+    """Set the bus-rate rows of Gamma to the selector [0 I 0] (in place)."""
+    G[3:6, 3:6] = np.eye(3)
+
+
+def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.Data | None = None) -> Circumcentroidal:
+    """All circumcentroidal terms at ``(q, v)`` from one Pinocchio pass.
+
+    Args:
+        robot: the robot model.
+        q: (nq,) configuration.
+        v: (nv,) generalized velocity (base twist in the bus frame).
+        data: per-run Pinocchio data (``robot.create_data()``); a fresh one when omitted.
+
+    Returns:
+        A :class:`Circumcentroidal` with every term of eqs. (1)-(4).
+    """
+    model = robot.model
+    if data is None:
+        data = model.createData()
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+
+    # Kinematics, joint Jacobians and their time variation (world frame), in one pass.
+    pin.computeJointJacobiansTimeVariation(model, data, q, v)
+    pin.updateFramePlacements(model, data)
+    cam = robot.camera_frame_id
+    J_cam = pin.getFrameJacobian(model, data, cam, _LWA)
+    dJ_cam = pin.getFrameJacobianTimeVariation(model, data, cam, _LWA)
+    oMcam = data.oMf[cam].copy()
+    oMbus = data.oMf[robot.bus_frame_id].copy()
+
+    # Centroidal map and its time variation: the linear rows are m J_com and m dJ_com/dt.
+    pin.computeCentroidalMapTimeVariation(model, data, q, v)
+    mass = robot.mass
+    J_com = data.Ag[:3] / mass
+    dJ_com = data.dAg[:3] / mass
+    com = data.com[0].copy()
+
+    M = pin.crba(model, data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    C = pin.computeCoriolisMatrix(model, data, q, v).copy()
+
+    Gamma = assemble_gamma(J_com, J_cam)
+    _selector_rows(Gamma)
+    Gamma_dot = assemble_gamma(dJ_com, dJ_cam)
+
+    J_e = Gamma[6:, 6:].copy()
+    A_e = Gamma[6:, 3:6].copy()
+    s_min_G = float(np.linalg.svd(Gamma, compute_uv=False)[-1])
+    s_min_J = float(np.linalg.svd(J_e, compute_uv=False)[-1])
+
+    singular = False
+    try:
+        Gamma_inv = np.linalg.inv(Gamma)
+    except np.linalg.LinAlgError:
+        # Exactly singular (measure zero): keep going with the pseudo-inverse and flag it, so
+        # that a caller can hold its last good terms instead of crashing mid-mission.
+        Gamma_inv = np.linalg.pinv(Gamma)
+        singular = True
+
+    M_hat = Gamma_inv.T @ M @ Gamma_inv
+    M_hat = 0.5 * (M_hat + M_hat.T)
+    C_hat = Gamma_inv.T @ (C - M @ (Gamma_inv @ Gamma_dot)) @ Gamma_inv
+    y = Gamma @ v
+
+    return Circumcentroidal(
+        q=q,
+        v=v,
+        Gamma=Gamma,
+        Gamma_dot=Gamma_dot,
+        Gamma_inv=Gamma_inv,
+        y=y,
+        M=M,
+        C=C,
+        M_hat=M_hat,
+        C_hat=C_hat,
+        M_breve=M_hat[3:, 3:],
+        C_breve=C_hat[3:, 3:],
+        C_c=C_hat[3:, :3],
+        J_com=J_com.copy(),
+        J_e=J_e,
+        A_e=A_e,
+        s_min_G=s_min_G,
+        s_min_J=s_min_J,
+        mass=mass,
+        com=com,
+        oMcam=oMcam,
+        oMbus=oMbus,
+        singular=singular,
+    )
+
+
+def generalized_forces(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.ndarray) -> np.ndarray:
+    """Actuator-frame generalized forces of eq. (5).
+
+    Args:
+        dyn: terms at the current state.
+        f_c_W: (3,) force on the CoM channel, world frame [N].
+        F_breve: (nv - 3,) reduced wrench [bus torque; camera wrench].
+
+    Returns:
+        (nv,) ``[f_B (bus frame, N); tau_B (N m); tau_arm (N m)] = Gamma^T [f_c; F_breve]``.
+    """
+    return dyn.Gamma.T @ np.concatenate([f_c_W, F_breve])
+
+
+def reduced_acceleration(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.ndarray) -> np.ndarray:
+    """Circumcentroidal acceleration ``y_dot`` of eq. (4) under the given reduced forces.
+
+    Returns:
+        (nv,) ``[v_c_dot; v_breve_dot]`` where ``v_c_dot = (f_c - C_hat[:3] y) / m`` (the Coriolis
+        term is zero to round-off: the CoM channel decouples) and
+        ``M_breve v_breve_dot = F_breve - C_breve v_breve - C_c v_c``.
+    """
+    y = dyn.y
+    v_c_dot = (f_c_W - dyn.C_hat[:3] @ y) / dyn.mass
+    rhs = F_breve - dyn.C_breve @ dyn.v_breve - dyn.C_c @ dyn.v_c
+    v_breve_dot = np.linalg.solve(dyn.M_breve, rhs)
+    return np.concatenate([v_c_dot, v_breve_dot])
+
+
+def joint_acceleration(dyn: Circumcentroidal, y_dot: np.ndarray) -> np.ndarray:
+    """Generalized acceleration ``v_dot = Gamma^-1 (y_dot - Gamma_dot v)``, (nv,)."""
+    return dyn.Gamma_inv @ (y_dot - dyn.Gamma_dot @ dyn.v)

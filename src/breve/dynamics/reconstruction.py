@@ -1,0 +1,125 @@
+"""Velocity reconstruction ``v = Gamma^-1 y``, hierarchical and singularity-robust.
+
+Gamma has the block structure (see :mod:`breve.dynamics.circumcentroidal`)
+
+    [v_c   ]   [R_WB  X    J_c] [v_B      ]
+    [omega ] = [0     I    0  ] [omega_B  ]
+    [nu_e+ ]   [0     A_e  J_e] [theta_dot]
+
+so the inverse is solved row by row, in priority order:
+
+1. ``omega_B = y[3:6]`` exactly;
+2. ``theta_dot`` from the arm row ``J_e theta_dot = nu_e+ - A_e omega_B``: an exact solve when
+   ``s_min_J`` is above the damping onset, otherwise Tikhonov-damped
+   ``(J_e^T J_e + lambda^2 I) theta_dot = J_e^T (nu_e+ - A_e omega_B)``;
+3. ``v_B`` from the CoM row, exactly, for whatever ``theta_dot`` step 2 gave:
+   ``R_WB v_B = v_c - X omega_B - J_c theta_dot``.
+
+So the CoM and bus-rate rows hold to round-off even at a singularity, and only the camera row
+absorbs the damping error (homogeneous damping of all of Gamma would corrupt the CoM channel).
+If even the damped solve fails (non-finite input or result), the last good ``theta_dot`` is held
+(tier ``HOLD``).
+
+Damping schedule (Maciejewski-Klein / Chiaverini), on ``s = s_min_J``:
+
+    lambda^2 = lambda_max^2 (1 - (s / onset)^2)   for s < onset,   0 otherwise
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from breve.dynamics.circumcentroidal import Circumcentroidal
+
+
+class ReconstructionTier(enum.IntEnum):
+    """Which tier of the reconstruction produced the arm rates (logged as an integer)."""
+
+    EXACT = 0
+    DAMPED = 1
+    HOLD = 2
+
+
+@dataclass(frozen=True)
+class DampingSchedule:
+    """Tikhonov damping of the arm row as a function of ``s_min_J``.
+
+    Attributes:
+        onset: ``s_min_J`` below which damping starts (> 0).
+        lambda_max: damping at ``s_min_J = 0`` (>= 0), same units as J_e's singular values.
+    """
+
+    onset: float = 0.025
+    lambda_max: float = 0.025
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.onset) and self.onset > 0):
+            raise ValueError(f"DampingSchedule.onset must be a finite number > 0, got {self.onset}")
+        if not (np.isfinite(self.lambda_max) and self.lambda_max >= 0):
+            raise ValueError(f"DampingSchedule.lambda_max must be a finite number >= 0, got {self.lambda_max}")
+
+    def damping(self, s_min_J: float) -> float:
+        """lambda for the given smallest singular value (0 above the onset)."""
+        if s_min_J >= self.onset:
+            return 0.0
+        ratio = s_min_J / self.onset
+        return float(self.lambda_max * np.sqrt(max(0.0, 1.0 - ratio * ratio)))
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """Result of :func:`reconstruct_velocity`.
+
+    Attributes:
+        v: (nv,) generalized velocity.
+        tier: which tier produced ``theta_dot``.
+        damping: lambda used on the arm row (0 for an exact solve).
+    """
+
+    v: np.ndarray
+    tier: ReconstructionTier
+    damping: float
+
+
+def reconstruct_velocity(
+    dyn: Circumcentroidal,
+    y: np.ndarray,
+    schedule: DampingSchedule = DampingSchedule(),
+    theta_dot_last: np.ndarray | None = None,
+) -> Reconstruction:
+    """Generalized velocity from a circumcentroidal one, CoM row exact.
+
+    Args:
+        dyn: terms at the configuration the velocity belongs to.
+        y: (nv,) ``[v_c_W; omega_B; nu_e+]``.
+        schedule: arm-row damping schedule.
+        theta_dot_last: (n,) last good arm rates, held if the damped solve fails
+            (zeros when omitted).
+
+    Returns:
+        :class:`Reconstruction` with ``v`` (nv,) and the tier used.
+    """
+    G = dyn.Gamma
+    n = G.shape[0] - 6
+    omega = y[3:6]
+    rhs_arm = y[6:] - dyn.A_e @ omega
+    lam = schedule.damping(dyn.s_min_J)
+    tier = ReconstructionTier.EXACT if lam == 0.0 else ReconstructionTier.DAMPED
+    theta_dot = None
+    if np.all(np.isfinite(rhs_arm)):
+        try:
+            if tier is ReconstructionTier.EXACT:
+                theta_dot = np.linalg.solve(dyn.J_e, rhs_arm)
+            else:
+                J = dyn.J_e
+                theta_dot = np.linalg.solve(J.T @ J + lam * lam * np.eye(n), J.T @ rhs_arm)
+        except np.linalg.LinAlgError:
+            theta_dot = None
+    if theta_dot is None or not np.all(np.isfinite(theta_dot)):
+        tier = ReconstructionTier.HOLD
+        theta_dot = np.zeros(n) if theta_dot_last is None else np.array(theta_dot_last, dtype=float)
+    v_B = np.linalg.solve(G[0:3, 0:3], y[0:3] - G[0:3, 3:6] @ omega - G[0:3, 6:] @ theta_dot)
+    return Reconstruction(v=np.concatenate([v_B, omega, theta_dot]), tier=tier, damping=lam)

@@ -1,0 +1,489 @@
+"""Loading a free-flying robot from a shipped name or any URDF/MJCF file.
+
+The result is an immutable :class:`RobotModel` (Pinocchio's ``Model`` plus the frames breve
+needs); per-run scratch space is a ``pinocchio.Data`` made by :meth:`RobotModel.create_data`
+(Pinocchio's Model/Data split).
+
+Conventions (Pinocchio's free-flyer):
+    q = [p_WB (3), quat_WB (4, x y z w), theta (n)]    configuration, nq = 7 + n
+    v = [v_B (3), omega_B (3), theta_dot (n)]          base twist in the bus (LOCAL) frame, nv = 6 + n
+Gravity is set to zero.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import site
+import sys
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from breve.errors import ModelError
+from breve.model.reference_robot import ROBOTS_DIR
+
+#: Arm size the dynamics support today. A redundant arm (n > 6) needs null-space rows in
+#: Gamma and a live posture term; both are planned, so the limit is checked in one place.
+SUPPORTED_ARM_DOF = (6,)
+
+
+@dataclass(frozen=True)
+class BusBox:
+    """A uniform box bus added to the root body of a fixed-base arm description.
+
+    The arm's root link frame sits at the centre of the box's +z face; the ``bus`` frame is
+    added at the box centre.
+
+    Attributes:
+        mass: [kg].
+        size: (3,) edge lengths along bus x, y, z [m].
+    """
+
+    mass: float
+    size: tuple[float, float, float]
+
+    def inertia(self) -> pin.Inertia:
+        """Box inertia about its centre, expressed in the root link frame."""
+        a, b, c = self.size
+        I = self.mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+        return pin.Inertia(self.mass, self.centre(), I)
+
+    def centre(self) -> np.ndarray:
+        """(3,) box centre in the root link frame [m]."""
+        return np.array([0.0, 0.0, -self.size[2] / 2.0])
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """How to build a named robot: its file, frames, optional bus and nominal arm angles."""
+
+    path: Path
+    bus_frame: str
+    ee_frame: str
+    camera_frame: str
+    nominal_arm: tuple[float, ...] | None = None
+    bus: BusBox | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """An immutable free-flying robot: Pinocchio model, resolved frames and limits.
+
+    Attributes:
+        name: shipped name or file stem.
+        source: the URDF/MJCF file it was built from.
+        model: the ``pinocchio.Model`` (free-flyer root, zero gravity). Do not mutate.
+        bus_frame, ee_frame, camera_frame: frame names.
+        bus_frame_id, ee_frame_id, camera_frame_id: Pinocchio frame indices.
+        n_arm: number of arm joints n (nv = 6 + n).
+        mass: total mass [kg].
+        q_nominal: (nq,) nominal configuration (bus at the origin, identity attitude).
+        effort_limit: (n,) joint torque limits [N m] (inf where the file gives none).
+        velocity_limit: (n,) joint speed limits [rad/s] (inf where the file gives none).
+        lower_limit, upper_limit: (n,) joint position limits [rad].
+    """
+
+    name: str
+    source: Path
+    model: pin.Model
+    bus_frame: str
+    ee_frame: str
+    camera_frame: str
+    bus_frame_id: int
+    ee_frame_id: int
+    camera_frame_id: int
+    n_arm: int
+    mass: float
+    q_nominal: np.ndarray
+    effort_limit: np.ndarray
+    velocity_limit: np.ndarray
+    lower_limit: np.ndarray
+    upper_limit: np.ndarray
+    description: str = ""
+    _arm_joint_names: tuple[str, ...] = field(default=(), repr=False)
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    @property
+    def arm_joint_names(self) -> tuple[str, ...]:
+        return self._arm_joint_names
+
+    def create_data(self) -> pin.Data:
+        """Fresh per-run Pinocchio scratch data for this model."""
+        return self.model.createData()
+
+    def summary(self) -> str:
+        """A human-readable multi-line description."""
+        lines = [
+            f"robot {self.name}  ({self.source.name})",
+            f"  {self.description}" if self.description else None,
+            f"  nq = {self.nq}, nv = {self.nv}, arm joints n = {self.n_arm}",
+            f"  total mass = {self.mass:.4f} kg",
+            f"  frames: bus '{self.bus_frame}', end effector '{self.ee_frame}', camera '{self.camera_frame}'",
+            "  joint            effort [N m]  speed [rad/s]  range [rad]",
+        ]
+        for i, name in enumerate(self.arm_joint_names):
+            lines.append(
+                f"  {name:<16} {self.effort_limit[i]:>12.4g}  {self.velocity_limit[i]:>13.4g}"
+                f"  [{self.lower_limit[i]:.3f}, {self.upper_limit[i]:.3f}]"
+            )
+        return "\n".join(line for line in lines if line is not None)
+
+
+def _example_robot_data_dir() -> Path | None:
+    """The ``robots`` folder of the ``example-robot-data`` package, if installed."""
+    roots = list(sys.path)
+    try:
+        roots += site.getsitepackages()
+    except AttributeError:  # pragma: no cover - virtualenvs without site.getsitepackages
+        pass
+    for root in roots:
+        candidate = Path(root) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
+def _ur_from_erd(model: str, bus: BusBox, nominal: tuple[float, ...], text: str):
+    def make() -> RobotSpec:
+        erd = _example_robot_data_dir()
+        if erd is None:
+            raise ModelError(
+                f"robot '{model}_box' needs the example-robot-data package: "
+                "pip install 'breve[robots]' (or pip install example-robot-data)"
+            )
+        return RobotSpec(
+            path=erd / "ur_description" / "urdf" / f"{model}_robot.urdf",
+            bus_frame="bus",
+            ee_frame="tool0",
+            camera_frame="tool0",
+            nominal_arm=nominal,
+            bus=bus,
+            description=text,
+        )
+
+    return make
+
+
+def _shipped_ur3_box() -> RobotSpec:
+    meta = json.loads((ROBOTS_DIR / "ur3_box.json").read_text())
+    return RobotSpec(
+        path=ROBOTS_DIR / meta["file"],
+        bus_frame=meta["frames"]["bus"],
+        ee_frame=meta["frames"]["ee"],
+        camera_frame=meta["frames"]["camera"],
+        nominal_arm=tuple(meta["nominal_arm"]),
+        description=meta["description"],
+    )
+
+
+_UR_NOMINAL = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
+
+#: Named robots. Values are factories so that optional packages are only needed on use.
+NAMED_ROBOTS = {
+    "ur3_box": _shipped_ur3_box,
+    "ur5_box": _ur_from_erd(
+        "ur5", BusBox(20.0, (0.3, 0.3, 0.3)), _UR_NOMINAL,
+        "UR5 (example-robot-data) on a 20 kg, 0.3 m cube bus",
+    ),
+    "ur10_box": _ur_from_erd(
+        "ur10", BusBox(40.0, (0.4, 0.4, 0.4)), _UR_NOMINAL,
+        "UR10 (example-robot-data) on a 40 kg, 0.4 m cube bus",
+    ),
+}
+
+
+def _parse_xml(path: Path) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        line, col = exc.position
+        raise ModelError(f"{path}:{line}:{col}: malformed XML ({exc.msg if hasattr(exc, 'msg') else exc})") from None
+
+
+def _floats(text: str | None, key: str, path: Path, where: str) -> np.ndarray:
+    try:
+        return np.array([float(x) for x in (text or "").split()])
+    except ValueError:
+        raise ModelError(f"{where}: '{key}' is not a list of numbers: {text!r}", str(path)) from None
+
+
+def _check_inertia(mass: float, I: np.ndarray, path: Path, where: str) -> None:
+    """Validate one declared inertial.
+
+    A zero mass with a zero tensor is a massless marker link (common in ROS descriptions: its
+    inertial merges into the parent as nothing) and is accepted; whether every *moving* body
+    still has mass is checked on the assembled mass matrix.
+    """
+    if not math.isfinite(mass) or mass < 0.0:
+        raise ModelError(f"{where} has non-positive mass {mass}; a body's mass must be > 0", str(path))
+    if not np.all(np.isfinite(I)):
+        raise ModelError(f"{where} has a non-finite inertia tensor", str(path))
+    if mass == 0.0:
+        if np.any(I != 0.0):
+            raise ModelError(
+                f"{where} has zero mass but a non-zero inertia tensor; give it a positive mass "
+                "or make the link massless (zero mass and inertia)",
+                str(path),
+            )
+        return
+    eig = np.linalg.eigvalsh(0.5 * (I + I.T))
+    if eig[0] <= 0.0:
+        raise ModelError(
+            f"{where} has an inertia tensor that is not positive definite "
+            f"(eigenvalues {np.array2string(eig, precision=4)} kg m^2)",
+            str(path),
+        )
+
+
+def _validate_urdf(root: ET.Element, path: Path) -> bool:
+    """Check inertials and the root joint. Returns True when the file has a floating root."""
+    if root.tag != "robot":
+        raise ModelError(f"not a URDF: the root element is <{root.tag}>, expected <robot>", str(path))
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"link '{link.get('name')}'"
+        mass_el = inertial.find("mass")
+        mass = float(mass_el.get("value", "nan")) if mass_el is not None else float("nan")
+        inertia_el = inertial.find("inertia")
+        if inertia_el is None:
+            raise ModelError(f"{where}: <inertial> has no <inertia> element", str(path))
+        g = {k: float(inertia_el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        I = np.array(
+            [[g["ixx"], g["ixy"], g["ixz"]], [g["ixy"], g["iyy"], g["iyz"]], [g["ixz"], g["iyz"], g["izz"]]]
+        )
+        _check_inertia(mass, I, path, where)
+    children = {j.find("child").get("link") for j in root.iter("joint") if j.find("child") is not None}
+    roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
+    if len(roots) != 1:
+        raise ModelError(f"the URDF must have exactly one root link, found {roots}", str(path))
+    root_joints = [
+        j for j in root.iter("joint") if j.find("parent") is not None and j.find("parent").get("link") == roots[0]
+    ]
+    floating = [j for j in root_joints if j.get("type") == "floating"]
+    if floating:
+        if len(root_joints) != 1:
+            raise ModelError(
+                f"root link '{roots[0]}' has a floating joint and {len(root_joints) - 1} other joint(s); "
+                "the root must carry a single free joint or none",
+                str(path),
+            )
+        return True
+    massless_root = all(link.find("inertial") is None for link in root.iter("link") if link.get("name") == roots[0])
+    if massless_root and any(j.get("type") not in ("fixed",) for j in root_joints):
+        bad = [f"{j.get('name')} ({j.get('type')})" for j in root_joints if j.get("type") != "fixed"]
+        raise ModelError(
+            f"the massless root link '{roots[0]}' is attached by {', '.join(bad)}: a root joint must be "
+            "absent (breve adds the free flyer) or a single floating joint",
+            str(path),
+        )
+    return False
+
+
+def _validate_mjcf(root: ET.Element, path: Path) -> bool:
+    """Check inertials and the root joint. Returns True when the root body has a free joint."""
+    if root.tag != "mujoco":
+        raise ModelError(f"not an MJCF: the root element is <{root.tag}>, expected <mujoco>", str(path))
+    for body in root.iter("body"):
+        inertial = body.find("inertial")
+        if inertial is None:
+            continue
+        where = f"body '{body.get('name')}'"
+        mass = float(inertial.get("mass", "nan"))
+        if inertial.get("fullinertia") is not None:
+            f = _floats(inertial.get("fullinertia"), "fullinertia", path, where)
+            if f.size != 6:
+                raise ModelError(f"{where}: fullinertia needs 6 numbers, got {f.size}", str(path))
+            I = np.array([[f[0], f[3], f[4]], [f[3], f[1], f[5]], [f[4], f[5], f[2]]])
+        elif inertial.get("diaginertia") is not None:
+            d = _floats(inertial.get("diaginertia"), "diaginertia", path, where)
+            if d.size != 3:
+                raise ModelError(f"{where}: diaginertia needs 3 numbers, got {d.size}", str(path))
+            I = np.diag(d)
+        else:
+            raise ModelError(f"{where}: <inertial> needs fullinertia or diaginertia", str(path))
+        _check_inertia(mass, I, path, where)
+    worldbody = root.find("worldbody")
+    bodies = [] if worldbody is None else worldbody.findall("body")
+    if len(bodies) != 1:
+        raise ModelError(f"the MJCF worldbody must hold exactly one root body, found {len(bodies)}", str(path))
+    joints = bodies[0].findall("joint") + bodies[0].findall("freejoint")
+    free = [j for j in joints if j.tag == "freejoint" or j.get("type") == "free"]
+    if joints and not (len(joints) == 1 and free):
+        kinds = [j.tag if j.tag == "freejoint" else f"joint type={j.get('type', 'hinge')}" for j in joints]
+        raise ModelError(
+            f"root body '{bodies[0].get('name')}' has {', '.join(kinds)}: a root joint must be absent "
+            "(breve adds the free flyer) or a single free joint",
+            str(path),
+        )
+    return bool(free)
+
+
+def _build_pinocchio_model(path: Path) -> pin.Model:
+    suffix = path.suffix.lower()
+    root = _parse_xml(path)
+    try:
+        if suffix == ".urdf":
+            floating = _validate_urdf(root, path)
+            return pin.buildModelFromUrdf(str(path)) if floating else pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+        if suffix in (".xml", ".mjcf"):
+            free = _validate_mjcf(root, path)
+            if free:
+                return pin.buildModelFromMJCF(str(path))
+            return pin.buildModelFromMJCF(str(path), pin.JointModelFreeFlyer(), "root_joint")[0]
+    except ModelError:
+        raise
+    except Exception as exc:  # Pinocchio raises RuntimeError/ValueError with C++ messages
+        raise ModelError(f"Pinocchio could not build the model: {exc}", str(path)) from None
+    raise ModelError("unknown robot file type; use .urdf, or .xml/.mjcf for MJCF", str(path))
+
+
+def _resolve_frame(model: pin.Model, name: str, role: str, path: Path) -> int:
+    if not model.existFrame(name):
+        names = [f.name for f in model.frames]
+        close = difflib.get_close_matches(name, names, n=3)
+        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ModelError(
+            f"{role} frame '{name}' does not exist in the model.{hint} Frames: {', '.join(names)}",
+            str(path),
+        )
+    return model.getFrameId(name)
+
+
+def load_robot(
+    source: str | Path,
+    *,
+    bus_frame: str | None = None,
+    ee_frame: str | None = None,
+    camera_frame: str | None = None,
+    bus: BusBox | None = None,
+    nominal_arm: np.ndarray | None = None,
+) -> RobotModel:
+    """Load a free-flying robot.
+
+    Args:
+        source: a shipped name (``"ur3_box"``, ``"ur5_box"``, ``"ur10_box"``) or the path of
+            a URDF (``.urdf``) or MJCF (``.xml``/``.mjcf``) file. A fixed-base description
+            gets a free-flyer root; an MJCF root body with a single free joint keeps it.
+        bus_frame, ee_frame, camera_frame: frame names; default to the named robot's, or for
+            a file to the root body frame (bus) and the last frame of the model (ee, camera).
+        bus: a box bus to add to the root body (for fixed-base arm descriptions).
+        nominal_arm: (n,) nominal joint angles [rad]; default the named robot's, else zeros.
+
+    Raises:
+        ModelError: missing or malformed file, invalid inertia, unknown frame, bad root joint,
+            unsupported arm size. The message names the file and the problem.
+    """
+    name = str(source)
+    spec: RobotSpec | None = None
+    if name in NAMED_ROBOTS:
+        spec = NAMED_ROBOTS[name]()
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ModelError(
+                f"robot file not found: {path}. Give a URDF/MJCF path or a shipped name "
+                f"({', '.join(sorted(NAMED_ROBOTS))})"
+            )
+        spec = RobotSpec(path=path, bus_frame="", ee_frame="", camera_frame="")
+        name = path.stem
+    path = spec.path
+    if not path.is_file():
+        raise ModelError(f"robot file not found: {path}")
+    model = _build_pinocchio_model(path)
+
+    if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
+        raise ModelError("the first joint is not a free flyer after loading", str(path))
+    for jid in range(2, model.njoints):
+        j = model.joints[jid]
+        if j.nq != 1 or j.nv != 1:
+            raise ModelError(
+                f"joint '{model.names[jid]}' is a {j.shortname()} (nq={j.nq}, nv={j.nv}); breve arms use "
+                "1-DoF revolute or prismatic joints (make continuous joints revolute with limits)",
+                str(path),
+            )
+    n_arm = model.nv - 6
+    if n_arm not in SUPPORTED_ARM_DOF:
+        raise ModelError(
+            f"the arm has n = {n_arm} joints; breve supports n = {SUPPORTED_ARM_DOF} today "
+            "(a redundant arm needs the null-space rows of Gamma, which are planned)",
+            str(path),
+        )
+
+    model.gravity.linear = np.zeros(3)
+    bus = bus if bus is not None else spec.bus
+    bus_frame = bus_frame or spec.bus_frame
+    if bus is not None:
+        if bus.mass <= 0 or min(bus.size) <= 0:
+            raise ModelError(f"bus box needs positive mass and size, got {bus}", str(path))
+        model.appendBodyToJoint(1, bus.inertia(), pin.SE3.Identity())
+        root_body = next(f for f in model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
+        model.addFrame(
+            pin.Frame("bus", 1, model.getFrameId(root_body.name), pin.SE3(np.eye(3), bus.centre()), pin.FrameType.OP_FRAME)
+        )
+        bus_frame = bus_frame or "bus"
+    if not bus_frame:
+        bus_frame = next(f.name for f in model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
+    last = model.frames[len(model.frames) - 1].name
+    ee_frame = ee_frame or spec.ee_frame or last
+    camera_frame = camera_frame or spec.camera_frame or ee_frame
+
+    ids = {role: _resolve_frame(model, fname, role, path) for role, fname in
+           (("bus", bus_frame), ("end-effector", ee_frame), ("camera", camera_frame))}
+    if model.frames[ids["bus"]].parentJoint != 1:
+        raise ModelError(f"bus frame '{bus_frame}' is not attached to the free-flyer body", str(path))
+
+    q_nominal = pin.neutral(model)
+    nominal = nominal_arm if nominal_arm is not None else spec.nominal_arm
+    if nominal is not None:
+        nominal = np.asarray(nominal, dtype=float)
+        if nominal.shape != (n_arm,):
+            raise ModelError(f"nominal arm configuration needs {n_arm} angles, got {nominal.shape}", str(path))
+        q_nominal[7:] = nominal
+
+    data = model.createData()
+    M = pin.crba(model, data, q_nominal)
+    M = np.triu(M) + np.triu(M, 1).T
+    try:
+        np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        raise ModelError(
+            "the mass matrix is not positive definite at the nominal configuration: "
+            "a moving body has no mass or inertia",
+            str(path),
+        ) from None
+
+    return RobotModel(
+        name=name,
+        source=path,
+        model=model,
+        bus_frame=bus_frame,
+        ee_frame=ee_frame,
+        camera_frame=camera_frame,
+        bus_frame_id=ids["bus"],
+        ee_frame_id=ids["end-effector"],
+        camera_frame_id=ids["camera"],
+        n_arm=n_arm,
+        mass=float(sum(model.inertias[i].mass for i in range(model.njoints))),
+        q_nominal=q_nominal,
+        effort_limit=np.array(model.effortLimit[6:], dtype=float),
+        velocity_limit=np.array(model.velocityLimit[6:], dtype=float),
+        lower_limit=np.array(model.lowerPositionLimit[7:], dtype=float),
+        upper_limit=np.array(model.upperPositionLimit[7:], dtype=float),
+        description=spec.description,
+        _arm_joint_names=tuple(model.names[j] for j in range(2, model.njoints)),
+    )

@@ -1,0 +1,285 @@
+"""Generator of the reference robot: a UR3 arm on a compact box bus.
+
+The shipped files ``robots/ur3_box.urdf`` and ``robots/ur3_box.xml`` (MJCF) are written by
+this module and must never be edited by hand; a test regenerates them and compares bytes.
+Regenerate with::
+
+    python -m breve.model.reference_robot
+
+Sources of the numbers
+----------------------
+* Kinematics: Universal Robots' published standard DH parameters of the UR3
+  (d1 0.1519, a2 -0.24365, a3 -0.21325, d4 0.11235, d5 0.08535, d6 0.0819 m;
+  alpha = [pi/2, 0, 0, pi/2, -pi/2, 0]).
+* Link masses (2.0, 3.42, 1.26, 0.8, 0.8, 0.35 kg) and centres of mass (in the DH frame of
+  each link) from the same publication.
+* Link rotational inertias are *not* published. Each link is approximated as a solid
+  cylinder about its centre of mass, with the radius and length below (our choice, sized
+  from the arm's outline). This is the one modelling assumption of the arm.
+* Joint torque limits 56, 56, 28, 12, 12, 12 N m and speed limits 180 deg/s (joints 1-3) and
+  360 deg/s (wrist) from the UR3 datasheet; position limits +-2 pi.
+* Bus: a 0.115 m cube of 7.05 kg, so that the total mass is 15.68 kg and the principal bus
+  inertia is m s^2 / 6 = 0.01554 kg m^2 (the value that reproduces the seed note's
+  ``dt * mu_max`` with bus gains K = D = 2). The arm base is mounted at the centre of the
+  bus's +z face, arm base z along bus z.
+
+Frames: ``bus`` (bus geometric centre = bus CoM), ``flange`` (the tool flange, DH frame 6),
+``camera`` (coincident with the flange; optical axis = flange z).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROBOT_NAME = "ur3_box"
+ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
+
+#: Standard DH parameters per joint: (d [m], a [m], alpha [rad]).
+UR3_DH: tuple[tuple[float, float, float], ...] = (
+    (0.1519, 0.0, math.pi / 2),
+    (0.0, -0.24365, 0.0),
+    (0.0, -0.21325, 0.0),
+    (0.11235, 0.0, math.pi / 2),
+    (0.08535, 0.0, -math.pi / 2),
+    (0.0819, 0.0, 0.0),
+)
+UR3_LINK_MASS = (2.0, 3.42, 1.26, 0.8, 0.8, 0.35)  # [kg]
+#: Centre of mass of each link in its own DH frame [m] (UR's published table).
+UR3_LINK_COM_DH = (
+    (0.0, -0.02, 0.0),
+    (0.13, 0.0, 0.1157),
+    (0.05, 0.0, 0.0238),
+    (0.0, 0.0, 0.01),
+    (0.0, 0.0, 0.01),
+    (0.0, 0.0, -0.02),
+)
+#: Cylinder approximation of each link: (radius [m], length [m], axis in the DH frame).
+UR3_LINK_CYLINDER = (
+    (0.045, 0.150, "y"),
+    (0.045, 0.244, "x"),
+    (0.035, 0.213, "x"),
+    (0.032, 0.090, "y"),
+    (0.032, 0.090, "y"),
+    (0.032, 0.040, "z"),
+)
+UR3_JOINT_NAMES = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+UR3_LINK_NAMES = (
+    "shoulder_link",
+    "upper_arm_link",
+    "forearm_link",
+    "wrist_1_link",
+    "wrist_2_link",
+    "wrist_3_link",
+)
+UR3_EFFORT_LIMIT = (56.0, 56.0, 28.0, 12.0, 12.0, 12.0)  # [N m]
+UR3_VELOCITY_LIMIT = (math.pi, math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)  # [rad/s]
+UR3_POSITION_LIMIT = 2 * math.pi  # [rad], symmetric
+
+BUS_SIDE = 0.115  # [m]
+BUS_MASS = 7.05  # [kg]
+
+
+@dataclass(frozen=True)
+class LinkInertial:
+    """Inertial of one body in its own body frame.
+
+    Attributes:
+        mass: [kg].
+        com_B: (3,) centre of mass in the body frame [m].
+        I_com_B: (3, 3) rotational inertia about the CoM, body-frame axes [kg m^2].
+    """
+
+    mass: float
+    com_B: np.ndarray
+    I_com_B: np.ndarray
+
+
+def _rot_x(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _cylinder_inertia(mass: float, radius: float, length: float, axis: str) -> np.ndarray:
+    """Solid cylinder about its centroid, (3, 3) [kg m^2], symmetry axis along ``axis``."""
+    i_axial = 0.5 * mass * radius**2
+    i_trans = mass * (3.0 * radius**2 + length**2) / 12.0
+    diag = {"x": (i_axial, i_trans, i_trans), "y": (i_trans, i_axial, i_trans), "z": (i_trans, i_trans, i_axial)}
+    return np.diag(diag[axis])
+
+
+def dh_offset(i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Constant part ``Tz(d) Tx(a) Rx(alpha)`` of DH link ``i`` (0-based).
+
+    Returns:
+        (R (3, 3), p (3,)): the DH frame ``i`` expressed in link ``i``'s body frame, which is
+        DH frame ``i-1`` rotated by the joint angle.
+    """
+    d, a, alpha = UR3_DH[i]
+    return _rot_x(alpha), np.array([a, 0.0, d])
+
+
+def link_inertials() -> list[LinkInertial]:
+    """The six arm links' inertials, expressed in each link's body frame."""
+    out = []
+    for i in range(6):
+        R_BD, p_BD = dh_offset(i)  # body-from-DH
+        com_D = np.array(UR3_LINK_COM_DH[i])
+        radius, length, axis = UR3_LINK_CYLINDER[i]
+        I_D = _cylinder_inertia(UR3_LINK_MASS[i], radius, length, axis)
+        out.append(LinkInertial(UR3_LINK_MASS[i], p_BD + R_BD @ com_D, R_BD @ I_D @ R_BD.T))
+    return out
+
+
+def bus_inertial() -> LinkInertial:
+    """The bus: a uniform cube centred on the bus frame."""
+    i = BUS_MASS * BUS_SIDE**2 / 6.0
+    return LinkInertial(BUS_MASS, np.zeros(3), np.diag([i, i, i]))
+
+
+def _f(x: float) -> str:
+    """Format a float reproducibly (repr round-trips exactly; -0.0 is written as 0)."""
+    x = float(x)
+    if abs(x) < 1e-15:  # cos(pi/2) residue: write exact zeros
+        return "0"
+    return repr(x)
+
+
+def _vec(v) -> str:
+    return " ".join(_f(x) for x in v)
+
+
+def _joint_origins() -> list[tuple[np.ndarray, float]]:
+    """Origin of each arm joint in its parent body: (xyz (3,), roll about x [rad])."""
+    mount = (np.array([0.0, 0.0, BUS_SIDE / 2.0]), 0.0)
+    origins = [mount]
+    for i in range(5):
+        d, a, alpha = UR3_DH[i]
+        origins.append((np.array([a, 0.0, d]), alpha))
+    return origins
+
+
+def urdf_text() -> str:
+    """The reference robot as URDF (fixed base: the loader adds the free-flyer root)."""
+    lines = [
+        '<?xml version="1.0"?>',
+        "<!-- Generated by breve.model.reference_robot; do not edit by hand. -->",
+        f'<robot name="{ROBOT_NAME}">',
+    ]
+
+    def inertial(li: LinkInertial) -> list[str]:
+        I = li.I_com_B
+        return [
+            "    <inertial>",
+            f'      <origin xyz="{_vec(li.com_B)}" rpy="0 0 0"/>',
+            f'      <mass value="{_f(li.mass)}"/>',
+            f'      <inertia ixx="{_f(I[0, 0])}" ixy="{_f(I[0, 1])}" ixz="{_f(I[0, 2])}" '
+            f'iyy="{_f(I[1, 1])}" iyz="{_f(I[1, 2])}" izz="{_f(I[2, 2])}"/>',
+            "    </inertial>",
+        ]
+
+    lines += ['  <link name="bus">', *inertial(bus_inertial()), "  </link>"]
+    parents = ("bus", *UR3_LINK_NAMES[:-1])
+    for i, ((xyz, roll), li) in enumerate(zip(_joint_origins(), link_inertials())):
+        lim = UR3_POSITION_LIMIT
+        lines += [
+            f'  <joint name="{UR3_JOINT_NAMES[i]}" type="revolute">',
+            f'    <parent link="{parents[i]}"/>',
+            f'    <child link="{UR3_LINK_NAMES[i]}"/>',
+            f'    <origin xyz="{_vec(xyz)}" rpy="{_f(roll)} 0 0"/>',
+            '    <axis xyz="0 0 1"/>',
+            f'    <limit lower="{_f(-lim)}" upper="{_f(lim)}" effort="{_f(UR3_EFFORT_LIMIT[i])}" '
+            f'velocity="{_f(UR3_VELOCITY_LIMIT[i])}"/>',
+            "  </joint>",
+            f'  <link name="{UR3_LINK_NAMES[i]}">',
+            *inertial(li),
+            "  </link>",
+        ]
+    _, p_flange = dh_offset(5)
+    lines += [
+        '  <joint name="flange_joint" type="fixed">',
+        f'    <parent link="{UR3_LINK_NAMES[-1]}"/>',
+        '    <child link="flange"/>',
+        f'    <origin xyz="{_vec(p_flange)}" rpy="0 0 0"/>',
+        "  </joint>",
+        '  <link name="flange"/>',
+        '  <joint name="camera_joint" type="fixed">',
+        '    <parent link="flange"/>',
+        '    <child link="camera"/>',
+        '    <origin xyz="0 0 0" rpy="0 0 0"/>',
+        "  </joint>",
+        '  <link name="camera"/>',
+        "</robot>",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def mjcf_text() -> str:
+    """The reference robot as MJCF, root body with a free joint (for Pinocchio and MuJoCo)."""
+
+    def inertial(li: LinkInertial, indent: str) -> str:
+        I = li.I_com_B
+        full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
+        return f'{indent}<inertial pos="{_vec(li.com_B)}" mass="{_f(li.mass)}" fullinertia="{_vec(full)}"/>'
+
+    lines = [
+        "<!-- Generated by breve.model.reference_robot; do not edit by hand. -->",
+        f'<mujoco model="{ROBOT_NAME}">',
+        # No gravity, no implicit inertia from geoms: the explicit inertials are the model.
+        '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+        '  <option gravity="0 0 0"/>',
+        "  <worldbody>",
+        '    <body name="bus" pos="0 0 0">',
+        '      <freejoint name="root_joint"/>',
+        inertial(bus_inertial(), "      "),
+        f'      <geom type="box" size="{_vec([BUS_SIDE / 2] * 3)}" contype="0" conaffinity="0"/>',
+    ]
+    indent = "      "
+    for i, ((xyz, roll), li) in enumerate(zip(_joint_origins(), link_inertials())):
+        half = roll / 2.0
+        quat = (math.cos(half), math.sin(half), 0.0, 0.0)  # MuJoCo quaternions are w-first
+        lim = UR3_POSITION_LIMIT
+        lines += [
+            f'{indent}<body name="{UR3_LINK_NAMES[i]}" pos="{_vec(xyz)}" quat="{_vec(quat)}">',
+            f'{indent}  <joint name="{UR3_JOINT_NAMES[i]}" type="hinge" axis="0 0 1" '
+            f'range="{_f(-lim)} {_f(lim)}" actuatorfrcrange="{_f(-UR3_EFFORT_LIMIT[i])} {_f(UR3_EFFORT_LIMIT[i])}"/>',
+            inertial(li, indent + "  "),
+        ]
+        indent += "  "
+    _, p_flange = dh_offset(5)
+    lines += [
+        f'{indent}<site name="flange" pos="{_vec(p_flange)}"/>',
+        f'{indent}<site name="camera" pos="{_vec(p_flange)}"/>',
+    ]
+    for _ in range(6):
+        indent = indent[:-2]
+        lines.append(f"{indent}</body>")
+    lines += ["    </body>", "  </worldbody>", "</mujoco>"]
+    return "\n".join(lines) + "\n"
+
+
+def write_reference_robot(out_dir: Path = ROBOTS_DIR) -> list[Path]:
+    """Write ``ur3_box.urdf`` and ``ur3_box.xml`` into ``out_dir``; returns the paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for suffix, text in ((".urdf", urdf_text()), (".xml", mjcf_text())):
+        path = out_dir / f"{ROBOT_NAME}{suffix}"
+        path.write_text(text)
+        paths.append(path)
+    return paths
+
+
+if __name__ == "__main__":
+    for p in write_reference_robot():
+        print(f"wrote {p.name}")
