@@ -39,6 +39,7 @@ def test_M_hat_is_block_diagonal(robot):
     worst_block, worst_coupling, worst_sym, min_eig = 0.0, 0.0, 0.0, np.inf
     for q, v in random_states(robot, seed=1, s_min_J_floor=1e-3):
         d = circumcentroidal(robot, q, v)
+        np.testing.assert_array_equal(d.M, d.M.T)  # Pinocchio's crba fills both triangles
         m = robot.mass
         worst_block = max(worst_block, np.abs(d.M_hat[:3, :3] - m * np.eye(3)).max() / m)
         worst_coupling = max(worst_coupling, np.abs(d.M_hat[:3, 3:]).max() / np.abs(d.M_hat).max())
@@ -92,7 +93,7 @@ def test_gamma_structure_and_determinant(robot):
         assert abs(np.linalg.det(d.Gamma[:3, :3]) - 1.0) < 1e-12
         worst_det = max(worst_det, abs(np.linalg.det(d.Gamma) - np.linalg.det(d.J_e)) / abs(np.linalg.det(d.J_e)))
         s = np.linalg.svd(d.Gamma, compute_uv=False)
-        assert d.s_min_G == s[-1]
+        assert abs(d.s_min_G - s[-1]) <= 1e-14 * s[0]
     within("camera row v_B block", worst_zero, 1e-14, measured=2.2e-16)
     within("det Gamma vs det J_e", worst_det, 1e-12, measured=3.6e-15)
 
@@ -171,5 +172,5 @@ def test_pass_is_a_pure_function_of_the_state(ur3, reuse_data):
     first = circumcentroidal(ur3, q1, v1, data)
     circumcentroidal(ur3, q2, v2, data)
     again = circumcentroidal(ur3, q1, v1, data)
-    for name in ("Gamma", "Gamma_dot", "M_breve", "C_breve", "C_c", "J_e"):
+    for name in ("Gamma", "Gamma_dot", "M", "C", "M_breve", "C_breve", "C_c", "J_e", "com"):
         np.testing.assert_array_equal(getattr(first, name), getattr(again, name))

@@ -95,24 +95,20 @@ def robot_cmd(
     typer.echo(robot_report(source, as_json))
 
 
+@app.callback()
+def _root() -> None:
+    """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit code (0 ok, 2 bad input)."""
+    """Entry point; returns the exit code (0 ok, 2 bad input or usage)."""
     try:
-        app(args=argv, standalone_mode=False)
+        app(args=argv, prog_name="breve")
     except BreveError as exc:
         typer.echo(f"error: {exc}", err=True)
         return 2
-    except typer.Exit as exc:
-        return exc.exit_code
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            return exc.exit_code
-        if isinstance(exc, click.exceptions.Abort):
-            return 1
-        raise
+    except SystemExit as exc:  # typer/click end every run with SystemExit(code)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     return 0
 
 

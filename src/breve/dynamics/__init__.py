@@ -3,6 +3,7 @@
 from breve.dynamics.circumcentroidal import (
     Circumcentroidal,
     circumcentroidal,
+    gamma_rate_corrected,
     generalized_forces,
     joint_acceleration,
     reduced_acceleration,
@@ -11,6 +12,7 @@ from breve.dynamics.reconstruction import (
     DampingSchedule,
     Reconstruction,
     ReconstructionTier,
+    project_momentum,
     reconstruct_velocity,
 )
 
@@ -20,8 +22,10 @@ __all__ = [
     "Reconstruction",
     "ReconstructionTier",
     "circumcentroidal",
+    "gamma_rate_corrected",
     "generalized_forces",
     "joint_acceleration",
+    "project_momentum",
     "reconstruct_velocity",
     "reduced_acceleration",
 ]

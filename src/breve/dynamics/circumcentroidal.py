@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
 from breve.model.loader import RobotModel
 
@@ -133,6 +134,27 @@ def assemble_gamma(J_com: np.ndarray, J_cam_lwa: np.ndarray) -> np.ndarray:
     return G
 
 
+def smallest_singular_value(A: np.ndarray) -> float:
+    """sigma_min of a small dense matrix (LAPACK gesdd, values only).
+
+    Called twice per step; going to LAPACK directly skips about 4 us of NumPy wrapper per call
+    on 12x12. Falls back to NumPy's SVD if LAPACK reports a failure.
+    """
+    _, s, _, info = lapack.dgesdd(A, compute_uv=0)
+    if info != 0:
+        s = np.linalg.svd(A, compute_uv=False)
+    return float(s[-1])
+
+
+def _inverse(A: np.ndarray) -> np.ndarray | None:
+    """Inverse by LU (LAPACK getrf/getri); None when A is exactly singular."""
+    lu, piv, info = lapack.dgetrf(A)
+    if info != 0:
+        return None
+    inv, info = lapack.dgetri(lu, piv)
+    return inv if info == 0 else None
+
+
 def _selector_rows(G: np.ndarray) -> None:
     """Set the bus-rate rows of Gamma to the selector [0 I 0] (in place)."""
     G[3:6, 3:6] = np.eye(3)
@@ -172,8 +194,8 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
     dJ_com = data.dAg[:3] / mass
     com = data.com[0].copy()
 
-    M = pin.crba(model, data, q)
-    M = np.triu(M) + np.triu(M, 1).T
+    # Pinocchio's Python crba returns the full symmetric matrix (a test checks M == M^T).
+    M = pin.crba(model, data, q).copy()
     C = pin.computeCoriolisMatrix(model, data, q, v).copy()
 
     Gamma = assemble_gamma(J_com, J_cam)
@@ -182,17 +204,15 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
 
     J_e = Gamma[6:, 6:].copy()
     A_e = Gamma[6:, 3:6].copy()
-    s_min_G = float(np.linalg.svd(Gamma, compute_uv=False)[-1])
-    s_min_J = float(np.linalg.svd(J_e, compute_uv=False)[-1])
+    s_min_G = smallest_singular_value(Gamma)
+    s_min_J = smallest_singular_value(J_e)
 
-    singular = False
-    try:
-        Gamma_inv = np.linalg.inv(Gamma)
-    except np.linalg.LinAlgError:
+    Gamma_inv = _inverse(Gamma)
+    singular = Gamma_inv is None
+    if singular:
         # Exactly singular (measure zero): keep going with the pseudo-inverse and flag it, so
         # that a caller can hold its last good terms instead of crashing mid-mission.
         Gamma_inv = np.linalg.pinv(Gamma)
-        singular = True
 
     M_hat = Gamma_inv.T @ M @ Gamma_inv
     M_hat = 0.5 * (M_hat + M_hat.T)
@@ -213,7 +233,7 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
         M_breve=M_hat[3:, 3:],
         C_breve=C_hat[3:, 3:],
         C_c=C_hat[3:, :3],
-        J_com=J_com.copy(),
+        J_com=J_com,
         J_e=J_e,
         A_e=A_e,
         s_min_G=s_min_G,
@@ -258,3 +278,24 @@ def reduced_acceleration(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.n
 def joint_acceleration(dyn: Circumcentroidal, y_dot: np.ndarray) -> np.ndarray:
     """Generalized acceleration ``v_dot = Gamma^-1 (y_dot - Gamma_dot v)``, (nv,)."""
     return dyn.Gamma_inv @ (y_dot - dyn.Gamma_dot @ dyn.v)
+
+
+def gamma_rate_corrected(dyn: Circumcentroidal, y_next: np.ndarray, dt: float) -> np.ndarray:
+    """The circumcentroidal velocity to reconstruct at the *current* configuration.
+
+    A step that advances ``y`` to ``y_next`` and then reconstructs ``v+ = Gamma(q)^-1 y_next``
+    before moving ``q`` counts the change of Gamma twice: at the new configuration
+    ``Gamma(q+) v+ = y_next + dt Gamma_dot v + O(dt^2)``, an O(1) error in the acceleration (the
+    fictitious term ``Gamma^-1 Gamma_dot v``), which does not shrink with dt. Reconstructing
+    ``y_next - dt Gamma_dot v`` instead is the joint-space Euler step
+    ``v+ = v + dt Gamma^-1 (y_dot - Gamma_dot v)``, consistent to first order.
+
+    Args:
+        dyn: terms at the current state.
+        y_next: (nv,) circumcentroidal velocity wanted after the step.
+        dt: step [s].
+
+    Returns:
+        (nv,) ``y_next - dt Gamma_dot v``.
+    """
+    return y_next - dt * (dyn.Gamma_dot @ dyn.v)

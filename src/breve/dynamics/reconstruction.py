@@ -123,3 +123,26 @@ def reconstruct_velocity(
         theta_dot = np.zeros(n) if theta_dot_last is None else np.array(theta_dot_last, dtype=float)
     v_B = np.linalg.solve(G[0:3, 0:3], y[0:3] - G[0:3, 3:6] @ omega - G[0:3, 6:] @ theta_dot)
     return Reconstruction(v=np.concatenate([v_B, omega, theta_dot]), tier=tier, damping=lam)
+
+
+def project_momentum(dyn: Circumcentroidal, v: np.ndarray, v_c_W: np.ndarray) -> np.ndarray:
+    """Adjust only the bus linear velocity so that the CoM moves at ``v_c_W``.
+
+    After the configuration update ``q+ = q (+) v dt`` the CoM row of ``Gamma(q+) v`` no longer
+    equals the integrated ``v_c`` (an O(dt^2) per-step error that accumulates into a first-order
+    drift of the linear momentum). Re-solving the CoM row at ``q+`` for ``v_B``, with ``omega_B``
+    and ``theta_dot`` unchanged, restores ``m J_com(q+) v = m v_c`` to round-off and leaves the
+    bus and camera rows untouched.
+
+    Args:
+        dyn: terms at the *new* configuration.
+        v: (nv,) generalized velocity to correct.
+        v_c_W: (3,) CoM velocity to impose, world frame [m/s].
+
+    Returns:
+        (nv,) corrected velocity (a new array).
+    """
+    G = dyn.Gamma
+    out = np.array(v, dtype=float)
+    out[:3] = np.linalg.solve(G[0:3, 0:3], v_c_W - G[0:3, 3:] @ out[3:])
+    return out

@@ -213,6 +213,14 @@ def _parse_xml(path: Path) -> ET.Element:
         raise ModelError(f"{path}:{line}:{col}: malformed XML ({exc.msg if hasattr(exc, 'msg') else exc})") from None
 
 
+def _float(text: str, key: str, path: Path, where: str) -> float:
+    """One number from an XML attribute; a ModelError naming the attribute if it is not one."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ModelError(f"{where}: '{key}' is not a number: {text!r}", str(path)) from None
+
+
 def _floats(text: str | None, key: str, path: Path, where: str) -> np.ndarray:
     try:
         return np.array([float(x) for x in (text or "").split()])
@@ -228,7 +236,11 @@ def _check_inertia(mass: float, I: np.ndarray, path: Path, where: str) -> None:
     still has mass is checked on the assembled mass matrix.
     """
     if not math.isfinite(mass) or mass < 0.0:
-        raise ModelError(f"{where} has non-positive mass {mass}; a body's mass must be > 0", str(path))
+        raise ModelError(
+            f"{where} has negative or non-finite mass {mass}; a body's mass must be > 0 "
+            "(or 0 with a zero inertia tensor for a massless marker link)",
+            str(path),
+        )
     if not np.all(np.isfinite(I)):
         raise ModelError(f"{where} has a non-finite inertia tensor", str(path))
     if mass == 0.0:
@@ -258,11 +270,11 @@ def _validate_urdf(root: ET.Element, path: Path) -> bool:
             continue
         where = f"link '{link.get('name')}'"
         mass_el = inertial.find("mass")
-        mass = float(mass_el.get("value", "nan")) if mass_el is not None else float("nan")
+        mass = _float(mass_el.get("value", "nan"), "mass", path, where) if mass_el is not None else float("nan")
         inertia_el = inertial.find("inertia")
         if inertia_el is None:
             raise ModelError(f"{where}: <inertial> has no <inertia> element", str(path))
-        g = {k: float(inertia_el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        g = {k: _float(inertia_el.get(k, "0"), k, path, where) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
         I = np.array(
             [[g["ixx"], g["ixy"], g["ixz"]], [g["ixy"], g["iyy"], g["iyz"]], [g["ixz"], g["iyz"], g["izz"]]]
         )
@@ -303,7 +315,7 @@ def _validate_mjcf(root: ET.Element, path: Path) -> bool:
         if inertial is None:
             continue
         where = f"body '{body.get('name')}'"
-        mass = float(inertial.get("mass", "nan"))
+        mass = _float(inertial.get("mass", "nan"), "mass", path, where)
         if inertial.get("fullinertia") is not None:
             f = _floats(inertial.get("fullinertia"), "fullinertia", path, where)
             if f.size != 6:
@@ -335,21 +347,21 @@ def _validate_mjcf(root: ET.Element, path: Path) -> bool:
 
 def _build_pinocchio_model(path: Path) -> pin.Model:
     suffix = path.suffix.lower()
+    if suffix not in (".urdf", ".xml", ".mjcf"):
+        raise ModelError("unknown robot file type; use .urdf, or .xml/.mjcf for MJCF", str(path))
     root = _parse_xml(path)
     try:
         if suffix == ".urdf":
             floating = _validate_urdf(root, path)
             return pin.buildModelFromUrdf(str(path)) if floating else pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
-        if suffix in (".xml", ".mjcf"):
-            free = _validate_mjcf(root, path)
-            if free:
-                return pin.buildModelFromMJCF(str(path))
-            return pin.buildModelFromMJCF(str(path), pin.JointModelFreeFlyer(), "root_joint")[0]
+        free = _validate_mjcf(root, path)
+        if free:
+            return pin.buildModelFromMJCF(str(path))
+        return pin.buildModelFromMJCFAndRootJoint(str(path), pin.JointModelFreeFlyer(), "root_joint")
     except ModelError:
         raise
     except Exception as exc:  # Pinocchio raises RuntimeError/ValueError with C++ messages
         raise ModelError(f"Pinocchio could not build the model: {exc}", str(path)) from None
-    raise ModelError("unknown robot file type; use .urdf, or .xml/.mjcf for MJCF", str(path))
 
 
 def _resolve_frame(model: pin.Model, name: str, role: str, path: Path) -> int:
@@ -395,8 +407,10 @@ def load_robot(
     else:
         path = Path(source)
         if not path.is_file():
+            close = difflib.get_close_matches(name, list(NAMED_ROBOTS), n=1)
+            hint = f" Did you mean '{close[0]}'?" if close else ""
             raise ModelError(
-                f"robot file not found: {path}. Give a URDF/MJCF path or a shipped name "
+                f"robot file not found: {path}.{hint} Give a URDF/MJCF path or a shipped name "
                 f"({', '.join(sorted(NAMED_ROBOTS))})"
             )
         spec = RobotSpec(path=path, bus_frame="", ee_frame="", camera_frame="")

@@ -1,0 +1,107 @@
+"""Benchmark: cost of one full circumcentroidal dynamics pass against its Pinocchio floor.
+
+Prints medians (microseconds) and their ratio, and writes them as JSON.
+
+    python bench/dynamics_cost.py [--robot ur3_box] [--repeats 3000] [--out bench/results/dynamics_cost.json]
+
+The floor is the bare Pinocchio calls the pass makes on the same state; the rest is NumPy work
+(Gamma assembly, one 12x12 inverse, two SVDs, the congruences for M_hat and C_hat) and Python
+overhead. Timing uses ``time.perf_counter_ns`` around each call; the median is robust to the
+noise of a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from breve.dynamics import circumcentroidal
+from breve.model import load_robot
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _median_us(fn, repeats: int) -> float:
+    for _ in range(min(200, repeats)):  # warm caches and allocators
+        fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter_ns()
+        fn()
+        samples.append(time.perf_counter_ns() - t0)
+    return statistics.median(samples) / 1e3
+
+
+def run(robot_name: str = "ur3_box", repeats: int = 3000, seed: int = 0) -> dict:
+    robot = load_robot(robot_name)
+    model, data = robot.model, robot.create_data()
+    rng = np.random.default_rng(seed)
+    q = robot.q_nominal.copy()
+    q[7:] += rng.uniform(-0.3, 0.3, robot.n_arm)
+    v = 0.1 * rng.standard_normal(robot.nv)
+    cam = robot.camera_frame_id
+
+    def full():
+        circumcentroidal(robot, q, v, data)
+
+    def floor():
+        pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        pin.getFrameJacobian(model, data, cam, LWA)
+        pin.getFrameJacobianTimeVariation(model, data, cam, LWA)
+        pin.computeCentroidalMapTimeVariation(model, data, q, v)
+        pin.crba(model, data, q)
+        pin.computeCoriolisMatrix(model, data, q, v)
+
+    G = circumcentroidal(robot, q, v, data).Gamma
+
+    def numpy_part():
+        Gi = np.linalg.inv(G)
+        np.linalg.svd(G, compute_uv=False)
+        np.linalg.svd(G[6:, 6:], compute_uv=False)
+        Gi.T @ G @ Gi
+        Gi.T @ (G - G @ (Gi @ G)) @ Gi
+
+    t_full = _median_us(full, repeats)
+    t_floor = _median_us(floor, repeats)
+    t_numpy = _median_us(numpy_part, repeats)
+    return {
+        "robot": robot_name,
+        "repeats": repeats,
+        "full_pass_us": round(t_full, 2),
+        "pinocchio_floor_us": round(t_floor, 2),
+        "numpy_linear_algebra_us": round(t_numpy, 2),
+        "ratio_full_to_floor": round(t_full / t_floor, 3),
+        "python": platform.python_version(),
+        "pinocchio": pin.__version__,
+        "numpy": np.__version__,
+        "machine": platform.machine(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="ur3_box")
+    parser.add_argument("--repeats", type=int, default=3000)
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "dynamics_cost.json")
+    args = parser.parse_args()
+    result = run(args.robot, args.repeats)
+    print(f"robot {result['robot']}: median over {result['repeats']} calls")
+    print(f"  full circumcentroidal pass   {result['full_pass_us']:8.1f} us")
+    print(f"  bare Pinocchio calls (floor) {result['pinocchio_floor_us']:8.1f} us")
+    print(f"  NumPy linear algebra share   {result['numpy_linear_algebra_us']:8.1f} us")
+    print(f"  ratio full / floor           {result['ratio_full_to_floor']:8.2f}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

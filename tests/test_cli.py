@@ -1,0 +1,41 @@
+"""The CLI is thin: its commands are importable functions; exit codes follow the contract."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from breve.cli import main, nominal_conditioning, robot_report
+from breve.model import load_robot
+
+
+def test_robot_report_prints_summary_and_conditioning():
+    text = robot_report("ur3_box")
+    assert "total mass = 15.6800 kg" in text
+    assert "s_min(Gamma)" in text and "s_min(J_e)" in text
+
+
+def test_robot_report_json_matches_the_dynamics():
+    report = json.loads(robot_report("ur3_box", as_json=True))
+    cond = nominal_conditioning(load_robot("ur3_box"))
+    assert report["conditioning"]["s_min_G"] == cond.s_min_G
+    assert report["conditioning"]["s_min_J"] == cond.s_min_J
+    assert abs(report["mass"] - 15.68) < 1e-12
+    # The nominal configuration is chosen well away from singularity (measured 0.094).
+    assert 0.05 < cond.s_min_G < 1.0
+
+
+def test_bad_robot_exits_2_with_a_message(tmp_path, capsys):
+    missing = tmp_path / "nope.urdf"
+    assert main(["robot", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert "robot file not found" in err and str(missing) in err
+
+
+def test_console_script_runs_in_a_subprocess():
+    out = subprocess.run(
+        [sys.executable, "-m", "breve.cli", "robot", "ur3_box", "--json"],
+        capture_output=True, text=True, check=True,
+    )
+    assert json.loads(out.stdout)["nv"] == 12
