@@ -132,11 +132,11 @@ class RobotModel:
             f"  nq = {self.nq}, nv = {self.nv}, arm joints n = {self.n_arm}",
             f"  total mass = {self.mass:.4f} kg",
             f"  frames: bus '{self.bus_frame}', end effector '{self.ee_frame}', camera '{self.camera_frame}'",
-            "  joint            effort [N m]  speed [rad/s]  range [rad]",
+            "  joint                effort [N m]  speed [rad/s]  range [rad]",
         ]
         for i, name in enumerate(self.arm_joint_names):
             lines.append(
-                f"  {name:<16} {self.effort_limit[i]:>12.4g}  {self.velocity_limit[i]:>13.4g}"
+                f"  {name:<20} {self.effort_limit[i]:>12.4g}  {self.velocity_limit[i]:>13.4g}"
                 f"  [{self.lower_limit[i]:.3f}, {self.upper_limit[i]:.3f}]"
             )
         return "\n".join(line for line in lines if line is not None)
