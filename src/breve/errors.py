@@ -17,3 +17,25 @@ class ModelError(BreveError):
     def __init__(self, message: str, path: str | None = None):
         super().__init__(f"{path}: {message}" if path else message)
         self.path = path
+
+
+class SpecError(BreveError):
+    """A mission or campaign specification is invalid.
+
+    The message names the dotted key path and, when the value came from a file, its
+    ``file:line:col``, and says what is expected.
+
+    Attributes:
+        key: dotted key path at fault (``""`` for the whole document).
+        location: ``file:line:col`` of the value, if known.
+    """
+
+    def __init__(self, message: str, key: str = "", location: str | None = None):
+        where = " ".join(p for p in (location, key and f"[{key}]") if p)
+        super().__init__(f"{where}: {message}" if where else message)
+        self.key = key
+        self.location = location
+
+
+class DivergenceError(BreveError):
+    """A simulation state went non-finite or absurd; the run was stopped and recorded."""

@@ -1,0 +1,240 @@
+"""Typed mission specification. Defaults live here and nowhere else.
+
+Every model forbids unknown keys and rejects non-finite numbers; units are in the field
+descriptions. ``MissionSpec`` is the root; YAML loading with file:line:col errors, layering
+and ``--set`` overrides live in :mod:`breve.spec.loading`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class StrictModel(BaseModel):
+    """Base: unknown keys are errors; strict types (no string-to-number or number-to-bool
+    coercion; an integer is accepted where a float is expected)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True, frozen=True)
+
+
+class SimulationSpec(StrictModel):
+    dt: PositiveFloat = Field(0.03, description="control and integration step [s]")
+    duration: PositiveFloat = Field(900.0, description="maximum simulated time [s]")
+    termination: Literal["orbit_complete", "duration"] = Field(
+        "orbit_complete", description="stop when the helix is complete (or at duration), or only at duration"
+    )
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the run's numpy Generator")
+
+    @model_validator(mode="after")
+    def _dt_below_duration(self):
+        if self.dt > self.duration:
+            raise ValueError(f"dt ({self.dt} s) must not exceed duration ({self.duration} s)")
+        return self
+
+
+class RobotSpec(StrictModel):
+    model: str = Field("ur3_box", description="shipped robot name or URDF/MJCF path")
+    bus_frame: str | None = None
+    ee_frame: str | None = None
+    camera_frame: str | None = None
+    initial_arm: list[FiniteFloat] | None = Field(None, description="initial joint angles [rad]; default nominal")
+
+
+class TargetSpec(StrictModel):
+    mesh: str = Field("sphere", description="'sphere' (analytic placeholder) or a mesh file path")
+    radius: PositiveFloat = Field(1.0, description="radius of the 'sphere' target [m]")
+
+
+class OrbitSpec(StrictModel):
+    clearance: PositiveFloat = Field(1.0, description="orbit radius minus target bounding radius [m]")
+    revolutions: PositiveFloat = Field(5.0, description="helix turns about the polar axis, pole to pole")
+    tilt: FiniteFloat = Field(0.0, description="tilt of the helix polar axis about world x [rad]")
+    cruise_speed: PositiveFloat = Field(0.1, description="CoM speed along the helix [m/s]")
+
+
+class StartupSpec(StrictModel):
+    ramp_time: NonNegFloat = Field(20.0, description="time to ramp the reference speed up to cruise [s]")
+
+
+class CameraGuidanceSpec(StrictModel):
+    standoff: PositiveFloat = Field(0.275, description="camera distance from the system CoM toward the target [m]")
+
+
+class GuidanceSpec(StrictModel):
+    orbit: OrbitSpec = OrbitSpec()
+    startup: StartupSpec = StartupSpec()
+    lookahead: PositiveFloat = Field(
+        0.5, description="path lag [m] at which the reference stops advancing (monotone progress)"
+    )
+    camera: CameraGuidanceSpec = CameraGuidanceSpec()
+
+
+Gain3 = FiniteFloat | list[FiniteFloat]
+
+
+def _check_gain(value, n: int, name: str, allow_zero: bool = True):
+    vals = [value] * n if not isinstance(value, list) else value
+    if len(vals) != n:
+        raise ValueError(f"'{name}' needs a number or a list of {n} numbers, got {len(vals)}")
+    for x in vals:
+        if not math.isfinite(x) or x < 0 or (not allow_zero and x == 0):
+            raise ValueError(f"'{name}' entries must be finite and {'>= 0' if allow_zero else '> 0'}, got {x}")
+    return value
+
+
+class ComGainsSpec(StrictModel):
+    K: FiniteFloat = Field(0.5, description="CoM stiffness [N/m]")
+    D: FiniteFloat = Field(2.0, description="CoM damping [N s/m]")
+    F_max: PositiveFloat = Field(2.0, description="CoM force saturation [N]")
+
+    @field_validator("K", "D")
+    @classmethod
+    def _non_negative(cls, v, info):
+        return _check_gain(v, 1, info.field_name)
+
+
+class BusGainsSpec(StrictModel):
+    K: Gain3 = Field(2.0, description="bus attitude stiffness on the quaternion-error vector [N m]")
+    D: Gain3 = Field(2.0, description="bus rate damping [N m s]")
+
+    @field_validator("K", "D")
+    @classmethod
+    def _vec3(cls, v, info):
+        return _check_gain(v, 3, f"controller.base.gains.{info.field_name}")
+
+
+class DerateSpec(StrictModel):
+    gain: bool = Field(False, description="also scale the bus gains by the conditioning ramp")
+
+
+class BaseControlSpec(StrictModel):
+    gains: BusGainsSpec = BusGainsSpec()
+    derate: DerateSpec = DerateSpec()
+    torque_limit: PositiveFloat | None = Field(
+        None, description="bus torque saturation per axis (reaction wheels) [N m]; null = none"
+    )
+
+
+class EEGainsSpec(StrictModel):
+    K_pos: Gain3 = Field(20.0, description="camera position stiffness [N/m]")
+    K_rot: Gain3 = Field(1.0, description="camera orientation stiffness on the quaternion-error vector [N m]")
+    D_pos: Gain3 = Field(10.0, description="camera linear damping [N s/m]")
+    D_rot: Gain3 = Field(0.2, description="camera angular damping [N m s]")
+
+    @field_validator("K_pos", "K_rot", "D_pos", "D_rot")
+    @classmethod
+    def _vec3(cls, v, info):
+        return _check_gain(v, 3, f"controller.ee.gains.{info.field_name}")
+
+
+class IntegralSpec(StrictModel):
+    enabled: bool = False
+    K_i: NonNegFloat = Field(0.0, description="camera position integral gain [N/(m s)]")
+    limit: PositiveFloat = Field(0.05, description="anti-windup bound on the integrated error [m s]")
+
+
+class EEControlSpec(StrictModel):
+    gains: EEGainsSpec = EEGainsSpec()
+    integral: IntegralSpec = IntegralSpec()
+
+
+class ConditioningSpec(StrictModel):
+    low: NonNegFloat = Field(0.01, description="s_min_G at and below which the ramp is at floor")
+    high: PositiveFloat = Field(0.05, description="s_min_G at and above which the ramp is 1")
+    floor: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(0.2, description="ramp floor, in (0, 1]")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.low < self.high:
+            raise ValueError(f"low ({self.low}) must be below high ({self.high})")
+        return self
+
+
+class ReconstructionSpec(StrictModel):
+    onset: PositiveFloat = Field(0.025, description="s_min_J below which the arm row is damped")
+    lambda_max: NonNegFloat = Field(0.025, description="damping at s_min_J = 0")
+
+
+class ControllerSpec(StrictModel):
+    mode: Literal["coordinated", "base", "com"] = Field(
+        "coordinated", description="full bus + camera law, bus attitude only (diagnostic), or CoM only"
+    )
+    com: ComGainsSpec = ComGainsSpec()
+    base: BaseControlSpec = BaseControlSpec()
+    ee: EEControlSpec = EEControlSpec()
+    conditioning: ConditioningSpec = ConditioningSpec()
+    reconstruction: ReconstructionSpec = ReconstructionSpec()
+    v_max: PositiveFloat = Field(50.0, description="joint rate clip [rad/s]")
+    joint_limit_clip: bool = Field(True, description="stop joints at their position limits")
+
+
+class IntegratorSpec(StrictModel):
+    name: str = Field("imex_euler", description="registered integrator name")
+    options: dict[str, FiniteFloat | int | str | bool] = Field(default_factory=dict)
+
+
+class LoggingSpec(StrictModel):
+    segment_steps: Annotated[int, Field(ge=1)] = Field(500, description="steps per published Parquet segment")
+    out_dir: str = Field("runs", description="parent folder of run directories")
+
+
+class GateSpec(StrictModel):
+    name: str
+    signal: str
+    reduction: Literal["mean", "p99", "max", "final", "frac_below", "frac_above", "rms"]
+    threshold: FiniteFloat | None = Field(None, description="threshold of frac_below / frac_above")
+    op: Literal["<", "<=", ">", ">="] | None = Field(None, description="pass when value op limit; null = report only")
+    limit: FiniteFloat | None = None
+    unit: str = ""
+    label: str = ""
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.reduction in ("frac_below", "frac_above") and self.threshold is None:
+            raise ValueError(f"gate '{self.name}': reduction {self.reduction} needs a threshold")
+        if (self.op is None) != (self.limit is None):
+            raise ValueError(f"gate '{self.name}': give both op and limit, or neither")
+        return self
+
+
+def _default_gates() -> list[GateSpec]:
+    return [
+        GateSpec(name="camera_position_error_p99", signal="pe_err", reduction="p99", op="<", limit=0.2,
+                 unit="m", label="camera position error, 99th percentile"),
+        GateSpec(name="bus_pointing_error_p99", signal="z_b_err_deg", reduction="p99", unit="deg",
+                 label="bus pointing error, 99th percentile"),
+        GateSpec(name="camera_axis_error_p99", signal="z_e_err_deg", reduction="p99", unit="deg",
+                 label="camera axis error, 99th percentile"),
+        GateSpec(name="com_error_p99", signal="pc_err", reduction="p99", unit="m",
+                 label="CoM position error, 99th percentile"),
+        GateSpec(name="near_singular_fraction", signal="s_min_J", reduction="frac_below", threshold=0.025,
+                 unit="", label="fraction of steps with s_min_J below 0.025"),
+        GateSpec(name="dt_mu_max_peak", signal="dt_mu_max", reduction="max", unit="",
+                 label="peak dt * mu_max (explicit Euler is stable below 2)"),
+    ]
+
+
+class MetricsSpec(StrictModel):
+    window_start: NonNegFloat = Field(60.0, description="steps before this time [s] are logged but not scored")
+    gates: list[GateSpec] = Field(default_factory=_default_gates)
+
+
+class MissionSpec(StrictModel):
+    """Root of a mission specification."""
+
+    name: str = Field("mission", description="human-readable name of the mission")
+    simulation: SimulationSpec = SimulationSpec()
+    robot: RobotSpec = RobotSpec()
+    target: TargetSpec = TargetSpec()
+    guidance: GuidanceSpec = GuidanceSpec()
+    controller: ControllerSpec = ControllerSpec()
+    integrator: IntegratorSpec = IntegratorSpec()
+    logging: LoggingSpec = LoggingSpec()
+    metrics: MetricsSpec = MetricsSpec()
