@@ -22,7 +22,7 @@ def test_robot_report_json_matches_the_dynamics():
     assert report["conditioning"]["s_min_G"] == cond.s_min_G
     assert report["conditioning"]["s_min_J"] == cond.s_min_J
     assert abs(report["mass"] - 15.68) < 1e-12
-    # The nominal configuration is chosen well away from singularity (measured 0.094).
+    # The nominal configuration is chosen well away from singularity (measured 0.0996).
     assert 0.05 < cond.s_min_G < 1.0
 
 

@@ -51,12 +51,19 @@ def _dh_flange_in_arm_base(theta: np.ndarray) -> np.ndarray:
     return T
 
 
+def _mount() -> np.ndarray:
+    """Arm base in the bus frame: centre of the +x face, arm z along bus +x (4, 4)."""
+    T = np.eye(4)
+    T[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]  # Ry(pi/2)
+    T[:3, 3] = [ref.BUS_SIDE / 2, 0.0, 0.0]
+    return T
+
+
 def test_flange_pose_matches_published_dh(ur3):
     rng = np.random.default_rng(20)
     data = ur3.create_data()
     worst = 0.0
-    mount = np.eye(4)
-    mount[2, 3] = ref.BUS_SIDE / 2
+    mount = _mount()
     for _ in range(50):
         q = pin.neutral(ur3.model)
         q[7:] = rng.uniform(-np.pi, np.pi, 6)
@@ -73,8 +80,7 @@ def test_link_coms_match_published_dh_table(ur3):
     q[7:] = [0.3, -1.1, 0.7, 0.2, -0.5, 0.9]
     pin.forwardKinematics(ur3.model, data, q)
     worst = 0.0
-    mount = np.eye(4)
-    mount[2, 3] = ref.BUS_SIDE / 2
+    mount = _mount()
     for i in range(6):
         com_W = data.oMi[2 + i].act(ur3.model.inertias[2 + i].lever)
         T_dh = mount @ _dh_flange_in_arm_base(q[7 : 8 + i])

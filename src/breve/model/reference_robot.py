@@ -20,8 +20,12 @@ Sources of the numbers
   360 deg/s (wrist) from the UR3 datasheet; position limits +-2 pi.
 * Bus: a 0.115 m cube of 7.05 kg, so that the total mass is 15.68 kg and the principal bus
   inertia is m s^2 / 6 = 0.01554 kg m^2 (the value that reproduces the seed note's
-  ``dt * mu_max`` with bus gains K = D = 2). The arm base is mounted at the centre of the
-  bus's +z face, arm base z along bus z.
+  ``dt * mu_max`` with bus gains K = D = 2).
+* Mount: the arm base sits at the centre of the bus's +x face, arm base z along bus +x. The
+  mission needs the camera on the line through the system CoM along bus z (the pointing axis),
+  looking along bus z, at the 0.275 m standoff; with a top-face mount (arm base z along bus z)
+  the UR wrist offsets make that pose unreachable (an IK search from 300 random starts found no
+  solution), while the side mount reaches it with s_min(J_e) of about 0.10.
 
 Frames: ``bus`` (bus geometric centre = bus CoM), ``flange`` (the tool flange, DH frame 6),
 ``camera`` (coincident with the flange; optical axis = flange z).
@@ -88,6 +92,9 @@ UR3_POSITION_LIMIT = 2 * math.pi  # [rad], symmetric
 
 BUS_SIDE = 0.115  # [m]
 BUS_MASS = 7.05  # [kg]
+#: Arm base placement in the bus frame: translation [m] and rotation about bus y [rad].
+MOUNT_XYZ = (BUS_SIDE / 2.0, 0.0, 0.0)
+MOUNT_PITCH = math.pi / 2
 
 
 @dataclass(frozen=True)
@@ -159,14 +166,25 @@ def _vec(v) -> str:
     return " ".join(_f(x) for x in v)
 
 
-def _joint_origins() -> list[tuple[np.ndarray, float]]:
-    """Origin of each arm joint in its parent body: (xyz (3,), roll about x [rad])."""
-    mount = (np.array([0.0, 0.0, BUS_SIDE / 2.0]), 0.0)
-    origins = [mount]
+def _joint_origins() -> list[tuple[np.ndarray, tuple[float, float, float]]]:
+    """Origin of each arm joint in its parent body: (xyz (3,), rpy [rad])."""
+    origins = [(np.array(MOUNT_XYZ), (0.0, MOUNT_PITCH, 0.0))]
     for i in range(5):
         d, a, alpha = UR3_DH[i]
-        origins.append((np.array([a, 0.0, d]), alpha))
+        origins.append((np.array([a, 0.0, d]), (alpha, 0.0, 0.0)))
     return origins
+
+
+def _quat_wxyz(rpy: tuple[float, float, float]) -> tuple[float, float, float, float]:
+    """MuJoCo's w-first quaternion of a roll-pitch-yaw with at most one non-zero angle."""
+    axis = [i for i, a in enumerate(rpy) if a != 0.0]
+    if not axis:
+        return (1.0, 0.0, 0.0, 0.0)
+    (i,) = axis
+    half = rpy[i] / 2.0
+    quat = [math.cos(half), 0.0, 0.0, 0.0]
+    quat[1 + i] = math.sin(half)
+    return tuple(quat)
 
 
 def urdf_text() -> str:
@@ -190,13 +208,13 @@ def urdf_text() -> str:
 
     lines += ['  <link name="bus">', *inertial(bus_inertial()), "  </link>"]
     parents = ("bus", *UR3_LINK_NAMES[:-1])
-    for i, ((xyz, roll), li) in enumerate(zip(_joint_origins(), link_inertials())):
+    for i, ((xyz, rpy), li) in enumerate(zip(_joint_origins(), link_inertials())):
         lim = UR3_POSITION_LIMIT
         lines += [
             f'  <joint name="{UR3_JOINT_NAMES[i]}" type="revolute">',
             f'    <parent link="{parents[i]}"/>',
             f'    <child link="{UR3_LINK_NAMES[i]}"/>',
-            f'    <origin xyz="{_vec(xyz)}" rpy="{_f(roll)} 0 0"/>',
+            f'    <origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>',
             '    <axis xyz="0 0 1"/>',
             f'    <limit lower="{_f(-lim)}" upper="{_f(lim)}" effort="{_f(UR3_EFFORT_LIMIT[i])}" '
             f'velocity="{_f(UR3_VELOCITY_LIMIT[i])}"/>',
@@ -245,9 +263,8 @@ def mjcf_text() -> str:
         f'      <geom type="box" size="{_vec([BUS_SIDE / 2] * 3)}" contype="0" conaffinity="0"/>',
     ]
     indent = "      "
-    for i, ((xyz, roll), li) in enumerate(zip(_joint_origins(), link_inertials())):
-        half = roll / 2.0
-        quat = (math.cos(half), math.sin(half), 0.0, 0.0)  # MuJoCo quaternions are w-first
+    for i, ((xyz, rpy), li) in enumerate(zip(_joint_origins(), link_inertials())):
+        quat = _quat_wxyz(rpy)
         lim = UR3_POSITION_LIMIT
         lines += [
             f'{indent}<body name="{UR3_LINK_NAMES[i]}" pos="{_vec(xyz)}" quat="{_vec(quat)}">',

@@ -11,7 +11,7 @@
   <joint name="shoulder_pan_joint" type="revolute">
     <parent link="bus"/>
     <child link="shoulder_link"/>
-    <origin xyz="0 0 0.0575" rpy="0 0 0"/>
+    <origin xyz="0.0575 0 0" rpy="0 1.5707963267948966 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-6.283185307179586" upper="6.283185307179586" effort="56.0" velocity="3.141592653589793"/>
   </joint>

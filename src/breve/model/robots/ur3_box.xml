@@ -7,7 +7,7 @@
       <freejoint name="root_joint"/>
       <inertial pos="0 0 0" mass="7.05" fullinertia="0.015539375000000001 0.015539375000000001 0.015539375000000001 0 0 0"/>
       <geom type="box" size="0.0575 0.0575 0.0575" contype="0" conaffinity="0"/>
-      <body name="shoulder_link" pos="0 0 0.0575" quat="1.0 0 0 0">
+      <body name="shoulder_link" pos="0.0575 0 0" quat="0.7071067811865476 0 0.7071067811865475 0">
         <joint name="shoulder_pan_joint" type="hinge" axis="0 0 1" range="-6.283185307179586 6.283185307179586" actuatorfrcrange="-56.0 56.0"/>
         <inertial pos="0 0 0.13190000000000002" mass="2.0" fullinertia="0.0047625 0.0047625 0.002025 0 0 0"/>
         <body name="upper_arm_link" pos="0 0 0.1519" quat="0.7071067811865476 0.7071067811865475 0 0">
