@@ -1,3 +1,10 @@
 """breve: free-flying space manipulator inspection in circumcentroidal coordinates."""
 
 __version__ = "0.1.0.dev0"
+
+
+def run(spec, out=None, overrides=None, progress=None):
+    """Run one mission; see :func:`breve.api.run`."""
+    from breve.api import run as _run
+
+    return _run(spec, out=out, overrides=overrides, progress=progress)

@@ -95,6 +95,64 @@ def robot_cmd(
     typer.echo(robot_report(source, as_json))
 
 
+EXIT_OK, EXIT_GATES, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
+
+
+def run_command(spec: str, overrides: list[str] | None = None, out: str | None = None, as_json: bool = False,
+                strict: bool = False, show_progress: bool = True) -> int:
+    """``breve run``: run a mission, print its scorecard; returns the exit code.
+
+    0 on a completed run whatever the gates say (1 with ``strict`` when a gate fails), 2 on bad
+    input (raised as BreveError to :func:`main`), 3 when the run diverged.
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    import breve
+
+    err = Console(stderr=True)
+    if show_progress and not as_json:
+        columns = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                   TextColumn("t = {task.fields[t]:7.1f} s"), TimeElapsedColumn(), TimeRemainingColumn())
+        with Progress(*columns, console=err, transient=False) as bar:
+            task = bar.add_task("mission", total=1.0, t=0.0)
+            result = breve.run(spec, out=out, overrides=overrides,
+                               progress=lambda f, t: bar.update(task, completed=f, t=t))
+            bar.update(task, completed=1.0)
+    else:
+        result = breve.run(spec, out=out, overrides=overrides)
+    card = result.scorecard
+    if as_json:
+        typer.echo(json.dumps({"run_dir": str(result.run_dir), "status": result.status,
+                               "n_steps": result.outcome.n_steps, "scorecard": card.to_json()}, indent=2))
+    else:
+        Console().print(card.to_table())
+        typer.echo(f"run directory: {result.run_dir}")
+        typer.echo(f"status: {result.status}, {result.outcome.n_steps} steps, "
+                   f"{result.outcome.n_steps / max(result.wall_time, 1e-9):.0f} steps/s")
+    if result.status == "diverged":
+        err.print(f"[red]diverged:[/red] {result.outcome.divergence.as_dict()['message']}")
+        return EXIT_DIVERGED
+    if strict and not card.passed:
+        return EXIT_GATES
+    return EXIT_OK
+
+
+@app.command("run")
+def run_cmd(
+    spec: str = typer.Argument(..., help="Mission spec YAML (e.g. specs/inspection.yaml)."),
+    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set simulation.dt=0.01 (repeatable)."),
+    out: str = typer.Option(None, "--out", help="Run directory to create (default under logging.out_dir)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the scorecard as JSON on stdout."),
+    strict: bool = typer.Option(False, "--strict", help="Exit 1 when a gate fails."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+) -> None:
+    """Run a mission: write a run directory and print its scorecard."""
+    code = run_command(spec, set_ or None, out, as_json, strict, not no_progress)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.callback()
 def _root() -> None:
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""

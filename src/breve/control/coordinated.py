@@ -1,0 +1,169 @@
+"""The coordinated bus-attitude / camera impedance controller in circumcentroidal coordinates.
+
+Continuous-time only: this module never steps anything (integrators own dt). Per control step
+it returns the CoM force and the reduced dynamics *split* the integrator needs.
+
+Reduced error coordinates (nb = 9 for n = 6)::
+
+    x_tilde = [eps_b; x_pos; eps_e]      bus quaternion-error vector, camera position relative to
+                                         the CoM minus its reference, camera quaternion-error vector
+    e = v_breve - v_breve_des            v_breve = [omega_B; nu_e+]
+    x_tilde_dot = J_x e,  J_x = blkdiag(J_b, I3, J_e R_e^T)                         (1)
+
+with the attitude Jacobians of :func:`breve.control.laws.attitude_error` (J_e acts on the camera
+rate in the camera frame; nu_e+'s angular part is world-aligned, hence ``R_e^T``). The law is the
+seed note's right-hand side
+
+    M_breve e_dot = RHS = -C_breve e - D e - J_x^T K x_tilde + coupling + posture + FF   (2)
+    FF = M_breve v_breve_dot_des,  coupling = -C_c v_c,  posture = 0 for n = 6,
+
+i.e. the commanded reduced wrench is ``F_breve = M_breve a_des + C_breve v_des - D e - J_x^T K x``
+and the plant's own CoM coupling ``C_c v_c`` (zero to round-off, see the dynamics tests) is not
+compensated. The damping ``-D e`` is handed to the integrator separately
+(``f_explicit = RHS + D e``) so that it may be treated implicitly.
+
+The camera position error is taken relative to the CoM, ``(p_e - p_c) - r_cam z_ed``, so the
+breve law stays decoupled from the CoM channel (whose own loop holds ~mm errors); the world-frame
+camera error ``p_e - p_ed`` is what the scorecard judges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from breve.control.laws import angle_between_deg, attitude_error, com_force, conditioning_ramp
+from breve.dynamics import Circumcentroidal
+from breve.integrators import ReducedDynamics
+
+
+def _diag3(g) -> np.ndarray:
+    return np.asarray(g if isinstance(g, list) else [g, g, g], dtype=float)
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """What one control step decides.
+
+    Attributes:
+        f_c_W: (3,) CoM force [N] (after saturation).
+        f_c_saturated: True when the CoM force hit F_max.
+        reduced: the split reduced dynamics for the integrator.
+        F_breve: (nb,) commanded reduced wrench (actuator intent before the plant's saturation).
+        x_tilde: (nb,) task error.
+        e: (nb,) reduced velocity error.
+        gamma: conditioning ramp value in [floor, 1].
+        K_diag: (nb,) stiffness actually used (after the ramp).
+        D_diag: (nb,) damping actually used (after the ramp).
+        z_b_err_deg: bus pointing error [deg].
+        z_e_err_deg: camera axis error [deg].
+    """
+
+    f_c_W: np.ndarray
+    f_c_saturated: bool
+    reduced: ReducedDynamics
+    F_breve: np.ndarray
+    x_tilde: np.ndarray
+    e: np.ndarray
+    gamma: float
+    K_diag: np.ndarray
+    D_diag: np.ndarray
+    z_b_err_deg: float
+    z_e_err_deg: float
+
+
+class CoordinatedController:
+    """Coordinated CoM + bus + camera law (modes ``coordinated``, ``base``, ``com``).
+
+    Args:
+        spec: the mission's ``ControllerSpec``.
+        r_cam: camera standoff from the CoM [m].
+    """
+
+    def __init__(self, spec, r_cam: float):
+        self.spec = spec
+        self.r_cam = r_cam
+        g_b, g_e = spec.base.gains, spec.ee.gains
+        self.K_b, self.D_b = _diag3(g_b.K), _diag3(g_b.D)
+        self.K_e = np.concatenate([_diag3(g_e.K_pos), _diag3(g_e.K_rot)])
+        self.D_e = np.concatenate([_diag3(g_e.D_pos), _diag3(g_e.D_rot)])
+        self._v_des_prev: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous desired velocity (the feed-forward's finite difference)."""
+        self._v_des_prev = None
+
+    def compute(self, dyn: Circumcentroidal, ref, dt: float) -> ControlOutput:
+        """One control decision at the state ``dyn`` against the reference ``ref``.
+
+        Args:
+            dyn: circumcentroidal terms at the current state.
+            ref: the guidance :class:`~breve.guidance.Reference` for this step.
+            dt: control step [s], used only for the feed-forward's backward difference of the
+                desired velocity (the reference is piecewise geodesic, so this is its exact rate
+                within a segment).
+        """
+        spec = self.spec
+        mode = spec.mode
+        R_WB = dyn.oMbus.rotation
+        R_We = dyn.oMcam.rotation
+
+        f_c, f_sat = com_force(
+            dyn.mass, dyn.com, dyn.v_c, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
+            spec.com.K, spec.com.D, spec.com.F_max,
+        )
+
+        eps_b, _, J_b = attitude_error(R_WB, ref.R_W_bd)
+        eps_e, _, J_e = attitude_error(R_We, ref.R_W_ed)
+        R_err_b = ref.R_W_bd.T @ R_WB
+        omega_des_B = R_err_b.T @ ref.omega_bd_D
+        x_pos = (dyn.oMcam.translation - dyn.com) - self.r_cam * ref.R_W_ed[:, 2]
+        x = np.concatenate([eps_b, x_pos, eps_e])
+        nb = x.size
+
+        gamma = conditioning_ramp(dyn.s_min_G, spec.conditioning.low, spec.conditioning.high, spec.conditioning.floor)
+        k_bus = gamma if spec.base.derate.gain else 1.0
+        K = np.concatenate([k_bus * self.K_b, gamma * self.K_e])
+        Dd = np.concatenate([k_bus * self.D_b, gamma * self.D_e])
+        v_des = np.concatenate([omega_des_B, ref.nu_e_plus_des])
+        if mode == "base":
+            K[3:] = 0.0
+            v_des[3:] = 0.0
+        elif mode == "com":
+            K[:] = 0.0
+            v_des[:] = 0.0
+
+        a_des = np.zeros(nb) if self._v_des_prev is None else (v_des - self._v_des_prev) / dt
+        self._v_des_prev = v_des
+
+        J_x = np.zeros((nb, nb))
+        J_x[0:3, 0:3] = J_b
+        J_x[3:6, 3:6] = np.eye(3)
+        J_x[6:9, 6:9] = J_e @ R_We.T
+        # Damping in the reduced coordinates; the rotational camera block is given in camera axes.
+        D = np.diag(Dd)
+        D[6:9, 6:9] = R_We @ np.diag(Dd[6:9]) @ R_We.T
+
+        v = dyn.v_breve
+        e = v - v_des
+        stiffness = J_x.T @ (K * x)
+        FF = dyn.M_breve @ a_des
+        coupling = -dyn.C_c @ dyn.v_c
+        f_explicit = -dyn.C_breve @ e - stiffness + coupling + FF
+        F_breve = FF + dyn.C_breve @ v_des - D @ e - stiffness
+        S = J_x.T @ (K[:, None] * J_x)
+        return ControlOutput(
+            f_c_W=f_c,
+            f_c_saturated=f_sat,
+            reduced=ReducedDynamics(M=dyn.M_breve, D=D, f_explicit=f_explicit, v=v, v_des=v_des, S=S),
+            F_breve=F_breve,
+            x_tilde=x,
+            e=e,
+            gamma=gamma,
+            K_diag=K,
+            D_diag=Dd,
+            z_b_err_deg=angle_between_deg(R_WB[:, 2], ref.R_W_bd[:, 2]),
+            z_e_err_deg=angle_between_deg(R_We[:, 2], ref.R_W_ed[:, 2]),
+        )
+

@@ -1,0 +1,104 @@
+"""Reference frame fields along the path: bus attitude (inward z, parallel-transported x) and
+the camera frame (optical axis at the aim point), tabulated and interpolated on SO(3).
+
+A field is a table of rotations ``R_i`` at arc lengths ``s_i``. Between samples it follows the
+geodesic ``R(s) = R_i exp(alpha w_i)``, ``w_i = log(R_i^T R_(i+1))``, ``alpha = (s - s_i)/(s_(i+1) - s_i)``
+(SLERP), so the body angular rate along the path is the constant ``w_i / (s_(i+1) - s_i)`` per
+unit arc length within a segment: the analytic feed-forward of the attitude reference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+class RotationField:
+    """Rotations tabulated along arc length, interpolated on SO(3).
+
+    Args:
+        s: (N,) increasing arc lengths [m].
+        R: (N, 3, 3) world-from-frame rotations.
+    """
+
+    def __init__(self, s: np.ndarray, R: np.ndarray):
+        self.s = np.asarray(s, dtype=float)
+        self.R = np.asarray(R, dtype=float)
+        self.w = np.array([pin.log3(self.R[i].T @ self.R[i + 1]) for i in range(len(self.s) - 1)])
+        self.ds = np.diff(self.s)
+
+    def segment(self, s: float) -> int:
+        """Index i of the segment [s_i, s_(i+1)] holding ``s`` (clamped)."""
+        i = int(self.s.searchsorted(s, side="right")) - 1
+        return 0 if i < 0 else min(i, len(self.ds) - 1)
+
+    def at(self, s: float, i: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(R_W_frame (3, 3), omega per unit arc length in the frame (3,) [rad/m]) at ``s``.
+
+        ``i`` is the segment index if the caller already has it (fields sharing one table).
+        """
+        if i is None:
+            i = self.segment(s)
+        alpha = min(max((s - self.s[i]) / self.ds[i], 0.0), 1.0)
+        R = self.R[i] @ pin.exp3(alpha * self.w[i])
+        return R, self.w[i] / self.ds[i]
+
+
+def inward_frames(points_W: np.ndarray, tangent0_W: np.ndarray) -> np.ndarray:
+    """Bus attitude field: z toward the origin (target centre), x parallel-transported.
+
+    Args:
+        points_W: (N, 3) path samples [m].
+        tangent0_W: (3,) direction for x at the first sample (projected onto the plane normal to z).
+
+    Returns:
+        (N, 3, 3) rotations with columns [x, y, z]; x changes only as much as z's turning
+        forces it to (no flips, no roll about z).
+    """
+    z = -_normalize(np.asarray(points_W, dtype=float))
+    x = np.empty_like(z)
+    # Sequential by nature (each x is the previous one projected); plain floats keep it ~20x
+    # faster than per-row NumPy calls on 20k samples.
+    xx, xy, xz = (float(c) for c in tangent0_W)
+    for i, (zx, zy, zz) in enumerate(z.tolist()):
+        d = xx * zx + xy * zy + xz * zz
+        xx, xy, xz = xx - d * zx, xy - d * zy, xz - d * zz
+        n = math.sqrt(xx * xx + xy * xy + xz * xz)
+        xx, xy, xz = xx / n, xy / n, xz / n
+        x[i] = (xx, xy, xz)
+    out = np.empty((len(z), 3, 3))
+    out[:, :, 0] = x
+    out[:, :, 1] = np.cross(z, x)
+    out[:, :, 2] = z
+    return out
+
+
+def aim_frames(bus_frames: np.ndarray, axis_W: np.ndarray) -> np.ndarray:
+    """Camera frames: the bus frame turned by the smallest rotation taking its z to ``axis_W``.
+
+    Args:
+        bus_frames: (N, 3, 3) bus attitude field.
+        axis_W: (N, 3) unit optical-axis directions (from the CoM to the aim point).
+
+    Returns:
+        (N, 3, 3) camera frames (Rodrigues' formula, vectorized; identity turn where aligned).
+    """
+    z = bus_frames[:, :, 2]
+    a = np.asarray(axis_W, dtype=float)
+    k = np.cross(z, a)
+    s = np.linalg.norm(k, axis=1)
+    c = np.clip(np.einsum("ij,ij->i", z, a), -1.0, 1.0)
+    turn = s > 1e-12
+    k[turn] /= s[turn, None]
+    K = np.zeros((len(z), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    R = np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
+    R[~turn] = np.eye(3)
+    return R @ bus_frames

@@ -1,0 +1,102 @@
+"""The pole-to-pole spherical helix the system CoM flies, tabulated by arc length.
+
+With u in [0, 1], polar angle ``theta = pi u`` and azimuth ``phi = 2 pi N u``:
+
+    p(u) = R_tilt R [sin(theta) cos(phi), sin(theta) sin(phi), cos(theta)]          (1)
+
+``R_tilt`` rotates the polar axis about world x by the spec's tilt. The path is tabulated on a
+fine grid of u; the arc length s(u) is the cumulative chord length, and s -> u is interpolated.
+Derivatives are analytic in u and converted to arc length with du/ds = 1 / |p_u|:
+
+    t = p_s = p_u / |p_u|,      p_ss = (p_uu - (t . p_uu) t) / |p_u|^2                 (2)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import math
+
+import numpy as np
+
+
+def _rot_x(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+@dataclass(frozen=True)
+class HelixPoint:
+    """The helix at one arc length.
+
+    Attributes:
+        s: arc length [m].
+        p_W: (3,) position, world frame [m].
+        t_W: (3,) unit tangent.
+        p_ss_W: (3,) second derivative in arc length (curvature vector) [1/m].
+    """
+
+    s: float
+    p_W: np.ndarray
+    t_W: np.ndarray
+    p_ss_W: np.ndarray
+
+
+class Helix:
+    """Spherical helix of radius ``radius`` [m] with ``revolutions`` turns, pole to pole.
+
+    Args:
+        radius: sphere radius R [m] (target bounding radius + clearance).
+        revolutions: number of azimuth turns N between the poles.
+        tilt: rotation of the polar axis about world x [rad].
+        samples: grid size of the arc-length table.
+    """
+
+    def __init__(self, radius: float, revolutions: float, tilt: float = 0.0, samples: int = 20001):
+        self.radius = float(radius)
+        self.revolutions = float(revolutions)
+        self.R_tilt = _rot_x(tilt)
+        u = np.linspace(0.0, 1.0, samples)
+        pts = self._p(u)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        self.u_table = u
+        self.s_table = np.concatenate([[0.0], np.cumsum(seg)])
+        self.points_W = pts
+        self.length = float(self.s_table[-1])
+
+    def _angles(self, u):
+        return np.pi * u, 2.0 * np.pi * self.revolutions * u
+
+    def _p(self, u: np.ndarray) -> np.ndarray:
+        th, ph = self._angles(np.asarray(u, dtype=float))
+        local = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], axis=-1)
+        return self.radius * local @ self.R_tilt.T
+
+    def _derivs(self, u: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """p, p_u, p_uu at scalar u (world frame)."""
+        th, ph = self._angles(u)
+        a, b = math.pi, 2.0 * math.pi * self.revolutions
+        st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
+        p = np.array([st * cp, st * sp, ct])
+        p_u = np.array([a * ct * cp - b * st * sp, a * ct * sp + b * st * cp, -a * st])
+        p_uu = np.array(
+            [
+                -(a * a + b * b) * st * cp - 2 * a * b * ct * sp,
+                -(a * a + b * b) * st * sp + 2 * a * b * ct * cp,
+                -a * a * ct,
+            ]
+        )
+        R = self.radius * self.R_tilt
+        return R @ p, R @ p_u, R @ p_uu
+
+    def u_of_s(self, s: float) -> float:
+        return float(np.interp(s, self.s_table, self.u_table))
+
+    def at(self, s: float) -> HelixPoint:
+        """Position, tangent and curvature vector at arc length ``s`` (clamped to the path)."""
+        s = min(max(float(s), 0.0), self.length)
+        p, p_u, p_uu = self._derivs(self.u_of_s(s))
+        speed = math.sqrt(p_u @ p_u)
+        t = p_u / speed
+        p_ss = (p_uu - (t @ p_uu) * t) / (speed * speed)
+        return HelixPoint(s=s, p_W=p, t_W=t, p_ss_W=p_ss)

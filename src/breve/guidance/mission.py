@@ -1,0 +1,160 @@
+"""Mission guidance: the CoM on the helix, the bus pointing inward, the camera at the aim point.
+
+Progress law (monotone, look-ahead, startup ramp). The reference arc length ``s_d`` advances at
+
+    s_dot = v_cruise * ramp(t) * clip(1 - max(lag, 0) / lookahead, 0, 1),
+    lag = (p_cd - p_c) . t                                                               (1)
+
+so it never moves backwards, slows as the vehicle falls behind and waits at ``lookahead`` metres
+of lag; ``ramp`` is the C1 smoothstep ``3 x^2 - 2 x^3`` of ``t / ramp_time``. The CoM reference
+carries the centripetal feed-forward ``a_cd = s_ddot t + s_dot^2 p_ss``.
+
+Camera reference. The aim point is where a ray cast from the path toward the target centre hits
+the target; the optical axis points from the CoM reference to it, and the camera sits at the
+standoff along that axis: ``p_ed - p_cd = r_cam z_ed``. With the camera frame field
+``R_ed(s)`` the analytic twist feed-forward is
+
+    nu_e+_des = [r_cam omega_ed_W x z_ed ;  omega_ed_W],  omega_ed_W = R_ed w_e(s) s_dot        (2)
+
+where ``w_e`` is the field's rate per unit arc length (see :mod:`breve.guidance.frames`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from breve.guidance.frames import RotationField, aim_frames, inward_frames
+from breve.guidance.helix import Helix
+
+
+@dataclass(frozen=True, slots=True)
+class Reference:
+    """Desired state at one control step.
+
+    Attributes:
+        t: time [s].
+        s, s_dot: reference arc length [m] and its rate [m/s].
+        progress: s / path length, in [0, 1].
+        complete: True once the reference reached the end of the path.
+        p_cd_W, v_cd_W, a_cd_W: (3,) CoM position [m], velocity [m/s], acceleration [m/s^2].
+        R_W_bd: (3, 3) desired bus attitude (world from desired bus).
+        omega_bd_D: (3,) desired bus rate in the desired bus frame [rad/s].
+        R_W_ed: (3, 3) desired camera attitude.
+        omega_ed_W: (3,) desired camera rate, world axes [rad/s].
+        p_ed_W: (3,) desired camera position [m].
+        nu_e_plus_des: (6,) desired CoM-relative camera twist [m/s, rad/s] (LOCAL_WORLD_ALIGNED).
+        aim_W: (3,) aim point on the target surface [m].
+    """
+
+    t: float
+    s: float
+    s_dot: float
+    progress: float
+    complete: bool
+    p_cd_W: np.ndarray
+    v_cd_W: np.ndarray
+    a_cd_W: np.ndarray
+    R_W_bd: np.ndarray
+    omega_bd_D: np.ndarray
+    R_W_ed: np.ndarray
+    omega_ed_W: np.ndarray
+    p_ed_W: np.ndarray
+    nu_e_plus_des: np.ndarray
+    aim_W: np.ndarray
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs ~20 us per call on the step path)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def smoothstep(x: float) -> tuple[float, float]:
+    """(3 x^2 - 2 x^3, its derivative) with x clamped to [0, 1]."""
+    if x <= 0.0:
+        return 0.0, 0.0
+    if x >= 1.0:
+        return 1.0, 0.0
+    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
+
+
+class MissionGuidance:
+    """Stateful guidance of one mission (deterministic: no randomness, no wall clock).
+
+    Args:
+        target: object with ``bounding_radius`` and ``aim_points(points_W)``.
+        spec: the mission's ``GuidanceSpec``.
+        samples: resolution of the path tables.
+    """
+
+    def __init__(self, target, spec, samples: int = 20001):
+        orbit = spec.orbit
+        self.spec = spec
+        self.helix = Helix(target.bounding_radius + orbit.clearance, orbit.revolutions, orbit.tilt, samples)
+        pts = self.helix.points_W
+        self.bus_field = RotationField(self.helix.s_table, inward_frames(pts, self.helix.at(0.0).t_W))
+        self.aim_table_W = target.aim_points(pts)
+        axis = self.aim_table_W - pts
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        self.cam_field = RotationField(self.helix.s_table, aim_frames(self.bus_field.R, axis))
+        self.r_cam = spec.camera.standoff
+        self.s_d = 0.0
+
+    @property
+    def length(self) -> float:
+        """Path length [m]."""
+        return self.helix.length
+
+    def start(self) -> Reference:
+        """The reference at t = 0 (where the mission places the robot at rest)."""
+        return self._reference(0.0, 0.0, 0.0, 0.0)
+
+    def update(self, t: float, p_c_W: np.ndarray, dt: float) -> Reference:
+        """Reference for the step at time ``t`` given the CoM position; then advance ``s_d``.
+
+        Args:
+            t: time [s].
+            p_c_W: (3,) achieved CoM position [m].
+            dt: control step [s].
+        """
+        spec = self.spec
+        T = spec.startup.ramp_time
+        ramp, dramp = smoothstep(t / T) if T > 0 else (1.0, 0.0)
+        point = self.helix.at(self.s_d)
+        lag = float((point.p_W - p_c_W) @ point.t_W)
+        factor = min(max(1.0 - max(lag, 0.0) / spec.lookahead, 0.0), 1.0)
+        v = spec.orbit.cruise_speed
+        done = self.s_d >= self.length
+        s_dot = 0.0 if done else v * ramp * factor
+        s_ddot = 0.0 if done or T <= 0 else v * dramp / T * factor
+        ref = self._reference(t, self.s_d, s_dot, s_ddot, point)
+        self.s_d = min(self.s_d + s_dot * dt, self.length)
+        return ref
+
+    def _reference(self, t, s, s_dot, s_ddot, point=None) -> Reference:
+        point = point or self.helix.at(s)
+        i = self.bus_field.segment(s)  # both fields share the helix's arc-length table
+        R_bd, w_b = self.bus_field.at(s, i)
+        R_ed, w_e = self.cam_field.at(s, i)
+        omega_ed_W = R_ed @ (w_e * s_dot)
+        z_ed = R_ed[:, 2]
+        p_ed = point.p_W + self.r_cam * z_ed
+        nu = np.concatenate([self.r_cam * cross3(omega_ed_W, z_ed), omega_ed_W])
+        return Reference(
+            t=t,
+            s=s,
+            s_dot=s_dot,
+            progress=s / self.length,
+            complete=s >= self.length,
+            p_cd_W=point.p_W,
+            v_cd_W=s_dot * point.t_W,
+            a_cd_W=s_ddot * point.t_W + s_dot * s_dot * point.p_ss_W,
+            R_W_bd=R_bd,
+            omega_bd_D=w_b * s_dot,
+            R_W_ed=R_ed,
+            omega_ed_W=omega_ed_W,
+            p_ed_W=p_ed,
+            nu_e_plus_des=nu,
+            aim_W=self.aim_table_W[i],  # nearest sample at or below s
+        )

@@ -1,0 +1,175 @@
+"""The mission step loop (DESIGN.md section 3), its divergence guard and stability monitor.
+
+One step at the state (q, v):
+
+1. one Pinocchio pass: frames, CoM, Gamma, Gamma_dot, M_breve, C_breve, C_c, J_e, s_min_G, s_min_J
+   (``v_breve = Gamma(q) v`` is recomputed here every step, never carried as a separate state);
+2. uncertainty tick (none yet: no random number is drawn);
+3. guidance: CoM, bus and camera references with feed-forward;
+4.-7. the controller: conditioning ramp, CoM force, task errors, the reduced right-hand side;
+8.-9. the plant: integrator step, actuator limits, velocity reconstruction, clip, q update;
+10. coverage marking (not yet);
+11. the step's record to the run log.
+
+The guard stops the run before a non-finite or absurd value (|x| > 1e10) can reach the log and
+records which field, index and step; the monitor logs ``dt * mu_max`` every step and warns once
+when it passes 2 under an integrator with explicit damping (the seed's period-2 condition).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from breve.control import CoordinatedController
+from breve.dynamics import circumcentroidal
+from breve.errors import DivergenceError
+from breve.guidance import MissionGuidance
+from breve.integrators import get_integrator, stability_number
+from breve.sim.initial import initial_state
+from breve.sim.plant import ReducedPlant
+
+ABSURD = 1e10
+
+
+class StabilityWarning(UserWarning):
+    """dt * mu_max passed 2 under an explicit-damping integrator: expect a period-2 ripple."""
+
+
+@dataclass
+class Divergence:
+    """Where a run diverged: the offending field, flat index, step and value."""
+
+    field: str
+    index: int
+    step: int
+    value: float
+
+    def as_dict(self) -> dict:
+        return {"field": self.field, "index": self.index, "step": self.step, "value": repr(self.value),
+                "message": f"{self.field}[{self.index}] = {self.value!r} at step {self.step}"}
+
+
+def check_divergence(step: int, **fields: np.ndarray) -> None:
+    """Raise :class:`DivergenceError` (carrying a :class:`Divergence`) if any value is bad."""
+    for name, value in fields.items():
+        a = np.asarray(value, dtype=float).ravel()
+        bad = ~np.isfinite(a) | (np.abs(a) > ABSURD)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            info = Divergence(name, i, step, float(a[i]))
+            err = DivergenceError(f"run diverged: {info.as_dict()['message']}")
+            err.info = info
+            raise err
+
+
+@dataclass
+class MissionOutcome:
+    """How the loop ended: status ``complete`` or ``diverged``, steps run, divergence info."""
+
+    status: str
+    n_steps: int
+    t_end: float
+    divergence: Divergence | None = None
+    stability_warned: bool = False
+
+
+def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
+             progress: Callable[[float, float], None] | None = None) -> MissionOutcome:
+    """Run the mission loop of ``spec`` and hand every step's record to ``sink``.
+
+    Args:
+        spec: a validated ``MissionSpec``.
+        robot: the loaded :class:`~breve.model.RobotModel`.
+        target: the inspection target (``bounding_radius``, ``aim_points``).
+        sink: called with each step's record (a dict of floats, ints, bools and arrays).
+        progress: called as ``progress(fraction_done, t)`` about every second of simulated time.
+
+    Returns:
+        :class:`MissionOutcome`. Divergence does not raise: it ends the loop with status
+        ``diverged`` and the offending field; nothing non-finite reaches ``sink``.
+    """
+    sim = spec.simulation
+    dt = sim.dt
+    guidance = MissionGuidance(target, spec.guidance)
+    controller = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
+    integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
+    plant = ReducedPlant(robot, integrator, spec.controller)
+    initial_arm = None if spec.robot.initial_arm is None else np.asarray(spec.robot.initial_arm)
+    q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff, initial_arm)
+    data = robot.create_data()
+
+    n_max = int(math.floor(sim.duration / dt + 1e-9))
+    expected = min(n_max, int(guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
+    warned = False
+    report_every = max(1, int(round(1.0 / dt)))
+    k = 0
+    t = 0.0
+    try:
+        for k in range(n_max):
+            t = k * dt
+            dyn = circumcentroidal(robot, q, v, data)
+            ref = guidance.update(t, dyn.com, dt)
+            if sim.termination == "orbit_complete" and ref.complete:
+                break
+            ctrl = controller.compute(dyn, ref, dt)
+            red = ctrl.reduced
+            dt_mu = dt * stability_number(red.M, red.D, 1.0)
+            if dt_mu > 2.0 and not integrator.implicit_damping and not warned:
+                warnings.warn(
+                    f"dt * mu_max = {dt_mu:.2f} > 2 at t = {t:.2f} s under {integrator.name}: explicit "
+                    f"damping is past its stability limit (dt* = {2 * dt / dt_mu:.4f} s); expect a "
+                    "period-2 ripple", StabilityWarning, stacklevel=2,
+                )
+                warned = True
+            step = plant.step(q, v, dyn, ctrl, dt)
+            check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=step.F_applied,
+                             tau=step.tau, f_c=ctrl.f_c_W)
+            if sink is not None:
+                p_e = dyn.oMcam.translation
+                sink({
+                    "t": t,
+                    "q": q,
+                    "v": v,
+                    "v_breve": dyn.v_breve,
+                    "v_c": dyn.v_c,
+                    "omega_b": dyn.omega_B,
+                    "p_c": dyn.com,
+                    "p_cd": ref.p_cd_W,
+                    "v_cd": ref.v_cd_W,
+                    "pc_err": float(np.linalg.norm(dyn.com - ref.p_cd_W)),
+                    "p_e": p_e,
+                    "p_ed": ref.p_ed_W,
+                    "pe_err": float(np.linalg.norm(p_e - ref.p_ed_W)),
+                    "v_breve_des": red.v_des,
+                    "x_tilde": ctrl.x_tilde,
+                    "z_b_err_deg": ctrl.z_b_err_deg,
+                    "z_e_err_deg": ctrl.z_e_err_deg,
+                    "s_min_G": dyn.s_min_G,
+                    "s_min_J": dyn.s_min_J,
+                    "gamma": ctrl.gamma,
+                    "dt_mu_max": dt_mu,
+                    "f_c": ctrl.f_c_W,
+                    "f_c_saturated": ctrl.f_c_saturated,
+                    "F_breve": ctrl.F_breve,
+                    "F_applied": step.F_applied,
+                    "tau": step.tau,
+                    "bus_torque_saturated": step.bus_saturated,
+                    "arm_torque_saturated": step.arm_saturated,
+                    "recon_tier": int(step.tier),
+                    "recon_damping": step.damping,
+                    "rate_clipped": step.rate_clipped,
+                    "progress": ref.progress,
+                })
+            q, v = step.q, step.v
+            if progress is not None and k % report_every == 0:
+                progress(min(1.0, k / expected), t)
+        else:
+            k = n_max
+    except DivergenceError as exc:
+        return MissionOutcome("diverged", k, t, exc.info, warned)
+    return MissionOutcome("complete", k, t, None, warned)

@@ -1,0 +1,113 @@
+"""The plant: how the robot moves under the controller's decision over one control step.
+
+:class:`ReducedPlant` is the seed system's plant: it integrates the closed-loop reduced dynamics
+at the control step with the configured integrator (so the integrator's treatment of the damping
+is part of the plant), applies the actuators' limits, reconstructs the generalized velocity and
+moves the configuration on the Lie group. A later plant that integrates Pinocchio's forward
+dynamics at its own finer step, with the generalized force ``Gamma^T [f_c; F_breve]`` held, can
+replace it behind the same ``step`` signature.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from breve.dynamics import (
+    DampingSchedule,
+    ReconstructionTier,
+    gamma_rate_corrected,
+    reconstruct_velocity,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class PlantStep:
+    """Result of one plant step.
+
+    Attributes:
+        q, v: (nq,), (nv,) new state.
+        F_applied: (nb,) reduced wrench the step applied, ``M_breve (v_breve+ - v_breve) / dt``
+            (it includes the integrator's implicit damping and the bus torque limit).
+        tau: (nv,) generalized forces ``Gamma^T [f_c; F_applied]`` [N, N m].
+        bus_saturated: (3,) bus torque axes that hit the limit.
+        arm_saturated: (n,) joints whose torque exceeds the datasheet limit (flagged, not clipped).
+        tier: reconstruction tier used; damping: its lambda.
+        rate_clipped: number of joint rates clipped to v_max; limit_stopped: joints stopped at limits.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    F_applied: np.ndarray
+    tau: np.ndarray
+    bus_saturated: np.ndarray
+    arm_saturated: np.ndarray
+    tier: ReconstructionTier
+    damping: float
+    rate_clipped: int
+    limit_stopped: int
+
+
+class ReducedPlant:
+    """Closed-loop reduced dynamics integrated at the control step.
+
+    Args:
+        robot: the robot model.
+        integrator: a :class:`breve.integrators.Integrator`.
+        controller_spec: the mission's ``ControllerSpec`` (limits, reconstruction schedule).
+    """
+
+    def __init__(self, robot, integrator, controller_spec):
+        self.robot = robot
+        self.integrator = integrator
+        self.v_max = controller_spec.v_max
+        self.joint_limit_clip = controller_spec.joint_limit_clip
+        self.bus_torque_limit = controller_spec.base.torque_limit
+        rec = controller_spec.reconstruction
+        self.schedule = DampingSchedule(onset=rec.onset, lambda_max=rec.lambda_max)
+        self._theta_dot_last: np.ndarray | None = None
+
+    def step(self, q: np.ndarray, v: np.ndarray, dyn, ctrl, dt: float) -> PlantStep:
+        robot = self.robot
+        red = ctrl.reduced
+        v_b = self.integrator.step(red, dt)
+        F = red.M @ (v_b - red.v) / dt
+        f_c = ctrl.f_c_W
+        tau = dyn.Gamma.T @ np.concatenate([f_c, F])
+
+        bus_sat = np.zeros(3, dtype=bool)
+        if self.bus_torque_limit is not None:
+            lim = self.bus_torque_limit
+            tau_b = tau[3:6]
+            bus_sat = np.abs(tau_b) > lim
+            if bus_sat.any():
+                # A change of the bus generalized torque maps one-to-one onto the bus block of
+                # F_breve (the tau_B column of Gamma^-T is [0; I; 0]); re-solve the step with it.
+                delta = np.clip(tau_b, -lim, lim) - tau_b
+                F[0:3] += delta
+                tau[3:6] += delta
+                d = np.zeros_like(F)
+                d[0:3] = delta
+                v_b = v_b + dt * np.linalg.solve(red.M, d)
+        arm_sat = np.abs(tau[6:]) > robot.effort_limit
+
+        v_c_next = dyn.v_c + dt * (f_c - dyn.C_hat[:3] @ dyn.y) / dyn.mass
+        y_next = np.concatenate([v_c_next, v_b])
+        rec = reconstruct_velocity(dyn, gamma_rate_corrected(dyn, y_next, dt), self.schedule, self._theta_dot_last)
+        v_new = rec.v
+        th_dot = v_new[6:]
+        clipped = int(np.count_nonzero(np.abs(th_dot) > self.v_max))
+        if clipped:
+            np.clip(th_dot, -self.v_max, self.v_max, out=th_dot)
+        stopped = 0
+        if self.joint_limit_clip:
+            theta = q[7:]
+            out = ((theta >= robot.upper_limit) & (th_dot > 0)) | ((theta <= robot.lower_limit) & (th_dot < 0))
+            stopped = int(np.count_nonzero(out))
+            if stopped:
+                th_dot[out] = 0.0
+        self._theta_dot_last = th_dot.copy()
+        q_new = pin.integrate(robot.model, q, v_new * dt)
+        return PlantStep(q_new, v_new, F, tau, bus_sat, arm_sat, rec.tier, rec.damping, clipped, stopped)
