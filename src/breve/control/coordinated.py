@@ -79,11 +79,14 @@ class CoordinatedController:
     Args:
         spec: the mission's ``ControllerSpec``.
         r_cam: camera standoff from the CoM [m].
+        with_stiffness: also return the linearised stiffness ``S = J_x^T K J_x`` (only
+            integrators that treat the stiffness implicitly need it; it costs a 9x9 product).
     """
 
-    def __init__(self, spec, r_cam: float):
+    def __init__(self, spec, r_cam: float, with_stiffness: bool = False):
         self.spec = spec
         self.r_cam = r_cam
+        self.with_stiffness = with_stiffness
         g_b, g_e = spec.base.gains, spec.ee.gains
         self.K_b, self.D_b = _diag3(g_b.K), _diag3(g_b.D)
         self.K_e = np.concatenate([_diag3(g_e.K_pos), _diag3(g_e.K_rot)])
@@ -152,7 +155,7 @@ class CoordinatedController:
         coupling = -dyn.C_c @ dyn.v_c
         f_explicit = -dyn.C_breve @ e - stiffness + coupling + FF
         F_breve = FF + dyn.C_breve @ v_des - D @ e - stiffness
-        S = J_x.T @ (K[:, None] * J_x)
+        S = J_x.T @ (K[:, None] * J_x) if self.with_stiffness else None
         return ControlOutput(
             f_c_W=f_c,
             f_c_saturated=f_sat,

@@ -53,7 +53,8 @@ def attitude_error(R_W_actual: np.ndarray, R_W_desired: np.ndarray) -> tuple[np.
         (eps (3,), eta, J (3, 3)).
     """
     eps, eta = quaternion_error(R_W_desired.T @ R_W_actual)
-    J = 0.5 * (eta * np.eye(3) + skew(eps))
+    h, (x, y, z) = 0.5 * eta, 0.5 * eps
+    J = np.array([[h, -z, y], [z, h, -x], [-y, x, h]])  # 0.5 (eta I + [eps]x), built in one go
     return eps, eta, J
 
 

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
+from breve._linalg import solve_spd
 from breve.model.loader import RobotModel
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -271,7 +272,7 @@ def reduced_acceleration(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.n
     y = dyn.y
     v_c_dot = (f_c_W - dyn.C_hat[:3] @ y) / dyn.mass
     rhs = F_breve - dyn.C_breve @ dyn.v_breve - dyn.C_c @ dyn.v_c
-    v_breve_dot = np.linalg.solve(dyn.M_breve, rhs)
+    v_breve_dot = solve_spd(dyn.M_breve, rhs)
     return np.concatenate([v_c_dot, v_breve_dot])
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from breve._linalg import solve, solve_spd
 from breve.dynamics.circumcentroidal import Circumcentroidal
 
 
@@ -112,16 +113,18 @@ def reconstruct_velocity(
     if np.all(np.isfinite(rhs_arm)):
         try:
             if tier is ReconstructionTier.EXACT:
-                theta_dot = np.linalg.solve(dyn.J_e, rhs_arm)
+                theta_dot = solve(dyn.J_e, rhs_arm)
             else:
                 J = dyn.J_e
-                theta_dot = np.linalg.solve(J.T @ J + lam * lam * np.eye(n), J.T @ rhs_arm)
+                theta_dot = solve_spd(J.T @ J + lam * lam * np.eye(n), J.T @ rhs_arm)
         except np.linalg.LinAlgError:
             theta_dot = None
     if theta_dot is None or not np.all(np.isfinite(theta_dot)):
         tier = ReconstructionTier.HOLD
         theta_dot = np.zeros(n) if theta_dot_last is None else np.array(theta_dot_last, dtype=float)
-    v_B = np.linalg.solve(G[0:3, 0:3], y[0:3] - G[0:3, 3:6] @ omega - G[0:3, 6:] @ theta_dot)
+    # The CoM row's v_B block is exactly R_WB (the CoM moves rigidly with a bus translation),
+    # so its inverse is the transpose.
+    v_B = G[0:3, 0:3].T @ (y[0:3] - G[0:3, 3:] @ np.concatenate([omega, theta_dot]))
     return Reconstruction(v=np.concatenate([v_B, omega, theta_dot]), tier=tier, damping=lam)
 
 
@@ -144,5 +147,5 @@ def project_momentum(dyn: Circumcentroidal, v: np.ndarray, v_c_W: np.ndarray) ->
     """
     G = dyn.Gamma
     out = np.array(v, dtype=float)
-    out[:3] = np.linalg.solve(G[0:3, 0:3], v_c_W - G[0:3, 3:] @ out[3:])
+    out[:3] = G[0:3, 0:3].T @ (v_c_W - G[0:3, 3:] @ out[3:])  # the v_B block is R_WB
     return out

@@ -56,6 +56,9 @@ class Divergence:
 
 def check_divergence(step: int, **fields: np.ndarray) -> None:
     """Raise :class:`DivergenceError` (carrying a :class:`Divergence`) if any value is bad."""
+    flat = np.concatenate([np.ravel(v) for v in fields.values()])
+    if np.isfinite(flat).all() and np.abs(flat).max() <= ABSURD:  # the fast, common path
+        return
     for name, value in fields.items():
         a = np.asarray(value, dtype=float).ravel()
         bad = ~np.isfinite(a) | (np.abs(a) > ABSURD)
@@ -65,6 +68,10 @@ def check_divergence(step: int, **fields: np.ndarray) -> None:
             err = DivergenceError(f"run diverged: {info.as_dict()['message']}")
             err.info = info
             raise err
+
+
+def _norm(x: np.ndarray) -> float:
+    return math.sqrt(float(x @ x))
 
 
 @dataclass
@@ -96,8 +103,9 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     sim = spec.simulation
     dt = sim.dt
     guidance = MissionGuidance(target, spec.guidance)
-    controller = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
     integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
+    controller = CoordinatedController(spec.controller, spec.guidance.camera.standoff,
+                                       with_stiffness=integrator.implicit_stiffness)
     plant = ReducedPlant(robot, integrator, spec.controller)
     initial_arm = None if spec.robot.initial_arm is None else np.asarray(spec.robot.initial_arm)
     q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff, initial_arm)
@@ -141,10 +149,10 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                     "p_c": dyn.com,
                     "p_cd": ref.p_cd_W,
                     "v_cd": ref.v_cd_W,
-                    "pc_err": float(np.linalg.norm(dyn.com - ref.p_cd_W)),
+                    "pc_err": _norm(dyn.com - ref.p_cd_W),
                     "p_e": p_e,
                     "p_ed": ref.p_ed_W,
-                    "pe_err": float(np.linalg.norm(p_e - ref.p_ed_W)),
+                    "pe_err": _norm(p_e - ref.p_ed_W),
                     "v_breve_des": red.v_des,
                     "x_tilde": ctrl.x_tilde,
                     "z_b_err_deg": ctrl.z_b_err_deg,

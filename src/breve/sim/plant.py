@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from breve._linalg import solve_spd
 from breve.dynamics import (
     DampingSchedule,
     ReconstructionTier,
@@ -90,7 +91,7 @@ class ReducedPlant:
                 tau[3:6] += delta
                 d = np.zeros_like(F)
                 d[0:3] = delta
-                v_b = v_b + dt * np.linalg.solve(red.M, d)
+                v_b = v_b + dt * solve_spd(red.M, d)
         arm_sat = np.abs(tau[6:]) > robot.effort_limit
 
         v_c_next = dyn.v_c + dt * (f_c - dyn.C_hat[:3] @ dyn.y) / dyn.mass

@@ -1,0 +1,138 @@
+"""Benchmark: wall time of one full control step against its Pinocchio floor, and mission speed.
+
+    python bench/step_cost.py [--steps 2000] [--out bench/results/step_cost.json]
+
+Reports medians [us] of: the whole control step (dynamics pass, guidance, controller,
+integrator, plant: everything but logging and coverage), each part alone on the same states,
+the bare Pinocchio calls a step needs (the floor: the dynamics pass's calls plus the Lie-group
+integrate), their ratio, and whole-mission steps per second with logging on (``breve.run`` on
+the reference mission, shortened).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import breve
+from breve.control import CoordinatedController
+from breve.dynamics import circumcentroidal
+from breve.guidance import MissionGuidance
+from breve.inspection import load_target
+from breve.integrators import get_integrator, stability_number
+from breve.model import load_robot
+from breve.sim.initial import initial_state
+from breve.sim.plant import ReducedPlant
+from breve.spec import load_spec
+
+SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _states(spec, robot, target, n):
+    """n consecutive mission states (q, v) with their guidance and controller objects."""
+    guidance = MissionGuidance(target, spec.guidance)
+    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
+    plant = ReducedPlant(robot, get_integrator(spec.integrator.name), spec.controller)
+    q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff)
+    data, dt = robot.create_data(), spec.simulation.dt
+    states = []
+    for k in range(n):
+        dyn = circumcentroidal(robot, q, v, data)
+        ref = guidance.update(k * dt, dyn.com, dt)
+        out = ctrl.compute(dyn, ref, dt)
+        states.append((q, v, dyn, ref, out))
+        step = plant.step(q, v, dyn, out, dt)
+        q, v = step.q, step.v
+    return guidance, ctrl, plant, states
+
+
+def _median_us(samples_ns) -> float:
+    return statistics.median(samples_ns) / 1e3
+
+
+def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
+    spec = load_spec(SPEC)
+    robot = load_robot(spec.robot.model)
+    target = load_target(spec.target)
+    dt = spec.simulation.dt
+    guidance, ctrl, plant, states = _states(spec, robot, target, steps + 200)
+    states = states[200:]  # past the startup transient
+    model, data = robot.model, robot.create_data()
+    cam = robot.camera_frame_id
+    parts = {k: [] for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor")}
+    clock = time.perf_counter_ns
+    for q, v, dyn, ref, out in states:
+        t0 = clock()
+        d = circumcentroidal(robot, q, v, data)
+        t1 = clock()
+        r = guidance._reference(ref.t, ref.s, ref.s_dot, 0.0)
+        t2 = clock()
+        c = ctrl.compute(d, r, dt)
+        t3 = clock()
+        stability_number(c.reduced.M, c.reduced.D, dt)
+        t4 = clock()
+        plant.step(q, v, d, c, dt)
+        t5 = clock()
+        parts["dynamics"].append(t1 - t0)
+        parts["guidance"].append(t2 - t1)
+        parts["controller"].append(t3 - t2)
+        parts["stability"].append(t4 - t3)
+        parts["plant"].append(t5 - t4)
+        parts["step"].append(t5 - t0)
+        t6 = clock()
+        pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        pin.getFrameJacobian(model, data, cam, LWA)
+        pin.getFrameJacobianTimeVariation(model, data, cam, LWA)
+        pin.computeCentroidalMapTimeVariation(model, data, q, v)
+        pin.crba(model, data, q)
+        pin.computeCoriolisMatrix(model, data, q, v)
+        pin.integrate(model, q, v * dt)
+        parts["floor"].append(clock() - t6)
+    med = {k: round(_median_us(v), 1) for k, v in parts.items()}
+
+    with tempfile.TemporaryDirectory() as tmp:
+        res = breve.run(spec, out=Path(tmp) / "run",
+                        overrides=[f"simulation.duration={mission_seconds}", "simulation.termination=duration"])
+        mission = {"steps": res.outcome.n_steps, "wall_s": round(res.wall_time, 3),
+                   "steps_per_s": round(res.outcome.n_steps / res.wall_time, 1),
+                   "us_per_step_with_logging": round(res.wall_time / res.outcome.n_steps * 1e6, 1)}
+    return {
+        "median_us": med,
+        "ratio_step_to_floor": round(med["step"] / med["floor"], 2),
+        "mission": mission,
+        "samples": len(states),
+        "numpy": np.__version__,
+        "pinocchio": pin.__version__,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "step_cost.json")
+    args = parser.parse_args()
+    result = run(args.steps)
+    med = result["median_us"]
+    print(f"one control step (median over {result['samples']} mission states):")
+    for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor"):
+        print(f"  {k:<11} {med[k]:8.1f} us")
+    print(f"  ratio step / Pinocchio floor: {result['ratio_step_to_floor']:.2f}")
+    m = result["mission"]
+    print(f"mission with logging: {m['steps']} steps in {m['wall_s']} s = {m['steps_per_s']} steps/s "
+          f"({m['us_per_step_with_logging']} us/step)")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
