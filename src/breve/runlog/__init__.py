@@ -1,0 +1,26 @@
+"""Crash-safe run directories: append-only Parquet segments plus an atomically replaced manifest.
+
+Write with :class:`RunWriter` (a context manager), read with :func:`open_run`. See
+:mod:`breve.runlog.writer` for the directory layout and publication order, and
+:mod:`breve.runlog.schema` for the column layout. Arrays are stored pickle-free; R8 (no non-finite
+value is ever published), R10 (a SIGKILL loses at most one segment and reads as ``incomplete``) and
+R11 (identical records give identical files and array hashes) are tested in ``tests/test_runlog.py``.
+"""
+
+from breve.runlog.errors import NonFiniteRecordError, RecordSchemaError, RunLogError
+from breve.runlog.provenance import provenance
+from breve.runlog.reader import RunReader, open_run
+from breve.runlog.schema import SignalSpec
+from breve.runlog.writer import FINAL_STATUSES, RunWriter
+
+__all__ = [
+    "FINAL_STATUSES",
+    "NonFiniteRecordError",
+    "RecordSchemaError",
+    "RunLogError",
+    "RunReader",
+    "RunWriter",
+    "SignalSpec",
+    "open_run",
+    "provenance",
+]

@@ -1,0 +1,50 @@
+"""Atomic publication of files: temp name in the same folder, fsync, ``os.replace``, folder fsync.
+
+After :func:`publish_bytes` returns, a reader sees either no file or the complete file, also after a
+SIGKILL or a power cut (provided the file system honours fsync). Temp names start with ``.`` and end
+with ``.tmp``; readers ignore them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+
+def fsync_dir(path: Path) -> None:
+    """fsync a directory so that renames and creations inside it are durable."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_synced(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` (created or truncated) and fsync it; not atomic on its own."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def publish_bytes(path: Path, data: bytes) -> None:
+    """Publish ``data`` at ``path`` atomically and durably (temp -> fsync -> replace -> dir fsync)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        write_synced(tmp, data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
+
+
+def json_bytes(obj) -> bytes:
+    """Strict JSON (NaN and infinities are refused, R8), indented, UTF-8, trailing newline."""
+    return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()

@@ -1,0 +1,388 @@
+"""Crash-safe writer of a run directory (R8, R10, R11).
+
+Layout of a run directory::
+
+    <run_dir>/
+      manifest.json        status, created/closed time, caller's provenance, schema, segments
+      spec.json            the resolved spec
+      spec.yaml            (optional) the spec as the user wrote it
+      summary.json         (optional) written by close()
+      segments/
+        seg_000000.parquet steps [0, segment_steps)
+        seg_000001.parquet steps [segment_steps, 2 segment_steps)
+        ...
+
+Publication order makes every state a reader can observe consistent:
+
+1. The directory is prepared under a hidden temp name next to ``run_dir`` (spec files and a
+   ``running`` manifest, all fsynced) and renamed into place, so ``run_dir`` either does not exist
+   or has a manifest.
+2. Each full segment is written to ``segments/.seg_NNNNNN.parquet.tmp``, fsynced, renamed and the
+   folder fsynced; only then is the manifest, listing the segment with its sha256, replaced the same
+   way. A crash between the two leaves an unlisted segment, which readers ignore.
+3. ``close()`` publishes the open partial segment, then ``summary.json``, then the final manifest.
+
+A SIGKILL therefore loses at most the steps buffered since the last published segment
+(fewer than ``segment_steps``) and the run reads as ``incomplete``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import secrets
+import shutil
+from collections.abc import Mapping
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from breve.runlog._atomic import fsync_dir, json_bytes, publish_bytes, write_synced
+from breve.runlog.errors import NonFiniteRecordError, RecordSchemaError, RunLogError
+from breve.runlog.schema import SignalSpec, infer_signal, to_arrow
+
+FORMAT = "breve.runlog"
+FORMAT_VERSION = 1
+FINAL_STATUSES = ("complete", "diverged", "failed")
+RESERVED_KEYS = frozenset(
+    {"format", "format_version", "status", "created", "closed", "segment_steps", "schema", "n_steps",
+     "segments", "error"}
+)
+SEGMENT_DIR = "segments"
+
+# Value types accepted without conversion on the fast path, per stored dtype. ``bool`` is not an
+# ``int`` here (``type(True) is bool``), so a flag never lands silently in a numeric signal.
+_SCALAR_TYPES = {
+    "float64": frozenset({float, int, np.float64, np.float32, np.float16, np.int64, np.int32, np.int16, np.int8}),
+    "int64": frozenset({int, np.int64, np.int32, np.int16, np.int8, np.uint32, np.uint16, np.uint8}),
+    "bool": frozenset({bool, np.bool_}),
+}
+_ARRAY_KINDS = {"float64": "fiu", "int64": "iu", "bool": "b"}
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def segment_name(index: int) -> str:
+    """File name of segment ``index`` inside ``segments/``."""
+    return f"seg_{index:06d}.parquet"
+
+
+class RunWriter:
+    """Writes one run: a step record at a time, published in Parquet segments.
+
+    Args:
+        run_dir: directory to create; it must not exist or be empty.
+        spec: the resolved spec, a JSON-serializable mapping (or a pydantic model, dumped in JSON
+            mode); written to ``spec.json``.
+        manifest: caller's provenance merged at the top level of ``manifest.json``: package
+            versions (see :func:`breve.runlog.provenance`), seed, integrator, ``dt`` [s], ...
+            Strict JSON; keys reserved by the format (``status``, ``segments``, ...) are refused.
+        segment_steps: steps per published segment file; a SIGKILL loses fewer than this many.
+        spec_yaml: optional source text of the spec, written verbatim to ``spec.yaml``.
+
+    Use as a context manager: leaving the block normally closes with ``"complete"`` (unless
+    :meth:`close` was called), a :class:`NonFiniteRecordError` closes with ``"diverged"`` and its
+    field/index/step, and any other exception with ``"failed"``; the exception is re-raised.
+    """
+
+    def __init__(self, run_dir: Path | str, spec: Mapping, manifest: Mapping | None = None,
+                 segment_steps: int = 500, *, spec_yaml: str | None = None):
+        self.run_dir = Path(run_dir)
+        if not isinstance(segment_steps, int) or isinstance(segment_steps, bool) or segment_steps < 1:
+            raise RunLogError(f"segment_steps must be a positive int, got {segment_steps!r}", self.run_dir)
+        self.segment_steps = segment_steps
+        manifest = dict(manifest or {})
+        clash = sorted(RESERVED_KEYS & manifest.keys())
+        if clash:
+            raise RunLogError(f"manifest keys {clash} are reserved by the run-log format; rename them", self.run_dir)
+        if hasattr(spec, "model_dump"):
+            spec = spec.model_dump(mode="json")
+        spec_bytes = self._strict_json(spec, "spec")
+        self._manifest = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "status": "running",
+            "created": _now(),
+            **manifest,
+            "segment_steps": segment_steps,
+            "schema": None,
+            "n_steps": 0,
+            "segments": [],
+        }
+        manifest_bytes = self._strict_json(self._manifest, "manifest")
+
+        self._specs: list[SignalSpec] | None = None
+        self._names: frozenset[str] = frozenset()
+        self._slots: list[tuple] = []
+        self._blocks: dict[str, np.ndarray] = {}
+        self._fblock: np.ndarray | None = None
+        self._fill = 0           # steps buffered in the open segment
+        self._published = 0      # steps in published segments
+        self._closed = False
+        self._open_directory(spec_bytes, manifest_bytes, spec_yaml)
+
+    # ---- opening -------------------------------------------------------------------------------
+
+    def _strict_json(self, obj, what: str) -> bytes:
+        try:
+            return json_bytes(obj)
+        except (TypeError, ValueError) as exc:
+            raise RunLogError(
+                f"{what} is not strict JSON ({exc}); pass plain dicts/lists/str/finite numbers", self.run_dir
+            ) from None
+
+    def _open_directory(self, spec_bytes: bytes, manifest_bytes: bytes, spec_yaml: str | None) -> None:
+        run_dir = self.run_dir
+        if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
+            raise RunLogError("run directory already exists and is not empty; choose a new run_dir", run_dir)
+        parent = run_dir.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        # Prepared under a hidden name and renamed into place: run_dir never exists without a
+        # manifest. A SIGKILL here leaves only the hidden staging folder behind.
+        stage = parent / f".{run_dir.name}.opening-{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            stage.mkdir()
+            (stage / SEGMENT_DIR).mkdir()
+            write_synced(stage / "spec.json", spec_bytes)
+            if spec_yaml is not None:
+                write_synced(stage / "spec.yaml", spec_yaml.encode())
+            write_synced(stage / "manifest.json", manifest_bytes)
+            fsync_dir(stage / SEGMENT_DIR)
+            fsync_dir(stage)
+            os.rename(stage, run_dir)   # replaces an empty run_dir; fails if it was filled meanwhile
+        except OSError as exc:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise RunLogError(f"cannot create the run directory: {exc}", run_dir) from exc
+        fsync_dir(parent)
+        self._segment_dir = run_dir / SEGMENT_DIR
+
+    # ---- schema --------------------------------------------------------------------------------
+
+    def _fix_schema(self, record: Mapping) -> None:
+        """Preallocate the segment buffer from the first record: one (segment_steps, width) block
+        per dtype, each signal a (segment_steps, *shape) view into it, so that the finiteness check
+        of a whole record is one call on one float row."""
+        if not isinstance(record, Mapping) or not record:
+            raise RecordSchemaError("a record is a non-empty mapping of signal name to value", self.run_dir)
+        specs = [infer_signal(name, value) for name, value in record.items()]
+        widths = {dtype: sum(s.size for s in specs if s.dtype == dtype) for dtype in ("float64", "int64", "bool")}
+        blocks = {d: np.zeros((self.segment_steps, w), dtype=d) for d, w in widths.items()}
+        offsets = dict.fromkeys(widths, 0)
+        slots = []
+        for s in specs:
+            off = offsets[s.dtype]
+            offsets[s.dtype] += s.size
+            block = blocks[s.dtype]
+            if s.shape == ():
+                view = block[:, off]
+            else:   # splitting the contiguous last axis: always a view, never a copy
+                view = block[:, off:off + s.size].reshape((self.segment_steps, *s.shape))
+            assert np.shares_memory(view, block)
+            slots.append((s.name, view, s.shape, s.dtype, _SCALAR_TYPES[s.dtype], _ARRAY_KINDS[s.dtype], off, s.size))
+        self._specs = specs
+        self._names = frozenset(s.name for s in specs)
+        self._slots = slots
+        self._blocks = blocks
+        self._fblock = blocks["float64"] if widths["float64"] else None
+
+    def _unfix_schema(self) -> None:
+        self._specs, self._names, self._slots, self._blocks, self._fblock = None, frozenset(), [], {}, None
+
+    @property
+    def schema(self) -> dict[str, SignalSpec] | None:
+        """Signal specs by name, in column order; None before the first accepted record."""
+        return None if self._specs is None else {s.name: s for s in self._specs}
+
+    # ---- appending -----------------------------------------------------------------------------
+
+    @property
+    def n_steps(self) -> int:
+        """Steps accepted so far (published and buffered)."""
+        return self._published + self._fill
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def append(self, record: Mapping[str, float | int | bool | np.ndarray]) -> None:
+        """Log one step.
+
+        Args:
+            record: signal name -> value. The first accepted record fixes names, dtypes and shapes;
+                each value must then have the same shape (``()`` for scalars) and a compatible
+                dtype (ints are accepted in float signals, nothing else is converted).
+
+        Raises:
+            RecordSchemaError: a name is missing or extra, or a shape/dtype differs.
+            NonFiniteRecordError: a float value is NaN or infinite; nothing of the record is kept.
+        """
+        if self._closed:
+            raise RunLogError("append() after close()", self.run_dir)
+        if self._fill == self.segment_steps:   # a previous flush failed: retry it first
+            self._flush()
+        first = self._specs is None
+        if first:
+            self._fix_schema(record)
+        i = self._fill
+        try:
+            try:
+                same_keys = record.keys() == self._names
+            except AttributeError:
+                raise RecordSchemaError(f"a record is a mapping of signal name to value, got {type(record).__name__}",
+                                        self.run_dir) from None
+            if not same_keys:
+                self._key_error(record)
+            for name, view, shape, dtype, scalar_types, kinds, _, _ in self._slots:
+                value = record[name]
+                if type(value) is np.ndarray:
+                    if value.shape != shape or value.dtype.kind not in kinds:
+                        self._value_error(name, value, shape, dtype)
+                    view[i] = value
+                elif type(value) in scalar_types and shape == ():
+                    view[i] = value
+                else:
+                    view[i] = self._coerce(name, value, shape, dtype)
+            fblock = self._fblock
+            if fblock is not None and not np.isfinite(fblock[i]).all():
+                self._non_finite(i)
+        except BaseException:
+            for block in self._blocks.values():
+                block[i] = 0   # nothing of a refused record stays in the buffer
+            if first:
+                self._unfix_schema()
+            raise
+        self._fill = i + 1
+        if self._fill == self.segment_steps:
+            self._flush()
+
+    def _key_error(self, record) -> None:
+        keys = set(record.keys()) if isinstance(record, Mapping) else set()
+        missing, extra = sorted(self._names - keys), sorted(keys - self._names)
+        raise RecordSchemaError(
+            f"record at step {self.n_steps} does not match the schema fixed by the first record: "
+            f"missing {missing}, extra {extra}; every record must carry the same signals",
+            self.run_dir,
+        )
+
+    def _value_error(self, name, value, shape, dtype) -> None:
+        got = np.asarray(value)
+        raise RecordSchemaError(
+            f"signal '{name}' at step {self.n_steps}: got {got.dtype} of shape {got.shape}, the first record "
+            f"fixed {dtype} of shape {shape}",
+            self.run_dir,
+        )
+
+    def _coerce(self, name, value, shape, dtype):
+        """Slow path: lists, tuples, NumPy scalars of other types; refuses lossy conversions."""
+        arr = np.asarray(value)
+        if arr.shape != shape or arr.dtype.kind not in _ARRAY_KINDS[dtype]:
+            self._value_error(name, arr, shape, dtype)
+        return arr
+
+    def _non_finite(self, i: int) -> None:
+        for name, _view, _shape, dtype, _, _, off, size in self._slots:
+            if dtype != "float64":
+                continue
+            row = self._fblock[i, off:off + size]
+            bad = np.flatnonzero(~np.isfinite(row))
+            if bad.size:
+                raise NonFiniteRecordError(name, int(bad[0]), self.n_steps, float(row[bad[0]]))
+        raise AssertionError("non-finite row without a non-finite signal")  # unreachable
+
+    # ---- publishing ----------------------------------------------------------------------------
+
+    def _flush(self) -> None:
+        """Publish the buffered steps as the next segment, then the manifest listing it."""
+        n = self._fill
+        if n == 0:
+            return
+        first_step = self._published
+        fields = [pa.field("step", pa.int64(), nullable=False)]
+        columns = [pa.array(np.arange(first_step, first_step + n, dtype=np.int64))]
+        for spec, slot in zip(self._specs, self._slots):
+            field, column = to_arrow(spec, slot[1][:n])
+            fields.append(field)
+            columns.append(column)
+        table = pa.Table.from_arrays(columns, schema=pa.schema(fields, metadata={"format": FORMAT}))
+        sink = pa.BufferOutputStream()
+        # No dictionary encoding (floats rarely repeat). Snappy: half the cost of zstd for a few
+        # percent more bytes on float data (measured 1.9 vs 3.9 ms per 500 x 30-signal segment).
+        pq.write_table(table, sink, compression="snappy", use_dictionary=False)
+        data = sink.getvalue().to_pybytes()
+        name = segment_name(len(self._manifest["segments"]))
+        try:
+            publish_bytes(self._segment_dir / name, data)
+        except OSError as exc:
+            raise RunLogError(f"cannot publish segment {name}: {exc}", self.run_dir) from exc
+        self._manifest["segments"].append(
+            {"name": name, "first_step": first_step, "n_steps": n, "sha256": hashlib.sha256(data).hexdigest(),
+             "bytes": len(data)}
+        )
+        self._manifest["schema"] = {s.name: s.to_json() for s in self._specs}
+        self._manifest["n_steps"] = first_step + n
+        self._published = first_step + n
+        self._fill = 0
+        self._write_manifest()
+
+    def _write_manifest(self) -> None:
+        try:
+            publish_bytes(self.run_dir / "manifest.json", json_bytes(self._manifest))
+        except OSError as exc:
+            raise RunLogError(f"cannot publish manifest.json: {exc}", self.run_dir) from exc
+
+    # ---- closing -------------------------------------------------------------------------------
+
+    def close(self, status: str, summary: Mapping | None = None, error: Mapping | None = None) -> None:
+        """Publish the open segment, ``summary.json`` (if given) and the final manifest.
+
+        Args:
+            status: ``"complete"``, ``"diverged"`` or ``"failed"``.
+            summary: strict-JSON mapping written to ``summary.json`` (e.g. a scorecard).
+            error: strict-JSON mapping stored as the manifest's ``error``, e.g.
+                ``{"field": "v", "index": 3, "step": 1200, "message": "..."}``
+                (:meth:`NonFiniteRecordError.to_error` builds one).
+        """
+        if self._closed:
+            raise RunLogError("close() called twice", self.run_dir)
+        if status not in FINAL_STATUSES:
+            raise RunLogError(f"status must be one of {FINAL_STATUSES}, got {status!r}", self.run_dir)
+        summary_bytes = None if summary is None else self._strict_json(dict(summary), "summary")
+        if error is not None:
+            error = dict(error)
+            self._strict_json(error, "error")
+        self._flush()
+        if summary_bytes is not None:
+            publish_bytes(self.run_dir / "summary.json", summary_bytes)
+        self._manifest["status"] = status
+        self._manifest["closed"] = _now()
+        self._manifest["n_steps"] = self._published
+        if self._specs is not None:
+            self._manifest["schema"] = {s.name: s.to_json() for s in self._specs}
+        if error is not None:
+            self._manifest["error"] = error
+        self._write_manifest()
+        self._closed = True
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if self._closed:
+            return False
+        if exc is None:
+            self.close("complete")
+            return False
+        if isinstance(exc, NonFiniteRecordError):
+            status, error = "diverged", exc.to_error()
+        else:
+            status, error = "failed", {"type": exc_type.__name__, "message": str(exc), "step": self.n_steps}
+        try:
+            self.close(status, error=error)
+        except Exception as close_exc:  # keep the original exception; say the log may be incomplete
+            exc.add_note(f"closing the run log {self.run_dir} also failed: {close_exc}")
+        return False

@@ -1,0 +1,5 @@
+# expect: controller.conditioning.floor
+# line: 5
+controller:
+  conditioning:
+    floor: 1.5

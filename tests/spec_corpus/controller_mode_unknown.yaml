@@ -1,0 +1,4 @@
+# expect: controller.mode
+# line: 4
+controller:
+  mode: joint_space

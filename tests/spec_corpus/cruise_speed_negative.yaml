@@ -1,0 +1,5 @@
+# expect: guidance.orbit.cruise_speed
+# line: 5
+guidance:
+  orbit:
+    cruise_speed: -0.1

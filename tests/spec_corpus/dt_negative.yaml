@@ -1,0 +1,4 @@
+# expect: simulation.dt
+# line: 4
+simulation:
+  dt: -0.01

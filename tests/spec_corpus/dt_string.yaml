@@ -1,0 +1,4 @@
+# expect: simulation.dt
+# line: 4
+simulation:
+  dt: fast

@@ -1,0 +1,4 @@
+# expect: simulation.duration
+# line: 4
+simulation:
+  duration: 0

@@ -1,0 +1,3 @@
+# expect: extends.*cycle
+extends: extends_cycle_b.yaml
+name: a

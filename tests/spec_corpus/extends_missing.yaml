@@ -1,0 +1,4 @@
+# expect: extends.*does not exist
+# line: 3
+extends: no_such_parent.yaml
+name: child

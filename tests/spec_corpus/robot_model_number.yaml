@@ -1,0 +1,4 @@
+# expect: robot.model
+# line: 4
+robot:
+  model: 5

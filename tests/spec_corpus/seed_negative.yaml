@@ -1,0 +1,4 @@
+# expect: simulation.seed
+# line: 4
+simulation:
+  seed: -1

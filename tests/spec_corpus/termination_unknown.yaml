@@ -1,0 +1,4 @@
+# expect: simulation.termination
+# line: 4
+simulation:
+  termination: never

@@ -1,0 +1,6 @@
+# expect: controller\.base\.gains\.Kp.*did you mean 'K'
+# line: 6
+controller:
+  base:
+    gains:
+      Kp: 1.0

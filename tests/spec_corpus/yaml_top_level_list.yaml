@@ -1,0 +1,4 @@
+# expect: mapping
+# line: 3
+- simulation
+- controller

@@ -1,0 +1,3 @@
+# expect: mapping
+# line: 3
+just a string

@@ -1,0 +1,173 @@
+"""The mission loop end to end: shipped specs, the period-2 signature, determinism, guards.
+
+Missions are shortened (``simulation.termination=duration``) so the file runs in well under a
+minute on two cores; each test says what it measured when its bound was set.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tolerance import within
+
+import breve
+from breve.cli import main
+from breve.runlog import open_run
+from breve.sim.loop import StabilityWarning
+
+SPECS = Path(__file__).resolve().parents[1] / "specs"
+
+
+def _short(seconds: float) -> list[str]:
+    return [f"simulation.duration={seconds}", "simulation.termination=duration"]
+
+
+def lag1(x: np.ndarray) -> float:
+    """Lag-1 autocorrelation of a 1-D signal (mean removed): +1 smooth, -1 period 2."""
+    x = x - x.mean()
+    return float((x[1:] * x[:-1]).sum() / (x * x).sum())
+
+
+def dominant_lag1(signal: np.ndarray) -> float:
+    """Lag-1 autocorrelation of the signal's dominant SVD direction over a window."""
+    X = signal - signal.mean(axis=0)
+    _, _, Vt = np.linalg.svd(X, full_matrices=False)
+    return lag1(X @ Vt[0])
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The three shipped specs, shortened, run once for the module."""
+    base = tmp_path_factory.mktemp("missions")
+    out = {}
+    with pytest.warns(StabilityWarning, match=r"dt \* mu_max = 3\.8"):
+        out["legacy"] = breve.run(SPECS / "legacy_explicit.yaml", out=base / "legacy", overrides=_short(150))
+    out["dt010"] = breve.run(SPECS / "omega_ripple_dt010.yaml", out=base / "dt010", overrides=_short(100))
+    out["imex"] = breve.run(SPECS / "inspection.yaml", out=base / "imex", overrides=_short(150))
+    return out
+
+
+def test_shipped_specs_complete_and_log_every_step(runs):
+    for name, res in runs.items():
+        reader = open_run(res.run_dir)
+        assert res.status == "complete" and reader.status == "complete", name
+        t = reader.signal("t")
+        assert len(t) == res.outcome.n_steps
+        np.testing.assert_allclose(np.diff(t), reader.spec["simulation"]["dt"], rtol=1e-9)
+        for sig in ("q", "v", "v_breve", "tau", "F_applied", "dt_mu_max", "pe_err"):
+            assert np.isfinite(reader.signal(sig)).all(), (name, sig)
+
+
+def test_quaternion_stays_unit(runs):
+    q = open_run(runs["imex"].run_dir).signal("q")
+    within("| |quat| - 1 | over every step", np.abs(np.linalg.norm(q[:, 3:7], axis=1) - 1).max(), 1e-13, measured=4.4e-16)
+
+
+def test_period2_signature_in_the_legacy_run_only(runs):
+    """The seed's evidence on our robot: lag-1 of the dominant direction of v_breve."""
+    values = {}
+    for name, window in (("legacy", (100, 150)), ("dt010", (50, 100)), ("imex", (100, 150))):
+        reader = open_run(runs[name].run_dir)
+        t = reader.signal("t")
+        m = (t >= window[0]) & (t < window[1])
+        values[name] = dominant_lag1(reader.signal("v_breve")[m])
+    assert values["legacy"] < -0.5, f"legacy explicit must ripple, lag-1 {values['legacy']:.3f} (measured -0.86)"
+    assert values["dt010"] > 0.9, f"dt 0.01 must be smooth, lag-1 {values['dt010']:.3f} (measured +1.00)"
+    assert values["imex"] > 0.9, f"imex must be smooth, lag-1 {values['imex']:.3f} (measured +1.00)"
+
+
+def test_stability_number_matches_the_seed_table(runs):
+    """Bus damping mode mu = D_b / I_bus = 128.7 1/s: dt mu_max 3.86 at 0.03 s, 1.29 at 0.01 s."""
+    peak = {k: float(open_run(r.run_dir).signal("dt_mu_max").max()) for k, r in runs.items() if k != "imex"}
+    within("dt mu_max at dt 0.03 vs 3.86", abs(peak["legacy"] - 3.86), 0.02, measured=1e-3)
+    within("dt mu_max at dt 0.01 vs 1.287", abs(peak["dt010"] - 1.287), 0.01, measured=1e-4)
+
+
+def test_ripple_is_bounded_by_the_wheel_limit_not_divergent(runs):
+    reader = open_run(runs["legacy"].run_dir)
+    t = reader.signal("t")
+    m = t >= 100
+    jump = np.linalg.norm(np.diff(reader.signal("v_breve")[m], axis=0), axis=1)
+    smooth = open_run(runs["dt010"].run_dir)
+    jump_smooth = np.linalg.norm(np.diff(smooth.signal("v_breve")[smooth.signal("t") >= 50], axis=0), axis=1)
+    # Per-step velocity jump: measured 0.095 (ripple) vs 1e-4 (smooth); the seed: 0.409 vs 0.0009.
+    assert jump.mean() > 100 * jump_smooth.mean()
+    assert reader.signal("bus_torque_saturated")[m].any(axis=1).mean() > 0.3
+    assert np.abs(reader.signal("omega_b")).max() < 1.0  # bounded limit cycle [rad/s]
+
+
+def test_reference_mission_scores(runs):
+    card = runs["imex"].scorecard
+    row = card.row("camera_position_error_p99")
+    assert row.passed, row
+    within("camera position error p99 [m]", row.value, 0.02, measured=1.1e-3)
+    within("bus pointing error p99 [deg]", card.row("bus_pointing_error_p99").value, 0.5, measured=0.035)
+
+
+def _hashes(run_dir: Path) -> dict:
+    return open_run(run_dir).array_hashes()
+
+
+def test_same_spec_and_seed_give_identical_logs_in_two_processes(tmp_path):
+    cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection.yaml"), "--no-progress", "--json",
+           "--set", "simulation.duration=15", "--set", "simulation.termination=duration"]
+    for name in ("a", "b"):
+        subprocess.run([*cmd, "--out", str(tmp_path / name)], check=True, capture_output=True)
+    ha, hb = _hashes(tmp_path / "a"), _hashes(tmp_path / "b")
+    assert ha == hb and len(ha) > 20
+
+
+def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
+    """R8: huge explicit damping with no wheel limit diverges; nothing non-finite is published."""
+    overrides = _short(20) + ["integrator.name=explicit_euler", "controller.ee.gains.D_rot=5.0",
+                              "controller.base.torque_limit=null", "logging.segment_steps=50"]
+    with pytest.warns(StabilityWarning):
+        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "boom", overrides=overrides)
+    assert res.status == "diverged"
+    reader = open_run(tmp_path / "boom")
+    assert reader.status == "diverged"
+    err = reader.manifest["error"]
+    assert err["field"] in ("q", "v", "F_breve", "F_applied", "tau", "f_c") and err["step"] == res.outcome.n_steps
+    for name in reader.signals():
+        assert np.isfinite(reader.signal(name).astype(float)).all(), name
+
+
+def test_nan_injected_mid_run_stops_the_run(tmp_path, monkeypatch):
+    from breve.control import CoordinatedController
+
+    compute = CoordinatedController.compute
+    calls = {"n": 0}
+
+    def poisoned(self, dyn, ref, dt):
+        out = compute(self, dyn, ref, dt)
+        calls["n"] += 1
+        if calls["n"] == 120:
+            out.F_breve[4] = np.nan
+        return out
+
+    monkeypatch.setattr(CoordinatedController, "compute", poisoned)
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "nan", overrides=_short(10) + ["logging.segment_steps=50"])
+    reader = open_run(tmp_path / "nan")
+    assert res.status == reader.status == "diverged"
+    assert reader.manifest["error"]["field"] == "F_breve" and reader.manifest["error"]["index"] == 4
+    assert reader.manifest["error"]["step"] == 119 and reader.n_steps == 119
+    assert all(np.isfinite(reader.signal(n).astype(float)).all() for n in reader.signals())
+
+
+def test_cli_exit_codes(tmp_path, capsys):
+    spec = SPECS / "inspection.yaml"
+    # Bad input: exit 2, message names the key, no run directory left behind.
+    assert main(["run", str(spec), "--out", str(tmp_path / "bad"), "--set", "simulation.dt=-1"]) == 2
+    assert "simulation.dt" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+    # Completed run: exit 0 and JSON on stdout.
+    assert main(["run", str(spec), "--out", str(tmp_path / "ok"), "--json", "--no-progress", *sum((["--set", s] for s in _short(3)), [])]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "complete" and "rows" in out["scorecard"]
+    # --strict turns a failed gate into exit 1: no step is scored in a 3 s run (window starts at 60 s).
+    assert main(["run", str(spec), "--out", str(tmp_path / "strict"), "--strict", "--no-progress", *sum((["--set", s] for s in _short(3)), [])]) == 1
