@@ -1,5 +1,5 @@
 # Two commands do everything on a fresh machine (see README):
-#   make demo   - set up .venv on first use, then run the main job
+#   make demo   - set up .venv on first use, then run the reference inspection mission
 #   make test   - set up .venv on first use, then run the test suite
 PYTHON ?= python3
 VENV   := .venv
@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/breve robot ur3_box
+	$(BIN)/breve run specs/inspection.yaml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow"
@@ -25,6 +25,7 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/dynamics_cost.py
+	$(BIN)/python bench/step_cost.py
 
 # Regenerate the shipped reference robot files (a test checks they match).
 robot-files: $(STAMP)

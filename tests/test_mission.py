@@ -171,3 +171,37 @@ def test_cli_exit_codes(tmp_path, capsys):
     assert out["status"] == "complete" and "rows" in out["scorecard"]
     # --strict turns a failed gate into exit 1: no step is scored in a 3 s run (window starts at 60 s).
     assert main(["run", str(spec), "--out", str(tmp_path / "strict"), "--strict", "--no-progress", *sum((["--set", s] for s in _short(3)), [])]) == 1
+
+
+def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
+    """R10 on a real mission: SIGKILL `breve run` at random moments, read every segment back."""
+    import signal
+    import time
+
+    from breve.runlog import RunLogError
+
+    rng = np.random.default_rng(7)
+    # 900 s of mission is ~12 s of wall time here: every kill lands mid-run.
+    cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection.yaml"), "--no-progress",
+           "--set", "simulation.duration=900", "--set", "simulation.termination=duration",
+           "--set", "logging.segment_steps=100"]
+    checked = 0
+    for i, delay in enumerate(rng.uniform(1.5, 5.0, size=4)):
+        out = tmp_path / f"kill{i}"
+        proc = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        try:
+            reader = open_run(out)
+        except RunLogError:
+            assert not out.exists(), "a half-opened run directory must not be visible"
+            continue
+        assert reader.status == "incomplete"
+        steps = reader.steps()
+        np.testing.assert_array_equal(steps, np.arange(len(steps)))
+        assert reader.n_steps % 100 == 0  # only whole published segments
+        for name in ("q", "v", "tau", "pe_err"):
+            assert np.isfinite(reader.signal(name)).all()
+        checked += 1
+    assert checked >= 2, "most kills should land after the run directory opened"
