@@ -1,0 +1,325 @@
+"""The split the controller hands over, the integrator ABC and the name registry.
+
+The controller computes continuous-time quantities only; an integrator owns ``dt`` and steps the
+reduced ("breve") velocity ``v = [omega_B; nu_e]`` (nb = 9 for a 6-dof arm) of
+
+    M v_dot = f_explicit - D (v - v_des)                                                 (1)
+
+with ``M = M_breve`` (SPD), ``D = D_breve`` (symmetric PSD) and ``f_explicit`` every other force
+(``-C e - J_x^T K x_tilde + coupling + posture + FF``), frozen for the step. Units follow
+``v_breve``: [rad/s] for omega_B and [m/s, rad/s] for nu_e; M, D and the forces are the
+conjugate inertia [kg, kg m^2], damping [kg/s, kg m^2/s] and wrench [N, N m] blocks.
+
+Linear analysis. For a fixed ``S`` every method below is affine in ``(e, f_explicit)``:
+
+    e+ = P e + G f_explicit,        e = v - v_des,  e+ = v+ - v_des                      (2)
+
+with P, G (nb, nb) from ``Integrator._linear_maps``. Closing the loop ``x_dot = e``,
+``f_explicit = -K_lin x`` with the position moved by the new velocity (``x+ = x + dt e+``) gives
+the (2nb, 2nb) map of ``z = [x_tilde; e]``
+
+    z+ = [[I - dt G K_lin, dt P], [-G K_lin, P]] z                                       (3)
+
+which is ``Integrator.error_map`` (the seed's 18 x 18 discrete map for nb = 9).
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar, TypeVar
+
+import numpy as np
+from scipy.linalg import lapack
+
+from breve.errors import SpecError
+
+_TRAITS = {"name": str, "order": int, "implicit_damping": bool, "implicit_stiffness": bool}
+
+
+@dataclass(frozen=True, eq=False, slots=True)
+class ReducedDynamics:
+    """The frozen split of eq. (1) at one control step (continuous time; no ``dt`` in here).
+
+    Attributes:
+        M: (nb, nb) reduced inertia M_breve, symmetric positive definite.
+        D: (nb, nb) reduced damping D_breve, symmetric positive semi-definite.
+        f_explicit: (nb,) every force except the damping, held constant over the step:
+            ``-C e - J_x^T K x_tilde + coupling + posture + FF``.
+        v: (nb,) current reduced velocity.
+        v_des: (nb,) desired reduced velocity; the damping force is ``-D (v - v_des)``.
+        S: (nb, nb) linearised stiffness ``J_x^T K J_x`` (symmetric PSD), or None for 0. Only
+            integrators with ``implicit_stiffness`` use it; it must be the derivative of
+            ``-f_explicit`` with respect to the position error ``x_tilde``.
+
+    Raises:
+        ValueError: a field has the wrong shape (checked on construction; cheap, and it stops
+            a (nb,) vs (nb, 1) mix-up from broadcasting silently).
+    """
+
+    M: np.ndarray
+    D: np.ndarray
+    f_explicit: np.ndarray
+    v: np.ndarray
+    v_des: np.ndarray
+    S: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.v.ndim != 1:
+            raise ValueError(f"ReducedDynamics.v has shape {self.v.shape}, expected (nb,)")
+        nb = self.v.shape[0]
+        square, vector = (nb, nb), (nb,)
+        for field, want in (("M", square), ("D", square), ("f_explicit", vector), ("v_des", vector),
+                            ("S", square)):
+            value = getattr(self, field)
+            if value is not None and value.shape != want:
+                raise ValueError(
+                    f"ReducedDynamics.{field} has shape {value.shape}, expected {want} "
+                    f"(nb = {nb} from v of shape {self.v.shape})"
+                )
+
+
+def spd_solve(A: np.ndarray, b: np.ndarray, what: str) -> np.ndarray:
+    """x = A^-1 b for symmetric positive definite A by one Cholesky solve (LAPACK ``posv``).
+
+    Uses one triangle of A. Timing on 9 x 9 (median of 2e4 calls, this machine, numpy 2.4 /
+    scipy 1.17): ``lapack.dposv`` 1.1 us, ``np.linalg.solve`` (LU) 6.6-7.1 us,
+    ``cho_factor`` + ``cho_solve`` 11.1 us, ``np.linalg.cholesky`` + two ``np.linalg.solve``
+    12.4 us, ``scipy.linalg.solve(assume_a="pos")`` 26 us: the wrappers, not the flops, dominate
+    at this size, so go to LAPACK directly (as ``breve.dynamics`` does for its SVD and LU).
+
+    Args:
+        A: (n, n) SPD matrix.
+        b: (n,) or (n, k) right-hand side.
+        what: how to name A in the error message (e.g. ``"M + dt D"``).
+
+    Raises:
+        numpy.linalg.LinAlgError: A is not positive definite.
+    """
+    _, x, info = lapack.dposv(A, b)
+    if info != 0:
+        raise _not_spd(what, info, "dposv")
+    return x
+
+
+def spd_factor(A: np.ndarray, what: str) -> np.ndarray:
+    """Cholesky factor of SPD A (LAPACK ``potrf``, upper), for repeated ``spd_solve_factored``.
+
+    Raises:
+        numpy.linalg.LinAlgError: A is not positive definite.
+    """
+    c, info = lapack.dpotrf(A, lower=0, clean=0)
+    if info != 0:
+        raise _not_spd(what, info, "dpotrf")
+    return c
+
+
+def spd_solve_factored(c: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x = A^-1 b from the factor ``c = spd_factor(A, ...)`` (LAPACK ``potrs``, 0.5 us on 9 x 9)."""
+    x, info = lapack.dpotrs(c, b, lower=0)
+    if info != 0:  # only for an illegal argument: the factor exists
+        raise np.linalg.LinAlgError(f"LAPACK dpotrs rejected argument {-info}")
+    return x
+
+
+def _not_spd(what: str, info: int, routine: str) -> np.linalg.LinAlgError:
+    if info < 0:
+        return np.linalg.LinAlgError(f"LAPACK {routine} rejected argument {-info} while factoring {what}")
+    return np.linalg.LinAlgError(
+        f"{what} is not positive definite (Cholesky failed at leading minor {info}): M_breve must "
+        "be SPD and D_breve, S symmetric PSD and finite; near a singular Gamma check s_min_G and "
+        "the reconstruction damping"
+    )
+
+
+class Integrator(ABC):
+    """One-step integrator of eq. (1): ``v+ = step(sys, dt)``.
+
+    Subclasses declare their traits as class variables and implement ``_step_impl``,
+    ``amplification``, ``stability_limit`` and ``_linear_maps``. There is no ``init``: every
+    method here is one-step (no history to start), so the only state is the work counters.
+
+    Traits:
+        name: registry name used by specs (``integrator.name``).
+        order: global order of accuracy p (error O(dt^p)).
+        implicit_damping: the damping ``-D (v - v_des)`` is evaluated at v+.
+        implicit_stiffness: the linearised stiffness S is evaluated at x+ = x + dt e+.
+
+    Counters (cumulative since construction or ``reset_counters``):
+        n_steps: calls of ``step``.
+        n_rhs_evals: evaluations of the force residual ``f_explicit - D (v - v_des) [...]``.
+        n_linear_solves: linear solves with an (nb, nb) matrix (M, M + dt D, ...).
+    """
+
+    name: ClassVar[str]
+    order: ClassVar[int]
+    implicit_damping: ClassVar[bool]
+    implicit_stiffness: ClassVar[bool]
+
+    def __init__(self) -> None:
+        self.reset_counters()
+
+    def reset_counters(self) -> None:
+        """Zero ``n_steps``, ``n_rhs_evals`` and ``n_linear_solves``."""
+        self.n_steps = 0
+        self.n_rhs_evals = 0
+        self.n_linear_solves = 0
+
+    @property
+    def options(self) -> dict[str, object]:
+        """The constructor options, e.g. ``{"substeps": 10}`` (for run metadata)."""
+        return {}
+
+    def step(self, sys: ReducedDynamics, dt: float) -> np.ndarray:
+        """Advance eq. (1) by one step.
+
+        Args:
+            sys: the frozen split at the current state (not modified).
+            dt: integration timestep in [s], finite and > 0.
+
+        Returns:
+            (nb,) the new reduced velocity v+ (a new array).
+
+        Raises:
+            ValueError: dt is not finite and positive.
+            numpy.linalg.LinAlgError: the matrix to solve with is not SPD.
+        """
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be finite and > 0 [s], got {dt!r}")
+        v_next = self._step_impl(sys, dt)
+        self.n_steps += 1
+        return v_next
+
+    @abstractmethod
+    def _step_impl(self, sys: ReducedDynamics, dt: float) -> np.ndarray:
+        """The update itself; count work through ``_residual`` and ``_solve``."""
+
+    @abstractmethod
+    def amplification(self, mu: float, dt: float) -> float:
+        """Multiplier rho of the damping mode: e+ = rho e for ``e_dot = -mu e``.
+
+        Args:
+            mu: decay rate [1/s], >= 0 (an eigenvalue of M^-1 D). NumPy arrays broadcast.
+            dt: timestep [s].
+        """
+
+    @property
+    @abstractmethod
+    def stability_limit(self) -> float:
+        """Supremum of ``dt * mu`` with ``|amplification(mu, dt)| < 1`` (``math.inf`` if none).
+
+        The method is stable on damping-only dynamics iff ``stability_number(M, D, dt)`` is below
+        this.
+        """
+
+    @abstractmethod
+    def _linear_maps(self, M: np.ndarray, D: np.ndarray, S: np.ndarray | None, dt: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """(P, G) of eq. (2), both (nb, nb), in closed form (no counters touched)."""
+
+    def error_map(self, M: np.ndarray, D: np.ndarray, K_lin: np.ndarray, dt: float) -> np.ndarray:
+        """Linearised discrete closed-loop map of eq. (3) for this integrator.
+
+        The loop is ``x_dot = e``, ``M e_dot = -D e - K_lin x`` (``f_explicit = -K_lin x``,
+        ``S = K_lin``; J_x = I in the reduced model) stepped as ``e+ = step(...)``, then
+        ``x+ = x + dt e+`` (semi-implicit in the stiffness).
+
+        Args:
+            M: (nb, nb) SPD reduced inertia.
+            D: (nb, nb) symmetric PSD damping.
+            K_lin: (nb, nb) symmetric PSD linearised stiffness J_x^T K J_x.
+            dt: timestep [s].
+
+        Returns:
+            (2 nb, 2 nb) matrix A with ``[x+; e+] = A [x; e]``. Its dominant eigenvalue says how
+            the loop rings: real and < -1 is the seed's growing period-2.
+        """
+        nb = M.shape[0]
+        P, G = self._linear_maps(M, D, K_lin, dt)
+        GK = G @ K_lin
+        A = np.empty((2 * nb, 2 * nb))
+        A[:nb, :nb] = np.eye(nb) - dt * GK
+        A[:nb, nb:] = dt * P
+        A[nb:, :nb] = -GK
+        A[nb:, nb:] = P
+        return A
+
+    # -- bookkeeping helpers: every residual and solve in _step_impl goes through these --------
+
+    def _residual(self, sys: ReducedDynamics, v: np.ndarray) -> np.ndarray:
+        """``f_explicit - D (v - v_des)`` (nb,), counted as one rhs evaluation."""
+        self.n_rhs_evals += 1
+        return sys.f_explicit - sys.D @ (v - sys.v_des)
+
+    def _solve(self, A: np.ndarray, b: np.ndarray, what: str) -> np.ndarray:
+        """One counted SPD solve (see ``spd_solve``)."""
+        self.n_linear_solves += 1
+        return spd_solve(A, b, what)
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.options.items())
+        return f"{type(self).__name__}({args})"
+
+
+# -- registry -------------------------------------------------------------------------------------
+
+_REGISTRY: dict[str, type[Integrator]] = {}
+_I = TypeVar("_I", bound=type[Integrator])
+
+
+def register(cls: _I) -> _I:
+    """Class decorator: add an ``Integrator`` subclass to the registry under ``cls.name``.
+
+    Raises:
+        TypeError: a trait is missing or of the wrong type, or the name is taken.
+    """
+    if not (isinstance(cls, type) and issubclass(cls, Integrator)):
+        raise TypeError(f"@register needs an Integrator subclass, got {cls!r}")
+    for trait, kind in _TRAITS.items():
+        value = getattr(cls, trait, None)
+        # bool is an int subclass: an order of True would pass isinstance(value, int)
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise TypeError(f"{cls.__qualname__} must declare {trait}: ClassVar[{kind.__name__}]")
+    if inspect.isabstract(cls):
+        missing = ", ".join(sorted(cls.__abstractmethods__))
+        raise TypeError(f"{cls.__qualname__} does not implement {missing}")
+    if cls.name in _REGISTRY:
+        raise TypeError(f"integrator name {cls.name!r} is already registered by {_REGISTRY[cls.name].__qualname__}")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def registered_names() -> tuple[str, ...]:
+    """Names of every registered integrator, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def get_integrator(name: str, **options: object) -> Integrator:
+    """A fresh integrator by registry name, e.g. ``get_integrator("explicit_euler_substeps", substeps=4)``.
+
+    Args:
+        name: a registered name (``INTEGRATORS``); specs give it as ``integrator.name``.
+        **options: keyword options of that integrator (``integrator.options``).
+
+    Raises:
+        SpecError: unknown name (key ``integrator.name``; the message lists the valid names and
+            the closest match) or an unknown or invalid option (key ``integrator.options.<opt>``).
+    """
+    cls = _REGISTRY.get(name)
+    if cls is None:
+        names = list(_REGISTRY)
+        close = difflib.get_close_matches(str(name), names, n=1)
+        hint = f" Did you mean '{close[0]}'?" if close else ""
+        raise SpecError(f"unknown integrator {name!r}.{hint} Valid names: {', '.join(names)}",
+                        key="integrator.name")
+    accepted = [p for p in inspect.signature(cls.__init__).parameters.values()
+                if p.kind is inspect.Parameter.KEYWORD_ONLY]
+    for option in options:
+        if option not in {p.name for p in accepted}:
+            valid = ", ".join(p.name for p in accepted) or "none"
+            raise SpecError(f"integrator {name!r} has no option {option!r}; its options: {valid}",
+                            key=f"integrator.options.{option}")
+    return cls(**options)
