@@ -28,9 +28,12 @@ def _short(seconds: float) -> list[str]:
 
 
 def lag1(x: np.ndarray) -> float:
-    """Lag-1 autocorrelation of a 1-D signal (mean removed): +1 smooth, -1 period 2."""
-    x = x - x.mean()
-    return float((x[1:] * x[:-1]).sum() / (x * x).sum())
+    """Lag-1 correlation coefficient corr(x_k, x_(k+1)): +1 smooth, -1 period 2.
+
+    The coefficient, not the classical autocorrelation sum(x_k x_(k+1)) / sum(x_k^2): on a growing
+    geometric period-2 sequence the latter reads 1/rho (e.g. -0.35 at rho = -2.84), the former -1.
+    """
+    return float(np.corrcoef(x[:-1], x[1:])[0, 1])
 
 
 def dominant_lag1(signal: np.ndarray) -> float:
