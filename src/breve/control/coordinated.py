@@ -93,6 +93,42 @@ class CoordinatedController:
         self.D_e = np.concatenate([_diag3(g_e.D_pos), _diag3(g_e.D_rot)])
         self._v_des_prev: np.ndarray | None = None
 
+    def gains(self, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+        """(K (nb,), D (nb,)) diagonal gains after the conditioning ramp ``gamma`` and the mode.
+
+        The ramp scales the camera gains always and the bus gains only when
+        ``controller.base.derate.gain`` is true; mode ``base`` has no camera stiffness and mode
+        ``com`` no stiffness at all (damping stays, so the reduced motion is still damped).
+        """
+        k_bus = gamma if self.spec.base.derate.gain else 1.0
+        K = np.concatenate([k_bus * self.K_b, gamma * self.K_e])
+        D = np.concatenate([k_bus * self.D_b, gamma * self.D_e])
+        if self.spec.mode == "base":
+            K[3:] = 0.0
+        elif self.spec.mode == "com":
+            K[:] = 0.0
+        return K, D
+
+    @staticmethod
+    def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
+        """D_breve (nb, nb): diagonal, with the camera's rotational block given in camera axes
+        (``R D R^T``; the angular part of nu_e+ is world-aligned)."""
+        D = np.diag(D_diag)
+        D[6:9, 6:9] = R_W_cam @ np.diag(D_diag[6:9]) @ R_W_cam.T
+        return D
+
+    @staticmethod
+    def task_jacobian(J_b: np.ndarray, J_e: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
+        """J_x (nb, nb) of eq. (1): ``blkdiag(J_b, I3, J_e R_e^T)``.
+
+        At zero attitude error both quaternion Jacobians are ``0.5 I``.
+        """
+        J_x = np.zeros((9, 9))
+        J_x[0:3, 0:3] = J_b
+        J_x[3:6, 3:6] = np.eye(3)
+        J_x[6:9, 6:9] = J_e @ R_W_cam.T
+        return J_x
+
     def reset(self) -> None:
         """Forget the previous desired velocity (the feed-forward's finite difference)."""
         self._v_des_prev = None
@@ -126,27 +162,18 @@ class CoordinatedController:
         nb = x.size
 
         gamma = conditioning_ramp(dyn.s_min_G, spec.conditioning.low, spec.conditioning.high, spec.conditioning.floor)
-        k_bus = gamma if spec.base.derate.gain else 1.0
-        K = np.concatenate([k_bus * self.K_b, gamma * self.K_e])
-        Dd = np.concatenate([k_bus * self.D_b, gamma * self.D_e])
+        K, Dd = self.gains(gamma)
         v_des = np.concatenate([omega_des_B, ref.nu_e_plus_des])
         if mode == "base":
-            K[3:] = 0.0
             v_des[3:] = 0.0
         elif mode == "com":
-            K[:] = 0.0
             v_des[:] = 0.0
 
         a_des = np.zeros(nb) if self._v_des_prev is None else (v_des - self._v_des_prev) / dt
         self._v_des_prev = v_des
 
-        J_x = np.zeros((nb, nb))
-        J_x[0:3, 0:3] = J_b
-        J_x[3:6, 3:6] = np.eye(3)
-        J_x[6:9, 6:9] = J_e @ R_We.T
-        # Damping in the reduced coordinates; the rotational camera block is given in camera axes.
-        D = np.diag(Dd)
-        D[6:9, 6:9] = R_We @ np.diag(Dd[6:9]) @ R_We.T
+        J_x = self.task_jacobian(J_b, J_e, R_We)
+        D = self.damping_matrix(Dd, R_We)
 
         v = dyn.v_breve
         e = v - v_des

@@ -1,0 +1,24 @@
+"""Diagnostics: prove or refute a numerical ripple from a run directory (the seed's evidence)."""
+
+from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, diagnose, parse_window
+from breve.diagnostics.signals import DirectionEvidence, JumpStats, direction_evidence, jump_stats, lag1
+from breve.diagnostics.theory import MapEigen, StepTheory, dominant_eigen, linear_stiffness, theory_at
+
+__all__ = [
+    "SIGNALS",
+    "VERDICTS",
+    "Diagnosis",
+    "DiagnosisError",
+    "DirectionEvidence",
+    "JumpStats",
+    "MapEigen",
+    "StepTheory",
+    "diagnose",
+    "direction_evidence",
+    "dominant_eigen",
+    "jump_stats",
+    "lag1",
+    "linear_stiffness",
+    "parse_window",
+    "theory_at",
+]

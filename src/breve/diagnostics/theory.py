@@ -1,0 +1,130 @@
+"""Theory-side evidence, rebuilt from a run's own spec and logged configuration.
+
+At a logged step ``k`` we rebuild ``M_breve(q_k)``, the damping ``D_breve`` the controller used
+(its gains after the conditioning ramp on the rebuilt ``s_min_G``), the damping rates
+``mu_i = eig(M_breve^-1 D_breve)``, the critical step ``dt* = 2 / mu_max``, and the linearised
+discrete map of ``[x_tilde; e]`` (``Integrator.error_map``) for the run's integrator and, for
+comparison, for ``imex_euler``. The map's stiffness is ``K_lin = J_x^T K J_x`` with ``J_x`` at zero
+task error (``0.5 I`` on both attitude blocks): the linearisation about the reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eigh
+
+from breve.control import CoordinatedController, conditioning_ramp
+from breve.dynamics import circumcentroidal
+from breve.integrators import get_integrator
+
+
+@dataclass(frozen=True)
+class MapEigen:
+    """Dominant (largest-modulus) eigenvalue of a discrete map and its eigenvector's velocity part."""
+
+    value: complex
+    velocity_direction: np.ndarray  # (nb,) unit, real part of the eigenvector's e-block
+
+    @property
+    def is_real(self) -> bool:
+        return abs(self.value.imag) <= 1e-9 * max(1.0, abs(self.value))
+
+    def as_dict(self) -> dict:
+        return {"re": float(self.value.real), "im": float(self.value.imag), "abs": float(abs(self.value)),
+                "real": self.is_real}
+
+
+def dominant_eigen(A: np.ndarray, nb: int) -> MapEigen:
+    """Dominant eigenpair of a (2nb, 2nb) map of ``[x; e]``."""
+    w, V = np.linalg.eig(A)
+    i = int(np.argmax(np.abs(w)))
+    e = V[nb:, i]
+    # Fix the arbitrary complex phase so the velocity part is as real as possible.
+    k = int(np.argmax(np.abs(e)))
+    e = (e * np.exp(-1j * np.angle(e[k]))).real
+    n = np.linalg.norm(e)
+    return MapEigen(complex(w[i]), e / n if n > 0 else e)
+
+
+@dataclass(frozen=True)
+class StepTheory:
+    """Theory at one logged step.
+
+    Attributes:
+        step, t: index and time [s] of the logged state used.
+        s_min_G: rebuilt sigma_min(Gamma).
+        gamma: conditioning ramp value at that s_min_G.
+        mu: (nb,) damping rates eig(M_breve^-1 D_breve), ascending [1/s].
+        dt: the run's step [s].
+        map_run: dominant eigenpair of the run integrator's map.
+        map_imex: the same for ``imex_euler``.
+        M_breve, D_breve: (nb, nb) the rebuilt matrices.
+    """
+
+    step: int
+    t: float
+    s_min_G: float
+    gamma: float
+    mu: np.ndarray
+    dt: float
+    map_run: MapEigen
+    map_imex: MapEigen
+    M_breve: np.ndarray
+    D_breve: np.ndarray
+
+    @property
+    def mu_max(self) -> float:
+        return float(self.mu[-1])
+
+    @property
+    def dt_mu_max(self) -> float:
+        return self.dt * self.mu_max
+
+    @property
+    def critical_dt(self) -> float:
+        """dt* = 2 / mu_max [s]: explicit damping is stable iff dt < dt*."""
+        return 2.0 / self.mu_max if self.mu_max > 0 else float("inf")
+
+
+def linear_stiffness(K_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
+    """``J_x^T diag(K) J_x`` at zero task error (both quaternion Jacobians 0.5 I)."""
+    half = 0.5 * np.eye(3)
+    J_x = CoordinatedController.task_jacobian(half, half, R_W_cam)
+    return J_x.T @ (K_diag[:, None] * J_x)
+
+
+def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt: float | None = None,
+              integrator_name: str | None = None) -> StepTheory:
+    """Rebuild the damping-mode theory at a logged state.
+
+    Args:
+        spec: the run's ``MissionSpec``.
+        robot: its robot model.
+        q, v: (nq,), (nv,) the logged state.
+        step, t: where it was logged.
+        dt: step to analyse [s] (default the run's).
+        integrator_name: integrator to analyse (default the run's).
+    """
+    dt = spec.simulation.dt if dt is None else dt
+    name = spec.integrator.name if integrator_name is None else integrator_name
+    dyn = circumcentroidal(robot, q, v)
+    c = spec.controller.conditioning
+    gamma = conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor)
+    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
+    K, Dd = ctrl.gains(gamma)
+    R_We = dyn.oMcam.rotation
+    D = ctrl.damping_matrix(Dd, R_We)
+    M = dyn.M_breve
+    K_lin = linear_stiffness(K, R_We)
+    nb = M.shape[0]
+    run_map = get_integrator(name, **(spec.integrator.options if name == spec.integrator.name else {}))
+    imex = get_integrator("imex_euler")
+    mu = eigh(D, M, eigvals_only=True)  # all rates, ascending (generalized symmetric problem)
+    return StepTheory(
+        step=step, t=t, s_min_G=dyn.s_min_G, gamma=gamma, mu=mu, dt=dt,
+        map_run=dominant_eigen(run_map.error_map(M, D, K_lin, dt), nb),
+        map_imex=dominant_eigen(imex.error_map(M, D, K_lin, dt), nb),
+        M_breve=M, D_breve=D,
+    )
