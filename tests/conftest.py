@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -9,6 +11,7 @@ import pytest
 from breve.dynamics import circumcentroidal
 from breve.model import load_robot
 
+SPECS = Path(__file__).resolve().parents[1] / "specs"
 ROBOT_NAMES = ("ur3_box", "ur5_box")
 N_STATES = 50
 
@@ -45,4 +48,28 @@ def random_states(robot, seed: int, n: int = N_STATES, **kw):
     return [random_state(robot, rng, **kw) for _ in range(n)]
 
 
-__all__ = ["random_state", "random_states", "pin"]
+def short(seconds: float) -> list[str]:
+    """Overrides that cut a mission to ``seconds`` of simulated time."""
+    return [f"simulation.duration={seconds}", "simulation.termination=duration"]
+
+
+@pytest.fixture(scope="session")
+def runs(tmp_path_factory):
+    """The three shipped specs, shortened, run once per test session (about 15 s).
+
+    ``legacy``: explicit Euler at dt 0.03 for 150 s (the ripple is fully developed after ~100 s);
+    ``dt010``: explicit at dt 0.01 for 100 s; ``imex``: the reference mission for 150 s.
+    """
+    import breve
+    from breve.sim.loop import StabilityWarning
+
+    base = tmp_path_factory.mktemp("missions")
+    out = {}
+    with pytest.warns(StabilityWarning, match=r"dt \* mu_max = 3\.8"):
+        out["legacy"] = breve.run(SPECS / "legacy_explicit.yaml", out=base / "legacy", overrides=short(150))
+    out["dt010"] = breve.run(SPECS / "omega_ripple_dt010.yaml", out=base / "dt010", overrides=short(100))
+    out["imex"] = breve.run(SPECS / "inspection.yaml", out=base / "imex", overrides=short(150))
+    return out
+
+
+__all__ = ["SPECS", "random_state", "random_states", "pin", "short"]

@@ -9,10 +9,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SPECS
+from conftest import short as _short
 from tolerance import within
 
 import breve
@@ -20,39 +21,12 @@ from breve.cli import main
 from breve.runlog import open_run
 from breve.sim.loop import StabilityWarning
 
-SPECS = Path(__file__).resolve().parents[1] / "specs"
-
-
-def _short(seconds: float) -> list[str]:
-    return [f"simulation.duration={seconds}", "simulation.termination=duration"]
-
-
-def lag1(x: np.ndarray) -> float:
-    """Lag-1 correlation coefficient corr(x_k, x_(k+1)): +1 smooth, -1 period 2.
-
-    The coefficient, not the classical autocorrelation sum(x_k x_(k+1)) / sum(x_k^2): on a growing
-    geometric period-2 sequence the latter reads 1/rho (e.g. -0.35 at rho = -2.84), the former -1.
-    """
-    return float(np.corrcoef(x[:-1], x[1:])[0, 1])
-
 
 def dominant_lag1(signal: np.ndarray) -> float:
-    """Lag-1 autocorrelation of the signal's dominant SVD direction over a window."""
-    X = signal - signal.mean(axis=0)
-    _, _, Vt = np.linalg.svd(X, full_matrices=False)
-    return lag1(X @ Vt[0])
+    """Lag-1 correlation of the signal's dominant SVD direction (the diagnostics' definition)."""
+    from breve.diagnostics import direction_evidence
 
-
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """The three shipped specs, shortened, run once for the module."""
-    base = tmp_path_factory.mktemp("missions")
-    out = {}
-    with pytest.warns(StabilityWarning, match=r"dt \* mu_max = 3\.8"):
-        out["legacy"] = breve.run(SPECS / "legacy_explicit.yaml", out=base / "legacy", overrides=_short(150))
-    out["dt010"] = breve.run(SPECS / "omega_ripple_dt010.yaml", out=base / "dt010", overrides=_short(100))
-    out["imex"] = breve.run(SPECS / "inspection.yaml", out=base / "imex", overrides=_short(150))
-    return out
+    return direction_evidence(signal).dominant_lag1
 
 
 def test_shipped_specs_complete_and_log_every_step(runs):

@@ -153,6 +153,50 @@ def run_cmd(
         raise typer.Exit(code)
 
 
+def diagnose_command(run_dir: str, window: str | None = None, signal: str = "v_breve", as_json: bool = False,
+                     causal: bool = False) -> int:
+    """``breve diagnose``: print the seed's evidence table for a run (and the causal test)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from breve import diagnostics
+
+    win = diagnostics.parse_window(window)
+    if causal:
+        res = diagnostics.causal(run_dir, win, signal)
+        if as_json:
+            typer.echo(json.dumps({"diagnosis": res.original.to_json(), "causal": res.to_json()}, indent=2))
+            return EXIT_OK
+        typer.echo(res.original.render())
+        t = Table(title=f"causal test: rerun below dt* (dt = {res.dt_below:g} s) and with imex_euler")
+        for col in ("evidence", f"original ({res.original.integrator}, dt {res.original.dt:g})",
+                    f"{res.below.integrator}, dt {res.dt_below:g}", f"imex_euler, dt {res.imex.dt:g}"):
+            t.add_column(col)
+        for row in res.rows():
+            t.add_row(*row)
+        Console().print(t)
+        typer.echo("lag-1 flip: " + ("yes: below dt* and with imex_euler the dominant direction is smooth"
+                                     if res.flipped else "no"))
+        return EXIT_OK
+    d = diagnostics.diagnose(run_dir, win, signal)
+    typer.echo(json.dumps(d.to_json(), indent=2) if as_json else d.render())
+    return EXIT_OK
+
+
+@app.command("diagnose")
+def diagnose_cmd(
+    run_dir: str = typer.Argument(..., help="A run directory written by `breve run`."),
+    window: str = typer.Option(None, "--window", help="Time window T0:T1 [s] (default: the scored window)."),
+    signal: str = typer.Option("v_breve", "--signal", help="Signal to analyse: v_breve or omega_b."),
+    as_json: bool = typer.Option(False, "--json", help="Print the diagnosis as JSON."),
+    causal: bool = typer.Option(False, "--causal", help="Also rerun below dt* and with imex_euler and compare."),
+) -> None:
+    """Diagnose a run: is its ripple a discretisation artefact? (the seed's four lines of evidence)"""
+    code = diagnose_command(run_dir, window, signal, as_json, causal)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.callback()
 def _root() -> None:
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""

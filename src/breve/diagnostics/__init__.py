@@ -1,10 +1,22 @@
 """Diagnostics: prove or refute a numerical ripple from a run directory (the seed's evidence)."""
 
-from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, diagnose, parse_window
+from breve.diagnostics.causal import CausalResult, causal, causal_step
+from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, classify, diagnose, parse_window
 from breve.diagnostics.signals import DirectionEvidence, JumpStats, direction_evidence, jump_stats, lag1
-from breve.diagnostics.theory import MapEigen, StepTheory, dominant_eigen, linear_stiffness, theory_at
+from breve.diagnostics.theory import (
+    MapEigen,
+    StepTheory,
+    dominant_eigen,
+    linear_stiffness,
+    theory_at,
+    theory_from_matrices,
+)
 
 __all__ = [
+    "CausalResult",
+    "causal",
+    "causal_step",
+    "classify",
     "SIGNALS",
     "VERDICTS",
     "Diagnosis",
@@ -21,4 +33,5 @@ __all__ = [
     "linear_stiffness",
     "parse_window",
     "theory_at",
+    "theory_from_matrices",
 ]

@@ -172,7 +172,8 @@ def _gamma_direction(dyn, direction: np.ndarray, signal: str) -> dict:
     return {"index": i, "singular_value": float(s[i]), "abs_cos": float(cos[i])}
 
 
-def _verdict(lag: float, th: StepTheory, implicit: bool, integrator: str) -> tuple[str, str]:
+def classify(lag: float, th: StepTheory, implicit: bool, integrator: str) -> tuple[str, str]:
+    """(verdict, reason) from the data's dominant lag-1 and the theory (see the module docstring)."""
     ev = th.map_run.value
     unstable_map = abs(ev) > 1.0
     if lag < PERIOD2_LAG1 and th.dt_mu_max > 2.0 and not implicit and th.map_run.is_real and ev.real < -1.0:
@@ -248,7 +249,7 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     diff = max(abs(circumcentroidal(robot, q[i], v[i]).s_min_G - float(logged[i])) for i in check)
 
     integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
-    verdict, reason = _verdict(data.dominant_lag1, th, integrator.implicit_damping, integrator.name)
+    verdict, reason = classify(data.dominant_lag1, th, integrator.implicit_damping, integrator.name)
     return Diagnosis(
         run_dir=run_dir, signal=signal, integrator=integrator.name, dt=spec.simulation.dt,
         window=(float(t[idx[0]]), float(t[idx[-1]]), int(mask.sum())), data=data,

@@ -95,9 +95,31 @@ def linear_stiffness(K_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
     return J_x.T @ (K_diag[:, None] * J_x)
 
 
+def theory_from_matrices(M: np.ndarray, D: np.ndarray, K_lin: np.ndarray, dt: float, integrator: str = "explicit_euler",
+                         options: dict | None = None, step: int = -1, t: float = float("nan"),
+                         s_min_G: float = float("nan"), gamma: float = 1.0) -> StepTheory:
+    """Damping rates and discrete maps of the closed loop ``x' = e, M e' = -D e - K_lin x``.
+
+    Args:
+        M, D, K_lin: (nb, nb) reduced inertia, damping, linearised stiffness.
+        dt: step [s]; integrator, options: the integrator to analyse.
+        step, t, s_min_G, gamma: provenance of the matrices (informational).
+    """
+    nb = M.shape[0]
+    mu = eigh(D, M, eigvals_only=True)  # all rates, ascending (generalized symmetric problem)
+    stepper = get_integrator(integrator, **(options or {}))
+    imex = get_integrator("imex_euler")
+    return StepTheory(
+        step=step, t=t, s_min_G=s_min_G, gamma=gamma, mu=mu, dt=dt,
+        map_run=dominant_eigen(stepper.error_map(M, D, K_lin, dt), nb),
+        map_imex=dominant_eigen(imex.error_map(M, D, K_lin, dt), nb),
+        M_breve=M, D_breve=D,
+    )
+
+
 def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt: float | None = None,
               integrator_name: str | None = None) -> StepTheory:
-    """Rebuild the damping-mode theory at a logged state.
+    """Rebuild the damping-mode theory at a logged state of a run.
 
     Args:
         spec: the run's ``MissionSpec``.
@@ -116,15 +138,6 @@ def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt
     K, Dd = ctrl.gains(gamma)
     R_We = dyn.oMcam.rotation
     D = ctrl.damping_matrix(Dd, R_We)
-    M = dyn.M_breve
-    K_lin = linear_stiffness(K, R_We)
-    nb = M.shape[0]
-    run_map = get_integrator(name, **(spec.integrator.options if name == spec.integrator.name else {}))
-    imex = get_integrator("imex_euler")
-    mu = eigh(D, M, eigvals_only=True)  # all rates, ascending (generalized symmetric problem)
-    return StepTheory(
-        step=step, t=t, s_min_G=dyn.s_min_G, gamma=gamma, mu=mu, dt=dt,
-        map_run=dominant_eigen(run_map.error_map(M, D, K_lin, dt), nb),
-        map_imex=dominant_eigen(imex.error_map(M, D, K_lin, dt), nb),
-        M_breve=M, D_breve=D,
-    )
+    options = spec.integrator.options if name == spec.integrator.name else {}
+    return theory_from_matrices(dyn.M_breve, D, linear_stiffness(K, R_We), dt, name, options,
+                                step=step, t=t, s_min_G=dyn.s_min_G, gamma=gamma)
