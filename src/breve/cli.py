@@ -197,6 +197,69 @@ def diagnose_cmd(
         raise typer.Exit(code)
 
 
+def stability_command(source: str, samples: int = 400, seed: int = 0, out: str | None = None,
+                      as_json: bool = False) -> int:
+    """``breve stability``: dt * mu_max over sampled arm configurations (and along a run)."""
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from breve.diagnostics import stability_map as sm
+    from breve.runlog import open_run
+    from breve.spec import load_spec
+
+    src = Path(source)
+    reader = None
+    if src.is_dir():
+        reader = open_run(src)
+        spec = load_spec(reader.spec)
+    else:
+        spec = load_spec(src)
+    sets = [sm.sample_configurations(spec, samples, seed)]
+    if reader is not None:
+        sets.append(sm.from_run(reader, spec.simulation.dt))
+    out_dir = Path(out) if out else (src / "stability" if reader is not None else Path(f"stability-{spec.name}"))
+    fig = sm.stability_figure(sets, out_dir / "dt_mu_max.png")
+    result = {"spec": spec.name, "dt": spec.simulation.dt, "integrator": spec.integrator.name,
+              "figure": str(fig), "sets": [s.summary() for s in sets]}
+    (out_dir / "stability.json").write_text(json.dumps(result, indent=2) + "\n")
+    if as_json:
+        typer.echo(json.dumps(result, indent=2))
+        return EXIT_OK
+    console = Console()
+    for s in sets:
+        t = Table(title=f"dt * mu_max at dt = {s.dt:g} s over {s.source} (n = {len(s.mu_max)})")
+        for col in ("s_min_G", "n", "median dt*mu", "max dt*mu", "min dt* [s]", "frac > 2"):
+            t.add_column(col, justify="right")
+        for row in s.table():
+            t.add_row(row["s_min_G"], str(row["n"]), f"{row['dt_mu_max_median']:.3f}", f"{row['dt_mu_max_max']:.3f}",
+                      f"{row['critical_dt_min']:.5f}", f"{row['frac_above_2']:.2f}")
+        console.print(t)
+        summ = s.summary()
+        line = f"{s.source}: max dt*mu_max {summ['dt_mu_max_max']:.3f}, min dt* {summ['critical_dt_min']:.5f} s, " \
+               f"{100 * summ['frac_above_2']:.1f}% of states past the explicit limit"
+        if "first_crossing_t" in summ:
+            line += f", first crossing at t = {summ['first_crossing_t']:.2f} s"
+        typer.echo(line)
+    typer.echo(f"figure: {fig}")
+    return EXIT_OK
+
+
+@app.command("stability")
+def stability_cmd(
+    source: str = typer.Argument(..., help="A mission spec YAML, or a run directory (adds the mission's trace)."),
+    samples: int = typer.Option(400, "--samples", help="Number of sampled arm configurations."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the configuration sampler."),
+    out: str = typer.Option(None, "--out", help="Folder for the figure and JSON."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """Where does dt cross explicit damping's limit dt* = 2 / mu_max? (table and figure)"""
+    code = stability_command(source, samples, seed, out, as_json)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.callback()
 def _root() -> None:
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""

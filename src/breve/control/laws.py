@@ -59,10 +59,10 @@ def attitude_error(R_W_actual: np.ndarray, R_W_desired: np.ndarray) -> tuple[np.
 
 
 def angle_between_deg(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle between two unit vectors [deg]: ``2 asin(|a - b| / 2)``, accurate near 0 where
-    ``acos(a . b)`` loses half the digits."""
-    d = a - b
-    return math.degrees(2.0 * math.asin(min(math.sqrt(float(d @ d)) / 2.0, 1.0)))
+    """Angle between two unit vectors [deg]: ``2 atan2(|a - b|, |a + b|)``, accurate near 0 and
+    near 180 deg, where ``acos(a . b)`` loses half the digits."""
+    d, s = a - b, a + b
+    return math.degrees(2.0 * math.atan2(math.sqrt(float(d @ d)), math.sqrt(float(s @ s))))
 
 
 def com_force(mass, p_c, v_c, p_cd, v_cd, a_cd, K, D, F_max) -> tuple[np.ndarray, bool]:

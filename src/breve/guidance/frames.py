@@ -101,4 +101,10 @@ def aim_frames(bus_frames: np.ndarray, axis_W: np.ndarray) -> np.ndarray:
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
     R = np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
     R[~turn] = np.eye(3)
+    # Exactly opposite (z x a = 0, z . a < 0): any half turn about an axis normal to z will do;
+    # take the bus x axis.
+    flip = ~turn & (c < 0)
+    if flip.any():
+        x = bus_frames[flip, :, 0]
+        R[flip] = 2.0 * x[:, :, None] * x[:, None, :] - np.eye(3)
     return R @ bus_frames

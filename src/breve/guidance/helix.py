@@ -5,7 +5,9 @@ With u in [0, 1], polar angle ``theta = pi u`` and azimuth ``phi = 2 pi N u``:
     p(u) = R_tilt R [sin(theta) cos(phi), sin(theta) sin(phi), cos(theta)]          (1)
 
 ``R_tilt`` rotates the polar axis about world x by the spec's tilt. The path is tabulated on a
-fine grid of u; the arc length s(u) is the cumulative chord length, and s -> u is interpolated.
+fine grid of u; the arc length s(u) is integrated with Simpson's rule per interval, and s -> u
+is a cubic Hermite interpolation with the exact slopes du/ds = 1 / |p_u| at the nodes (linear
+interpolation would leave |dp/ds| off 1 by ~3e-4 inside an interval).
 Derivatives are analytic in u and converted to arc length with du/ds = 1 / |p_u|:
 
     t = p_s = p_u / |p_u|,      p_ss = (p_uu - (t . p_uu) t) / |p_u|^2                 (2)
@@ -58,14 +60,22 @@ class Helix:
         self.R_tilt = _rot_x(tilt)
         u = np.linspace(0.0, 1.0, samples)
         pts = self._p(u)
-        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        speed = self._speed(u)
+        mid = self._speed(0.5 * (u[:-1] + u[1:]))
+        seg = np.diff(u) / 6.0 * (speed[:-1] + 4.0 * mid + speed[1:])  # Simpson per interval
         self.u_table = u
         self.s_table = np.concatenate([[0.0], np.cumsum(seg)])
+        self.du_ds = 1.0 / speed
         self.points_W = pts
         self.length = float(self.s_table[-1])
 
     def _angles(self, u):
         return np.pi * u, 2.0 * np.pi * self.revolutions * u
+
+    def _speed(self, u: np.ndarray) -> np.ndarray:
+        """|dp/du| on an array of u (the tilt does not change lengths)."""
+        th = np.pi * u
+        return self.radius * np.sqrt(np.pi**2 + (2.0 * np.pi * self.revolutions * np.sin(th)) ** 2)
 
     def _p(self, u: np.ndarray) -> np.ndarray:
         th, ph = self._angles(np.asarray(u, dtype=float))
@@ -90,7 +100,16 @@ class Helix:
         return R @ p, R @ p_u, R @ p_uu
 
     def u_of_s(self, s: float) -> float:
-        return float(np.interp(s, self.s_table, self.u_table))
+        """u at arc length s: cubic Hermite on the table with exact node slopes du/ds."""
+        st = self.s_table
+        i = int(st.searchsorted(s, side="right")) - 1
+        i = 0 if i < 0 else min(i, len(st) - 2)
+        h = st[i + 1] - st[i]
+        x = (s - st[i]) / h
+        x2, x3 = x * x, x * x * x
+        u0, u1 = self.u_table[i], self.u_table[i + 1]
+        return float((2 * x3 - 3 * x2 + 1) * u0 + (x3 - 2 * x2 + x) * h * self.du_ds[i]
+                     + (-2 * x3 + 3 * x2) * u1 + (x3 - x2) * h * self.du_ds[i + 1])
 
     def at(self, s: float) -> HelixPoint:
         """Position, tangent and curvature vector at arc length ``s`` (clamped to the path)."""

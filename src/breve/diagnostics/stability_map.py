@@ -1,0 +1,137 @@
+"""Where does a step cross explicit damping's limit? ``dt * mu_max`` over a mission and over the arm.
+
+``mu_max = max eig(M_breve^-1 D_breve)`` depends on the configuration (through M_breve) and on
+the gains after the conditioning ramp (through D_breve). Two views:
+
+* along a run: the logged ``dt_mu_max`` against time and ``s_min_G``;
+* over sampled arm configurations: joint angles drawn uniformly in [-pi, pi) (seeded
+  ``numpy.random.Generator``), bus at the identity, rates rebuilt with the spec's gains.
+
+Both are tabulated against bins of ``s_min_G`` and drawn as one figure (Agg backend).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import eigh
+
+from breve.control import CoordinatedController, conditioning_ramp
+from breve.dynamics import circumcentroidal
+from breve.model import load_robot
+
+S_MIN_BINS = (0.0, 0.01, 0.025, 0.05, 0.1, 0.2, np.inf)
+
+
+@dataclass(frozen=True)
+class StabilitySamples:
+    """Damping rates over a set of states.
+
+    Attributes:
+        source: "configurations" or "run".
+        s_min_G: (n,) smallest singular value of Gamma.
+        mu_max: (n,) fastest damping rate [1/s].
+        dt: the step judged [s].
+        t: (n,) time [s] for a run, None for sampled configurations.
+    """
+
+    source: str
+    s_min_G: np.ndarray
+    mu_max: np.ndarray
+    dt: float
+    t: np.ndarray | None = None
+
+    @property
+    def dt_mu_max(self) -> np.ndarray:
+        return self.dt * self.mu_max
+
+    @property
+    def critical_dt(self) -> np.ndarray:
+        return 2.0 / self.mu_max
+
+    def table(self) -> list[dict]:
+        """One row per s_min_G bin: count, median and max dt*mu_max, min dt*, fraction above 2."""
+        rows = []
+        for lo, hi in zip(S_MIN_BINS[:-1], S_MIN_BINS[1:]):
+            m = (self.s_min_G >= lo) & (self.s_min_G < hi)
+            if not m.any():
+                continue
+            x = self.dt_mu_max[m]
+            rows.append({"s_min_G": f"[{lo:g}, {hi:g})", "n": int(m.sum()), "dt_mu_max_median": float(np.median(x)),
+                         "dt_mu_max_max": float(x.max()), "critical_dt_min": float(self.critical_dt[m].min()),
+                         "frac_above_2": float((x > 2.0).mean())})
+        return rows
+
+    def summary(self) -> dict:
+        above = self.dt_mu_max > 2.0
+        out = {"source": self.source, "dt": self.dt, "n": int(len(self.mu_max)),
+               "dt_mu_max_max": float(self.dt_mu_max.max()), "critical_dt_min": float(self.critical_dt.min()),
+               "frac_above_2": float(above.mean()), "bins": self.table()}
+        if self.t is not None and above.any():
+            out["first_crossing_t"] = float(self.t[np.argmax(above)])
+        return out
+
+
+def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> StabilitySamples:
+    """mu_max over ``n`` random arm configurations with the spec's gains (after the ramp)."""
+    robot = robot or load_robot(spec.robot.model, bus_frame=spec.robot.bus_frame, ee_frame=spec.robot.ee_frame,
+                                camera_frame=spec.robot.camera_frame)
+    rng = np.random.default_rng(seed)
+    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
+    c = spec.controller.conditioning
+    data = robot.create_data()
+    s_min, mu = np.empty(n), np.empty(n)
+    v = np.zeros(robot.nv)
+    for i in range(n):
+        q = robot.q_nominal.copy()
+        q[7:] = rng.uniform(-np.pi, np.pi, robot.n_arm)
+        dyn = circumcentroidal(robot, q, v, data)
+        K, Dd = ctrl.gains(conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor))
+        D = ctrl.damping_matrix(Dd, dyn.oMcam.rotation)
+        s_min[i] = dyn.s_min_G
+        mu[i] = eigh(D, dyn.M_breve, eigvals_only=True)[-1] if not dyn.singular else np.inf
+    keep = np.isfinite(mu)
+    return StabilitySamples("configurations", s_min[keep], mu[keep], spec.simulation.dt)
+
+
+def from_run(reader, dt: float) -> StabilitySamples:
+    """The logged ``dt_mu_max`` of a run, as rates."""
+    return StabilitySamples("run", np.asarray(reader.signal("s_min_G")), np.asarray(reader.signal("dt_mu_max")) / dt,
+                            dt, t=np.asarray(reader.signal("t")))
+
+
+def stability_figure(samples: list[StabilitySamples], path: Path) -> Path:
+    """Scatter of dt*mu_max against s_min_G (and against time for a run), limit line at 2."""
+    from matplotlib.figure import Figure
+
+    run = next((s for s in samples if s.t is not None), None)
+    fig = Figure(figsize=(11, 4.2) if run is not None else (6, 4.2), dpi=100)
+    axes = fig.subplots(1, 2 if run is not None else 1, squeeze=False)[0]
+    ax = axes[0]
+    for s in samples:
+        ax.scatter(s.s_min_G, s.dt_mu_max, s=6, alpha=0.5, label=f"{s.source} ({len(s.mu_max)})")
+    ax.axhline(2.0, color="crimson", lw=1.2, label="explicit limit dt mu = 2")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("s_min(Gamma)")
+    ax.set_ylabel(f"dt * mu_max  (dt = {samples[0].dt:g} s)")
+    ax.set_title("damping stability number vs conditioning")
+    ax.legend(fontsize=8)
+    if run is not None:
+        ax2 = axes[1]
+        ax2.plot(run.t, run.dt_mu_max, lw=0.8)
+        ax2.axhline(2.0, color="crimson", lw=1.2)
+        ax2.fill_between(run.t, 2.0, run.dt_mu_max, where=run.dt_mu_max > 2.0, color="crimson", alpha=0.2,
+                         label="past the explicit limit")
+        ax2.set_xlabel("t [s]")
+        ax2.set_ylabel("dt * mu_max")
+        ax2.set_title("along the mission")
+        ax2.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, format="png")
+    tmp.replace(path)
+    return path
