@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import SPECS
 from tolerance import within
 
 from breve.cli import main
@@ -106,6 +107,7 @@ def test_imex_and_small_step_runs_read_no_ripple(runs):
 def test_omega_b_signal_and_json_form(runs, capsys):
     d = diagnose(runs["legacy"].run_dir, window=(100, 150), signal="omega_b")
     assert d.verdict == "discretisation artefact" and len(d.data.dominant_direction) == 3
+    capsys.readouterr()
     assert main(["diagnose", str(runs["legacy"].run_dir), "--window", "100:150", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"run_dir", "signal", "integrator", "dt", "window", "data", "theory", "mode_alignment",
@@ -125,3 +127,26 @@ def test_causal_rerun_flips_lag1(runs, tmp_path, capsys):
     # Reruns are reused, not redone, by a second call (same directories, same numbers).
     again = causal(runs["legacy"].run_dir, window=(100, 150), out=tmp_path / "causal")
     assert again.below.data.dominant_lag1 == res.below.data.dominant_lag1
+
+
+def test_stability_map_over_configurations_and_along_the_run(runs, tmp_path, capsys):
+    from breve.diagnostics import stability_map as sm
+    from breve.spec import load_spec
+
+    legacy = load_spec(SPECS / "legacy_explicit.yaml")
+    conf = sm.sample_configurations(legacy, n=60, seed=1)
+    # With the legacy gains the bus mode mu = D_b / I_bus = 128.7 1/s is the fastest everywhere:
+    # dt* does not depend on the arm (measured 0.015540 at every sample).
+    within("legacy dt* spread over configurations [s]", np.ptp(conf.critical_dt), 1e-9, measured=2.8e-16)
+    within("legacy dt* vs 2 / 128.7 [s]", abs(conf.critical_dt.min() - 2 / 128.7), 1e-4, measured=6.4e-7)
+    # With the reference camera damping (D_rot 0.2 N m s) the light wrist dominates and dt* shrinks
+    # with conditioning: well-conditioned configurations are the stiffest (measured 0.0018 s).
+    ref = sm.sample_configurations(load_spec(SPECS / "inspection.yaml"), n=60, seed=1)
+    assert ref.critical_dt.min() < 0.2 * conf.critical_dt.min()
+    capsys.readouterr()  # drop anything printed so far (RELTOL_SCALE=0 prints residuals)
+    assert main(["stability", str(runs["legacy"].run_dir), "--samples", "30", "--json", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    run_set = next(s for s in out["sets"] if s["source"] == "run")
+    assert run_set["frac_above_2"] == 1.0 and abs(run_set["dt_mu_max_max"] - 3.86) < 0.01
+    png = (tmp_path / "dt_mu_max.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
