@@ -92,6 +92,7 @@ class CoordinatedController:
         self.K_e = np.concatenate([_diag3(g_e.K_pos), _diag3(g_e.K_rot)])
         self.D_e = np.concatenate([_diag3(g_e.D_pos), _diag3(g_e.D_rot)])
         self._v_des_prev: np.ndarray | None = None
+        self._gains_cache: tuple[float, tuple[np.ndarray, np.ndarray]] = (float("nan"), (None, None))
 
     def gains(self, gamma: float) -> tuple[np.ndarray, np.ndarray]:
         """(K (nb,), D (nb,)) diagonal gains after the conditioning ramp ``gamma`` and the mode.
@@ -100,6 +101,8 @@ class CoordinatedController:
         ``controller.base.derate.gain`` is true; mode ``base`` has no camera stiffness and mode
         ``com`` no stiffness at all (damping stays, so the reduced motion is still damped).
         """
+        if gamma == self._gains_cache[0]:  # the ramp sits at 1 most of a mission
+            return self._gains_cache[1]
         k_bus = gamma if self.spec.base.derate.gain else 1.0
         K = np.concatenate([k_bus * self.K_b, gamma * self.K_e])
         D = np.concatenate([k_bus * self.D_b, gamma * self.D_e])
@@ -107,6 +110,9 @@ class CoordinatedController:
             K[3:] = 0.0
         elif self.spec.mode == "com":
             K[:] = 0.0
+        K.flags.writeable = False
+        D.flags.writeable = False
+        self._gains_cache = (gamma, (K, D))
         return K, D
 
     @staticmethod
@@ -153,9 +159,9 @@ class CoordinatedController:
             spec.com.K, spec.com.D, spec.com.F_max,
         )
 
-        eps_b, _, J_b = attitude_error(R_WB, ref.R_W_bd)
-        eps_e, _, J_e = attitude_error(R_We, ref.R_W_ed)
         R_err_b = ref.R_W_bd.T @ R_WB
+        eps_b, _, J_b = attitude_error(R_WB, ref.R_W_bd, R_err_b)
+        eps_e, _, J_e = attitude_error(R_We, ref.R_W_ed)
         omega_des_B = R_err_b.T @ ref.omega_bd_D
         x_pos = (dyn.oMcam.translation - dyn.com) - self.r_cam * ref.R_W_ed[:, 2]
         x = np.concatenate([eps_b, x_pos, eps_e])

@@ -43,16 +43,20 @@ def quaternion_error(R_err: np.ndarray) -> tuple[np.ndarray, float]:
     return eps, w
 
 
-def attitude_error(R_W_actual: np.ndarray, R_W_desired: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+def attitude_error(R_W_actual: np.ndarray, R_W_desired: np.ndarray,
+                   R_err: np.ndarray | None = None) -> tuple[np.ndarray, float, np.ndarray]:
     """Quaternion-error vector of an attitude and its rate Jacobian.
 
     With ``R_err = R_desired^T R_actual = (eta, eps)`` and the relative rate ``omega_rel`` in the
     *actual* body frame, ``d eps / dt = J omega_rel``, ``J = 0.5 (eta I + [eps]x)``.
 
+    Args:
+        R_err: ``R_desired^T R_actual`` if the caller already has it.
+
     Returns:
         (eps (3,), eta, J (3, 3)).
     """
-    eps, eta = quaternion_error(R_W_desired.T @ R_W_actual)
+    eps, eta = quaternion_error(R_W_desired.T @ R_W_actual if R_err is None else R_err)
     h, (x, y, z) = 0.5 * eta, 0.5 * eps
     J = np.array([[h, -z, y], [z, h, -x], [-y, x, h]])  # 0.5 (eta I + [eps]x), built in one go
     return eps, eta, J
