@@ -1,17 +1,82 @@
-"""Inspection targets. Today: an analytic sphere placeholder; meshes come with coverage."""
+"""Inspection targets: an analytic sphere, any triangle mesh file, the reference satellite.
+
+Every target is centred at the world origin (the orbit's centre) and offers
+
+* ``bounding_radius`` [m]: radius of the smallest origin-centred sphere holding it (the helix radius
+  is this plus the clearance);
+* ``aim_points(points_W)``: the camera aim point on the surface for each path point;
+* the triangle tables coverage needs: ``mesh`` (``trimesh.Trimesh``), ``triangle_areas`` (T,)
+  [m^2], ``triangle_centroids`` (T, 3) [m], ``total_area`` [m^2], ``n_triangles``, and
+  ``ray_caster`` (see :mod:`breve.inspection.raycast`).
+
+Aim points on a mesh (:meth:`MeshTarget.aim_points`):
+
+1. from each path point ``p_i`` cast a ray toward the origin; its first hit is ``x_i`` (a miss falls
+   back to the surface point closest to ``p_i``);
+2. smooth ``x_i`` along the path with a centred moving average of ``smooth_window`` samples (the
+   window shrinks symmetrically near the ends, so the end points are kept);
+3. re-project each smoothed point ``m_i`` onto the surface along the line of sight from ``p_i``:
+   the first hit of the ray ``p_i -> m_i`` (falling back to the surface point closest to ``m_i``).
+
+Step 3 keeps the smoothed *direction* ``p_i -> aim_i`` (the camera's optical axis in guidance)
+and puts the aim on a surface the camera can actually see from ``p_i``.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from breve.errors import SpecError
+from breve.inspection.raycast import closest_points, make_ray_caster
+from breve.inspection.satellite import make_reference_satellite
+
+MESH_KEY = "target.mesh"
+SPHERE_SUBDIVISIONS = 4          # icosphere of 5120 triangles for coverage on the sphere
+DEFAULT_SMOOTH_WINDOW = 151      # samples; ~0.35 m of a 20001-sample reference helix
+MESH_SUFFIXES = (".stl", ".obj", ".glb", ".gltf", ".ply", ".off")
+
+
+class _TriangleTables:
+    """Triangle attributes derived from ``self.mesh`` (cached; the mesh is never modified)."""
+
+    @cached_property
+    def triangle_areas(self) -> np.ndarray:
+        """(T,) triangle areas [m^2]."""
+        tri = self.mesh.triangles
+        return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+    @cached_property
+    def triangle_centroids(self) -> np.ndarray:
+        """(T, 3) triangle centroids [m]."""
+        return self.mesh.triangles.mean(axis=1)
+
+    @cached_property
+    def total_area(self) -> float:
+        """Surface area [m^2]."""
+        return float(self.triangle_areas.sum())
+
+    @property
+    def n_triangles(self) -> int:
+        return int(len(self.mesh.faces))
+
+    @cached_property
+    def ray_caster(self):
+        """First-hit ray caster on the mesh (Embree; NumPy with a warning if embreex is missing)."""
+        return make_ray_caster(self.mesh)
 
 
 @dataclass(frozen=True)
-class SphereTarget:
-    """A sphere of radius ``radius`` [m] centred at the world origin."""
+class SphereTarget(_TriangleTables):
+    """A sphere of radius ``radius`` [m] centred at the world origin.
+
+    Guidance uses the analytic sphere (``aim_points``); coverage uses an icosphere of 5120
+    triangles whose vertices lie on it (``mesh``; its area is 0.12 % below ``4 pi r^2``).
+    """
 
     radius: float
 
@@ -20,17 +85,238 @@ class SphereTarget:
         """Radius of the smallest origin-centred sphere holding the target [m]."""
         return self.radius
 
-    def aim_points(self, points_W: np.ndarray) -> np.ndarray:
-        """Surface points hit by rays cast from ``points_W`` (N, 3) toward the centre, (N, 3) [m]."""
+    @cached_property
+    def mesh(self) -> trimesh.Trimesh:
+        """The tessellated sphere used for coverage."""
+        return trimesh.creation.icosphere(subdivisions=SPHERE_SUBDIVISIONS, radius=self.radius)
+
+    @property
+    def watertight(self) -> bool:
+        return True
+
+    def aim_points(self, points_W: np.ndarray, smooth_window: int | None = None) -> np.ndarray:
+        """Surface points hit by rays cast from ``points_W`` (N, 3) toward the centre, (N, 3) [m].
+
+        ``smooth_window`` is accepted for interface compatibility and unused: radial hits on a
+        sphere are already smooth.
+        """
         p = np.asarray(points_W, dtype=float)
         return self.radius * p / np.linalg.norm(p, axis=-1, keepdims=True)
 
 
-def load_target(spec) -> SphereTarget:
-    """The target a ``TargetSpec`` names."""
-    if spec.mesh == "sphere":
+def _fail(source: str, what: str) -> SpecError:
+    return SpecError(f"target mesh {source!r} {what}", key=MESH_KEY)
+
+
+def validate_mesh_arrays(vertices, faces, source: str) -> tuple[np.ndarray, np.ndarray]:
+    """Check raw mesh arrays; return them as (V, 3) float64 and (T, 3) int64.
+
+    Raises:
+        SpecError (key ``target.mesh``), naming ``source``, if there are no vertices or faces,
+        a vertex is not finite, a face index is out of range, or the total area is degenerate.
+    """
+    V = np.asarray(vertices, dtype=float)
+    F = np.asarray(faces)
+    if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
+        raise _fail(source, f"has no vertices (vertex array of shape {V.shape}); is it a triangle mesh?")
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise _fail(source, f"has no triangles (face array of shape {F.shape}); export a triangle mesh")
+    if not np.issubdtype(F.dtype, np.integer):
+        raise _fail(source, f"has non-integer face indices (dtype {F.dtype})")
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise _fail(source, f"has {int(bad.sum())} non-finite vertices (first: index {i}, {V[i].tolist()}); "
+                            "repair or re-export the mesh")
+    if F.min() < 0 or F.max() >= len(V):
+        raise _fail(source, f"has face indices outside [0, {len(V) - 1}] (min {int(F.min())}, "
+                            f"max {int(F.max())}); the file is corrupt")
+    tri = V[F]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    extent = float(np.ptp(V, axis=0).max())
+    if not area > 1e-12 * max(extent, 1e-300) ** 2 or not area > 0.0:
+        raise _fail(source, f"has a degenerate surface (total area {area:.3e} m^2 for a {extent:.3e} m "
+                            "extent): every triangle is flat or collapsed")
+    return V, F.astype(np.int64)
+
+
+def _concatenate_scene(scene: trimesh.Scene) -> tuple[np.ndarray, np.ndarray]:
+    """All triangle geometry of a scene in world placement, as one (V, F) pair."""
+    verts, faces, offset = [], [], 0
+    for node in scene.graph.nodes_geometry:
+        transform, name = scene.graph[node]
+        geom = scene.geometry.get(name)
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue  # point clouds, paths: not surfaces
+        V = np.asarray(geom.vertices, dtype=float)
+        V = V @ np.asarray(transform)[:3, :3].T + np.asarray(transform)[:3, 3]
+        verts.append(V)
+        faces.append(np.asarray(geom.faces, dtype=np.int64) + offset)
+        offset += len(V)
+    if not verts:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    return np.concatenate(verts), np.concatenate(faces)
+
+
+def read_mesh_file(path: str | Path) -> trimesh.Trimesh:
+    """Load and validate a mesh file (STL, OBJ, GLB/glTF, PLY, OFF); scenes are concatenated.
+
+    Duplicate vertices are merged (STL stores each triangle's corners separately) so that
+    watertightness can be judged; nothing else is changed.
+
+    Raises:
+        SpecError (key ``target.mesh``) naming the file: missing, unreadable, empty or invalid.
+    """
+    path = Path(path)
+    source = str(path)
+    if not path.is_file():
+        what = "is a directory, not a mesh file" if path.is_dir() else "does not exist"
+        raise _fail(source, f"{what} (resolved to {path.resolve()}); give an STL, OBJ or GLB file, "
+                            "or 'sphere' or 'satellite'")
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise _fail(source, f"has an unsupported extension {suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
+    if path.stat().st_size == 0:
+        raise _fail(source, "is empty (0 bytes)")
+    try:
+        loaded = trimesh.load(source, file_type=suffix[1:], process=False)
+    except Exception as exc:  # trimesh raises many types (ValueError, IndexError, KeyError, ...)
+        raise _fail(source, f"cannot be read as {suffix[1:].upper()}: {type(exc).__name__}: {exc}") from exc
+    if isinstance(loaded, trimesh.Scene):
+        V, F = _concatenate_scene(loaded)
+    elif isinstance(loaded, trimesh.Trimesh):
+        V, F = loaded.vertices, loaded.faces
+    else:
+        raise _fail(source, f"holds a {type(loaded).__name__}, not a triangle mesh")
+    V, F = validate_mesh_arrays(V, F, source)
+    mesh = trimesh.Trimesh(V, F, process=False)
+    mesh.merge_vertices()
+    return mesh
+
+
+class MeshTarget(_TriangleTables):
+    """A triangle-mesh target centred at the world origin.
+
+    Args:
+        mesh: a ``trimesh.Trimesh`` (validated; not modified: a re-centred copy is made if asked).
+        name: label for messages and logs (a file name, ``"satellite"``).
+        recentre: translate the mesh so that its bounding-box centre is the origin.
+        smooth_window: default moving-average window of :meth:`aim_points` [samples].
+        backend: ray-casting backend, ``"auto"``, ``"embree"`` or ``"numpy"``.
+
+    Attributes:
+        mesh: the (possibly re-centred) mesh; offset_W: (3,) translation applied [m].
+        watertight: whether every edge is shared by exactly two faces (reported, not required).
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, name: str = "mesh", recentre: bool = False,
+                 smooth_window: int = DEFAULT_SMOOTH_WINDOW, backend: str = "auto"):
+        V, F = validate_mesh_arrays(mesh.vertices, mesh.faces, name)
+        offset = np.zeros(3)
+        if recentre:
+            offset = -0.5 * (V.min(axis=0) + V.max(axis=0))
+            mesh = trimesh.Trimesh(V + offset, F, process=False)
+        if int(smooth_window) < 1:
+            raise ValueError(f"smooth_window must be >= 1 sample, got {smooth_window}")
+        self.mesh = mesh
+        self.name = name
+        self.offset_W = offset
+        self.smooth_window = int(smooth_window)
+        self.watertight = bool(mesh.is_watertight)
+        self._backend = backend
+        self.n_aim_misses = 0          # rays toward the origin that missed in the last aim_points call
+        self.n_reproject_misses = 0    # re-projection rays that missed in the last aim_points call
+
+    @classmethod
+    def from_file(cls, path: str | Path, recentre: bool = False, **kwargs) -> MeshTarget:
+        """Load a target from an STL/OBJ/GLB file (see :func:`read_mesh_file`)."""
+        return cls(read_mesh_file(path), name=str(path), recentre=recentre, **kwargs)
+
+    @cached_property
+    def ray_caster(self):
+        return make_ray_caster(self.mesh, self._backend)
+
+    @cached_property
+    def bounding_radius(self) -> float:
+        """Largest vertex distance from the origin [m]."""
+        return float(np.linalg.norm(self.mesh.vertices, axis=1).max())
+
+    def closest_points(self, points_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(closest surface points (N, 3) [m], distances (N,) [m]) for points (N, 3)."""
+        q, d, _ = closest_points(self.mesh.vertices, self.mesh.faces, points_W)
+        return q, d
+
+    def _cast_or_closest(self, origins: np.ndarray, directions: np.ndarray, fallback: np.ndarray):
+        tri, t = self.ray_caster.first_hit(origins, directions)
+        unit = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        miss = tri < 0
+        out = origins + np.where(miss, 0.0, t)[:, None] * unit
+        if miss.any():
+            out[miss] = self.closest_points(fallback[miss])[0]
+        return out, int(miss.sum())
+
+    def aim_points(self, points_W: np.ndarray, smooth_window: int | None = None) -> np.ndarray:
+        """Camera aim points on the surface for path points ``points_W`` (N, 3), (N, 3) [m].
+
+        See the module docstring for the three steps. ``smooth_window`` [samples] overrides the
+        target's default; 1 disables smoothing (raw first hits toward the origin).
+        """
+        p = np.asarray(points_W, dtype=float).reshape(-1, 3)
+        r = np.linalg.norm(p, axis=1)
+        if not np.all(r > 0):
+            raise ValueError("aim_points: a path point is at the target centre (no direction toward it)")
+        w = self.smooth_window if smooth_window is None else int(smooth_window)
+        if w < 1:
+            raise ValueError(f"smooth_window must be >= 1 sample, got {w}")
+        hits, self.n_aim_misses = self._cast_or_closest(p, -p, p)
+        if w == 1 or len(p) < 3:
+            return hits
+        m = moving_average(hits, w)
+        sight = m - p
+        degenerate = np.linalg.norm(sight, axis=1) <= 1e-12
+        sight[degenerate] = -p[degenerate]
+        aims, self.n_reproject_misses = self._cast_or_closest(p, sight, m)
+        return aims
+
+
+def moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average along axis 0 of ``x`` (N, ...).
+
+    Sample i averages ``x[i-h_i : i+h_i+1]`` with ``h_i = min((window - 1) // 2, i, N - 1 - i)``:
+    the window stays centred and shrinks near the ends (the ends are kept exactly).
+    """
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    h = np.minimum(np.minimum((int(window) - 1) // 2, np.arange(n)), np.arange(n)[::-1])
+    c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
+    i = np.arange(n)
+    count = (2 * h + 1).reshape((-1,) + (1,) * (x.ndim - 1))
+    return (c[i + h + 1] - c[i - h]) / count
+
+
+class SatelliteTarget(MeshTarget):
+    """The procedural reference satellite (:func:`make_reference_satellite`), bus at the origin."""
+
+    def __init__(self, smooth_window: int = DEFAULT_SMOOTH_WINDOW, backend: str = "auto"):
+        super().__init__(make_reference_satellite(), name="satellite", smooth_window=smooth_window,
+                         backend=backend)
+
+
+def load_target(spec) -> SphereTarget | MeshTarget:
+    """The target a ``TargetSpec`` names.
+
+    Args:
+        spec: an object with ``mesh`` (str): ``"sphere"`` (analytic, radius ``spec.radius`` [m]),
+            ``"satellite"`` (the reference satellite; ``radius`` is ignored) or a mesh file path
+            (relative paths resolve against the working directory); and optionally ``recentre``
+            (bool, file meshes only: move the bounding-box centre to the origin).
+
+    Raises:
+        SpecError (key ``target.mesh``) for a missing, unreadable, empty or invalid mesh file.
+    """
+    name = spec.mesh
+    if name == "sphere":
         return SphereTarget(spec.radius)
-    raise SpecError(
-        f"mesh targets are not available yet (got {spec.mesh!r}); use 'sphere'",
-        key="target.mesh",
-    )
+    if name == "satellite":
+        return SatelliteTarget()
+    return MeshTarget.from_file(name, recentre=bool(getattr(spec, "recentre", False)))

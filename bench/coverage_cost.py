@@ -1,0 +1,146 @@
+"""Benchmark: cost of one coverage marking on the reference satellite (rays per second).
+
+    python bench/coverage_cost.py [--repeats 2000] [--out bench/results/coverage_cost.json]
+
+One marking = cast the camera's ray grid from a pose (Embree through trimesh), keep hits inside
+the depth band, bump the per-triangle counters. Timed with ``time.perf_counter_ns`` around each
+call after a warm-up; the median is robust to the noise of a shared machine. Reported:
+
+* ``mark``: the whole ``CoverageMap.mark`` from a typical pose -- the default camera (64 x 48 rays,
+  60 x 45 deg) 0.7 m from the surface, looking at the bus and a panel root;
+* ``cast``: the ray cast alone (``PinholeCamera.cast``) from the same pose, and Embree's own call
+  (``intersects_first``) inside it;
+* ``mission_pose``: ``mark`` from a desired camera pose of the reference helix around the satellite
+  (about 2 m from the bus: the clearance is measured from the panel tips);
+* ``numpy_fallback``: ``mark`` with the NumPy Moller-Trumbore caster (what runs without embreex).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from breve.inspection import CoverageMap, PinholeCamera, SatelliteTarget
+from breve.inspection.raycast import NumpyRayCaster
+
+SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
+
+
+def _median_ns(fn, repeats: int, warmup: int = 50) -> float:
+    for _ in range(min(warmup, repeats)):
+        fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter_ns()
+        fn()
+        samples.append(time.perf_counter_ns() - t0)
+    return float(statistics.median(samples))
+
+
+def look_at(eye: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """World-from-camera rotation with +z from ``eye`` to ``at`` and +x horizontal."""
+    z = (at - eye) / np.linalg.norm(at - eye)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def typical_pose(target, standoff: float = 0.7):
+    """Camera ``standoff`` metres off the surface point seen from direction (1, 0.6, 0.4)."""
+    u = np.array([1.0, 0.6, 0.4])
+    u /= np.linalg.norm(u)
+    _, t = target.ray_caster.first_hit(3.0 * u, -u)
+    aim = 3.0 * u - t[0] * u
+    eye = aim + standoff * u
+    return look_at(eye, aim), eye
+
+
+def mission_pose(target, s_fraction: float = 0.37):
+    """The desired camera pose of the reference mission's helix at a fraction of its length."""
+    from breve.guidance import MissionGuidance
+    from breve.spec import load_spec
+
+    guidance = MissionGuidance(target, load_spec(SPEC).guidance)
+    ref = guidance._reference(0.0, s_fraction * guidance.length, 0.0, 0.0)
+    return ref.R_W_ed, ref.p_ed_W
+
+
+def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
+    target = SatelliteTarget()
+    cam = PinholeCamera()
+    R, p = typical_pose(target)
+    cover = CoverageMap(target)
+    n = cam.n_rays
+
+    t_mark = _median_ns(lambda: cover.mark(cam, R, p), repeats)
+    counted = cover.last_rays_counted
+    t_cast = _median_ns(lambda: cam.cast(target, R, p), repeats)
+    origin, d = cam.rays_W(R, p)
+    o = np.broadcast_to(origin, d.shape)
+    t_embree = _median_ns(lambda: target.ray_caster._intersector.intersects_first(o, d), repeats)
+
+    R_m, p_m = mission_pose(target)
+    t_mission = _median_ns(lambda: cover.mark(cam, R_m, p_m), repeats)
+    counted_mission = cover.last_rays_counted
+
+    slow = SatelliteTarget(backend="numpy")
+    assert isinstance(slow.ray_caster, NumpyRayCaster)
+    slow_cover = CoverageMap(slow)
+    t_numpy = _median_ns(lambda: slow_cover.mark(cam, R, p), fallback_repeats, warmup=2)
+
+    def rate(ns: float) -> float:
+        return round(n / (ns * 1e-9))
+
+    return {
+        "target": "reference_satellite",
+        "n_triangles": target.n_triangles,
+        "camera": {"h_fov_deg": cam.h_fov_deg, "v_fov_deg": cam.v_fov_deg, "n_rays_h": cam.n_rays_h,
+                   "n_rays_v": cam.n_rays_v, "near": cam.near, "far": cam.far},
+        "repeats": repeats,
+        "typical_pose": {"standoff_m": 0.7, "rays_counted": counted,
+                         "mark_us": round(t_mark / 1e3, 1), "mark_rays_per_s": rate(t_mark),
+                         "cast_us": round(t_cast / 1e3, 1), "cast_rays_per_s": rate(t_cast),
+                         "embree_call_us": round(t_embree / 1e3, 1), "embree_rays_per_s": rate(t_embree)},
+        "mission_pose": {"camera_to_origin_m": round(float(np.linalg.norm(p_m)), 3), "rays_counted": counted_mission,
+                         "mark_us": round(t_mission / 1e3, 1), "mark_rays_per_s": rate(t_mission)},
+        "numpy_fallback": {"repeats": fallback_repeats, "mark_us": round(t_numpy / 1e3, 1),
+                           "mark_rays_per_s": rate(t_numpy), "slowdown_vs_embree": round(t_numpy / t_mark, 1)},
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "trimesh": trimesh.__version__,
+        "machine": platform.machine(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=2000)
+    parser.add_argument("--fallback-repeats", type=int, default=20)
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "coverage_cost.json")
+    args = parser.parse_args()
+    r = run(args.repeats, args.fallback_repeats)
+    c, tp, mp, nf = r["camera"], r["typical_pose"], r["mission_pose"], r["numpy_fallback"]
+    print(f"reference satellite ({r['n_triangles']} triangles), camera {c['n_rays_h']}x{c['n_rays_v']} rays "
+          f"{c['h_fov_deg']}x{c['v_fov_deg']} deg, band [{c['near']}, {c['far']}] m; median of {r['repeats']}")
+    print(f"  mark at 0.7 m        {tp['mark_us']:8.1f} us  {tp['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
+          f"({tp['rays_counted']} rays counted)")
+    print(f"  cast alone           {tp['cast_us']:8.1f} us  {tp['cast_rays_per_s'] / 1e6:6.2f} M rays/s")
+    print(f"  Embree call alone    {tp['embree_call_us']:8.1f} us  {tp['embree_rays_per_s'] / 1e6:6.2f} M rays/s")
+    print(f"  mark, mission pose   {mp['mark_us']:8.1f} us  {mp['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
+          f"({mp['rays_counted']} rays counted)")
+    print(f"  NumPy fallback mark  {nf['mark_us']:8.1f} us  {nf['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
+          f"({nf['slowdown_vs_embree']}x slower)")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(r, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

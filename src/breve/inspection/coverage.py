@@ -1,0 +1,92 @@
+"""Surface coverage: which triangles of the target the camera has seen, weighted by area.
+
+A marking casts the camera's ray grid from one pose; every triangle hit by at least one ray
+(first hit, inside the depth band) is *seen in that marking*, and its counter goes up by one --
+once per marking, however many rays hit it. Then, with ``A_i`` the triangle areas and ``h_i`` the
+counters,
+
+    coverage = sum_{h_i >= 1} A_i / sum_i A_i,     coverage_twice = sum_{h_i >= 2} A_i / sum_i A_i   (1)
+
+(eq. 7.1 of the original system). A triangle counts whole once any ray hits it, so coverage is
+an area measure only to within the triangle size along the edge of the seen region; the ray
+pitch on the surface should be below half the triangle size so that no triangle inside the
+footprint is skipped. Deterministic: no randomness, order-independent sums.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class CoverageMap:
+    """Per-triangle seen counters of one target over a mission.
+
+    Args:
+        target: anything with ``ray_caster``, ``triangle_areas`` and ``total_area`` (a
+            ``MeshTarget``, ``SatelliteTarget`` or ``SphereTarget``).
+
+    Attributes:
+        n_marks: markings so far.
+        last_rays_counted: rays of the last marking whose hit counted (in the band).
+    """
+
+    def __init__(self, target):
+        self.target = target
+        self._areas = np.asarray(target.triangle_areas, dtype=float)
+        self._total = float(target.total_area)
+        self._counts = np.zeros(len(self._areas), dtype=np.int64)
+        self.n_marks = 0
+        self.last_rays_counted = 0
+
+    def mark(self, camera, R_W_cam: np.ndarray, p_W: np.ndarray) -> int:
+        """Cast ``camera`` from the pose ``(R_W_cam (3, 3), p_W (3,) [m])``; count what it sees.
+
+        Returns:
+            the number of triangles seen for the first time in this marking.
+        """
+        tri, _ = camera.cast(self.target, R_W_cam, p_W)
+        return self.mark_triangles(tri)
+
+    def mark_triangles(self, tri: np.ndarray) -> int:
+        """Count one marking from its per-ray triangle indices (``-1`` = nothing counted)."""
+        tri = np.asarray(tri)
+        seen = np.zeros(len(self._counts), dtype=bool)
+        seen[tri[tri >= 0]] = True  # once per marking, however many rays hit the triangle
+        new = int(np.count_nonzero(seen & (self._counts == 0)))
+        self._counts[seen] += 1
+        self.n_marks += 1
+        self.last_rays_counted = int(np.count_nonzero(tri >= 0))
+        return new
+
+    @property
+    def counts(self) -> np.ndarray:
+        """(T,) markings in which each triangle was seen (a read-only view)."""
+        view = self._counts.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def coverage(self) -> float:
+        """Area seen at least once / total area, eq. (1), in [0, 1]."""
+        return float(self._areas[self._counts >= 1].sum() / self._total)
+
+    @property
+    def coverage_twice(self) -> float:
+        """Area seen in at least two markings / total area, in [0, 1]."""
+        return float(self._areas[self._counts >= 2].sum() / self._total)
+
+    @property
+    def seen_area(self) -> float:
+        """Area seen at least once [m^2]."""
+        return float(self._areas[self._counts >= 1].sum())
+
+    @property
+    def unique_triangles(self) -> int:
+        """Triangles seen at least once."""
+        return int(np.count_nonzero(self._counts))
+
+    def reset(self) -> None:
+        """Forget every marking."""
+        self._counts[:] = 0
+        self.n_marks = 0
+        self.last_rays_counted = 0
