@@ -260,6 +260,35 @@ def stability_cmd(
         raise typer.Exit(code)
 
 
+def report_command(run_dir: str, out: str | None = None, window: str | None = None, signal: str = "v_breve",
+                   embed: bool = True) -> int:
+    """``breve report``: write a self-contained HTML (and Markdown) report of a run."""
+    from breve import diagnostics
+    from breve.diagnostics.report import write_report
+
+    paths = write_report(run_dir, out, diagnostics.parse_window(window), signal, embed=embed)
+    typer.echo(f"report: {paths.html}")
+    typer.echo(f"markdown: {paths.markdown}")
+    typer.echo(f"figures: {len(paths.figures)} in {paths.html.parent / 'figures'}")
+    for note in paths.notes:
+        typer.echo(f"note: {note}")
+    return EXIT_OK
+
+
+@app.command("report")
+def report_cmd(
+    run_dir: str = typer.Argument(..., help="A run directory written by `breve run`."),
+    out: str = typer.Option(None, "--out", help="Report folder (default RUN_DIR/report)."),
+    window: str = typer.Option(None, "--window", help="Diagnosis window T0:T1 [s]."),
+    signal: str = typer.Option("v_breve", "--signal", help="Diagnosed signal: v_breve or omega_b."),
+    link: bool = typer.Option(False, "--link", help="Link the figures instead of embedding them in the HTML."),
+) -> None:
+    """Write an HTML and Markdown report of a run: scorecard, ripple evidence, figures."""
+    code = report_command(run_dir, out, window, signal, embed=not link)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.callback()
 def _root() -> None:
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""

@@ -204,7 +204,9 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
 
     Args:
         run_dir: a breve run directory (complete, diverged or incomplete).
-        window: (t0, t1) [s]; default from ``metrics.window_start`` to the end of the log.
+        window: (t0, t1) [s]; default the later half of the scored window (from the midpoint
+            of ``metrics.window_start`` and the last logged time, to the end): a ripple that
+            grows into a limit cycle is judged on its developed part, not its onset.
         signal: ``"v_breve"`` (9-dim reduced velocity) or ``"omega_b"`` (bus rate).
         provenance_steps: number of evenly spaced steps whose s_min_G is rebuilt and compared.
 
@@ -221,8 +223,8 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     t = reader.signal("t")
     if len(t) < 3:
         raise DiagnosisError(f"{run_dir}: only {len(t)} logged steps; nothing to diagnose")
-    t0 = spec.metrics.window_start if window[0] is None else window[0]
     t1 = float(t[-1]) if window[1] is None else window[1]
+    t0 = 0.5 * (min(spec.metrics.window_start, t1) + t1) if window[0] is None else window[0]
     mask = (t >= t0) & (t <= t1)
     if mask.sum() < 3:
         t0 = float(t[0])  # short runs: fall back to the whole log rather than fail

@@ -1,0 +1,484 @@
+"""A run's report: header, scorecard, ripple evidence and figures, as Markdown and one HTML page.
+
+:func:`write_report` reads a run directory (complete, diverged, failed or incomplete), diagnoses it
+(:func:`breve.diagnostics.diagnose`), draws the figures of :mod:`breve.diagnostics.figures` and
+writes::
+
+    <out_dir>/                 default <run_dir>/report/
+      report.html              one page, inline CSS; the figures embedded (see below)
+      report.md                the same content in Markdown, figures linked relatively
+      figures/<name>.png       one PNG per figure (deterministic names, figures.FILE_NAMES)
+
+HTML figures: with ``embed=True`` (the default) each ``<img>`` carries its PNG as a base64
+``data:`` URI, so ``report.html`` alone is the whole report (it can be mailed or archived on its
+own); each image is also wrapped in a link to ``figures/<name>.png`` for the full-size file. With
+``embed=False`` the ``<img src>`` is the relative link ``figures/<name>.png`` (a lighter page that
+needs the folder beside it). Either way every image names its file in a ``data-figure`` attribute,
+and a tiny inline script sets ``<body data-images-loaded="<loaded>/<total>">`` after the page's
+``load`` event (an image counts as loaded when ``complete`` and ``naturalWidth > 0``), which a
+headless browser can read back.
+
+Publication: every file is written under a hidden temp name and moved into place with
+``os.replace``. The previous ``report.html`` and ``report.md`` are removed first and
+``report.html`` is published last, so a crash part-way leaves no complete-looking report beside
+figures of a different run: ``report.html`` present means the whole report is.
+
+A run that diverged, failed or is incomplete (its writer never closed it) still gets a report: a
+banner says so, the scorecard is taken from ``summary.json`` or, when the run wrote none,
+computed from the published steps, and parts that cannot be computed (no diagnosis with fewer
+than 3 steps, a figure whose signal was not logged) are replaced by a note saying why.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from breve.diagnostics.diagnose import SIGNALS, Diagnosis, DiagnosisError, diagnose
+from breve.diagnostics.figures import FIGURES, FILE_NAMES, FigureUnavailable, atomic_write
+from breve.errors import BreveError
+from breve.runlog import RunReader, open_run
+
+REPORT_DIR = "report"
+FIGURE_DIR = "figures"
+HTML_NAME = "report.html"
+MARKDOWN_NAME = "report.md"
+
+#: Figure key -> (title, caption).
+CAPTIONS: dict[str, tuple[str, str]] = {
+    "pose_errors": ("Pose errors",
+                    "Camera position error pe_err and CoM position error pc_err [m] against time; the shaded "
+                    "span precedes the scored window."),
+    "pointing": ("Pointing",
+                 "Bus pointing error z_b_err_deg and camera axis error z_e_err_deg [deg] against time."),
+    "coverage": ("Coverage growth", "Inspected surface fraction against time."),
+    "conditioning": ("Conditioning",
+                     "Smallest singular values of Gamma (s_min_G) and of the arm Jacobian (s_min_J), with the "
+                     "conditioning ramp gamma (right axis) and the ramp's thresholds on s_min_G."),
+    "stability": ("Damping stability number",
+                  "dt * mu_max logged each step; explicit damping is unstable above 2 (shaded). Under an "
+                  "integrator with implicit damping (imex_euler) the limit does not apply."),
+    "bus_rate": ("Bus rate over the diagnosis window",
+                 "Bus rate omega_b [rad/s] over the diagnosis window, a zoom on its last steps, and the "
+                 "diagnosed signal projected on its dominant SVD direction: a discretisation artefact "
+                 "alternates sign every step."),
+    "lag1": ("Lag-1 per SVD direction",
+             "Lag-1 correlation coefficient of the diagnosed signal projected on each SVD direction of the "
+             "window; bars below -0.5 (period-2) are red, above +0.5 (smooth) green."),
+}
+
+_STATUS_TEXT = {
+    "complete": "the run finished and closed its log",
+    "diverged": "the divergence guard stopped the run; the report covers the steps logged before it",
+    "failed": "the run stopped on an error; the report covers the steps logged before it",
+    "incomplete": ("the run's writer never closed it (it crashed, was killed, or is still running); "
+                   "the report covers the published steps only and is not final"),
+}
+
+
+@dataclass(frozen=True)
+class ReportPaths:
+    """What :func:`write_report` wrote.
+
+    Attributes:
+        html: ``report.html``.
+        markdown: ``report.md``.
+        figures: the PNGs drawn, in report order.
+        notes: one line per part left out (figure not drawn, no diagnosis, scorecard computed) and why.
+        verdict: the diagnosis verdict, or None when the run could not be diagnosed.
+    """
+
+    html: Path
+    markdown: Path
+    figures: list[Path]
+    notes: tuple[str, ...] = field(default=())
+    verdict: str | None = None
+
+
+@dataclass
+class _Content:
+    """Everything both renderers show, as plain strings (escaped by each renderer)."""
+
+    title: str
+    subtitle: str
+    status: str
+    status_text: str
+    facts: list[tuple[str, str]]
+    scorecard: dict | None
+    scorecard_source: str
+    diagnosis: Diagnosis | None
+    diagnosis_title: str
+    diagnosis_rows: list[tuple[str, str, str]]
+    figures: list[tuple[str, Path | None, str]]   # key, path or None, note when None
+    provenance: list[tuple[str, str]]
+    notes: list[str]
+
+
+# ---- gathering ---------------------------------------------------------------------------------
+
+def _fmt(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _scorecard(reader: RunReader) -> tuple[dict | None, str]:
+    summary = reader.summary or {}
+    card = summary.get("scorecard")
+    if isinstance(card, dict) and isinstance(card.get("rows"), list):
+        return card, "from summary.json"
+    try:
+        from breve.metrics import compute_scorecard
+        from breve.spec import load_spec
+
+        spec = load_spec(reader.spec)
+        card = compute_scorecard(reader, None, spec.metrics.gates, spec.metrics.window_start).to_json()
+    except (BreveError, ValueError, KeyError, TypeError) as exc:
+        return None, f"unavailable: the run wrote no summary.json and the scorecard cannot be computed ({exc})"
+    return card, f"computed from the {reader.n_steps} published steps (the run wrote no summary.json)"
+
+
+def _implicit_damping(reader: RunReader) -> bool | None:
+    try:
+        from breve.integrators import get_integrator
+
+        integ = reader.spec.get("integrator") or {}
+        return bool(get_integrator(integ["name"], **(integ.get("options") or {})).implicit_damping)
+    except (BreveError, KeyError, TypeError, ValueError, AttributeError):
+        return None
+
+
+def _diagnosis_rows(d: Diagnosis) -> tuple[str, list[tuple[str, str, str]]]:
+    """The rows of :meth:`Diagnosis.table` (so the report and ``breve diagnose`` always agree)."""
+    table = d.table()
+    cols = [[str(c) for c in col.cells] for col in table.columns]
+    rows = [tuple(col[i] if i < len(col) else "" for col in cols[:3]) for i in range(table.row_count)]
+    return str(table.title or ""), rows
+
+
+def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path) -> _Content:
+    m = reader.manifest
+    notes: list[str] = []
+    status = reader.status
+    status_text = _STATUS_TEXT.get(status, status)
+    err = reader.error
+    if err:
+        msg = err.get("message") or ", ".join(f"{k} {v}" for k, v in err.items())
+        kind = f"{err['type']}: " if err.get("type") else ""
+        status_text += f" ({kind}{msg})"
+    t = np.asarray(reader.signal("t")) if "t" in reader.signals() else np.zeros(0)
+    summary = reader.summary or {}
+    name = str(m.get("name") or run_dir.name)
+    facts = [
+        ("run directory", str(run_dir)),
+        ("status", status),
+        ("integrator", str(m.get("integrator", "?"))),
+        ("dt", f"{m['dt']:g} s" if isinstance(m.get("dt"), (int, float)) else "?"),
+        ("steps", f"{reader.n_steps}" + (" (published so far)" if status == "incomplete" else "")),
+        ("simulated time", f"{t[0]:.2f} to {t[-1]:.2f} s" if t.size else "none"),
+        ("robot", str(m.get("robot", "?"))),
+        ("seed", _fmt(m.get("seed"))),
+        ("wall time", f"{summary['wall_time_s']:.2f} s" if isinstance(summary.get("wall_time_s"), (int, float))
+         else "-"),
+        ("stability warning", _fmt(summary.get("stability_warned"))),
+        ("created / closed", f"{m.get('created', '?')} / {m.get('closed', 'not closed')}"),
+    ]
+
+    card, card_source = _scorecard(reader)
+    if card is None or "computed" in card_source:
+        notes.append(f"scorecard {card_source}")
+
+    diagnosis, diag_title, diag_rows = None, "", []
+    try:
+        diagnosis = diagnose(run_dir, window, signal)
+        diag_title, diag_rows = _diagnosis_rows(diagnosis)
+    except (BreveError, ValueError, np.linalg.LinAlgError) as exc:
+        notes.append(f"no diagnosis: {exc}")
+
+    figures: list[tuple[str, Path | None, str]] = []
+    for key, (func, needs_diagnosis) in FIGURES.items():
+        try:
+            if needs_diagnosis:
+                if diagnosis is None:
+                    raise FigureUnavailable("the run could not be diagnosed")
+                path = func(reader, fig_dir, diagnosis)
+            elif key == "stability":
+                path = func(reader, fig_dir, _implicit_damping(reader))
+            else:
+                path = func(reader, fig_dir)
+            figures.append((key, path, ""))
+        except FigureUnavailable as exc:
+            figures.append((key, None, str(exc)))
+            notes.append(f"figure {FILE_NAMES[key]} not drawn: {exc}")
+
+    prov = m.get("provenance") or {}
+    provenance = [(k, _fmt(v)) for k, v in prov.items()] if isinstance(prov, dict) else []
+    provenance.append(("spec_sha256", str(m.get("spec_sha256", "-"))))
+    provenance.append(("run-log format", f"{m.get('format', '?')} v{m.get('format_version', '?')}"))
+    facts_d = dict(facts)
+    subtitle = (f"{status}, {facts_d['integrator']}, dt {facts_d['dt']}, {reader.n_steps} steps, "
+                f"t {facts_d['simulated time']}")
+    return _Content(
+        title=f"breve run report: {name}", subtitle=subtitle, status=status, status_text=status_text, facts=facts,
+        scorecard=card, scorecard_source=card_source, diagnosis=diagnosis, diagnosis_title=diag_title,
+        diagnosis_rows=diag_rows, figures=figures, provenance=provenance, notes=notes,
+    )
+
+
+def _score_rows(card: dict) -> list[tuple[str, str, str, str, str, str]]:
+    rows = []
+    for r in card.get("rows", []):
+        op, lim = r.get("op"), r.get("limit")
+        limit = "" if op is None else f"{op} {lim:g}" if isinstance(lim, (int, float)) else f"{op} {lim}"
+        rows.append((str(r.get("label") or r.get("name", "?")), _fmt(r.get("value")), str(r.get("unit") or ""), limit,
+                     str(r.get("status", "?")).upper(), str(r.get("note") or "")))
+    return rows
+
+
+def _score_summary(card: dict) -> str:
+    w = card.get("window") or {}
+    start = w.get("start")
+    where = f"t >= {start:g} s" if isinstance(start, (int, float)) else "all steps"
+    overall = "PASS" if card.get("passed") else "FAIL"
+    return (f"overall: {overall} ({card.get('n_gated', '?')} gated, {card.get('n_failed', '?')} failed, "
+            f"{card.get('n_na', '?')} n/a); scored window {where}: {w.get('n_steps', '?')} of "
+            f"{w.get('n_total', '?')} steps")
+
+
+# ---- Markdown ----------------------------------------------------------------------------------
+
+_MD_ESCAPES = (
+    (re.compile(r"([\\|*`])"), r"\\\1"),    # backslash, table pipe, emphasis, code
+    (re.compile(r"<(?=[A-Za-z/!?])"), r"\\<"),  # what could open an HTML tag
+    (re.compile(r"\]\("), r"]\\("),           # what could close a link or image
+    (re.compile(r"&(?=#?\w+;)"), r"\\&"),      # what could be an entity
+)
+
+
+def _md(text: str) -> str:
+    """Escape text for a Markdown table cell or paragraph (kept readable as plain text: only what
+    Markdown would interpret inline is escaped)."""
+    out = str(text).replace("\n", " ")
+    for pattern, repl in _MD_ESCAPES:
+        out = pattern.sub(repl, out)
+    return out
+
+
+def _md_table(header: tuple[str, ...], rows) -> list[str]:
+    lines = ["| " + " | ".join(_md(h) for h in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_md(c) for c in row) + " |" for row in rows]
+    return lines
+
+
+def _render_markdown(c: _Content) -> str:
+    L = [f"# {_md(c.title)}", "", f"**{_md(c.subtitle)}**", ""]
+    if c.status != "complete":
+        L += [f"> **Run {_md(c.status.upper())}**: {_md(c.status_text)}", ""]
+    L += _md_table(("run", ""), c.facts) + [""]
+    L += ["## Scorecard", ""]
+    if c.scorecard is None:
+        L += [_md(f"Scorecard {c.scorecard_source}."), ""]
+    else:
+        L += _md_table(("gate", "value", "unit", "limit", "result", "note"), _score_rows(c.scorecard))
+        L += ["", _md(_score_summary(c.scorecard)) + f" ({_md(c.scorecard_source)}).", ""]
+    L += ["## Ripple diagnosis", ""]
+    if c.diagnosis is None:
+        L += [_md(next((n for n in c.notes if n.startswith("no diagnosis")), "no diagnosis")) + ".", ""]
+    else:
+        L += [_md(c.diagnosis_title), ""]
+        L += _md_table(("evidence", "value", "reads"), c.diagnosis_rows)
+        L += ["", f"**Verdict: {_md(c.diagnosis.verdict)}**: {_md(c.diagnosis.reason)}", ""]
+    L += ["## Figures", ""]
+    for key, path, note in c.figures:
+        title, caption = CAPTIONS[key]
+        if path is None:
+            L += [f"### {_md(title)}", "", f"*Not drawn ({_md(FILE_NAMES[key])}): {_md(note)}.*", ""]
+        else:
+            L += [f"### {_md(title)}", "", f"![{_md(title)}]({FIGURE_DIR}/{path.name})", "", _md(caption), ""]
+    L += ["## Provenance", ""]
+    L += _md_table(("item", "value"), c.provenance) + [""]
+    if c.notes:
+        L += ["Notes:", ""] + [f"- {_md(n)}" for n in c.notes] + [""]
+    return "\n".join(L)
+
+
+# ---- HTML --------------------------------------------------------------------------------------
+
+_CSS = """
+body { font-family: "DejaVu Sans", Helvetica, Arial, sans-serif; color: #222; margin: 0 auto; max-width: 1100px;
+       padding: 1.5em; line-height: 1.4; }
+h1 { font-size: 1.6em; margin-bottom: 0.2em; }
+.subtitle { font-size: 1.05em; color: #555; margin-top: 0; }
+h2 { border-bottom: 2px solid #ddd; padding-bottom: 0.2em; margin-top: 1.8em; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.92em; }
+th, td { border: 1px solid #ccc; padding: 0.3em 0.6em; text-align: left; vertical-align: top; }
+th { background: #f2f2f2; }
+table.evidence td:first-child { white-space: pre-wrap; }
+table.facts td.key { font-weight: bold; background: #f7f7f7; }
+td.num { text-align: right; font-family: "DejaVu Sans Mono", monospace; }
+.badge { display: inline-block; padding: 0.1em 0.6em; border-radius: 0.8em; color: #fff; font-weight: bold; }
+.s-complete { background: #2e7d32; } .s-diverged, .s-failed { background: #c62828; }
+.s-incomplete { background: #ef6c00; }
+.banner { border-left: 6px solid #c62828; background: #fdecea; padding: 0.6em 1em; margin: 1em 0; }
+.banner.s-incomplete-b { border-color: #ef6c00; background: #fff3e0; }
+tr.r-pass td.res { color: #2e7d32; font-weight: bold; } tr.r-fail td.res { color: #c62828; font-weight: bold; }
+tr.r-na td.res { color: #888; }
+.verdict { padding: 0.7em 1em; margin: 1em 0; border-radius: 4px; background: #eef3fb; border-left: 6px solid #1565c0; }
+.verdict.v-artefact { background: #fdecea; border-color: #c62828; }
+.verdict.v-none { background: #e8f5e9; border-color: #2e7d32; }
+figure { margin: 1.2em 0; } figure img { max-width: 100%; height: auto; border: 1px solid #ddd; }
+figcaption { font-size: 0.9em; color: #444; margin-top: 0.3em; }
+.missing { color: #8a6d3b; background: #fcf8e3; padding: 0.5em 1em; border-radius: 4px; }
+footer { margin-top: 2.5em; font-size: 0.85em; color: #555; border-top: 1px solid #ddd; padding-top: 1em; }
+"""
+
+# Sets <body data-images-loaded="loaded/total"> once the page has loaded (read by headless checks).
+_SCRIPT = """
+window.addEventListener("load", function () {
+  var imgs = Array.prototype.slice.call(document.querySelectorAll("img[data-figure]"));
+  var ok = imgs.filter(function (im) { return im.complete && im.naturalWidth > 0; }).length;
+  document.body.dataset.imagesLoaded = ok + "/" + imgs.length;
+});
+"""
+
+
+def _e(text) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _html_table(header, rows, num_cols=(), row_class=None, cell_class=None, table_class="") -> str:
+    out = [f'<table class="{_e(table_class)}">' if table_class else "<table>"]
+    if header:
+        out.append("<tr>" + "".join(f"<th>{_e(h)}</th>" for h in header) + "</tr>")
+    for row in rows:
+        cls = f' class="{_e(row_class(row))}"' if row_class else ""
+        cells = []
+        for i, cell in enumerate(row):
+            klass = ["num"] if i in num_cols else []
+            if cell_class and cell_class(i):
+                klass.append(cell_class(i))
+            attr = f' class="{" ".join(klass)}"' if klass else ""
+            cells.append(f"<td{attr}>{_e(cell)}</td>")
+        out.append(f"<tr{cls}>" + "".join(cells) + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _render_html(c: _Content, embed: bool) -> str:
+    H = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+         '<meta name="viewport" content="width=device-width, initial-scale=1">',
+         f"<title>{_e(c.title)}</title>", f"<style>{_CSS}</style>", "</head>",
+         f'<body data-status="{_e(c.status)}">',
+         f'<h1>{_e(c.title)} <span class="badge s-{_e(c.status)}">{_e(c.status)}</span></h1>',
+         f'<p class="subtitle">{_e(c.subtitle)}</p>']
+    if c.status != "complete":
+        extra = " s-incomplete-b" if c.status == "incomplete" else ""
+        H.append(f'<div class="banner{extra}" data-run-status="{_e(c.status)}"><strong>Run '
+                 f'{_e(c.status.upper())}</strong>: {_e(c.status_text)}</div>')
+    H.append(_html_table(None, c.facts, cell_class=lambda i: "key" if i == 0 else "", table_class="facts"))
+
+    H.append('<h2 id="scorecard">Scorecard</h2>')
+    if c.scorecard is None:
+        H.append(f'<p class="missing">Scorecard {_e(c.scorecard_source)}.</p>')
+    else:
+        H.append(_html_table(
+            ("gate", "value", "unit", "limit", "result", "note"), _score_rows(c.scorecard), num_cols=(1,),
+            row_class=lambda r: "r-" + r[4].lower().replace("/", ""), cell_class=lambda i: "res" if i == 4 else ""))
+        H.append(f"<p>{_e(_score_summary(c.scorecard))} ({_e(c.scorecard_source)}).</p>")
+
+    H.append('<h2 id="diagnosis">Ripple diagnosis</h2>')
+    if c.diagnosis is None:
+        note = next((n for n in c.notes if n.startswith("no diagnosis")), "no diagnosis")
+        H.append(f'<p class="missing">{_e(note)}.</p>')
+    else:
+        H.append(f"<p>{_e(c.diagnosis_title)}</p>")
+        H.append(_html_table(("evidence", "value", "reads"), c.diagnosis_rows, num_cols=(1,), table_class="evidence"))
+        v = c.diagnosis.verdict
+        vclass = {"discretisation artefact": "v-artefact", "no ripple": "v-none"}.get(v, "v-ct")
+        H.append(f'<div class="verdict {vclass}" data-verdict="{_e(v)}"><strong>Verdict: {_e(v)}</strong>: '
+                 f"{_e(c.diagnosis.reason)}</div>")
+
+    H.append('<h2 id="figures">Figures</h2>')
+    for key, path, note in c.figures:
+        title, caption = CAPTIONS[key]
+        name = FILE_NAMES[key]
+        if path is None:
+            H.append(f'<p class="missing" data-figure-missing="{_e(name)}"><strong>{_e(title)}</strong> '
+                     f"not drawn: {_e(note)}.</p>")
+            continue
+        rel = f"{FIGURE_DIR}/{path.name}"
+        src = "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii") if embed else rel
+        H.append(f'<figure id="fig-{_e(key)}"><a href="{_e(rel)}"><img src="{_e(src)}" data-figure="{_e(name)}" '
+                 f'alt="{_e(title)}"></a><figcaption><strong>{_e(title)}</strong> ({_e(name)}): '
+                 f"{_e(caption)}</figcaption></figure>")
+
+    H.append('<footer id="provenance"><h2>Provenance</h2>')
+    H.append(_html_table(("item", "value"), c.provenance))
+    if c.notes:
+        H.append("<p>Notes:</p><ul>" + "".join(f"<li>{_e(n)}</li>" for n in c.notes) + "</ul>")
+    H.append(f"<p>Figures {'embedded as base64 data URIs' if embed else 'linked from ' + FIGURE_DIR + '/'}; "
+             f"written by breve's report writer.</p></footer>")
+    H.append(f"<script>{_SCRIPT}</script>")
+    H += ["</body>", "</html>", ""]
+    return "\n".join(H)
+
+
+# ---- entry point -------------------------------------------------------------------------------
+
+def write_report(run_dir: str | Path, out_dir: str | Path | None = None,
+                 window: tuple[float | None, float | None] = (None, None), signal: str = "v_breve",
+                 embed: bool = True) -> ReportPaths:
+    """Write the report of a run directory (see the module docstring for the layout).
+
+    Args:
+        run_dir: a breve run directory (complete, diverged, failed or incomplete).
+        out_dir: where to write; default ``<run_dir>/report/``.
+        window: diagnosis window (t0, t1) [s], either side None for the default
+            (``metrics.window_start`` to the end of the log, as ``breve diagnose``).
+        signal: diagnosed signal, ``"v_breve"`` or ``"omega_b"``.
+        embed: embed the figures in ``report.html`` as base64 data URIs (True) or link them.
+
+    Returns:
+        :class:`ReportPaths`.
+
+    Raises:
+        DiagnosisError: unknown ``signal``.
+        RunLogError: ``run_dir`` is not a readable run directory.
+    """
+    if signal not in SIGNALS:
+        raise DiagnosisError(f"--signal must be one of {', '.join(SIGNALS)}, got {signal!r}")
+    run_dir = Path(run_dir)
+    reader = open_run(run_dir)
+    out = Path(out_dir) if out_dir is not None else run_dir / REPORT_DIR
+    fig_dir = out / FIGURE_DIR
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    html_path, md_path = out / HTML_NAME, out / MARKDOWN_NAME
+    # Unpublish the previous report first: from here until report.html is replaced, no
+    # complete-looking report sits beside figures that may already be this run's.
+    html_path.unlink(missing_ok=True)
+    md_path.unlink(missing_ok=True)
+
+    content = _gather(reader, run_dir, window, signal, fig_dir)
+    drawn = {p.name for _, p, _ in content.figures if p is not None}
+    for name in FILE_NAMES.values():   # stale figures of an earlier report
+        if name not in drawn:
+            (fig_dir / name).unlink(missing_ok=True)
+
+    atomic_write(md_path, _render_markdown(content).encode("utf-8"))
+    atomic_write(html_path, _render_html(content, embed).encode("utf-8"))   # last: the report is complete
+    return ReportPaths(
+        html=html_path, markdown=md_path, figures=[p for _, p, _ in content.figures if p is not None],
+        notes=tuple(content.notes), verdict=content.diagnosis.verdict if content.diagnosis else None,
+    )
+
+
+__all__ = ["CAPTIONS", "FIGURE_DIR", "HTML_NAME", "MARKDOWN_NAME", "REPORT_DIR", "ReportPaths", "write_report"]
