@@ -1,5 +1,7 @@
-# The reference inspection mission: UR3 on a compact bus circling the target on a pole-to-pole
-# helix, bus pointing inward, camera at 0.275 m from the system CoM, imex_euler at dt 0.03 s.
+# The reference inspection mission: UR3 on a compact bus circling the procedural reference
+# satellite (bus, two solar panels, antenna dish; bounding radius 1.83 m) on a pole-to-pole
+# helix 1 m outside it, bus pointing inward, camera 0.275 m from the system CoM looking at the
+# surface, imex_euler at dt 0.03 s. Gates: camera position error p99 < 0.2 m, coverage > 0.99.
 name: inspection
 simulation:
   dt: 0.03
@@ -9,8 +11,10 @@ simulation:
 robot:
   model: ur3_box
 target:
-  mesh: sphere
-  radius: 1.0
+  mesh: satellite
+inspection:
+  mark_every: 10
+  camera: {h_fov_deg: 60.0, v_fov_deg: 45.0, n_rays_h: 64, n_rays_v: 48, near: 0.05, far: 3.0}
 guidance:
   orbit:
     clearance: 1.0

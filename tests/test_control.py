@@ -553,3 +553,38 @@ def test_conditioning_ramp_scales_the_gains(mission, derate):
             np.testing.assert_array_equal(out.K_diag[:3], K_b)
             np.testing.assert_array_equal(out.D_diag[:3], D_b)
     within(f"ramped gains vs gamma * gains (derate.gain={derate})", worst, 1e-14, measured=9.3e-20)
+
+
+def test_camera_integral_accumulates_and_is_clamped():
+    """F_breve's camera-position block gains -K_i * clip(sum dt x_pos, +-limit) per step."""
+    import pinocchio as pin
+
+    from breve.control import CoordinatedController
+    from breve.dynamics import circumcentroidal
+    from breve.guidance import MissionGuidance
+    from breve.inspection import SphereTarget
+    from breve.model import load_robot
+    from breve.sim.initial import initial_state
+    from breve.spec import MissionSpec, load_spec
+
+    robot = load_robot("ur3_box")
+    spec = load_spec(MissionSpec(), ["controller.ee.integral.enabled=true", "controller.ee.integral.K_i=2.0",
+                                     "controller.ee.integral.limit=0.001"])
+    guidance = MissionGuidance(SphereTarget(1.0), spec.guidance)
+    ref = guidance.start()
+    q, v = initial_state(robot, ref, 0.275)
+    q = pin.integrate(robot.model, q, np.concatenate([np.zeros(6), 0.01 * np.ones(6)]))  # a pose error
+    dyn = circumcentroidal(robot, q, v)
+    with_i = CoordinatedController(spec.controller, 0.275)
+    without = CoordinatedController(load_spec(MissionSpec()).controller, 0.275)
+    dt = 0.03
+    base = without.compute(dyn, ref, dt).F_breve
+    I = np.zeros(3)
+    for _ in range(20):
+        out = with_i.compute(dyn, ref, dt)
+        I = np.clip(I + dt * out.x_tilde[3:6], -0.001, 0.001)
+        np.testing.assert_allclose(base[3:6] - out.F_breve[3:6], out.gamma * 2.0 * I, rtol=1e-9, atol=1e-15)
+    assert np.any(np.abs(I) == 0.001), "the clamp must bind within 20 steps of a mm-level error"
+    with_i.reset()
+    np.testing.assert_allclose(with_i.compute(dyn, ref, dt).F_breve[3:6] - base[3:6],
+                               -out.gamma * 2.0 * dt * out.x_tilde[3:6], rtol=1e-9, atol=1e-15)

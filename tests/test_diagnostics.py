@@ -93,7 +93,9 @@ def test_legacy_run_is_a_discretisation_artefact(runs):
     within("dt* [s] vs 2 / 128.7", abs(d.theory.critical_dt - 2 / 128.7), 1e-4, measured=6.4e-7)
     within("provenance |s_min_G rebuilt - logged|", d.provenance["max_abs_diff_s_min_G"], 1e-12, measured=0.0)
     # The ripple sits in a well-conditioned direction of Gamma, not its near-null one (seed: 0.77).
-    assert d.gamma_direction["singular_value"] > 0.3
+    assert d.gamma_direction["singular_value"] > 0.3  # measured 0.765
+    # The default window (the later half of the scored window) reaches the same verdict.
+    assert diagnose(runs["legacy"].run_dir).verdict == "discretisation artefact"
 
 
 def test_imex_and_small_step_runs_read_no_ripple(runs):

@@ -120,8 +120,8 @@ def test_nan_injected_mid_run_stops_the_run(tmp_path, monkeypatch):
     compute = CoordinatedController.compute
     calls = {"n": 0}
 
-    def poisoned(self, dyn, ref, dt):
-        out = compute(self, dyn, ref, dt)
+    def poisoned(self, dyn, ref, dt, *args):
+        out = compute(self, dyn, ref, dt, *args)
         calls["n"] += 1
         if calls["n"] == 120:
             out.F_breve[4] = np.nan

@@ -176,6 +176,11 @@ def test_a_crash_leaves_no_complete_looking_report_and_a_rewrite_drops_stale_fig
     assert not list(out.rglob("*.tmp"))
     monkeypatch.undo()
 
+    # The rewrite cannot draw the coverage figure, so the stale one must go.
+    def unavailable(*_args, **_kw):
+        raise report_mod.FigureUnavailable("no coverage in this rewrite")
+
+    monkeypatch.setitem(report_mod.FIGURES, "coverage", (unavailable, False))
     paths = write_report(runs["imex"], out_dir=out)
     assert paths.html.exists() and not stale.exists()
     with pytest.raises(DiagnosisError, match="--signal"):

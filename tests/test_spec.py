@@ -34,7 +34,12 @@ NON_DEFAULT = {
     "simulation": {"dt": 0.005, "duration": 42.5, "termination": "duration", "seed": 123},
     "robot": {"model": "ur5_box", "bus_frame": "base_link", "ee_frame": "tool0", "camera_frame": "cam",
               "initial_arm": [0.5, -1.0, 1.0, -0.5, 0.25, 1e-3]},
-    "target": {"mesh": "meshes/asteroid.obj", "radius": 2.5},
+    "target": {"mesh": "meshes/asteroid.obj", "radius": 2.5, "recentre": True},
+    "inspection": {"enabled": False, "mark_every": 3,
+                   "camera": {"h_fov_deg": 40.0, "v_fov_deg": 30.0, "n_rays_h": 32, "n_rays_v": 24,
+                              "near": 0.1, "far": 2.0}},
+    "uncertainty": {"enabled": True, "camera_position_std": 0.01, "camera_angle_std": 0.002,
+                    "state_position_std": 0.003, "state_velocity_std": 0.001, "force_std": 0.05},
     "guidance": {
         "orbit": {"clearance": 0.5, "revolutions": 2.5, "tilt": -0.3, "cruise_speed": 0.2},
         "startup": {"ramp_time": 0.0},

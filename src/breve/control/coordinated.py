@@ -92,6 +92,7 @@ class CoordinatedController:
         self.K_e = np.concatenate([_diag3(g_e.K_pos), _diag3(g_e.K_rot)])
         self.D_e = np.concatenate([_diag3(g_e.D_pos), _diag3(g_e.D_rot)])
         self._v_des_prev: np.ndarray | None = None
+        self._integral = np.zeros(3)  # integrated camera position error [m s]
         self._gains_cache: tuple[float, tuple[np.ndarray, np.ndarray]] = (float("nan"), (None, None))
 
     def gains(self, gamma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -136,10 +137,13 @@ class CoordinatedController:
         return J_x
 
     def reset(self) -> None:
-        """Forget the previous desired velocity (the feed-forward's finite difference)."""
+        """Forget the previous desired velocity (the feed-forward's finite difference) and the
+        camera position integral."""
         self._v_des_prev = None
+        self._integral = np.zeros(3)
 
-    def compute(self, dyn: Circumcentroidal, ref, dt: float) -> ControlOutput:
+    def compute(self, dyn: Circumcentroidal, ref, dt: float, p_c: np.ndarray | None = None,
+                v_c: np.ndarray | None = None) -> ControlOutput:
         """One control decision at the state ``dyn`` against the reference ``ref``.
 
         Args:
@@ -148,14 +152,18 @@ class CoordinatedController:
             dt: control step [s], used only for the feed-forward's backward difference of the
                 desired velocity (the reference is piecewise geodesic, so this is its exact rate
                 within a segment).
+            p_c, v_c: (3,) CoM position [m] and velocity [m/s] as navigation reports them
+                (default the true ``dyn.com``, ``dyn.v_c``).
         """
+        p_c = dyn.com if p_c is None else p_c
+        v_c = dyn.v_c if v_c is None else v_c
         spec = self.spec
         mode = spec.mode
         R_WB = dyn.oMbus.rotation
         R_We = dyn.oMcam.rotation
 
         f_c, f_sat = com_force(
-            dyn.mass, dyn.com, dyn.v_c, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
+            dyn.mass, p_c, v_c, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
             spec.com.K, spec.com.D, spec.com.F_max,
         )
 
@@ -163,7 +171,7 @@ class CoordinatedController:
         eps_b, _, J_b = attitude_error(R_WB, ref.R_W_bd, R_err_b)
         eps_e, _, J_e = attitude_error(R_We, ref.R_W_ed)
         omega_des_B = R_err_b.T @ ref.omega_bd_D
-        x_pos = (dyn.oMcam.translation - dyn.com) - self.r_cam * ref.R_W_ed[:, 2]
+        x_pos = (dyn.oMcam.translation - p_c) - self.r_cam * ref.R_W_ed[:, 2]
         x = np.concatenate([eps_b, x_pos, eps_e])
         nb = x.size
 
@@ -184,6 +192,11 @@ class CoordinatedController:
         v = dyn.v_breve
         e = v - v_des
         stiffness = J_x.T @ (K * x)
+        integ = spec.ee.integral
+        if integ.enabled and mode == "coordinated":
+            # Camera position integral with anti-windup: the integrated error is clamped per axis.
+            self._integral = np.clip(self._integral + dt * x_pos, -integ.limit, integ.limit)
+            stiffness[3:6] += gamma * integ.K_i * self._integral
         FF = dyn.M_breve @ a_des
         coupling = -dyn.C_c @ dyn.v_c
         f_explicit = -dyn.C_breve @ e - stiffness + coupling + FF

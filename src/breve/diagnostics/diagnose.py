@@ -1,23 +1,29 @@
 """The ripple doctor: the seed note's four lines of evidence, computed for any run directory.
 
-1. Data: SVD of the logged signal over a window; lag-1 correlation per direction; the dominant
-   direction and where it sits among Gamma's singular directions.
+1. Data: SVD of the logged signal over a window and lag-1 correlation per direction (the seed's
+   form), and the same for its per-step jumps ``x_k - x_(k-1)`` (the period-2 detector of
+   RELIABILITY R6: differencing removes the slow guidance motion that, over a long window, can
+   out-weigh a ripple in the signal's own SVD, while a period-2 component survives doubled); the
+   ripple direction (dominant direction of the jumps) and where it sits among Gamma's singular
+   directions.
 2. Theory: at the window's step of largest logged ``dt * mu_max``, the rebuilt damping rates, the
    critical step ``dt* = 2 / mu_max`` and the dominant eigenvalue of the 18x18 discrete map of
    ``[x_tilde; e]`` for the run's integrator (and for ``imex_euler``).
-3. Mode alignment: ``|cos|`` between the map's dominant eigenvector (velocity part) and the data's
-   dominant direction.
+3. Mode alignment: ``|cos|`` between the map's dominant eigenvector (velocity part) and the
+   ripple direction.
 4. Per-step jump ``||v_k - v_(k-1)||``.
 Provenance: the rebuilt ``sigma_min(Gamma)`` against the logged ``s_min_G``.
 
 Verdict:
-- ``discretisation artefact``: the dominant direction alternates (lag-1 < -0.5) while
-  ``dt * mu_max > 2`` under an integrator with explicit damping and the map's dominant eigenvalue
-  is real and below -1: a Nyquist limit cycle of the integrator, not of the robot;
+- ``discretisation artefact``: the motion alternates (the signal's dominant lag-1 < -0.5, or the
+  signal is rough, lag-1 < 0.5, and its jumps' dominant lag-1 < -0.5) while ``dt * mu_max > 2``
+  under an integrator with explicit damping and the map's dominant eigenvalue is real and below
+  -1: a Nyquist limit cycle of the integrator, not of the robot;
 - ``continuous-time oscillation``: the signal is rough at the step scale (lag-1 < 0.5) but the
   discrete map is stable (|eigenvalue| < 1, or damping implicit): the motion is the closed
   loop's own (or forced), and a smaller step will not remove it;
-- ``no ripple``: the dominant direction is smooth at the step scale (lag-1 >= 0.5).
+- ``no ripple``: the signal's dominant direction is smooth at the step scale (lag-1 >= 0.5);
+  alternating jumps far below the motion (a decaying ringing) are noted, not flagged.
 
 JSON form (:meth:`Diagnosis.to_json`, keys stable)::
 
@@ -25,6 +31,8 @@ JSON form (:meth:`Diagnosis.to_json`, keys stable)::
      "window": {"t0", "t1", "n_steps"},
      "data": {"singular_values": [...], "lag1": [...], "std": [...], "dominant_lag1",
               "dominant_direction": [...],
+              "jumps": {"singular_values": [...], "lag1": [...], "dominant_lag1",
+                        "dominant_direction": [...]},
               "gamma_direction": {"index", "singular_value", "abs_cos"}},
      "theory": {"step", "t", "s_min_G", "gamma", "mu": [...], "mu_max", "dt_mu_max",
                 "critical_dt", "map": {"re", "im", "abs", "real"}, "map_imex": {...}},
@@ -73,6 +81,7 @@ class Diagnosis:
     dt: float
     window: tuple[float, float, int]
     data: DirectionEvidence
+    jumps: DirectionEvidence
     gamma_direction: dict
     theory: StepTheory
     mode_alignment: float
@@ -95,6 +104,12 @@ class Diagnosis:
                 "std": self.data.std.tolist(),
                 "dominant_lag1": self.data.dominant_lag1,
                 "dominant_direction": self.data.dominant_direction.tolist(),
+                "jumps": {
+                    "singular_values": self.jumps.singular_values.tolist(),
+                    "lag1": self.jumps.lag1.tolist(),
+                    "dominant_lag1": self.jumps.dominant_lag1,
+                    "dominant_direction": self.jumps.dominant_direction.tolist(),
+                },
                 "gamma_direction": self.gamma_direction,
             },
             "theory": {
@@ -115,10 +130,11 @@ class Diagnosis:
         t.add_column("evidence")
         t.add_column("value", justify="right")
         t.add_column("reads")
-        lag = self.data.dominant_lag1
-        t.add_row("1. data: dominant-direction lag-1", f"{lag:+.3f}",
-                  "period-2" if lag < PERIOD2_LAG1 else ("smooth" if lag >= SMOOTH_LAG1 else "rough"))
-        t.add_row("   its singular value in Gamma's terms", f"{self.gamma_direction['singular_value']:.4g}",
+        for label, lag in (("1. data: dominant-direction lag-1", self.data.dominant_lag1),
+                           ("   per-step jumps: dominant-direction lag-1", self.jumps.dominant_lag1)):
+            t.add_row(label, f"{lag:+.3f}",
+                      "period-2" if lag < PERIOD2_LAG1 else ("smooth" if lag >= SMOOTH_LAG1 else "rough"))
+        t.add_row("   ripple direction in Gamma's terms (sigma)", f"{self.gamma_direction['singular_value']:.4g}",
                   f"|cos| {self.gamma_direction['abs_cos']:.2f} with Gamma direction {self.gamma_direction['index']}")
         t.add_row("2. theory: dt * mu_max", f"{th.dt_mu_max:.3f}", "> 2: explicit damping unstable" if th.dt_mu_max > 2 else "< 2")
         ev = th.map_run.value
@@ -172,29 +188,56 @@ def _gamma_direction(dyn, direction: np.ndarray, signal: str) -> dict:
     return {"index": i, "singular_value": float(s[i]), "abs_cos": float(cos[i])}
 
 
-def classify(lag: float, th: StepTheory, implicit: bool, integrator: str) -> tuple[str, str]:
-    """(verdict, reason) from the data's dominant lag-1 and the theory (see the module docstring)."""
+def classify(lag: float, th: StepTheory, implicit: bool, integrator: str,
+             jump_lag: float | None = None) -> tuple[str, str]:
+    """(verdict, reason) from the data's lag-1 and the theory (see the module docstring).
+
+    Args:
+        lag: lag-1 of the signal's dominant direction (the seed's detector).
+        th: the rebuilt theory at the window's stiffest step.
+        implicit: whether the run's integrator treats the damping implicitly.
+        integrator: its name, for the message.
+        jump_lag: lag-1 of the per-step jumps' dominant direction. It decides only when the
+            signal itself is rough (lag < 0.5): there a period-2 in the jumps is a ripple mixed
+            with slow motion. When the signal is smooth, alternating jumps are a ringing far
+            below the motion (explicit Euler at 1 < dt mu < 2 rings with rho = 1 - dt mu), not
+            a ripple.
+    """
     ev = th.map_run.value
     unstable_map = abs(ev) > 1.0
-    if lag < PERIOD2_LAG1 and th.dt_mu_max > 2.0 and not implicit and th.map_run.is_real and ev.real < -1.0:
+    period2_map = th.dt_mu_max > 2.0 and not implicit and th.map_run.is_real and ev.real < -1.0
+    rough = lag < SMOOTH_LAG1
+    period2 = lag < PERIOD2_LAG1 or (rough and jump_lag is not None and jump_lag < PERIOD2_LAG1)
+    shown = f"lag-1 {lag:+.2f}" + (f", per-step jumps {jump_lag:+.2f}" if jump_lag is not None else "")
+    fix = f"Remove it with imex_euler, or a step below dt* = {th.critical_dt:.4f} s."
+    if period2 and period2_map:
         return VERDICTS[0], (
-            f"the dominant direction alternates every step (lag-1 {lag:+.2f}) and dt * mu_max = "
-            f"{th.dt_mu_max:.2f} > 2 under {integrator}, whose damping is explicit: the discrete map's "
-            f"dominant eigenvalue {ev.real:+.2f} is real and below -1, a growing period-2 that the "
-            f"actuator limits bound into a limit cycle. The continuous-time loop is stable (every "
-            f"damping rate is positive). Remove it with imex_euler, or a step below dt* = "
-            f"{th.critical_dt:.4f} s."
+            f"the motion alternates every step ({shown}) and dt * mu_max = {th.dt_mu_max:.2f} > 2 under "
+            f"{integrator}, whose damping is explicit: the discrete map's dominant eigenvalue "
+            f"{ev.real:+.2f} is real and below -1, a growing period-2 that the actuator limits bound "
+            f"into a limit cycle. The continuous-time loop is stable (every damping rate is positive). {fix}"
         )
-    if lag < SMOOTH_LAG1:
+    if rough and period2_map:
+        return VERDICTS[0], (
+            f"the discrete map of {integrator} at dt * mu_max = {th.dt_mu_max:.2f} > 2 has the real "
+            f"eigenvalue {ev.real:+.2f} < -1 (a growing period-2) and the data are rough ({shown}) "
+            f"without a clean period-2: other motion shares the window. The theory is decisive; "
+            f"narrow --window to where the ripple is developed to see the data say so too. {fix}"
+        )
+    if rough:
         why = "damping is implicit" if implicit else f"dt * mu_max = {th.dt_mu_max:.2f}"
         return VERDICTS[1], (
-            f"the signal is rough at the step scale (lag-1 {lag:+.2f}) but the discretisation does not "
-            f"explain it ({why}; map |eigenvalue| {abs(ev):.3f}"
-            f"{', unstable' if unstable_map else ' < 1'}): look at the closed loop or its inputs."
+            f"the motion is rough at the step scale ({shown}) but the discretisation does not explain "
+            f"it ({why}; map |eigenvalue| {abs(ev):.3f}{', unstable' if unstable_map else ' < 1'}): "
+            "look at the closed loop or its inputs."
         )
+    note = ""
+    if jump_lag is not None and jump_lag < PERIOD2_LAG1:
+        note = (f" The per-step jumps alternate ({jump_lag:+.2f}) at an amplitude far below the motion: "
+                f"a decaying ringing (rho = 1 - dt mu < 0 for 1 < dt mu < 2), not a ripple.")
     return VERDICTS[2], (
-        f"the dominant direction is smooth at the step scale (lag-1 {lag:+.2f}); "
-        f"dt * mu_max = {th.dt_mu_max:.2f}{' (damping implicit)' if implicit else ''}."
+        f"the dominant direction is smooth at the step scale ({shown}); "
+        f"dt * mu_max = {th.dt_mu_max:.2f}{' (damping implicit)' if implicit else ''}.{note}"
     )
 
 
@@ -234,27 +277,29 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     idx = np.flatnonzero(mask)
     X = reader.signal(signal)[mask]
     data = direction_evidence(X)
+    jumps = direction_evidence(np.diff(X, axis=0))
 
     q, v = reader.signal("q"), reader.signal("v")
     k = int(idx[np.argmax(reader.signal("dt_mu_max")[mask])])
     th = theory_at(spec, robot, q[k], v[k], k, float(t[k]))
     dyn = circumcentroidal(robot, q[k], v[k])
-    gamma_dir = _gamma_direction(dyn, data.dominant_direction, signal)
+    gamma_dir = _gamma_direction(dyn, jumps.dominant_direction, signal)
 
     theory_dir = th.map_run.velocity_direction
     if signal == "omega_b":
         theory_dir = theory_dir[:3] / max(np.linalg.norm(theory_dir[:3]), 1e-300)
-    alignment = float(abs(theory_dir @ data.dominant_direction))
+    alignment = float(abs(theory_dir @ jumps.dominant_direction))
 
     logged = reader.signal("s_min_G")
     check = np.unique(np.linspace(0, len(t) - 1, min(provenance_steps, len(t))).astype(int))
     diff = max(abs(circumcentroidal(robot, q[i], v[i]).s_min_G - float(logged[i])) for i in check)
 
     integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
-    verdict, reason = classify(data.dominant_lag1, th, integrator.implicit_damping, integrator.name)
+    verdict, reason = classify(data.dominant_lag1, th, integrator.implicit_damping, integrator.name,
+                               jump_lag=jumps.dominant_lag1)
     return Diagnosis(
         run_dir=run_dir, signal=signal, integrator=integrator.name, dt=spec.simulation.dt,
-        window=(float(t[idx[0]]), float(t[idx[-1]]), int(mask.sum())), data=data,
+        window=(float(t[idx[0]]), float(t[idx[-1]]), int(mask.sum())), data=data, jumps=jumps,
         gamma_direction=gamma_dir, theory=th, mode_alignment=alignment, jump=jump_stats(X),
         provenance={"n_checked": int(len(check)), "max_abs_diff_s_min_G": float(diff)},
         verdict=verdict, reason=reason,

@@ -4,11 +4,12 @@ One step at the state (q, v):
 
 1. one Pinocchio pass: frames, CoM, Gamma, Gamma_dot, M_breve, C_breve, C_c, J_e, s_min_G, s_min_J
    (``v_breve = Gamma(q) v`` is recomputed here every step, never carried as a separate state);
-2. uncertainty tick (none yet: no random number is drawn);
+2. uncertainty tick (draws nothing when every channel is off, so such a run is bit-identical
+   to one without the block);
 3. guidance: CoM, bus and camera references with feed-forward;
 4.-7. the controller: conditioning ramp, CoM force, task errors, the reduced right-hand side;
 8.-9. the plant: integrator step, actuator limits, velocity reconstruction, clip, q update;
-10. coverage marking (not yet);
+10. coverage marking from the achieved camera pose every ``inspection.mark_every`` steps;
 11. the step's record to the run log.
 
 The guard stops the run before a non-finite or absurd value (|x| > 1e10) can reach the log and
@@ -29,9 +30,11 @@ from breve.control import CoordinatedController
 from breve.dynamics import circumcentroidal
 from breve.errors import DivergenceError
 from breve.guidance import MissionGuidance
+from breve.inspection import CoverageMap, PinholeCamera
 from breve.integrators import get_integrator, stability_number
 from breve.sim.initial import initial_state
 from breve.sim.plant import ReducedPlant
+from breve.sim.uncertainty import Uncertainty
 
 ABSURD = 1e10
 
@@ -110,6 +113,13 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     initial_arm = None if spec.robot.initial_arm is None else np.asarray(spec.robot.initial_arm)
     q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff, initial_arm)
     data = robot.create_data()
+    noise = Uncertainty(spec.uncertainty, np.random.default_rng(sim.seed))
+    insp = spec.inspection
+    coverage = None
+    if insp.enabled:
+        cam = insp.camera
+        camera = PinholeCamera(cam.h_fov_deg, cam.v_fov_deg, cam.n_rays_h, cam.n_rays_v, cam.near, cam.far)
+        coverage = CoverageMap(target)
 
     n_max = int(math.floor(sim.duration / dt + 1e-9))
     expected = min(n_max, int(guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
@@ -121,10 +131,12 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         for k in range(n_max):
             t = k * dt
             dyn = circumcentroidal(robot, q, v, data)
-            ref = guidance.update(t, dyn.com, dt)
+            noise.tick()
+            p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
+            ref = guidance.update(t, p_c, dt)
             if sim.termination == "orbit_complete" and ref.complete:
                 break
-            ctrl = controller.compute(dyn, ref, dt)
+            ctrl = controller.compute(dyn, ref, dt, p_c, v_c)
             red = ctrl.reduced
             dt_mu = dt * stability_number(red.M, red.D, 1.0)
             if dt_mu > 2.0 and not integrator.implicit_damping and not warned:
@@ -134,9 +146,16 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                     "period-2 ripple", StabilityWarning, stacklevel=2,
                 )
                 warned = True
-            step = plant.step(q, v, dyn, ctrl, dt)
+            f_c = noise.force(ctrl.f_c_W)  # actuation noise, after saturation
+            step = plant.step(q, v, dyn, ctrl, dt, f_c)
             check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=step.F_applied,
                              tau=step.tau, f_c=ctrl.f_c_W)
+            inspection_record = {}
+            if coverage is not None:
+                if k % insp.mark_every == 0:
+                    R_cam, p_cam = noise.camera_pose(dyn.oMcam.rotation, dyn.oMcam.translation)
+                    coverage.mark(camera, R_cam, p_cam)
+                inspection_record = {"coverage": coverage.coverage, "coverage_twice": coverage.coverage_twice}
             if sink is not None:
                 p_e = dyn.oMcam.translation
                 sink({
@@ -161,7 +180,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                     "s_min_J": dyn.s_min_J,
                     "gamma": ctrl.gamma,
                     "dt_mu_max": dt_mu,
-                    "f_c": ctrl.f_c_W,
+                    "f_c": f_c,
                     "f_c_saturated": ctrl.f_c_saturated,
                     "F_breve": ctrl.F_breve,
                     "F_applied": step.F_applied,
@@ -172,6 +191,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                     "recon_damping": step.damping,
                     "rate_clipped": step.rate_clipped,
                     "progress": ref.progress,
+                    **inspection_record,
                 })
             q, v = step.q, step.v
             if progress is not None and k % report_every == 0:

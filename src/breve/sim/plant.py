@@ -70,12 +70,20 @@ class ReducedPlant:
         self.schedule = DampingSchedule(onset=rec.onset, lambda_max=rec.lambda_max)
         self._theta_dot_last: np.ndarray | None = None
 
-    def step(self, q: np.ndarray, v: np.ndarray, dyn, ctrl, dt: float) -> PlantStep:
+    def step(self, q: np.ndarray, v: np.ndarray, dyn, ctrl, dt: float, f_c_W: np.ndarray | None = None) -> PlantStep:
+        """Move the robot over one control step.
+
+        Args:
+            q, v: (nq,), (nv,) current state; dyn: its circumcentroidal terms.
+            ctrl: the controller's decision; dt: step [s].
+            f_c_W: (3,) CoM force actually applied [N] (default the controller's, after its
+                saturation; the uncertainty model may add actuation noise).
+        """
         robot = self.robot
         red = ctrl.reduced
         v_b = self.integrator.step(red, dt)
         F = red.M @ (v_b - red.v) / dt
-        f_c = ctrl.f_c_W
+        f_c = ctrl.f_c_W if f_c_W is None else f_c_W
         tau = dyn.Gamma.T @ np.concatenate([f_c, F])
 
         bus_sat = np.zeros(3, dtype=bool)

@@ -48,8 +48,42 @@ class RobotSpec(StrictModel):
 
 
 class TargetSpec(StrictModel):
-    mesh: str = Field("sphere", description="'sphere' (analytic placeholder) or a mesh file path")
+    mesh: str = Field(
+        "satellite",
+        description="'satellite' (the procedural reference), 'sphere', or an STL/OBJ/GLB file path",
+    )
     radius: PositiveFloat = Field(1.0, description="radius of the 'sphere' target [m]")
+    recentre: bool = Field(False, description="move a mesh's bounding-box centre to the origin")
+
+
+class CameraSpec(StrictModel):
+    h_fov_deg: Annotated[float, Field(gt=0, lt=180, allow_inf_nan=False)] = Field(60.0, description="horizontal field of view [deg]")
+    v_fov_deg: Annotated[float, Field(gt=0, lt=180, allow_inf_nan=False)] = Field(45.0, description="vertical field of view [deg]")
+    n_rays_h: Annotated[int, Field(ge=1)] = Field(64, description="ray grid columns")
+    n_rays_v: Annotated[int, Field(ge=1)] = Field(48, description="ray grid rows")
+    near: PositiveFloat = Field(0.05, description="nearest counted hit along a ray [m]")
+    far: PositiveFloat = Field(3.0, description="farthest counted hit along a ray [m]")
+
+    @model_validator(mode="after")
+    def _band(self):
+        if not self.near < self.far:
+            raise ValueError(f"near ({self.near}) must be below far ({self.far})")
+        return self
+
+
+class InspectionSpec(StrictModel):
+    enabled: bool = Field(True, description="mark coverage during the mission")
+    mark_every: Annotated[int, Field(ge=1)] = Field(10, description="steps between coverage markings")
+    camera: CameraSpec = CameraSpec()
+
+
+class UncertaintySpec(StrictModel):
+    enabled: bool = Field(False, description="master switch; nothing is drawn when false")
+    camera_position_std: NonNegFloat = Field(0.0, description="camera position offset per axis [m]")
+    camera_angle_std: NonNegFloat = Field(0.0, description="camera optical-axis tilt [rad]")
+    state_position_std: NonNegFloat = Field(0.0, description="CoM position offset seen by guidance and control [m]")
+    state_velocity_std: NonNegFloat = Field(0.0, description="CoM velocity offset seen by guidance and control [m/s]")
+    force_std: NonNegFloat = Field(0.0, description="applied CoM force offset per axis, after saturation [N]")
 
 
 class OrbitSpec(StrictModel):
@@ -135,9 +169,9 @@ class EEGainsSpec(StrictModel):
 
 
 class IntegralSpec(StrictModel):
-    enabled: bool = False
-    K_i: NonNegFloat = Field(0.0, description="camera position integral gain [N/(m s)]")
-    limit: PositiveFloat = Field(0.05, description="anti-windup bound on the integrated error [m s]")
+    enabled: bool = Field(False, description="add an integral of the camera position error (coordinated mode)")
+    K_i: NonNegFloat = Field(0.0, description="camera position integral gain [N/(m s)], scaled by the ramp")
+    limit: PositiveFloat = Field(0.05, description="anti-windup clamp on the integrated error, per axis [m s]")
 
 
 class EEControlSpec(StrictModel):
@@ -208,6 +242,8 @@ def _default_gates() -> list[GateSpec]:
     return [
         GateSpec(name="camera_position_error_p99", signal="pe_err", reduction="p99", op="<", limit=0.2,
                  unit="m", label="camera position error, 99th percentile"),
+        GateSpec(name="coverage_final", signal="coverage", reduction="final", op=">", limit=0.99,
+                 unit="", label="inspected area fraction at the end"),
         GateSpec(name="bus_pointing_error_p99", signal="z_b_err_deg", reduction="p99", unit="deg",
                  label="bus pointing error, 99th percentile"),
         GateSpec(name="camera_axis_error_p99", signal="z_e_err_deg", reduction="p99", unit="deg",
@@ -233,6 +269,8 @@ class MissionSpec(StrictModel):
     simulation: SimulationSpec = SimulationSpec()
     robot: RobotSpec = RobotSpec()
     target: TargetSpec = TargetSpec()
+    inspection: InspectionSpec = InspectionSpec()
+    uncertainty: UncertaintySpec = UncertaintySpec()
     guidance: GuidanceSpec = GuidanceSpec()
     controller: ControllerSpec = ControllerSpec()
     integrator: IntegratorSpec = IntegratorSpec()
