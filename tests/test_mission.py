@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 from conftest import SPECS
-from conftest import short as _short
+from conftest import short
 from tolerance import within
 
 import breve
@@ -101,7 +101,7 @@ def test_same_spec_and_seed_give_identical_logs_in_two_processes(tmp_path):
 
 def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
     """R8: huge explicit damping with no wheel limit diverges; nothing non-finite is published."""
-    overrides = _short(20) + ["integrator.name=explicit_euler", "controller.ee.gains.D_rot=5.0",
+    overrides = short(20) + ["integrator.name=explicit_euler", "controller.ee.gains.D_rot=5.0",
                               "controller.base.torque_limit=null", "logging.segment_steps=50"]
     with pytest.warns(StabilityWarning):
         res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "boom", overrides=overrides)
@@ -128,7 +128,7 @@ def test_nan_injected_mid_run_stops_the_run(tmp_path, monkeypatch):
         return out
 
     monkeypatch.setattr(CoordinatedController, "compute", poisoned)
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "nan", overrides=_short(10) + ["logging.segment_steps=50"])
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "nan", overrides=short(10) + ["logging.segment_steps=50"])
     reader = open_run(tmp_path / "nan")
     assert res.status == reader.status == "diverged"
     assert reader.manifest["error"]["field"] == "F_breve" and reader.manifest["error"]["index"] == 4
@@ -143,11 +143,11 @@ def test_cli_exit_codes(tmp_path, capsys):
     assert "simulation.dt" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
     # Completed run: exit 0 and JSON on stdout.
-    assert main(["run", str(spec), "--out", str(tmp_path / "ok"), "--json", "--no-progress", *sum((["--set", s] for s in _short(3)), [])]) == 0
+    assert main(["run", str(spec), "--out", str(tmp_path / "ok"), "--json", "--no-progress", *sum((["--set", s] for s in short(3)), [])]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "complete" and "rows" in out["scorecard"]
     # --strict turns a failed gate into exit 1: no step is scored in a 3 s run (window starts at 60 s).
-    assert main(["run", str(spec), "--out", str(tmp_path / "strict"), "--strict", "--no-progress", *sum((["--set", s] for s in _short(3)), [])]) == 1
+    assert main(["run", str(spec), "--out", str(tmp_path / "strict"), "--strict", "--no-progress", *sum((["--set", s] for s in short(3)), [])]) == 1
 
 
 def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
@@ -182,3 +182,22 @@ def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
             assert np.isfinite(reader.signal(name)).all()
         checked += 1
     assert checked >= 2, "most kills should land after the run directory opened"
+
+
+def test_uncertainty_off_draws_nothing_and_camera_noise_touches_only_coverage(tmp_path):
+    """Channels enabled with zero std are bit-identical to the default; camera noise changes
+    only what the camera sees; state noise changes the motion."""
+    base = short(12)
+    runs_ = {
+        "default": [],
+        "zero": ["uncertainty.enabled=true"],
+        "camera": ["uncertainty.enabled=true", "uncertainty.camera_angle_std=0.05",
+                   "uncertainty.camera_position_std=0.05"],
+        "state": ["uncertainty.enabled=true", "uncertainty.state_position_std=0.001"],
+    }
+    h = {k: open_run(breve.run(SPECS / "inspection.yaml", out=tmp_path / k, overrides=base + o).run_dir).array_hashes()
+         for k, o in runs_.items()}
+    assert h["zero"] == h["default"]
+    changed = {k for k in h["camera"] if h["camera"][k] != h["default"][k]}
+    assert changed == {"coverage", "coverage_twice"}, changed
+    assert h["state"]["q"] != h["default"]["q"]
