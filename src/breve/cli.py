@@ -289,6 +289,78 @@ def report_cmd(
         raise typer.Exit(code)
 
 
+@app.command("campaign")
+def campaign_cmd(
+    campaign: str = typer.Argument(..., help="Campaign spec YAML (e.g. specs/campaigns/omega_ripple.yaml)."),
+    out: str = typer.Option(None, "--out", help="Campaign folder (default campaigns/<file stem>); reruns resume."),
+    workers: int = typer.Option(None, "--workers", help="Workers of the embedded LocalCluster (default: cores)."),
+    scheduler: str = typer.Option(None, "--scheduler",
+                                  help="Dask scheduler address to join (or set DASK_SCHEDULER_ADDRESS); "
+                                       "'synchronous' runs in this process."),
+    set_: list[str] = typer.Option(None, "--set", help="Override applied to every case (repeatable)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+) -> None:
+    """Run every case of a campaign on Dask; write results.parquet, failures.json and figures."""
+    from pathlib import Path
+
+    from breve.campaign.commands import campaign_command
+
+    out = out or str(Path("campaigns") / Path(campaign).stem)
+    code = campaign_command(campaign, out, workers, scheduler, as_json, set_ or None, not no_progress)
+    if code:
+        raise typer.Exit(code)
+
+
+@app.command("replay")
+def replay_cmd(
+    campaign_dir: str = typer.Argument(..., help="A campaign folder written by `breve campaign`."),
+    case_id: str = typer.Argument(..., help="The case to rerun alone (see results.csv)."),
+    out: str = typer.Option(None, "--out", help="Run directory of the replay (default CAMPAIGN_DIR/replays/ID)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the comparison as JSON."),
+) -> None:
+    """Rerun one campaign case alone from its archived spec and seed; compare log hashes."""
+    from breve.campaign.commands import replay_command
+
+    code = replay_command(campaign_dir, case_id, out, as_json)
+    if code:
+        raise typer.Exit(code)
+
+
+baseline_app = typer.Typer(help="Pin and check bit-identical baselines of run logs.", no_args_is_help=True)
+app.add_typer(baseline_app, name="baseline")
+
+
+@baseline_app.command("pin")
+def baseline_pin_cmd(
+    run_dir: str = typer.Argument(..., help="Run directory to pin."),
+    name: str = typer.Argument(..., help="Baseline name."),
+    store: str = typer.Option("baselines", "--store", help="Folder of baseline files."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing baseline of that name."),
+) -> None:
+    """Record the hashes (and arrays) of every logged signal of a run as a named baseline."""
+    from breve.campaign.commands import baseline_pin_command
+
+    code = baseline_pin_command(run_dir, name, store, force)
+    if code:
+        raise typer.Exit(code)
+
+
+@baseline_app.command("check")
+def baseline_check_cmd(
+    name: str = typer.Argument(..., help="Baseline name."),
+    run_dir: str = typer.Option(None, "--run", help="Run to compare (default: rerun the pinned spec)."),
+    store: str = typer.Option("baselines", "--store", help="Folder of baseline files."),
+    as_json: bool = typer.Option(False, "--json", help="Print the diff as JSON."),
+) -> None:
+    """Compare a run (or a fresh rerun) with a baseline: identical, or which signals changed and by how much."""
+    from breve.campaign.commands import baseline_check_command
+
+    code = baseline_check_command(name, run_dir, store, as_json)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.callback()
 def _root() -> None:
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""

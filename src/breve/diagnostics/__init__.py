@@ -1,7 +1,7 @@
 """Diagnostics: prove or refute a numerical ripple from a run directory (the seed's evidence)."""
 
 from breve.diagnostics.causal import CausalResult, causal, causal_step
-from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, classify, diagnose, parse_window
+from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, classify, diagnose, parse_window, period2_detected
 from breve.diagnostics.signals import DirectionEvidence, JumpStats, direction_evidence, jump_stats, lag1
 from breve.diagnostics.theory import (
     MapEigen,
@@ -32,6 +32,7 @@ __all__ = [
     "lag1",
     "linear_stiffness",
     "parse_window",
+    "period2_detected",
     "theory_at",
     "theory_from_matrices",
 ]

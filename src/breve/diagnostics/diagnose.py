@@ -188,6 +188,15 @@ def _gamma_direction(dyn, direction: np.ndarray, signal: str) -> dict:
     return {"index": i, "singular_value": float(s[i]), "abs_cos": float(cos[i])}
 
 
+def period2_detected(lag: float, jump_lag: float | None = None) -> bool:
+    """The data-side period-2 test shared by :func:`classify` and campaign results.
+
+    The signal's dominant lag-1 below -0.5, or the signal rough (lag-1 < 0.5) and its per-step
+    jumps' dominant lag-1 below -0.5 (a ripple sharing the window with slow motion).
+    """
+    return lag < PERIOD2_LAG1 or (lag < SMOOTH_LAG1 and jump_lag is not None and jump_lag < PERIOD2_LAG1)
+
+
 def classify(lag: float, th: StepTheory, implicit: bool, integrator: str,
              jump_lag: float | None = None) -> tuple[str, str]:
     """(verdict, reason) from the data's lag-1 and the theory (see the module docstring).
@@ -207,7 +216,7 @@ def classify(lag: float, th: StepTheory, implicit: bool, integrator: str,
     unstable_map = abs(ev) > 1.0
     period2_map = th.dt_mu_max > 2.0 and not implicit and th.map_run.is_real and ev.real < -1.0
     rough = lag < SMOOTH_LAG1
-    period2 = lag < PERIOD2_LAG1 or (rough and jump_lag is not None and jump_lag < PERIOD2_LAG1)
+    period2 = period2_detected(lag, jump_lag)
     shown = f"lag-1 {lag:+.2f}" + (f", per-step jumps {jump_lag:+.2f}" if jump_lag is not None else "")
     fix = f"Remove it with imex_euler, or a step below dt* = {th.critical_dt:.4f} s."
     if period2 and period2_map:

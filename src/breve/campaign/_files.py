@@ -1,0 +1,74 @@
+"""Small file helpers of the campaign package: atomic JSON, a lock on the campaign folder."""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from breve.errors import BreveError
+from breve.runlog._atomic import fsync_dir, publish_bytes
+
+__all__ = ["CampaignError", "jsonable", "write_json", "read_json", "DirLock", "fsync_dir"]
+
+
+class CampaignError(BreveError):
+    """A campaign cannot run as asked (its folder holds another campaign, is locked, ...)."""
+
+
+def jsonable(obj: Any) -> Any:
+    """Plain strict-JSON data: NaN/inf become None, tuples lists, numpy scalars Python numbers."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item) and getattr(obj, "shape", None) == ():
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Publish ``obj`` as indented strict JSON at ``path`` atomically (temp, fsync, replace)."""
+    publish_bytes(Path(path), (json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n").encode())
+
+
+def read_json(path: Path) -> Any:
+    return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+class DirLock:
+    """Exclusive ``flock`` on ``<folder>/.campaign.lock``: one driver per campaign folder.
+
+    Advisory and per host (an NFS mount may not honour it); it keeps two drivers on one machine
+    from running the same cases into the same folder.
+    """
+
+    def __init__(self, folder: Path):
+        self.path = Path(folder) / ".campaign.lock"
+        self._fd: int | None = None
+
+    def __enter__(self) -> DirLock:
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self._fd)
+            self._fd = None
+            raise CampaignError(f"{self.path.parent}: another campaign driver is running into this folder; "
+                                "wait for it or choose another out_dir") from None
+        os.ftruncate(self._fd, 0)
+        os.write(self._fd, f"{os.getpid()}\n".encode())
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None

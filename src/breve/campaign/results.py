@@ -1,0 +1,236 @@
+"""Per-case metrics and the campaign's results table.
+
+``results.parquet`` (and ``results.csv``, the same table) holds one row per case, in case order:
+
+=====================  ==========================================================================
+column                 meaning
+=====================  ==========================================================================
+``case_id``            stable case id
+``<dotted.key>``       value of each varied key (JSON text when a column mixes types or lists)
+``seed``               ``simulation.seed`` of the case
+``status``             ``complete``, ``diverged``, ``failed`` (bad input / error) or ``lost``
+                       (its workers kept dying)
+``attempts``           attempts started (1 unless a worker died under it)
+``resumed``            the case was already published and not run again
+``wall_time_s``        wall time of the mission loop [s] (``RunResult.wall_time``)
+``n_steps``            steps logged
+``<gate name>``        value of each scorecard row (``camera_position_error_p99``, ...), in its unit;
+                       a gate named like another column gets ``_gate`` appended (the default
+                       ``dt_mu_max_peak`` gate, scored over the window, is ``dt_mu_max_peak_gate``)
+``gates_passed``       every gated scorecard row passed
+``dt_mu_max_peak``     peak of the logged ``dt_mu_max`` over the whole run (explicit damping is
+                       stable below 2)
+``ripple_lag1``        :func:`ripple_verdict`'s lag-1 coefficient over the last 40 % of the run
+``ripple_verdict``     ``period-2``, ``smooth`` or ``n/a``
+``spec_sha256``        hash of the resolved case spec
+``error``              why a failed case failed
+=====================  ==========================================================================
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from breve.diagnostics.diagnose import period2_detected
+from breve.diagnostics.signals import direction_evidence
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+from rich.console import Console
+from rich.table import Table
+
+from breve.campaign._files import fsync_dir
+from breve.runlog import open_run
+
+__all__ = ["ripple_verdict", "case_metrics", "results_table", "write_results", "read_results",
+           "summary_table", "render_summary", "PERIOD2_BELOW"]
+
+#: A dominant-direction lag-1 coefficient below this reads as a period-2 ripple (R6).
+PERIOD2_BELOW = -0.5
+_TAIL = 0.4
+
+
+def ripple_verdict(run_dir: Path | str, window: tuple[float, float] | None = None) -> dict:
+    """Period-2 test of one run on its logged reduced velocity ``v_breve``.
+
+    Over the window (default: the last 40 % of the logged steps; else ``(t_start, t_end)`` [s],
+    end exclusive) it applies the diagnostics' data-side detector
+    (:func:`breve.diagnostics.period2_detected`): the lag-1 correlation coefficient of the
+    dominant SVD direction of the signal and of its per-step jumps. It needs only the log (no
+    spec or model), so it also reads synthetic runs; ``breve diagnose`` adds the theory.
+
+    Returns:
+        ``{"lag1": float | nan, "jump_lag1": float (when computed), "verdict": "period-2" |
+        "smooth" | "n/a", "dt_mu_max_peak": float | None, "n_window": int,
+        "t_window": [t_first, t_last] | None}``; ``n/a`` when the window holds fewer than 4
+        steps or no variation.
+    """
+    reader = open_run(run_dir)
+    names = set(reader.signals())
+    peak = float(np.max(reader.signal("dt_mu_max"))) if "dt_mu_max" in names and reader.n_steps else None
+    out = {"lag1": math.nan, "verdict": "n/a", "dt_mu_max_peak": peak, "n_window": 0, "t_window": None}
+    if "v_breve" not in names or reader.n_steps == 0:
+        return out
+    v = np.asarray(reader.signal("v_breve"), dtype=float).reshape(reader.n_steps, -1)
+    t = reader.signal("t") if "t" in names else np.arange(reader.n_steps, dtype=float)
+    if window is None:
+        mask = np.arange(len(v)) >= int(math.floor((1.0 - _TAIL) * len(v)))
+    else:
+        mask = (t >= window[0]) & (t < window[1])
+    X = v[mask]
+    out["n_window"] = int(len(X))
+    if len(X):
+        out["t_window"] = [float(t[mask][0]), float(t[mask][-1])]
+    if len(X) < 4 or not np.any(X - X.mean(axis=0)):
+        return out
+    # The diagnostics' own detector (signal and per-step jumps), so campaign tables and
+    # `breve diagnose` never disagree on the data.
+    lag1 = direction_evidence(X).dominant_lag1
+    jump_lag1 = direction_evidence(np.diff(X, axis=0)).dominant_lag1
+    out["lag1"], out["jump_lag1"] = lag1, jump_lag1
+    out["verdict"] = "period-2" if period2_detected(lag1, jump_lag1) else "smooth"
+    return out
+
+
+def case_metrics(run_dir: Path | str) -> dict:
+    """The table's per-run fields read back from a run directory (status, steps, scorecard, ripple)."""
+    reader = open_run(run_dir)
+    summary = reader.summary or {}
+    card = summary.get("scorecard") or {}
+    ripple = ripple_verdict(run_dir)
+    return {
+        "status": reader.status,
+        "n_steps": reader.n_steps,
+        "t_end": summary.get("t_end"),
+        "wall_time_s": summary.get("wall_time_s"),
+        "scorecard": {row["name"]: row["value"] for row in card.get("rows", [])},
+        "gates_passed": card.get("passed"),
+        "dt_mu_max_peak": ripple["dt_mu_max_peak"],
+        "ripple": ripple,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The table
+# --------------------------------------------------------------------------------------------
+
+
+def _column(values: list[Any]) -> pa.Array:
+    """One column; mixed kinds or nested values become JSON text, an all-null column float64."""
+    present = [v for v in values if v is not None]
+    kinds = {type(v) for v in present}
+    if not present:
+        return pa.array(values, type=pa.float64())
+    if kinds <= {bool}:
+        return pa.array(values, type=pa.bool_())
+    if kinds <= {int}:
+        return pa.array(values, type=pa.int64())
+    if kinds <= {int, float}:
+        return pa.array([None if v is None else float(v) for v in values], type=pa.float64())
+    if kinds <= {str}:
+        return pa.array(values, type=pa.string())
+    return pa.array([None if v is None else json.dumps(v) for v in values], type=pa.string())
+
+
+def results_table(records: Sequence[Mapping], axis_keys: Sequence[str]) -> pa.Table:
+    """The results table (columns documented in :mod:`breve.campaign.results`) of case records."""
+    gates: list[str] = []
+    for rec in records:
+        for name in (rec.get("scorecard") or {}):
+            if name not in gates:
+                gates.append(name)
+    cols: dict[str, list] = {"case_id": [r["case_id"] for r in records]}
+    for key in axis_keys:
+        cols[key] = [r["values"].get(key) for r in records]
+    cols["seed"] = [r.get("seed") for r in records]
+    for name in ("status", "attempts", "resumed", "wall_time_s", "n_steps"):
+        cols[name] = [r.get(name) for r in records]
+    derived = ("gates_passed", "dt_mu_max_peak", "ripple_lag1", "ripple_verdict", "spec_sha256", "error")
+    for gate in gates:   # a gate named like a derived column keeps its value as <name>_gate
+        cols[f"{gate}_gate" if gate in derived or gate in cols else gate] = [
+            (r.get("scorecard") or {}).get(gate) for r in records]
+    cols["gates_passed"] = [r.get("gates_passed") for r in records]
+    cols["dt_mu_max_peak"] = [r.get("dt_mu_max_peak") for r in records]
+    cols["ripple_lag1"] = [_finite((r.get("ripple") or {}).get("lag1")) for r in records]
+    cols["ripple_verdict"] = [(r.get("ripple") or {}).get("verdict") for r in records]
+    cols["spec_sha256"] = [r.get("spec_sha256") for r in records]
+    cols["error"] = [(r.get("error") or {}).get("message") for r in records]
+    for name in list(cols):
+        if name in ("seed",) and any(v is not None and v >= 2**63 for v in cols[name]):
+            cols[name] = [None if v is None else str(v) for v in cols[name]]
+    return pa.table({name: _column(values) for name, values in cols.items()})
+
+
+def _finite(x):
+    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
+
+
+def write_results(table: pa.Table, out_dir: Path) -> tuple[Path, Path]:
+    """Write ``results.parquet`` and ``results.csv`` into ``out_dir`` (each temp + rename)."""
+    out_dir = Path(out_dir)
+    parquet, csv = out_dir / "results.parquet", out_dir / "results.csv"
+    for path, write in ((parquet, lambda p: pq.write_table(table, p)),
+                        (csv, lambda p: pacsv.write_csv(table, p))):
+        tmp = path.with_name(f".{path.name}.tmp")
+        write(tmp)
+        tmp.replace(path)
+    fsync_dir(out_dir)
+    return parquet, csv
+
+
+def read_results(campaign_dir: Path | str) -> list[dict]:
+    """Rows of ``results.parquet`` as dicts, in case order."""
+    return pq.read_table(Path(campaign_dir) / "results.parquet").to_pylist()
+
+
+# --------------------------------------------------------------------------------------------
+# The printed summary
+# --------------------------------------------------------------------------------------------
+
+_STATUS_STYLE = {"complete": "green", "diverged": "yellow", "failed": "red", "lost": "red"}
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def summary_table(rows: Iterable[Mapping], axis_keys: Sequence[str], title: str = "campaign") -> Table:
+    """A rich table of results rows (as from :func:`read_results`)."""
+    rows = list(rows)
+    skip = {"case_id", "seed", "status", "attempts", "resumed", "wall_time_s", "n_steps", "gates_passed",
+            "dt_mu_max_peak", "ripple_lag1", "ripple_verdict", "spec_sha256", "error", *axis_keys}
+    gates = [k for k in (rows[0] if rows else {}) if k not in skip]
+    table = Table(title=title)
+    table.add_column("case", overflow="fold", min_width=12)
+    for key in axis_keys:
+        table.add_column(key, justify="right")
+    for name in ("status", "tries", "wall [s]", "lag-1", "ripple", "dt mu_max"):
+        table.add_column(name, justify="left" if name in ("status", "ripple") else "right")
+    for gate in gates:
+        table.add_column(gate.replace("_", " "), justify="right")
+    for row in rows:
+        status = row["status"] + (" (resumed)" if row.get("resumed") else "")
+        table.add_row(row["case_id"], *(_fmt(row.get(k)) for k in axis_keys),
+                      f"[{_STATUS_STYLE.get(row['status'], 'white')}]{status}[/]", _fmt(row.get("attempts")),
+                      _fmt(row.get("wall_time_s")), _fmt(row.get("ripple_lag1")), _fmt(row.get("ripple_verdict")),
+                      _fmt(row.get("dt_mu_max_peak")), *(_fmt(row.get(g)) for g in gates))
+    return table
+
+
+def render_summary(rows: Iterable[Mapping], axis_keys: Sequence[str], title: str = "campaign",
+                   width: int = 200) -> str:
+    """:func:`summary_table` as plain text."""
+    console = Console(record=True, width=width, file=io.StringIO(), color_system=None)
+    console.print(summary_table(rows, axis_keys, title))
+    return console.export_text()

@@ -1,0 +1,422 @@
+"""Campaigns on a real Dask LocalCluster: specs, results, R11 serial vs parallel, R12 worker death.
+
+The shipped ``omega_ripple`` campaign is shortened to 30 s of mission with a stronger reaction-wheel
+limit (``controller.base.torque_limit=0.2``): the wheel limit bounds the explicit period-2 cycle,
+and at the shipped 0.05 N m the ripple's share of the last 40 % of a 30 s run is too small to be
+the dominant SVD direction (lag-1 measured -0.72 at 30 s but -0.44 at 40 s, -0.27 at 60 s); at
+0.2 N m it dominates from 20 s on (measured -0.91, -0.83, -0.93, -0.96 at 20, 30, 40, 60 s, on
+the sphere target). A *smaller* limit, the other way round, hides it (+0.98 at 0.02 N m). The
+other three cases read +1.00 either way. Each test says what it measured when its bound was set.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from breve.campaign import (
+    CampaignError,
+    SeedCount,
+    campaign_report,
+    load_campaign,
+    local_cluster,
+    plan_cases,
+    replay_case,
+    ripple_verdict,
+    run_campaign,
+)
+from breve.campaign.commands import campaign_command, replay_command
+from breve.errors import SpecError
+from breve.runlog import RunWriter, open_run
+
+ROOT = Path(__file__).resolve().parents[1]
+OMEGA = ROOT / "specs" / "campaigns" / "omega_ripple.yaml"
+SWEEP = ROOT / "specs" / "campaigns" / "gain_dt_sweep.yaml"
+SHORT = ["simulation.duration=30", "controller.base.torque_limit=0.2", "metrics.window_start=10"]
+RIPPLE_CASE = "c000-dt=0.03-integrator.name=explicit_euler"
+
+pytestmark = pytest.mark.filterwarnings("ignore::breve.sim.loop.StabilityWarning")
+
+
+def _hashes(campaign_dir: Path) -> dict[str, dict[str, str]]:
+    cases = Path(campaign_dir) / "cases"
+    return {p.name: open_run(p).array_hashes() for p in sorted(cases.iterdir()) if not p.name.startswith(".")}
+
+
+def _hidden(campaign_dir: Path) -> list[str]:
+    return [p.name for p in (Path(campaign_dir) / "cases").iterdir() if p.name.startswith(".")]
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """One 2-worker LocalCluster (processes, 1 thread each) shared by the tests of this module."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cl = local_cluster(2)
+    try:
+        yield cl
+    finally:
+        cl.close()
+
+
+@pytest.fixture(scope="module")
+def parallel(cluster, tmp_path_factory):
+    """The shortened omega_ripple campaign on the 2-worker cluster, with its progress calls."""
+    calls = []
+    out = tmp_path_factory.mktemp("omega") / "parallel"
+    t0 = time.perf_counter()
+    result = run_campaign(OMEGA, out, scheduler=cluster.scheduler_address, extra_overrides=SHORT,
+                          progress=lambda done, total, rec: calls.append((done, total, rec and rec["case_id"])))
+    result.test_wall = time.perf_counter() - t0
+    result.calls = calls
+    return result
+
+
+# --------------------------------------------------------------------------------------------
+# Specs (no runs)
+# --------------------------------------------------------------------------------------------
+
+
+def test_shipped_campaigns_plan_stable_readable_cases():
+    omega = plan_cases(load_campaign(OMEGA))
+    assert [c.case_id for c in omega] == [
+        "c000-dt=0.03-integrator.name=explicit_euler", "c001-dt=0.03-integrator.name=imex_euler",
+        "c002-dt=0.01-integrator.name=explicit_euler", "c003-dt=0.01-integrator.name=imex_euler"]
+    assert all(c.spec.simulation.duration == 150 and c.spec.simulation.termination == "duration" for c in omega)
+    assert omega[2].spec.simulation.dt == 0.01 and omega[2].spec.integrator.name == "explicit_euler"
+    sweep = plan_cases(load_campaign(SWEEP))
+    assert len(sweep) == 9 and sweep[5].case_id == "c005-gains.D=2-dt=0.01"
+    assert {c.spec.integrator.name for c in sweep} == {"explicit_euler"}
+    assert sweep[7].spec.controller.base.gains.D == 4 and sweep[7].spec.simulation.dt == 0.02
+    # Planning twice gives the same ids, seeds and spec hashes.
+    assert [(c.case_id, c.seed, c.spec_sha256) for c in plan_cases(load_campaign(SWEEP))] == \
+        [(c.case_id, c.seed, c.spec_sha256) for c in sweep]
+
+
+def test_seeds_come_from_the_campaign_entropy(tmp_path):
+    base = str(ROOT / "specs" / "inspection.yaml")
+    spec = load_campaign({"name": "s", "base": base, "grid": {"simulation.dt": [0.03, 0.01]},
+                          "seeds": {"count": 3}, "entropy": 12345})
+    cases = plan_cases(spec)
+    assert isinstance(spec.seeds, SeedCount) and len(cases) == 6
+    children = np.random.SeedSequence(12345).spawn(6)
+    for case, child in zip(cases, children):
+        assert case.seed == int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+        assert case.spec.simulation.seed == case.seed and case.spawn_key == child.spawn_key
+    assert cases[4].case_id == "c004-dt=0.01-rep=1"
+    assert len({c.seed for c in cases}) == 6
+    # A listed seed axis sets exactly those seeds; the default entropy follows the name.
+    listed = plan_cases(load_campaign({"name": "s", "base": base, "seeds": [7, 11]}))
+    assert [(c.case_id, c.seed) for c in listed] == [("c000-seed=7", 7), ("c001-seed=11", 11)]
+    assert load_campaign({"name": "s", "base": base}).resolved_entropy != \
+        load_campaign({"name": "t", "base": base}).resolved_entropy
+
+
+@pytest.mark.parametrize("text, key, line", [
+    ("name: x\nbase: ../specs/inspection.yaml\ngrdi: {simulation.dt: [0.01]}\n", "grdi", 3),
+    ("name: x\nbase: ../specs/inspection.yaml\nzip:\n  simulation.dt: [0.01, 0.02]\n"
+     "  integrator.name: [imex_euler]\n", "zip", 3),
+    ("name: x\nbase: ../specs/inspection.yaml\ngrid:\n  simulation.dt: []\n", "grid.simulation.dt", 4),
+    ("name: x\nbase: ../specs/inspection.yaml\nseeds: {cnt: 3}\n", "seeds.cnt", 3),
+    ("name: x\nbase: ../specs/nope.yaml\n", "base", 2),
+    ("base: ../specs/inspection.yaml\n", "name", 1),
+])
+def test_bad_campaign_specs_name_the_key_and_file(tmp_path, text, key, line):
+    folder = tmp_path / "campaigns"
+    folder.mkdir()
+    (tmp_path / "specs").symlink_to(ROOT / "specs")
+    path = folder / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(SpecError) as info:
+        load_campaign(path)
+    assert info.value.key == key, str(info.value)
+    assert info.value.location.startswith(f"{path}:{line}:"), str(info.value)
+
+
+def test_campaign_level_and_case_level_spec_errors():
+    base = str(ROOT / "specs" / "inspection.yaml")
+    # A misspelt axis key makes every case invalid: a campaign error naming the key.
+    with pytest.raises(SpecError, match="gainz"):
+        plan_cases(load_campaign({"name": "x", "base": base, "grid": {"controller.base.gainz.D": [1, 2]}}))
+    # A bad common override names itself.
+    with pytest.raises(SpecError, match=r"overrides\[0\]"):
+        plan_cases(load_campaign({"name": "x", "base": base, "overrides": ["simulation.dt=-1"]}))
+    # An extra override may not set a varied key.
+    with pytest.raises(SpecError, match="varies"):
+        plan_cases(load_campaign({"name": "x", "base": base, "grid": {"simulation.dt": [0.01]}}),
+                   ["simulation.dt=0.02"])
+    # One bad value is a case failure only.
+    cases = plan_cases(load_campaign({"name": "x", "base": base, "grid": {"controller.base.gains.D": [2, -1]}}))
+    assert cases[0].error is None and "controller.base.gains.D" in cases[1].error and cases[1].spec is None
+
+
+def test_jobqueue_is_optional_and_the_folder_is_locked(tmp_path):
+    from breve.campaign import jobqueue_cluster
+    from breve.campaign._files import DirLock
+
+    try:
+        import dask_jobqueue  # noqa: F401
+    except ImportError:
+        with pytest.raises(CampaignError, match="pip install dask-jobqueue"):
+            jobqueue_cluster("slurm", cores=1, memory="1GB")
+    spec = {"name": "locked", "base": str(ROOT / "specs" / "inspection.yaml")}
+    (tmp_path / "out").mkdir()
+    with DirLock(tmp_path / "out"):
+        with pytest.raises(CampaignError, match="another campaign driver"):
+            run_campaign(spec, tmp_path / "out", scheduler="synchronous")
+
+
+def test_ripple_verdict_reads_the_coefficient_not_the_autocorrelation(tmp_path):
+    """A growing period-2 (rho = -1.05) reads lag-1 = -1.000 (the classical autocorrelation would
+    read 1/rho = -0.95 only because |rho| is close to 1); a slow sine reads +1.000."""
+    k = np.arange(400)
+    for name, s in (("p2", (-1.05) ** k * 1e-3), ("smooth", np.sin(0.01 * k))):
+        with RunWriter(tmp_path / name, {"name": name}) as w:
+            for i in k:
+                w.append({"t": 0.03 * i, "v_breve": s[i] * np.array([0.2, 1.0, 0.1]), "dt_mu_max": 1.0 + i / 400})
+        out = ripple_verdict(tmp_path / name)
+        assert out["n_window"] == 160 and out["dt_mu_max_peak"] == pytest.approx(1.0 + 399 / 400)
+        expect = ("period-2", -1.0) if name == "p2" else ("smooth", 1.0)
+        assert out["verdict"] == expect[0] and out["lag1"] == pytest.approx(expect[1], abs=1e-3)
+
+
+# --------------------------------------------------------------------------------------------
+# Running
+# --------------------------------------------------------------------------------------------
+
+
+def test_omega_ripple_period2_only_above_the_limit_under_explicit(parallel):
+    """The seed's causal test: measured lag-1 -0.96 (0.03, explicit; -0.83 on the sphere target
+    before the reference mission moved to the satellite) and +1.000 for the other three."""
+    lag = {r["case_id"]: r["ripple"]["lag1"] for r in parallel.records}
+    verdict = {r["case_id"]: r["ripple"]["verdict"] for r in parallel.records}
+    assert verdict.pop(RIPPLE_CASE) == "period-2", lag
+    assert lag[RIPPLE_CASE] < -0.6, lag
+    assert set(verdict.values()) == {"smooth"}, lag
+    assert min(v for k, v in lag.items() if k != RIPPLE_CASE) > 0.99, lag
+    peaks = {r["values"]["simulation.dt"]: r["dt_mu_max_peak"] for r in parallel.records}
+    assert peaks[0.03] == pytest.approx(3.86, abs=0.02) and peaks[0.01] == pytest.approx(1.287, abs=0.01)
+
+
+def test_results_table_manifest_and_layout(parallel):
+    out = parallel.out_dir
+    table = pq.read_table(out / "results.parquet")
+    rows = table.to_pylist()
+    assert [r["case_id"] for r in rows] == [c.case_id for c in parallel.cases]
+    for col in ("simulation.dt", "integrator.name", "seed", "status", "attempts", "wall_time_s", "n_steps",
+                "camera_position_error_p99", "bus_pointing_error_p99", "dt_mu_max_peak", "ripple_lag1",
+                "ripple_verdict", "dt_mu_max_peak_gate"):
+        assert col in table.column_names, col
+    assert all(r["status"] == "complete" and r["attempts"] == 1 for r in rows)
+    assert [r["n_steps"] for r in rows] == [1000, 1000, 3000, 3000]
+    # The ripple shows in the pointing error: measured 18.7 deg vs 0.017 deg at dt 0.03.
+    assert rows[0]["bus_pointing_error_p99"] > 100 * rows[1]["bus_pointing_error_p99"]
+    assert (out / "results.csv").read_text().splitlines()[0].startswith('"case_id","simulation.dt"')
+    manifest = json.loads((out / "campaign.json").read_text())
+    assert manifest["entropy"] == load_campaign(OMEGA).resolved_entropy
+    assert manifest["entropy_source"] == "sha256(name)[:16]"
+    assert [c["seed"] for c in manifest["cases"]] == [r["seed"] for r in rows]
+    assert all(len(c["spec_sha256"]) == 64 for c in manifest["cases"])
+    assert manifest["provenance"]["numpy"] == np.__version__
+    assert manifest["sessions"][-1]["n_run"] == 4
+    for rec in parallel.records:   # each case's run log carries its seed and spec hash
+        reader = open_run(out / "cases" / rec["case_id"])
+        assert reader.manifest["seed"] == rec["seed"] and reader.manifest["spec_sha256"] == rec["spec_sha256"]
+    assert json.loads((out / "failures.json").read_text()) == []
+    assert _hidden(out) == []
+    assert parallel.calls[0] == (0, 4, None) and parallel.calls[-1][:2] == (4, 4)
+    assert sorted(c[2] for c in parallel.calls[1:]) == [c.case_id for c in parallel.cases]
+
+
+def test_serial_and_parallel_give_identical_hashes(parallel, tmp_path):
+    """R11 (d): the synchronous path (in this process, case after case) vs 2 worker processes."""
+    serial = run_campaign(OMEGA, tmp_path / "serial", scheduler="synchronous", extra_overrides=SHORT)
+    assert serial.ok and serial.n_run == 4
+    a, b = _hashes(parallel.out_dir), _hashes(serial.out_dir)
+    assert a == b and len(a) == 4 and all(len(h) > 20 for h in a.values())
+
+
+def test_replay_reproduces_the_case_bit_for_bit(parallel, tmp_path):
+    """R11 (c), R12: a case replayed alone from its archived spec and seed gives the same arrays."""
+    run_dir = replay_case(parallel.out_dir, RIPPLE_CASE, out=tmp_path / "replay")
+    assert open_run(run_dir).array_hashes() == open_run(parallel.run_dir(RIPPLE_CASE)).array_hashes()
+    assert open_run(run_dir).manifest["seed"] == parallel.record(RIPPLE_CASE)["seed"]
+    with pytest.raises(CampaignError, match="no case"):
+        replay_case(parallel.out_dir, "c999-nope")
+
+
+def test_resume_skips_published_cases(parallel, tmp_path, cluster):
+    out = tmp_path / "resume"
+    shutil.copytree(parallel.out_dir, out)
+    t0 = time.perf_counter()
+    again = run_campaign(OMEGA, out, scheduler=cluster.scheduler_address, extra_overrides=SHORT)
+    elapsed = time.perf_counter() - t0
+    assert again.n_run == 0 and again.n_resumed == 4 and again.ok
+    assert elapsed < 2.0, f"a resume with nothing to do took {elapsed:.2f} s (measured 0.03 s)"
+    assert all(r["resumed"] for r in again.records)
+    # One case removed: exactly that one runs again, to the same hashes.
+    before = _hashes(out)
+    shutil.rmtree(out / "cases" / RIPPLE_CASE)
+    third = run_campaign(OMEGA, out, scheduler=cluster, extra_overrides=SHORT)   # a cluster object
+    assert third.n_run == 1 and third.n_resumed == 3 and not third.record(RIPPLE_CASE)["resumed"]
+    assert _hashes(out) == before
+    # Another campaign (different overrides) into the same folder is refused, nothing is run.
+    with pytest.raises(CampaignError, match="different campaign"):
+        run_campaign(OMEGA, out, scheduler="synchronous", extra_overrides=[*SHORT[:2], "metrics.window_start=5"])
+
+
+def test_worker_killed_mid_case_is_retried_to_the_same_hashes(parallel, cluster, tmp_path):
+    """R12: SIGKILL the worker running a dt 0.01 case (about 2 s of wall time each) 0.4 s into it."""
+    from distributed import Client
+
+    out = tmp_path / "killed"
+    box: dict = {}
+
+    def drive():
+        try:
+            box["result"] = run_campaign(OMEGA, out, scheduler=cluster.scheduler_address, extra_overrides=SHORT)
+        except BaseException as exc:   # noqa: BLE001 - re-raised in the test thread
+            box["error"] = exc
+
+    with Client(cluster.scheduler_address, set_as_default=False) as client:
+        worker_pids = set(client.run(os.getpid).values())
+        driver = threading.Thread(target=drive, daemon=True)
+        driver.start()
+        victim = None
+        deadline = time.monotonic() + 60
+        while victim is None and time.monotonic() < deadline and driver.is_alive():
+            for p in (out / "cases").glob(".c00[23]-*.attempt-*") if (out / "cases").is_dir() else []:
+                time.sleep(0.4)
+                pid = int(p.name.rsplit("-", 2)[-2])
+                if p.exists() and pid in worker_pids:   # still running: not yet published
+                    os.kill(pid, signal.SIGKILL)
+                    victim = (p.name.split(".attempt-")[0][1:], pid)
+                break
+            time.sleep(0.02)
+        # While the retry runs, every visible case folder is a finished run: never a partial one.
+        seen = set()
+        deadline = time.monotonic() + 120
+        while driver.is_alive() and time.monotonic() < deadline:
+            for p in (out / "cases").iterdir():
+                if not p.name.startswith(".") and p.name not in seen:
+                    assert open_run(p).status == "complete", p
+                    seen.add(p.name)
+            time.sleep(0.05)
+        driver.join(timeout=5)
+        assert not driver.is_alive(), "the campaign did not finish within 120 s after the kill"
+        assert victim is not None, "no dt 0.01 case was seen running"
+        client.wait_for_workers(2, timeout=60)   # the nanny restarted the killed worker
+    if "error" in box:
+        raise box["error"]
+    result = box["result"]
+    case_id, pid = victim
+    assert result.ok and all(r["status"] == "complete" for r in result.records), result.records
+    assert result.record(case_id)["attempts"] == 2, (victim, result.records)
+    assert str(pid) not in result.record(case_id)["worker"]
+    assert _hashes(out) == _hashes(parallel.out_dir)
+    assert _hidden(out) == [], "the dead attempt's folder must be gone"
+    assert json.loads((out / "failures.json").read_text()) == []
+
+
+def test_deterministic_failures_are_recorded_once_on_an_embedded_cluster(tmp_path):
+    """No scheduler given: the embedded LocalCluster. A spec error (gains.D = -1), a model error
+    (missing URDF, raised on the worker) and a divergence (huge explicit damping, no wheel limit)
+    are each recorded once with attempts == 1; the valid case completes."""
+    spec = {
+        "name": "failing", "base": str(ROOT / "specs" / "inspection.yaml"),
+        "overrides": ["simulation.duration=20", "simulation.termination=duration", "logging.segment_steps=50"],
+        "zip": {"controller.base.gains.D": [2, -1, 2, 2],
+                "robot.model": ["ur3_box", "ur3_box", str(tmp_path / "missing.urdf"), "ur3_box"],
+                "integrator.name": ["imex_euler", "imex_euler", "imex_euler", "explicit_euler"],
+                "controller.ee.gains.D_rot": [0.2, 0.2, 0.2, 5.0],
+                "controller.base.torque_limit": [0.05, 0.05, 0.05, None]},
+    }
+    result = run_campaign(spec, tmp_path / "out", workers=2)
+    status = [r["status"] for r in result.records]
+    assert status == ["complete", "failed", "failed", "diverged"], result.records
+    assert [r["attempts"] for r in result.records] == [1, 1, 1, 1]
+    failures = json.loads((tmp_path / "out" / "failures.json").read_text())
+    assert [(f["case_id"][:4], f["kind"], f["attempts"], f["retried"]) for f in failures] == [
+        ("c001", "SpecError", 1, False), ("c002", "ModelError", 1, False), ("c003", "diverged", 1, False)]
+    assert "controller.base.gains.D" in failures[0]["message"] and "missing.urdf" in failures[1]["message"]
+    published = sorted(p.name[:4] for p in (tmp_path / "out" / "cases").iterdir())
+    assert published == ["c000", "c003"], "a failed case leaves no published folder; a diverged one does"
+    assert open_run(tmp_path / "out" / "cases" / result.records[3]["case_id"]).status == "diverged"
+
+
+def test_campaign_joins_an_external_scheduler(tmp_path, monkeypatch):
+    """``dask scheduler`` and ``dask worker`` on loopback as subprocesses, joined through
+    DASK_SCHEDULER_ADDRESS; both are killed (their process groups) whatever happens."""
+    from distributed import Client
+
+    dask_cli = str(Path(sys.executable).with_name("dask"))
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "2"}
+    procs = []
+    try:
+        procs.append(subprocess.Popen([dask_cli, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                       "--scheduler-file", str(sched_file)], env=env, start_new_session=True,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(sched_file.read_text())["address"]
+        procs.append(subprocess.Popen([dask_cli, "worker", address, "--nthreads", "1", "--nworkers", "1",
+                                       "--no-dashboard", "--host", "127.0.0.1"], env=env, start_new_session=True,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with Client(address, set_as_default=False, timeout="30s") as client:
+            client.wait_for_workers(1, timeout=60)
+        monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", address)
+        spec = {"name": "external", "base": str(ROOT / "specs" / "inspection.yaml"),
+                "overrides": ["simulation.duration=10", "simulation.termination=duration"],
+                "grid": {"simulation.dt": [0.03, 0.02]}}
+        result = run_campaign(spec, tmp_path / "out")
+        assert result.ok and result.n_run == 2
+        session = json.loads((tmp_path / "out" / "campaign.json").read_text())["sessions"][-1]
+        assert session["scheduler"] == f"scheduler {address}"
+    finally:
+        for proc in reversed(procs):
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                if proc.poll() is not None:
+                    break
+                try:
+                    os.killpg(proc.pid, sig)
+                except ProcessLookupError:
+                    break
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    continue
+
+
+def test_report_and_commands(parallel, tmp_path, capsys):
+    out = tmp_path / "report"
+    shutil.copytree(parallel.out_dir, out)
+    paths = campaign_report(out)
+    names = [p.name for p in paths]
+    assert names == ["ripple_vs_dt.png", "metrics_vs_simulation.dt.png", "metrics_vs_integrator.name.png", "report.md"]
+    assert all(p.stat().st_size > 10_000 for p in paths[:-1])
+    report = (out / "report.md").read_text()
+    assert "figures/ripple_vs_dt.png" in report and RIPPLE_CASE in report and "period-2" in report
+    # The command functions: a resumed campaign (no work) exits 0 and prints the table.
+    capsys.readouterr()
+    assert campaign_command(str(OMEGA), str(out), scheduler="synchronous", overrides=SHORT, show_progress=False) == 0
+    text = capsys.readouterr().out
+    assert "omega_ripple: 4/4 complete, 0 run, 4 resumed" in text and "period-2" in text
+    assert campaign_command(str(OMEGA), str(out), scheduler="synchronous", overrides=SHORT, as_json=True,
+                            report=False) == 0
+    assert json.loads(capsys.readouterr().out)["n_resumed"] == 4
+    assert replay_command(str(out), RIPPLE_CASE, str(tmp_path / "replay")) == 0
+    assert "arrays identical to the original" in capsys.readouterr().out
