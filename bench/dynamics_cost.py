@@ -23,10 +23,8 @@ import numpy as np
 import pinocchio as pin
 
 from breve.dynamics import circumcentroidal
+from breve.dynamics.circumcentroidal import pinocchio_calls
 from breve.model import load_robot
-
-LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
 
 def _median_us(fn, repeats: int) -> float:
     for _ in range(min(200, repeats)):  # warm caches and allocators
@@ -52,13 +50,7 @@ def run(robot_name: str = "ur3_box", repeats: int = 3000, seed: int = 0) -> dict
         circumcentroidal(robot, q, v, data)
 
     def floor():
-        pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        pin.updateFramePlacements(model, data)
-        pin.getFrameJacobian(model, data, cam, LWA)
-        pin.getFrameJacobianTimeVariation(model, data, cam, LWA)
-        pin.computeCentroidalMapTimeVariation(model, data, q, v)
-        pin.crba(model, data, q)
-        pin.computeCoriolisMatrix(model, data, q, v)
+        pinocchio_calls(model, data, q, v, cam)
 
     G = circumcentroidal(robot, q, v, data).Gamma
 

@@ -24,6 +24,7 @@ import pinocchio as pin
 import breve
 from breve.control import CoordinatedController
 from breve.dynamics import circumcentroidal
+from breve.dynamics.circumcentroidal import pinocchio_calls
 from breve.guidance import MissionGuidance
 from breve.inspection import load_target
 from breve.integrators import get_integrator, stability_number
@@ -33,7 +34,6 @@ from breve.sim.plant import ReducedPlant
 from breve.spec import load_spec
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
-LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def _states(spec, robot, target, n):
@@ -88,13 +88,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
         parts["plant"].append(t5 - t4)
         parts["step"].append(t5 - t0)
         t6 = clock()
-        pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        pin.updateFramePlacements(model, data)
-        pin.getFrameJacobian(model, data, cam, LWA)
-        pin.getFrameJacobianTimeVariation(model, data, cam, LWA)
-        pin.computeCentroidalMapTimeVariation(model, data, q, v)
-        pin.crba(model, data, q)
-        pin.computeCoriolisMatrix(model, data, q, v)
+        pinocchio_calls(model, data, q, v, cam)
         pin.integrate(model, q, v * dt)
         parts["floor"].append(clock() - t6)
     med = {k: round(_median_us(v), 1) for k, v in parts.items()}

@@ -161,6 +161,25 @@ def _selector_rows(G: np.ndarray) -> None:
     G[3:6, 3:6] = np.eye(3)
 
 
+def pinocchio_calls(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, cam: int):
+    """The Pinocchio algorithms one pass needs (and, alone, the floor the benchmarks time).
+
+    Leaves in ``data``: frame placements, the centroidal map ``Ag``, its time variation ``dAg``
+    and the CoM. Returns ``(J_cam, dJ_cam, M, C)``: the camera Jacobian and its time variation
+    in LOCAL_WORLD_ALIGNED (6, nv), the mass matrix and the Coriolis matrix (nv, nv).
+    """
+    # Kinematics, joint Jacobians and their time variation (world frame), in one pass.
+    pin.computeJointJacobiansTimeVariation(model, data, q, v)
+    pin.updateFramePlacements(model, data)
+    J_cam = pin.getFrameJacobian(model, data, cam, _LWA)
+    dJ_cam = pin.getFrameJacobianTimeVariation(model, data, cam, _LWA)
+    pin.computeCentroidalMapTimeVariation(model, data, q, v)
+    # Pinocchio's Python crba returns the full symmetric matrix (a test checks M == M^T).
+    M = pin.crba(model, data, q).copy()
+    C = pin.computeCoriolisMatrix(model, data, q, v).copy()
+    return J_cam, dJ_cam, M, C
+
+
 def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.Data | None = None) -> Circumcentroidal:
     """All circumcentroidal terms at ``(q, v)`` from one Pinocchio pass.
 
@@ -179,25 +198,14 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
     q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
 
-    # Kinematics, joint Jacobians and their time variation (world frame), in one pass.
-    pin.computeJointJacobiansTimeVariation(model, data, q, v)
-    pin.updateFramePlacements(model, data)
-    cam = robot.camera_frame_id
-    J_cam = pin.getFrameJacobian(model, data, cam, _LWA)
-    dJ_cam = pin.getFrameJacobianTimeVariation(model, data, cam, _LWA)
-    oMcam = data.oMf[cam].copy()
+    J_cam, dJ_cam, M, C = pinocchio_calls(model, data, q, v, robot.camera_frame_id)
+    oMcam = data.oMf[robot.camera_frame_id].copy()
     oMbus = data.oMf[robot.bus_frame_id].copy()
-
     # Centroidal map and its time variation: the linear rows are m J_com and m dJ_com/dt.
-    pin.computeCentroidalMapTimeVariation(model, data, q, v)
     mass = robot.mass
     J_com = data.Ag[:3] / mass
     dJ_com = data.dAg[:3] / mass
     com = data.com[0].copy()
-
-    # Pinocchio's Python crba returns the full symmetric matrix (a test checks M == M^T).
-    M = pin.crba(model, data, q).copy()
-    C = pin.computeCoriolisMatrix(model, data, q, v).copy()
 
     Gamma = assemble_gamma(J_com, J_cam)
     _selector_rows(Gamma)

@@ -116,7 +116,7 @@ class ImexEuler(Integrator):
 
 
 @register
-class ImplicitPD(Integrator):
+class ImplicitPD(ImexEuler):
     """Implicit damping and implicit linearised stiffness (``x+ = x + dt e+``).
 
     With ``e+ = v+ - v_des`` and ``S = J_x^T K J_x`` the stiffness force is moved from x to x+:
@@ -142,12 +142,7 @@ class ImplicitPD(Integrator):
         r = r - dt * (sys.S @ (sys.v - sys.v_des))
         return sys.v + self._solve(sys.M + dt * sys.D + (dt * dt) * sys.S, dt * r, "M + dt D + dt^2 S")
 
-    def amplification(self, mu: float, dt: float) -> float:
-        return 1.0 / (1.0 + dt * mu)
-
-    @property
-    def stability_limit(self) -> float:
-        return math.inf
+    # amplification and stability_limit: inherited from ImexEuler (same damping multiplier).
 
     def _linear_maps(self, M, D, S, dt):
         A = M + dt * D if S is None else M + dt * D + (dt * dt) * S
