@@ -201,3 +201,16 @@ def test_uncertainty_off_draws_nothing_and_camera_noise_touches_only_coverage(tm
     changed = {k for k in h["camera"] if h["camera"][k] != h["default"][k]}
     assert changed == {"coverage", "coverage_twice"}, changed
     assert h["state"]["q"] != h["default"]["q"]
+
+
+def test_newton_holds_at_every_step_with_momentum_projection(tmp_path):
+    """R3 in the mission loop: v_c(k+1) = v_c(k) + dt f_c(k) / m to round-off at dt 0.03, where
+    v_c is read from Gamma(q) v at each step start; without the projection it drifts."""
+    def residual(extra):
+        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / str(len(extra)), overrides=short(30) + extra)
+        r = open_run(res.run_dir)
+        v_c, f_c, dt = r.signal("v_c"), r.signal("f_c"), r.spec["simulation"]["dt"]
+        return np.abs(v_c[1:] - v_c[:-1] - dt * f_c[:-1] / 15.68).max() / np.abs(v_c).max()
+
+    within("Newton's law per step, relative", residual([]), 1e-12, measured=1.5e-15)
+    assert residual(["simulation.momentum_projection=false"]) > 1e-8  # negative control

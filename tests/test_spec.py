@@ -31,7 +31,8 @@ def raises(fn, *args, **kwargs) -> SpecError:
 # A spec with every leaf different from its default (checked by test_non_default_fixture).
 NON_DEFAULT = {
     "name": "everything-changed",
-    "simulation": {"dt": 0.005, "duration": 42.5, "termination": "duration", "seed": 123},
+    "simulation": {"dt": 0.005, "duration": 42.5, "termination": "duration", "seed": 123,
+                   "momentum_projection": False},
     "robot": {"model": "ur5_box", "bus_frame": "base_link", "ee_frame": "tool0", "camera_frame": "cam",
               "initial_arm": [0.5, -1.0, 1.0, -0.5, 0.25, 1e-3]},
     "target": {"mesh": "meshes/asteroid.obj", "radius": 2.5, "recentre": True},
@@ -118,7 +119,7 @@ def test_dump_is_block_style_in_schema_order():
     top = [line.split(":")[0] for line in text.splitlines() if line and not line.startswith(" ")]
     assert top == list(MissionSpec.model_fields)
     sim = yaml.safe_load(text)["simulation"]
-    assert list(sim) == ["dt", "duration", "termination", "seed"]
+    assert list(sim) == ["dt", "duration", "termination", "seed", "momentum_projection"]
 
 
 def test_spec_hash():

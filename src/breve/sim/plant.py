@@ -58,9 +58,12 @@ class ReducedPlant:
         robot: the robot model.
         integrator: a :class:`breve.integrators.Integrator`.
         controller_spec: the mission's ``ControllerSpec`` (limits, reconstruction schedule).
+        momentum_projection: after the configuration update, correct the bus linear velocity so
+            that the CoM moves exactly at the integrated ``v_c`` (Newton's law holds to round-off
+            at every step and any dt).
     """
 
-    def __init__(self, robot, integrator, controller_spec):
+    def __init__(self, robot, integrator, controller_spec, momentum_projection: bool = True):
         self.robot = robot
         self.integrator = integrator
         self.v_max = controller_spec.v_max
@@ -69,6 +72,8 @@ class ReducedPlant:
         rec = controller_spec.reconstruction
         self.schedule = DampingSchedule(onset=rec.onset, lambda_max=rec.lambda_max)
         self._theta_dot_last: np.ndarray | None = None
+        self.momentum_projection = momentum_projection
+        self._com_data = robot.create_data()
 
     def step(self, q: np.ndarray, v: np.ndarray, dyn, ctrl, dt: float, f_c_W: np.ndarray | None = None) -> PlantStep:
         """Move the robot over one control step.
@@ -119,4 +124,11 @@ class ReducedPlant:
                 th_dot[out] = 0.0
         self._theta_dot_last = th_dot.copy()
         q_new = pin.integrate(robot.model, q, v_new * dt)
+        if self.momentum_projection:
+            # Re-impose the integrated CoM velocity at the new configuration (only v_B changes):
+            # without it Gamma(q+) v+ reads v_c off by O(dt^2) per step, a first-order drift of
+            # the linear momentum. The CoM Jacobian's v_B block is R_WB(q+), so its inverse is
+            # the transpose.
+            J_com = pin.jacobianCenterOfMass(robot.model, self._com_data, q_new)
+            v_new[:3] = J_com[:, :3].T @ (v_c_next - J_com[:, 3:] @ v_new[3:])
         return PlantStep(q_new, v_new, F, tau, bus_sat, arm_sat, rec.tier, rec.damping, clipped, stopped)

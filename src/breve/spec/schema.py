@@ -31,6 +31,9 @@ class SimulationSpec(StrictModel):
         "orbit_complete", description="stop when the helix is complete (or at duration), or only at duration"
     )
     seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the run's numpy Generator")
+    momentum_projection: bool = Field(
+        True, description="re-impose the integrated CoM velocity at the new configuration every step"
+    )
 
     @model_validator(mode="after")
     def _dt_below_duration(self):
