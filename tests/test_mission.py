@@ -214,3 +214,25 @@ def test_newton_holds_at_every_step_with_momentum_projection(tmp_path):
 
     within("Newton's law per step, relative", residual([]), 1e-12, measured=1.5e-15)
     assert residual(["simulation.momentum_projection=false"]) > 1e-8  # negative control
+
+
+@pytest.mark.parametrize(
+    ("override", "expect"),
+    [
+        ("integrator.name=rk45", r"integrator\.name.*imex_euler"),
+        ("robot.model=no/such/robot.urdf", r"robot file not found"),
+        ("target.mesh=no/such/mesh.stl", r"target\.mesh"),
+        ("robot.initial_arm=[0.1,0.2]", r"robot\.initial_arm"),
+        ("controller.conditioning.floor=0", r"controller\.conditioning\.floor"),
+        ("guidance.camera.standoff=2.0", r"guidance\.camera\.standoff"),
+    ],
+)
+def test_bad_input_exits_2_and_leaves_no_run_directory(tmp_path, capsys, override, expect):
+    import re
+
+    out = tmp_path / "run"
+    code = main(["run", str(SPECS / "inspection.yaml"), "--out", str(out), "--no-progress", "--set", override])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert re.search(expect, err, re.S), err
+    assert not out.exists()

@@ -13,11 +13,10 @@ import numpy as np
 
 from breve.errors import SpecError
 from breve.inspection import load_target
-from breve.integrators import get_integrator
 from breve.metrics import Scorecard, compute_scorecard
 from breve.model import load_robot
 from breve.runlog import RunWriter, provenance
-from breve.sim.loop import MissionOutcome, simulate
+from breve.sim.loop import MissionOutcome, prepare, simulate
 from breve.spec import MissionSpec, dump_spec, load_spec, spec_hash
 
 
@@ -59,8 +58,9 @@ def run(
 ) -> RunResult:
     """Run one mission and write its run directory.
 
-    Everything that can be checked before the loop (spec, robot file, target, integrator name)
-    is checked before the run directory is created, so bad input leaves nothing behind.
+    Everything that can be checked before the loop (spec, robot file, target, integrator name,
+    the reachability of the initial camera pose) is checked before the run directory is
+    created, so bad input leaves nothing behind.
 
     Args:
         spec: a spec file path, a mapping, or a :class:`MissionSpec`.
@@ -82,7 +82,8 @@ def run(
     if spec.robot.initial_arm is not None and len(spec.robot.initial_arm) != robot.n_arm:
         raise SpecError(f"needs {robot.n_arm} joint angles, got {len(spec.robot.initial_arm)}", key="robot.initial_arm")
     target = load_target(spec.target)
-    integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
+    setup = prepare(spec, robot, target)  # unknown integrator, unreachable camera pose, ...
+    integrator = setup.integrator
 
     run_dir = Path(out) if out is not None else _default_run_dir(spec)
     manifest = {
@@ -107,7 +108,7 @@ def run(
                     values.append(record[name])
 
         t0 = time.perf_counter()
-        outcome = simulate(spec, robot, target, sink=sink, progress=progress)
+        outcome = simulate(spec, robot, target, sink=sink, progress=progress, setup=setup)
         wall = time.perf_counter() - t0
         signals = {name: np.asarray(v) for name, v in kept.items() if v}
         t = signals.pop("t", np.zeros(0))

@@ -88,8 +88,53 @@ class MissionOutcome:
     stability_warned: bool = False
 
 
+@dataclass
+class MissionSetup:
+    """Everything a mission builds before its first step (so bad input fails before any output).
+
+    Attributes:
+        guidance, controller, integrator, plant: the mission's parts.
+        q0, v0: (nq,), (nv,) the initial state (camera on its reference pose, at rest).
+        noise: the uncertainty model (draws nothing when off).
+        camera, coverage: the inspection camera and coverage map, or None when disabled.
+    """
+
+    guidance: MissionGuidance
+    controller: CoordinatedController
+    integrator: object
+    plant: ReducedPlant
+    q0: np.ndarray
+    v0: np.ndarray
+    noise: Uncertainty
+    camera: PinholeCamera | None
+    coverage: CoverageMap | None
+
+
+def prepare(spec, robot, target) -> MissionSetup:
+    """Build the mission's parts and initial state.
+
+    Raises:
+        SpecError: e.g. an unknown integrator, or a camera pose the arm cannot reach.
+    """
+    guidance = MissionGuidance(target, spec.guidance)
+    integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
+    controller = CoordinatedController(spec.controller, spec.guidance.camera.standoff,
+                                       with_stiffness=integrator.implicit_stiffness)
+    plant = ReducedPlant(robot, integrator, spec.controller, spec.simulation.momentum_projection)
+    initial_arm = None if spec.robot.initial_arm is None else np.asarray(spec.robot.initial_arm)
+    q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff, initial_arm)
+    noise = Uncertainty(spec.uncertainty, np.random.default_rng(spec.simulation.seed))
+    camera = coverage = None
+    if spec.inspection.enabled:
+        cam = spec.inspection.camera
+        camera = PinholeCamera(cam.h_fov_deg, cam.v_fov_deg, cam.n_rays_h, cam.n_rays_v, cam.near, cam.far)
+        coverage = CoverageMap(target)
+    return MissionSetup(guidance, controller, integrator, plant, q, v, noise, camera, coverage)
+
+
 def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
-             progress: Callable[[float, float], None] | None = None) -> MissionOutcome:
+             progress: Callable[[float, float], None] | None = None,
+             setup: MissionSetup | None = None) -> MissionOutcome:
     """Run the mission loop of ``spec`` and hand every step's record to ``sink``.
 
     Args:
@@ -98,6 +143,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         target: the inspection target (``bounding_radius``, ``aim_points``).
         sink: called with each step's record (a dict of floats, ints, bools and arrays).
         progress: called as ``progress(fraction_done, t)`` about every second of simulated time.
+        setup: the result of :func:`prepare` (built here when omitted).
 
     Returns:
         :class:`MissionOutcome`. Divergence does not raise: it ends the loop with status
@@ -105,21 +151,12 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     """
     sim = spec.simulation
     dt = sim.dt
-    guidance = MissionGuidance(target, spec.guidance)
-    integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
-    controller = CoordinatedController(spec.controller, spec.guidance.camera.standoff,
-                                       with_stiffness=integrator.implicit_stiffness)
-    plant = ReducedPlant(robot, integrator, spec.controller, sim.momentum_projection)
-    initial_arm = None if spec.robot.initial_arm is None else np.asarray(spec.robot.initial_arm)
-    q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff, initial_arm)
-    data = robot.create_data()
-    noise = Uncertainty(spec.uncertainty, np.random.default_rng(sim.seed))
+    setup = setup or prepare(spec, robot, target)
+    guidance, controller, integrator, plant = setup.guidance, setup.controller, setup.integrator, setup.plant
+    q, v = setup.q0, setup.v0
+    noise, camera, coverage = setup.noise, setup.camera, setup.coverage
     insp = spec.inspection
-    coverage = None
-    if insp.enabled:
-        cam = insp.camera
-        camera = PinholeCamera(cam.h_fov_deg, cam.v_fov_deg, cam.n_rays_h, cam.n_rays_v, cam.near, cam.far)
-        coverage = CoverageMap(target)
+    data = robot.create_data()
 
     n_max = int(math.floor(sim.duration / dt + 1e-9))
     expected = min(n_max, int(guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
