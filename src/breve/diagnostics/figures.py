@@ -153,40 +153,40 @@ def _run_label(reader) -> str:
 
 # ---- time-series figures -----------------------------------------------------------------------
 
-def pose_errors_figure(reader, out_dir: Path) -> Path:
-    """Camera position error ``pe_err`` and CoM error ``pc_err`` [m] vs time."""
-    s = _need(reader, "t", "pe_err", "pc_err")
+def _two_series_figure(reader, out_dir: Path, key: str, series: tuple[tuple[str, str, str, str], ...],
+                       ylabel: str, title: str) -> Path:
+    """Two logged scalars vs time, the pre-window span shaded; ``series`` is (signal, label,
+    colour, line style) per curve."""
+    s = _need(reader, "t", *(name for name, *_ in series))
     t = s["t"]
     fig = _new_figure()
     ax = fig.add_subplot()
     _mark_scored_window(ax, reader, t)
-    ax.plot(t, s["pe_err"], lw=1.0, color=_COLORS[0], label="camera position error pe_err")
-    ax.plot(t, s["pc_err"], lw=1.0, color=_COLORS[1], ls="--", label="CoM position error pc_err")
-    _log_if_wide(ax, s["pe_err"], s["pc_err"])
+    for name, label, color, ls in series:
+        ax.plot(t, s[name], lw=1.0, color=color, ls=ls, label=label)
+    _log_if_wide(ax, *(s[name] for name, *_ in series))
     ax.set_xlabel("time t [s]")
-    ax.set_ylabel("position error [m]")
-    ax.set_title(f"pose errors: {_run_label(reader)}")
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"{title}: {_run_label(reader)}")
     ax.grid(True, alpha=0.3)
     _legend(ax, below=True)
-    return _save(fig, out_dir, "pose_errors")
+    return _save(fig, out_dir, key)
+
+
+def pose_errors_figure(reader, out_dir: Path) -> Path:
+    """Camera position error ``pe_err`` and CoM error ``pc_err`` [m] vs time."""
+    return _two_series_figure(reader, out_dir, "pose_errors", (
+        ("pe_err", "camera position error pe_err", _COLORS[0], "-"),
+        ("pc_err", "CoM position error pc_err", _COLORS[1], "--"),
+    ), "position error [m]", "pose errors")
 
 
 def pointing_figure(reader, out_dir: Path) -> Path:
     """Bus pointing error ``z_b_err_deg`` and camera axis error ``z_e_err_deg`` [deg] vs time."""
-    s = _need(reader, "t", "z_b_err_deg", "z_e_err_deg")
-    t = s["t"]
-    fig = _new_figure()
-    ax = fig.add_subplot()
-    _mark_scored_window(ax, reader, t)
-    ax.plot(t, s["z_b_err_deg"], lw=1.0, color=_COLORS[2], label="bus pointing error z_b_err_deg")
-    ax.plot(t, s["z_e_err_deg"], lw=1.0, color=_COLORS[4], ls="--", label="camera axis error z_e_err_deg")
-    _log_if_wide(ax, s["z_b_err_deg"], s["z_e_err_deg"])
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("pointing error [deg]")
-    ax.set_title(f"pointing errors: {_run_label(reader)}")
-    ax.grid(True, alpha=0.3)
-    _legend(ax, below=True)
-    return _save(fig, out_dir, "pointing")
+    return _two_series_figure(reader, out_dir, "pointing", (
+        ("z_b_err_deg", "bus pointing error z_b_err_deg", _COLORS[2], "-"),
+        ("z_e_err_deg", "camera axis error z_e_err_deg", _COLORS[4], "--"),
+    ), "pointing error [deg]", "pointing errors")
 
 
 def coverage_figure(reader, out_dir: Path) -> Path:
