@@ -121,7 +121,7 @@ class CoordinatedController:
         """D_breve (nb, nb): diagonal, with the camera's rotational block given in camera axes
         (``R D R^T``; the angular part of nu_e+ is world-aligned)."""
         D = np.diag(D_diag)
-        D[6:9, 6:9] = R_W_cam @ np.diag(D_diag[6:9]) @ R_W_cam.T
+        D[6:9, 6:9] = (R_W_cam * D_diag[6:9]) @ R_W_cam.T  # R diag(d) R^T without forming diag(d)
         return D
 
     @staticmethod
@@ -132,7 +132,7 @@ class CoordinatedController:
         """
         J_x = np.zeros((9, 9))
         J_x[0:3, 0:3] = J_b
-        J_x[3:6, 3:6] = np.eye(3)
+        J_x[3, 3] = J_x[4, 4] = J_x[5, 5] = 1.0
         J_x[6:9, 6:9] = J_e @ R_W_cam.T
         return J_x
 

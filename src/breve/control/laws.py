@@ -76,7 +76,7 @@ def com_force(mass, p_c, v_c, p_cd, v_cd, a_cd, K, D, F_max) -> tuple[np.ndarray
         (f_c_W (3,) [N], saturated).
     """
     f = mass * a_cd - K * (p_c - p_cd) - D * (v_c - v_cd)
-    n = float(np.linalg.norm(f))
+    n = math.sqrt(float(f @ f))
     if n > F_max:
         return f * (F_max / n), True
     return f, False

@@ -157,8 +157,8 @@ def _inverse(A: np.ndarray) -> np.ndarray | None:
 
 
 def _selector_rows(G: np.ndarray) -> None:
-    """Set the bus-rate rows of Gamma to the selector [0 I 0] (in place)."""
-    G[3:6, 3:6] = np.eye(3)
+    """Set the bus-rate rows of Gamma to the selector [0 I 0] (in place; the rows are zero)."""
+    G[3, 3] = G[4, 4] = G[5, 5] = 1.0
 
 
 def pinocchio_calls(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, cam: int):
