@@ -39,3 +39,10 @@ def test_console_script_runs_in_a_subprocess():
         capture_output=True, text=True, check=True,
     )
     assert json.loads(out.stdout)["nv"] == 12
+
+
+def test_version_flag(capsys):
+    import breve
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"breve {breve.__version__}"

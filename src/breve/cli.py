@@ -361,8 +361,19 @@ def baseline_check_cmd(
         raise typer.Exit(code)
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        import breve
+
+        typer.echo(f"breve {breve.__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="Print the version and exit."),
+) -> None:
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""
 
 
