@@ -472,3 +472,22 @@ def test_corpus_positive_control():
     assert spec != MissionSpec()
     assert spec.name == "corpus-valid"
     assert load_spec_text(dump_spec(spec)) == spec
+
+
+def test_relative_mesh_and_robot_paths_resolve_against_the_spec_file(tmp_path, monkeypatch):
+    from breve.model import ROBOTS_DIR
+
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "arm.urdf").write_text((ROBOTS_DIR / "ur3_box.urdf").read_text())
+    (tmp_path / "models" / "sat.stl").write_bytes(b"solid x\nendsolid x\n")
+    spec_file = tmp_path / "mission.yaml"
+    spec_file.write_text("robot: {model: models/arm.urdf}\ntarget: {mesh: models/sat.stl}\n")
+    monkeypatch.chdir("/")
+    spec = load_spec(spec_file)
+    assert spec.robot.model == str((tmp_path / "models" / "arm.urdf").resolve())
+    assert spec.target.mesh == str((tmp_path / "models" / "sat.stl").resolve())
+    # Shipped names and paths that are not next to the spec stay as written.
+    other = tmp_path / "other.yaml"
+    other.write_text("robot: {model: ur3_box}\ntarget: {mesh: elsewhere/sat.stl}\n")
+    spec = load_spec(other)
+    assert spec.robot.model == "ur3_box" and spec.target.mesh == "elsewhere/sat.stl"

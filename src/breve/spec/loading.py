@@ -683,6 +683,9 @@ def load_spec(
             layering; ``value`` is parsed as YAML (``0.01``, ``true``, ``[1, 2, 3]``,
             ``explicit_euler``); list items as ``metrics.gates[0].limit=0.3``.
 
+    A relative ``robot.model`` or ``target.mesh`` in a spec *file* that names a file next to
+    that spec resolves against the spec's folder (else against the working directory).
+
     Returns:
         The validated, frozen ``MissionSpec``.
 
@@ -702,11 +705,33 @@ def load_spec(
             raise SpecError(f"spec file not found: {_short(source)}; a str is a path (to load "
                             "YAML text, use load_spec_text)", location="<path>")
         data, marks = _load_layers(path, [])
+        _resolve_file_paths(data, path.parent)
     else:
         raise SpecError(f"cannot load a spec from {type(source).__name__}: pass a path, a mapping "
                         "or a MissionSpec (YAML text: load_spec_text)")
     _apply_overrides(data, marks, overrides)
     return _validate(data, marks)
+
+
+#: Keys whose value may be a file, and the shipped names that are not files.
+_FILE_KEYS = (("robot", "model", ("ur3_box", "ur5_box", "ur10_box")), ("target", "mesh", ("sphere", "satellite")))
+
+
+def _resolve_file_paths(data: dict, spec_dir: Path) -> None:
+    """Make relative robot/mesh paths relative to the spec file, not the working directory.
+
+    A relative ``robot.model`` or ``target.mesh`` that names an existing file next to the spec
+    (``spec_dir / value``) is replaced by that file's absolute path; anything else is left as
+    written (a shipped name, an absolute path, or a path relative to the working directory), so
+    the loaders' own errors still name what the user wrote.
+    """
+    for section, key, names in _FILE_KEYS:
+        value = data.get(section, {}).get(key) if isinstance(data.get(section), dict) else None
+        if not isinstance(value, str) or value in names or Path(value).is_absolute():
+            continue
+        candidate = spec_dir / value
+        if candidate.is_file():
+            data[section][key] = str(candidate.resolve())
 
 
 def load_spec_text(text: str, name: str = "<string>", overrides: Iterable[str] | None = None) -> MissionSpec:
