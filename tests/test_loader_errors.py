@@ -13,6 +13,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from breve.errors import ModelError
@@ -326,3 +327,20 @@ def test_ur5_box_loads_with_its_bus():
 def test_bus_box_must_be_positive(bus):
     path = NAMED_ROBOTS["ur5_box"]().path
     _load_error("ur5_box", r"bus box needs positive mass and size", path, bus=bus)
+
+
+def test_rotated_bus_frame_is_rejected():
+    """omega_B = v[3:6] lives in the free-flyer body's axes: a rotated bus frame would mix frames."""
+    with pytest.raises(ModelError, match="rotated relative to the free-flyer body"):
+        load_robot("ur5_box", bus_frame="base_link")  # the arm's root link, turned by the side mount
+
+
+def test_side_mount_puts_the_arm_base_axis_along_bus_x():
+    robot = load_robot("ur5_box")
+    data = robot.create_data()
+    q = pin.neutral(robot.model)
+    pin.framesForwardKinematics(robot.model, data, q)
+    base = data.oMf[robot.model.getFrameId("base_link")]
+    np.testing.assert_allclose(base.rotation[:, 2], [1.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(base.translation, [0.15, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_array_equal(data.oMf[robot.bus_frame_id].homogeneous, np.eye(4))

@@ -236,3 +236,11 @@ def test_bad_input_exits_2_and_leaves_no_run_directory(tmp_path, capsys, overrid
     assert code == 2, err
     assert re.search(expect, err, re.S), err
     assert not out.exists()
+
+
+def test_second_robot_flies_the_mission(tmp_path):
+    """example-robot-data's UR5 on a side-mounted 20 kg bus runs the same mission spec."""
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "ur5", overrides=short(90) + ["robot.model=ur5_box"])
+    assert res.status == "complete"
+    within("UR5 camera position error p99 [m]", res.scorecard.row("camera_position_error_p99").value, 0.02,
+           measured=1.4e-3)

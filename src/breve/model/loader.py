@@ -36,26 +36,59 @@ SUPPORTED_ARM_DOF = (6,)
 class BusBox:
     """A uniform box bus added to the root body of a fixed-base arm description.
 
-    The arm's root link frame sits at the centre of the box's +z face; the ``bus`` frame is
-    added at the box centre.
+    The ``bus`` frame is added at the box centre. With ``mount="top"`` the arm's root link frame
+    sits at the centre of the bus's +z face, arm base z along bus z; with ``mount="side"`` it sits
+    at the centre of the bus's +x face, arm base z along bus +x (as the reference robot: the
+    pointing axis, bus z, is then across the arm's base axis, which a UR-type arm needs to put
+    its camera on that axis).
 
     Attributes:
         mass: [kg].
         size: (3,) edge lengths along bus x, y, z [m].
+        mount: ``"top"`` or ``"side"``.
     """
 
     mass: float
     size: tuple[float, float, float]
+    mount: str = "top"
+
+    def __post_init__(self) -> None:
+        if self.mount not in ("top", "side"):
+            raise ModelError(f"BusBox.mount must be 'top' or 'side', got {self.mount!r}")
+
+    def mount_placement(self) -> pin.SE3:
+        """Placement of the arm's root link frame in the bus frame (centre of the mount face)."""
+        a, _, c = self.size
+        if self.mount == "top":
+            return pin.SE3(np.eye(3), np.array([0.0, 0.0, c / 2.0]))
+        R = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # Ry(pi/2): arm z = bus x
+        return pin.SE3(R, np.array([a / 2.0, 0.0, 0.0]))
 
     def inertia(self) -> pin.Inertia:
-        """Box inertia about its centre, expressed in the root link frame."""
+        """Box inertia about its centre, in the bus frame [kg, m, kg m^2]."""
         a, b, c = self.size
-        I = self.mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
-        return pin.Inertia(self.mass, self.centre(), I)
+        return pin.Inertia(self.mass, np.zeros(3), self.mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b]))
 
-    def centre(self) -> np.ndarray:
-        """(3,) box centre in the root link frame [m]."""
-        return np.array([0.0, 0.0, -self.size[2] / 2.0])
+
+def _mount_on_bus(model: pin.Model, bus: BusBox) -> None:
+    """Re-express everything on the free-flyer body in the bus frame and add the box (in place).
+
+    The free-flyer body frame becomes the bus frame (box centre, bus axes): the bus rate
+    ``omega_B = v[3:6]`` is then expressed in the bus's own axes, as the controller assumes.
+    """
+    M = bus.mount_placement()
+    model.inertias[1] = M.act(model.inertias[1])
+    for j in range(2, model.njoints):
+        if model.parents[j] == 1:
+            model.jointPlacements[j] = M * model.jointPlacements[j]
+    for i in range(len(model.frames)):
+        f = model.frames[i]
+        if f.parentJoint == 1 and f.type != pin.FrameType.JOINT:
+            f.placement = M * f.placement
+            model.frames[i] = f
+    model.appendBodyToJoint(1, bus.inertia(), pin.SE3.Identity())
+    joint_frame = next(i for i, f in enumerate(model.frames) if f.parentJoint == 1 and f.type == pin.FrameType.JOINT)
+    model.addFrame(pin.Frame("bus", 1, joint_frame, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
 
 
 @dataclass(frozen=True)
@@ -195,12 +228,12 @@ _UR_NOMINAL = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
 NAMED_ROBOTS = {
     "ur3_box": _shipped_ur3_box,
     "ur5_box": _ur_from_erd(
-        "ur5", BusBox(20.0, (0.3, 0.3, 0.3)), _UR_NOMINAL,
-        "UR5 (example-robot-data) on a 20 kg, 0.3 m cube bus",
+        "ur5", BusBox(20.0, (0.3, 0.3, 0.3), mount="side"), _UR_NOMINAL,
+        "UR5 (example-robot-data) on the +x face of a 20 kg, 0.3 m cube bus",
     ),
     "ur10_box": _ur_from_erd(
-        "ur10", BusBox(40.0, (0.4, 0.4, 0.4)), _UR_NOMINAL,
-        "UR10 (example-robot-data) on a 40 kg, 0.4 m cube bus",
+        "ur10", BusBox(40.0, (0.4, 0.4, 0.4), mount="side"), _UR_NOMINAL,
+        "UR10 (example-robot-data) on the +x face of a 40 kg, 0.4 m cube bus",
     ),
 }
 
@@ -444,11 +477,7 @@ def load_robot(
     if bus is not None:
         if bus.mass <= 0 or min(bus.size) <= 0:
             raise ModelError(f"bus box needs positive mass and size, got {bus}", str(path))
-        model.appendBodyToJoint(1, bus.inertia(), pin.SE3.Identity())
-        root_body = next(f for f in model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
-        model.addFrame(
-            pin.Frame("bus", 1, model.getFrameId(root_body.name), pin.SE3(np.eye(3), bus.centre()), pin.FrameType.OP_FRAME)
-        )
+        _mount_on_bus(model, bus)
         bus_frame = bus_frame or "bus"
     if not bus_frame:
         bus_frame = next(f.name for f in model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
@@ -460,6 +489,14 @@ def load_robot(
            (("bus", bus_frame), ("end-effector", ee_frame), ("camera", camera_frame))}
     if model.frames[ids["bus"]].parentJoint != 1:
         raise ModelError(f"bus frame '{bus_frame}' is not attached to the free-flyer body", str(path))
+    if not np.allclose(model.frames[ids["bus"]].placement.rotation, np.eye(3), atol=1e-12):
+        # The bus rate omega_B = v[3:6] is in the free-flyer body's axes; a rotated bus frame
+        # would silently mix two frames in the attitude law.
+        raise ModelError(
+            f"bus frame '{bus_frame}' is rotated relative to the free-flyer body; breve needs them "
+            "aligned (mount the arm with BusBox(..., mount=...) or choose an aligned frame)",
+            str(path),
+        )
 
     q_nominal = pin.neutral(model)
     nominal = nominal_arm if nominal_arm is not None else spec.nominal_arm

@@ -16,25 +16,9 @@ def camera_pose_error(dyn, R_W_ed: np.ndarray, r_cam: float) -> np.ndarray:
     return np.concatenate([rel - r_cam * R_W_ed[:, 2], R_We @ pin.log3(R_W_ed.T @ R_We)])
 
 
-def initial_state(robot, ref, r_cam: float, theta_guess: np.ndarray | None = None,
-                  tol: float = 1e-12, max_iter: int = 50) -> tuple[np.ndarray, np.ndarray]:
-    """(q0, v0): bus at the reference attitude, CoM on the reference point, camera on its pose.
-
-    The arm angles solve ``camera_pose_error = 0`` by Newton's method on the circumcentroidal
-    Jacobian J_e (the camera's CoM-relative twist per joint rate at a fixed bus attitude), from
-    ``theta_guess`` (default the robot's nominal angles). The bus is then translated so that the
-    system CoM sits on ``ref.p_cd_W``. Velocity is zero.
-
-    Raises:
-        SpecError: the pose is out of reach from the guess (names ``guidance.camera.standoff``).
-    """
-    q = robot.q_nominal.copy()
-    q[:3] = 0.0
-    q[3:7] = pin.Quaternion(ref.R_W_bd).coeffs()
-    if theta_guess is not None:
-        q[7:] = theta_guess
+def _newton(robot, q, ref, r_cam, data, tol, max_iter) -> float:
+    """Newton on the arm angles of ``q`` (in place); returns the final residual norm."""
     v = np.zeros(robot.nv)
-    data = robot.create_data()
     err = np.inf
     for _ in range(max_iter):
         dyn = circumcentroidal(robot, q, v, data)
@@ -44,13 +28,50 @@ def initial_state(robot, ref, r_cam: float, theta_guess: np.ndarray | None = Non
             break
         step = np.linalg.lstsq(dyn.J_e, e, rcond=None)[0]
         q[7:] -= np.clip(step, -0.3, 0.3)
+    return err
+
+
+def initial_state(robot, ref, r_cam: float, theta_guess: np.ndarray | None = None,
+                  tol: float = 1e-12, max_iter: int = 50, restarts: int = 40) -> tuple[np.ndarray, np.ndarray]:
+    """(q0, v0): bus at the reference attitude, CoM on the reference point, camera on its pose.
+
+    The arm angles solve ``camera_pose_error = 0`` by Newton's method on the circumcentroidal
+    Jacobian J_e (the camera's CoM-relative twist per joint rate at a fixed bus attitude), from
+    ``theta_guess`` (default the robot's nominal angles); if that does not converge, from up to
+    ``restarts`` further starts drawn by a fixed-seed Generator (deterministic), keeping the best
+    conditioned solution found. The bus is then translated so that the system CoM sits on
+    ``ref.p_cd_W``. Velocity is zero.
+
+    Raises:
+        SpecError: no start reaches the pose (names ``guidance.camera.standoff``).
+    """
+    q = robot.q_nominal.copy()
+    q[:3] = 0.0
+    q[3:7] = pin.Quaternion(ref.R_W_bd).coeffs()
+    if theta_guess is not None:
+        q[7:] = theta_guess
+    v = np.zeros(robot.nv)
+    data = robot.create_data()
+    err = _newton(robot, q, ref, r_cam, data, tol, max_iter)
     if not err < 1e-9:
-        raise SpecError(
-            f"the arm cannot place the camera {r_cam} m from the CoM along the pointing axis "
-            f"(residual {err:.2e} after {max_iter} Newton steps from the nominal arm); change the "
-            "standoff or give robot.initial_arm near a solution",
-            key="guidance.camera.standoff",
-        )
+        rng = np.random.default_rng(0)  # a fixed seed: the same spec always starts the same way
+        best = None
+        for _ in range(restarts):
+            trial = q.copy()
+            trial[7:] = rng.uniform(-np.pi, np.pi, robot.n_arm)
+            e = _newton(robot, trial, ref, r_cam, data, tol, max_iter)
+            if e < 1e-9:
+                s = circumcentroidal(robot, trial, v, data).s_min_J
+                if best is None or s > best[0]:
+                    best = (s, trial)
+        if best is None:
+            raise SpecError(
+                f"the arm cannot place the camera {r_cam} m from the CoM along the pointing axis "
+                f"(residual {err:.2e} from the nominal arm, and no solution from {restarts} other "
+                "starts); change the standoff or give robot.initial_arm near a solution",
+                key="guidance.camera.standoff",
+            )
+        q = best[1]
     q[7:] = np.mod(q[7:] + np.pi, 2 * np.pi) - np.pi
     dyn = circumcentroidal(robot, q, v, data)
     q[:3] += ref.p_cd_W - dyn.com
