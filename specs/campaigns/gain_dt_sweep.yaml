@@ -8,10 +8,10 @@
 #   D = 2    3.86 / -0.80 / 5.0     2.57 / -0.45 / 1.6     1.29 / +1.00 / 0.002
 #   D = 4    7.72 / -0.81 / 12.8    5.15 / -0.59 / 7.6     2.57 / +0.48 / 1.5
 #
-# Every case past 2 loses pointing (1.5-12.8 deg against 0.001-0.003 deg below); the simple
-# lag-1 verdict (last 40 % of the run, dominant SVD direction of v_breve) calls the two
-# cases just past the limit (dt mu = 2.57) smooth, because there the wheel-limited ripple is
-# not yet the dominant direction of the window.
+# Every case past 2 loses pointing (1.5-12.8 deg against 0.001-0.003 deg below), and raising
+# the bus damping, the obvious lever, makes it worse (the seed note's remark). The ripple
+# verdict reads period-2 in exactly the five cases past the limit: where the signal's own
+# dominant lag-1 is ambiguous (-0.45, +0.48 at dt mu = 2.57) its per-step jumps alternate.
 #
 #   breve campaign specs/campaigns/gain_dt_sweep.yaml --out runs/gain_dt_sweep
 name: gain_dt_sweep
