@@ -23,9 +23,12 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest
 
+# Benchmarks print figures and ratios (and write bench/results/*.json); tests never time anything.
 bench: $(STAMP)
 	$(BIN)/python bench/dynamics_cost.py
 	$(BIN)/python bench/step_cost.py
+	$(BIN)/python bench/coverage_cost.py
+	$(BIN)/python bench/campaign_scaling.py
 
 # Regenerate the shipped reference robot files (a test checks they match).
 robot-files: $(STAMP)
