@@ -15,7 +15,6 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-import tolerance
 from tolerance import within
 
 from breve.control import (
@@ -69,7 +68,7 @@ def test_conditioning_ramp(low, high, floor):
     within(f"ramp vs straight line ({low}, {high}, {floor})", np.abs(g - line).max(), 1e-14, measured=0.0)
     within(f"ramp second differences ({low}, {high}, {floor})", np.abs(np.diff(g, 2)).max(), 1e-13,
            measured=5.6e-15)
-    within(f"ramp midpoint - (floor + 1)/2", abs(ramp(0.5 * (low + high)) - 0.5 * (floor + 1.0)), 1e-14,
+    within("ramp midpoint - (floor + 1)/2", abs(ramp(0.5 * (low + high)) - 0.5 * (floor + 1.0)), 1e-14,
            measured=1.1e-16)
     # continuous at both ends
     d = 1e-9 * (high - low)

@@ -5,7 +5,6 @@ on the real robot, through the mission's own controller and plant."""
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 from tolerance import within
 
 from breve.control import CoordinatedController

@@ -13,7 +13,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.integrate import quad
-import tolerance
 from tolerance import within
 
 from breve.guidance import Helix, MissionGuidance, RotationField, aim_frames, inward_frames, smoothstep

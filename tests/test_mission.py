@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,7 +43,7 @@ def test_shipped_specs_complete_and_log_every_step(runs):
 
 def test_quaternion_stays_unit(runs):
     q = open_run(runs["imex"].run_dir).signal("q")
-    within("| |quat| - 1 | over every step", np.abs(np.linalg.norm(q[:, 3:7], axis=1) - 1).max(), 1e-13, measured=4.4e-16)
+    within("| |quat| - 1 | over every step", np.abs(np.linalg.norm(q[:, 3:7], axis=1) - 1).max(), 1e-13, measured=2.2e-16)
 
 
 def test_period2_signature_in_the_legacy_run_only(runs):
@@ -82,8 +83,8 @@ def test_reference_mission_scores(runs):
     card = runs["imex"].scorecard
     row = card.row("camera_position_error_p99")
     assert row.passed, row
-    within("camera position error p99 [m]", row.value, 0.02, measured=1.1e-3)
-    within("bus pointing error p99 [deg]", card.row("bus_pointing_error_p99").value, 0.5, measured=0.035)
+    within("camera position error p99 [m]", row.value, 0.02, measured=5.3e-4)
+    within("bus pointing error p99 [deg]", card.row("bus_pointing_error_p99").value, 0.1, measured=6.9e-3)
 
 
 def _hashes(run_dir: Path) -> dict:
