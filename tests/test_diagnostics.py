@@ -86,10 +86,10 @@ def test_causal_step_and_window_parsing():
 def test_legacy_run_is_a_discretisation_artefact(runs):
     d = diagnose(runs["legacy"].run_dir, window=(100, 150))
     assert d.verdict == "discretisation artefact", d.reason
-    assert d.data.dominant_lag1 < -0.5  # measured -0.857 (seed -0.92)
+    assert d.data.dominant_lag1 < -0.5  # measured -0.815 on the satellite run (seed -0.92)
     assert d.theory.dt_mu_max > 2  # measured 3.861 (seed 3.84)
     assert d.theory.map_run.is_real and d.theory.map_run.value.real < -1  # measured -2.883 (seed -2.81)
-    assert d.mode_alignment > 0.8  # measured 0.995 (seed 0.92)
+    assert d.mode_alignment > 0.8  # measured 1.000 (seed 0.92)
     within("dt* [s] vs 2 / 128.7", abs(d.theory.critical_dt - 2 / 128.7), 1e-4, measured=6.4e-7)
     within("provenance |s_min_G rebuilt - logged|", d.provenance["max_abs_diff_s_min_G"], 1e-12, measured=0.0)
     # The ripple sits in a well-conditioned direction of Gamma, not its near-null one (seed: 0.77).
