@@ -46,3 +46,17 @@ def test_version_flag(capsys):
 
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"breve {breve.__version__}"
+
+
+def test_check_validates_without_running_and_round_trips(tmp_path, capsys):
+    from pathlib import Path
+
+    from breve.spec import load_spec, load_spec_text
+
+    spec = Path(__file__).resolve().parents[1] / "specs" / "legacy_explicit.yaml"
+    assert main(["check", str(spec)]) == 0
+    out = capsys.readouterr()
+    assert load_spec_text(out.out) == load_spec(spec)  # the printed spec is the resolved one
+    assert "# ok: legacy_explicit" in out.err
+    assert main(["check", str(spec), "-q", "--set", "guidance.camera.standoff=3.0"]) == 2
+    assert "guidance.camera.standoff" in capsys.readouterr().err

@@ -138,6 +138,37 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
     return EXIT_OK
 
 
+def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = False) -> int:
+    """``breve check``: validate a spec completely (robot, target, integrator, initial pose)
+    without running it, and print the resolved spec as YAML."""
+    from breve.inspection import load_target
+    from breve.model import load_robot
+    from breve.sim.loop import prepare
+    from breve.spec import dump_spec, load_spec, spec_hash
+
+    resolved = load_spec(spec, overrides)
+    robot = load_robot(resolved.robot.model, bus_frame=resolved.robot.bus_frame,
+                       ee_frame=resolved.robot.ee_frame, camera_frame=resolved.robot.camera_frame)
+    setup = prepare(resolved, robot, load_target(resolved.target))
+    if not quiet:
+        typer.echo(dump_spec(resolved), nl=False)
+    typer.echo(f"# ok: {resolved.name}, robot {robot.name} (n = {robot.n_arm}), integrator {setup.integrator.name}, "
+        f"path {setup.guidance.length:.1f} m, spec sha256 {spec_hash(resolved)[:12]}", err=True)
+    return EXIT_OK
+
+
+@app.command("check")
+def check_cmd(
+    spec: str = typer.Argument(..., help="Mission spec YAML."),
+    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set simulation.dt=0.01 (repeatable)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="Only validate; do not print the resolved spec."),
+) -> None:
+    """Validate a spec without running it (robot, target, integrator, initial pose); print it resolved."""
+    code = check_command(spec, set_ or None, quiet)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.command("run")
 def run_cmd(
     spec: str = typer.Argument(..., help="Mission spec YAML (e.g. specs/inspection.yaml)."),
