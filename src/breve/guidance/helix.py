@@ -58,6 +58,7 @@ class Helix:
         self.radius = float(radius)
         self.revolutions = float(revolutions)
         self.R_tilt = _rot_x(tilt)
+        self._R_scaled = self.radius * self.R_tilt
         u = np.linspace(0.0, 1.0, samples)
         pts = self._p(u)
         speed = self._speed(u)
@@ -66,6 +67,7 @@ class Helix:
         self.u_table = u
         self.s_table = np.concatenate([[0.0], np.cumsum(seg)])
         self.du_ds = 1.0 / speed
+        self._s, self._u, self._du = self.s_table.tolist(), u.tolist(), self.du_ds.tolist()
         self.points_W = pts
         self.length = float(self.s_table[-1])
 
@@ -87,29 +89,27 @@ class Helix:
         th, ph = self._angles(u)
         a, b = math.pi, 2.0 * math.pi * self.revolutions
         st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
-        p = np.array([st * cp, st * sp, ct])
-        p_u = np.array([a * ct * cp - b * st * sp, a * ct * sp + b * st * cp, -a * st])
-        p_uu = np.array(
-            [
-                -(a * a + b * b) * st * cp - 2 * a * b * ct * sp,
-                -(a * a + b * b) * st * sp + 2 * a * b * ct * cp,
-                -a * a * ct,
-            ]
-        )
-        R = self.radius * self.R_tilt
-        return R @ p, R @ p_u, R @ p_uu
+        ab2 = a * a + b * b
+        # Columns p, p_u, p_uu in the untilted frame; one product maps all three.
+        local = np.array([
+            [st * cp, a * ct * cp - b * st * sp, -ab2 * st * cp - 2 * a * b * ct * sp],
+            [st * sp, a * ct * sp + b * st * cp, -ab2 * st * sp + 2 * a * b * ct * cp],
+            [ct, -a * st, -a * a * ct],
+        ])
+        W = self._R_scaled @ local
+        return W[:, 0], W[:, 1], W[:, 2]
 
     def u_of_s(self, s: float) -> float:
         """u at arc length s: cubic Hermite on the table with exact node slopes du/ds."""
-        st = self.s_table
-        i = int(st.searchsorted(s, side="right")) - 1
-        i = 0 if i < 0 else min(i, len(st) - 2)
-        h = st[i + 1] - st[i]
-        x = (s - st[i]) / h
+        i = int(self.s_table.searchsorted(s, side="right")) - 1
+        i = 0 if i < 0 else min(i, len(self.s_table) - 2)
+        # Plain floats from lists: NumPy scalar arithmetic costs several times more per operation.
+        s0, s1 = self._s[i], self._s[i + 1]
+        h = s1 - s0
+        x = (s - s0) / h
         x2, x3 = x * x, x * x * x
-        u0, u1 = self.u_table[i], self.u_table[i + 1]
-        return float((2 * x3 - 3 * x2 + 1) * u0 + (x3 - 2 * x2 + x) * h * self.du_ds[i]
-                     + (-2 * x3 + 3 * x2) * u1 + (x3 - x2) * h * self.du_ds[i + 1])
+        return ((2 * x3 - 3 * x2 + 1) * self._u[i] + (x3 - 2 * x2 + x) * h * self._du[i]
+                + (-2 * x3 + 3 * x2) * self._u[i + 1] + (x3 - x2) * h * self._du[i + 1])
 
     def at(self, s: float) -> HelixPoint:
         """Position, tangent and curvature vector at arc length ``s`` (clamped to the path)."""
