@@ -1,0 +1,53 @@
+"""Scenario: the seed note's period-2 ripple, reproduced and diagnosed on the reference robot.
+
+The legacy forward-Euler step at dt = 0.03 s puts the bus damping mode (mu = D_b / I_bus =
+128.7 1/s) past explicit Euler's limit dt* = 2 / mu_max = 0.0155 s: the bus rate rings at the
+Nyquist frequency in a limit cycle the reaction-wheel limit bounds. The causal test reruns the
+same spec below dt* and with implicit damping; the lag-1 correlation of the ripple direction
+flips from about -1 to +1.
+
+Run it in the project's environment (``make demo`` or ``make test`` sets up ``.venv``)::
+
+    .venv/bin/python examples/seed_ripple.py            # ~20 s: the mission, its diagnosis, the causal reruns
+    .venv/bin/python examples/seed_ripple.py --report   # also writes an HTML report of the legacy run
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import breve
+from breve.diagnostics import causal
+from breve.diagnostics.report import write_report
+
+SPECS = Path(__file__).resolve().parents[1] / "specs"
+
+
+def run(out_dir: Path, duration: float = 150.0, window: tuple[float, float] = (100.0, 150.0), report: bool = False):
+    """Fly the legacy spec, diagnose it, run the causal test; returns the ``CausalResult``."""
+    legacy = breve.run(SPECS / "legacy_explicit.yaml", out=out_dir / "legacy",
+                       overrides=[f"simulation.duration={duration}", "simulation.termination=duration"])
+    result = causal(legacy.run_dir, window=window, out=out_dir / "causal")
+    if report:
+        write_report(legacy.run_dir, window=window)
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="where to write the runs (default: a temp folder)")
+    parser.add_argument("--report", action="store_true", help="write an HTML report of the legacy run")
+    args = parser.parse_args()
+    out = args.out or Path(tempfile.mkdtemp(prefix="breve-seed-ripple-"))
+    res = run(out, report=args.report)
+    print(res.original.render())
+    print(f"{'evidence':<16}{'original':>14}{'dt ' + format(res.dt_below, 'g'):>14}{'imex_euler':>14}")
+    for name, *cols in res.rows():
+        print(f"{name:<16}" + "".join(f"{c:>14}" for c in cols))
+    print("lag-1 flip:", "yes" if res.flipped else "no", f"(runs in {out})")
+
+
+if __name__ == "__main__":
+    main()
