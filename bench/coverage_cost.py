@@ -18,10 +18,6 @@ call after a warm-up; the median is robust to the noise of a shared machine. Rep
 from __future__ import annotations
 
 import argparse
-import json
-import platform
-import statistics
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,19 +25,9 @@ import trimesh
 
 from breve.inspection import CoverageMap, PinholeCamera, SatelliteTarget
 from breve.inspection.raycast import NumpyRayCaster
+from _common import environment, median_ns, write_result  # bench/ is on sys.path when run as a script
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
-
-
-def _median_ns(fn, repeats: int, warmup: int = 50) -> float:
-    for _ in range(min(warmup, repeats)):
-        fn()
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter_ns()
-        fn()
-        samples.append(time.perf_counter_ns() - t0)
-    return float(statistics.median(samples))
 
 
 def look_at(eye: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -79,21 +65,21 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
     cover = CoverageMap(target)
     n = cam.n_rays
 
-    t_mark = _median_ns(lambda: cover.mark(cam, R, p), repeats)
+    t_mark = median_ns(lambda: cover.mark(cam, R, p), repeats)
     counted = cover.last_rays_counted
-    t_cast = _median_ns(lambda: cam.cast(target, R, p), repeats)
+    t_cast = median_ns(lambda: cam.cast(target, R, p), repeats)
     origin, d = cam.rays_W(R, p)
     o = np.broadcast_to(origin, d.shape)
-    t_embree = _median_ns(lambda: target.ray_caster._intersector.intersects_first(o, d), repeats)
+    t_embree = median_ns(lambda: target.ray_caster._intersector.intersects_first(o, d), repeats)
 
     R_m, p_m = mission_pose(target)
-    t_mission = _median_ns(lambda: cover.mark(cam, R_m, p_m), repeats)
+    t_mission = median_ns(lambda: cover.mark(cam, R_m, p_m), repeats)
     counted_mission = cover.last_rays_counted
 
     slow = SatelliteTarget(backend="numpy")
     assert isinstance(slow.ray_caster, NumpyRayCaster)
     slow_cover = CoverageMap(slow)
-    t_numpy = _median_ns(lambda: slow_cover.mark(cam, R, p), fallback_repeats, warmup=2)
+    t_numpy = median_ns(lambda: slow_cover.mark(cam, R, p), fallback_repeats, warmup=2)
 
     def rate(ns: float) -> float:
         return round(n / (ns * 1e-9))
@@ -112,10 +98,7 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
                          "mark_us": round(t_mission / 1e3, 1), "mark_rays_per_s": rate(t_mission)},
         "numpy_fallback": {"repeats": fallback_repeats, "mark_us": round(t_numpy / 1e3, 1),
                            "mark_rays_per_s": rate(t_numpy), "slowdown_vs_embree": round(t_numpy / t_mark, 1)},
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "trimesh": trimesh.__version__,
-        "machine": platform.machine(),
+        **environment(trimesh=trimesh.__version__),
     }
 
 
@@ -137,9 +120,7 @@ def main() -> None:
           f"({mp['rays_counted']} rays counted)")
     print(f"  NumPy fallback mark  {nf['mark_us']:8.1f} us  {nf['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({nf['slowdown_vs_embree']}x slower)")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(r, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(r, args.out)
 
 
 if __name__ == "__main__":

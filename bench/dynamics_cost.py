@@ -13,10 +13,6 @@ noise of a shared machine.
 from __future__ import annotations
 
 import argparse
-import json
-import platform
-import statistics
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,17 +21,7 @@ import pinocchio as pin
 from breve.dynamics import circumcentroidal
 from breve.dynamics.circumcentroidal import pinocchio_calls
 from breve.model import load_robot
-
-def _median_us(fn, repeats: int) -> float:
-    for _ in range(min(200, repeats)):  # warm caches and allocators
-        fn()
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter_ns()
-        fn()
-        samples.append(time.perf_counter_ns() - t0)
-    return statistics.median(samples) / 1e3
-
+from _common import environment, median_ns, write_result  # bench/ is on sys.path when run as a script
 
 def run(robot_name: str = "ur3_box", repeats: int = 3000, seed: int = 0) -> dict:
     robot = load_robot(robot_name)
@@ -61,9 +47,9 @@ def run(robot_name: str = "ur3_box", repeats: int = 3000, seed: int = 0) -> dict
         Gi.T @ G @ Gi
         Gi.T @ (G - G @ (Gi @ G)) @ Gi
 
-    t_full = _median_us(full, repeats)
-    t_floor = _median_us(floor, repeats)
-    t_numpy = _median_us(numpy_part, repeats)
+    t_full = median_ns(full, repeats) / 1e3
+    t_floor = median_ns(floor, repeats) / 1e3
+    t_numpy = median_ns(numpy_part, repeats) / 1e3
     return {
         "robot": robot_name,
         "repeats": repeats,
@@ -71,10 +57,7 @@ def run(robot_name: str = "ur3_box", repeats: int = 3000, seed: int = 0) -> dict
         "pinocchio_floor_us": round(t_floor, 2),
         "numpy_linear_algebra_us": round(t_numpy, 2),
         "ratio_full_to_floor": round(t_full / t_floor, 3),
-        "python": platform.python_version(),
-        "pinocchio": pin.__version__,
-        "numpy": np.__version__,
-        "machine": platform.machine(),
+        **environment(pinocchio=pin.__version__),
     }
 
 
@@ -90,9 +73,7 @@ def main() -> None:
     print(f"  bare Pinocchio calls (floor) {result['pinocchio_floor_us']:8.1f} us")
     print(f"  NumPy linear algebra share   {result['numpy_linear_algebra_us']:8.1f} us")
     print(f"  ratio full / floor           {result['ratio_full_to_floor']:8.2f}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(result, args.out)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ the reference mission, shortened).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 import time
@@ -32,6 +31,7 @@ from breve.model import load_robot
 from breve.sim.initial import initial_state
 from breve.sim.plant import ReducedPlant
 from breve.spec import load_spec
+from _common import write_result  # bench/ is on sys.path when run as a script
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
 
@@ -123,9 +123,7 @@ def main() -> None:
     m = result["mission"]
     print(f"mission with logging: {m['steps']} steps in {m['wall_s']} s = {m['steps_per_s']} steps/s "
           f"({m['us_per_step_with_logging']} us/step)")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    write_result(result, args.out)
 
 
 if __name__ == "__main__":
