@@ -54,7 +54,7 @@ def mission_pose(target, s_fraction: float = 0.37):
     from breve.spec import load_spec
 
     guidance = MissionGuidance(target, load_spec(SPEC).guidance)
-    ref = guidance._reference(0.0, s_fraction * guidance.length, 0.0, 0.0)
+    ref = guidance.reference_at(0.0, s_fraction * guidance.length, 0.0, 0.0)
     return ref.R_W_ed, ref.p_ed_W
 
 

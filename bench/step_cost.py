@@ -73,7 +73,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
         t0 = clock()
         d = circumcentroidal(robot, q, v, data)
         t1 = clock()
-        r = guidance._reference(ref.t, ref.s, ref.s_dot, 0.0)
+        r = guidance.reference_at(ref.t, ref.s, ref.s_dot, 0.0)
         t2 = clock()
         c = ctrl.compute(d, r, dt)
         t3 = clock()

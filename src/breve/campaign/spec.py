@@ -56,7 +56,7 @@ from breve.spec import MissionSpec, load_spec, spec_hash
 
 # CAUTION: a private helper of the mission-spec loader, reused so that campaign files parse
 # exactly like mission files (duplicate keys, 1e-3 as a float, file:line:col marks).
-from breve.spec.loading import _document
+from breve.spec.loading import parse_document
 
 __all__ = ["CampaignSpec", "SeedCount", "Case", "load_campaign", "plan_cases", "default_entropy",
            "override_string", "SEED_KEY"]
@@ -260,7 +260,7 @@ def load_campaign(source: str | PathLike[str] | Mapping[str, Any] | CampaignSpec
             raise SpecError(f"campaign file not found: {path}", location=name) from None
         except (OSError, UnicodeDecodeError) as exc:
             raise SpecError(f"cannot read the campaign file ({exc})", location=name) from None
-        data, marks = _document(text, name)
+        data, marks = parse_document(text, name)
         root = path.resolve().parent
     else:
         raise SpecError(f"cannot load a campaign from {type(source).__name__}: pass a path or a mapping")

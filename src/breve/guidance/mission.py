@@ -108,7 +108,7 @@ class MissionGuidance:
 
     def start(self) -> Reference:
         """The reference at t = 0 (where the mission places the robot at rest)."""
-        return self._reference(0.0, 0.0, 0.0, 0.0)
+        return self.reference_at(0.0, 0.0, 0.0, 0.0)
 
     def update(self, t: float, p_c_W: np.ndarray, dt: float) -> Reference:
         """Reference for the step at time ``t`` given the CoM position; then advance ``s_d``.
@@ -128,11 +128,13 @@ class MissionGuidance:
         done = self.s_d >= self.length
         s_dot = 0.0 if done else v * ramp * factor
         s_ddot = 0.0 if done or T <= 0 else v * dramp / T * factor
-        ref = self._reference(t, self.s_d, s_dot, s_ddot, point)
+        ref = self.reference_at(t, self.s_d, s_dot, s_ddot, point)
         self.s_d = min(self.s_d + s_dot * dt, self.length)
         return ref
 
-    def _reference(self, t, s, s_dot, s_ddot, point=None) -> Reference:
+    def reference_at(self, t: float, s: float, s_dot: float, s_ddot: float, point=None) -> Reference:
+        """The reference at arc length ``s`` [m] moving at ``s_dot`` [m/s], ``s_ddot`` [m/s^2]
+        (pure: does not advance the progress law; ``point`` is ``helix.at(s)`` if already known)."""
         point = point or self.helix.at(s)
         i = self.bus_field.segment(s)  # both fields share the helix's arc-length table
         R_bd, w_b = self.bus_field.at(s, i)

@@ -314,8 +314,9 @@ def _read_text(path: Path, name: str) -> str:
                         location=f"{name}:{line}:{col}") from None
 
 
-def _document(text: str, name: str) -> tuple[dict, _Marks]:
-    """One YAML document as a top-level mapping plus its side table of locations."""
+def parse_document(text: str, name: str) -> tuple[dict, _Marks]:
+    """One YAML document as a top-level mapping plus its side table of locations (also used by
+    campaign specs, so they parse and report errors exactly like mission specs)."""
     data, marks, node = _parse_yaml(text, name)
     if node is None:
         raise SpecError("empty spec: the document has no content (write `{}` for all defaults)",
@@ -375,7 +376,7 @@ def _resolve_extends(data: dict, marks: _Marks, base_dir: Path, chain: list[Path
 
 def _load_layers(path: Path, chain: list[Path]) -> tuple[dict, _Marks]:
     name = str(path)
-    data, marks = _document(_read_text(path, name), name)
+    data, marks = parse_document(_read_text(path, name), name)
     return _resolve_extends(data, marks, path.parent, [*chain, path.resolve()])
 
 
@@ -746,7 +747,7 @@ def load_spec_text(text: str, name: str = "<string>", overrides: Iterable[str] |
     """
     if not isinstance(text, str):
         raise SpecError(f"load_spec_text needs a str, got {type(text).__name__}", location=name)
-    data, marks = _document(text, name)
+    data, marks = parse_document(text, name)
     base = Path.cwd() if name.startswith("<") else Path(name).parent
     chain = [] if name.startswith("<") else [Path(name).resolve()]
     data, marks = _resolve_extends(data, marks, base, chain)
