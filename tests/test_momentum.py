@@ -41,7 +41,7 @@ def _reduced_euler(robot, q, v, f_c, F_breve, dt, n_steps, project=True):
         v = reconstruct_velocity(d, gamma_rate_corrected(d, y_new, dt)).v
         q = pin.integrate(model, q, dt * v)
         if project:
-            v = project_momentum(circumcentroidal(robot, q, v, data), v, y_new[:3])
+            v = project_momentum(circumcentroidal(robot, q, v, data).J_com, v, y_new[:3])
         yield q, v
 
 

@@ -129,7 +129,7 @@ def reconstruct_velocity(
     return Reconstruction(v=np.concatenate([v_B, omega, theta_dot]), tier=tier, damping=lam)
 
 
-def project_momentum(dyn: Circumcentroidal, v: np.ndarray, v_c_W: np.ndarray) -> np.ndarray:
+def project_momentum(J_com: np.ndarray, v: np.ndarray, v_c_W: np.ndarray) -> np.ndarray:
     """Adjust only the bus linear velocity so that the CoM moves at ``v_c_W``.
 
     After the configuration update ``q+ = q (+) v dt`` the CoM row of ``Gamma(q+) v`` no longer
@@ -139,14 +139,14 @@ def project_momentum(dyn: Circumcentroidal, v: np.ndarray, v_c_W: np.ndarray) ->
     bus and camera rows untouched.
 
     Args:
-        dyn: terms at the *new* configuration.
+        J_com: (3, nv) world-frame CoM Jacobian at the *new* configuration (``dyn.J_com``, or
+            ``pin.jacobianCenterOfMass`` when no full pass is at hand).
         v: (nv,) generalized velocity to correct.
         v_c_W: (3,) CoM velocity to impose, world frame [m/s].
 
     Returns:
         (nv,) corrected velocity (a new array).
     """
-    G = dyn.Gamma
     out = np.array(v, dtype=float)
-    out[:3] = G[0:3, 0:3].T @ (v_c_W - G[0:3, 3:] @ out[3:])  # the v_B block is R_WB
+    out[:3] = J_com[:, :3].T @ (v_c_W - J_com[:, 3:] @ out[3:])  # the v_B block is R_WB
     return out

@@ -20,6 +20,7 @@ from breve.dynamics import (
     DampingSchedule,
     ReconstructionTier,
     gamma_rate_corrected,
+    project_momentum,
     reconstruct_velocity,
 )
 
@@ -127,8 +128,7 @@ class ReducedPlant:
         if self.momentum_projection:
             # Re-impose the integrated CoM velocity at the new configuration (only v_B changes):
             # without it Gamma(q+) v+ reads v_c off by O(dt^2) per step, a first-order drift of
-            # the linear momentum. The CoM Jacobian's v_B block is R_WB(q+), so its inverse is
-            # the transpose.
+            # the linear momentum.
             J_com = pin.jacobianCenterOfMass(robot.model, self._com_data, q_new)
-            v_new[:3] = J_com[:, :3].T @ (v_c_next - J_com[:, 3:] @ v_new[3:])
+            v_new = project_momentum(J_com, v_new, v_c_next)
         return PlantStep(q_new, v_new, F, tau, bus_sat, arm_sat, rec.tier, rec.damping, clipped, stopped)
