@@ -54,7 +54,7 @@ def test_period2_signature_in_the_legacy_run_only(runs):
         t = reader.signal("t")
         m = (t >= window[0]) & (t < window[1])
         values[name] = dominant_lag1(reader.signal("v_breve")[m])
-    assert values["legacy"] < -0.5, f"legacy explicit must ripple, lag-1 {values['legacy']:.3f} (measured -0.86)"
+    assert values["legacy"] < -0.5, f"legacy explicit must ripple, lag-1 {values['legacy']:.3f} (measured -0.815 on the satellite)"
     assert values["dt010"] > 0.9, f"dt 0.01 must be smooth, lag-1 {values['dt010']:.3f} (measured +1.00)"
     assert values["imex"] > 0.9, f"imex must be smooth, lag-1 {values['imex']:.3f} (measured +1.00)"
 
@@ -62,8 +62,8 @@ def test_period2_signature_in_the_legacy_run_only(runs):
 def test_stability_number_matches_the_seed_table(runs):
     """Bus damping mode mu = D_b / I_bus = 128.7 1/s: dt mu_max 3.86 at 0.03 s, 1.29 at 0.01 s."""
     peak = {k: float(open_run(r.run_dir).signal("dt_mu_max").max()) for k, r in runs.items() if k != "imex"}
-    within("dt mu_max at dt 0.03 vs 3.86", abs(peak["legacy"] - 3.86), 0.02, measured=1e-3)
-    within("dt mu_max at dt 0.01 vs 1.287", abs(peak["dt010"] - 1.287), 0.01, measured=1e-4)
+    within("dt mu_max at dt 0.03 vs 3.86", abs(peak["legacy"] - 3.86), 0.02, measured=1.2e-3)
+    within("dt mu_max at dt 0.01 vs 1.287", abs(peak["dt010"] - 1.287), 0.01, measured=5.3e-5)
 
 
 def test_ripple_is_bounded_by_the_wheel_limit_not_divergent(runs):
@@ -73,7 +73,7 @@ def test_ripple_is_bounded_by_the_wheel_limit_not_divergent(runs):
     jump = np.linalg.norm(np.diff(reader.signal("v_breve")[m], axis=0), axis=1)
     smooth = open_run(runs["dt010"].run_dir)
     jump_smooth = np.linalg.norm(np.diff(smooth.signal("v_breve")[smooth.signal("t") >= 50], axis=0), axis=1)
-    # Per-step velocity jump: measured 0.095 (ripple) vs 1e-4 (smooth); the seed: 0.409 vs 0.0009.
+    # Per-step velocity jump: measured 0.094 (ripple) vs 4e-5 (smooth); the seed: 0.409 vs 0.0009.
     assert jump.mean() > 100 * jump_smooth.mean()
     assert reader.signal("bus_torque_saturated")[m].any(axis=1).mean() > 0.3
     assert np.abs(reader.signal("omega_b")).max() < 1.0  # bounded limit cycle [rad/s]
@@ -213,7 +213,7 @@ def test_newton_holds_at_every_step_with_momentum_projection(tmp_path):
         v_c, f_c, dt = r.signal("v_c"), r.signal("f_c"), r.spec["simulation"]["dt"]
         return np.abs(v_c[1:] - v_c[:-1] - dt * f_c[:-1] / 15.68).max() / np.abs(v_c).max()
 
-    within("Newton's law per step, relative", residual([]), 1e-12, measured=1.5e-15)
+    within("Newton's law per step, relative", residual([]), 1e-12, measured=1.6e-15)
     assert residual(["simulation.momentum_projection=false"]) > 1e-8  # negative control
 
 
