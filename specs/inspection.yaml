@@ -1,10 +1,11 @@
 # The reference inspection mission: UR3 on a compact bus circling the procedural reference
 # satellite (bus, two solar panels, antenna dish; bounding radius 1.83 m) on a pole-to-pole
 # helix 1 m outside it, bus pointing inward, camera 0.275 m from the system CoM looking at the
-# surface, imex_euler at dt 0.03 s. Gates: camera position error p99 < 0.2 m, coverage > 0.99.
+# surface. The digital controller runs at 33 Hz (controller.dt 0.03 s) with implicit damping and
+# holds its actuator commands over each period; the robot is the multibody plant (Pinocchio ABA,
+# Lie-group RK4). Gates: camera position error p99 < 0.2 m, coverage > 0.99.
 name: inspection
 simulation:
-  dt: 0.03
   duration: 1200.0
   termination: orbit_complete
   seed: 0
@@ -25,10 +26,14 @@ guidance:
   camera:
     standoff: 0.275
 controller:
+  dt: 0.03
+  damping: implicit
   mode: coordinated
   base:
     gains: {K: 2.0, D: 2.0}
     derate: {gain: false}
     torque_limit: 0.05
-integrator:
-  name: imex_euler
+    thrust_limit: 2.0
+plant:
+  model: multibody
+  backend: pinocchio

@@ -1,4 +1,6 @@
-# The seed system's legacy step: forward Euler on the reduced velocity at dt = 0.03 s.
+# The seed system's legacy step: forward Euler on the reduced velocity at dt = 0.03 s, on the
+# seed's own plant (plant.model: reduced: the controller's discretised loop plays the robot).
+# specs/legacy_truth.yaml flies the same law on the multibody plant: it ripples there too.
 #
 # On our robot this reproduces the seed note's period-2 ripple of the bus rate: the bus damping
 # mode has mu = D_b / I_bus = 2 / 0.01554 = 128.7 1/s, so dt * mu_max = 3.86 > 2 (the seed:
@@ -16,9 +18,10 @@
 # The bus gains stay at the seed's K = D = 2 (controller.base.derate.gain false).
 extends: inspection.yaml
 name: legacy_explicit
-integrator:
-  name: explicit_euler
+plant:
+  model: reduced
 controller:
+  damping: explicit
   ee:
     gains:
       K_rot: 0.1

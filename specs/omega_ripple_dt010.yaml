@@ -2,5 +2,5 @@
 # bus damping mode gives dt * mu_max = 1.29 < 2 (the seed: 1.28): the ripple must be absent.
 extends: legacy_explicit.yaml
 name: omega_ripple_dt010
-simulation:
+controller:
   dt: 0.01

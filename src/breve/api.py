@@ -16,7 +16,7 @@ from breve.inspection import load_target
 from breve.metrics import Scorecard, compute_scorecard
 from breve.model import load_robot
 from breve.runlog import RunWriter, provenance
-from breve.sim.loop import MissionOutcome, prepare, simulate
+from breve.sim.loop import MissionOutcome, controller_record, plant_record, prepare, simulate
 from breve.spec import MissionSpec, dump_spec, load_spec, spec_hash
 
 
@@ -90,7 +90,9 @@ def run(
         "provenance": provenance(),
         "name": spec.name,
         "seed": spec.simulation.seed,
-        "dt": spec.simulation.dt,
+        "dt": spec.controller.dt,
+        "controller": controller_record(spec, setup, robot),
+        "plant": plant_record(spec, setup.plant),
         "integrator": integrator.name,
         "robot": robot.name,
         "spec_sha256": spec_hash(spec),

@@ -1,20 +1,25 @@
 """The mission step loop (DESIGN.md section 3), its divergence guard and stability monitor.
 
-One step at the state (q, v):
+Three parts, each in its own place: the digital controller (:mod:`breve.control.digital`) runs
+once per control period ``controller.dt`` and outputs actuator commands held over the period;
+the plant (:mod:`breve.sim.plants`) moves the robot under them; the plant's integrator is the
+plant's business. One control period at the state (q, v):
 
 1. one Pinocchio pass: frames, CoM, Gamma, Gamma_dot, M_breve, C_breve, C_c, J_e, s_min_G, s_min_J
    (``v_breve = Gamma(q) v`` is recomputed here every step, never carried as a separate state);
 2. uncertainty tick (draws nothing when every channel is off, so such a run is bit-identical
    to one without the block);
 3. guidance: CoM, bus and camera references with feed-forward;
-4.-7. the controller: conditioning ramp, CoM force, task errors, the reduced right-hand side;
-8.-9. the plant: integrator step, actuator limits, velocity reconstruction, clip, q update;
+4.-7. the controller: conditioning ramp, CoM force, task errors, the reduced right-hand side,
+   its damping discretisation and the held actuator commands (clipped to their limits);
+8.-9. the plant over the period: multibody dynamics under the held commands at the plant step
+   (or, for the reduced plant, the controller's own step, limits, reconstruction, q update);
 10. coverage marking from the achieved camera pose every ``inspection.mark_every`` steps;
 11. the step's record to the run log.
 
 The guard stops the run before a non-finite or absurd value (|x| > 1e10) can reach the log and
 records which field, index and step; the monitor logs ``dt * mu_max`` every step and warns once
-when it passes 2 under an integrator with explicit damping (the seed's period-2 condition).
+when it passes 2 under a law with explicit damping (the seed's period-2 condition).
 """
 
 from __future__ import annotations
@@ -26,21 +31,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from breve.control import CoordinatedController
+from breve.control.digital import DigitalController
 from breve.dynamics import circumcentroidal
 from breve.errors import DivergenceError
 from breve.guidance import MissionGuidance
 from breve.inspection import CoverageMap, PinholeCamera
-from breve.integrators import get_integrator, stability_number
+from breve.integrators import stability_number
 from breve.sim.initial import initial_state
-from breve.sim.plant import ReducedPlant
+from breve.sim.plants import make_plant
 from breve.sim.uncertainty import Uncertainty
 
 ABSURD = 1e10
 
 
 class StabilityWarning(UserWarning):
-    """dt * mu_max passed 2 under an explicit-damping integrator: expect a period-2 ripple."""
+    """dt * mu_max passed 2 under an explicit damping law: expect a period-2 ripple."""
 
 
 @dataclass
@@ -93,16 +98,17 @@ class MissionSetup:
     """Everything a mission builds before its first step (so bad input fails before any output).
 
     Attributes:
-        guidance, controller, integrator, plant: the mission's parts.
+        guidance, controller, plant: the mission's parts (``controller`` is the
+            :class:`DigitalController`; ``integrator`` its damping law, for the record).
         q0, v0: (nq,), (nv,) the initial state (camera on its reference pose, at rest).
         noise: the uncertainty model (draws nothing when off).
         camera, coverage: the inspection camera and coverage map, or None when disabled.
     """
 
     guidance: MissionGuidance
-    controller: CoordinatedController
+    controller: DigitalController
     integrator: object
-    plant: ReducedPlant
+    plant: object
     q0: np.ndarray
     v0: np.ndarray
     noise: Uncertainty
@@ -114,13 +120,13 @@ def prepare(spec, robot, target) -> MissionSetup:
     """Build the mission's parts and initial state.
 
     Raises:
-        SpecError: e.g. an unknown integrator, or a camera pose the arm cannot reach.
+        SpecError: e.g. an unknown damping option, a plant backend that cannot load the robot,
+            or a camera pose the arm cannot reach.
     """
     guidance = MissionGuidance(target, spec.guidance)
-    integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
-    controller = CoordinatedController(spec.controller, spec.guidance.camera.standoff,
-                                       with_stiffness=integrator.implicit_stiffness)
-    plant = ReducedPlant(robot, integrator, spec.controller, spec.simulation.momentum_projection)
+    controller = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
+    integrator = controller.damping
+    plant = make_plant(spec, robot, integrator)
     initial_arm = None if spec.robot.initial_arm is None else np.asarray(spec.robot.initial_arm)
     q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff, initial_arm)
     noise = Uncertainty(spec.uncertainty, np.random.default_rng(spec.simulation.seed))
@@ -150,9 +156,11 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         ``diverged`` and the offending field; nothing non-finite reaches ``sink``.
     """
     sim = spec.simulation
-    dt = sim.dt
+    dt = spec.controller.dt
     setup = setup or prepare(spec, robot, target)
     guidance, controller, integrator, plant = setup.guidance, setup.controller, setup.integrator, setup.plant
+    reduced_plant = plant.name == "reduced"
+    no_sat3, no_sat_arm = np.zeros(3, dtype=bool), np.zeros(robot.n_arm, dtype=bool)
     q, v = setup.q0, setup.v0
     noise, camera, coverage = setup.noise, setup.camera, setup.coverage
     insp = spec.inspection
@@ -173,20 +181,28 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
             ref = guidance.update(t, p_c, dt)
             if sim.termination == "orbit_complete" and ref.complete:
                 break
-            ctrl = controller.compute(dyn, ref, dt, p_c, v_c)
+            decision = controller.decide(dyn, ref, p_c, v_c, noise.force)  # actuation noise after saturation
+            ctrl, held = decision.ctrl, decision.held
             red = ctrl.reduced
             dt_mu = dt * stability_number(red.M, red.D, 1.0)
             if dt_mu > 2.0 and not integrator.implicit_damping and not warned:
                 warnings.warn(
-                    f"dt * mu_max = {dt_mu:.2f} > 2 at t = {t:.2f} s under {integrator.name}: explicit "
-                    f"damping is past its stability limit (dt* = {2 * dt / dt_mu:.4f} s); expect a "
-                    "period-2 ripple", StabilityWarning, stacklevel=2,
+                    f"dt * mu_max = {dt_mu:.2f} > 2 at t = {t:.2f} s under controller.damping "
+                    f"{spec.controller.damping!r}: the sampled damping is past its stability limit "
+                    f"(dt* = {2 * dt / dt_mu:.4f} s); expect a period-2 ripple", StabilityWarning, stacklevel=2,
                 )
                 warned = True
-            f_c = noise.force(ctrl.f_c_W)  # actuation noise, after saturation
-            step = plant.step(q, v, dyn, ctrl, dt, f_c)
-            check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=step.F_applied,
-                             tau=step.tau, f_c=ctrl.f_c_W)
+            step = plant.advance(q, v, dyn, decision, dt)
+            if reduced_plant:  # the seed's plant applies its own limits (wheels only; arm flagged)
+                tau_held, F_applied = step.tau_held, step.F_applied
+                thrust_sat, wheel_sat, joint_sat = no_sat3, step.bus_saturated, step.arm_saturated
+                speed_lim = no_sat_arm
+            else:
+                tau_held, F_applied = held.tau, held.F_breve
+                thrust_sat, wheel_sat, joint_sat = held.thrust_saturated, held.wheel_saturated, held.joint_saturated
+                speed_lim = held.speed_limited
+            check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
+                             tau_held=tau_held, f_c=ctrl.f_c_W)
             inspection_record = {}
             if coverage is not None:
                 if k % insp.mark_every == 0:
@@ -217,16 +233,22 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                     "s_min_J": dyn.s_min_J,
                     "gamma": ctrl.gamma,
                     "dt_mu_max": dt_mu,
-                    "f_c": f_c,
+                    "f_c": decision.f_c_W,
                     "f_c_saturated": ctrl.f_c_saturated,
                     "F_breve": ctrl.F_breve,
-                    "F_applied": step.F_applied,
-                    "tau": step.tau,
-                    "bus_torque_saturated": step.bus_saturated,
-                    "arm_torque_saturated": step.arm_saturated,
-                    "recon_tier": int(step.tier),
-                    "recon_damping": step.damping,
-                    "rate_clipped": step.rate_clipped,
+                    "F_applied": F_applied,
+                    "tau_held": tau_held,
+                    "thrust_B": tau_held[0:3],
+                    "wheel_torque_B": tau_held[3:6],
+                    "joint_torque": tau_held[6:],
+                    "thrust_saturated": thrust_sat,
+                    "bus_torque_saturated": wheel_sat,
+                    "arm_torque_saturated": joint_sat,
+                    "joint_speed_limited": speed_lim,
+                    "plant_substeps": step.substeps,
+                    "joint_stops": step.limit_stopped,
+                    **({"recon_tier": int(step.tier), "recon_damping": step.damping,
+                        "rate_clipped": step.rate_clipped} if reduced_plant else {}),
                     "progress": ref.progress,
                     **inspection_record,
                 })
@@ -238,3 +260,28 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     except DivergenceError as exc:
         return MissionOutcome("diverged", k, t, exc.info, warned)
     return MissionOutcome("complete", k, t, None, warned)
+
+
+def plant_record(spec, plant) -> dict:
+    """What the manifest says of the plant: model, backend, integrator, step [s], substeps."""
+    from breve.sim.plants import plant_step
+
+    h = plant_step(spec)
+    return {"model": plant.name, "backend": plant.backend or None, "integrator": plant.integrator_name or None,
+            "dt": h, "substeps": int(round(spec.controller.dt / h))}
+
+
+def controller_record(spec, setup: MissionSetup, robot) -> dict:
+    """What the manifest says of the digital controller: period, damping law, delay, and per
+    mode of ``M_breve^-1 D_breve`` at the initial state the damping the law flies
+    (:func:`breve.control.digital.effective_damping`)."""
+    from breve.control.digital import effective_damping
+
+    c = spec.controller
+    dyn = circumcentroidal(robot, setup.q0, setup.v0)
+    law = setup.controller.law
+    K, D = law.gains(1.0)
+    D_breve = law.damping_matrix(D, dyn.oMcam.rotation)
+    modes = effective_damping(setup.integrator, dyn.M_breve, D_breve, c.dt)
+    return {"dt": c.dt, "damping": c.damping, "damping_integrator": setup.integrator.name, "delay": c.delay,
+            "effective_damping": [m.as_dict() for m in modes]}

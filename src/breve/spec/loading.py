@@ -33,6 +33,7 @@ import json
 import re
 import types
 import typing
+import warnings
 from collections.abc import Iterable, Mapping
 from os import PathLike
 from pathlib import Path
@@ -44,12 +45,32 @@ from pydantic import BaseModel, ValidationError
 from breve.errors import SpecError
 from breve.spec.schema import MissionSpec
 
-__all__ = ["load_spec", "load_spec_text", "dump_spec", "spec_hash", "EXTENDS_KEY", "OVERRIDE_LOCATION"]
+__all__ = ["load_spec", "load_spec_text", "dump_spec", "spec_hash", "EXTENDS_KEY", "OVERRIDE_LOCATION",
+           "DEPRECATED_KEYS", "SpecDeprecationWarning"]
 
 #: Top-level key naming the parent file of a layered spec (path relative to the child file).
 EXTENDS_KEY = "extends"
 #: Location shown for values that came from an override (the CLI's ``--set``).
 OVERRIDE_LOCATION = "--set"
+
+
+class SpecDeprecationWarning(UserWarning):
+    """A spec used a deprecated key; the message names the key to write instead."""
+
+
+_INTEGRATOR_TO_DAMPING = {"explicit_euler": "explicit", "imex_euler": "implicit", "implicit_pd": "implicit_pd",
+                          "explicit_euler_substeps": "explicit_substeps"}
+
+#: Deprecated keys, still read with a :class:`SpecDeprecationWarning`: old dotted path -> (new
+#: dotted path, map of old values to new ones or None). ``integrator.name`` named the reduced
+#: step that was at once the control law's discretisation and the robot; the controller's
+#: discretisation is now ``controller.damping`` and the plant's integrator ``plant.integrator``.
+DEPRECATED_KEYS: dict[str, tuple[str, dict | None]] = {
+    "simulation.dt": ("controller.dt", None),
+    "simulation.momentum_projection": ("plant.momentum_projection", None),
+    "integrator.name": ("controller.damping", _INTEGRATOR_TO_DAMPING),
+    "integrator.options": ("controller.damping_options", None),
+}
 
 _MAX_NODES = 200_000  # alias expansion bound ("billion laughs"); a real spec has a few hundred
 _MAP_TAG = "tag:yaml.org,2002:map"
@@ -108,14 +129,15 @@ class _Marks:
     def __init__(self) -> None:
         self.value: dict[str, str] = {}
         self.key: dict[str, str] = {}
+        self.renamed: dict[str, str] = {}  # new dotted path -> the deprecated one it was written as
 
     def drop(self, prefix: str) -> None:
-        for table in (self.value, self.key):
+        for table in (self.value, self.key, self.renamed):
             for p in [p for p in table if _is_under(p, prefix)]:
                 del table[p]
 
     def copy_from(self, other: _Marks, prefix: str) -> None:
-        for mine, theirs in ((self.value, other.value), (self.key, other.key)):
+        for mine, theirs in ((self.value, other.value), (self.key, other.key), (self.renamed, other.renamed)):
             mine.update({p: loc for p, loc in theirs.items() if _is_under(p, prefix)})
 
     def set_all(self, prefix: str, location: str, value: Any) -> None:
@@ -351,8 +373,51 @@ def _deep_merge(base: dict, base_marks: _Marks, over: dict, over_marks: _Marks, 
             base[key] = value
 
 
+def _renamed_path(path: str) -> tuple[str, str, dict | None] | None:
+    """(new path, deprecated prefix, value map) when ``path`` is or lies under a deprecated key."""
+    for old, (new, values) in DEPRECATED_KEYS.items():
+        if _is_under(path, old):
+            return new + path[len(old):], old, (values if path == old else None)
+    return None
+
+
+def _warn_deprecated(old: str, new: str, where: str | None, value: Any, mapped: Any) -> None:
+    shown = f"{new}: {mapped}" if mapped is not value else new
+    warnings.warn(f"{where + ': ' if where else ''}'{old}' is deprecated; write '{shown}' instead",
+                  SpecDeprecationWarning, stacklevel=4)
+
+
+def _rename_deprecated(data: dict, marks: _Marks) -> None:
+    """Move every deprecated key of one document to its new place (warning once per key)."""
+    for old, (new, values) in DEPRECATED_KEYS.items():
+        (old_sec, old_key), (new_sec, new_key) = old.split("."), new.split(".")
+        section = data.get(old_sec)
+        if not isinstance(section, dict) or old_key not in section:
+            continue
+        where = marks.for_key(old)
+        if not isinstance(data.get(new_sec), dict):
+            if data.get(new_sec) is not None:
+                continue  # a scalar section: let validation report it where it is
+            data[new_sec] = {}
+        if new_key in data[new_sec]:
+            raise SpecError(f"both '{old}' (deprecated) and '{new}' are given; keep only '{new}'",
+                            key=new, location=where)
+        value = section.pop(old_key)
+        mapped = values.get(value, value) if values is not None and isinstance(value, str) else value
+        data[new_sec][new_key] = mapped
+        for table in (marks.value, marks.key):
+            for p in [p for p in table if _is_under(p, old)]:
+                table[new + p[len(old):]] = table.pop(p)
+        marks.renamed[new] = old
+        if not section:
+            del data[old_sec]
+            marks.drop(old_sec)
+        _warn_deprecated(old, new, where, value, mapped)
+
+
 def _resolve_extends(data: dict, marks: _Marks, base_dir: Path, chain: list[Path]) -> tuple[dict, _Marks]:
     """Apply ``extends`` (recursively): parent's values, then this document's over them."""
+    _rename_deprecated(data, marks)
     if EXTENDS_KEY not in data:
         return data, marks
     where = marks.value.get(EXTENDS_KEY)
@@ -512,6 +577,13 @@ def _check_override_key(segments: list[Segment], override: str) -> None:
 
 def _apply_override(data: dict, marks: _Marks, override: str, defaults: dict) -> None:
     segments, path, value = _parse_override(override)
+    renamed = _renamed_path(path) if all(isinstance(seg, str) for seg in segments) else None
+    if renamed is not None:
+        new_path, old, values = renamed
+        mapped = values.get(value, value) if values is not None and isinstance(value, str) else value
+        _warn_deprecated(path, new_path, OVERRIDE_LOCATION, value, mapped)
+        segments, path, value = new_path.split("."), new_path, mapped
+        marks.renamed[new_path] = old + _renamed_tail(old, override)
     _check_override_key(segments, override)
     node: Any = data
     default: Any = defaults
@@ -541,6 +613,11 @@ def _apply_override(data: dict, marks: _Marks, override: str, defaults: dict) ->
     node[segments[-1]] = value
     marks.drop(path)
     marks.set_all(path, OVERRIDE_LOCATION, value)
+
+
+def _renamed_tail(old: str, override: str) -> str:
+    key = override.partition("=")[0].strip()
+    return key[len(old):]
 
 
 def _descend(default: Any, seg: Segment) -> Any:
@@ -616,6 +693,10 @@ def _problem(err: Mapping[str, Any], data: dict, marks: _Marks) -> _Problem:
     msg = err["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
         msg = msg.removeprefix(prefix)
+    for new, old in marks.renamed.items():
+        if _is_under(path, new):
+            msg = f"{msg} [written as the deprecated '{old + path[len(new):]}']"
+            break
     got = ""
     if kind == "missing":
         msg = f"required key '{segments[-1]}' is missing" if segments else msg

@@ -25,21 +25,11 @@ class StrictModel(BaseModel):
 
 
 class SimulationSpec(StrictModel):
-    dt: PositiveFloat = Field(0.03, description="control and integration step [s]")
     duration: PositiveFloat = Field(900.0, description="maximum simulated time [s]")
     termination: Literal["orbit_complete", "duration"] = Field(
         "orbit_complete", description="stop when the helix is complete (or at duration), or only at duration"
     )
     seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the run's numpy Generator")
-    momentum_projection: bool = Field(
-        True, description="re-impose the integrated CoM velocity at the new configuration every step"
-    )
-
-    @model_validator(mode="after")
-    def _dt_below_duration(self):
-        if self.dt > self.duration:
-            raise ValueError(f"dt ({self.dt} s) must not exceed duration ({self.duration} s)")
-        return self
 
 
 class RobotSpec(StrictModel):
@@ -155,7 +145,10 @@ class BaseControlSpec(StrictModel):
     gains: BusGainsSpec = BusGainsSpec()
     derate: DerateSpec = DerateSpec()
     torque_limit: PositiveFloat | None = Field(
-        None, description="bus torque saturation per axis (reaction wheels) [N m]; null = none"
+        None, description="reaction-wheel torque limit per bus axis [N m]; null = none"
+    )
+    thrust_limit: PositiveFloat | None = Field(
+        None, description="thruster force limit per bus axis [N]; null = none"
     )
 
 
@@ -199,7 +192,30 @@ class ReconstructionSpec(StrictModel):
     lambda_max: NonNegFloat = Field(0.025, description="damping at s_min_J = 0")
 
 
+#: How the digital controller discretises its damping (the registered reduced-velocity step
+#: whose nominal-model motion the command reproduces; see ``breve.control.digital``).
+DAMPING_LAWS = {
+    "explicit": "explicit_euler",
+    "implicit": "imex_euler",
+    "implicit_pd": "implicit_pd",
+    "explicit_substeps": "explicit_euler_substeps",
+}
+
+
 class ControllerSpec(StrictModel):
+    dt: PositiveFloat = Field(0.03, description="control period [s]: the command is held over it")
+    damping: Literal["explicit", "implicit", "implicit_pd", "explicit_substeps"] = Field(
+        "implicit",
+        description="discretisation of the damping: 'explicit' (sampled law, stable iff dt mu_max < 2), "
+        "'implicit' (command of (M + dt D) dv = dt RHS, stable for any dt mu), 'implicit_pd' "
+        "(damping and stiffness implicit), 'explicit_substeps' (N explicit substeps, a reference)",
+    )
+    damping_options: dict[str, FiniteFloat | int | str | bool] = Field(
+        default_factory=dict, description="options of the damping law (explicit_substeps: substeps)"
+    )
+    delay: Annotated[int, Field(ge=0, le=1)] = Field(
+        0, description="computation delay [control periods]: 1 holds each command from the next period on"
+    )
     mode: Literal["coordinated", "base", "com"] = Field(
         "coordinated", description="full bus + camera law, bus attitude only (diagnostic), or CoM only"
     )
@@ -208,13 +224,33 @@ class ControllerSpec(StrictModel):
     ee: EEControlSpec = EEControlSpec()
     conditioning: ConditioningSpec = ConditioningSpec()
     reconstruction: ReconstructionSpec = ReconstructionSpec()
-    v_max: PositiveFloat = Field(50.0, description="joint rate clip [rad/s]")
-    joint_limit_clip: bool = Field(True, description="stop joints at their position limits")
+    v_max: PositiveFloat = Field(50.0, description="joint rate clip of the reduced plant [rad/s]")
+    joint_limit_clip: bool = Field(True, description="reduced plant: stop joints at their position limits")
+
+    @property
+    def damping_integrator(self) -> str:
+        """Registered name of the reduced-velocity step behind ``damping``."""
+        return DAMPING_LAWS[self.damping]
 
 
-class IntegratorSpec(StrictModel):
-    name: str = Field("imex_euler", description="registered integrator name")
-    options: dict[str, FiniteFloat | int | str | bool] = Field(default_factory=dict)
+class PlantSpec(StrictModel):
+    model: Literal["multibody", "reduced"] = Field(
+        "multibody",
+        description="'multibody': the robot's free-flying dynamics under the held commands; 'reduced': "
+        "the seed system's plant, the controller's own discretised closed loop at the control period",
+    )
+    backend: Literal["pinocchio", "mujoco"] = Field(
+        "pinocchio", description="multibody plant engine: Pinocchio ABA + Lie-group RK4, or MuJoCo on the robot's MJCF"
+    )
+    dt: PositiveFloat | None = Field(
+        None, description="plant step [s], dividing controller.dt; null = the backend's default (see README)"
+    )
+    integrator: Literal["rk4", "euler", "implicitfast"] | None = Field(
+        None, description="plant integrator; null = rk4. pinocchio: rk4 or euler (semi-implicit); mujoco: any"
+    )
+    momentum_projection: bool = Field(
+        True, description="reduced plant only: re-impose the integrated CoM velocity at the new configuration"
+    )
 
 
 class LoggingSpec(StrictModel):
@@ -276,6 +312,33 @@ class MissionSpec(StrictModel):
     uncertainty: UncertaintySpec = UncertaintySpec()
     guidance: GuidanceSpec = GuidanceSpec()
     controller: ControllerSpec = ControllerSpec()
-    integrator: IntegratorSpec = IntegratorSpec()
+    plant: PlantSpec = PlantSpec()
     logging: LoggingSpec = LoggingSpec()
     metrics: MetricsSpec = MetricsSpec()
+
+    @model_validator(mode="after")
+    def _periods(self):
+        dt = self.controller.dt
+        if dt > self.simulation.duration:
+            raise ValueError(f"controller.dt ({dt} s) must not exceed simulation.duration ({self.simulation.duration} s)")
+        plant = self.plant
+        if plant.model == "reduced":
+            if plant.dt is not None and plant.dt != dt:
+                raise ValueError(f"plant.dt ({plant.dt} s): the reduced plant steps at the control period "
+                                 f"controller.dt ({dt} s); leave plant.dt null")
+            if plant.integrator is not None:
+                raise ValueError("plant.integrator: the reduced plant has no integrator of its own (it is "
+                                 "the controller's discretised loop); set controller.damping, leave plant.integrator null")
+            if self.controller.delay:
+                raise ValueError("controller.delay: the reduced plant is the controller's own loop and has no "
+                                 "held command to delay; use plant.model: multibody")
+            if plant.backend != "pinocchio":
+                raise ValueError("plant.backend: the reduced plant has no backend; use plant.model: multibody for mujoco")
+        else:
+            if plant.dt is not None:
+                ratio = dt / plant.dt
+                if plant.dt > dt or abs(ratio - round(ratio)) > 1e-9 * ratio:
+                    raise ValueError(f"plant.dt ({plant.dt} s) must divide controller.dt ({dt} s) a whole number of times")
+            if plant.backend == "pinocchio" and plant.integrator == "implicitfast":
+                raise ValueError("plant.integrator: 'implicitfast' is MuJoCo's; the pinocchio backend has rk4 and euler")
+        return self

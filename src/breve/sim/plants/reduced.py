@@ -1,11 +1,13 @@
-"""The plant: how the robot moves under the controller's decision over one control step.
+"""The seed system's plant: the controller's own discretised closed loop plays the robot.
 
-:class:`ReducedPlant` is the seed system's plant: it integrates the closed-loop reduced dynamics
-at the control step with the configured integrator (so the integrator's treatment of the damping
-is part of the plant), applies the actuators' limits, reconstructs the generalized velocity and
-moves the configuration on the Lie group. A later plant that integrates Pinocchio's forward
-dynamics at its own finer step, with the generalized force ``Gamma^T [f_c; F_breve]`` held, can
-replace it behind the same ``step`` signature.
+:class:`ReducedPlant` moves the reduced velocity to the nominal model's target ``v_breve+`` of
+the controller's damping law (so the law's discretisation *is* the robot's motion), applies the
+bus torque limit by re-solving the step, reconstructs the generalized velocity hierarchically,
+clips joint rates at ``v_max``, stops joints at their position limits and moves the
+configuration on the Lie group at the control period. It cannot say whether a set of gains
+flies on a robot whose controller runs at ``dt``: that is the multibody plant's job
+(:mod:`breve.sim.plants.multibody`). It stays to reproduce the seed (``specs/legacy_explicit.yaml``)
+bit for bit.
 """
 
 from __future__ import annotations
@@ -33,23 +35,29 @@ class PlantStep:
         q, v: (nq,), (nv,) new state.
         F_applied: (nb,) reduced wrench the step applied, ``M_breve (v_breve+ - v_breve) / dt``
             (it includes the integrator's implicit damping and the bus torque limit).
-        tau: (nv,) generalized forces ``Gamma^T [f_c; F_applied]`` [N, N m].
+        tau: (nv,) generalized forces ``Gamma^T [f_c; F_applied]`` [N, N m] (a net force: the
+            Coriolis and Gamma_dot terms are not in it; ``tau_held`` adds them).
+        tau_held: (nv,) the generalized force that moves the true robot as this step does at
+            its start, ``Gamma^T [f_c; F_applied + C_hat[3:] y]``.
         bus_saturated: (3,) bus torque axes that hit the limit.
         arm_saturated: (n,) joints whose torque exceeds the datasheet limit (flagged, not clipped).
         tier: reconstruction tier used; damping: its lambda.
         rate_clipped: number of joint rates clipped to v_max; limit_stopped: joints stopped at limits.
+        substeps: plant steps taken over the period (1).
     """
 
     q: np.ndarray
     v: np.ndarray
     F_applied: np.ndarray
     tau: np.ndarray
+    tau_held: np.ndarray
     bus_saturated: np.ndarray
     arm_saturated: np.ndarray
     tier: ReconstructionTier
     damping: float
     rate_clipped: int
     limit_stopped: int
+    substeps: int = 1
 
 
 class ReducedPlant:
@@ -76,7 +84,17 @@ class ReducedPlant:
         self.momentum_projection = momentum_projection
         self._com_data = robot.create_data()
 
-    def step(self, q: np.ndarray, v: np.ndarray, dyn, ctrl, dt: float, f_c_W: np.ndarray | None = None) -> PlantStep:
+    name = "reduced"
+    backend = ""
+    integrator_name = ""
+
+    def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> PlantStep:
+        """Move the robot over one control period: the :class:`~breve.control.digital.Decision`'s
+        nominal target ``v_breve_next`` and CoM force ``f_c_W`` (see :meth:`step`)."""
+        return self.step(q, v, dyn, decision.ctrl, dt, decision.f_c_W, decision.v_breve_next)
+
+    def step(self, q: np.ndarray, v: np.ndarray, dyn, ctrl, dt: float, f_c_W: np.ndarray | None = None,
+             v_breve_next: np.ndarray | None = None) -> PlantStep:
         """Move the robot over one control step.
 
         Args:
@@ -84,10 +102,11 @@ class ReducedPlant:
             ctrl: the controller's decision; dt: step [s].
             f_c_W: (3,) CoM force actually applied [N] (default the controller's, after its
                 saturation; the uncertainty model may add actuation noise).
+            v_breve_next: (nb,) the integrator's step of ``ctrl.reduced`` if already taken.
         """
         robot = self.robot
         red = ctrl.reduced
-        v_b = self.integrator.step(red, dt)
+        v_b = self.integrator.step(red, dt) if v_breve_next is None else v_breve_next
         F = red.M @ (v_b - red.v) / dt
         f_c = ctrl.f_c_W if f_c_W is None else f_c_W
         tau = dyn.Gamma.T @ np.concatenate([f_c, F])
@@ -131,4 +150,6 @@ class ReducedPlant:
             # the linear momentum.
             J_com = pin.jacobianCenterOfMass(robot.model, self._com_data, q_new)
             v_new = project_momentum(J_com, v_new, v_c_next)
-        return PlantStep(q_new, v_new, F, tau, bus_sat, arm_sat, rec.tier, rec.damping, clipped, stopped)
+        Fh = F + dyn.C_hat[3:] @ dyn.y
+        tau_held = dyn.Gamma.T @ np.concatenate([f_c, Fh])
+        return PlantStep(q_new, v_new, F, tau, tau_held, bus_sat, arm_sat, rec.tier, rec.damping, clipped, stopped)

@@ -1,0 +1,69 @@
+"""Plants: how the robot moves over one control period under what the controller decided.
+
+Kept apart from the digital controller (:mod:`breve.control.digital`), as Drake keeps a
+continuous system, a discrete controller and an integrator apart:
+
+``multibody`` (:class:`PinocchioPlant`, or :class:`~breve.sim.plants.mujoco_backend.MujocoPlant`
+    with ``plant.backend: mujoco``): the robot's free-flying dynamics under the held actuator
+    commands, at the plant's own step with the plant's own integrator.
+``reduced`` (:class:`ReducedPlant`): the seed system's plant, where the controller's
+    discretised closed loop plays the robot; kept to reproduce the seed.
+
+Every plant has ``advance(q, v, dyn, decision, dt) -> step`` with ``step.q``, ``step.v``,
+``step.substeps`` and ``step.limit_stopped``, and the attributes ``name``, ``backend`` and
+``integrator_name``.
+"""
+
+from __future__ import annotations
+
+from breve.sim.plants.multibody import (
+    DEFAULT_SUBSTEPS,
+    MultibodyStep,
+    PinocchioPlant,
+    default_plant_step,
+    substeps_of,
+)
+from breve.sim.plants.reduced import PlantStep, ReducedPlant
+
+
+def plant_step(spec) -> float:
+    """The plant step [s] of a mission spec (``plant.dt``, or the default for its period)."""
+    if spec.plant.model == "reduced":
+        return spec.controller.dt
+    return spec.plant.dt if spec.plant.dt is not None else default_plant_step(spec.controller.dt)
+
+
+def make_plant(spec, robot, damping):
+    """The plant a mission spec asks for.
+
+    Args:
+        spec: the ``MissionSpec``.
+        robot: the robot model.
+        damping: the controller's damping law (the reduced plant steps with it).
+
+    Raises:
+        SpecError: a backend that cannot load this robot (key ``plant.backend``).
+    """
+    p = spec.plant
+    if p.model == "reduced":
+        return ReducedPlant(robot, damping, spec.controller, p.momentum_projection)
+    h = plant_step(spec)
+    integrator = p.integrator or "rk4"
+    if p.backend == "pinocchio":
+        return PinocchioPlant(robot, h, integrator)
+    from breve.sim.plants.mujoco_backend import MujocoPlant
+
+    return MujocoPlant(robot, h, integrator)
+
+
+__all__ = [
+    "DEFAULT_SUBSTEPS",
+    "MultibodyStep",
+    "PinocchioPlant",
+    "PlantStep",
+    "ReducedPlant",
+    "default_plant_step",
+    "make_plant",
+    "plant_step",
+    "substeps_of",
+]
