@@ -29,7 +29,7 @@ from breve.inspection import load_target
 from breve.integrators import get_integrator, stability_number
 from breve.model import load_robot
 from breve.sim.initial import initial_state
-from breve.sim.plant import ReducedPlant
+from breve.sim.plants import ReducedPlant
 from breve.spec import load_spec
 from _common import write_result  # bench/ is on sys.path when run as a script
 

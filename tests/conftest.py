@@ -55,10 +55,13 @@ def short(seconds: float) -> list[str]:
 
 @pytest.fixture(scope="session")
 def runs(tmp_path_factory):
-    """The three shipped specs, shortened, run once per test session (about 15 s).
+    """The shipped specs on both plants, shortened, run once per test session (about 40 s).
 
-    ``legacy``: explicit Euler at dt 0.03 for 150 s (the ripple is fully developed after ~100 s);
-    ``dt010``: explicit at dt 0.01 for 100 s; ``imex``: the reference mission for 150 s.
+    Reduced plant (the seed's): ``legacy`` explicit damping at dt 0.03 for 150 s (the ripple is
+    fully developed after ~100 s); ``dt010`` explicit at dt 0.01 for 100 s; ``imex_reduced`` the
+    reference mission's law for 150 s. Multibody plant: ``imex`` the reference mission for 150 s;
+    ``truth`` ``legacy_truth.yaml`` (the legacy law on the true robot) for 150 s; ``dt010_truth``
+    the causal test's law on the true robot for 100 s.
     """
     import breve
     from breve.sim.loop import StabilityWarning
@@ -69,6 +72,12 @@ def runs(tmp_path_factory):
         out["legacy"] = breve.run(SPECS / "legacy_explicit.yaml", out=base / "legacy", overrides=short(150))
     out["dt010"] = breve.run(SPECS / "omega_ripple_dt010.yaml", out=base / "dt010", overrides=short(100))
     out["imex"] = breve.run(SPECS / "inspection.yaml", out=base / "imex", overrides=short(150))
+    out["imex_reduced"] = breve.run(SPECS / "inspection.yaml", out=base / "imex_reduced",
+                                    overrides=short(150) + ["plant.model=reduced"])
+    with pytest.warns(StabilityWarning, match=r"dt \* mu_max = 3\.8"):
+        out["truth"] = breve.run(SPECS / "legacy_truth.yaml", out=base / "truth", overrides=short(150))
+    out["dt010_truth"] = breve.run(SPECS / "omega_ripple_dt010.yaml", out=base / "dt010_truth",
+                                   overrides=short(100) + ["plant.model=multibody"])
     return out
 
 

@@ -55,7 +55,7 @@ def test_a_changed_gain_names_the_changed_signals(pinned):
     changed = breve.run(SPEC, out=pinned["base"] / "K3", overrides=[*SHORT, "controller.base.gains.K=3.0"])
     diff = check_baseline("ref", changed.run_dir, store=pinned["store"])
     assert not diff.identical and not diff.missing and not diff.added
-    for name in ("omega_b", "v_breve", "q", "F_breve", "tau"):
+    for name in ("omega_b", "v_breve", "q", "F_breve", "tau_held"):
         assert name in diff.changed, name
         entry = diff.signal(name)
         assert entry.max_abs > 0 and entry.max_rel > 0 and entry.first_step is not None, entry

@@ -45,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OMEGA = ROOT / "specs" / "campaigns" / "omega_ripple.yaml"
 SWEEP = ROOT / "specs" / "campaigns" / "gain_dt_sweep.yaml"
 SHORT = ["simulation.duration=30", "controller.base.torque_limit=0.2", "metrics.window_start=10"]
-RIPPLE_CASE = "c000-dt=0.03-integrator.name=explicit_euler"
+RIPPLE_CASE = "c000-dt=0.03-damping=explicit"
 
 pytestmark = pytest.mark.filterwarnings("ignore::breve.sim.loop.StabilityWarning")
 
@@ -92,14 +92,14 @@ def parallel(cluster, tmp_path_factory):
 def test_shipped_campaigns_plan_stable_readable_cases():
     omega = plan_cases(load_campaign(OMEGA))
     assert [c.case_id for c in omega] == [
-        "c000-dt=0.03-integrator.name=explicit_euler", "c001-dt=0.03-integrator.name=imex_euler",
-        "c002-dt=0.01-integrator.name=explicit_euler", "c003-dt=0.01-integrator.name=imex_euler"]
+        "c000-dt=0.03-damping=explicit", "c001-dt=0.03-damping=implicit",
+        "c002-dt=0.01-damping=explicit", "c003-dt=0.01-damping=implicit"]
     assert all(c.spec.simulation.duration == 150 and c.spec.simulation.termination == "duration" for c in omega)
-    assert omega[2].spec.simulation.dt == 0.01 and omega[2].spec.integrator.name == "explicit_euler"
+    assert omega[2].spec.controller.dt == 0.01 and omega[2].spec.controller.damping == "explicit"
     sweep = plan_cases(load_campaign(SWEEP))
     assert len(sweep) == 9 and sweep[5].case_id == "c005-gains.D=2-dt=0.01"
-    assert {c.spec.integrator.name for c in sweep} == {"explicit_euler"}
-    assert sweep[7].spec.controller.base.gains.D == 4 and sweep[7].spec.simulation.dt == 0.02
+    assert {c.spec.controller.damping for c in sweep} == {"explicit"}
+    assert sweep[7].spec.controller.base.gains.D == 4 and sweep[7].spec.controller.dt == 0.02
     # Planning twice gives the same ids, seeds and spec hashes.
     assert [(c.case_id, c.seed, c.spec_sha256) for c in plan_cases(load_campaign(SWEEP))] == \
         [(c.case_id, c.seed, c.spec_sha256) for c in sweep]
@@ -107,7 +107,7 @@ def test_shipped_campaigns_plan_stable_readable_cases():
 
 def test_seeds_come_from_the_campaign_entropy(tmp_path):
     base = str(ROOT / "specs" / "inspection.yaml")
-    spec = load_campaign({"name": "s", "base": base, "grid": {"simulation.dt": [0.03, 0.01]},
+    spec = load_campaign({"name": "s", "base": base, "grid": {"controller.dt": [0.03, 0.01]},
                           "seeds": {"count": 3}, "entropy": 12345})
     cases = plan_cases(spec)
     assert isinstance(spec.seeds, SeedCount) and len(cases) == 6
@@ -125,10 +125,10 @@ def test_seeds_come_from_the_campaign_entropy(tmp_path):
 
 
 @pytest.mark.parametrize("text, key, line", [
-    ("name: x\nbase: ../specs/inspection.yaml\ngrdi: {simulation.dt: [0.01]}\n", "grdi", 3),
-    ("name: x\nbase: ../specs/inspection.yaml\nzip:\n  simulation.dt: [0.01, 0.02]\n"
-     "  integrator.name: [imex_euler]\n", "zip", 3),
-    ("name: x\nbase: ../specs/inspection.yaml\ngrid:\n  simulation.dt: []\n", "grid.simulation.dt", 4),
+    ("name: x\nbase: ../specs/inspection.yaml\ngrdi: {controller.dt: [0.01]}\n", "grdi", 3),
+    ("name: x\nbase: ../specs/inspection.yaml\nzip:\n  controller.dt: [0.01, 0.02]\n"
+     "  controller.damping: [implicit]\n", "zip", 3),
+    ("name: x\nbase: ../specs/inspection.yaml\ngrid:\n  controller.dt: []\n", "grid.controller.dt", 4),
     ("name: x\nbase: ../specs/inspection.yaml\nseeds: {cnt: 3}\n", "seeds.cnt", 3),
     ("name: x\nbase: ../specs/nope.yaml\n", "base", 2),
     ("base: ../specs/inspection.yaml\n", "name", 1),
@@ -152,11 +152,11 @@ def test_campaign_level_and_case_level_spec_errors():
         plan_cases(load_campaign({"name": "x", "base": base, "grid": {"controller.base.gainz.D": [1, 2]}}))
     # A bad common override names itself.
     with pytest.raises(SpecError, match=r"overrides\[0\]"):
-        plan_cases(load_campaign({"name": "x", "base": base, "overrides": ["simulation.dt=-1"]}))
+        plan_cases(load_campaign({"name": "x", "base": base, "overrides": ["controller.dt=-1"]}))
     # An extra override may not set a varied key.
     with pytest.raises(SpecError, match="varies"):
-        plan_cases(load_campaign({"name": "x", "base": base, "grid": {"simulation.dt": [0.01]}}),
-                   ["simulation.dt=0.02"])
+        plan_cases(load_campaign({"name": "x", "base": base, "grid": {"controller.dt": [0.01]}}),
+                   ["controller.dt=0.02"])
     # One bad value is a case failure only.
     cases = plan_cases(load_campaign({"name": "x", "base": base, "grid": {"controller.base.gains.D": [2, -1]}}))
     assert cases[0].error is None and "controller.base.gains.D" in cases[1].error and cases[1].spec is None
@@ -206,7 +206,7 @@ def test_omega_ripple_period2_only_above_the_limit_under_explicit(parallel):
     assert lag[RIPPLE_CASE] < -0.6, lag
     assert set(verdict.values()) == {"smooth"}, lag
     assert min(v for k, v in lag.items() if k != RIPPLE_CASE) > 0.99, lag
-    peaks = {r["values"]["simulation.dt"]: r["dt_mu_max_peak"] for r in parallel.records}
+    peaks = {r["values"]["controller.dt"]: r["dt_mu_max_peak"] for r in parallel.records}
     assert peaks[0.03] == pytest.approx(3.86, abs=0.02) and peaks[0.01] == pytest.approx(1.287, abs=0.01)
 
 
@@ -215,7 +215,7 @@ def test_results_table_manifest_and_layout(parallel):
     table = pq.read_table(out / "results.parquet")
     rows = table.to_pylist()
     assert [r["case_id"] for r in rows] == [c.case_id for c in parallel.cases]
-    for col in ("simulation.dt", "integrator.name", "seed", "status", "attempts", "wall_time_s", "n_steps",
+    for col in ("controller.dt", "controller.damping", "seed", "status", "attempts", "wall_time_s", "n_steps",
                 "camera_position_error_p99", "bus_pointing_error_p99", "dt_mu_max_peak", "ripple_lag1",
                 "ripple_verdict", "dt_mu_max_peak_gate"):
         assert col in table.column_names, col
@@ -223,7 +223,7 @@ def test_results_table_manifest_and_layout(parallel):
     assert [r["n_steps"] for r in rows] == [1000, 1000, 3000, 3000]
     # The ripple shows in the pointing error: measured 18.7 deg vs 0.017 deg at dt 0.03.
     assert rows[0]["bus_pointing_error_p99"] > 100 * rows[1]["bus_pointing_error_p99"]
-    assert (out / "results.csv").read_text().splitlines()[0].startswith('"case_id","simulation.dt"')
+    assert (out / "results.csv").read_text().splitlines()[0].startswith('"case_id","controller.dt"')
     manifest = json.loads((out / "campaign.json").read_text())
     assert manifest["entropy"] == load_campaign(OMEGA).resolved_entropy
     assert manifest["entropy_source"] == "sha256(name)[:16]"
@@ -339,7 +339,7 @@ def test_deterministic_failures_are_recorded_once_on_an_embedded_cluster(tmp_pat
         "overrides": ["simulation.duration=20", "simulation.termination=duration", "logging.segment_steps=50"],
         "zip": {"controller.base.gains.D": [2, -1, 2, 2],
                 "robot.model": ["ur3_box", "ur3_box", str(tmp_path / "missing.urdf"), "ur3_box"],
-                "integrator.name": ["imex_euler", "imex_euler", "imex_euler", "explicit_euler"],
+                "controller.damping": ["implicit", "implicit", "implicit", "explicit"],
                 "controller.ee.gains.D_rot": [0.2, 0.2, 0.2, 5.0],
                 "controller.base.torque_limit": [0.05, 0.05, 0.05, None]},
     }
@@ -381,7 +381,7 @@ def test_campaign_joins_an_external_scheduler(tmp_path, monkeypatch):
         monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", address)
         spec = {"name": "external", "base": str(ROOT / "specs" / "inspection.yaml"),
                 "overrides": ["simulation.duration=10", "simulation.termination=duration"],
-                "grid": {"simulation.dt": [0.03, 0.02]}}
+                "grid": {"controller.dt": [0.03, 0.02]}}
         result = run_campaign(spec, tmp_path / "out")
         assert result.ok and result.n_run == 2
         session = json.loads((tmp_path / "out" / "campaign.json").read_text())["sessions"][-1]
@@ -406,7 +406,7 @@ def test_report_and_commands(parallel, tmp_path, capsys):
     shutil.copytree(parallel.out_dir, out)
     paths = campaign_report(out)
     names = [p.name for p in paths]
-    assert names == ["ripple_vs_dt.png", "metrics_vs_simulation.dt.png", "metrics_vs_integrator.name.png", "report.md"]
+    assert names == ["ripple_vs_dt.png", "metrics_vs_controller.dt.png", "metrics_vs_controller.damping.png", "report.md"]
     assert all(p.stat().st_size > 10_000 for p in paths[:-1])
     report = (out / "report.md").read_text()
     assert "figures/ripple_vs_dt.png" in report and RIPPLE_CASE in report and "period-2" in report

@@ -14,7 +14,7 @@ from breve.inspection import SphereTarget
 from breve.integrators import critical_step, get_integrator
 from breve.model import load_robot
 from breve.sim.initial import initial_state
-from breve.sim.plant import ReducedPlant
+from breve.sim.plants import ReducedPlant
 from breve.spec import load_spec
 
 

@@ -529,7 +529,7 @@ def test_guidance_on_the_satellite_and_coverage_from_its_camera_poses(satellite)
     within("helix radius = bounding radius + clearance",
            np.abs(orbit_radius - satellite.bounding_radius - spec.guidance.orbit.clearance).max(), 1e-14, 1.1e-15)
     cam, cover = PinholeCamera(), CoverageMap(satellite)
-    dt, ref = spec.simulation.dt, guidance.start()
+    dt, ref = spec.controller.dt, guidance.start()
     history = []
     for k in range(3000):                               # 90 s, perfect tracking of the reference
         ref = guidance.update(k * dt, ref.p_cd_W, dt)

@@ -556,10 +556,11 @@ def test_declared_traits(name):
     assert repr(integ).startswith(cls.__name__)
 
 
-def test_spec_default_is_registered():
-    from breve.spec.schema import IntegratorSpec
+def test_every_damping_law_is_a_registered_integrator():
+    from breve.spec.schema import DAMPING_LAWS, ControllerSpec
 
-    assert IntegratorSpec().name == "imex_euler" and IntegratorSpec().name in INTEGRATORS
+    assert ControllerSpec().damping == "implicit" and ControllerSpec().damping_integrator == "imex_euler"
+    assert set(DAMPING_LAWS.values()) == set(INTEGRATORS)
 
 
 def test_unknown_name_lists_valid_names():

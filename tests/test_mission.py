@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from conftest import SPECS
 from conftest import short
-from tolerance import within
+from tolerance import SCALE, within
 
 import breve
 from breve.cli import main
@@ -36,8 +36,8 @@ def test_shipped_specs_complete_and_log_every_step(runs):
         assert res.status == "complete" and reader.status == "complete", name
         t = reader.signal("t")
         assert len(t) == res.outcome.n_steps
-        np.testing.assert_allclose(np.diff(t), reader.spec["simulation"]["dt"], rtol=1e-9)
-        for sig in ("q", "v", "v_breve", "tau", "F_applied", "dt_mu_max", "pe_err"):
+        np.testing.assert_allclose(np.diff(t), reader.spec["controller"]["dt"], rtol=1e-9)
+        for sig in ("q", "v", "v_breve", "tau_held", "F_applied", "dt_mu_max", "pe_err"):
             assert np.isfinite(reader.signal(sig)).all(), (name, sig)
 
 
@@ -83,8 +83,8 @@ def test_reference_mission_scores(runs):
     card = runs["imex"].scorecard
     row = card.row("camera_position_error_p99")
     assert row.passed, row
-    within("camera position error p99 [m]", row.value, 0.02, measured=5.3e-4)
-    within("bus pointing error p99 [deg]", card.row("bus_pointing_error_p99").value, 0.1, measured=6.9e-3)
+    within("camera position error p99 [m]", row.value, 0.02, measured=3.5e-4)
+    within("bus pointing error p99 [deg]", card.row("bus_pointing_error_p99").value, 0.1, measured=1.4e-2)
 
 
 def _hashes(run_dir: Path) -> dict:
@@ -102,7 +102,7 @@ def test_same_spec_and_seed_give_identical_logs_in_two_processes(tmp_path):
 
 def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
     """R8: huge explicit damping with no wheel limit diverges; nothing non-finite is published."""
-    overrides = short(20) + ["integrator.name=explicit_euler", "controller.ee.gains.D_rot=5.0",
+    overrides = short(20) + ["controller.damping=explicit", "controller.ee.gains.D_rot=5.0",
                               "controller.base.torque_limit=null", "logging.segment_steps=50"]
     with pytest.warns(StabilityWarning):
         res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "boom", overrides=overrides)
@@ -110,7 +110,7 @@ def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
     reader = open_run(tmp_path / "boom")
     assert reader.status == "diverged"
     err = reader.manifest["error"]
-    assert err["field"] in ("q", "v", "F_breve", "F_applied", "tau", "f_c") and err["step"] == res.outcome.n_steps
+    assert err["field"] in ("q", "v", "F_breve", "F_applied", "tau_held", "f_c") and err["step"] == res.outcome.n_steps
     for name in reader.signals():
         assert np.isfinite(reader.signal(name).astype(float)).all(), name
 
@@ -140,8 +140,8 @@ def test_nan_injected_mid_run_stops_the_run(tmp_path, monkeypatch):
 def test_cli_exit_codes(tmp_path, capsys):
     spec = SPECS / "inspection.yaml"
     # Bad input: exit 2, message names the key, no run directory left behind.
-    assert main(["run", str(spec), "--out", str(tmp_path / "bad"), "--set", "simulation.dt=-1"]) == 2
-    assert "simulation.dt" in capsys.readouterr().err
+    assert main(["run", str(spec), "--out", str(tmp_path / "bad"), "--set", "controller.dt=-1"]) == 2
+    assert "controller.dt" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
     # Completed run: exit 0 and JSON on stdout.
     assert main(["run", str(spec), "--out", str(tmp_path / "ok"), "--json", "--no-progress", *sum((["--set", s] for s in short(3)), [])]) == 0
@@ -179,7 +179,7 @@ def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
         steps = reader.steps()
         np.testing.assert_array_equal(steps, np.arange(len(steps)))
         assert reader.n_steps % 100 == 0  # only whole published segments
-        for name in ("q", "v", "tau", "pe_err"):
+        for name in ("q", "v", "tau_held", "pe_err"):
             assert np.isfinite(reader.signal(name)).all()
         checked += 1
     assert checked >= 2, "most kills should land after the run directory opened"
@@ -205,22 +205,25 @@ def test_uncertainty_off_draws_nothing_and_camera_noise_touches_only_coverage(tm
 
 
 def test_newton_holds_at_every_step_with_momentum_projection(tmp_path):
-    """R3 in the mission loop: v_c(k+1) = v_c(k) + dt f_c(k) / m to round-off at dt 0.03, where
-    v_c is read from Gamma(q) v at each step start; without the projection it drifts."""
+    """R3 on the reduced plant: v_c(k+1) = v_c(k) + dt f_c(k) / m to round-off at dt 0.03, where
+    v_c is read from Gamma(q) v at each step start; without the projection it drifts. (The
+    multibody plant never projects: its momentum is measured in test_plant_multibody.)"""
     def residual(extra):
-        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / str(len(extra)), overrides=short(30) + extra)
+        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / str(len(extra)),
+                        overrides=short(30) + ["plant.model=reduced", *extra])
         r = open_run(res.run_dir)
-        v_c, f_c, dt = r.signal("v_c"), r.signal("f_c"), r.spec["simulation"]["dt"]
+        v_c, f_c, dt = r.signal("v_c"), r.signal("f_c"), r.spec["controller"]["dt"]
         return np.abs(v_c[1:] - v_c[:-1] - dt * f_c[:-1] / 15.68).max() / np.abs(v_c).max()
 
     within("Newton's law per step, relative", residual([]), 1e-12, measured=1.6e-15)
-    assert residual(["simulation.momentum_projection=false"]) > 1e-8  # negative control
+    assert residual(["plant.momentum_projection=false"]) > 1e-8  # negative control
 
 
 @pytest.mark.parametrize(
     ("override", "expect"),
     [
-        ("integrator.name=rk45", r"integrator\.name.*imex_euler"),
+        ("controller.damping=rk45", r"controller\.damping.*implicit"),
+        ("plant.dt=0.007", r"plant\.dt.*divide"),
         ("robot.model=no/such/robot.urdf", r"robot file not found"),
         ("target.mesh=no/such/mesh.stl", r"target\.mesh"),
         ("robot.initial_arm=[0.1,0.2]", r"robot\.initial_arm"),
@@ -245,3 +248,48 @@ def test_second_robot_flies_the_mission(tmp_path):
     assert res.status == "complete"
     within("UR5 camera position error p99 [m]", res.scorecard.row("camera_position_error_p99").value, 0.02,
            measured=1.4e-3)
+
+
+def _plant_row(res, window: tuple[float, float]) -> dict:
+    """The README's plant-comparison row of one run: bounded, camera p99, bus pointing p99 and
+    the lag-1 of the dominant direction of the bus-rate jumps, over ``window``."""
+    from breve.diagnostics import direction_evidence
+
+    reader = open_run(res.run_dir)
+    t = reader.signal("t")
+    m = (t >= window[0]) & (t < window[1])
+    omega = reader.signal("omega_b")[m]
+    jumps = np.diff(omega, axis=0)
+    return {
+        "bounded": bool(res.status == "complete" and np.abs(reader.signal("omega_b")).max() < 1.0),
+        "pe_p99": float(np.percentile(reader.signal("pe_err")[m], 99)),
+        "zb_p99": float(np.percentile(reader.signal("z_b_err_deg")[m], 99)),
+        "jump_lag1": direction_evidence(jumps).dominant_lag1,
+        "jump_rms": float(np.sqrt(np.mean(np.sum(jumps ** 2, axis=1)))),
+    }
+
+
+def test_reduced_and_multibody_plants_side_by_side(runs):
+    """The README's table: each shipped law on the seed's reduced plant and on the true robot.
+
+    The seed's ripple is a real sampled-data instability: the explicit law at 33 Hz ripples on
+    the multibody plant as on the reduced one (bus-rate jump lag-1 near -1, pointing lost), and
+    neither the causal test's law (dt 0.01) nor the implicit law ripples on either plant.
+    """
+    rows = {name: _plant_row(runs[name], (100, 150) if "dt010" not in name else (50, 100))
+            for name in ("legacy", "truth", "dt010", "dt010_truth", "imex_reduced", "imex")}
+    if SCALE == 0:
+        for name, r in rows.items():
+            print(f"[plants] {name}: " + ", ".join(f"{k} {v:.4g}" if not isinstance(v, bool) else f"{k} {v}"
+                                                 for k, v in r.items()))
+    assert all(r["bounded"] for r in rows.values()), rows
+    for name in ("legacy", "truth"):  # the ripple, on both plants
+        within(f"{name}: 1 + bus-rate jump lag-1", 1 + rows[name]["jump_lag1"], 0.05, measured=3.6e-3)
+        assert rows[name]["zb_p99"] > 1.0, (name, rows[name])  # measured 4.91 (reduced) / 4.82 deg (multibody)
+    for name in ("dt010", "dt010_truth", "imex_reduced", "imex"):  # smooth on both plants
+        assert rows[name]["jump_rms"] < 1e-3 * rows["truth"]["jump_rms"], (name, rows[name])
+        assert rows[name]["zb_p99"] < 0.1, (name, rows[name])
+    within("imex on the true robot: camera position error p99 [m]", rows["imex"]["pe_p99"], 0.02, measured=7.9e-5)
+    # The same law on the two plants: the bus pointing p99 agrees to a few per cent when it ripples.
+    within("legacy vs truth: relative bus pointing p99 difference",
+           abs(rows["truth"]["zb_p99"] / rows["legacy"]["zb_p99"] - 1), 0.1, measured=1.8e-2)

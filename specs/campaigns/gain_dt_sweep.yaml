@@ -21,7 +21,7 @@ base: ../legacy_explicit.yaml
 overrides:
   - simulation.duration=150
   - simulation.termination=duration
-  - integrator.name=explicit_euler
+  - controller.damping=explicit
 grid:
   controller.base.gains.D: [1, 2, 4]
-  simulation.dt: [0.03, 0.02, 0.01]
+  controller.dt: [0.03, 0.02, 0.01]

@@ -1,6 +1,6 @@
-# The seed's causal test as a campaign: the legacy explicit step at dt 0.03 s (dt * mu_max = 3.86,
-# past the explicit limit 2) against the same step below it (dt 0.01 s: 1.29) and against IMEX
-# Euler at both steps. Only (0.03, explicit_euler) may show the period-2 ripple (ripple lag-1
+# The seed's causal test as a campaign, on the seed's reduced plant: the legacy explicit step at
+# dt 0.03 s (dt * mu_max = 3.86, past the explicit limit 2) against the same step below it (dt
+# 0.01 s: 1.29) and against implicit damping at both steps. Only (0.03, explicit) may show the period-2 ripple (ripple lag-1
 # measured -0.80 here, the seed's -0.92; bus pointing error p99 5.0 deg against 0.007 deg under
 # IMEX); the other three read +1.00.
 #
@@ -17,5 +17,5 @@ overrides:
   - simulation.duration=150
   - simulation.termination=duration
 grid:
-  simulation.dt: [0.03, 0.01]
-  integrator.name: [explicit_euler, imex_euler]
+  controller.dt: [0.03, 0.01]
+  controller.damping: [explicit, implicit]

@@ -152,7 +152,9 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     setup = prepare(resolved, robot, load_target(resolved.target))
     if not quiet:
         typer.echo(dump_spec(resolved), nl=False)
-    typer.echo(f"# ok: {resolved.name}, robot {robot.name} (n = {robot.n_arm}), integrator {setup.integrator.name}, "
+    typer.echo(f"# ok: {resolved.name}, robot {robot.name} (n = {robot.n_arm}), controller {resolved.controller.damping} damping at "
+        f"{resolved.controller.dt:g} s, plant {setup.plant.name}"
+        f"{' ' + setup.plant.backend if setup.plant.backend else ''}, "
         f"path {setup.guidance.length:.1f} m, spec sha256 {spec_hash(resolved)[:12]}", err=True)
     return EXIT_OK
 
@@ -160,7 +162,7 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
 @app.command("check")
 def check_cmd(
     spec: str = typer.Argument(..., help="Mission spec YAML."),
-    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set simulation.dt=0.01 (repeatable)."),
+    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set controller.dt=0.01 (repeatable)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Only validate; do not print the resolved spec."),
 ) -> None:
     """Validate a spec without running it (robot, target, integrator, initial pose); print it resolved."""
@@ -172,7 +174,7 @@ def check_cmd(
 @app.command("run")
 def run_cmd(
     spec: str = typer.Argument(..., help="Mission spec YAML (e.g. specs/inspection.yaml)."),
-    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set simulation.dt=0.01 (repeatable)."),
+    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set controller.dt=0.01 (repeatable)."),
     out: str = typer.Option(None, "--out", help="Run directory to create (default under logging.out_dir)."),
     as_json: bool = typer.Option(False, "--json", help="Print the scorecard as JSON on stdout."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when a gate fails."),
@@ -249,10 +251,10 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
         spec = load_spec(src)
     sets = [sm.sample_configurations(spec, samples, seed)]
     if reader is not None:
-        sets.append(sm.from_run(reader, spec.simulation.dt))
+        sets.append(sm.from_run(reader, spec.controller.dt))
     out_dir = Path(out) if out else (src / "stability" if reader is not None else Path(f"stability-{spec.name}"))
     fig = sm.stability_figure(sets, out_dir / "dt_mu_max.png")
-    result = {"spec": spec.name, "dt": spec.simulation.dt, "integrator": spec.integrator.name,
+    result = {"spec": spec.name, "dt": spec.controller.dt, "damping": spec.controller.damping,
               "figure": str(fig), "sets": [s.summary() for s in sets]}
     (out_dir / "stability.json").write_text(json.dumps(result, indent=2) + "\n")
     if as_json:

@@ -1,5 +1,6 @@
-# expect: simulation\b.*dt .*must not exceed duration
-# line: 3
+# expect: controller\.dt\b.*controller\.dt .*must not exceed simulation\.duration
+# line: 6
 simulation:
-  dt: 2.0
   duration: 1.0
+controller:
+  dt: 2.0

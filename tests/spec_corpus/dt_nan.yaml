@@ -1,4 +1,4 @@
-# expect: simulation.dt
+# expect: controller.dt
 # line: 4
-simulation:
+controller:
   dt: .nan

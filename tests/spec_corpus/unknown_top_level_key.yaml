@@ -1,4 +1,4 @@
 # expect: simulaton.*did you mean 'simulation'
 # line: 3
 simulaton:
-  dt: 0.01
+  duration: 10.0

@@ -3,7 +3,6 @@
 # arm are given explicitly.)
 name: corpus-valid
 simulation:
-  dt: 0.01
   duration: 120.0
   termination: duration
   seed: 7
@@ -28,6 +27,11 @@ guidance:
   camera:
     standoff: 0.3
 controller:
+  dt: 0.01
+  damping: explicit_substeps
+  damping_options:
+    substeps: 2
+  delay: 1
   mode: base
   com:
     K: 0.4
@@ -40,6 +44,7 @@ controller:
     derate:
       gain: true
     torque_limit: 0.5
+    thrust_limit: 1.5
   ee:
     gains:
       K_pos: [15.0, 15.0, 25.0]
@@ -59,10 +64,12 @@ controller:
     lambda_max: 0.02
   v_max: 3.0
   joint_limit_clip: false
-integrator:
-  name: explicit_euler_substeps
-  options:
-    substeps: 2
+plant:
+  model: multibody
+  backend: pinocchio
+  dt: 0.005
+  integrator: euler
+  momentum_projection: false
 logging:
   segment_steps: 200
   out_dir: corpus_runs

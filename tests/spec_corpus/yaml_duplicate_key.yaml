@@ -1,5 +1,5 @@
-# expect: simulation.dt
+# expect: controller.dt
 # line: 5
-simulation:
+controller:
   dt: 0.01
   dt: 0.02

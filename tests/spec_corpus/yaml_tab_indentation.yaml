@@ -1,5 +1,5 @@
 # expect: tab
 # line: 5
-simulation:
+controller:
   dt: 0.01
-	duration: 10.0
+	delay: 1

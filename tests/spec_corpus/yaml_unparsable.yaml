@@ -1,5 +1,5 @@
 # expect: invalid YAML
 # line: 4
-simulation:
+controller:
   dt: [0.01, 0.02
-  duration: 10.0
+  delay: 1

@@ -3,7 +3,7 @@
 ``campaign_report(campaign_dir)`` reads ``results.parquet`` and ``campaign.json`` and writes
 into ``<campaign_dir>/figures/``:
 
-* ``ripple_vs_dt.png`` (when ``simulation.dt`` is an axis): the ripple lag-1 coefficient, the bus
+* ``ripple_vs_dt.png`` (when ``controller.dt`` is an axis): the ripple lag-1 coefficient, the bus
   pointing error p99 and the peak ``dt * mu_max`` against dt, one line per combination of the
   other axes, e.g. per integrator (the seed's causal test: lag-1 flips from about -1 to +1 below
   ``dt* = 2/mu_max`` or under IMEX);
@@ -27,6 +27,9 @@ from typing import Any
 from breve.campaign._files import read_json
 from breve.campaign.results import PERIOD2_BELOW, read_results
 from breve.campaign.spec import key_labels
+
+#: The axis a ripple-against-step figure is drawn over (the controller's period).
+DT_KEY = "controller.dt"
 
 __all__ = ["campaign_report"]
 
@@ -77,9 +80,9 @@ def _finish_axes(ax, xs: list, ys: list) -> None:
 
 
 def _ripple_figure(rows: list[dict], axis_keys: Sequence[str], path: Path) -> Path | None:
-    if "simulation.dt" not in axis_keys:
+    if DT_KEY not in axis_keys:
         return None
-    others = [k for k in axis_keys if k != "simulation.dt"]   # one line per combination of these
+    others = [k for k in axis_keys if k != DT_KEY]   # one line per combination of these
     labels = key_labels(others)
     panels = [("ripple_lag1", "ripple lag-1 coefficient"),
               ("bus_pointing_error_p99", "bus pointing error p99 [deg]"),
@@ -93,11 +96,11 @@ def _ripple_figure(rows: list[dict], axis_keys: Sequence[str], path: Path) -> Pa
         groups[", ".join(f"{labels[k]}={r.get(k)}" for k in others) or "all cases"].append(r)
     for ax, (key, label) in zip(axes, panels):
         for i, (name, members) in enumerate(groups.items()):
-            pts = sorted((r["simulation.dt"], r[key]) for r in _finite_rows(members, key)
-                         if _is_number(r.get("simulation.dt")))
+            pts = sorted((r[DT_KEY], r[key]) for r in _finite_rows(members, key)
+                         if _is_number(r.get(DT_KEY)))
             if pts:
                 ax.plot([p[0] for p in pts], [p[1] for p in pts], label=str(name), **_style(i))
-        _finish_axes(ax, [r.get("simulation.dt") for r in rows],
+        _finish_axes(ax, [r.get(DT_KEY) for r in rows],
                      [] if key == "ripple_lag1" else [r.get(key) for r in rows])
         if key == "ripple_lag1":
             ax.axhline(PERIOD2_BELOW, color="0.5", ls="--", lw=1, label=f"period-2 below {PERIOD2_BELOW}")

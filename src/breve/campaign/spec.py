@@ -8,8 +8,8 @@ A campaign file (YAML; unknown keys are errors, like mission specs)::
     overrides:                         # applied to every case, before the axes
       - simulation.duration=150
     grid:                              # Cartesian product, first key outermost
-      simulation.dt: [0.03, 0.01]
-      integrator.name: [explicit_euler, imex_euler]
+      controller.dt: [0.03, 0.01]
+      controller.damping: [explicit, implicit]
     zip:                               # zipped together (equal lengths), one axis
       controller.base.gains.K: [1, 2]
       controller.base.gains.D: [1, 2]
@@ -17,7 +17,7 @@ A campaign file (YAML; unknown keys are errors, like mission specs)::
     entropy: 1234                      # optional; default from the name's SHA-256
 
 Cases are ``grid (product) x zip x seeds`` in that nesting order, numbered from 0. Each case id
-is ``c<index>-<label>=<value>-...`` (e.g. ``c002-dt=0.01-integrator.name=explicit_euler``),
+is ``c<index>-<label>=<value>-...`` (e.g. ``c002-dt=0.01-damping=explicit``),
 with the label the last segment of the dotted key unless that segment is generic (``name``,
 ``K``, ``D``, ...), then the last two, sanitized to ``[A-Za-z0-9._=,+-]`` so it is a file name.
 Ids only change if the campaign's axes change.

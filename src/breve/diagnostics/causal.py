@@ -93,8 +93,8 @@ def causal(run_dir: str | Path, window: tuple[float | None, float | None] = (Non
     base.mkdir(parents=True, exist_ok=True)
     dt_below = causal_step(original.theory.critical_dt)
     stop = [f"simulation.duration={t1 + 2 * original.dt:.6g}", "simulation.termination=duration"]
-    below_dir = _rerun(spec, base / "below_dt_star", [f"simulation.dt={dt_below}", *stop])
-    imex_dir = _rerun(spec, base / "imex_euler", ["integrator.name=imex_euler", "integrator.options={}", *stop])
+    below_dir = _rerun(spec, base / "below_dt_star", [f"controller.dt={dt_below}", *stop])
+    imex_dir = _rerun(spec, base / "imex_euler", ["controller.damping=implicit", "controller.damping_options={}", *stop])
     return CausalResult(
         original=original,
         below=diagnose(below_dir, (t0, t1), signal),

@@ -56,7 +56,7 @@ from breve.diagnostics.signals import DirectionEvidence, JumpStats, direction_ev
 from breve.diagnostics.theory import StepTheory, theory_at
 from breve.dynamics import circumcentroidal
 from breve.errors import BreveError
-from breve.integrators import get_integrator
+from breve.control.digital import damping_law
 from breve.model import load_robot
 from breve.runlog import open_run
 from breve.spec import load_spec
@@ -303,11 +303,11 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     check = np.unique(np.linspace(0, len(t) - 1, min(provenance_steps, len(t))).astype(int))
     diff = max(abs(circumcentroidal(robot, q[i], v[i]).s_min_G - float(logged[i])) for i in check)
 
-    integrator = get_integrator(spec.integrator.name, **spec.integrator.options)
+    integrator = damping_law(spec.controller)
     verdict, reason = classify(data.dominant_lag1, th, integrator.implicit_damping, integrator.name,
                                jump_lag=jumps.dominant_lag1)
     return Diagnosis(
-        run_dir=run_dir, signal=signal, integrator=integrator.name, dt=spec.simulation.dt,
+        run_dir=run_dir, signal=signal, integrator=integrator.name, dt=spec.controller.dt,
         window=(float(t[idx[0]]), float(t[idx[-1]]), int(mask.sum())), data=data, jumps=jumps,
         gamma_direction=gamma_dir, theory=th, mode_alignment=alignment, jump=jump_stats(X),
         provenance={"n_checked": int(len(check)), "max_abs_diff_s_min_G": float(diff)},

@@ -149,10 +149,10 @@ def _scorecard(reader: RunReader) -> tuple[dict | None, str]:
 
 def _implicit_damping(reader: RunReader) -> bool | None:
     try:
-        from breve.integrators import get_integrator
+        from breve.control.digital import damping_law
+        from breve.spec import load_spec
 
-        integ = reader.spec.get("integrator") or {}
-        return bool(get_integrator(integ["name"], **(integ.get("options") or {})).implicit_damping)
+        return bool(damping_law(load_spec(reader.spec).controller).implicit_damping)
     except (BreveError, KeyError, TypeError, ValueError, AttributeError):
         return None
 

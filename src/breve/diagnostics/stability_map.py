@@ -93,7 +93,7 @@ def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> Stab
         s_min[i] = dyn.s_min_G
         mu[i] = eigh(D, dyn.M_breve, eigvals_only=True)[-1] if not dyn.singular else np.inf
     keep = np.isfinite(mu)
-    return StabilitySamples("configurations", s_min[keep], mu[keep], spec.simulation.dt)
+    return StabilitySamples("configurations", s_min[keep], mu[keep], spec.controller.dt)
 
 
 def from_run(reader, dt: float) -> StabilitySamples:

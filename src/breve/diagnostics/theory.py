@@ -129,8 +129,8 @@ def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt
         dt: step to analyse [s] (default the run's).
         integrator_name: integrator to analyse (default the run's).
     """
-    dt = spec.simulation.dt if dt is None else dt
-    name = spec.integrator.name if integrator_name is None else integrator_name
+    dt = spec.controller.dt if dt is None else dt
+    name = spec.controller.damping_integrator if integrator_name is None else integrator_name
     dyn = circumcentroidal(robot, q, v)
     c = spec.controller.conditioning
     gamma = conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor)
@@ -138,6 +138,6 @@ def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt
     K, Dd = ctrl.gains(gamma)
     R_We = dyn.oMcam.rotation
     D = ctrl.damping_matrix(Dd, R_We)
-    options = spec.integrator.options if name == spec.integrator.name else {}
+    options = spec.controller.damping_options if name == spec.controller.damping_integrator else {}
     return theory_from_matrices(dyn.M_breve, D, linear_stiffness(K, R_We), dt, name, options,
                                 step=step, t=t, s_min_G=dyn.s_min_G, gamma=gamma)

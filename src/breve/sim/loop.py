@@ -258,7 +258,10 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         else:
             k = n_max
     except DivergenceError as exc:
-        return MissionOutcome("diverged", k, t, exc.info, warned)
+        info = getattr(exc, "info", None)
+        if info is not None and info.step < 0:  # raised by a plant, which does not know the step
+            info.step = k
+        return MissionOutcome("diverged", k, t, info, warned)
     return MissionOutcome("complete", k, t, None, warned)
 
 

@@ -583,7 +583,6 @@ def _apply_override(data: dict, marks: _Marks, override: str, defaults: dict) ->
         mapped = values.get(value, value) if values is not None and isinstance(value, str) else value
         _warn_deprecated(path, new_path, OVERRIDE_LOCATION, value, mapped)
         segments, path, value = new_path.split("."), new_path, mapped
-        marks.renamed[new_path] = old + _renamed_tail(old, override)
     _check_override_key(segments, override)
     node: Any = data
     default: Any = defaults
@@ -611,8 +610,10 @@ def _apply_override(data: dict, marks: _Marks, override: str, defaults: dict) ->
             raise SpecError(f"override {override!r}: '{here}' is {type(node).__name__} {_short(node)} "
                             "in the spec, not a mapping", key=path, location=OVERRIDE_LOCATION)
     node[segments[-1]] = value
-    marks.drop(path)
+    marks.drop(path)  # also forgets a deprecated spelling the files used here
     marks.set_all(path, OVERRIDE_LOCATION, value)
+    if renamed is not None:
+        marks.renamed[path] = renamed[1] + _renamed_tail(renamed[1], override)
 
 
 def _renamed_tail(old: str, override: str) -> str:
@@ -679,7 +680,7 @@ class _Problem(typing.NamedTuple):
     path: str
     where: str | None
     msg: str
-    got: str  # " (got ...)" or ""
+    got: str  # " [written as the deprecated 'x']" and/or " (got ...)", or ""
     tagged: bool  # from one member of a union: merged with its siblings
 
 
@@ -693,16 +694,38 @@ def _problem(err: Mapping[str, Any], data: dict, marks: _Marks) -> _Problem:
     msg = err["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
         msg = msg.removeprefix(prefix)
-    for new, old in marks.renamed.items():
-        if _is_under(path, new):
-            msg = f"{msg} [written as the deprecated '{old + path[len(new):]}']"
-            break
+    if not segments and kind == "value_error":
+        path = _named_key(msg, data)  # a cross-section check of MissionSpec: blame the key it names
     got = ""
     if kind == "missing":
         msg = f"required key '{segments[-1]}' is missing" if segments else msg
     elif kind != "value_error" and not isinstance(err.get("input"), dict):
         got = f" (got {_short(err.get('input'))})"
+    for new, old in marks.renamed.items():
+        if _is_under(path, new):  # in the suffix, so that a union's failures show it once
+            got = f" [written as the deprecated '{old + path[len(new):]}']{got}"
+            break
     return _Problem(path, marks.for_value(path), msg, got, tagged)
+
+
+_NAMED_KEY = re.compile(r"(?<![\w.])[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)+")
+
+
+def _named_key(msg: str, data: dict) -> str:
+    """Key of a root-level check's error: the first dotted schema key its message names that the
+    spec gives (``plant.dt`` in "plant.dt (0.007 s) must divide controller.dt ..."), else the
+    first it names, else ``""`` (the whole document)."""
+    named = [k for k in dict.fromkeys(_NAMED_KEY.findall(msg)) if _type_at(k.split(".")) is not None]
+
+    def given(key: str) -> bool:
+        node: Any = data
+        for seg in key.split("."):
+            if not isinstance(node, dict) or seg not in node:
+                return False
+            node = node[seg]
+        return True
+
+    return next((k for k in named if given(k)), named[0] if named else "")
 
 
 def _lines(problems: list[_Problem]) -> list[tuple[str, str | None, str]]:

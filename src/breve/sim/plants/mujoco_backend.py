@@ -1,0 +1,354 @@
+"""The multibody plant on MuJoCo (``plant.backend: mujoco``): the same robot, another engine.
+
+:class:`MujocoPlant` has the interface of :class:`~breve.sim.plants.multibody.PinocchioPlant`
+(``advance``/``run`` returning a :class:`~breve.sim.plants.multibody.MultibodyStep`) and steps
+the robot's MJCF with MuJoCo's own integrators (``plant.integrator``: ``euler`` (semi-implicit),
+``implicitfast``, ``rk4``) at the plant step ``h``. It is an independent check of the Pinocchio
+plant: different code, different integrator, the same held command.
+
+Which file: ``robot.source`` when it is an MJCF (``.xml``/``.mjcf``), else the MJCF beside it
+with the same stem (``ur3_box.urdf`` -> ``ur3_box.xml``). Its ``nq``/``nv``, mass matrix and
+centre of mass must match the Pinocchio model (checked once, at construction).
+
+The model is edited programmatically (``mujoco.MjSpec``), so any free-flying MJCF works without
+breve-specific elements: a free joint is added to the root body if it has none (as the loader
+does), the file's own actuators and keyframes are removed, and these actuators are added, in the
+order of Pinocchio's ``tau = [f_B; tau_B; tau_arm]`` so that ``ctrl = tau``:
+
+* three thrusters and three reaction wheels: site-transmission motors on a site at the root
+  body's origin with the bus axes, gear along each bus axis (force ``gear[:3]``, torque
+  ``gear[3:]`` in the *site* frame). The thrust therefore stays fixed in the bus frame while the
+  bus turns within the period, as a thruster's does; a world-frame ``qfrc_applied`` held
+  constant would be a different force;
+* one motor per arm joint (joint transmission, gear 1).
+
+Nothing clips: ``ctrllimited``/``forcelimited`` are off on the actuators and ``actfrclimited``
+(``actuatorfrcrange``) is off on the joints, since the controller clips its own commands. One
+``mj_step(m, d, nstep=N)`` then advances a whole control period with ``ctrl`` set once.
+
+Conventions. Pinocchio: ``q = [p, quat (x y z w), theta]``, ``v = [v_B, omega_B, theta_dot]``
+with ``v_B`` the bus-origin velocity in the bus frame. MuJoCo free joint: ``qpos = [p, quat
+(w x y z), theta]``, ``qvel = [R_WB v_B (world frame), omega_B (body frame), theta_dot]``. So
+``qvel = T v`` with ``T = blkdiag(R_WB, I, I)`` and, for the accelerations,
+``a_pin[:3] = R_WB^T qacc[:3] - omega_B x v_B`` (the rest is equal).
+
+Options forced on the compiled model: gravity, fluid density, viscosity and wind zero (the robot
+is in free fall); contacts off (``mjDSBL_CONTACT``; the ur3_box geoms have ``contype 0``
+already); sleeping off; MuJoCo's auto-reset off (``mjDSBL_AUTORESET``).
+
+Divergence. On a NaN, Inf or huge (> 1e10) position, velocity or acceleration MuJoCo raises a
+warning (``mjWARN_BADQPOS``/``BADQVEL``/``BADQACC``) and by default silently resets ``mjData``
+to ``qpos0``: a blow-up would read as the robot jumping back to its default pose. The plant
+turns auto-reset off, watches the warning counters after every period, and raises
+:class:`~breve.errors.DivergenceError`, which the mission loop records as a ``diverged`` run.
+The counters are kept at 1 between periods, which also keeps MuJoCo from printing the warning
+and writing ``MUJOCO_LOG.TXT`` into the working directory (it does so only on the first one).
+
+Joint position limits differ between the backends. The Pinocchio plant uses hard stops (a joint
+past its range is put back on it after each plant step and its outward rate removed by an
+internal impulse). MuJoCo enforces a ``limited`` joint's range with its soft constraint
+(``solref``/``solimp`` of the file, default time constant 0.02 s): the joint penetrates its
+range a little under a torque pushing it out (how much depends on the torque, the constraint
+impedance and ``h``) and is pushed back by a spring-damper-like constraint force, with no
+velocity jump. ``limit_stopped`` counts, at the end of each period, the limited arm joints past
+their range (each would have an active limit constraint at the next step); the Pinocchio plant
+counts stop events per plant step instead, so the two counts are comparable as "at a stop or
+not", not in number.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from breve.errors import DivergenceError, SpecError
+from breve.sim.plants.multibody import MultibodyStep, substeps_of
+
+_MJCF_SUFFIXES = (".xml", ".mjcf")
+_SITE = "breve_bus_actuation"
+#: Relative mismatch of the mass matrix / CoM above which the MJCF is not the Pinocchio robot.
+_SAME_ROBOT_TOL = 1e-8
+
+
+def _import_mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:
+        raise SpecError(
+            f"the mujoco plant backend needs the mujoco package ({exc}): pip install 'breve[mujoco]', "
+            "or use plant.backend: pinocchio",
+            key="plant.backend",
+        ) from None
+    return mujoco
+
+
+def mjcf_of(robot) -> Path:
+    """The MJCF file of ``robot``: its source if it is one, else the sibling with the same stem.
+
+    Raises:
+        SpecError: no MJCF (key ``plant.backend``).
+    """
+    source = Path(robot.source)
+    if source.suffix.lower() in _MJCF_SUFFIXES:
+        return source
+    for suffix in _MJCF_SUFFIXES:
+        candidate = source.with_suffix(suffix)
+        if candidate.is_file():
+            return candidate
+    raise SpecError(
+        f"the mujoco plant backend needs an MJCF of the robot: robot '{robot.name}' was built from "
+        f"{source} and there is no {source.with_suffix('.xml').name} beside it; give the robot as an "
+        "MJCF file (robot.model: path/to/robot.xml) or use plant.backend: pinocchio",
+        key="plant.backend",
+    )
+
+
+def _as_slice(idx: np.ndarray):
+    """``idx`` as a slice when it is a contiguous run (the usual serial arm), else as is."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
+_INTEGRATORS = {"euler": "mjINT_EULER", "implicitfast": "mjINT_IMPLICITFAST", "rk4": "mjINT_RK4"}
+
+
+class MujocoPlant:
+    """MuJoCo ``mj_step`` on the robot's MJCF, the command held over each period as ``ctrl``.
+
+    Args:
+        robot: the :class:`~breve.model.RobotModel` (its MJCF is found from ``robot.source``).
+        h: plant step [s] (MuJoCo's ``opt.timestep``).
+        integrator: ``"rk4"``, ``"implicitfast"`` or ``"euler"`` (MuJoCo's own).
+
+    Raises:
+        SpecError: mujoco missing, no MJCF, or an MJCF that is not the Pinocchio robot (key
+            ``plant.backend``).
+        ValueError: unknown integrator.
+    """
+
+    name = "multibody"
+    backend = "mujoco"
+
+    def __init__(self, robot, h: float, integrator: str = "rk4"):
+        if integrator not in _INTEGRATORS:
+            raise ValueError(f"mujoco plant integrator must be one of {sorted(_INTEGRATORS)}, got {integrator!r}")
+        mj = _import_mujoco()
+        self._mj = mj
+        self.robot = robot
+        self.h = float(h)
+        self.integrator_name = integrator
+        self.path = mjcf_of(robot)
+        self.model = self._compile(mj, robot, self.path)
+        m = self.model
+        m.opt.timestep = self.h
+        m.opt.integrator = getattr(mj.mjtIntegrator, _INTEGRATORS[integrator])
+        m.opt.gravity[:] = 0.0
+        m.opt.density = 0.0
+        m.opt.viscosity = 0.0
+        m.opt.wind[:] = 0.0
+        m.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT) | int(mj.mjtDisableBit.mjDSBL_AUTORESET)
+        m.opt.enableflags &= ~int(mj.mjtEnableBit.mjENBL_SLEEP)
+        self.data = mj.MjData(m)
+
+        # Arm joints in Pinocchio's order: qpos/qvel addresses and MuJoCo ranges.
+        jids = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, n) for n in robot.arm_joint_names]
+        if min(jids, default=0) < 0:  # names differ: fall back to MuJoCo's order after the free joint
+            jids = list(range(1, m.njnt))
+        self._qadr = _as_slice(np.array([m.jnt_qposadr[j] for j in jids], dtype=int))
+        self._dadr = _as_slice(np.array([m.jnt_dofadr[j] for j in jids], dtype=int))
+        limited = np.array([bool(m.jnt_limited[j]) for j in jids])
+        rng = np.array([m.jnt_range[j] for j in jids], dtype=float).reshape(-1, 2)
+        self._lower = np.where(limited, rng[:, 0], -np.inf)
+        self._upper = np.where(limited, rng[:, 1], np.inf)
+        self._limited = bool(limited.any())
+        self._bad = tuple(getattr(mj.mjtWarning, w) for w in ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC"))
+        self._bad_idx = np.array([int(w) for w in self._bad])
+        self._warnings = self.data.warning.number  # a live view of the counters
+        self._arm_warnings()
+        self._R = np.zeros(9)
+        self.t = 0.0  # plant time advanced so far [s] (for divergence messages)
+        self._check_same_robot(mj, robot)
+
+    # -- model --------------------------------------------------------------------------------
+
+    @staticmethod
+    def _compile(mj, robot, path: Path):
+        """The robot's MJCF with breve's actuators, as an ``MjModel``."""
+        try:
+            spec = mj.MjSpec.from_file(str(path))
+        except Exception as exc:  # MuJoCo raises ValueError with its parser's message
+            raise SpecError(f"MuJoCo could not load {path}: {exc}", key="plant.backend") from None
+        root = spec.worldbody.first_body()
+        if root is None:
+            raise SpecError(f"{path}: the MJCF worldbody has no body", key="plant.backend")
+        if not root.joints:
+            root.add_freejoint()  # as load_robot does for a fixed-base description
+        for actuator in list(spec.actuators):
+            spec.delete(actuator)
+        for key in list(spec.keys):
+            spec.delete(key)
+        for joint in spec.joints:
+            joint.actfrclimited = mj.mjtLimited.mjLIMITED_FALSE
+        root.add_site(name=_SITE, pos=[0.0, 0.0, 0.0], quat=[1.0, 0.0, 0.0, 0.0])
+
+        def motor(name: str, trntype, target: str, gear) -> None:
+            a = spec.add_actuator(name=name, trntype=trntype, target=target)
+            a.set_to_motor()
+            a.gear = gear
+            a.ctrllimited = mj.mjtLimited.mjLIMITED_FALSE
+            a.forcelimited = mj.mjtLimited.mjLIMITED_FALSE
+
+        eye6 = np.eye(6)
+        for i, role in enumerate(("thrust_x", "thrust_y", "thrust_z", "wheel_x", "wheel_y", "wheel_z")):
+            motor(f"breve_{role}", mj.mjtTrn.mjTRN_SITE, _SITE, eye6[i])
+        joint_names = {j.name for j in spec.joints}
+        arm = [n for n in robot.arm_joint_names if n in joint_names]
+        if len(arm) != len(robot.arm_joint_names):  # unnamed or renamed: MuJoCo's order
+            arm = [j.name for j in spec.joints if j.type != mj.mjtJoint.mjJNT_FREE]
+        for n in arm:
+            motor(f"breve_drive_{n}", mj.mjtTrn.mjTRN_JOINT, n, [1.0, 0, 0, 0, 0, 0])
+        try:
+            m = spec.compile()
+        except Exception as exc:
+            raise SpecError(f"MuJoCo could not compile {path} with breve's actuators: {exc}", key="plant.backend") from None
+        if m.nq != robot.nq or m.nv != robot.nv or m.jnt_type[0] != mj.mjtJoint.mjJNT_FREE or m.nu != robot.nv:
+            raise SpecError(
+                f"the MJCF {path} has nq = {m.nq}, nv = {m.nv} but the Pinocchio model of robot "
+                f"'{robot.name}' has nq = {robot.nq}, nv = {robot.nv}: they are not the same robot; "
+                "use plant.backend: pinocchio",
+                key="plant.backend",
+            )
+        return m
+
+    def _check_same_robot(self, mj, robot) -> None:
+        """Mass matrix (``M_pin = T^T M_mj T``) and CoM agree at a non-trivial configuration."""
+        import pinocchio as pin
+
+        q = robot.q_nominal.copy()
+        q[:3] = [0.3, -0.2, 0.1]
+        q[3:7] = np.array([0.1, -0.3, 0.2, 0.9]) / np.linalg.norm([0.1, -0.3, 0.2, 0.9])
+        q[7:] += 0.1 * np.arange(1, robot.n_arm + 1)
+        q[7:] = np.clip(q[7:], self._lower, self._upper)
+        m, d = self.model, self.data
+        self._set_state(q, np.zeros(robot.nv))
+        mj.mj_forward(m, d)
+        M_mj = np.zeros((m.nv, m.nv))
+        mj.mj_fullM(m, d, M_mj)
+        T = self._T(q)
+        data = robot.create_data()
+        M = pin.crba(robot.model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        err_M = np.abs(M - T.T @ M_mj @ T).max() / np.abs(M).max()
+        err_c = np.abs(pin.centerOfMass(robot.model, data, q) - d.subtree_com[0]).max()
+        if not (err_M <= _SAME_ROBOT_TOL and err_c <= _SAME_ROBOT_TOL):
+            raise SpecError(
+                f"the MJCF {self.path} is not the robot Pinocchio built from {robot.source}: mass matrix "
+                f"differs by {err_M:.2e} (relative), centre of mass by {err_c:.2e} m; "
+                "use plant.backend: pinocchio",
+                key="plant.backend",
+            )
+
+    # -- state conversion ----------------------------------------------------------------------
+
+    def _rotation(self, quat_wxyz: np.ndarray) -> np.ndarray:
+        self._mj.mju_quat2Mat(self._R, quat_wxyz)
+        return self._R.reshape(3, 3)
+
+    def _T(self, q: np.ndarray) -> np.ndarray:
+        T = np.eye(self.robot.nv)
+        T[:3, :3] = self._rotation(np.array([q[6], q[3], q[4], q[5]]))
+        return T
+
+    def _set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Pinocchio ``(q, v)`` into ``data.qpos``/``data.qvel``."""
+        d = self.data
+        qpos, qvel = d.qpos, d.qvel
+        qpos[0:3] = q[0:3]
+        qpos[3] = q[6]
+        qpos[4:7] = q[3:6]
+        qpos[self._qadr] = q[7:]
+        qvel[0:3] = self._rotation(qpos[3:7]) @ v[0:3]
+        qvel[3:6] = v[3:6]
+        qvel[self._dadr] = v[6:]
+
+    def _get_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``data.qpos``/``data.qvel`` as Pinocchio ``(q, v)`` (new arrays, unit quaternion)."""
+        d = self.data
+        qpos, qvel = d.qpos, d.qvel
+        nq, nv = self.robot.nq, self.robot.nv
+        q, v = np.empty(nq), np.empty(nv)
+        q[0:3] = qpos[0:3]
+        q[3:6] = qpos[4:7]
+        q[6] = qpos[3]
+        q[3:7] /= math.sqrt(float(q[3:7] @ q[3:7]))
+        q[7:] = qpos[self._qadr]
+        v[0:3] = self._rotation(qpos[3:7]).T @ qvel[0:3]
+        v[3:6] = qvel[3:6]
+        v[6:] = qvel[self._dadr]
+        return q, v
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """(nv,) MuJoCo's ``qacc`` at ``(q, v)`` under ``ctrl = tau``, in Pinocchio's convention."""
+        d = self.data
+        self._set_state(q, v)
+        d.ctrl[:] = tau
+        self._mj.mj_forward(self.model, d)
+        a = np.empty(self.robot.nv)
+        a[0:3] = self._rotation(d.qpos[3:7]).T @ d.qacc[0:3] - np.cross(v[3:6], v[0:3])
+        a[3:6] = d.qacc[3:6]
+        a[6:] = d.qacc[self._dadr]
+        return a
+
+    # -- stepping -----------------------------------------------------------------------------
+
+    def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> MultibodyStep:
+        """Move the robot over one control period under ``decision.held.tau``."""
+        return self.run(q, v, decision.held.tau, dt)
+
+    def run(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, duration: float) -> MultibodyStep:
+        """Integrate ``duration`` [s] (a whole number of plant steps) under the held ``tau`` (nv,).
+
+        Raises:
+            DivergenceError: MuJoCo flagged a bad position, velocity or acceleration.
+        """
+        n = substeps_of(duration, self.h)
+        d = self.data
+        self._set_state(q, v)
+        d.ctrl[:] = tau
+        d.qacc_warmstart[:] = 0.0  # the result is a function of (q, v, tau) alone
+        d.time = self.t
+        self._mj.mj_step(self.model, d, nstep=n)
+        if (self._warnings[self._bad_idx] != 1).any():
+            self._diverged()
+        self.t += n * self.h
+        q_next, v_next = self._get_state()
+        stopped = 0
+        if self._limited:
+            theta = q_next[7:]
+            stopped = int(np.count_nonzero((theta < self._lower) | (theta > self._upper)))
+        return MultibodyStep(q_next, v_next, n, stopped)
+
+    def _arm_warnings(self) -> None:
+        """Set the bad-state warning counters to 1: a change means a new warning, and MuJoCo
+        prints (and logs to ``MUJOCO_LOG.TXT``) only the first of each kind."""
+        self._warnings[self._bad_idx] = 1
+
+    def _diverged(self) -> None:
+        from breve.sim.loop import Divergence
+
+        d = self.data
+        kinds = [(w, d.warning[w]) for w in self._bad if d.warning[w].number != 1]
+        w, stat = kinds[-1] if kinds else (self._bad[-1], d.warning[self._bad[-1]])
+        what = {self._bad[0]: "position", self._bad[1]: "velocity", self._bad[2]: "acceleration"}[w]
+        name = getattr(w, "name", str(w))
+        self._arm_warnings()
+        err = DivergenceError(
+            f"run diverged: MuJoCo flagged a NaN, Inf or huge {what} ({name}, dof {stat.lastinfo}) in the "
+            f"plant period starting at t = {self.t:.4f} s. MuJoCo's auto-reset, which would silently put "
+            "the robot back at the model's default pose qpos0 and carry on, is off in breve; the run stops here"
+        )
+        err.info = Divergence("mujoco", 0, -1, float("nan"))  # step -1: the mission loop fills in its own
+        raise err

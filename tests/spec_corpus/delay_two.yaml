@@ -1,0 +1,4 @@
+# expect: controller.delay
+# line: 4
+controller:
+  delay: 2

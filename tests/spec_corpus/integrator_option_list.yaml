@@ -1,5 +1,0 @@
-# expect: integrator.options.rtol
-# line: 5
-integrator:
-  options:
-    rtol: [1.0e-6, 1.0e-8]

@@ -1,0 +1,5 @@
+# expect: plant.integrator
+# line: 5
+plant:
+  backend: mujoco
+  integrator: rk45

@@ -1,0 +1,4 @@
+# expect: plant.model
+# line: 4
+plant:
+  model: rigid

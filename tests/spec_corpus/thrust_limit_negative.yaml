@@ -1,0 +1,5 @@
+# expect: controller.base.thrust_limit
+# line: 5
+controller:
+  base:
+    thrust_limit: -1.0

@@ -1,0 +1,4 @@
+# expect: plant\.integrater.*did you mean 'integrator'
+# line: 4
+plant:
+  integrater: rk4
