@@ -2,11 +2,12 @@
 
     python bench/step_cost.py [--steps 2000] [--out bench/results/step_cost.json]
 
-Reports medians [us] of: the whole control step (dynamics pass, guidance, controller,
-integrator, plant: everything but logging and coverage), each part alone on the same states,
-the bare Pinocchio calls a step needs (the floor: the dynamics pass's calls plus the Lie-group
-integrate), their ratio, and whole-mission steps per second with logging on (``breve.run`` on
-the reference mission, shortened).
+Reports medians [us] of: the whole control step (dynamics pass, guidance, the digital
+controller with its damping law and actuator commands, the stability number, the spec's plant:
+everything but logging and coverage), each part alone on the same states, the bare Pinocchio
+calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate), their
+ratio, and whole-mission steps per second with logging on (``breve.run`` on the reference
+mission, shortened). ``bench/plant_cost.py`` compares the plants alone.
 """
 
 from __future__ import annotations
@@ -21,15 +22,15 @@ import numpy as np
 import pinocchio as pin
 
 import breve
-from breve.control import CoordinatedController
+from breve.control.digital import DigitalController
 from breve.dynamics import circumcentroidal
 from breve.dynamics.circumcentroidal import pinocchio_calls
 from breve.guidance import MissionGuidance
 from breve.inspection import load_target
-from breve.integrators import get_integrator, stability_number
+from breve.integrators import stability_number
 from breve.model import load_robot
 from breve.sim.initial import initial_state
-from breve.sim.plants import ReducedPlant
+from breve.sim.plants import make_plant
 from breve.spec import load_spec
 from _common import write_result  # bench/ is on sys.path when run as a script
 
@@ -37,19 +38,19 @@ SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
 
 
 def _states(spec, robot, target, n):
-    """n consecutive mission states (q, v) with their guidance and controller objects."""
+    """n consecutive mission states (q, v) with their guidance, controller and plant objects."""
     guidance = MissionGuidance(target, spec.guidance)
-    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
-    plant = ReducedPlant(robot, get_integrator(spec.integrator.name), spec.controller)
+    ctrl = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
+    plant = make_plant(spec, robot, ctrl.damping)
     q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff)
-    data, dt = robot.create_data(), spec.simulation.dt
+    data, dt = robot.create_data(), spec.controller.dt
     states = []
     for k in range(n):
         dyn = circumcentroidal(robot, q, v, data)
         ref = guidance.update(k * dt, dyn.com, dt)
-        out = ctrl.compute(dyn, ref, dt)
+        out = ctrl.decide(dyn, ref, dyn.com, dyn.v_c)
         states.append((q, v, dyn, ref, out))
-        step = plant.step(q, v, dyn, out, dt)
+        step = plant.advance(q, v, dyn, out, dt)
         q, v = step.q, step.v
     return guidance, ctrl, plant, states
 
@@ -62,7 +63,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
     spec = load_spec(SPEC)
     robot = load_robot(spec.robot.model)
     target = load_target(spec.target)
-    dt = spec.simulation.dt
+    dt = spec.controller.dt
     guidance, ctrl, plant, states = _states(spec, robot, target, steps + 200)
     states = states[200:]  # past the startup transient
     model, data = robot.model, robot.create_data()
@@ -75,11 +76,11 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
         t1 = clock()
         r = guidance.reference_at(ref.t, ref.s, ref.s_dot, 0.0)
         t2 = clock()
-        c = ctrl.compute(d, r, dt)
+        c = ctrl.decide(d, r, d.com, d.v_c)
         t3 = clock()
-        stability_number(c.reduced.M, c.reduced.D, dt)
+        stability_number(c.ctrl.reduced.M, c.ctrl.reduced.D, dt)
         t4 = clock()
-        plant.step(q, v, d, c, dt)
+        plant.advance(q, v, d, c, dt)
         t5 = clock()
         parts["dynamics"].append(t1 - t0)
         parts["guidance"].append(t2 - t1)
@@ -104,6 +105,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
         "ratio_step_to_floor": round(med["step"] / med["floor"], 2),
         "mission": mission,
         "samples": len(states),
+        "plant": f"{spec.plant.model} {plant.backend} {plant.integrator_name}".strip(),
         "numpy": np.__version__,
         "pinocchio": pin.__version__,
     }
@@ -116,7 +118,7 @@ def main() -> None:
     args = parser.parse_args()
     result = run(args.steps)
     med = result["median_us"]
-    print(f"one control step (median over {result['samples']} mission states):")
+    print(f"one control step on the {result['plant']} plant (median over {result['samples']} mission states):")
     for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor"):
         print(f"  {k:<11} {med[k]:8.1f} us")
     print(f"  ratio step / Pinocchio floor: {result['ratio_step_to_floor']:.2f}")

@@ -293,3 +293,17 @@ def test_reduced_and_multibody_plants_side_by_side(runs):
     # The same law on the two plants: the bus pointing p99 agrees to a few per cent when it ripples.
     within("legacy vs truth: relative bus pointing p99 difference",
            abs(rows["truth"]["zb_p99"] / rows["legacy"]["zb_p99"] - 1), 0.1, measured=1.8e-2)
+
+
+def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
+    """`make demo`'s mission end to end (589 s, 19622 periods, ~20 s here): the digital
+    controller at 33 Hz on the true robot passes both gates; the README quotes these values."""
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "demo")
+    reader = open_run(res.run_dir)
+    assert res.status == "complete" and res.outcome.n_steps == 19622
+    assert reader.manifest["plant"] == {"model": "multibody", "backend": "pinocchio", "integrator": "rk4",
+                                        "dt": 0.015, "substeps": 2}
+    assert res.scorecard.passed
+    within("camera position error p99 [m]", res.scorecard.row("camera_position_error_p99").value, 0.01,
+           measured=1.19e-3)
+    within("1 - final coverage", 1 - res.scorecard.row("coverage_final").value, 0.009, measured=2.7e-3)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import re
+import warnings
+from functools import reduce
 from pathlib import Path
 
 import pytest
@@ -10,6 +13,7 @@ import yaml
 
 from breve.errors import SpecError
 from breve.spec import MissionSpec, dump_spec, load_spec, load_spec_text, spec_hash
+from breve.spec.loading import DEPRECATED_KEYS, SpecDeprecationWarning
 
 CORPUS = Path(__file__).parent / "spec_corpus"
 VALID = CORPUS / "valid.yaml"
@@ -28,11 +32,23 @@ def raises(fn, *args, **kwargs) -> SpecError:
     return info.value
 
 
-# A spec with every leaf different from its default (checked by test_non_default_fixture).
+def no_deprecation(fn, *args, **kwargs):
+    """``fn(...)``, failing if it warns that a deprecated key was used."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SpecDeprecationWarning)
+        return fn(*args, **kwargs)
+
+
+def get(spec, dotted: str):
+    return reduce(getattr, dotted.split("."), spec)
+
+
+# A spec with every leaf different from its default (checked by test_non_default_fixture),
+# except plant.model: the reduced plant excludes plant.dt, plant.integrator, plant.backend and
+# controller.delay, so it has its own fixture (NON_DEFAULT_REDUCED).
 NON_DEFAULT = {
     "name": "everything-changed",
-    "simulation": {"dt": 0.005, "duration": 42.5, "termination": "duration", "seed": 123,
-                   "momentum_projection": False},
+    "simulation": {"duration": 42.5, "termination": "duration", "seed": 123},
     "robot": {"model": "ur5_box", "bus_frame": "base_link", "ee_frame": "tool0", "camera_frame": "cam",
               "initial_arm": [0.5, -1.0, 1.0, -0.5, 0.25, 1e-3]},
     "target": {"mesh": "meshes/asteroid.obj", "radius": 2.5, "recentre": True},
@@ -48,9 +64,14 @@ NON_DEFAULT = {
         "camera": {"standoff": 0.4},
     },
     "controller": {
+        "dt": 0.005,
+        "damping": "explicit_substeps",
+        "damping_options": {"rtol": 1e-9, "substeps": 10, "scheme": "yes", "adaptive": True},
+        "delay": 1,
         "mode": "com",
         "com": {"K": 0.0, "D": 3.5, "F_max": 0.75},
-        "base": {"gains": {"K": [1.0, 2.0, 3.0], "D": 0.0}, "derate": {"gain": True}, "torque_limit": 0.02},
+        "base": {"gains": {"K": [1.0, 2.0, 3.0], "D": 0.0}, "derate": {"gain": True}, "torque_limit": 0.02,
+                 "thrust_limit": 0.5},
         "ee": {
             "gains": {"K_pos": 5.0, "K_rot": [0.5, 0.5, 2.0], "D_pos": [1.0, 2.0, 3.0], "D_rot": 0.05},
             "integral": {"enabled": True, "K_i": 1.25, "limit": 0.5},
@@ -60,7 +81,8 @@ NON_DEFAULT = {
         "v_max": 1.5,
         "joint_limit_clip": False,
     },
-    "integrator": {"name": "rk4", "options": {"rtol": 1e-9, "max_iter": 10, "scheme": "yes", "adaptive": True}},
+    "plant": {"model": "multibody", "backend": "mujoco", "dt": 0.001, "integrator": "implicitfast",
+              "momentum_projection": False},
     "logging": {"segment_steps": 1, "out_dir": "/tmp/runs with spaces"},
     "metrics": {
         "window_start": 0.0,
@@ -73,9 +95,16 @@ NON_DEFAULT = {
 }
 
 
+NON_DEFAULT_REDUCED = {
+    **NON_DEFAULT,
+    "controller": {**NON_DEFAULT["controller"], "delay": 0},
+    "plant": {"model": "reduced", "momentum_projection": False},
+}
+
+
 def leaves(value, prefix=""):
-    """(dotted path, value) of every leaf; free-form mappings (integrator.options) are leaves."""
-    if isinstance(value, dict) and prefix != "integrator.options":
+    """(dotted path, value) of every leaf; free-form mappings (controller.damping_options) are leaves."""
+    if isinstance(value, dict) and prefix != "controller.damping_options":
         for k, v in value.items():
             yield from leaves(v, f"{prefix}.{k}" if prefix else k)
     else:
@@ -98,17 +127,20 @@ def test_non_default_fixture_differs_everywhere():
     given = dict(leaves(MissionSpec.model_validate(NON_DEFAULT).model_dump(mode="json")))
     assert given.keys() == default.keys()
     same = [k for k in default if given[k] == default[k]]
-    assert same == []
+    assert same == ["plant.model"]
+    reduced = dict(leaves(MissionSpec.model_validate(NON_DEFAULT_REDUCED).model_dump(mode="json")))
+    assert reduced["plant.model"] != default["plant.model"]
 
 
-def test_non_default_round_trip():
-    spec = load_spec(NON_DEFAULT)
+@pytest.mark.parametrize("fixture", [NON_DEFAULT, NON_DEFAULT_REDUCED], ids=["multibody", "reduced"])
+def test_non_default_round_trip(fixture):
+    spec = no_deprecation(load_spec, fixture)
     text = dump_spec(spec)
-    back = load_spec_text(text)
+    back = no_deprecation(load_spec_text, text)
     assert back == spec
     # types survive too (int stays int in the options union, list stays list)
-    assert back.integrator.options == {"rtol": 1e-9, "max_iter": 10, "scheme": "yes", "adaptive": True}
-    assert type(back.integrator.options["max_iter"]) is int
+    assert back.controller.damping_options == {"rtol": 1e-9, "substeps": 10, "scheme": "yes", "adaptive": True}
+    assert type(back.controller.damping_options["substeps"]) is int
     assert back.controller.base.gains.K == [1.0, 2.0, 3.0]
     assert dump_spec(back) == text
 
@@ -118,8 +150,11 @@ def test_dump_is_block_style_in_schema_order():
     assert "{" not in text and "[" not in text
     top = [line.split(":")[0] for line in text.splitlines() if line and not line.startswith(" ")]
     assert top == list(MissionSpec.model_fields)
-    sim = yaml.safe_load(text)["simulation"]
-    assert list(sim) == ["dt", "duration", "termination", "seed", "momentum_projection"]
+    doc = yaml.safe_load(text)
+    assert list(doc["simulation"]) == ["duration", "termination", "seed"]
+    assert list(doc["controller"])[:5] == ["dt", "damping", "damping_options", "delay", "mode"]
+    assert list(doc["plant"]) == ["model", "backend", "dt", "integrator", "momentum_projection"]
+    assert list(doc["controller"]["base"]) == ["gains", "derate", "torque_limit", "thrust_limit"]
 
 
 def test_spec_hash():
@@ -129,8 +164,8 @@ def test_spec_hash():
     assert spec_hash(b) == h
     assert spec_hash(load_spec({}, ["simulation.seed=1"])) != h
     # independent of the order the keys were written in
-    x = load_spec({"simulation": {"seed": 3, "dt": 0.01}, "name": "n"})
-    y = load_spec({"name": "n", "simulation": {"dt": 0.01, "seed": 3}})
+    x = load_spec({"controller": {"delay": 1, "dt": 0.01}, "plant": {"dt": 0.005}, "name": "n"})
+    y = load_spec({"name": "n", "plant": {"dt": 0.005}, "controller": {"dt": 0.01, "delay": 1}})
     assert spec_hash(x) == spec_hash(y)
 
 
@@ -140,18 +175,18 @@ def test_spec_hash():
 
 
 def test_sources(tmp_path):
-    f = write(tmp_path / "m.yaml", "simulation:\n  dt: 0.02\n")
-    assert load_spec(f).simulation.dt == 0.02
-    assert load_spec(str(f)).simulation.dt == 0.02
-    assert load_spec_text(f.read_text()).simulation.dt == 0.02
-    spec = load_spec({"simulation": {"dt": 0.02}})
+    f = write(tmp_path / "m.yaml", "controller:\n  dt: 0.02\n")
+    assert load_spec(f).controller.dt == 0.02
+    assert load_spec(str(f)).controller.dt == 0.02
+    assert load_spec_text(f.read_text()).controller.dt == 0.02
+    spec = load_spec({"controller": {"dt": 0.02}})
     assert load_spec(spec) is spec
     changed = load_spec(spec, ["simulation.seed=5"])
-    assert (changed.simulation.dt, changed.simulation.seed) == (0.02, 5)
+    assert (changed.controller.dt, changed.simulation.seed) == (0.02, 5)
 
 
 def test_str_is_a_path_not_yaml():
-    err = raises(load_spec, "simulation:\n  dt: 0.02\n")
+    err = raises(load_spec, "controller:\n  dt: 0.02\n")
     assert "load_spec_text" in str(err)
     err = raises(load_spec, "no/such/file.yaml")
     assert "not found" in str(err)
@@ -159,16 +194,16 @@ def test_str_is_a_path_not_yaml():
 
 def test_exponent_floats_without_a_dot():
     # PyYAML's YAML 1.1 reads these as strings; the spec loader reads them as floats
-    spec = load_spec_text("simulation:\n  dt: 1e-3\n  duration: 2E+2\n")
-    assert (spec.simulation.dt, spec.simulation.duration) == (1e-3, 200.0)
+    spec = load_spec_text("simulation:\n  duration: 2E+2\ncontroller:\n  dt: 1e-3\nplant:\n  dt: 5e-4\n")
+    assert (spec.controller.dt, spec.simulation.duration, spec.plant.dt) == (1e-3, 200.0, 5e-4)
     assert load_spec_text("name: '1e-3'\n").name == "1e-3"
     assert load_spec_text(dump_spec(load_spec({"name": "1e-3"}))).name == "1e-3"
 
 
 def test_merge_keys(tmp_path):
-    text = "simulation:\n  <<: {dt: 0.5, duration: 10.0}\n  dt: 0.25\n"
+    text = "controller:\n  <<: {dt: 0.5, delay: 1}\n  dt: 0.25\n"
     spec = load_spec_text(text)
-    assert (spec.simulation.dt, spec.simulation.duration) == (0.25, 10.0)
+    assert (spec.controller.dt, spec.controller.delay) == (0.25, 1)
 
 
 # --------------------------------------------------------------------------------------------
@@ -181,9 +216,9 @@ def layered(tmp_path):
     write(tmp_path / "base.yaml", (
         "name: base\n"
         "simulation:\n"
-        "  dt: 0.01\n"
         "  duration: 100.0\n"
         "controller:\n"
+        "  dt: 0.01\n"
         "  base:\n"
         "    gains:\n"
         "      K: [1.0, 2.0, 3.0]\n"
@@ -208,7 +243,7 @@ def layered(tmp_path):
     write(tmp_path / "sub" / "child.yaml", (
         "extends: ../mid.yaml\n"
         "name: child\n"
-        "simulation:\n"
+        "controller:\n"
         "  dt: 0.02\n"
     ))
     return tmp_path
@@ -217,7 +252,7 @@ def layered(tmp_path):
 def test_child_overrides_parent(layered):
     spec = load_spec(layered / "mid.yaml")
     assert spec.name == "base"
-    assert (spec.simulation.dt, spec.simulation.duration, spec.simulation.seed) == (0.01, 100.0, 4)
+    assert (spec.controller.dt, spec.simulation.duration, spec.simulation.seed) == (0.01, 100.0, 4)
     # mappings merge recursively: D kept from the parent, K replaced
     assert (spec.controller.base.gains.K, spec.controller.base.gains.D) == (5.0, 1.0)
 
@@ -230,7 +265,7 @@ def test_lists_replace(layered):
 def test_chained_extends(layered):
     spec = load_spec(layered / "sub" / "child.yaml")  # paths are relative to each file
     assert spec.name == "child"
-    assert (spec.simulation.dt, spec.simulation.duration, spec.simulation.seed) == (0.02, 100.0, 4)
+    assert (spec.controller.dt, spec.simulation.duration, spec.simulation.seed) == (0.02, 100.0, 4)
     assert spec.controller.base.gains.K == 5.0
     assert [g.name for g in spec.metrics.gates] == ["c"]
 
@@ -257,10 +292,10 @@ def test_extends_errors(tmp_path):
 
 def test_location_is_the_file_the_value_came_from(tmp_path):
     write(tmp_path / "parent.yaml", "# parent\nsimulation:\n  duration: -5.0\n")
-    child = write(tmp_path / "child.yaml", "extends: parent.yaml\n\n\nsimulation:\n  dt: fast\n")
+    child = write(tmp_path / "child.yaml", "extends: parent.yaml\n\n\ncontroller:\n  dt: fast\n")
     msg = str(raises(load_spec, child))
     assert f"{tmp_path / 'parent.yaml'}:3:13 simulation.duration" in msg
-    assert f"{tmp_path / 'child.yaml'}:5:7 simulation.dt" in msg
+    assert f"{tmp_path / 'child.yaml'}:5:7 controller.dt" in msg
 
 
 def test_child_value_replacing_parent_mapping_is_blamed_on_child(tmp_path):
@@ -277,24 +312,35 @@ def test_child_value_replacing_parent_mapping_is_blamed_on_child(tmp_path):
 
 
 def test_override_types():
-    spec = load_spec({}, [
-        "simulation.dt=0.01",
+    spec = no_deprecation(load_spec, {}, [
+        "controller.dt=0.01",
         "simulation.seed=3",
+        "controller.delay=1",
         "controller.joint_limit_clip=false",
         "controller.base.derate.gain=true",
         "controller.base.gains.K=[1,2,3]",
-        "integrator.name=explicit_euler",
-        "integrator.options.rtol=1e-6",
+        "controller.base.thrust_limit=2",
+        "controller.damping=explicit_substeps",
+        "controller.damping_options.rtol=1e-6",
+        "controller.damping_options.substeps=4",
+        "plant.backend=mujoco",
+        "plant.integrator=implicitfast",
+        "plant.dt=0.005",
+        "plant.momentum_projection=false",
         "robot.initial_arm=[0, 0, 0, 0, 0, 0]",
         "robot.bus_frame=bus",
         "robot.bus_frame=null",
         "name=a=b",
     ])
-    assert spec.simulation.dt == 0.01 and spec.simulation.seed == 3
+    assert spec.controller.dt == 0.01 and spec.simulation.seed == 3 and spec.controller.delay == 1
     assert spec.controller.joint_limit_clip is False and spec.controller.base.derate.gain is True
     assert spec.controller.base.gains.K == [1.0, 2.0, 3.0]
-    assert spec.integrator.name == "explicit_euler"  # names are checked by the registry, not here
-    assert spec.integrator.options == {"rtol": 1e-6}
+    assert spec.controller.base.thrust_limit == 2.0
+    assert spec.controller.damping == "explicit_substeps"
+    assert spec.controller.damping_options == {"rtol": 1e-6, "substeps": 4}
+    assert type(spec.controller.damping_options["substeps"]) is int
+    assert (spec.plant.backend, spec.plant.integrator, spec.plant.dt) == ("mujoco", "implicitfast", 0.005)
+    assert spec.plant.momentum_projection is False
     assert spec.robot.initial_arm == [0.0] * 6
     assert spec.robot.bus_frame is None
     assert spec.name == "a=b"
@@ -310,8 +356,8 @@ def test_override_list_item():
 
 
 def test_override_beats_file(layered):
-    spec = load_spec(layered / "sub" / "child.yaml", ["simulation.dt=0.05", "controller.base.gains.D=[1, 1, 2]"])
-    assert spec.simulation.dt == 0.05
+    spec = load_spec(layered / "sub" / "child.yaml", ["controller.dt=0.05", "controller.base.gains.D=[1, 1, 2]"])
+    assert spec.controller.dt == 0.05
     assert spec.controller.base.gains.D == [1.0, 1.0, 2.0]
     assert spec.controller.base.gains.K == 5.0
     # later overrides beat earlier ones
@@ -319,34 +365,39 @@ def test_override_beats_file(layered):
 
 
 def test_override_unknown_key_with_suggestion():
-    err = raises(load_spec, {}, ["simulation.dtt=0.01"])
-    assert err.key == "simulation.dtt" and err.location == "--set"
+    err = raises(load_spec, {}, ["controller.dtt=0.01"])
+    assert err.key == "controller.dtt" and err.location == "--set"
     msg = str(err)
     assert "unknown key 'dtt'" in msg and "did you mean 'dt'" in msg
-    assert "valid keys here: dt, duration, termination, seed" in msg
+    assert "valid keys here: dt, damping, damping_options, delay, mode" in msg
     err = raises(load_spec, {}, ["controller.base.gains.Kp=1"])
     assert err.key == "controller.base.gains.Kp" and "did you mean 'K'" in str(err)
-    err = raises(load_spec, {}, ["simulaton.dt=1"])
+    err = raises(load_spec, {}, ["plant.integrater=rk4"])
+    assert err.key == "plant.integrater" and "did you mean 'integrator'" in str(err)
+    assert "valid keys here: model, backend, dt, integrator, momentum_projection" in str(err)
+    err = raises(load_spec, {}, ["simulaton.duration=1"])
     assert "did you mean 'simulation'" in str(err)
 
 
 def test_override_errors():
-    err = raises(load_spec, {}, ["simulation.dt"])
+    err = raises(load_spec, {}, ["controller.dt"])
     assert "dotted.key=value" in str(err)
-    err = raises(load_spec, {}, ["simulation..dt=1"])
+    err = raises(load_spec, {}, ["controller..dt=1"])
     assert "dotted.key=value" in str(err)
-    err = raises(load_spec, {}, ["simulation.dt.x=1"])
+    err = raises(load_spec, {}, ["controller.dt.x=1"])
     assert "not a mapping" in str(err)
-    err = raises(load_spec, {}, ["simulation.dt=[1,"])
-    assert err.key == "simulation.dt" and "not valid YAML" in str(err)
+    err = raises(load_spec, {}, ["plant.model.x=1"])
+    assert "not a mapping" in str(err)
+    err = raises(load_spec, {}, ["controller.dt=[1,"])
+    assert err.key == "controller.dt" and "not valid YAML" in str(err)
     err = raises(load_spec, {}, ["extends=x.yaml"])  # overrides come after layering
     assert "unknown key 'extends'" in str(err)
 
 
 def test_override_value_is_validated_at_set():
-    err = raises(load_spec, VALID, ["simulation.dt=-0.01"])
-    assert err.key == "simulation.dt" and err.location == "--set"
-    assert str(err).startswith("--set [simulation.dt]:")
+    err = raises(load_spec, VALID, ["controller.dt=-0.01"])
+    assert err.key == "controller.dt" and err.location == "--set"
+    assert str(err).startswith("--set [controller.dt]:")
 
 
 # --------------------------------------------------------------------------------------------
@@ -355,11 +406,11 @@ def test_override_value_is_validated_at_set():
 
 
 def test_wrong_type_names_key_and_line(tmp_path):
-    f = write(tmp_path / "m.yaml", "name: m\nsimulation:\n  duration: 10.0\n  dt: fast\n")
+    f = write(tmp_path / "m.yaml", "name: m\nsimulation:\n  duration: 10.0\ncontroller:\n  dt: fast\n")
     err = raises(load_spec, f)
-    assert err.key == "simulation.dt"
-    assert err.location == f"{f}:4:7"
-    assert str(err) == f"{f}:4:7 [simulation.dt]: Input should be a valid number (got 'fast')"
+    assert err.key == "controller.dt"
+    assert err.location == f"{f}:5:7"
+    assert str(err) == f"{f}:5:7 [controller.dt]: Input should be a valid number (got 'fast')"
 
 
 def test_unknown_nested_key(tmp_path):
@@ -381,9 +432,9 @@ def test_missing_key_points_at_parent(tmp_path):
 def test_every_error_is_listed(tmp_path):
     f = write(tmp_path / "m.yaml", (
         "simulation:\n"
-        "  dt: .nan\n"
         "  seed: true\n"
         "controller:\n"
+        "  dt: .nan\n"
         "  v_max: 0\n"
         "  base:\n"
         "    gains:\n"
@@ -392,13 +443,16 @@ def test_every_error_is_listed(tmp_path):
         "  initial_arm:\n"
         "    - 0.0\n"
         "    - .inf\n"
+        "plant:\n"
+        "  integrator: rk45\n"
     ))
     err = raises(load_spec, f)
     msg = str(err)
-    assert err.key == "simulation.dt"  # the first error
-    assert msg.startswith(f"{f}:2:7 [simulation.dt]: 5 errors in the mission spec:")
-    for where, key in [("2:7", "simulation.dt"), ("3:9", "simulation.seed"), ("12:7", "robot.initial_arm[1]"),
-                       ("8:7", "controller.base.gains.K"), ("5:10", "controller.v_max")]:
+    assert err.key == "simulation.seed"  # the first error
+    assert msg.startswith(f"{f}:2:9 [simulation.seed]: 6 errors in the mission spec:")
+    for where, key in [("2:9", "simulation.seed"), ("4:7", "controller.dt"), ("12:7", "robot.initial_arm[1]"),
+                       ("8:7", "controller.base.gains.K"), ("5:10", "controller.v_max"),
+                       ("14:15", "plant.integrator")]:
         assert f"  - {f}:{where} {key}: " in msg
 
 
@@ -409,18 +463,24 @@ def test_union_failures_are_one_line():
 
 
 def test_model_level_error_points_at_its_key(tmp_path):
-    f = write(tmp_path / "m.yaml", "name: x\nsimulation:\n  dt: 5.0\n  duration: 1.0\n")
+    # a check across the fields of one section: blamed on the section's key
+    f = write(tmp_path / "m.yaml", "name: x\ninspection:\n  camera:\n    near: 2.0\n    far: 1.0\n")
     err = raises(load_spec, f)
-    assert err.key == "simulation" and err.location == f"{f}:2:1"
-    assert "must not exceed duration" in str(err)
+    assert err.key == "inspection.camera" and err.location == f"{f}:3:3"
+    assert "near (2.0) must be below far (1.0)" in str(err)
+    # a check across sections (MissionSpec's own): blamed on the key its message names
+    f = write(tmp_path / "n.yaml", "name: x\nsimulation:\n  duration: 1.0\ncontroller:\n  dt: 5.0\n")
+    err = raises(load_spec, f)
+    assert err.key == "controller.dt" and err.location == f"{f}:5:7"
+    assert str(err) == f"{f}:5:7 [controller.dt]: controller.dt (5.0 s) must not exceed simulation.duration (1.0 s)"
 
 
 def test_yaml_errors(tmp_path):
     err = raises(load_spec_text, "a: 1\nb: [1, 2\nc: 3\n", "s.yaml")
     assert err.location == "s.yaml:3:2" and "invalid YAML" in str(err)
-    err = raises(load_spec_text, "simulation:\n  dt: 0.01\n  dt: 0.02\n", "s.yaml")
-    assert err.key == "simulation.dt" and err.location == "s.yaml:3:3" and "s.yaml:2:3" in str(err)
-    err = raises(load_spec_text, "simulation:\n\tdt: 0.01\n", "s.yaml")
+    err = raises(load_spec_text, "controller:\n  dt: 0.01\n  dt: 0.02\n", "s.yaml")
+    assert err.key == "controller.dt" and err.location == "s.yaml:3:3" and "s.yaml:2:3" in str(err)
+    err = raises(load_spec_text, "controller:\n\tdt: 0.01\n", "s.yaml")
     assert err.location == "s.yaml:2:1" and "tab" in str(err)
     assert raises(load_spec_text, "# nothing\n", "s.yaml").location == "s.yaml:1:1"
     assert "mapping" in str(raises(load_spec_text, "\n- 1\n", "s.yaml"))
@@ -433,8 +493,240 @@ def test_yaml_errors(tmp_path):
 
 
 def test_dict_source_errors_have_no_line():
-    err = raises(load_spec, {"simulation": {"dt": "x"}})
-    assert err.key == "simulation.dt" and err.location is None
+    err = raises(load_spec, {"controller": {"dt": "x"}})
+    assert err.key == "controller.dt" and err.location is None
+    err = raises(load_spec, {"controller": {"dt": 0.03}, "plant": {"dt": 0.007}})
+    assert err.key == "plant.dt" and err.location is None
+
+
+# --------------------------------------------------------------------------------------------
+# Deprecated keys (DEPRECATED_KEYS): read with a warning, as if the new key had been written
+# --------------------------------------------------------------------------------------------
+
+# (deprecated dotted key, its value as YAML, the new dotted key, the value the spec gets)
+ALIASES = [
+    ("simulation.dt", "0.01", "controller.dt", 0.01),
+    ("simulation.momentum_projection", "false", "plant.momentum_projection", False),
+    ("integrator.name", "explicit_euler", "controller.damping", "explicit"),
+    ("integrator.name", "imex_euler", "controller.damping", "implicit"),
+    ("integrator.name", "implicit_pd", "controller.damping", "implicit_pd"),
+    ("integrator.name", "explicit_euler_substeps", "controller.damping", "explicit_substeps"),
+    ("integrator.options", "{substeps: 3, rtol: 1.0e-6}", "controller.damping_options", {"substeps": 3, "rtol": 1e-6}),
+]
+ALIAS_IDS = [f"{old}={raw}" for old, raw, _, _ in ALIASES]
+
+
+def one_key(dotted: str, raw: str) -> str:
+    """YAML text giving the two-level key ``dotted`` the YAML value ``raw``."""
+    section, key = dotted.split(".")
+    return f"{section}:\n  {key}: {raw}\n"
+
+
+def deprecation_messages(record) -> list[str]:
+    return [str(w.message) for w in record if issubclass(w.category, SpecDeprecationWarning)]
+
+
+def test_aliases_cover_every_deprecated_key_and_value():
+    assert {old for old, _, _, _ in ALIASES} == set(DEPRECATED_KEYS)
+    for old, (new, values) in DEPRECATED_KEYS.items():
+        (old_section, old_key), (new_section, new_key) = old.split("."), new.split(".")
+        field = MissionSpec.model_fields.get(old_section)
+        assert field is None or old_key not in field.annotation.model_fields  # gone from the schema
+        assert new_key in MissionSpec.model_fields[new_section].annotation.model_fields
+        assert set(values or {}) <= {raw for o, raw, _, _ in ALIASES if o == old}  # every old value
+
+
+def raises_deprecated(fn, *args, **kwargs) -> SpecError:
+    """The SpecError of ``fn(...)``, which reads a deprecated key on the way."""
+    with pytest.warns(SpecDeprecationWarning):
+        return raises(fn, *args, **kwargs)
+
+
+@pytest.mark.parametrize(("old", "raw", "new", "value"), ALIASES, ids=ALIAS_IDS)
+def test_deprecated_key_in_a_file(tmp_path, old, raw, new, value):
+    old_file = write(tmp_path / "old.yaml", "name: n\n" + one_key(old, raw))
+    new_file = write(tmp_path / "new.yaml", "name: n\n" + one_key(new, json.dumps(value)))
+    with pytest.warns(SpecDeprecationWarning) as record:
+        spec = load_spec(old_file)
+    [msg] = deprecation_messages(record)
+    assert msg.startswith(f"{old_file}:3:3: '{old}' is deprecated; write '{new}")
+    assert get(spec, new) == value
+    assert spec == no_deprecation(load_spec, new_file)
+    # the dump is written in the new keys only
+    text = dump_spec(spec)
+    old_section, old_key = old.split(".")
+    assert old_key not in yaml.safe_load(text).get(old_section, {})
+    assert no_deprecation(load_spec_text, text) == spec
+
+
+@pytest.mark.parametrize(("old", "raw", "new", "value"), ALIASES, ids=ALIAS_IDS)
+def test_deprecated_key_in_a_child_over_a_parent_in_new_keys(tmp_path, old, raw, new, value):
+    write(tmp_path / "parent.yaml", (
+        "name: parent\n"
+        "controller:\n"
+        "  dt: 0.02\n"
+        "  damping: implicit_pd\n"
+        "  damping_options: {substeps: 2, keep: 1}\n"
+        "plant:\n"
+        "  momentum_projection: true\n"
+    ))
+    old_child = write(tmp_path / "old.yaml", "extends: parent.yaml\n" + one_key(old, raw))
+    new_child = write(tmp_path / "new.yaml", "extends: parent.yaml\n" + one_key(new, json.dumps(value)))
+    with pytest.warns(SpecDeprecationWarning) as record:
+        spec = load_spec(old_child)
+    [msg] = deprecation_messages(record)
+    assert msg.startswith(f"{old_child}:3:3: '{old}' is deprecated")
+    assert spec == no_deprecation(load_spec, new_child)
+    got = get(spec, new)
+    if isinstance(value, dict):  # mappings merge: the parent's other options stay
+        assert got == {**{"substeps": 2, "keep": 1}, **value}
+    else:
+        assert got == value
+    assert spec.name == "parent"
+
+
+def test_deprecated_keys_in_a_parent_under_a_child_in_new_keys(tmp_path):
+    write(tmp_path / "parent.yaml", "simulation:\n  dt: 0.01\n  seed: 2\nintegrator:\n  name: explicit_euler\n")
+    child = write(tmp_path / "child.yaml", "extends: parent.yaml\ncontroller:\n  dt: 0.02\n")
+    with pytest.warns(SpecDeprecationWarning) as record:
+        spec = load_spec(child)
+    assert len(deprecation_messages(record)) == 2
+    assert (spec.controller.dt, spec.controller.damping, spec.simulation.seed) == (0.02, "explicit", 2)
+
+
+@pytest.mark.parametrize(("old", "raw", "new", "value"), ALIASES, ids=ALIAS_IDS)
+def test_deprecated_key_in_an_override(old, raw, new, value):
+    with pytest.warns(SpecDeprecationWarning) as record:
+        spec = load_spec({}, [f"{old}={raw}"])
+    [msg] = deprecation_messages(record)
+    assert msg.startswith(f"--set: '{old}' is deprecated; write '{new}")
+    assert get(spec, new) == value
+    assert spec == no_deprecation(load_spec, {}, [f"{new}={json.dumps(value)}"])
+
+
+def test_deprecated_override_inside_a_renamed_mapping_and_over_files(tmp_path):
+    with pytest.warns(SpecDeprecationWarning, match="write 'controller.damping_options.substeps'"):
+        spec = load_spec({}, ["integrator.options.substeps=3"])
+    assert spec.controller.damping_options == {"substeps": 3}
+    f = write(tmp_path / "m.yaml", "controller:\n  dt: 0.02\n")
+    with pytest.warns(SpecDeprecationWarning):
+        assert load_spec(f, ["simulation.dt=0.01"]).controller.dt == 0.01  # the override wins
+    old = write(tmp_path / "old.yaml", "simulation:\n  dt: 0.02\n")
+    with pytest.warns(SpecDeprecationWarning):
+        assert load_spec(old, ["controller.dt=0.01"]).controller.dt == 0.01
+
+
+@pytest.mark.parametrize(("old", "raw", "new", "value"), ALIASES[:3] + ALIASES[-1:],
+                         ids=ALIAS_IDS[:3] + ALIAS_IDS[-1:])
+def test_old_and_new_key_in_one_document(tmp_path, old, raw, new, value):
+    f = write(tmp_path / "m.yaml", "name: n\n" + one_key(old, raw) + one_key(new, json.dumps(value)))
+    err = raises(load_spec, f)
+    assert err.key == new and err.location == f"{f}:3:3"  # the deprecated key
+    assert f"both '{old}' (deprecated) and '{new}' are given; keep only '{new}'" in str(err)
+    # whichever of the two comes first
+    err = raises(load_spec_text, one_key(new, json.dumps(value)) + one_key(old, raw), "s.yaml")
+    assert err.key == new and f"'{old}'" in str(err)
+
+
+def test_error_on_a_deprecated_key_names_the_new_key_and_the_old_spelling(tmp_path):
+    f = write(tmp_path / "m.yaml", "name: x\nsimulation:\n  duration: 10.0\n  dt: -1\n")
+    err = raises_deprecated(load_spec, f)
+    assert err.key == "controller.dt" and err.location == f"{f}:4:7"  # the old key's value
+    assert str(err) == (f"{f}:4:7 [controller.dt]: Input should be greater than 0 "
+                        "[written as the deprecated 'simulation.dt'] (got -1)")
+    f = write(tmp_path / "n.yaml", "integrator:\n  name: rk4\n")
+    err = raises_deprecated(load_spec, f)
+    assert err.key == "controller.damping" and err.location == f"{f}:2:9"
+    assert "[written as the deprecated 'integrator.name'] (got 'rk4')" in str(err)
+    # a key inside a renamed mapping; a union's failures still name the old spelling once
+    f = write(tmp_path / "o.yaml", "integrator:\n  options:\n    rtol: [1]\n")
+    msg = str(raises_deprecated(load_spec, f))
+    assert msg.startswith(f"{f}:3:5 [controller.damping_options.rtol]: Input should be a valid number")
+    assert msg.count("[written as the deprecated 'integrator.options.rtol']") == 1
+    # one of several errors
+    f = write(tmp_path / "p.yaml", "simulation:\n  seed: -1\n  momentum_projection: 3\n")
+    msg = str(raises_deprecated(load_spec, f))
+    assert (f"  - {f}:3:24 plant.momentum_projection: Input should be a valid boolean "
+            "[written as the deprecated 'simulation.momentum_projection'] (got 3)") in msg
+
+
+def test_error_on_a_deprecated_key_from_a_child_or_an_override(tmp_path):
+    write(tmp_path / "parent.yaml", "controller:\n  dt: 0.02\n")
+    child = write(tmp_path / "child.yaml", "extends: parent.yaml\nsimulation:\n  dt: fast\n")
+    err = raises_deprecated(load_spec, child)
+    assert err.key == "controller.dt" and err.location == f"{child}:3:7"
+    assert "[written as the deprecated 'simulation.dt']" in str(err)
+    err = raises_deprecated(load_spec, {}, ["simulation.dt=-1"])
+    assert str(err) == ("--set [controller.dt]: Input should be greater than 0 "
+                        "[written as the deprecated 'simulation.dt'] (got -1)")
+    # the new key set over a file in the old keys: the value is the override's, so is the blame
+    old = write(tmp_path / "old.yaml", "simulation:\n  dt: 0.01\n")
+    err = raises_deprecated(load_spec, old, ["controller.dt=-1"])
+    assert err.location == "--set" and "deprecated" not in str(err)
+    # and a cross-section check on a deprecated key
+    f = write(tmp_path / "m.yaml", "simulation:\n  duration: 1.0\n  dt: 5.0\n")
+    err = raises_deprecated(load_spec, f)
+    assert err.key == "controller.dt" and err.location == f"{f}:3:7"
+    assert "must not exceed simulation.duration (1.0 s) [written as the deprecated 'simulation.dt']" in str(err)
+
+
+# --------------------------------------------------------------------------------------------
+# Checks across sections (MissionSpec._periods)
+# --------------------------------------------------------------------------------------------
+
+# (YAML, key blamed, line:col of its value, part of the message)
+CROSS = {
+    "plant_dt_not_dividing": ("controller:\n  dt: 0.03\nplant:\n  dt: 0.007\n", "plant.dt", "4:7",
+                              "plant.dt (0.007 s) must divide controller.dt (0.03 s) a whole number of times"),
+    "plant_dt_above_control_period": ("plant:\n  dt: 0.06\n", "plant.dt", "2:7",
+                                      "plant.dt (0.06 s) must divide controller.dt (0.03 s)"),
+    "reduced_plant_dt": ("plant:\n  model: reduced\n  dt: 0.01\n", "plant.dt", "3:7",
+                         "the reduced plant steps at the control period controller.dt (0.03 s); leave plant.dt null"),
+    "reduced_plant_integrator": ("plant:\n  model: reduced\n  integrator: rk4\n", "plant.integrator", "3:15",
+                                 "the reduced plant has no integrator of its own"),
+    "reduced_plant_delay": ("plant:\n  model: reduced\ncontroller:\n  delay: 1\n", "controller.delay", "4:10",
+                            "no held command to delay; use plant.model: multibody"),
+    "reduced_plant_backend": ("plant:\n  model: reduced\n  backend: mujoco\n", "plant.backend", "3:12",
+                              "the reduced plant has no backend"),
+    "implicitfast_pinocchio": ("plant:\n  integrator: implicitfast\n", "plant.integrator", "2:15",
+                               "'implicitfast' is MuJoCo's; the pinocchio backend has rk4 and euler"),
+    "dt_exceeds_duration": ("simulation:\n  duration: 1.0\ncontroller:\n  dt: 2.0\n", "controller.dt", "4:7",
+                            "controller.dt (2.0 s) must not exceed simulation.duration (1.0 s)"),
+    # only the duration is given: it is the key to blame
+    "duration_below_default_dt": ("simulation:\n  duration: 0.01\n", "simulation.duration", "2:13",
+                                  "controller.dt (0.03 s) must not exceed simulation.duration (0.01 s)"),
+}
+
+
+@pytest.mark.parametrize("case", CROSS)
+def test_cross_section_check(case):
+    text, key, where, fragment = CROSS[case]
+    err = no_deprecation(raises, load_spec_text, text, "s.yaml")
+    assert err.key == key and err.location == f"s.yaml:{where}"
+    assert str(err).startswith(f"s.yaml:{where} [{key}]: ")
+    assert fragment in str(err)
+
+
+def test_cross_section_check_from_an_override():
+    err = raises(load_spec, {}, ["plant.dt=0.007"])
+    assert str(err).startswith("--set [plant.dt]: plant.dt (0.007 s) must divide controller.dt")
+    err = raises(load_spec, {"plant": {"model": "reduced"}}, ["controller.delay=1"])
+    assert err.key == "controller.delay" and err.location == "--set"
+
+
+@pytest.mark.parametrize("text", [
+    "controller:\n  dt: 0.03\nplant:\n  dt: 0.01\n",  # 3 plant steps per control period
+    "controller:\n  dt: 0.03\nplant:\n  dt: 0.03\n",
+    "controller:\n  dt: 0.1\nplant:\n  dt: 0.001\n",
+    "plant:\n  model: reduced\n  dt: 0.03\n",  # the reduced plant at the control period, spelt out
+    "plant:\n  model: reduced\ncontroller:\n  delay: 0\n",
+    "plant:\n  backend: mujoco\n  integrator: implicitfast\n",
+    "plant:\n  integrator: euler\ncontroller:\n  delay: 1\n",
+    "simulation:\n  duration: 1.0\ncontroller:\n  dt: 1.0\n",
+], ids=["divides", "equal", "hundred", "reduced_dt_equal", "reduced_no_delay", "mujoco_implicitfast",
+        "pinocchio_euler_delay", "dt_equals_duration"])
+def test_cross_section_checks_pass(text):
+    no_deprecation(load_spec_text, text)
 
 
 # --------------------------------------------------------------------------------------------
@@ -459,7 +751,12 @@ def test_corpus_size():
 @pytest.mark.parametrize("path", BAD, ids=[p.stem for p in BAD])
 def test_corpus_case(path):
     expect, line = _header(path)
-    err = raises(load_spec, path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        err = raises(load_spec, path)
+    used_old_keys = [str(w.message) for w in caught if issubclass(w.category, SpecDeprecationWarning)]
+    if not path.stem.startswith("deprecated_"):  # only those are written in the old keys
+        assert used_old_keys == [], used_old_keys
     msg = str(err)
     assert expect in msg or re.search(expect, msg, re.DOTALL), f"{msg!r} does not mention {expect!r}"
     assert re.search(r"\.yaml:\d+:\d+", msg), msg
@@ -468,9 +765,10 @@ def test_corpus_case(path):
 
 
 def test_corpus_positive_control():
-    spec = load_spec(VALID)
+    spec = no_deprecation(load_spec, VALID)
     assert spec != MissionSpec()
     assert spec.name == "corpus-valid"
+    assert (spec.controller.dt, spec.controller.damping, spec.plant.dt) == (0.01, "explicit_substeps", 0.005)
     assert load_spec_text(dump_spec(spec)) == spec
 
 

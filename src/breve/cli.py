@@ -130,12 +130,26 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
         typer.echo(f"run directory: {result.run_dir}")
         typer.echo(f"status: {result.status}, {result.outcome.n_steps} steps, "
                    f"{result.outcome.n_steps / max(result.wall_time, 1e-9):.0f} steps/s")
+        note = _damping_note(result.run_dir)
+        if note:
+            err.print(f"[yellow]note:[/yellow] {note}", highlight=False)
     if result.status == "diverged":
         err.print(f"[red]diverged:[/red] {result.outcome.divergence.as_dict()['message']}")
         return EXIT_DIVERGED
     if strict and not card.passed:
         return EXIT_GATES
     return EXIT_OK
+
+
+def _damping_note(run_dir) -> str | None:
+    """The digital controller's effective-damping line from a run's manifest (or None)."""
+    from breve.control.digital import DampingMode, damping_summary
+    from breve.runlog import open_run
+
+    record = open_run(run_dir).manifest.get("controller") or {}
+    fields = ("mu", "mu_effective", "rho", "bus_share")
+    modes = [DampingMode(**{k: m[k] for k in fields}) for m in record.get("effective_damping", [])]
+    return damping_summary(modes, record.get("damping", "?"), record.get("dt", float("nan")))
 
 
 def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = False) -> int:

@@ -243,3 +243,30 @@ def effective_damping(damping: Integrator, M: np.ndarray, D: np.ndarray, dt: flo
         u = U[:, i]
         modes.append(DampingMode(mu, (1.0 - rho) / dt, rho, float(np.linalg.norm(u[:3]) / np.linalg.norm(u))))
     return modes
+
+
+def damping_summary(modes: list[DampingMode], damping: str, dt: float) -> str | None:
+    """One line for the user when the law does not fly the damping the spec asks for.
+
+    Names the bus mode (largest bus share) and the fastest mode when either is flown at less
+    than half its specified rate (an implicit law past ``dt mu = 1``) or grows under the
+    zero-order hold (an explicit law past ``dt mu = 2``); None when the law is faithful.
+
+    Args:
+        modes: :func:`effective_damping`'s modes; damping: ``controller.damping``; dt: period [s].
+    """
+    if not modes:
+        return None
+    bus = max(modes, key=lambda m: m.bus_share)
+    fastest = modes[0]
+    picked = [("bus", bus)] + ([("fastest", fastest)] if fastest is not bus else [])
+    parts = []
+    for label, m in picked:
+        if m.rho < -1.0:
+            parts.append(f"the {label} mode grows {m.rho:+.2f}x per period (dt mu = {dt * m.mu:.2f} > 2)")
+        elif m.ratio < 0.5:
+            parts.append(f"the {label} mode flies {m.ratio:.3g}x its specified damping rate "
+                         f"({m.mu_effective:.1f} of {m.mu:.1f} 1/s, dt mu = {dt * m.mu:.2f})")
+    if not parts:
+        return None
+    return f"controller.damping {damping!r} at dt {dt:g} s: " + "; ".join(parts)
