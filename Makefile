@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-all bench robot-files clean
+.PHONY: demo test test-all bench bench-convergence robot-files clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,8 +27,13 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/dynamics_cost.py
 	$(BIN)/python bench/step_cost.py
+	$(BIN)/python bench/plant_cost.py
 	$(BIN)/python bench/coverage_cost.py
 	$(BIN)/python bench/campaign_scaling.py
+
+# The convergence study behind the default plant step (about 2 min).
+bench-convergence: $(STAMP)
+	$(BIN)/python bench/plant_convergence.py
 
 # Regenerate the shipped reference robot files (a test checks they match).
 robot-files: $(STAMP)

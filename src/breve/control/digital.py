@@ -176,13 +176,13 @@ class DigitalController:
         thrust_sat = _clip_block(tau, 0, self.thrust_limit)
         wheel_sat = _clip_block(tau, 3, self.wheel_limit)
         arm = tau[6:]
+        theta_dot = dyn.v[6:]
+        speed_lim = (np.abs(theta_dot) >= self.speed_limit) & (arm * theta_dot > 0.0)
+        if speed_lim.any():  # the drive withholds torque that would drive it past its rated speed
+            arm[speed_lim] = 0.0
         joint_sat = np.abs(arm) > self.joint_limit
         if joint_sat.any():
             np.clip(arm, -self.joint_limit, self.joint_limit, out=arm)
-        theta_dot = dyn.v[6:]
-        speed_lim = (np.abs(theta_dot) >= self.speed_limit) & (arm * theta_dot > 0.0)
-        if speed_lim.any():
-            arm[speed_lim] = 0.0
         return ActuatorCommand(tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim)
 
 

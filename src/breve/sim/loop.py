@@ -50,16 +50,19 @@ class StabilityWarning(UserWarning):
 
 @dataclass
 class Divergence:
-    """Where a run diverged: the offending field, flat index, step and value."""
+    """Where a run diverged: the offending field, flat index, step and value (``detail``: a
+    message in place of the field's, e.g. from a backend or a failed factorization)."""
 
     field: str
     index: int
     step: int
     value: float
+    detail: str = ""
 
     def as_dict(self) -> dict:
+        message = self.detail or f"{self.field}[{self.index}] = {self.value!r} at step {self.step}"
         return {"field": self.field, "index": self.index, "step": self.step, "value": repr(self.value),
-                "message": f"{self.field}[{self.index}] = {self.value!r} at step {self.step}"}
+                "message": message}
 
 
 def check_divergence(step: int, **fields: np.ndarray) -> None:
@@ -261,6 +264,12 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         info = getattr(exc, "info", None)
         if info is not None and info.step < 0:  # raised by a plant, which does not know the step
             info.step = k
+        return MissionOutcome("diverged", k, t, info, warned)
+    except np.linalg.LinAlgError as exc:
+        # A state gone wild can make the model's matrices lose definiteness before any value is
+        # absurd (e.g. M_breve at an arm singularity reached by a diverging loop): the run has
+        # diverged, and the last published step is the last sound one.
+        info = Divergence("model", 0, k, float("nan"), detail=f"linear algebra failed at step {k}: {exc}")
         return MissionOutcome("diverged", k, t, info, warned)
     return MissionOutcome("complete", k, t, None, warned)
 

@@ -16,9 +16,17 @@ start, ``q(t) = q0 (+) xi(t)``; for the free flyer ``xi_dot = dexp^-1_xi(w)`` wi
 ``euler``: semi-implicit (symplectic) Euler, ``v+ = v + h a(q, v)``, ``q+ = q (+) h v+``: first
 order, MuJoCo's default scheme, kept as a reference and a negative control.
 
-Joint position limits are hard stops: after each plant step a joint past its range is put back
-on it and an internal impulse on that joint alone (``dv = -v_i M^-1 e_i / (M^-1)_ii``) removes
-its outward rate. A joint impulse is internal, so the system's momentum is unchanged by it.
+Joint position limits are hard stops, an inelastic unilateral contact on each joint:
+
+* impact: a plant step in which a joint would pass its range is cut at the contact time (the
+  secant method on the gap, to round-off); there the joints on their stops (columns ``E``) are
+  put exactly on them along a zero-momentum motion (``M^-1 E``) and one joint impulse
+  ``dv = M^-1 E lambda`` removes their outward rates together, and the step goes on;
+* resting: a joint on its stop, not moving out and pushed outward, is held there by the joint
+  torque that zeroes its acceleration (``a += M^-1 E lambda``, in every RK4 stage).
+
+Both act on joint coordinates only, so they are internal: the system's momentum is unchanged
+by the impulse and by the resting torque (tests measure both).
 """
 
 from __future__ import annotations
@@ -93,15 +101,64 @@ class PinocchioPlant:
         n = substeps_of(duration, self.h)
         stopped = 0
         for _ in range(n):
-            q, v = self._stage(q, v, tau, self.h)
-            if self._stops:
-                stopped += self._joint_stops(q, v)
+            q_next, v_next = self._stage(q, v, tau, self.h)
+            if self._stops and self._gap(q_next) > 0.0:
+                q_next, v_next, events = self._step_to_stops(q, v, tau, self.h)
+                stopped += events
+            q, v = q_next, v_next
         return MultibodyStep(q, v, n, stopped)
 
+    def _gap(self, q: np.ndarray) -> float:
+        """Largest distance [rad] of a joint past its range (<= 0: every joint inside)."""
+        theta = q[7:]
+        return float(max(np.max(theta - self._upper), np.max(self._lower - theta)))
+
+    def _step_to_stops(self, q0, v0, tau, h, depth: int = 0):
+        """One plant step in which a joint reaches its stop: locate the contact time by the
+        secant method on the gap (so the overshoot at the impact is at round-off), apply the
+        impact there, and integrate the rest of the step. Returns (q, v, impacts)."""
+        g0 = self._gap(q0)
+        if g0 > 1e-12 or depth > 4:  # started past a stop (or a chatter of contacts): correct in place
+            q, v = self._stage(q0, v0, tau, h)
+            return q, v, self._joint_stops(q, v)
+        lo, g_lo, hi, g_hi = 0.0, g0, h, None
+        q_hi, v_hi = self._stage(q0, v0, tau, h)
+        g_hi = self._gap(q_hi)
+        for _ in range(30):
+            t = lo + (hi - lo) * (-g_lo) / (g_hi - g_lo) if g_hi > g_lo else 0.5 * (lo + hi)
+            t = min(max(t, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))  # stay inside the bracket
+            q_t, v_t = self._stage(q0, v0, tau, t)
+            g_t = self._gap(q_t)
+            if g_t > 0.0:
+                hi, g_hi, q_hi, v_hi = t, g_t, q_t, v_t
+            else:
+                lo, g_lo = t, g_t
+            if g_hi < 1e-12 or hi - lo < 1e-12 * h:
+                break
+        events = self._joint_stops(q_hi, v_hi)
+        rest = h - hi
+        if rest <= 1e-15 * h:
+            return q_hi, v_hi, events
+        q, v = self._stage(q_hi, v_hi, tau, rest)
+        if self._gap(q) > 0.0:
+            q, v, more = self._step_to_stops(q_hi, v_hi, tau, rest, depth + 1)
+            events += more
+        return q, v, events
+
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """(nv,) ``ABA(q, v, tau)`` [m/s^2, rad/s^2] (a copy)."""
+        """(nv,) ``ABA(q, v, tau)`` [m/s^2, rad/s^2] (a copy), with the joints resting on a
+        stop and pushed into it held there by their internal stop torque (see ``_joint_stops``)."""
         self.n_aba += 1
-        return pin.aba(self.model, self.data, q, v, tau).copy()
+        a = pin.aba(self.model, self.data, q, v, tau).copy()
+        if self._stops:
+            theta, theta_dot, alpha = q[7:], v[6:], a[6:]
+            resting = (((theta >= self._upper) & (theta_dot >= 0.0) & (alpha > 0.0))
+                       | ((theta <= self._lower) & (theta_dot <= 0.0) & (alpha < 0.0)))
+            if resting.any():
+                cols = 6 + np.flatnonzero(resting)
+                Minv = self._minverse(q)
+                a += Minv[:, cols] @ np.linalg.solve(Minv[np.ix_(cols, cols)], -a[cols])
+        return a
 
     # -- integrators ------------------------------------------------------------------------
 
@@ -140,23 +197,42 @@ class PinocchioPlant:
     # -- hardware limits --------------------------------------------------------------------
 
     def _joint_stops(self, q: np.ndarray, v: np.ndarray) -> int:
-        """Put joints past their range back on it and remove their outward rate (in place)."""
-        theta, theta_dot = q[7:], v[6:]
-        low, high = theta < self._lower, theta > self._upper
-        if not (low.any() or high.any()):
-            return 0
-        events = 0
-        for i in np.flatnonzero(low | high):
-            theta[i] = self._lower[i] if low[i] else self._upper[i]
-            outward = theta_dot[i] < 0.0 if low[i] else theta_dot[i] > 0.0
-            if outward:
-                Minv = pin.computeMinverse(self.model, self.data, q)
-                Minv = np.triu(Minv) + np.triu(Minv, 1).T
-                col = Minv[:, 6 + i]
-                v -= (theta_dot[i] / col[6 + i]) * col
-                theta_dot[i] = 0.0  # exact, against rounding
-            events += 1
-        return events
+        """Impact on the joint stops (in place); returns the number of joints put back.
+
+        The joints past their range (columns ``E``) are moved back onto it along ``M^-1 E``, a
+        motion with zero system momentum (at the contact time the overshoot is at round-off;
+        for a state that starts past a stop it is a correction). Then every joint on a stop and
+        moving out of its range gets its rate removed by one joint impulse
+        ``dv = M^-1 E lambda`` with ``E^T (v + dv) = 0``, the set growing until no contact
+        joint moves outward (two stops hit together share one impulse).
+        """
+        theta = q[7:]
+        over = np.where(theta < self._lower, theta - self._lower, np.where(theta > self._upper, theta - self._upper, 0.0))
+        past = np.flatnonzero(over)
+        if past.size:
+            cols = 6 + past
+            Minv = self._minverse(q)
+            mu = np.linalg.solve(Minv[np.ix_(cols, cols)], -over[past])
+            q[:] = pin.integrate(self.model, q, Minv[:, cols] @ mu)
+            q[7 + past] = np.clip(q[7 + past], self._lower[past], self._upper[past])  # rounding only
+        at_low, at_high = q[7:] <= self._lower, q[7:] >= self._upper
+        active = np.zeros(self.model.nv - 6, dtype=bool)
+        Minv = None
+        for _ in range(self.model.nv - 6):
+            theta_dot = v[6:]
+            outward = (at_low & (theta_dot < 0.0)) | (at_high & (theta_dot > 0.0))
+            if not outward.any():
+                break
+            active |= outward
+            cols = 6 + np.flatnonzero(active)
+            Minv = self._minverse(q) if Minv is None else Minv
+            v += Minv[:, cols] @ np.linalg.solve(Minv[np.ix_(cols, cols)], -v[cols])
+            v[cols] = 0.0  # exact, against rounding
+        return int(past.size)
+
+    def _minverse(self, q: np.ndarray) -> np.ndarray:
+        Minv = pin.computeMinverse(self.model, self.data, q)
+        return np.triu(Minv) + np.triu(Minv, 1).T
 
 
 def default_plant_step(dt_control: float) -> float:

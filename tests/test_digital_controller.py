@@ -1,0 +1,143 @@
+"""The digital controller: held actuator commands, their limits, the delay, the damping it flies.
+
+The multibody plant's physics tests are in test_plant_multibody.py; these test what the
+controller hands to any plant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SPECS, short
+from tolerance import within
+
+import breve
+from breve.control.digital import ActuatorCommand, DampingMode, damping_summary, effective_damping
+from breve.dynamics import circumcentroidal
+from breve.inspection import load_target
+from breve.integrators import get_integrator
+from breve.model import load_robot
+from breve.runlog import open_run
+from breve.sim.loop import StabilityWarning, prepare
+from breve.spec import load_spec
+
+
+@pytest.fixture(scope="module")
+def mission():
+    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false"])
+    robot = load_robot(spec.robot.model)
+    return spec, robot, load_target(spec.target)
+
+
+def _initial_modes(spec, robot, target, damping: str):
+    setup = prepare(spec, robot, target)
+    dyn = circumcentroidal(robot, setup.q0, setup.v0)
+    law = setup.controller.law
+    _, D = law.gains(1.0)
+    return effective_damping(get_integrator(damping), dyn.M_breve, law.damping_matrix(D, dyn.oMcam.rotation),
+                             spec.controller.dt)
+
+
+def test_effective_damping_of_the_implicit_law(mission):
+    """Per mode rho = 1 / (1 + dt mu): the bus mode (mu = D_b / I_bus = 128.7 1/s) flies at
+    0.206x, the camera-rotation mode (mu = 1116 1/s) at 0.029x; the explicit law's bus mode
+    grows -2.86x per period."""
+    spec, robot, target = mission
+    imex = _initial_modes(spec, robot, target, "imex_euler")
+    bus = max(imex, key=lambda m: m.bus_share)
+    within("bus mode mu vs D_b / I_bus", abs(bus.mu - 2.0 / 0.015539375), 1e-6, measured=4e-11)
+    within("bus mode ratio vs 1/(1 + dt mu)", abs(bus.ratio - 1 / (1 + 0.03 * bus.mu)), 1e-12, measured=0.0)
+    within("bus mode ratio vs 0.2057", abs(bus.ratio - 0.2057), 1e-4, measured=1.2e-5)
+    within("fastest mode ratio vs 0.0290", abs(imex[0].ratio - 0.0290), 1e-4, measured=5e-7)
+    explicit = _initial_modes(spec, robot, target, "explicit_euler")
+    bus_x = max(explicit, key=lambda m: m.bus_share)
+    within("explicit bus multiplier vs -2.861", abs(bus_x.rho + 2.861), 1e-3, measured=1.6e-4)
+    assert all(abs(m.mu_effective - m.mu) <= 1e-9 * m.mu for m in explicit)  # explicit flies the spec's rate
+    text = damping_summary(imex, "implicit", 0.03)
+    assert "0.206x" in text and "0.029x" in text
+    assert "grows -2.86x" in damping_summary(explicit, "explicit", 0.03)
+    assert damping_summary([DampingMode(1.0, 0.99, 0.97, 1.0)], "implicit", 0.03) is None
+
+
+def test_manifest_records_controller_and_plant(tmp_path):
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "r", overrides=short(1) + ["inspection.enabled=false"])
+    m = open_run(res.run_dir).manifest
+    assert m["plant"] == {"model": "multibody", "backend": "pinocchio", "integrator": "rk4", "dt": 0.015, "substeps": 2}
+    c = m["controller"]
+    assert (c["dt"], c["damping"], c["damping_integrator"], c["delay"]) == (0.03, "implicit", "imex_euler", 0)
+    assert len(c["effective_damping"]) == 9
+    assert np.all(np.diff([x["mu"] for x in c["effective_damping"]]) <= 0)
+
+
+@pytest.mark.parametrize("plant", ["multibody", "reduced"])
+def test_reference_gains_with_sampled_damping_diverge(tmp_path, plant):
+    """The reference mission's gains under the explicit (sampled) law: the camera-rotation mode
+    has dt mu = 33.5, so the run diverges within a second on either plant (measured: 0.36 s
+    multibody, 0.51 s reduced)."""
+    with pytest.warns(StabilityWarning):
+        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / plant,
+                        overrides=short(5) + ["inspection.enabled=false", "controller.damping=explicit",
+                                              f"plant.model={plant}"])
+    assert res.status == "diverged"
+    assert res.outcome.t_end < 1.0, res.outcome.t_end
+
+
+def test_commands_are_clipped_to_their_actuators_and_flagged(mission):
+    """Limits tightened so that all three saturate: every held command within its limit, flags
+    exactly where the demand exceeded it, the speed governor withholds outward torque."""
+    spec, robot, target = mission
+    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.base.thrust_limit=1e-4",
+                                                 "controller.base.torque_limit=1e-4"])
+    setup = prepare(spec, robot, target)
+    ctl = setup.controller
+    ctl.joint_limit = np.full(robot.n_arm, 1e-6)
+    q, v = setup.q0, setup.v0
+    for k in range(100):  # into the mission, where every actuator is working
+        dyn = circumcentroidal(robot, q, v)
+        ref = setup.guidance.update(0.03 * k, dyn.com, 0.03)
+        d = ctl.decide(dyn, ref, dyn.com, dyn.v_c)
+        step = setup.plant.advance(q, v, dyn, d, 0.03)
+        q, v = step.q, step.v
+    demand = d.command.tau_demand
+    # joints 1-2 moving the way their torque pushes, past a tiny rated speed
+    ctl.speed_limit = np.where(np.arange(robot.n_arm) < 2, 1e-12, np.inf)
+    v = v.copy()
+    v[6:8] = 1e-9 * np.sign(demand[6:8])
+    dyn = circumcentroidal(robot, q, v)
+    ref = setup.guidance.update(3.0, dyn.com, 0.03)
+    d = ctl.decide(dyn, ref, dyn.com, dyn.v_c)
+    cmd = d.command
+    assert np.all(np.abs(cmd.thrust_B) <= 1e-4) and np.all(np.abs(cmd.wheel_torque_B) <= 1e-4)
+    assert np.all(np.abs(cmd.joint_torque) <= 1e-6)
+    np.testing.assert_array_equal(cmd.thrust_saturated, np.abs(cmd.tau_demand[0:3]) > 1e-4)
+    np.testing.assert_array_equal(cmd.wheel_saturated, np.abs(cmd.tau_demand[3:6]) > 1e-4)
+    outward = (np.abs(v[6:]) >= ctl.speed_limit) & (cmd.tau_demand[6:] * v[6:] > 0)
+    np.testing.assert_array_equal(cmd.speed_limited, outward)
+    assert outward.any() and np.all(cmd.joint_torque[outward] == 0.0)
+    np.testing.assert_array_equal(cmd.joint_saturated, (np.abs(cmd.tau_demand[6:]) > 1e-6) & ~outward)
+    assert cmd.wheel_saturated.any() and cmd.joint_saturated.any()
+
+
+def test_one_period_delay_holds_the_previous_command(mission):
+    """controller.delay: 1 holds each command from the next period on; the first period is
+    actuator-off. Without delay the held command is the one just computed."""
+    spec, robot, target = mission
+    delayed = prepare(load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.delay=1"]),
+                      robot, target)
+    prompt = prepare(spec, robot, target)
+    q, v = prompt.q0, prompt.v0
+    previous = None
+    for k in range(4):
+        dyn = circumcentroidal(robot, q, v)
+        ref = delayed.guidance.update(0.03 * k, dyn.com, 0.03)
+        prompt.guidance.update(0.03 * k, dyn.com, 0.03)
+        d = delayed.controller.decide(dyn, ref, dyn.com, dyn.v_c)
+        p = prompt.controller.decide(dyn, ref, dyn.com, dyn.v_c)
+        np.testing.assert_array_equal(p.held.tau, p.command.tau)
+        np.testing.assert_array_equal(d.command.tau, p.command.tau)
+        expected = ActuatorCommand.zero(robot.nv).tau if previous is None else previous
+        np.testing.assert_array_equal(d.held.tau, expected)
+        previous = d.command.tau
+        step = prompt.plant.advance(q, v, dyn, p, 0.03)
+        q, v = step.q, step.v
+    assert np.abs(previous).max() > 0
