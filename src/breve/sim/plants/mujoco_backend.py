@@ -7,8 +7,9 @@ the robot's MJCF with MuJoCo's own integrators (``plant.integrator``: ``euler`` 
 plant: different code, different integrator, the same held command.
 
 Which file: ``robot.source`` when it is an MJCF (``.xml``/``.mjcf``), else the MJCF beside it
-with the same stem (``ur3_box.urdf`` -> ``ur3_box.xml``). Its ``nq``/``nv``, mass matrix and
-centre of mass must match the Pinocchio model (checked once, at construction).
+with the same stem (``ur3_box.urdf`` -> ``ur3_box.xml``). Its ``nq``/``nv``, its acceleration at
+one state under every actuator and its centre of mass must match the Pinocchio model (checked
+once, at construction).
 
 The model is edited programmatically (``mujoco.MjSpec``), so any free-flying MJCF works without
 breve-specific elements: a free joint is added to the root body if it has none (as the loader
@@ -38,22 +39,32 @@ already); sleeping off; MuJoCo's auto-reset off (``mjDSBL_AUTORESET``).
 
 Divergence. On a NaN, Inf or huge (> 1e10) position, velocity or acceleration MuJoCo raises a
 warning (``mjWARN_BADQPOS``/``BADQVEL``/``BADQACC``) and by default silently resets ``mjData``
-to ``qpos0``: a blow-up would read as the robot jumping back to its default pose. The plant
-turns auto-reset off, watches the warning counters after every period, and raises
+to ``qpos0``: a blow-up would read as the robot jumping back to its default pose. A bad
+actuator command (``mjWARN_BADCTRL``) is silently zeroed instead. The plant turns auto-reset
+off, watches the four warning counters after every period, and raises
 :class:`~breve.errors.DivergenceError`, which the mission loop records as a ``diverged`` run.
-The counters are kept at 1 between periods, which also keeps MuJoCo from printing the warning
-and writing ``MUJOCO_LOG.TXT`` into the working directory (it does so only on the first one).
+All warning counters are kept at 1 between periods, which also keeps MuJoCo from printing
+warnings and writing ``MUJOCO_LOG.TXT`` into the working directory (it does so only on the first
+of each kind).
+
+Integrators. ``rk4`` is the default (``plant.integrator: null``): on MuJoCo >= 4 it agrees with
+the Pinocchio plant's Lie-group RK4 to about 1e-10 per control period and 1e-11 over a smooth
+mission (``tests/test_plant_mujoco.py``). MuJoCo 3.x (3.2.7 to 3.5.0 were run) integrates the
+free joint's attitude to second order only in its RK4: about 1e-7 rad per period for a bus
+turning at 1 rad/s at h = 0.015 s. ``euler`` and ``implicitfast`` are first order (equal here:
+the robot has no joint damping for ``implicitfast`` to treat implicitly).
 
 Joint position limits differ between the backends. The Pinocchio plant uses hard stops (a joint
 past its range is put back on it after each plant step and its outward rate removed by an
 internal impulse). MuJoCo enforces a ``limited`` joint's range with its soft constraint
-(``solref``/``solimp`` of the file, default time constant 0.02 s): the joint penetrates its
-range a little under a torque pushing it out (how much depends on the torque, the constraint
-impedance and ``h``) and is pushed back by a spring-damper-like constraint force, with no
-velocity jump. ``limit_stopped`` counts, at the end of each period, the limited arm joints past
-their range (each would have an active limit constraint at the next step); the Pinocchio plant
-counts stop events per plant step instead, so the two counts are comparable as "at a stop or
-not", not in number.
+(``solref``/``solimp`` of the file; the default time constant 0.02 s is raised by MuJoCo to
+``2 h`` when ``h`` is larger): the joint penetrates its range and is pushed back by a
+spring-damper-like constraint force, with no velocity jump. Measured on the ur3_box elbow driven
+from rest into a stop 0.3 rad away by 1 N m at h = 0.015 s: 0.085 rad overshoot on impact,
+0.004 rad steady penetration (the Pinocchio plant: none). ``limit_stopped`` counts, at the end
+of each period, the limited arm joints past their range (each has an active limit constraint at
+the next step); the Pinocchio plant counts stop events per plant step instead, so the counts are
+comparable as "at a stop or not", not in number.
 """
 
 from __future__ import annotations
@@ -66,9 +77,11 @@ import numpy as np
 from breve.errors import DivergenceError, SpecError
 from breve.sim.plants.multibody import MultibodyStep, substeps_of
 
+#: Oldest MuJoCo the backend was run on (3.2.0 lacks ``MjSpec.joints`` and ``mjDSBL_AUTORESET``).
+MIN_MUJOCO = "3.2.7"
 _MJCF_SUFFIXES = (".xml", ".mjcf")
 _SITE = "breve_bus_actuation"
-#: Relative mismatch of the mass matrix / CoM above which the MJCF is not the Pinocchio robot.
+#: Mismatch of the acceleration (relative) / CoM [m] above which the MJCF is not the Pinocchio robot.
 _SAME_ROBOT_TOL = 1e-8
 
 
@@ -81,6 +94,13 @@ def _import_mujoco():
             "or use plant.backend: pinocchio",
             key="plant.backend",
         ) from None
+    if not (hasattr(mujoco, "MjSpec") and hasattr(mujoco.MjSpec, "joints")
+            and hasattr(mujoco.mjtDisableBit, "mjDSBL_AUTORESET")):
+        raise SpecError(
+            f"the mujoco plant backend needs mujoco >= {MIN_MUJOCO} (model editing with MjSpec, "
+            f"the auto-reset flag), found {getattr(mujoco, '__version__', '?')}: pip install -U 'breve[mujoco]'",
+            key="plant.backend",
+        )
     return mujoco
 
 
@@ -150,7 +170,9 @@ class MujocoPlant:
         m.opt.viscosity = 0.0
         m.opt.wind[:] = 0.0
         m.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT) | int(mj.mjtDisableBit.mjDSBL_AUTORESET)
-        m.opt.enableflags &= ~int(mj.mjtEnableBit.mjENBL_SLEEP)
+        sleep = getattr(mj.mjtEnableBit, "mjENBL_SLEEP", None)  # mujoco >= 3.4: bodies at rest may sleep
+        if sleep is not None:
+            m.opt.enableflags &= ~int(sleep)
         self.data = mj.MjData(m)
 
         # Arm joints in Pinocchio's order: qpos/qvel addresses and MuJoCo ranges.
@@ -164,7 +186,9 @@ class MujocoPlant:
         self._lower = np.where(limited, rng[:, 0], -np.inf)
         self._upper = np.where(limited, rng[:, 1], np.inf)
         self._limited = bool(limited.any())
-        self._bad = tuple(getattr(mj.mjtWarning, w) for w in ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC"))
+        self._bad = {getattr(mj.mjtWarning, w): what for w, what in (
+            ("mjWARN_BADCTRL", "actuator command"), ("mjWARN_BADQPOS", "position"),
+            ("mjWARN_BADQVEL", "velocity"), ("mjWARN_BADQACC", "acceleration"))}
         self._bad_idx = np.array([int(w) for w in self._bad])
         self._warnings = self.data.warning.number  # a live view of the counters
         self._arm_warnings()
@@ -186,17 +210,19 @@ class MujocoPlant:
             raise SpecError(f"{path}: the MJCF worldbody has no body", key="plant.backend")
         if not root.joints:
             root.add_freejoint()  # as load_robot does for a fixed-base description
-        for actuator in list(spec.actuators):
-            spec.delete(actuator)
-        for key in list(spec.keys):
-            spec.delete(key)
+        delete = getattr(spec, "delete", None) or (lambda element: element.delete())  # mujoco < 3.4: element.delete()
+        for element in [*spec.actuators, *spec.keys]:
+            delete(element)
         for joint in spec.joints:
             joint.actfrclimited = mj.mjtLimited.mjLIMITED_FALSE
         root.add_site(name=_SITE, pos=[0.0, 0.0, 0.0], quat=[1.0, 0.0, 0.0, 0.0])
 
         def motor(name: str, trntype, target: str, gear) -> None:
             a = spec.add_actuator(name=name, trntype=trntype, target=target)
-            a.set_to_motor()
+            a.dyntype, a.gaintype, a.biastype = mj.mjtDyn.mjDYN_NONE, mj.mjtGain.mjGAIN_FIXED, mj.mjtBias.mjBIAS_NONE
+            a.gainprm[:] = 0.0
+            a.gainprm[0] = 1.0  # a motor: force = gear * ctrl
+            a.biasprm[:] = 0.0
             a.gear = gear
             a.ctrllimited = mj.mjtLimited.mjLIMITED_FALSE
             a.forcelimited = mj.mjtLimited.mjLIMITED_FALSE
@@ -213,7 +239,8 @@ class MujocoPlant:
         try:
             m = spec.compile()
         except Exception as exc:
-            raise SpecError(f"MuJoCo could not compile {path} with breve's actuators: {exc}", key="plant.backend") from None
+            raise SpecError(f"MuJoCo could not compile {path} with breve's actuators: {exc}",
+                            key="plant.backend") from None
         if m.nq != robot.nq or m.nv != robot.nv or m.jnt_type[0] != mj.mjtJoint.mjJNT_FREE or m.nu != robot.nv:
             raise SpecError(
                 f"the MJCF {path} has nq = {m.nq}, nv = {m.nv} but the Pinocchio model of robot "
@@ -224,30 +251,26 @@ class MujocoPlant:
         return m
 
     def _check_same_robot(self, mj, robot) -> None:
-        """Mass matrix (``M_pin = T^T M_mj T``) and CoM agree at a non-trivial configuration."""
+        """MuJoCo's acceleration (in Pinocchio's convention) equals ``pin.aba`` and the CoMs agree,
+        at a state with every term at work (moved, turned, moving, every actuator on)."""
         import pinocchio as pin
 
         q = robot.q_nominal.copy()
         q[:3] = [0.3, -0.2, 0.1]
         q[3:7] = np.array([0.1, -0.3, 0.2, 0.9]) / np.linalg.norm([0.1, -0.3, 0.2, 0.9])
-        q[7:] += 0.1 * np.arange(1, robot.n_arm + 1)
-        q[7:] = np.clip(q[7:], self._lower, self._upper)
-        m, d = self.model, self.data
-        self._set_state(q, np.zeros(robot.nv))
-        mj.mj_forward(m, d)
-        M_mj = np.zeros((m.nv, m.nv))
-        mj.mj_fullM(m, d, M_mj)
-        T = self._T(q)
+        q[7:] = np.clip(q[7:] + 0.1 * np.arange(1, robot.n_arm + 1), self._lower, self._upper)
+        k = np.arange(robot.nv, dtype=float)
+        v = 0.2 * np.cos(1.0 + k)
+        tau = 0.5 * np.sin(2.0 + k)
         data = robot.create_data()
-        M = pin.crba(robot.model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        err_M = np.abs(M - T.T @ M_mj @ T).max() / np.abs(M).max()
-        err_c = np.abs(pin.centerOfMass(robot.model, data, q) - d.subtree_com[0]).max()
-        if not (err_M <= _SAME_ROBOT_TOL and err_c <= _SAME_ROBOT_TOL):
+        a_pin = pin.aba(robot.model, data, q, v, tau)
+        err_a = np.abs(self.acceleration(q, v, tau) - a_pin).max() / np.abs(a_pin).max()
+        err_c = np.abs(pin.centerOfMass(robot.model, data, q) - self.data.subtree_com[0]).max()
+        if not (err_a <= _SAME_ROBOT_TOL and err_c <= _SAME_ROBOT_TOL):
             raise SpecError(
-                f"the MJCF {self.path} is not the robot Pinocchio built from {robot.source}: mass matrix "
-                f"differs by {err_M:.2e} (relative), centre of mass by {err_c:.2e} m; "
-                "use plant.backend: pinocchio",
+                f"the MJCF {self.path} is not the robot Pinocchio built from {robot.source}: the "
+                f"accelerations differ by {err_a:.2e} (relative), the centres of mass by {err_c:.2e} m "
+                "(joint order, frames, inertias, armature or damping differ); use plant.backend: pinocchio",
                 key="plant.backend",
             )
 
@@ -256,11 +279,6 @@ class MujocoPlant:
     def _rotation(self, quat_wxyz: np.ndarray) -> np.ndarray:
         self._mj.mju_quat2Mat(self._R, quat_wxyz)
         return self._R.reshape(3, 3)
-
-    def _T(self, q: np.ndarray) -> np.ndarray:
-        T = np.eye(self.robot.nv)
-        T[:3, :3] = self._rotation(np.array([q[6], q[3], q[4], q[5]]))
-        return T
 
     def _set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """Pinocchio ``(q, v)`` into ``data.qpos``/``data.qvel``."""
@@ -332,23 +350,25 @@ class MujocoPlant:
         return MultibodyStep(q_next, v_next, n, stopped)
 
     def _arm_warnings(self) -> None:
-        """Set the bad-state warning counters to 1: a change means a new warning, and MuJoCo
-        prints (and logs to ``MUJOCO_LOG.TXT``) only the first of each kind."""
-        self._warnings[self._bad_idx] = 1
+        """Set every warning counter to 1: a change of a bad-state one means a new warning, and
+        MuJoCo prints (and logs to ``MUJOCO_LOG.TXT``) only the first of each kind, so nothing is
+        printed or logged (a blown-up state goes on to raise others, e.g. mjWARN_INERTIA)."""
+        self._warnings[:] = 1
 
     def _diverged(self) -> None:
         from breve.sim.loop import Divergence
 
         d = self.data
-        kinds = [(w, d.warning[w]) for w in self._bad if d.warning[w].number != 1]
-        w, stat = kinds[-1] if kinds else (self._bad[-1], d.warning[self._bad[-1]])
-        what = {self._bad[0]: "position", self._bad[1]: "velocity", self._bad[2]: "acceleration"}[w]
-        name = getattr(w, "name", str(w))
+        flagged = ", ".join(f"{what} ({getattr(w, 'name', w)}, index {d.warning[w].lastinfo})"
+                            for w, what in self._bad.items() if d.warning[w].number != 1)
         self._arm_warnings()
         err = DivergenceError(
-            f"run diverged: MuJoCo flagged a NaN, Inf or huge {what} ({name}, dof {stat.lastinfo}) in the "
-            f"plant period starting at t = {self.t:.4f} s. MuJoCo's auto-reset, which would silently put "
-            "the robot back at the model's default pose qpos0 and carry on, is off in breve; the run stops here"
+            f"run diverged: MuJoCo flagged a NaN, Inf or huge (> 1e10) {flagged} in the plant period "
+            f"starting at t = {self.t:.4f} s. MuJoCo's auto-reset would silently put the robot back at the "
+            "model's default pose qpos0 (and a bad command is zeroed) and carry on; breve turns the "
+            "auto-reset off and stops the run here"
         )
         err.info = Divergence("mujoco", 0, -1, float("nan"))  # step -1: the mission loop fills in its own
+        if hasattr(err.info, "detail"):  # the run's error record then carries this message
+            err.info.detail = str(err)
         raise err
