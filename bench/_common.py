@@ -35,3 +35,26 @@ def write_result(result: dict, out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {out}")
+
+
+def fly(spec, n_periods: int):
+    """Fly ``spec`` (a ``MissionSpec``) for ``n_periods`` control periods on its own plant,
+    yielding ``(k, q, v, dyn, ref, decision)`` at the start of each period: the robot, its
+    setup and states for the benchmarks to time or re-integrate."""
+    from breve.dynamics import circumcentroidal
+    from breve.inspection import load_target
+    from breve.model import load_robot
+    from breve.sim.loop import prepare
+
+    robot = load_robot(spec.robot.model)
+    setup = prepare(spec, robot, load_target(spec.target))
+    dt = spec.controller.dt
+    q, v = setup.q0, setup.v0
+    data = robot.create_data()
+    for k in range(n_periods):
+        dyn = circumcentroidal(robot, q, v, data)
+        ref = setup.guidance.update(k * dt, dyn.com, dt)
+        decision = setup.controller.decide(dyn, ref, dyn.com, dyn.v_c)
+        yield robot, setup, (k, q, v, dyn, ref, decision)
+        step = setup.plant.advance(q, v, dyn, decision, dt)
+        q, v = step.q, step.v

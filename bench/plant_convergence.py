@@ -32,14 +32,10 @@ import numpy as np
 import pinocchio as pin
 
 import breve
-from breve.dynamics import circumcentroidal
-from breve.inspection import load_target
-from breve.model import load_robot
 from breve.runlog import open_run
-from breve.sim.loop import prepare
 from breve.sim.plants import PinocchioPlant
 from breve.spec import load_spec
-from _common import environment, write_result  # bench/ is on sys.path when run as a script
+from _common import environment, fly, write_result  # bench/ is on sys.path when run as a script
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 COMMON = ["simulation.termination=duration", "inspection.enabled=false", "metrics.window_start=0"]
@@ -48,22 +44,12 @@ COMMON = ["simulation.termination=duration", "inspection.enabled=false", "metric
 def mission_states(spec_name: str, times: list[float]) -> tuple[list[tuple], object, float]:
     """(q, v, held tau) at ``times`` [s] of a mission flown on the default multibody plant."""
     spec = load_spec(SPECS / spec_name, [f"simulation.duration={max(times) + 1}", *COMMON])
-    robot = load_robot(spec.robot.model)
-    target = load_target(spec.target)
-    setup = prepare(spec, robot, target)
     dt = spec.controller.dt
-    q, v = setup.q0, setup.v0
-    data = robot.create_data()
     wanted = {int(round(t / dt)) for t in times}
     out = []
-    for k in range(max(wanted) + 1):
-        dyn = circumcentroidal(robot, q, v, data)
-        ref = setup.guidance.update(k * dt, dyn.com, dt)
-        decision = setup.controller.decide(dyn, ref, dyn.com, dyn.v_c)
+    for robot, _, (k, q, v, _, _, decision) in fly(spec, max(wanted) + 1):
         if k in wanted:
             out.append((q.copy(), v.copy(), decision.held.tau.copy()))
-        step = setup.plant.advance(q, v, dyn, decision, dt)
-        q, v = step.q, step.v
     return out, robot, dt
 
 

@@ -28,12 +28,9 @@ import pinocchio as pin
 
 from breve.dynamics import circumcentroidal
 from breve.dynamics.circumcentroidal import pinocchio_calls
-from breve.inspection import load_target
-from breve.model import load_robot
-from breve.sim.loop import prepare
 from breve.sim.plants import PinocchioPlant, ReducedPlant
 from breve.spec import load_spec
-from _common import environment, write_result  # bench/ is on sys.path when run as a script
+from _common import environment, fly, write_result  # bench/ is on sys.path when run as a script
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
 
@@ -50,22 +47,13 @@ def _median_us(fn, states, repeats: int = 3) -> float:
 
 def run(n_states: int = 300) -> dict:
     spec = load_spec(SPEC, ["simulation.termination=duration", "inspection.enabled=false"])
-    robot = load_robot(spec.robot.model)
-    target = load_target(spec.target)
-    setup = prepare(spec, robot, target)
     dt = spec.controller.dt
-    q, v = setup.q0, setup.v0
-    data = robot.create_data()
-    states = []
     warm = 400
-    for k in range(warm + n_states):
-        dyn = circumcentroidal(robot, q, v, data)
-        ref = setup.guidance.update(k * dt, dyn.com, dt)
-        decision = setup.controller.decide(dyn, ref, dyn.com, dyn.v_c)
+    states = []
+    for robot, setup, (k, q, v, dyn, ref, decision) in fly(spec, warm + n_states):
         if k >= warm:
             states.append((q, v, dyn, ref, decision))
-        step = setup.plant.advance(q, v, dyn, decision, dt)
-        q, v = step.q, step.v
+    data = robot.create_data()
 
     controller = setup.controller
     med: dict[str, float] = {}

@@ -307,3 +307,28 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
     within("camera position error p99 [m]", res.scorecard.row("camera_position_error_p99").value, 0.01,
            measured=1.19e-3)
     within("1 - final coverage", 1 - res.scorecard.row("coverage_final").value, 0.009, measured=2.7e-3)
+
+
+#: SHA-256 of the legacy spec's logged q and v over its first 20 s (666 steps), pinned on the
+#: commit before the truth plant, when the reduced plant was the only plant (x86-64, NumPy 2,
+#: Pinocchio 4.1). Bit-identity is promised on one platform and package set only (R11).
+LEGACY_BASELINE = {
+    "q": "a94084ccfb518175b86dc79836555dcb493c9e6ee330fe023dffcbc47571f101",
+    "v": "75ed58a7ee8851bc72eefc6a7ab1c54c6a6300b92b7c581a7e70b2c358ff5ed5",
+    "omega_b": "7f6720f0e5d57befc4322d650b2a205fda53aa04f8f823fb9bf3c4b7cce68683",
+    "coverage": "d63b5e91e2454a198c53a4a0eb0dcb1d6f7e165edc725c207d88cb59a1f0479c",
+}
+
+
+def test_reduced_plant_reproduces_the_seed_bit_for_bit(tmp_path):
+    """The seed system's plant did not move when the controller and the plant were split: the
+    legacy spec logs the same bits as before (its baseline, pinned before the change)."""
+    import hashlib
+
+    with pytest.warns(StabilityWarning):
+        res = breve.run(SPECS / "legacy_explicit.yaml", out=tmp_path / "legacy", overrides=short(20))
+    reader = open_run(res.run_dir)
+    assert reader.manifest["plant"]["model"] == "reduced" and reader.n_steps == 666
+    got = {name: hashlib.sha256(np.ascontiguousarray(reader.signal(name)).tobytes()).hexdigest()
+           for name in LEGACY_BASELINE}
+    assert got == LEGACY_BASELINE

@@ -54,9 +54,9 @@ free joint's attitude to second order only in its RK4: about 1e-7 rad per period
 turning at 1 rad/s at h = 0.015 s. ``euler`` and ``implicitfast`` are first order (equal here:
 the robot has no joint damping for ``implicitfast`` to treat implicitly).
 
-Joint position limits differ between the backends. The Pinocchio plant uses hard stops (a joint
-past its range is put back on it after each plant step and its outward rate removed by an
-internal impulse). MuJoCo enforces a ``limited`` joint's range with its soft constraint
+Joint position limits differ between the backends. The Pinocchio plant uses hard stops (an inelastic
+contact located in time within the plant step, its outward rate removed by an internal joint
+impulse, the joint then held on its stop while pushed into it). MuJoCo enforces a ``limited`` joint's range with its soft constraint
 (``solref``/``solimp`` of the file; the default time constant 0.02 s is raised by MuJoCo to
 ``2 h`` when ``h`` is larger): the joint penetrates its range and is pushed back by a
 spring-damper-like constraint force, with no velocity jump. Measured on the ur3_box elbow driven

@@ -90,6 +90,7 @@ class PinocchioPlant:
         lower, upper = robot.lower_limit, robot.upper_limit
         self._stops = joint_stops and bool(np.isfinite(lower).any() or np.isfinite(upper).any())
         self._lower, self._upper = lower, upper
+        self._on_stop = False
         self.n_aba = 0
 
     def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> MultibodyStep:
@@ -101,6 +102,8 @@ class PinocchioPlant:
         n = substeps_of(duration, self.h)
         stopped = 0
         for _ in range(n):
+            # resting stop torques only where a joint starts the step on a stop (cheap to know)
+            self._on_stop = self._stops and self._gap(q) >= 0.0
             q_next, v_next = self._stage(q, v, tau, self.h)
             if self._stops and self._gap(q_next) > 0.0:
                 q_next, v_next, events = self._step_to_stops(q, v, tau, self.h)
@@ -111,7 +114,7 @@ class PinocchioPlant:
     def _gap(self, q: np.ndarray) -> float:
         """Largest distance [rad] of a joint past its range (<= 0: every joint inside)."""
         theta = q[7:]
-        return float(max(np.max(theta - self._upper), np.max(self._lower - theta)))
+        return max((theta - self._upper).max(), (self._lower - theta).max())
 
     def _step_to_stops(self, q0, v0, tau, h, depth: int = 0):
         """One plant step in which a joint reaches its stop: locate the contact time by the
@@ -136,6 +139,7 @@ class PinocchioPlant:
             if g_hi < 1e-12 or hi - lo < 1e-12 * h:
                 break
         events = self._joint_stops(q_hi, v_hi)
+        self._on_stop = True  # the rest of the step starts on a stop
         rest = h - hi
         if rest <= 1e-15 * h:
             return q_hi, v_hi, events
@@ -150,7 +154,7 @@ class PinocchioPlant:
         stop and pushed into it held there by their internal stop torque (see ``_joint_stops``)."""
         self.n_aba += 1
         a = pin.aba(self.model, self.data, q, v, tau).copy()
-        if self._stops:
+        if self._on_stop:
             theta, theta_dot, alpha = q[7:], v[6:], a[6:]
             resting = (((theta >= self._upper) & (theta_dot >= 0.0) & (alpha > 0.0))
                        | ((theta <= self._lower) & (theta_dot <= 0.0) & (alpha < 0.0)))
