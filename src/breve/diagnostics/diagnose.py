@@ -17,8 +17,10 @@ Provenance: the rebuilt ``sigma_min(Gamma)`` against the logged ``s_min_G``.
 Verdict:
 - ``discretisation artefact``: the motion alternates (the signal's dominant lag-1 < -0.5, or the
   signal is rough, lag-1 < 0.5, and its jumps' dominant lag-1 < -0.5) while ``dt * mu_max > 2``
-  under an integrator with explicit damping and the map's dominant eigenvalue is real and below
-  -1: a Nyquist limit cycle of the integrator, not of the robot;
+  under an explicit damping law and the map's dominant eigenvalue is real and below -1: a
+  period-2 of the damping sampled at the control period (the verdict's name predates the truth
+  plant: on the multibody plant under a zero-order hold the same law ripples the same way, so
+  it is the law at its rate, not the simulation);
 - ``continuous-time oscillation``: the signal is rough at the step scale (lag-1 < 0.5) but the
   discrete map is stable (|eigenvalue| < 1, or damping implicit): the motion is the closed
   loop's own (or forced), and a smaller step will not remove it;
@@ -218,13 +220,16 @@ def classify(lag: float, th: StepTheory, implicit: bool, integrator: str,
     rough = lag < SMOOTH_LAG1
     period2 = period2_detected(lag, jump_lag)
     shown = f"lag-1 {lag:+.2f}" + (f", per-step jumps {jump_lag:+.2f}" if jump_lag is not None else "")
-    fix = f"Remove it with imex_euler, or a step below dt* = {th.critical_dt:.4f} s."
+    fix = (f"Remove it with a control period below dt* = {th.critical_dt:.4f} s, or with "
+           "controller.damping: implicit (stable at any dt, but it flies a lower effective damping).")
     if period2 and period2_map:
         return VERDICTS[0], (
             f"the motion alternates every step ({shown}) and dt * mu_max = {th.dt_mu_max:.2f} > 2 under "
             f"{integrator}, whose damping is explicit: the discrete map's dominant eigenvalue "
             f"{ev.real:+.2f} is real and below -1, a growing period-2 that the actuator limits bound "
-            f"into a limit cycle. The continuous-time loop is stable (every damping rate is positive). {fix}"
+            f"into a limit cycle. Under a zero-order hold the sampled damping gives v+ = (1 - dt mu) v "
+            f"per mode on the true robot too (the multibody plant reproduces it): it is the law at its "
+            f"control rate, not the simulation; only the continuous-time law is stable. {fix}"
         )
     if rough and period2_map:
         return VERDICTS[0], (
