@@ -69,17 +69,23 @@ def test_manifest_records_controller_and_plant(tmp_path):
     assert np.all(np.diff([x["mu"] for x in c["effective_damping"]]) <= 0)
 
 
-@pytest.mark.parametrize("plant", ["multibody", "reduced"])
-def test_reference_gains_with_sampled_damping_diverge(tmp_path, plant):
+@pytest.mark.parametrize(("plant", "measured"), [("multibody", 0.27), ("reduced", 0.27)])
+def test_reference_gains_with_sampled_damping_diverge(tmp_path, plant, measured):
     """The reference mission's gains under the explicit (sampled) law: the camera-rotation mode
-    has dt mu = 33.5, so the run diverges within a second on either plant (measured: 0.36 s
-    multibody, 0.51 s reduced)."""
+    has dt mu = 33.5 (multiplier -32.5 per period), so a round-off seed grows to a joint rate
+    above 1 rad/s within half a second on either plant, and the run ends diverged (the
+    actuator limits only bound the wild motion for a while: on the multibody plant M_breve
+    loses definiteness at 1.14 s)."""
     with pytest.warns(StabilityWarning):
         res = breve.run(SPECS / "inspection.yaml", out=tmp_path / plant,
                         overrides=short(5) + ["inspection.enabled=false", "controller.damping=explicit",
                                               f"plant.model={plant}"])
     assert res.status == "diverged"
-    assert res.outcome.t_end < 1.0, res.outcome.t_end
+    reader = open_run(res.run_dir)
+    fast = np.abs(reader.signal("v")[:, 6:]).max(axis=1) > 1.0
+    assert fast.any()
+    t_fast = float(reader.signal("t")[np.argmax(fast)])
+    within(f"{plant}: time to a joint rate above 1 rad/s [s]", t_fast, 0.5, measured=measured)
 
 
 def test_commands_are_clipped_to_their_actuators_and_flagged(mission):
