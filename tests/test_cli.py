@@ -60,3 +60,19 @@ def test_check_validates_without_running_and_round_trips(tmp_path, capsys):
     assert "# ok: legacy_explicit" in out.err
     assert main(["check", str(spec), "-q", "--set", "guidance.camera.standoff=3.0"]) == 2
     assert "guidance.camera.standoff" in capsys.readouterr().err
+
+
+def test_breve_warnings_are_one_line_without_a_source_line(tmp_path):
+    """A deprecated key and the dt * mu_max warning reach the user as `warning: ...` lines: the
+    message, not the place in breve that raised it."""
+    from pathlib import Path
+
+    spec = Path(__file__).resolve().parents[1] / "specs" / "legacy_truth.yaml"
+    proc = subprocess.run([sys.executable, "-m", "breve.cli", "run", str(spec), "--no-progress",
+                           "--out", str(tmp_path / "r"), "--set", "simulation.dt=0.03",
+                           "--set", "simulation.duration=1", "--set", "inspection.enabled=false"],
+                          capture_output=True, text=True, check=True)
+    lines = proc.stderr.splitlines()
+    assert "warning: --set: 'simulation.dt' is deprecated; write 'controller.dt' instead" in lines
+    assert any(line.startswith("warning: dt * mu_max = 3.86 > 2") for line in lines), proc.stderr
+    assert ".py:" not in proc.stderr, proc.stderr

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -424,8 +425,23 @@ def _root(
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""
 
 
+_python_showwarning = warnings.showwarning
+
+
+def _user_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """breve's own warnings as one ``warning: ...`` line on stderr (no source line: the user
+    needs the message, not where in breve it was raised); others as Python prints them."""
+    if category.__module__.startswith("breve."):
+        typer.echo(f"warning: {message}", err=True)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad input or usage)."""
+    global _python_showwarning
+    _python_showwarning = warnings.showwarning
+    warnings.showwarning = _user_warning
     try:
         app(args=argv, prog_name="breve")
     except BreveError as exc:
@@ -433,6 +449,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except SystemExit as exc:  # typer/click end every run with SystemExit(code)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    finally:
+        warnings.showwarning = _python_showwarning
     return 0
 
 
