@@ -234,12 +234,13 @@ def diagnose_command(run_dir: str, window: str | None = None, signal: str = "v_b
 @app.command("diagnose")
 def diagnose_cmd(
     run_dir: str = typer.Argument(..., help="A run directory written by `breve run`."),
-    window: str = typer.Option(None, "--window", help="Time window T0:T1 [s] (default: the scored window)."),
+    window: str = typer.Option(None, "--window", help="Time window T0:T1 [s] inside the run, either side may be "
+                               "empty (default: the later half of the scored window)."),
     signal: str = typer.Option("v_breve", "--signal", help="Signal to analyse: v_breve or omega_b."),
     as_json: bool = typer.Option(False, "--json", help="Print the diagnosis as JSON."),
     causal: bool = typer.Option(False, "--causal", help="Also rerun below dt* and with imex_euler and compare."),
 ) -> None:
-    """Diagnose a run: is its ripple a discretisation artefact? (the seed's four lines of evidence)"""
+    """Diagnose a run's ripple: the sampled law at its rate, the plant's integration, or none? (the seed's evidence)"""
     code = diagnose_command(run_dir, window, signal, as_json, causal)
     if code:
         raise typer.Exit(code)

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from breve.diagnostics.diagnose import period2_detected
+from breve.diagnostics.signals import MIN_WINDOW_SAMPLES, jump_directions
 from breve.diagnostics.signals import direction_evidence
 import pyarrow as pa
 import pyarrow.csv as pacsv
@@ -62,15 +62,16 @@ def ripple_verdict(run_dir: Path | str, window: tuple[float, float] | None = Non
 
     Over the window (default: the last 40 % of the logged steps; else ``(t_start, t_end)`` [s],
     end exclusive) it applies the diagnostics' data-side detector
-    (:func:`breve.diagnostics.period2_detected`): the lag-1 correlation coefficient of the
-    dominant SVD direction of the signal and of its per-step jumps. It needs only the log (no
-    spec or model), so it also reads synthetic runs; ``breve diagnose`` adds the theory.
+    (:func:`breve.diagnostics.jump_directions`): a period-2 when any SVD direction of the
+    per-step jumps alternates at the ripple's amplitude and persistence; ``lag1`` is the
+    signal's dominant direction's, ``jump_lag1`` the largest jump direction's. It needs only the
+    log (no spec or model), so it also reads synthetic runs; ``breve diagnose`` adds the theory.
 
     Returns:
         ``{"lag1": float | nan, "jump_lag1": float (when computed), "verdict": "period-2" |
         "smooth" | "n/a", "dt_mu_max_peak": float | None, "n_window": int,
         "t_window": [t_first, t_last] | None}``; ``n/a`` when the window holds fewer than 4
-        steps or no variation.
+        steps (``MIN_WINDOW_SAMPLES``) or no variation.
     """
     reader = open_run(run_dir)
     names = set(reader.signals())
@@ -88,14 +89,13 @@ def ripple_verdict(run_dir: Path | str, window: tuple[float, float] | None = Non
     out["n_window"] = int(len(X))
     if len(X):
         out["t_window"] = [float(t[mask][0]), float(t[mask][-1])]
-    if len(X) < 4 or not np.any(X - X.mean(axis=0)):
+    if len(X) < MIN_WINDOW_SAMPLES or not np.any(X - X.mean(axis=0)):
         return out
-    # The diagnostics' own detector (signal and per-step jumps), so campaign tables and
+    # The diagnostics' own detector (every jump direction), so campaign tables and
     # `breve diagnose` never disagree on the data.
-    lag1 = direction_evidence(X).dominant_lag1
-    jump_lag1 = direction_evidence(np.diff(X, axis=0)).dominant_lag1
-    out["lag1"], out["jump_lag1"] = lag1, jump_lag1
-    out["verdict"] = "period-2" if period2_detected(lag1, jump_lag1) else "smooth"
+    directions = jump_directions(X)
+    out["lag1"], out["jump_lag1"] = direction_evidence(X).dominant_lag1, directions[0].lag1
+    out["verdict"] = "period-2" if any(d.ripples for d in directions) else "smooth"
     return out
 
 

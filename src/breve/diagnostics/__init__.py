@@ -2,7 +2,15 @@
 
 from breve.diagnostics.causal import CausalResult, causal, causal_step
 from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, classify, diagnose, parse_window, period2_detected
-from breve.diagnostics.signals import DirectionEvidence, JumpStats, direction_evidence, jump_stats, lag1
+from breve.diagnostics.signals import (
+    DirectionEvidence,
+    JumpDirection,
+    JumpStats,
+    direction_evidence,
+    jump_directions,
+    jump_stats,
+    lag1,
+)
 from breve.diagnostics.theory import (
     MapEigen,
     StepTheory,
@@ -22,12 +30,14 @@ __all__ = [
     "Diagnosis",
     "DiagnosisError",
     "DirectionEvidence",
+    "JumpDirection",
     "JumpStats",
     "MapEigen",
     "StepTheory",
     "diagnose",
     "direction_evidence",
     "dominant_eigen",
+    "jump_directions",
     "jump_stats",
     "lag1",
     "linear_stiffness",

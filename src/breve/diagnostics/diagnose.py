@@ -1,52 +1,71 @@
-"""The ripple doctor: the seed note's four lines of evidence, computed for any run directory.
+"""The ripple doctor: the seed note's lines of evidence, and a verdict for a sampled-data world.
 
-1. Data: SVD of the logged signal over a window and lag-1 correlation per direction (the seed's
-   form), and the same for its per-step jumps ``x_k - x_(k-1)`` (the period-2 detector of
-   RELIABILITY R6: differencing removes the slow guidance motion that, over a long window, can
-   out-weigh a ripple in the signal's own SVD, while a period-2 component survives doubled); the
-   ripple direction (dominant direction of the jumps) and where it sits among Gamma's singular
-   directions.
-2. Theory: at the window's step of largest logged ``dt * mu_max``, the rebuilt damping rates, the
-   critical step ``dt* = 2 / mu_max`` and the dominant eigenvalue of the 18x18 discrete map of
-   ``[x_tilde; e]`` for the run's integrator (and for ``imex_euler``).
-3. Mode alignment: ``|cos|`` between the map's dominant eigenvector (velocity part) and the
-   ripple direction.
-4. Per-step jump ``||v_k - v_(k-1)||``.
-Provenance: the rebuilt ``sigma_min(Gamma)`` against the logged ``s_min_G``.
+Evidence, computed for any run directory from its own spec and logged states:
 
-Verdict:
-- ``discretisation artefact``: the motion alternates (the signal's dominant lag-1 < -0.5, or the
-  signal is rough, lag-1 < 0.5, and its jumps' dominant lag-1 < -0.5) while ``dt * mu_max > 2``
-  under an explicit damping law and the map's dominant eigenvalue is real and below -1: a
-  period-2 of the damping sampled at the control period (the verdict's name predates the truth
-  plant: on the multibody plant under a zero-order hold the same law ripples the same way, so
-  it is the law at its rate, not the simulation);
-- ``continuous-time oscillation``: the signal is rough at the step scale (lag-1 < 0.5) but the
-  discrete map is stable (|eigenvalue| < 1, or damping implicit): the motion is the closed
-  loop's own (or forced), and a smaller step will not remove it;
-- ``no ripple``: the signal's dominant direction is smooth at the step scale (lag-1 >= 0.5);
-  alternating jumps far below the motion (a decaying ringing) are noted, not flagged.
+1. Data: the SVD directions of the logged signal over a window (lag-1 per direction, the seed's
+   form) and *every* SVD direction of its per-step jumps ``x_k - x_(k-1)``
+   (:func:`~breve.diagnostics.signals.jump_directions`). A direction ripples when its jumps
+   alternate (lag-1 < -0.8), at an amplitude well above a decaying ring's (jump RMS > 0.02 of
+   the signal's RMS) and persistently (in >= 70 % of ten sub-windows): sign alone is not
+   evidence. The thresholds and the cases they were measured on are in ``signals.py``.
+2. Theory: at the window's step of largest logged ``dt * mu_max``, the rebuilt damping rates,
+   ``dt* = 2 / mu_max`` and the dominant eigenvalue of the discrete map of ``[x_tilde; e]`` for
+   the run's damping law (and for the implicit law); which physical mode is the fastest (bus
+   rate, camera translation, camera rotation) and how its rate ranges over the run and over
+   sampled arm configurations (:mod:`breve.diagnostics.modes`).
+3. Mode alignment: ``|cos|`` between the map's dominant eigenvector (velocity part) and each
+   jump direction.
+4. Per-step jumps; provenance: the rebuilt ``sigma_min(Gamma)`` against the logged ``s_min_G``.
+
+Verdicts (``verdict.kind`` in the JSON, stable strings):
+
+- ``sampled-data instability``: a direction ripples while the law samples its damping
+  explicitly past its limit at the control rate (``dt mu_max > 2``, the map's dominant
+  eigenvalue real and below -1). Under a zero-order hold the sampled damping gives exactly
+  ``v+ = (1 - dt mu) v`` per mode on the true robot: this law at this rate ripples on hardware.
+  The reason gives the remedies with numbers: the control period that is stable, the damping
+  that is stable at this rate, and what the implicit law would effectively fly.
+- ``plant integration artefact``: a direction ripples while the law is stable at its rate: the
+  controller is not the cause, the plant's integration is suspect (``--causal`` halves the plant
+  step, which settles it); on the reduced plant, where the two steps are one, the reason names
+  the experiment that separates them.
+- ``decaying ring``: the jumps alternate below the ripple's amplitude or persistence under an
+  explicit law with ``1 < dt mu_max < 2`` (multiplier ``1 - dt mu`` in (-1, 0)).
+- ``continuous-time oscillation``: the signal is rough at the step scale (dominant lag-1 < 0.5)
+  without alternation: the closed loop's own motion or its inputs (noise channels).
+- ``no ripple``: smooth at the step scale.
+- ``diverged``: the run diverged; the field and step, and what the theory says about why.
+
+The run's state (complete, incomplete, diverged, failed) is named in the text and the JSON.
 
 JSON form (:meth:`Diagnosis.to_json`, keys stable)::
 
-    {"run_dir", "signal", "integrator", "dt",
-     "window": {"t0", "t1", "n_steps"},
+    {"run_dir", "status", "signal", "integrator", "damping", "dt", "plant",
+     "window": {"t0", "t1", "n_steps", "default"},
      "data": {"singular_values": [...], "lag1": [...], "std": [...], "dominant_lag1",
               "dominant_direction": [...],
               "jumps": {"singular_values": [...], "lag1": [...], "dominant_lag1",
                         "dominant_direction": [...]},
               "gamma_direction": {"index", "singular_value", "abs_cos"}},
+     "directions": [{"index", "direction", "lag1", "jump_rms", "amplitude", "persistence",
+                     "share", "ripples", "alignment"}, ...],
      "theory": {"step", "t", "s_min_G", "gamma", "mu": [...], "mu_max", "dt_mu_max",
                 "critical_dt", "map": {"re", "im", "abs", "real"}, "map_imex": {...}},
+     "mode": {"fastest": {"mu", "name", "shares", "gain"}, "over_run": {...},
+              "over_configurations": {...}, "lever"},
+     "remedies": null | {"critical_dt", "control_dt", "gain", "gain_now", "gain_stable",
+                         "implicit_ratio", "implicit_rate"},
      "mode_alignment",
      "jump": {"mean", "median", "p99", "max"},
      "provenance": {"n_checked", "max_abs_diff_s_min_G"},
+     "divergence": null | {...},
      "verdict": {"kind", "reason"}}
 """
 
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,109 +73,73 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from breve.diagnostics.signals import DirectionEvidence, JumpStats, direction_evidence, jump_stats
+from breve.control.digital import damping_law
+from breve.diagnostics import modes as _modes
+from breve.diagnostics.signals import (
+    MIN_WINDOW_SAMPLES,
+    DirectionEvidence,
+    JumpDirection,
+    JumpStats,
+    direction_evidence,
+    jump_directions,
+    jump_stats,
+)
 from breve.diagnostics.theory import StepTheory, theory_at
 from breve.dynamics import circumcentroidal
 from breve.errors import BreveError
-from breve.control.digital import damping_law
 from breve.model import load_robot
 from breve.runlog import open_run
 from breve.spec import load_spec
 
 SIGNALS = ("v_breve", "omega_b")
-VERDICTS = ("discretisation artefact", "continuous-time oscillation", "no ripple")
+#: The verdict kinds (``verdict.kind`` in the JSON).
+VERDICTS = ("sampled-data instability", "plant integration artefact", "decaying ring",
+            "continuous-time oscillation", "no ripple", "diverged")
 PERIOD2_LAG1 = -0.5
 SMOOTH_LAG1 = 0.5
+#: Logged states the theory is rebuilt at for a mode's rate range over a run, and arm
+#: configurations sampled for its range over the workspace.
+RUN_STATES = 40
+CONFIGURATIONS = 200
 
 
 class DiagnosisError(BreveError):
-    """A run cannot be diagnosed (no data in the window, unknown signal, unreadable run)."""
+    """A run cannot be diagnosed (window outside the run or too short, unknown signal, unreadable run)."""
 
 
 @dataclass(frozen=True)
-class Diagnosis:
-    """Everything ``breve diagnose`` prints; see the module docstring for the JSON form."""
+class Remedies:
+    """Numbers for a sampled-data instability (see :func:`remedies_for`).
 
-    run_dir: Path
-    signal: str
-    integrator: str
-    dt: float
-    window: tuple[float, float, int]
-    data: DirectionEvidence
-    jumps: DirectionEvidence
-    gamma_direction: dict
-    theory: StepTheory
-    mode_alignment: float
-    jump: JumpStats
-    provenance: dict
-    verdict: str
-    reason: str
+    Attributes:
+        critical_dt: ``2 / mu_max`` [s]: explicit damping is stable at a shorter period.
+        control_dt: a round control period below it [s].
+        gain, gain_now, gain_stable: the spec key of the fastest mode's damping gain, its value,
+            and the value below which the mode is stable at this period (``gain_now * 2 / (dt mu)``;
+            exact for a pure mode, approximate for a mixed one).
+        implicit_ratio, implicit_rate: what ``controller.damping: implicit`` flies in that mode:
+            ``1 / (1 + dt mu)`` of its rate, i.e. ``mu / (1 + dt mu)`` [1/s].
+    """
 
-    def to_json(self) -> dict:
-        th = self.theory
-        return {
-            "run_dir": str(self.run_dir),
-            "signal": self.signal,
-            "integrator": self.integrator,
-            "dt": self.dt,
-            "window": {"t0": self.window[0], "t1": self.window[1], "n_steps": self.window[2]},
-            "data": {
-                "singular_values": self.data.singular_values.tolist(),
-                "lag1": self.data.lag1.tolist(),
-                "std": self.data.std.tolist(),
-                "dominant_lag1": self.data.dominant_lag1,
-                "dominant_direction": self.data.dominant_direction.tolist(),
-                "jumps": {
-                    "singular_values": self.jumps.singular_values.tolist(),
-                    "lag1": self.jumps.lag1.tolist(),
-                    "dominant_lag1": self.jumps.dominant_lag1,
-                    "dominant_direction": self.jumps.dominant_direction.tolist(),
-                },
-                "gamma_direction": self.gamma_direction,
-            },
-            "theory": {
-                "step": th.step, "t": th.t, "s_min_G": th.s_min_G, "gamma": th.gamma,
-                "mu": th.mu.tolist(), "mu_max": th.mu_max, "dt_mu_max": th.dt_mu_max,
-                "critical_dt": th.critical_dt, "map": th.map_run.as_dict(), "map_imex": th.map_imex.as_dict(),
-            },
-            "mode_alignment": self.mode_alignment,
-            "jump": self.jump.as_dict(),
-            "provenance": self.provenance,
-            "verdict": {"kind": self.verdict, "reason": self.reason},
-        }
+    critical_dt: float
+    control_dt: float
+    gain: str
+    gain_now: float | None
+    gain_stable: float | None
+    implicit_ratio: float
+    implicit_rate: float
 
-    def table(self) -> Table:
-        th = self.theory
-        t = Table(title=f"ripple evidence: {self.signal}, t in [{self.window[0]:.2f}, {self.window[1]:.2f}] s, "
-                        f"{self.integrator} at dt {self.dt:g} s")
-        t.add_column("evidence")
-        t.add_column("value", justify="right")
-        t.add_column("reads")
-        for label, lag in (("1. data: dominant-direction lag-1", self.data.dominant_lag1),
-                           ("   per-step jumps: dominant-direction lag-1", self.jumps.dominant_lag1)):
-            t.add_row(label, f"{lag:+.3f}",
-                      "period-2" if lag < PERIOD2_LAG1 else ("smooth" if lag >= SMOOTH_LAG1 else "rough"))
-        t.add_row("   ripple direction in Gamma's terms (sigma)", f"{self.gamma_direction['singular_value']:.4g}",
-                  f"|cos| {self.gamma_direction['abs_cos']:.2f} with Gamma direction {self.gamma_direction['index']}")
-        t.add_row("2. theory: dt * mu_max", f"{th.dt_mu_max:.3f}", "> 2: explicit damping unstable" if th.dt_mu_max > 2 else "< 2")
-        ev = th.map_run.value
-        t.add_row("   18x18 map dominant eigenvalue", _fmt_complex(ev),
-                  "real < -1: growing period-2" if th.map_run.is_real and ev.real < -1 else f"|.| = {abs(ev):.3f}")
-        t.add_row("   same, imex_euler", _fmt_complex(th.map_imex.value), f"|.| = {abs(th.map_imex.value):.3f}")
-        t.add_row("3. mode alignment |cos|", f"{self.mode_alignment:.3f}", "theory and data agree" if self.mode_alignment > 0.8 else "")
-        t.add_row("4. per-step jump (mean / p99)", f"{self.jump.mean:.4g} / {self.jump.p99:.4g}", "")
-        t.add_row("provenance: |s_min_G rebuilt - logged|", f"{self.provenance['max_abs_diff_s_min_G']:.1e}",
-                  f"over {self.provenance['n_checked']} steps")
-        t.add_row("critical step dt* = 2 / mu_max", f"{th.critical_dt:.5f} s", f"at t = {th.t:.2f} s (mu_max {th.mu_max:.1f} 1/s)")
-        t.add_row("verdict", self.verdict, "")
-        return t
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
 
-    def render(self, width: int = 110) -> str:
-        buf = io.StringIO()
-        console = Console(file=buf, width=width, record=False, force_terminal=False)
-        console.print(self.table())
-        console.print(f"verdict: {self.verdict}: {self.reason}")
-        return buf.getvalue()
+    def text(self) -> str:
+        gain = ""
+        if self.gain_now is not None:
+            gain = f"; or {self.gain} below about {self.gain_stable:.3g} (now {self.gain_now:g}) at this period"
+        return (f"Remedies: a control period below dt* = {self.critical_dt:.4g} s (controller.dt = "
+                f"{self.control_dt:g}, {1 / self.control_dt:.0f} Hz){gain}; or controller.damping: implicit, "
+                f"stable at any period but flying this mode at {self.implicit_ratio:.3g}x its damping "
+                f"({self.implicit_rate:.1f} 1/s), its stiffness and feed-forward scaled alike.")
 
 
 def _fmt_complex(z: complex) -> str:
@@ -199,76 +182,286 @@ def period2_detected(lag: float, jump_lag: float | None = None) -> bool:
     return lag < PERIOD2_LAG1 or (lag < SMOOTH_LAG1 and jump_lag is not None and jump_lag < PERIOD2_LAG1)
 
 
-def classify(lag: float, th: StepTheory, implicit: bool, integrator: str,
-             jump_lag: float | None = None) -> tuple[str, str]:
-    """(verdict, reason) from the data's lag-1 and the theory (see the module docstring).
 
-    Args:
-        lag: lag-1 of the signal's dominant direction (the seed's detector).
-        th: the rebuilt theory at the window's stiffest step.
-        implicit: whether the run's integrator treats the damping implicitly.
-        integrator: its name, for the message.
-        jump_lag: lag-1 of the per-step jumps' dominant direction. It decides only when the
-            signal itself is rough (lag < 0.5): there a period-2 in the jumps is a ripple mixed
-            with slow motion. When the signal is smooth, alternating jumps are a ringing far
-            below the motion (explicit Euler at 1 < dt mu < 2 rings with rho = 1 - dt mu), not
-            a ripple.
-    """
-    ev = th.map_run.value
-    unstable_map = abs(ev) > 1.0
-    period2_map = th.dt_mu_max > 2.0 and not implicit and th.map_run.is_real and ev.real < -1.0
-    rough = lag < SMOOTH_LAG1
-    period2 = period2_detected(lag, jump_lag)
-    shown = f"lag-1 {lag:+.2f}" + (f", per-step jumps {jump_lag:+.2f}" if jump_lag is not None else "")
-    fix = (f"Remove it with a control period below dt* = {th.critical_dt:.4f} s, or with "
-           "controller.damping: implicit (stable at any dt, but it flies a lower effective damping).")
-    if period2 and period2_map:
-        return VERDICTS[0], (
-            f"the motion alternates every step ({shown}) and dt * mu_max = {th.dt_mu_max:.2f} > 2 under "
-            f"{integrator}, whose damping is explicit: the discrete map's dominant eigenvalue "
-            f"{ev.real:+.2f} is real and below -1, a growing period-2 that the actuator limits bound "
-            f"into a limit cycle. Under a zero-order hold the sampled damping gives v+ = (1 - dt mu) v "
-            f"per mode on the true robot too (the multibody plant reproduces it): it is the law at its "
-            f"control rate, not the simulation; only the continuous-time law is stable. {fix}"
-        )
-    if rough and period2_map:
-        return VERDICTS[0], (
-            f"the discrete map of {integrator} at dt * mu_max = {th.dt_mu_max:.2f} > 2 has the real "
-            f"eigenvalue {ev.real:+.2f} < -1 (a growing period-2) and the data are rough ({shown}) "
-            f"without a clean period-2: other motion shares the window. The theory is decisive; "
-            f"narrow --window to where the ripple is developed to see the data say so too. {fix}"
-        )
-    if rough:
-        why = "damping is implicit" if implicit else f"dt * mu_max = {th.dt_mu_max:.2f}"
-        return VERDICTS[1], (
-            f"the motion is rough at the step scale ({shown}) but the discretisation does not explain "
-            f"it ({why}; map |eigenvalue| {abs(ev):.3f}{', unstable' if unstable_map else ' < 1'}): "
-            "look at the closed loop or its inputs."
-        )
-    note = ""
-    if jump_lag is not None and jump_lag < PERIOD2_LAG1:
-        note = (f" The per-step jumps alternate ({jump_lag:+.2f}) at an amplitude far below the motion: "
-                f"a decaying ringing (rho = 1 - dt mu < 0 for 1 < dt mu < 2), not a ripple.")
-    return VERDICTS[2], (
-        f"the dominant direction is smooth at the step scale ({shown}); "
-        f"dt * mu_max = {th.dt_mu_max:.2f}{' (damping implicit)' if implicit else ''}.{note}"
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Everything ``breve diagnose`` prints; see the module docstring for the JSON form."""
+
+    run_dir: Path
+    status: str
+    signal: str
+    integrator: str
+    damping: str
+    dt: float
+    plant: dict
+    window: tuple[float, float, int]
+    default_window: bool
+    data: DirectionEvidence
+    jumps: DirectionEvidence
+    directions: list[JumpDirection]
+    alignments: list[float]
+    gamma_direction: dict
+    theory: StepTheory
+    mode: dict
+    remedies: Remedies | None
+    mode_alignment: float
+    jump: JumpStats
+    provenance: dict
+    divergence: dict | None
+    verdict: str
+    reason: str
+
+    @property
+    def ripples(self) -> list[JumpDirection]:
+        """The jump directions that ripple (alternating, large, persistent)."""
+        return [d for d in self.directions if d.ripples]
+
+    def to_json(self) -> dict:
+        th = self.theory
+        return {
+            "run_dir": str(self.run_dir),
+            "status": self.status,
+            "signal": self.signal,
+            "integrator": self.integrator,
+            "damping": self.damping,
+            "dt": self.dt,
+            "plant": self.plant,
+            "window": {"t0": self.window[0], "t1": self.window[1], "n_steps": self.window[2],
+                       "default": self.default_window},
+            "data": {
+                "singular_values": self.data.singular_values.tolist(),
+                "lag1": self.data.lag1.tolist(),
+                "std": self.data.std.tolist(),
+                "dominant_lag1": self.data.dominant_lag1,
+                "dominant_direction": self.data.dominant_direction.tolist(),
+                "jumps": {
+                    "singular_values": self.jumps.singular_values.tolist(),
+                    "lag1": self.jumps.lag1.tolist(),
+                    "dominant_lag1": self.jumps.dominant_lag1,
+                    "dominant_direction": self.jumps.dominant_direction.tolist(),
+                },
+                "gamma_direction": self.gamma_direction,
+            },
+            "directions": [d.as_dict() | {"alignment": a} for d, a in zip(self.directions, self.alignments)],
+            "theory": {
+                "step": th.step, "t": th.t, "s_min_G": th.s_min_G, "gamma": th.gamma,
+                "mu": th.mu.tolist(), "mu_max": th.mu_max, "dt_mu_max": th.dt_mu_max,
+                "critical_dt": th.critical_dt, "map": th.map_run.as_dict(), "map_imex": th.map_imex.as_dict(),
+            },
+            "mode": self.mode,
+            "remedies": self.remedies.as_dict() if self.remedies else None,
+            "mode_alignment": self.mode_alignment,
+            "jump": self.jump.as_dict(),
+            "provenance": self.provenance,
+            "divergence": self.divergence,
+            "verdict": {"kind": self.verdict, "reason": self.reason},
+        }
+
+    def table(self) -> Table:
+        th = self.theory
+        plant = self.plant.get("model", "?") + (f" {self.plant['backend']}" if self.plant.get("backend") else "")
+        t = Table(title=f"ripple evidence: {self.signal}, t in [{self.window[0]:.2f}, {self.window[1]:.2f}] s "
+                        f"({self.window[2]} steps), {self.damping} damping at dt {self.dt:g} s, {plant} plant, "
+                        f"run {self.status}")
+        t.add_column("evidence")
+        t.add_column("value", justify="right")
+        t.add_column("reads")
+        lag = self.data.dominant_lag1
+        t.add_row("1. data: signal's dominant-direction lag-1", f"{lag:+.3f}",
+                  "alternates" if lag < PERIOD2_LAG1 else ("smooth" if lag >= SMOOTH_LAG1 else "rough"))
+        for d, a in zip(self.directions, self.alignments):
+            if d.index > 2 and not d.ripples:
+                continue
+            t.add_row(f"   jump direction {d.index}: lag-1 / amplitude / persistence",
+                      f"{d.lag1:+.3f} / {d.amplitude:.3g} / {d.persistence:.1f}",
+                      ("RIPPLE" if d.ripples else ("alternates, weakly" if d.lag1 < PERIOD2_LAG1 else ""))
+                      + f" (share {d.share:.2f}, |cos| with the map's mode {a:.2f})")
+        t.add_row("   ripple direction in Gamma's terms (sigma)", f"{self.gamma_direction['singular_value']:.4g}",
+                  f"|cos| {self.gamma_direction['abs_cos']:.2f} with Gamma direction {self.gamma_direction['index']}")
+        t.add_row("2. theory: dt * mu_max", f"{th.dt_mu_max:.3f}",
+                  "> 2: explicit damping unstable" if th.dt_mu_max > 2 else ("> 1: explicit rings" if th.dt_mu_max > 1 else "< 1"))
+        ev = th.map_run.value
+        t.add_row(f"   discrete map dominant eigenvalue ({self.integrator})", _fmt_complex(ev),
+                  "real < -1: growing period-2" if th.map_run.is_real and ev.real < -1 else f"|.| = {abs(ev):.3f}")
+        t.add_row("   same, implicit damping", _fmt_complex(th.map_imex.value), f"|.| = {abs(th.map_imex.value):.3f}")
+        fast = self.mode.get("fastest", {})
+        over_run, over_cfg = self.mode.get("over_run", {}), self.mode.get("over_configurations", {})
+        t.add_row("   fastest damping mode", f"{fast.get('mu', float('nan')):.1f} 1/s", fast.get("name", ""))
+        if over_run:
+            t.add_row("   its rate over the run / over configurations",
+                      f"{over_run['min']:.1f}-{over_run['max']:.1f} / {over_cfg.get('min', float('nan')):.1f}-"
+                      f"{over_cfg.get('max', float('nan')):.1f}", self.mode.get("lever", ""))
+        t.add_row("3. mode alignment |cos|", f"{self.mode_alignment:.3f}",
+                  "theory and data agree" if self.mode_alignment > 0.8 else "")
+        t.add_row("4. per-step jump (mean / p99)", f"{self.jump.mean:.4g} / {self.jump.p99:.4g}", "")
+        t.add_row("provenance: |s_min_G rebuilt - logged|", f"{self.provenance['max_abs_diff_s_min_G']:.1e}",
+                  f"over {self.provenance['n_checked']} steps")
+        t.add_row("critical period dt* = 2 / mu_max", f"{th.critical_dt:.5f} s", f"at t = {th.t:.2f} s (mu_max {th.mu_max:.1f} 1/s)")
+        t.add_row("verdict", self.verdict, "")
+        return t
+
+    def render(self, width: int = 120) -> str:
+        buf = io.StringIO()
+        console = Console(file=buf, width=width, record=False, force_terminal=False)
+        console.print(self.table())
+        console.print(f"verdict: {self.verdict}: {self.reason}", highlight=False)
+        return buf.getvalue()
+
+
+def remedies_for(th: StepTheory, dt: float, gain: str, gain_now: float | None) -> Remedies:
+    """The numbers of :class:`Remedies` for the fastest mode of ``th`` at control period ``dt``."""
+    from breve.diagnostics.causal import causal_step
+
+    mu = th.mu_max
+    factor = 2.0 / (dt * mu) if mu > 0 else math.inf
+    return Remedies(
+        critical_dt=th.critical_dt, control_dt=causal_step(th.critical_dt), gain=gain, gain_now=gain_now,
+        gain_stable=None if gain_now is None else gain_now * factor,
+        implicit_ratio=1.0 / (1.0 + dt * mu), implicit_rate=mu / (1.0 + dt * mu),
     )
 
 
+def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory, *, explicit: bool,
+             law: str = "", plant: str = "multibody", status: str = "complete", divergence: dict | None = None,
+             mode_name: str = "", remedies: Remedies | None = None) -> tuple[str, str]:
+    """(verdict kind, reason) from the evidence (see the module docstring).
+
+    Args:
+        directions: every jump direction of the window (:func:`jump_directions`).
+        signal_lag1: lag-1 of the signal's own dominant direction.
+        th: the rebuilt theory at the window's stiffest step.
+        explicit: the run's damping law samples its damping explicitly.
+        law: its name, for the text; plant: ``"multibody"`` or ``"reduced"``.
+        status: the run's state; divergence: the manifest's divergence record, if any.
+        mode_name: the fastest damping mode's physical name; remedies: their numbers.
+    """
+    ev = th.map_run.value
+    unstable_law = explicit and th.dt_mu_max > 2.0 and th.map_run.is_real and ev.real < -1.0
+    ringing_law = explicit and 1.0 < th.dt_mu_max <= 2.0
+    ripples = [d for d in directions if d.ripples]
+    mode = f"the {mode_name} mode" if mode_name else "the fastest damping mode"
+    rates = f"dt * mu_max = {th.dt_mu_max:.2f}"
+    fix = f" {remedies.text()}" if remedies else ""
+    if status == "diverged":
+        where = (divergence or {}).get("message", "no divergence record")
+        if unstable_law:
+            why = (f"The theory explains it: {mode} has {rates} > 2 under controller.damping: {law}, a "
+                   f"multiplier 1 - dt mu = {1 - th.dt_mu_max:+.2f} per period, a growing period-2 that "
+                   f"no actuator limit held.{fix}")
+        else:
+            why = (f"The sampled damping does not explain it ({rates}"
+                   f"{', damping implicit' if not explicit else ''}; map |eigenvalue| {abs(ev):.3f}): look at "
+                   "the inputs, the references and the plant.")
+        return "diverged", f"the run diverged ({where}). {why}"
+    if ripples:
+        r = ripples[0]
+        seen = (f"jump direction {r.index} alternates (lag-1 {r.lag1:+.3f}) at {r.amplitude:.2g} of the signal's "
+                f"RMS in {r.persistence:.0%} of the window")
+        if unstable_law:
+            reduced_note = ""
+            if plant == "reduced":
+                reduced_note = (" On the reduced plant the controller's step is also the robot's, so this run "
+                                "alone cannot tell the law from the simulation: --causal reruns it on the "
+                                "multibody plant, where a sampled law that ripples here ripples too.")
+            return "sampled-data instability", (
+                f"{seen}, and {mode} has {rates} > 2 under controller.damping: {law}: the discrete map's "
+                f"dominant eigenvalue {ev.real:+.2f} is real and below -1. Under a zero-order hold the "
+                f"sampled damping gives v+ = (1 - dt mu) v per mode on the true robot, so this law at "
+                f"this control rate ripples on hardware; only its continuous-time form is stable.{reduced_note}{fix}")
+        if plant == "reduced":
+            experiment = ("on the reduced plant the plant's step is the control step: rerun on the multibody "
+                          "plant (--causal, experiment (d)) to separate the two")
+        else:
+            experiment = "halving plant.dt with the controller unchanged (--causal, experiment (c)) settles it"
+        return "plant integration artefact", (
+            f"{seen}, but the law {law} is stable at its rate ({rates}"
+            f"{', damping implicit' if not explicit else ''}; map |eigenvalue| {abs(ev):.3f} < 1): the "
+            f"controller does not make this alternation; the plant's integration is suspect: {experiment}.")
+    alternating = [d for d in directions if d.lag1 < PERIOD2_LAG1]
+    if ringing_law and alternating:
+        d = alternating[0]
+        return "decaying ring", (
+            f"jump direction {d.index} alternates (lag-1 {d.lag1:+.3f}) but at {d.amplitude:.2g} of the "
+            f"signal's RMS and in {d.persistence:.0%} of the window, a ring, not a ripple: {mode} has "
+            f"{rates} in (1, 2) under controller.damping: {law}, a multiplier 1 - dt mu = {1 - th.dt_mu_max:+.2f} "
+            "in (-1, 0) that decays every period.")
+    if unstable_law:
+        return "no ripple", (
+            f"the window shows no ripple (signal lag-1 {signal_lag1:+.2f}), though {mode} has {rates} > 2 "
+            f"under controller.damping: {law} (map eigenvalue {ev.real:+.2f}): the mode is not excited in this "
+            "signal or window; try --signal v_breve or a later --window.")
+    if signal_lag1 < SMOOTH_LAG1:
+        return "continuous-time oscillation", (
+            f"the motion is rough at the step scale (signal lag-1 {signal_lag1:+.2f}) without alternation, "
+            f"and the sampled law is stable ({rates}{', damping implicit' if not explicit else ''}): the "
+            "closed loop's own motion or its inputs (noise channels, references); a shorter period will not remove it.")
+    note = ""
+    if alternating:
+        d = alternating[0]
+        note = (f" Jump direction {d.index} alternates weakly (lag-1 {d.lag1:+.2f}, {d.amplitude:.2g} of the "
+                "signal's RMS): noise or a ring far below the motion, not a ripple.")
+    return "no ripple", (f"the signal is smooth at the step scale (lag-1 {signal_lag1:+.2f}); {rates}"
+                         f"{' (damping implicit)' if not explicit else ''}.{note}")
+
+
+def _gain_value(spec, key: str) -> float | None:
+    """The scalar value of a gain key (None for a per-axis list that is not uniform)."""
+    node = spec
+    for part in key.split("."):
+        node = getattr(node, part)
+    if isinstance(node, list):
+        return float(node[0]) if len(set(node)) == 1 else None
+    return float(node)
+
+
+def _window(t: np.ndarray, window: tuple[float | None, float | None], window_start: float, run_dir: Path):
+    """(mask, default?) of the window; DiagnosisError naming the run's span on a bad one."""
+    span = f"the run spans [{t[0]:.6g}, {t[-1]:.6g}] s ({len(t)} steps)"
+    if len(t) < MIN_WINDOW_SAMPLES:
+        raise DiagnosisError(f"{run_dir}: only {len(t)} logged steps, fewer than the {MIN_WINDOW_SAMPLES} a "
+                             f"diagnosis needs ({span})")
+    if window == (None, None):
+        t1 = float(t[-1])
+        t0 = 0.5 * (min(window_start, t1) + t1)  # the later half of the scored window
+        mask = (t >= t0) & (t <= t1)
+        if mask.sum() < MIN_WINDOW_SAMPLES:  # a run shorter than the scored window: all of it
+            mask = np.ones(len(t), dtype=bool)
+        return mask, True
+    t0 = float(t[0]) if window[0] is None else float(window[0])
+    t1 = float(t[-1]) if window[1] is None else float(window[1])
+    if not t0 < t1:
+        raise DiagnosisError(f"--window {t0:g}:{t1:g} is empty or reversed (T0 must be below T1); {span}")
+    # A window may end at the run's duration: the last logged step starts one period before it.
+    eps = float(np.median(np.diff(t))) * (1 + 1e-9)
+    if t0 < t[0] - eps or t1 > t[-1] + eps:
+        raise DiagnosisError(f"--window {t0:g}:{t1:g} reaches outside the run: {span}")
+    mask = (t >= t0) & (t <= t1)
+    if mask.sum() < MIN_WINDOW_SAMPLES:
+        raise DiagnosisError(f"--window {t0:g}:{t1:g} holds {int(mask.sum())} steps, fewer than the "
+                             f"{MIN_WINDOW_SAMPLES} a diagnosis needs; {span}")
+    return mask, False
+
+
 def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (None, None),
-             signal: str = "v_breve", provenance_steps: int = 200) -> Diagnosis:
+             signal: str = "v_breve", provenance_steps: int = 200,
+             configurations: int = CONFIGURATIONS) -> Diagnosis:
     """Diagnose a run directory from its own resolved spec and logged states.
 
     Args:
         run_dir: a breve run directory (complete, diverged or incomplete).
-        window: (t0, t1) [s]; default the later half of the scored window (from the midpoint
-            of ``metrics.window_start`` and the last logged time, to the end): a ripple that
+        window: (t0, t1) [s], either may be None for the run's start or end; default (both None)
+            the later half of the scored window (from the midpoint of ``metrics.window_start``
+            and the last logged time to the end; all of a run shorter than that): a ripple that
             grows into a limit cycle is judged on its developed part, not its onset.
-        signal: ``"v_breve"`` (9-dim reduced velocity) or ``"omega_b"`` (bus rate).
+        signal: ``"v_breve"`` (reduced velocity) or ``"omega_b"`` (bus rate).
         provenance_steps: number of evenly spaced steps whose s_min_G is rebuilt and compared.
+        configurations: arm configurations sampled for the fastest mode's rate range.
 
     Raises:
-        DiagnosisError: unknown signal, empty window, or an unreadable run.
+        DiagnosisError: unknown signal; a window reversed, outside the run or with fewer than
+            :data:`~breve.diagnostics.signals.MIN_WINDOW_SAMPLES` steps (the message gives the
+            run's time span); an unreadable run.
     """
     if signal not in SIGNALS:
         raise DiagnosisError(f"--signal must be one of {', '.join(SIGNALS)}, got {signal!r}")
@@ -278,43 +471,64 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     robot = load_robot(spec.robot.model, bus_frame=spec.robot.bus_frame, ee_frame=spec.robot.ee_frame,
                        camera_frame=spec.robot.camera_frame)
     t = reader.signal("t")
-    if len(t) < 3:
-        raise DiagnosisError(f"{run_dir}: only {len(t)} logged steps; nothing to diagnose")
-    t1 = float(t[-1]) if window[1] is None else window[1]
-    t0 = 0.5 * (min(spec.metrics.window_start, t1) + t1) if window[0] is None else window[0]
-    mask = (t >= t0) & (t <= t1)
-    if mask.sum() < 3:
-        t0 = float(t[0])  # short runs: fall back to the whole log rather than fail
-        mask = t <= t1
-    if mask.sum() < 3:
-        raise DiagnosisError(f"{run_dir}: fewer than 3 logged steps in the window [{t0}, {t1}] s")
+    mask, default = _window(t, window, spec.metrics.window_start, run_dir)
     idx = np.flatnonzero(mask)
     X = reader.signal(signal)[mask]
     data = direction_evidence(X)
     jumps = direction_evidence(np.diff(X, axis=0))
+    directions = jump_directions(X)
 
     q, v = reader.signal("q"), reader.signal("v")
     k = int(idx[np.argmax(reader.signal("dt_mu_max")[mask])])
     th = theory_at(spec, robot, q[k], v[k], k, float(t[k]))
     dyn = circumcentroidal(robot, q[k], v[k])
-    gamma_dir = _gamma_direction(dyn, jumps.dominant_direction, signal)
-
     theory_dir = th.map_run.velocity_direction
     if signal == "omega_b":
         theory_dir = theory_dir[:3] / max(np.linalg.norm(theory_dir[:3]), 1e-300)
-    alignment = float(abs(theory_dir @ jumps.dominant_direction))
+    alignments = [float(abs(theory_dir @ d.direction)) for d in directions]
+    lead = next((d for d in directions if d.ripples), directions[0])
+    gamma_dir = _gamma_direction(dyn, lead.direction, signal)
+
+    law = damping_law(spec.controller)
+    fastest = _modes.mode_shapes(th.M_breve, th.D_breve)[0]
+    picks = np.unique(np.linspace(0, len(t) - 1, min(RUN_STATES, len(t))).astype(int))
+    over_run = _modes.rate_range(spec, robot, [(q[i], v[i]) for i in picks], fastest.name)
+    over_cfg = _modes.rate_range(spec, robot, _modes.sampled_configurations(robot, configurations), fastest.name)
+    if over_cfg.configuration_independent:
+        lever = (f"configuration-independent over {over_cfg.n} sampled configurations: its gain "
+                 f"({fastest.gain_key}) is the lever, not retuning near singularities")
+    else:
+        lever = (f"varies {over_cfg.hi / over_cfg.lo:.2f}x over {over_cfg.n} sampled configurations: the "
+                 "configuration matters (derating near singularities is a lever as well as the gain)")
+    mode = {"fastest": fastest.as_dict(), "over_run": over_run.as_dict(),
+            "over_configurations": over_cfg.as_dict(), "lever": lever}
+    explicit = not law.implicit_damping
+    remedies = (remedies_for(th, spec.controller.dt, fastest.gain_key, _gain_value(spec, fastest.gain_key))
+                if explicit and th.dt_mu_max > 2.0 else None)
 
     logged = reader.signal("s_min_G")
     check = np.unique(np.linspace(0, len(t) - 1, min(provenance_steps, len(t))).astype(int))
     diff = max(abs(circumcentroidal(robot, q[i], v[i]).s_min_G - float(logged[i])) for i in check)
 
-    integrator = damping_law(spec.controller)
-    verdict, reason = classify(data.dominant_lag1, th, integrator.implicit_damping, integrator.name,
-                               jump_lag=jumps.dominant_lag1)
+    status = reader.status
+    divergence = reader.manifest.get("error") if status == "diverged" else None
+    plant = dict(reader.manifest.get("plant") or {"model": spec.plant.model})
+    verdict, reason = classify(directions, data.dominant_lag1, th, explicit=explicit, law=spec.controller.damping,
+                               plant=plant.get("model", spec.plant.model), status=status, divergence=divergence,
+                               mode_name=fastest.name, remedies=remedies)
+    if status == "incomplete":
+        reason += (f" The run is incomplete (killed, interrupted or still running): {reader.n_steps} published "
+                   "steps were diagnosed.")
+    elif status == "failed":
+        reason += f" The run failed: {reader.n_steps} published steps were diagnosed."
+    if default and mask.all() and t[-1] < spec.metrics.window_start:
+        reason += " (The run ends before the scored window: the whole log was diagnosed.)"
     return Diagnosis(
-        run_dir=run_dir, signal=signal, integrator=integrator.name, dt=spec.controller.dt,
-        window=(float(t[idx[0]]), float(t[idx[-1]]), int(mask.sum())), data=data, jumps=jumps,
-        gamma_direction=gamma_dir, theory=th, mode_alignment=alignment, jump=jump_stats(X),
+        run_dir=run_dir, status=status, signal=signal, integrator=law.name, damping=spec.controller.damping,
+        dt=spec.controller.dt, plant=plant, window=(float(t[idx[0]]), float(t[idx[-1]]), int(mask.sum())),
+        default_window=default, data=data, jumps=jumps, directions=directions, alignments=alignments,
+        gamma_direction=gamma_dir, theory=th, mode=mode, remedies=remedies,
+        mode_alignment=alignments[lead.index], jump=jump_stats(X),
         provenance={"n_checked": int(len(check)), "max_abs_diff_s_min_G": float(diff)},
-        verdict=verdict, reason=reason,
+        divergence=divergence, verdict=verdict, reason=reason,
     )

@@ -61,11 +61,11 @@ CAPTIONS: dict[str, tuple[str, str]] = {
                      "Smallest singular values of Gamma (s_min_G) and of the arm Jacobian (s_min_J), with the "
                      "conditioning ramp gamma (right axis) and the ramp's thresholds on s_min_G."),
     "stability": ("Damping stability number",
-                  "dt * mu_max logged each step; explicit damping is unstable above 2 (shaded). Under an "
-                  "integrator with implicit damping (imex_euler) the limit does not apply."),
+                  "dt * mu_max logged each step; explicit damping is unstable above 2 (shaded). Under "
+                  "implicit damping (controller.damping: implicit) the limit does not apply."),
     "bus_rate": ("Bus rate over the diagnosis window",
                  "Bus rate omega_b [rad/s] over the diagnosis window, a zoom on its last steps, and the "
-                 "diagnosed signal projected on its dominant SVD direction: a discretisation artefact "
+                 "diagnosed signal projected on its dominant SVD direction: a period-2 ripple "
                  "alternates sign every step."),
     "lag1": ("Lag-1 per SVD direction",
              "Lag-1 correlation coefficient of the diagnosed signal projected on each SVD direction of the "
@@ -403,7 +403,8 @@ def _render_html(c: _Content, embed: bool) -> str:
         H.append(f"<p>{_e(c.diagnosis_title)}</p>")
         H.append(_html_table(("evidence", "value", "reads"), c.diagnosis_rows, num_cols=(1,), table_class="evidence"))
         v = c.diagnosis.verdict
-        vclass = {"discretisation artefact": "v-artefact", "no ripple": "v-none"}.get(v, "v-ct")
+        vclass = {"sampled-data instability": "v-artefact", "plant integration artefact": "v-artefact",
+                  "diverged": "v-artefact", "no ripple": "v-none"}.get(v, "v-ct")
         H.append(f'<div class="verdict {vclass}" data-verdict="{_e(v)}"><strong>Verdict: {_e(v)}</strong>: '
                  f"{_e(c.diagnosis.reason)}</div>")
 

@@ -85,3 +85,93 @@ def jump_stats(signal: np.ndarray) -> JumpStats:
         X = X[:, None]
     j = np.linalg.norm(np.diff(X, axis=0), axis=1)
     return JumpStats(float(j.mean()), float(np.median(j)), float(np.percentile(j, 99)), float(j.max()))
+
+
+#: A direction ripples when its per-step jumps alternate (lag-1 below this), at an amplitude and
+#: with a persistence a decaying ring or noise does not have. Measured over the later half of
+#: 150 s runs (jump directions of v_breve; lag-1 / jump RMS relative to the signal's RMS /
+#: fraction of 10 sub-windows alternating):
+#:   legacy explicit, dt 0.03 (reduced and multibody)   -0.996 / 1.87 / 1.0
+#:   ur5_box, bus D 36, wheels 0.1 N m (the ripple is the signal's 3rd direction)  -0.991 / 0.51 / 1.0
+#:   explicit at dt 0.01 (a ring, dt mu = 1.29)           -0.503 / 3.1e-3 / 0.0
+#:   reference mission with navigation and force noise    -0.390 / 0.30 / 0.0 (differenced white noise reads -0.5)
+#:   reference mission (implicit)                         +0.820 / 1.2e-3 / 0.0
+RIPPLE_LAG1 = -0.8
+#: ... its jump RMS relative to the signal's RMS (the ring above: 3.1e-3; the ripples >= 0.51).
+RIPPLE_AMPLITUDE = 0.02
+#: ... and the fraction of sub-windows in which it alternates (ripples 1.0; ring and noise 0.0).
+RIPPLE_PERSISTENCE = 0.7
+#: Sub-windows of the persistence test (each needs a few samples: fewer on short windows).
+RIPPLE_CHUNKS = 10
+#: Fewest samples a window may hold for the doctor to judge it.
+MIN_WINDOW_SAMPLES = 20
+
+
+@dataclass(frozen=True)
+class JumpDirection:
+    """One SVD direction of a window's per-step jumps ``x_k - x_(k-1)``.
+
+    Attributes:
+        index: its rank among the jump directions (0: the largest).
+        direction: (d,) unit vector in signal space.
+        lag1: lag-1 correlation coefficient of the jumps projected on it (-1: they alternate).
+        jump_rms: RMS of that projection (signal units per step).
+        amplitude: ``jump_rms`` over the RMS of the whole (mean-removed) signal.
+        persistence: fraction of the window's sub-windows in which the projection alternates
+            (its lag-1 there below :data:`RIPPLE_LAG1`).
+        share: the signal's RMS along the direction over the signal's RMS (how much of the
+            motion it carries).
+    """
+
+    index: int
+    direction: np.ndarray
+    lag1: float
+    jump_rms: float
+    amplitude: float
+    persistence: float
+    share: float
+
+    @property
+    def ripples(self) -> bool:
+        """Alternating, well above the ring level, and sustained over the window."""
+        return (self.lag1 < RIPPLE_LAG1 and self.amplitude > RIPPLE_AMPLITUDE
+                and self.persistence >= RIPPLE_PERSISTENCE)
+
+    def as_dict(self) -> dict:
+        return {"index": self.index, "direction": self.direction.tolist(), "lag1": self.lag1,
+                "jump_rms": self.jump_rms, "amplitude": self.amplitude, "persistence": self.persistence,
+                "share": self.share, "ripples": self.ripples}
+
+
+def jump_directions(signal: np.ndarray) -> list[JumpDirection]:
+    """Every SVD direction of the per-step jumps of a (n_steps, d) window, largest first.
+
+    Differencing removes the slow guidance motion (which over a long window can out-weigh a
+    ripple in the signal's own SVD) while a period-2 component survives doubled, so a ripple
+    outside the signal's dominant direction is still found.
+
+    Raises:
+        ValueError: fewer than :data:`MIN_WINDOW_SAMPLES` samples.
+    """
+    X = np.asarray(signal, dtype=float)
+    if X.ndim == 1:
+        X = X[:, None]
+    if X.shape[0] < MIN_WINDOW_SAMPLES:
+        raise ValueError(f"need at least {MIN_WINDOW_SAMPLES} samples in the window, got {X.shape[0]}")
+    Xc = X - X.mean(axis=0)
+    J = np.diff(X, axis=0)
+    Jc = J - J.mean(axis=0)
+    _, _, Vt = np.linalg.svd(Jc, full_matrices=False)
+    signal_rms = float(np.sqrt(np.mean(np.sum(Xc ** 2, axis=1))))
+    chunks = max(1, min(RIPPLE_CHUNKS, J.shape[0] // 5))
+    out = []
+    for i, u in enumerate(Vt):
+        p = Jc @ u
+        rms = float(np.sqrt(np.mean(p ** 2)))
+        persistence = float(np.mean([lag1(c) < RIPPLE_LAG1 for c in np.array_split(p, chunks)]))
+        out.append(JumpDirection(
+            index=i, direction=u, lag1=lag1(p), jump_rms=rms,
+            amplitude=rms / signal_rms if signal_rms > 0 else 0.0, persistence=persistence,
+            share=float(np.std(Xc @ u)) / signal_rms if signal_rms > 0 else 0.0,
+        ))
+    return out
