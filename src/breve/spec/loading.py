@@ -288,6 +288,18 @@ class _SpecDumper(yaml.SafeDumper):
 
 _SpecDumper.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, _FLOAT_FIRST)
 
+#: YAML line breaks beyond \n and \r: PyYAML writes them raw in plain and single-quoted scalars,
+#: where reading back folds them (``'\x85'`` comes back as a space); double quotes escape them.
+_YAML_BREAKS = frozenset("\x85\u2028\u2029")
+
+
+def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+    style = '"' if _YAML_BREAKS.intersection(value) else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+
+_SpecDumper.add_representer(str, _represent_str)
+
 
 def _parse_yaml(text: str, name: str) -> tuple[Any, _Marks, yaml.Node | None]:
     """Parse one YAML document; YAML errors become SpecError at PyYAML's line:col."""
