@@ -3,12 +3,14 @@
 The legacy forward-Euler step at dt = 0.03 s puts the bus damping mode (mu = D_b / I_bus =
 128.7 1/s) past explicit Euler's limit dt* = 2 / mu_max = 0.0155 s: the bus rate rings at the
 Nyquist frequency in a limit cycle the reaction-wheel limit bounds. The causal test reruns the
-same spec below dt* and with implicit damping; the lag-1 correlation of the ripple direction
-flips from about -1 to +1.
+same spec in the experiments that separate the causes: below dt* and with implicit damping the
+ripple is gone (its jumps along the ripple direction fall 2000x and 8000x), and on the multibody plant (the
+true robot under the held commands) it ripples just the same: a sampled-data instability of the
+law at its rate, not the seed's simulation.
 
 Run it in the project's environment (``make demo`` or ``make test`` sets up ``.venv``)::
 
-    .venv/bin/python examples/seed_ripple.py            # ~20 s: the mission, its diagnosis, the causal reruns
+    .venv/bin/python examples/seed_ripple.py            # ~30 s: the mission, its diagnosis, the causal reruns
     .venv/bin/python examples/seed_ripple.py --report   # also writes an HTML report of the legacy run
 """
 
@@ -43,10 +45,11 @@ def main() -> None:
     out = args.out or Path(tempfile.mkdtemp(prefix="breve-seed-ripple-"))
     res = run(out, report=args.report)
     print(res.original.render())
-    print(f"{'evidence':<16}{'original':>14}{'dt ' + format(res.dt_below, 'g'):>14}{'imex_euler':>14}")
-    for name, *cols in res.rows():
-        print(f"{name:<16}" + "".join(f"{c:>14}" for c in cols))
-    print("lag-1 flip:", "yes" if res.flipped else "no", f"(runs in {out})")
+    rows = res.rows()
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    for row in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(row[:5], widths)) + "  " + row[5])
+    print("conclusion:", res.conclusion, f"(runs in {out})")
 
 
 if __name__ == "__main__":

@@ -86,7 +86,7 @@ def test_every_figure_is_a_valid_png_referenced_from_both_pages(runs, reports):
 
 
 def test_pages_carry_the_verdict_the_scorecard_and_the_provenance(runs, reports):
-    for name, verdict in (("legacy", "discretisation artefact"), ("imex", "no ripple")):
+    for name, verdict in (("legacy", "sampled-data instability"), ("imex", "no ripple")):
         paths = reports[name]
         assert paths.verdict == verdict
         page, md = paths.html.read_text(), paths.markdown.read_text()
@@ -99,7 +99,7 @@ def test_pages_carry_the_verdict_the_scorecard_and_the_provenance(runs, reports)
             assert row["status"].upper() in page
         manifest = reader.manifest
         for text in (manifest["integrator"], manifest["spec_sha256"], manifest["provenance"]["numpy"],
-                     "dt * mu_max", "mode alignment", "critical step dt*"):
+                     "dt * mu_max", "mode alignment", "critical period dt*"):
             assert html.escape(text) in page and text.replace("*", "\\*") in md, (name, text)
         assert page.startswith("<!DOCTYPE html>") and "<style>" in page and 'rel="stylesheet"' not in page
 
@@ -156,7 +156,7 @@ def test_diverged_run_renders_with_its_divergence(tmp_path):
     page = paths.html.read_text()
     assert paths.html.parent == tmp_path / "div_report"
     assert 'data-run-status="diverged"' in page and html.escape(res.outcome.divergence.as_dict()["message"]) in page
-    assert paths.figures and paths.verdict is not None
+    assert paths.figures and paths.verdict == "diverged" and 'data-verdict="diverged"' in page
 
 
 def test_a_crash_leaves_no_complete_looking_report_and_a_rewrite_drops_stale_figures(runs, reports, monkeypatch,

@@ -211,20 +211,31 @@ def diagnose_command(run_dir: str, window: str | None = None, signal: str = "v_b
 
     win = diagnostics.parse_window(window)
     if causal:
-        res = diagnostics.causal(run_dir, win, signal)
         if as_json:
+            res = diagnostics.causal(run_dir, win, signal)
             typer.echo(json.dumps({"diagnosis": res.original.to_json(), "causal": res.to_json()}, indent=2))
             return EXIT_OK
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        columns = (TextColumn("[bold]causal rerun: {task.description}"), BarColumn(),
+                   TextColumn("{task.fields[count]}"), TimeElapsedColumn())
+        with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+            task = bar.add_task("diagnosing the run", total=None, count="")
+            res = diagnostics.causal(run_dir, win, signal, progress=lambda done, total, name: bar.update(
+                task, completed=done, total=total, description=name, count=f"{int(done)}/{total} reruns"))
         typer.echo(res.original.render())
-        t = Table(title=f"causal test: rerun below dt* (dt = {res.dt_below:g} s) and with imex_euler")
-        for col in ("evidence", f"original ({res.original.integrator}, dt {res.original.dt:g})",
-                    f"{res.below.integrator}, dt {res.dt_below:g}", f"imex_euler, dt {res.imex.dt:g}"):
-            t.add_column(col)
+        o = res.original
+        t = Table(title=f"causal test: {o.signal} jumps projected on the original's jump direction "
+                        f"{res.direction_index}, t in [{o.window[0]:.2f}, {o.window[1]:.2f}] s")
+        for col in ("experiment", "what changed", "lag-1", "jump RMS (vs original)", "verdict", "what it shows"):
+            t.add_column(col, justify="right" if col in ("lag-1", "jump RMS (vs original)") else "left")
         for row in res.rows():
             t.add_row(*row)
-        Console().print(t)
-        typer.echo("lag-1 flip: " + ("yes: below dt* and with imex_euler the dominant direction is smooth"
-                                     if res.flipped else "no"))
+        Console(width=max(Console().width, 150)).print(t)
+        typer.echo(f"conclusion: {res.conclusion}")
+        for e in res.experiments:
+            if e.run_dir is not None:
+                typer.echo(f"  {e.label}: {e.run_dir}{' (reused)' if e.reused else ''}")
         return EXIT_OK
     d = diagnostics.diagnose(run_dir, win, signal)
     typer.echo(json.dumps(d.to_json(), indent=2) if as_json else d.render())
@@ -238,7 +249,9 @@ def diagnose_cmd(
                                "empty (default: the later half of the scored window)."),
     signal: str = typer.Option("v_breve", "--signal", help="Signal to analyse: v_breve or omega_b."),
     as_json: bool = typer.Option(False, "--json", help="Print the diagnosis as JSON."),
-    causal: bool = typer.Option(False, "--causal", help="Also rerun below dt* and with imex_euler and compare."),
+    causal: bool = typer.Option(False, "--causal", help="Also rerun the spec in the experiments that separate the "
+                                "causes (a faster rate, implicit damping, half the plant step, the multibody "
+                                "plant) and compare."),
 ) -> None:
     """Diagnose a run's ripple: the sampled law at its rate, the plant's integration, or none? (the seed's evidence)"""
     code = diagnose_command(run_dir, window, signal, as_json, causal)

@@ -1,7 +1,7 @@
 """Diagnostics: prove or refute a numerical ripple from a run directory (the seed's evidence)."""
 
-from breve.diagnostics.causal import CausalResult, causal, causal_step
-from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, classify, diagnose, parse_window, period2_detected
+from breve.diagnostics.causal import CausalResult, Experiment, causal, causal_step
+from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, classify, diagnose, parse_window
 from breve.diagnostics.signals import (
     DirectionEvidence,
     JumpDirection,
@@ -30,6 +30,7 @@ __all__ = [
     "Diagnosis",
     "DiagnosisError",
     "DirectionEvidence",
+    "Experiment",
     "JumpDirection",
     "JumpStats",
     "MapEigen",
@@ -42,7 +43,6 @@ __all__ = [
     "lag1",
     "linear_stiffness",
     "parse_window",
-    "period2_detected",
     "theory_at",
     "theory_from_matrices",
 ]

@@ -77,6 +77,7 @@ from breve.control.digital import damping_law
 from breve.diagnostics import modes as _modes
 from breve.diagnostics.signals import (
     MIN_WINDOW_SAMPLES,
+    ROUNDING_AMPLITUDE,
     DirectionEvidence,
     JumpDirection,
     JumpStats,
@@ -171,15 +172,6 @@ def _gamma_direction(dyn, direction: np.ndarray, signal: str) -> dict:
     cos = np.abs(U.T @ d_y)
     i = int(np.argmax(cos))
     return {"index": i, "singular_value": float(s[i]), "abs_cos": float(cos[i])}
-
-
-def period2_detected(lag: float, jump_lag: float | None = None) -> bool:
-    """The data-side period-2 test shared by :func:`classify` and campaign results.
-
-    The signal's dominant lag-1 below -0.5, or the signal rough (lag-1 < 0.5) and its per-step
-    jumps' dominant lag-1 below -0.5 (a ripple sharing the window with slow motion).
-    """
-    return lag < PERIOD2_LAG1 or (lag < SMOOTH_LAG1 and jump_lag is not None and jump_lag < PERIOD2_LAG1)
 
 
 
@@ -338,13 +330,16 @@ def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory
     """
     ev = th.map_run.value
     unstable_law = explicit and th.dt_mu_max > 2.0 and th.map_run.is_real and ev.real < -1.0
-    ringing_law = explicit and 1.0 < th.dt_mu_max <= 2.0
+    ringing_law = explicit and 1.0 + 1e-9 < th.dt_mu_max <= 2.0  # 1.0000000000000002 does not ring
     ripples = [d for d in directions if d.ripples]
     mode = f"the {mode_name} mode" if mode_name else "the fastest damping mode"
     rates = f"dt * mu_max = {th.dt_mu_max:.2f}"
     fix = f" {remedies.text()}" if remedies else ""
     if status == "diverged":
-        where = (divergence or {}).get("message", "no divergence record")
+        record = divergence or {}
+        where = record.get("message", "no divergence record")
+        if record.get("field") and not where.startswith(f"{record['field']}["):
+            where = f"{record['field']}: {where}"  # a message that does not name its field
         if unstable_law:
             why = (f"The theory explains it: {mode} has {rates} > 2 under controller.damping: {law}, a "
                    f"multiplier 1 - dt mu = {1 - th.dt_mu_max:+.2f} per period, a growing period-2 that "
@@ -378,7 +373,7 @@ def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory
             f"{seen}, but the law {law} is stable at its rate ({rates}"
             f"{', damping implicit' if not explicit else ''}; map |eigenvalue| {abs(ev):.3f} < 1): the "
             f"controller does not make this alternation; the plant's integration is suspect: {experiment}.")
-    alternating = [d for d in directions if d.lag1 < PERIOD2_LAG1]
+    alternating = [d for d in directions if d.lag1 < PERIOD2_LAG1 and d.amplitude > ROUNDING_AMPLITUDE]
     if ringing_law and alternating:
         d = alternating[0]
         return "decaying ring", (
@@ -415,17 +410,18 @@ def _gain_value(spec, key: str) -> float | None:
     return float(node)
 
 
-def _window(t: np.ndarray, window: tuple[float | None, float | None], window_start: float, run_dir: Path):
+def _window(t: np.ndarray, window: tuple[float | None, float | None], window_start: float, run_dir: Path,
+            minimum: int = MIN_WINDOW_SAMPLES):
     """(mask, default?) of the window; DiagnosisError naming the run's span on a bad one."""
-    span = f"the run spans [{t[0]:.6g}, {t[-1]:.6g}] s ({len(t)} steps)"
-    if len(t) < MIN_WINDOW_SAMPLES:
-        raise DiagnosisError(f"{run_dir}: only {len(t)} logged steps, fewer than the {MIN_WINDOW_SAMPLES} a "
+    span = f"the run spans [{t[0]:.6g}, {t[-1]:.6g}] s ({len(t)} steps)" if len(t) else "the run logged no step"
+    if len(t) < minimum:
+        raise DiagnosisError(f"{run_dir}: only {len(t)} logged steps, fewer than the {minimum} a "
                              f"diagnosis needs ({span})")
     if window == (None, None):
         t1 = float(t[-1])
         t0 = 0.5 * (min(window_start, t1) + t1)  # the later half of the scored window
         mask = (t >= t0) & (t <= t1)
-        if mask.sum() < MIN_WINDOW_SAMPLES:  # a run shorter than the scored window: all of it
+        if mask.sum() < minimum:  # a run shorter than the scored window: all of it
             mask = np.ones(len(t), dtype=bool)
         return mask, True
     t0 = float(t[0]) if window[0] is None else float(window[0])
@@ -437,9 +433,9 @@ def _window(t: np.ndarray, window: tuple[float | None, float | None], window_sta
     if t0 < t[0] - eps or t1 > t[-1] + eps:
         raise DiagnosisError(f"--window {t0:g}:{t1:g} reaches outside the run: {span}")
     mask = (t >= t0) & (t <= t1)
-    if mask.sum() < MIN_WINDOW_SAMPLES:
+    if mask.sum() < minimum:
         raise DiagnosisError(f"--window {t0:g}:{t1:g} holds {int(mask.sum())} steps, fewer than the "
-                             f"{MIN_WINDOW_SAMPLES} a diagnosis needs; {span}")
+                             f"{minimum} a diagnosis needs; {span}")
     return mask, False
 
 
@@ -471,12 +467,15 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     robot = load_robot(spec.robot.model, bus_frame=spec.robot.bus_frame, ee_frame=spec.robot.ee_frame,
                        camera_frame=spec.robot.camera_frame)
     t = reader.signal("t")
-    mask, default = _window(t, window, spec.metrics.window_start, run_dir)
+    status = reader.status
+    # A diverged run is judged on whatever it logged before the guard stopped it.
+    minimum = 3 if status == "diverged" else MIN_WINDOW_SAMPLES
+    mask, default = _window(t, window, spec.metrics.window_start, run_dir, minimum)
     idx = np.flatnonzero(mask)
     X = reader.signal(signal)[mask]
     data = direction_evidence(X)
-    jumps = direction_evidence(np.diff(X, axis=0))
-    directions = jump_directions(X)
+    jumps = direction_evidence(np.diff(X, axis=0)) if len(X) > 3 else data
+    directions = jump_directions(X, minimum)
 
     q, v = reader.signal("q"), reader.signal("v")
     k = int(idx[np.argmax(reader.signal("dt_mu_max")[mask])])
@@ -510,7 +509,6 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     check = np.unique(np.linspace(0, len(t) - 1, min(provenance_steps, len(t))).astype(int))
     diff = max(abs(circumcentroidal(robot, q[i], v[i]).s_min_G - float(logged[i])) for i in check)
 
-    status = reader.status
     divergence = reader.manifest.get("error") if status == "diverged" else None
     plant = dict(reader.manifest.get("plant") or {"model": spec.plant.model})
     verdict, reason = classify(directions, data.dominant_lag1, th, explicit=explicit, law=spec.controller.damping,

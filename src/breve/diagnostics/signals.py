@@ -92,7 +92,8 @@ def jump_stats(signal: np.ndarray) -> JumpStats:
 #: 150 s runs (jump directions of v_breve; lag-1 / jump RMS relative to the signal's RMS /
 #: fraction of 10 sub-windows alternating):
 #:   legacy explicit, dt 0.03 (reduced and multibody)   -0.996 / 1.87 / 1.0
-#:   ur5_box, bus D 36, wheels 0.1 N m (the ripple is the signal's 3rd direction)  -0.991 / 0.51 / 1.0
+#:   ur5_box, bus D 36, wheels 0.1 N m (over 20-60 s the ripple is the signal's 3rd
+#:   direction, under slow motion in its 1st; the jumps' 1st)  -0.991 / 0.51 / 1.0
 #:   explicit at dt 0.01 (a ring, dt mu = 1.29)           -0.503 / 3.1e-3 / 0.0
 #:   reference mission with navigation and force noise    -0.390 / 0.30 / 0.0 (differenced white noise reads -0.5)
 #:   reference mission (implicit)                         +0.820 / 1.2e-3 / 0.0
@@ -103,8 +104,11 @@ RIPPLE_AMPLITUDE = 0.02
 RIPPLE_PERSISTENCE = 0.7
 #: Sub-windows of the persistence test (each needs a few samples: fewer on short windows).
 RIPPLE_CHUNKS = 10
-#: Fewest samples a window may hold for the doctor to judge it.
+#: Fewest samples a window may hold for the doctor to judge it (a diverged run's log: 3).
 MIN_WINDOW_SAMPLES = 20
+#: Jump directions carrying less than this fraction of the signal's RMS are rounding: they are
+#: never read as alternating (a direction of 2e-17 once read as a ring).
+ROUNDING_AMPLITUDE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -143,7 +147,7 @@ class JumpDirection:
                 "share": self.share, "ripples": self.ripples}
 
 
-def jump_directions(signal: np.ndarray) -> list[JumpDirection]:
+def jump_directions(signal: np.ndarray, min_samples: int = MIN_WINDOW_SAMPLES) -> list[JumpDirection]:
     """Every SVD direction of the per-step jumps of a (n_steps, d) window, largest first.
 
     Differencing removes the slow guidance motion (which over a long window can out-weigh a
@@ -151,13 +155,13 @@ def jump_directions(signal: np.ndarray) -> list[JumpDirection]:
     outside the signal's dominant direction is still found.
 
     Raises:
-        ValueError: fewer than :data:`MIN_WINDOW_SAMPLES` samples.
+        ValueError: fewer than ``min_samples`` samples (at least 3).
     """
     X = np.asarray(signal, dtype=float)
     if X.ndim == 1:
         X = X[:, None]
-    if X.shape[0] < MIN_WINDOW_SAMPLES:
-        raise ValueError(f"need at least {MIN_WINDOW_SAMPLES} samples in the window, got {X.shape[0]}")
+    if X.shape[0] < max(3, min_samples):
+        raise ValueError(f"need at least {max(3, min_samples)} samples in the window, got {X.shape[0]}")
     Xc = X - X.mean(axis=0)
     J = np.diff(X, axis=0)
     Jc = J - J.mean(axis=0)
