@@ -562,3 +562,22 @@ def test_stability_map_over_configurations_and_along_the_run(runs, tmp_path, cap
     assert run_set["frac_above_2"] == 1.0 and abs(run_set["dt_mu_max_max"] - 3.86) < 0.01
     png = (tmp_path / "dt_mu_max.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+@pytest.mark.parametrize(("name", "window", "verdict", "lag1", "jump", "dt_mu"), [
+    ("legacy", (100, 150), "sampled-data instability", -0.816, (-0.996, 1.84, 1.0), 3.861),
+    ("truth", (100, 150), "sampled-data instability", -0.814, (-0.996, 1.84, 1.0), 3.861),
+    ("dt010", (50, 100), "decaying ring", 1.000, (-0.697, 0.0019, 0.2), 1.287),
+    ("imex", (100, 150), "no ripple", 1.000, (0.864, 0.0012, 0.0), 33.48),
+])
+def test_the_readmes_seed_table(runs, name, window, verdict, lag1, jump, dt_mu):
+    """Each column of the README's seed table, measured over its window."""
+    d = diagnose(runs[name].run_dir, window=window)
+    assert d.verdict == verdict, d.reason
+    top = d.directions[0]
+    # measured values: the worst of the four columns (the README rounds to 3 digits)
+    within(f"{name}: signal lag-1", abs(d.data.dominant_lag1 - lag1), 0.01, measured=2.2e-4)
+    within(f"{name}: jump direction 0 lag-1", abs(top.lag1 - jump[0]), 0.01, measured=4.8e-4)
+    within(f"{name}: jump amplitude, relative", abs(top.amplitude / jump[1] - 1), 0.05, measured=1.6e-2)
+    within(f"{name}: jump persistence", abs(top.persistence - jump[2]), 0.15, measured=0.0)
+    within(f"{name}: dt mu_max", abs(d.theory.dt_mu_max - dt_mu), 0.01, measured=2.1e-3)
