@@ -581,3 +581,19 @@ def test_the_readmes_seed_table(runs, name, window, verdict, lag1, jump, dt_mu):
     within(f"{name}: jump amplitude, relative", abs(top.amplitude / jump[1] - 1), 0.05, measured=1.6e-2)
     within(f"{name}: jump persistence", abs(top.persistence - jump[2]), 0.15, measured=0.0)
     within(f"{name}: dt mu_max", abs(d.theory.dt_mu_max - dt_mu), 0.01, measured=2.1e-3)
+
+
+def test_noise_channels_do_not_read_as_a_ripple(tmp_path):
+    """Navigation and force noise make the jumps rough (differenced noise reads lag-1 about
+    -0.5) but not a ripple: measured largest jump direction lag-1 -0.39 at 0.30 of the signal's
+    RMS, persistence 0.0 (150 s run); here 60 s."""
+    noisy = ["uncertainty.enabled=true", "uncertainty.state_position_std=0.001",
+             "uncertainty.state_velocity_std=0.001", "uncertainty.force_std=0.01",
+             "inspection.enabled=false", "metrics.window_start=20"]
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "noisy", overrides=short(60) + noisy)
+    d = diagnose(res.run_dir, window=(30, 60))
+    assert d.verdict == "no ripple", d.reason
+    assert not d.ripples
+    top = d.directions[0]
+    assert top.lag1 > RIPPLE_LAG1 and top.persistence < RIPPLE_PERSISTENCE, top
+    assert top.amplitude > RIPPLE_AMPLITUDE  # the noise is large: only alternation and persistence reject it
