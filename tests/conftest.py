@@ -82,3 +82,16 @@ def runs(tmp_path_factory):
 
 
 __all__ = ["SPECS", "random_state", "random_states", "pin", "short"]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """A tolerance switch cannot make a run green: ``RELTOL_SCALE=0`` turns every bound into a
+    print and ``RELTOL_SCALE > 1`` loosens them, so either one fails the session after it ran."""
+    import tolerance
+
+    if tolerance.SCALE == 0.0 or tolerance.SCALE > 1.0:
+        session.exitstatus = 1
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        if reporter is not None:
+            reporter.write_line(f"RELTOL_SCALE={tolerance.SCALE:g}: tolerance checks were printed or loosened, "
+                                "so this run cannot pass (use it to read residuals, not to test)", red=True)

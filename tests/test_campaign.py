@@ -260,11 +260,9 @@ def test_replay_reproduces_the_case_bit_for_bit(parallel, tmp_path):
 def test_resume_skips_published_cases(parallel, tmp_path, cluster):
     out = tmp_path / "resume"
     shutil.copytree(parallel.out_dir, out)
-    t0 = time.perf_counter()
     again = run_campaign(OMEGA, out, scheduler=cluster.scheduler_address, extra_overrides=SHORT)
-    elapsed = time.perf_counter() - t0
+    # Nothing ran: counted, not timed (tests never assert wall-clock time).
     assert again.n_run == 0 and again.n_resumed == 4 and again.ok
-    assert elapsed < 2.0, f"a resume with nothing to do took {elapsed:.2f} s (measured 0.03 s)"
     assert all(r["resumed"] for r in again.records)
     # One case removed: exactly that one runs again, to the same hashes.
     before = _hashes(out)

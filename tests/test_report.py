@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import html
+import os
 import re
 import shutil
 import struct
@@ -206,6 +207,8 @@ def _chromium_run(binary: str, profile: Path, *args: str) -> subprocess.Complete
 def test_headless_browser_loads_every_figure(reports, tmp_path):
     binary = _chromium()
     if binary is None:
+        if os.environ.get("CI"):  # CI promises the browser check: its absence is a failure there
+            pytest.fail("Chromium is missing under CI=true; .ci/run installs it")
         pytest.skip(CHROMIUM_SKIP)
     from matplotlib.image import imread
 

@@ -447,17 +447,3 @@ def test_separate_processes_write_identical_files(tmp_path):
     assert [s["sha256"] for s in runs[0].segments] == [s["sha256"] for s in runs[1].segments]
 
 
-# ---- cost ---------------------------------------------------------------------------------------
-
-def test_append_cost_for_thirty_signals(tmp_path):
-    """Amortized cost of append (including segment publication) for 30 signals of 1..13."""
-    records = [record_at(k) for k in range(500)]
-    best = np.inf
-    for rep in range(3):
-        with RunWriter(tmp_path / f"run{rep}", SPEC, {}, segment_steps=500) as w:
-            t0 = time.perf_counter()
-            for k in range(5000):
-                w.append(records[k % 500])
-            best = min(best, (time.perf_counter() - t0) / 5000)
-    print(f"\n[runlog] append: {best * 1e6:.1f} us per step (30 signals, segment 500, incl. publication)")
-    within("append_us_per_step", best * 1e6, bound=300.0, measured=30.0)
