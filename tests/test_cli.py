@@ -76,3 +76,22 @@ def test_breve_warnings_are_one_line_without_a_source_line(tmp_path):
     assert "warning: --set: 'simulation.dt' is deprecated; write 'controller.dt' instead" in lines
     assert any(line.startswith("warning: dt * mu_max = 3.86 > 2") for line in lines), proc.stderr
     assert ".py:" not in proc.stderr, proc.stderr
+
+
+def test_a_shipped_robot_file_describes_the_same_robot_as_its_name(tmp_path):
+    """`breve robot <the shipped URDF>` is `breve robot ur3_box` (frames, nominal arm), and a copy
+    of the file elsewhere (zero arm angles: a singular pose) is said to be singular."""
+    import shutil
+    from pathlib import Path
+
+    import breve.model.reference_robot as rr
+
+    by_name = json.loads(robot_report("ur3_box", as_json=True))
+    by_path = json.loads(robot_report(str(Path(rr.ROBOTS_DIR) / "ur3_box.urdf"), as_json=True))
+    assert by_path["frames"] == by_name["frames"] and by_path["q_nominal"] == by_name["q_nominal"]
+    assert by_path["conditioning"] == by_name["conditioning"]
+    copy = tmp_path / "arm.urdf"
+    shutil.copy(Path(rr.ROBOTS_DIR) / "ur3_box.urdf", copy)
+    text = robot_report(str(copy))
+    assert "warning: the nominal configuration is singular" in text
+    assert "warning" not in robot_report("ur3_box")

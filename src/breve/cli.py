@@ -47,6 +47,11 @@ class Conditioning:
         }
 
 
+#: Below this s_min(Gamma) ``breve robot`` calls the nominal configuration singular (the
+#: conditioning ramp's default ``low``: the controller derates its gains to the floor there).
+SINGULAR_S_MIN = 0.01
+
+
 def nominal_conditioning(robot) -> Conditioning:
     """Conditioning of ``robot.q_nominal``."""
     from breve.dynamics import circumcentroidal
@@ -84,6 +89,10 @@ def robot_report(source: str = "ur3_box", as_json: bool = False) -> str:
         f"    s_min(Gamma) = {cond.s_min_G:.5f}   s_min(J_e) = {cond.s_min_J:.5f}   cond(Gamma) = {cond.cond_G:.1f}",
         f"    eig(M_breve) in [{cond.M_breve_eig[0]:.4g}, {cond.M_breve_eig[-1]:.4g}]",
     ]
+    if cond.s_min_G < SINGULAR_S_MIN:
+        lines.append(f"  warning: the nominal configuration is singular (s_min(Gamma) = {cond.s_min_G:.2g} < "
+                     f"{SINGULAR_S_MIN:g}, cond(Gamma) = {cond.cond_G:.2g}): M_breve is not meaningful there; "
+                     "give the robot nominal arm angles (load_robot(..., nominal_arm=...)) away from singularity")
     return "\n".join(lines)
 
 

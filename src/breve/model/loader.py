@@ -12,6 +12,8 @@ Gravity is set to zero.
 
 from __future__ import annotations
 
+import dataclasses
+
 import difflib
 import json
 import math
@@ -397,6 +399,18 @@ def _build_pinocchio_model(path: Path) -> pin.Model:
         raise ModelError(f"Pinocchio could not build the model: {exc}", str(path)) from None
 
 
+def _shipped_name(path: Path) -> str | None:
+    """The shipped robot whose file (URDF or its MJCF twin) ``path`` is, if any."""
+    try:
+        resolved = path.resolve()
+    except OSError:
+        return None
+    if resolved.parent != ROBOTS_DIR.resolve() or not resolved.is_file():
+        return None
+    meta = ROBOTS_DIR / f"{resolved.stem}.json"
+    return resolved.stem if meta.is_file() and resolved.stem in NAMED_ROBOTS else None
+
+
 def _resolve_frame(model: pin.Model, name: str, role: str, path: Path) -> int:
     if not model.existFrame(name):
         names = [f.name for f in model.frames]
@@ -439,15 +453,22 @@ def load_robot(
         spec = NAMED_ROBOTS[name]()
     else:
         path = Path(source)
-        if not path.is_file():
+        shipped = _shipped_name(path)
+        if shipped is not None:
+            # A shipped robot's own file (URDF or MJCF twin) describes the same robot as its
+            # name: its frames, nominal arm and description, from the file the user gave.
+            spec = dataclasses.replace(NAMED_ROBOTS[shipped](), path=path)
+            name = shipped
+        elif not path.is_file():
             close = difflib.get_close_matches(name, list(NAMED_ROBOTS), n=1)
             hint = f" Did you mean '{close[0]}'?" if close else ""
             raise ModelError(
                 f"robot file not found: {path}.{hint} Give a URDF/MJCF path or a shipped name "
                 f"({', '.join(sorted(NAMED_ROBOTS))})"
             )
-        spec = RobotSpec(path=path, bus_frame="", ee_frame="", camera_frame="")
-        name = path.stem
+        if spec is None:
+            spec = RobotSpec(path=path, bus_frame="", ee_frame="", camera_frame="")
+            name = path.stem
     path = spec.path
     if not path.is_file():
         raise ModelError(f"robot file not found: {path}")
