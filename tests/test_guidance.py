@@ -43,8 +43,11 @@ def tilted() -> Helix:
     return Helix(1.5, 3.0, 0.4)
 
 
-def _spec():
-    return MissionSpec().guidance
+def _spec(profile: bool = False):
+    """The default guidance; the progress-law tests fly it at cruise everywhere (no speed
+    profile: ``orbit.max_acceleration`` null) so that s_dot is the law's own."""
+    g = MissionSpec().guidance
+    return g if profile else g.model_copy(update={"orbit": g.orbit.model_copy(update={"max_acceleration": None})})
 
 
 def _guidance(spec=None) -> MissionGuidance:
@@ -490,3 +493,34 @@ def test_mission_completes_at_the_end_of_the_path():
     t_expected = g.length / spec.orbit.cruise_speed + 0.5 * spec.startup.ramp_time
     within("completion time vs L/v + T/2 (relative)", abs(refs[first].t - t_expected) / t_expected, 1e-2,
            measured=1.0e-3)
+
+
+MEASURED_POLE = 3.6e-15
+
+
+def test_speed_profile_bounds_centripetal_and_path_acceleration():
+    """The reference slows where the helix turns tightly (the poles: curvature 4 N / R) so that
+    v^2 kappa <= a, changes speed no faster than a along the path, and comes to rest at the end."""
+    from breve.guidance.mission import MIN_SPEED
+
+    spec = _spec(profile=True)
+    g = _guidance(spec)
+    a, v_cruise = spec.orbit.max_acceleration, spec.orbit.cruise_speed
+    s, v, kappa = g.helix.s_table, g.v_table, g.helix.curvature_table()
+    # At a pole the path is an Archimedean spiral r = R phi / (2 N) (geodesic curvature 4 N / R)
+    # on the sphere (normal curvature 1 / R).
+    N, R = spec.orbit.revolutions, g.helix.radius
+    within("pole curvature vs sqrt(16 N^2 + 1) / R", abs(kappa[0] * R - np.sqrt(16 * N * N + 1)), 1e-9,
+           measured=MEASURED_POLE)
+    assert v.max() <= v_cruise and v.min() == MIN_SPEED and v[-1] == MIN_SPEED
+    within("max v^2 kappa - a (relative)", max((v ** 2 * kappa).max() / a - 1, 0.0), 1e-12, measured=0.0)
+    dv2 = np.abs(np.diff(v ** 2)) / (2 * np.diff(s))  # |v dv/ds| on each interval
+    within("max |v dv/ds| - a (relative)", max(dv2.max() / a - 1, 0.0), 1e-9, measured=0.0)
+    assert v[len(v) // 2] == v_cruise  # the equator flies at cruise
+    # The flown reference after the startup ramp honours the bound in its feed-forward.
+    refs = _fly(g, 0.03, extra_after_complete=1)
+    late = [r for r in refs if r.t > spec.startup.ramp_time and not r.complete]
+    worst = max(float(np.linalg.norm(r.a_cd_W)) for r in late)
+    within("max |a_cd| after the ramp - sqrt(2) a (relative)", max(worst / (np.sqrt(2) * a) - 1, 0.0), 1e-2,
+           measured=0.0)
+    assert refs[-1].complete

@@ -147,10 +147,11 @@ def test_json_is_stable_and_documented():
         "window": {"start": 1.0, "n_steps": 3, "n_total": 4, "t_first": 1.0, "t_last": 3.0},
         "rows": [
             {"name": "peak", "label": "x peak", "signal": "x", "reduction": "max", "threshold": None,
-             "value": 3.0, "unit": "m", "op": "<=", "limit": 3.0, "passed": True, "status": "pass", "note": ""},
+             "value": 3.0, "unit": "m", "op": "<=", "limit": 3.0, "passed": True, "status": "pass", "note": "",
+             "window_start": 1.0},
             {"name": "cov", "label": "x peak", "signal": "coverage", "reduction": "max", "threshold": None,
              "value": None, "unit": "m", "op": None, "limit": None, "passed": None, "status": "n/a",
-             "note": "signal 'coverage' is not in the log"},
+             "note": "signal 'coverage' is not in the log", "window_start": None},
         ],
     }
     assert card.to_json() == expected

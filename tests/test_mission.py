@@ -296,17 +296,25 @@ def test_reduced_and_multibody_plants_side_by_side(runs):
 
 
 def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
-    """`make demo`'s mission end to end (589 s, 19622 periods, ~20 s here): the digital
-    controller at 33 Hz on the true robot passes both gates; the README quotes these values."""
+    """`make demo`'s mission end to end (655 s, 21848 periods, ~25 s here): the digital
+    controller at 33 Hz on the true robot passes its gates to the last step, poles included
+    (the bus tumbled in the last seconds before the speed profile: 14.8 deg); the README quotes
+    these values."""
     res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "demo")
     reader = open_run(res.run_dir)
-    assert res.status == "complete" and res.outcome.n_steps == 19622
+    assert res.status == "complete" and res.outcome.n_steps == 21848
     assert reader.manifest["plant"] == {"model": "multibody", "backend": "pinocchio", "integrator": "rk4",
                                         "dt": 0.015, "substeps": 2}
     assert res.scorecard.passed
-    within("camera position error p99 [m]", res.scorecard.row("camera_position_error_p99").value, 0.01,
-           measured=1.19e-3)
-    within("1 - final coverage", 1 - res.scorecard.row("coverage_final").value, 0.009, measured=2.7e-3)
+    card = res.scorecard
+    within("camera position error p99 [m]", card.row("camera_position_error_p99").value, 0.01, measured=2.7e-4)
+    within("camera position error max, whole log [m]", card.row("camera_position_error_max").value, 0.01,
+           measured=4.7e-4)
+    within("bus pointing error max, whole log [deg]", card.row("bus_pointing_error_max").value, 0.1,
+           measured=1.14e-2)
+    wheel = np.abs(reader.signal("wheel_torque_B")).max()
+    within("max |wheel torque| per axis / limit 0.05 N m", wheel / 0.05, 0.5, measured=0.24)
+    within("1 - final coverage", 1 - card.row("coverage_final").value, 0.009, measured=2.7e-3)
 
 
 #: SHA-256 of the legacy spec's logged q and v over its first 20 s (666 steps), pinned on the

@@ -58,7 +58,7 @@ NON_DEFAULT = {
     "uncertainty": {"enabled": True, "camera_position_std": 0.01, "camera_angle_std": 0.002,
                     "state_position_std": 0.003, "state_velocity_std": 0.001, "force_std": 0.05},
     "guidance": {
-        "orbit": {"clearance": 0.5, "revolutions": 2.5, "tilt": -0.3, "cruise_speed": 0.2},
+        "orbit": {"clearance": 0.5, "revolutions": 2.5, "tilt": -0.3, "cruise_speed": 0.2, "max_acceleration": 0.01},
         "startup": {"ramp_time": 0.0},
         "lookahead": 0.75,
         "camera": {"standoff": 0.4},

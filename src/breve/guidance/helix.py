@@ -99,6 +99,21 @@ class Helix:
         W = self._R_scaled @ local
         return W[:, 0], W[:, 1], W[:, 2]
 
+    def curvature_table(self) -> np.ndarray:
+        """(samples,) path curvature ``|p_ss|`` [1/m] at the table's nodes (analytic)."""
+        u = self.u_table
+        th, ph = self._angles(u)
+        a, b = math.pi, 2.0 * math.pi * self.revolutions
+        st, ct, sp, cp = np.sin(th), np.cos(th), np.sin(ph), np.cos(ph)
+        ab2 = a * a + b * b
+        p_u = np.stack([a * ct * cp - b * st * sp, a * ct * sp + b * st * cp, -a * st], axis=-1)
+        p_uu = np.stack([-ab2 * st * cp - 2 * a * b * ct * sp, -ab2 * st * sp + 2 * a * b * ct * cp,
+                         -a * a * ct], axis=-1)
+        speed2 = np.sum(p_u * p_u, axis=1)
+        t = p_u / np.sqrt(speed2)[:, None]
+        normal = p_uu - np.sum(t * p_uu, axis=1)[:, None] * t
+        return np.linalg.norm(normal, axis=1) / speed2 / self.radius  # the radius scales p_u, p_uu
+
     def u_of_s(self, s: float) -> float:
         """u at arc length s: cubic Hermite on the table with exact node slopes du/ds."""
         i = int(self.s_table.searchsorted(s, side="right")) - 1

@@ -1,13 +1,29 @@
 """Mission guidance: the CoM on the helix, the bus pointing inward, the camera at the aim point.
 
-Progress law (monotone, look-ahead, startup ramp). The reference arc length ``s_d`` advances at
+Progress law (monotone, look-ahead, startup ramp, speed profile). The reference arc length
+``s_d`` advances at
 
-    s_dot = v_cruise * ramp(t) * clip(1 - max(lag, 0) / lookahead, 0, 1),
+    s_dot = v(s_d) * ramp(t) * clip(1 - max(lag, 0) / lookahead, 0, 1),
     lag = (p_cd - p_c) . t                                                               (1)
 
 so it never moves backwards, slows as the vehicle falls behind and waits at ``lookahead`` metres
 of lag; ``ramp`` is the C1 smoothstep ``3 x^2 - 2 x^3`` of ``t / ramp_time``. The CoM reference
 carries the centripetal feed-forward ``a_cd = s_ddot t + s_dot^2 p_ss``.
+
+Speed profile ``v(s)`` (``guidance.orbit.max_acceleration`` = a, null: ``v = v_cruise``). Near
+the poles the helix turns tightly (curvature up to ``sqrt(16 N^2 + 1) / R``, 7.1 1/m on the
+reference orbit against 0.35 at the equator), so at cruise the centripetal force ``m v^2 kappa`` (1.1 N there)
+would be thrust applied at the bus, off the system CoM, whose moment the reaction wheels must
+cancel: on the reference mission it passed the 0.05 N m wheel limit in the last seconds and the
+bus tumbled. The profile is the largest speed with ``v^2 kappa <= a`` and ``|dv/dt| <= a``,
+ending at rest:
+
+    v_cap = min(v_cruise, sqrt(a / kappa)),  forward  v_(i+1) <= sqrt(v_i^2 + 2 a ds),
+                                              backward v_i <= sqrt(v_(i+1)^2 + 2 a ds),  v_end = 0
+
+(the classic two-pass time-optimal profile on the arc-length table), floored at 1 mm/s so that
+the reference reaches the end in finite time. Its along-path term enters the feed-forward:
+``s_ddot = v'(s) s_dot^2 / v + v ramp' f``.
 
 Camera reference. The aim point is where a ray cast from the path toward the target centre hits
 the target; the optical axis points from the CoM reference to it, and the camera sits at the
@@ -21,6 +37,7 @@ where ``w_e`` is the field's rate per unit arc length (see :mod:`breve.guidance.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,6 +117,18 @@ class MissionGuidance:
         self.cam_field = RotationField(self.helix.s_table, aim_frames(self.bus_field.R, axis))
         self.r_cam = spec.camera.standoff
         self.s_d = 0.0
+        self.v_table = speed_profile(self.helix.s_table, self.helix.curvature_table(), spec.orbit.cruise_speed,
+                                     spec.orbit.max_acceleration)
+        self._v_list = self.v_table.tolist()
+        self._s_list = self.helix.s_table.tolist()
+
+    def speed(self, s: float) -> tuple[float, float]:
+        """(v(s) [m/s], dv/ds [1/s]) of the speed profile (linear between table nodes)."""
+        i = int(self.helix.s_table.searchsorted(s, side="right")) - 1
+        i = 0 if i < 0 else min(i, len(self._s_list) - 2)
+        s0, s1, v0, v1 = self._s_list[i], self._s_list[i + 1], self._v_list[i], self._v_list[i + 1]
+        slope = (v1 - v0) / (s1 - s0)
+        return v0 + slope * (min(max(s, s0), s1) - s0), slope
 
     @property
     def length(self) -> float:
@@ -124,10 +153,11 @@ class MissionGuidance:
         point = self.helix.at(self.s_d)
         lag = float((point.p_W - p_c_W) @ point.t_W)
         factor = min(max(1.0 - max(lag, 0.0) / spec.lookahead, 0.0), 1.0)
-        v = spec.orbit.cruise_speed
+        v, dv_ds = self.speed(self.s_d)
         done = self.s_d >= self.length
-        s_dot = 0.0 if done else v * ramp * factor
-        s_ddot = 0.0 if done or T <= 0 else v * dramp / T * factor
+        gain = ramp * factor
+        s_dot = 0.0 if done else v * gain
+        s_ddot = 0.0 if done else dv_ds * v * gain * gain + (v * dramp / T * factor if T > 0 else 0.0)
         ref = self.reference_at(t, self.s_d, s_dot, s_ddot, point)
         self.s_d = min(self.s_d + s_dot * dt, self.length)
         return ref
@@ -160,3 +190,29 @@ class MissionGuidance:
             nu_e_plus_des=nu,
             aim_W=self.aim_table_W[i],  # nearest sample at or below s
         )
+
+
+#: Floor of the speed profile [m/s]: a profile ending exactly at rest would approach the path's
+#: end geometrically and never reach it.
+MIN_SPEED = 1e-3
+
+
+def speed_profile(s: np.ndarray, kappa: np.ndarray, v_cruise: float, a_max: float | None) -> np.ndarray:
+    """The reference speed at each arc-length node (see the module docstring).
+
+    Args:
+        s: (N,) arc lengths [m]; kappa: (N,) curvature [1/m]; v_cruise: [m/s];
+        a_max: centripetal and along-path acceleration bound [m/s^2], or None for cruise.
+    """
+    if a_max is None:
+        return np.full(len(s), float(v_cruise))
+    cap = np.minimum(v_cruise, np.sqrt(a_max / np.maximum(kappa, 1e-12))).tolist()
+    ds = np.diff(s).tolist()
+    v = list(cap)
+    for i in range(len(v) - 1):  # forward: accelerate no faster than a_max
+        v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a_max * ds[i]))
+    v[-1] = 0.0
+    for i in range(len(v) - 2, -1, -1):  # backward: brake no harder than a_max, to rest at the end
+        v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * a_max * ds[i]))
+    return np.maximum(np.asarray(v), MIN_SPEED)
+

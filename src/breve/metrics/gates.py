@@ -26,6 +26,8 @@ class Gate:
         limit: right-hand side of ``value op limit``, in ``unit``.
         unit: unit of the reduced value (``""`` for fractions).
         label: human-readable description.
+        window_start: this row's own window start [s] (0: the whole log, end included); None
+            uses the scorecard's (``metrics.window_start``).
     """
 
     name: str
@@ -36,6 +38,7 @@ class Gate:
     limit: float | None = None
     unit: str = ""
     label: str = ""
+    window_start: float | None = None
 
     def __post_init__(self):
         where = f"gate '{self.name}'"
@@ -49,6 +52,8 @@ class Gate:
             raise MetricsError(f"{where}: give both op and limit, or neither")
         if self.limit is not None and not math.isfinite(self.limit):
             raise MetricsError(f"{where}: limit must be finite, got {self.limit}")
+        if self.window_start is not None and not (math.isfinite(self.window_start) and self.window_start >= 0):
+            raise MetricsError(f"{where}: window_start must be finite and >= 0, got {self.window_start}")
 
     @property
     def gated(self) -> bool:
@@ -78,7 +83,7 @@ def as_gate(obj) -> Gate:
     missing = [f for f in ("name", "signal", "reduction") if f not in values]
     if missing:
         raise MetricsError(f"gate {values.get('name')!r}: missing {missing}")
-    for key in ("threshold", "limit"):
+    for key in ("threshold", "limit", "window_start"):
         if values.get(key) is not None:
             values[key] = float(values[key])
     return Gate(**values)

@@ -8,7 +8,10 @@ JSON form (:meth:`Scorecard.to_json`), keys in this order and stable across vers
       "window": {"start": float [s] | None, "n_steps": int, "n_total": int,
                  "t_first": float [s] | None, "t_last": float [s] | None},
       "rows": [{"name", "label", "signal", "reduction", "threshold", "value", "unit",
-                "op", "limit", "passed", "status", "note"}, ...]   # in gate order
+                "op", "limit", "passed", "status", "note", "window_start"}, ...]   # in gate order
+
+A row's ``window_start`` [s] is the start of the window it was reduced over: the scorecard's,
+or the gate's own (``0``: the whole log, end included); None when a mask was given.
     }
 
 ``status`` is ``"pass"``, ``"fail"``, ``"report"`` (no op) or ``"n/a"`` (signal missing, or no
@@ -47,12 +50,14 @@ class ScoreRow:
     passed: bool | None
     status: str
     note: str = ""
+    window_start: float | None = None
 
     def to_json(self) -> dict:
         return {
             "name": self.name, "label": self.label, "signal": self.signal, "reduction": self.reduction,
             "threshold": self.threshold, "value": self.value, "unit": self.unit, "op": self.op,
             "limit": self.limit, "passed": self.passed, "status": self.status, "note": self.note,
+            "window_start": self.window_start,
         }
 
 
@@ -184,7 +189,10 @@ def compute_scorecard(signals, t: np.ndarray | None, gates: Iterable, window_sta
                 f"gate '{gate.name}': signal '{gate.signal}' has {0 if x.ndim == 0 else len(x)} steps, "
                 f"the window has {len(mask)}"
             )
-        rows.append(_score(gate, per_step_scalar(x)[mask]))
+        row_mask, row_start = mask, start
+        if gate.window_start is not None and t_arr is not None and start is not None:
+            row_mask, row_start = window_mask(t_arr, gate.window_start), gate.window_start
+        rows.append(_score(gate, per_step_scalar(x)[row_mask], row_start))
     if mask is None:
         mask = np.ones(n_total or 0, dtype=bool)
     scored_t = t_arr[mask] if t_arr is not None else None
@@ -198,22 +206,24 @@ def compute_scorecard(signals, t: np.ndarray | None, gates: Iterable, window_sta
     return Scorecard(rows=tuple(rows), window=window)
 
 
-def _row(gate: Gate, value, passed, status, note="") -> ScoreRow:
+def _row(gate: Gate, value, passed, status, note="", start=None) -> ScoreRow:
+    if start is not None and gate.window_start is not None and not note:
+        note = "whole log" if start == 0 else f"t >= {start:g} s"
     return ScoreRow(name=gate.name, label=gate.label, signal=gate.signal, reduction=gate.reduction,
                     threshold=gate.threshold, value=value, unit=gate.unit, op=gate.op, limit=gate.limit,
-                    passed=passed, status=status, note=note)
+                    passed=passed, status=status, note=note, window_start=start)
 
 
-def _na(gate: Gate, note: str) -> ScoreRow:
-    return _row(gate, None, None, "n/a", note)
+def _na(gate: Gate, note: str, start=None) -> ScoreRow:
+    return _row(gate, None, None, "n/a", note, start)
 
 
-def _score(gate: Gate, values: np.ndarray) -> ScoreRow:
+def _score(gate: Gate, values: np.ndarray, start: float | None = None) -> ScoreRow:
     if values.size == 0:
-        return _na(gate, "no step in the scoring window")
+        return _na(gate, "no step in the scoring window", start)
     if not np.isfinite(values).all():
         note = f"{np.count_nonzero(~np.isfinite(values))} non-finite values in the window"
-        return _row(gate, None, False, "fail", note) if gate.gated else _na(gate, note)
+        return _row(gate, None, False, "fail", note, start) if gate.gated else _na(gate, note, start)
     value = reduce(values, gate.reduction, gate.threshold)
     passed = gate.check(value)
-    return _row(gate, value, passed, "report" if passed is None else ("pass" if passed else "fail"))
+    return _row(gate, value, passed, "report" if passed is None else ("pass" if passed else "fail"), start=start)

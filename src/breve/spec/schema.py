@@ -84,6 +84,12 @@ class OrbitSpec(StrictModel):
     revolutions: PositiveFloat = Field(5.0, description="helix turns about the polar axis, pole to pole")
     tilt: FiniteFloat = Field(0.0, description="tilt of the helix polar axis about world x [rad]")
     cruise_speed: PositiveFloat = Field(0.1, description="CoM speed along the helix [m/s]")
+    max_acceleration: PositiveFloat | None = Field(
+        0.005,
+        description="bound on the CoM reference's centripetal and along-path acceleration [m/s^2]: the "
+        "reference slows where the helix turns tightly (the poles) and stops smoothly at its end; the "
+        "thrust this needs acts off the system CoM and loads the wheels; null = cruise everywhere",
+    )
 
 
 class StartupSpec(StrictModel):
@@ -267,6 +273,9 @@ class GateSpec(StrictModel):
     limit: FiniteFloat | None = None
     unit: str = ""
     label: str = ""
+    window_start: NonNegFloat | None = Field(
+        None, description="this gate's own window start [s] (0: the whole log, end included); null = metrics.window_start"
+    )
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -283,12 +292,22 @@ def _default_gates() -> list[GateSpec]:
                  unit="m", label="camera position error, 99th percentile"),
         GateSpec(name="coverage_final", signal="coverage", reduction="final", op=">", limit=0.99,
                  unit="", label="inspected area fraction at the end"),
+        GateSpec(name="camera_position_error_max", signal="pe_err", reduction="max", op="<", limit=0.2,
+                 unit="m", label="camera position error, max over the whole log", window_start=0.0),
         GateSpec(name="bus_pointing_error_p99", signal="z_b_err_deg", reduction="p99", unit="deg",
                  label="bus pointing error, 99th percentile"),
+        GateSpec(name="bus_pointing_error_max", signal="z_b_err_deg", reduction="max", op="<", limit=1.0,
+                 unit="deg", label="bus pointing error, max over the whole log", window_start=0.0),
         GateSpec(name="camera_axis_error_p99", signal="z_e_err_deg", reduction="p99", unit="deg",
                  label="camera axis error, 99th percentile"),
+        GateSpec(name="camera_axis_error_max", signal="z_e_err_deg", reduction="max", unit="deg",
+                 label="camera axis error, max"),
         GateSpec(name="com_error_p99", signal="pc_err", reduction="p99", unit="m",
                  label="CoM position error, 99th percentile"),
+        GateSpec(name="com_error_max", signal="pc_err", reduction="max", unit="m",
+                 label="CoM position error, max"),
+        GateSpec(name="wheel_torque_max", signal="wheel_torque_B", reduction="max", unit="N m",
+                 label="reaction-wheel torque held, max norm over the whole log", window_start=0.0),
         GateSpec(name="near_singular_fraction", signal="s_min_J", reduction="frac_below", threshold=0.025,
                  unit="", label="fraction of steps with s_min_J below 0.025"),
         GateSpec(name="dt_mu_max_peak", signal="dt_mu_max", reduction="max", unit="",
