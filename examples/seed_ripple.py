@@ -12,17 +12,21 @@ Run it in the project's environment (``make demo`` or ``make test`` sets up ``.v
 
     .venv/bin/python examples/seed_ripple.py            # ~30 s: the mission, its diagnosis, the causal reruns
     .venv/bin/python examples/seed_ripple.py --report   # also writes an HTML report of the legacy run
+
+The runs go to ``runs/seed_ripple/<UTC time>/`` (under the spec's ``logging.out_dir``, which git
+ignores) unless ``--out DIR`` says where.
 """
 
 from __future__ import annotations
 
 import argparse
-import tempfile
+from datetime import datetime, timezone
 from pathlib import Path
 
 import breve
 from breve.diagnostics import causal
 from breve.diagnostics.report import write_report
+from breve.spec import load_spec
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 
@@ -37,12 +41,18 @@ def run(out_dir: Path, duration: float = 150.0, window: tuple[float, float] = (1
     return result
 
 
+def default_out_dir() -> Path:
+    """``<logging.out_dir>/seed_ripple/<UTC time>`` of the legacy spec: ``runs/seed_ripple/...``."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    return Path(load_spec(SPECS / "legacy_explicit.yaml").logging.out_dir) / "seed_ripple" / stamp
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="where to write the runs (default: a temp folder)")
+    parser.add_argument("--out", type=Path, default=None, help="where to write the runs (default: runs/seed_ripple/<UTC time>)")
     parser.add_argument("--report", action="store_true", help="write an HTML report of the legacy run")
     args = parser.parse_args()
-    out = args.out or Path(tempfile.mkdtemp(prefix="breve-seed-ripple-"))
+    out = args.out or default_out_dir()
     res = run(out, report=args.report)
     print(res.original.render())
     rows = res.rows()

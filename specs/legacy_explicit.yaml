@@ -16,10 +16,15 @@
 # - controller.base.torque_limit = 0.05 N m (inherited): reaction wheels saturate; without it
 #   the same crossing diverges within seconds.
 # The bus gains stay at the seed's K = D = 2 (controller.base.derate.gain false).
+# - guidance.orbit.max_acceleration = null: the seed's reference flew at cruise everywhere (no
+#   speed profile), so this spec reproduces it bit for bit (a test pins its hashes).
 extends: inspection.yaml
 name: legacy_explicit
 plant:
   model: reduced
+guidance:
+  orbit:
+    max_acceleration: null
 controller:
   damping: explicit
   ee:

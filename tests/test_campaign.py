@@ -418,3 +418,155 @@ def test_report_and_commands(parallel, tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["n_resumed"] == 4
     assert replay_command(str(out), RIPPLE_CASE, str(tmp_path / "replay")) == 0
     assert "arrays identical to the original" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------------
+# Rough edges: the printed table and progress bar, the lock, replay prefixes, a mission spec
+# --------------------------------------------------------------------------------------------
+
+
+def _significant(token: str) -> int | None:
+    """Significant digits of a printed decimal number (None if ``token`` is not one)."""
+    try:
+        float(token)
+    except ValueError:
+        return None
+    if "." not in token or "e" in token.lower():
+        return None
+    return len(token.lstrip("+-").replace(".", "").lstrip("0")) or 1
+
+
+def test_printed_table_and_progress_fit_a_terminal(parallel, tmp_path, capsys):
+    """The summary is about 110 columns for 12 scorecard rows at 120 (it was 236, with ids
+    wrapped over three lines): whole ids, no axis columns, 3 significant digits, scorecard
+    columns that do not fit named in the caption; the progress bar fits 80 columns."""
+    import io
+
+    from rich.console import Console
+
+    from breve.campaign.commands import campaign_progress
+
+    csv_columns = (parallel.out_dir / "results.csv").read_text().splitlines()[0].replace('"', "").split(",")
+    assert {"controller.dt", "controller.damping", "dt_mu_max_peak_gate", "spec_sha256"} <= set(csv_columns)
+    for width in (120, 80):
+        text = parallel.render(width=width)
+        lines = text.splitlines()
+        assert max(len(line) for line in lines) <= width, text
+        assert "…" not in text and "controller.dt" not in text and "damping " not in text, text
+        for case in parallel.cases:   # one line per case, its id whole
+            assert sum(line.startswith(case.case_id + " ") for line in lines) == 1, text
+        ripple = next(line for line in lines if line.startswith(RIPPLE_CASE))
+        assert f"{parallel.record(RIPPLE_CASE)['ripple']['lag1']:+.2f}" in ripple.split() and "period-2" in ripple
+        digits = [_significant(tok) for line in lines if line.startswith("c00") for tok in line.split()[2:]]
+        assert max(d for d in digits if d is not None) <= 3, text
+        if "not shown" in text:   # the columns left out are in the full table
+            named = " ".join(text.split("not shown (see results.csv):")[1].split())
+            assert all(name in csv_columns for name in named.split(", ")), named
+    assert "not shown" in parallel.render(width=80)
+    # The command: piped output is sized to 120 columns, with the progress bar on stderr.
+    out = tmp_path / "resumed"
+    shutil.copytree(parallel.out_dir, out)
+    capsys.readouterr()
+    assert campaign_command(str(OMEGA), str(out), scheduler="synchronous", overrides=SHORT, report=False) == 0
+    printed = capsys.readouterr()
+    assert max(len(line) for line in printed.out.splitlines()) <= 120, printed.out
+    assert f"full table: {out / 'results.csv'}" in printed.out and "* resumed" in printed.out
+    assert "4/4" in printed.err
+    # The progress bar at 80 columns with a 96-character id and failures: nothing cut.
+    bar, progress = campaign_progress(Console(file=io.StringIO(), width=80))
+    progress(0, 9999, None)
+    for status in ("failed", "diverged"):
+        progress(9998, 9999, {"case_id": "c9997-" + "x" * 90, "status": status})
+    console = Console(file=io.StringIO(), width=80, record=True, color_system=None)
+    console.print(bar.make_tasks_table(bar.tasks))
+    line = console.export_text().rstrip("\n")
+    assert "\n" not in line and len(line) <= 80 and "…" not in line, line
+    assert line.startswith("cases ") and "9998/9999" in line and line.endswith("c9997 diverged, 2 not ok"), line
+
+
+def test_the_lock_is_held_while_the_driver_runs_and_removed_after(parallel, tmp_path, monkeypatch):
+    from breve.campaign._files import DirLock
+
+    assert not (parallel.out_dir / ".campaign.lock").exists()
+    out = tmp_path / "locked"
+    shutil.copytree(parallel.out_dir, out)
+    lock = out / ".campaign.lock"
+    lock.write_text("4194304\n")   # left by a driver that was killed: no flock on it
+    seen = []
+
+    def progress(done, total, rec):   # runs inside the driver: a second driver is refused
+        seen.append(lock.read_text() == f"{os.getpid()}\n")
+        with pytest.raises(CampaignError, match="another campaign driver"):
+            run_campaign(OMEGA, out, scheduler="synchronous", extra_overrides=SHORT)
+
+    result = run_campaign(OMEGA, out, scheduler="synchronous", extra_overrides=SHORT, progress=progress)
+    assert result.ok and result.n_resumed == 4 and seen == [True]
+    assert not lock.exists(), "the lock stays after a successful campaign"
+    with pytest.raises(CampaignError, match="different campaign"):
+        run_campaign(OMEGA, out, scheduler="synchronous", extra_overrides=[*SHORT[:2], "metrics.window_start=5"])
+    assert not lock.exists(), "the lock stays after a failed campaign"
+    # A driver that opened the file just before its holder removed it locks a removed file: it
+    # must open the path again rather than run beside the next driver.
+    real_open, calls = os.open, []
+
+    def open_then_holder_leaves(path, *args):
+        fd = real_open(path, *args)
+        if Path(path) == lock and not calls:
+            os.unlink(path)
+        calls.append(path)
+        return fd
+
+    monkeypatch.setattr(os, "open", open_then_holder_leaves)
+    with DirLock(out) as held:
+        monkeypatch.setattr(os, "open", real_open)
+        assert len(calls) == 2 and os.stat(lock).st_ino == os.fstat(held._fd).st_ino
+        with pytest.raises(CampaignError, match="another campaign driver"):
+            DirLock(out).__enter__()
+    assert not lock.exists()
+
+
+def test_replay_takes_a_unique_prefix_of_a_case_id(parallel, tmp_path, capsys):
+    from breve.campaign import resolve_case_id
+    from breve.cli import main
+
+    out = parallel.out_dir
+    assert resolve_case_id(out, "c000") == RIPPLE_CASE == resolve_case_id(out, RIPPLE_CASE)
+    assert resolve_case_id(out, "c002-dt=0.01-d") == "c002-dt=0.01-damping=explicit"
+    capsys.readouterr()
+    assert main(["replay", str(out), "c00"]) == 2
+    err = capsys.readouterr().err
+    assert "'c00' is ambiguous, 4 case ids begin with it" in err
+    assert all(f"\n  {c.case_id}" in err for c in parallel.cases), err
+    assert main(["replay", str(out), "c9"]) == 2 and "no case 'c9'" in capsys.readouterr().err
+    assert not (out / "replays").exists()
+    assert main(["replay", str(out), "c000", "--out", str(tmp_path / "replay")]) == 0
+    assert f"replayed {RIPPLE_CASE} into" in capsys.readouterr().out
+    assert open_run(tmp_path / "replay").array_hashes() == open_run(parallel.run_dir(RIPPLE_CASE)).array_hashes()
+
+
+def test_a_mission_spec_given_as_a_campaign_is_one_clear_error(tmp_path, capsys, monkeypatch):
+    from breve.cli import main
+
+    monkeypatch.chdir(ROOT)
+
+    for name in ("inspection.yaml", "legacy_explicit.yaml"):   # sections; extends + sections
+        path = ROOT / "specs" / name
+        with pytest.raises(SpecError) as info:
+            load_campaign(path)
+        text = str(info.value)
+        assert "\n" not in text and "unknown key" not in text, text
+        assert f"this is a mission spec, not a campaign; run it with `breve run {path}`" in text
+        assert f"write a campaign with `base: {path}`" in text
+    with pytest.raises(SpecError, match="mission spec"):
+        load_campaign({"name": "only a name"})
+    capsys.readouterr()
+    assert main(["campaign", "specs/inspection.yaml", "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "breve run specs/inspection.yaml" in err, err
+    assert not (tmp_path / "out").exists()
+    # A campaign keeps its own errors, with a hint for a mission section written into it.
+    base = str(ROOT / "specs" / "inspection.yaml")
+    with pytest.raises(SpecError, match=r"'controller' is a mission section: put it in the base file"):
+        load_campaign({"name": "x", "base": base, "controller": {"dt": 0.01}})
+    with pytest.raises(SpecError, match="required key 'base' is missing"):
+        load_campaign({"name": "x", "grid": {"controller.dt": [0.01]}})

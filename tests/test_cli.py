@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
 
 from breve.cli import main, nominal_conditioning, robot_report
 from breve.model import load_robot
@@ -95,3 +98,173 @@ def test_a_shipped_robot_file_describes_the_same_robot_as_its_name(tmp_path):
     text = robot_report(str(copy))
     assert "warning: the nominal configuration is singular" in text
     assert "warning" not in robot_report("ur3_box")
+
+
+# --- first use: help, default output folders, the scorecard's dt * mu_max note, the README ----
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _command_paths():
+    """Every command path of the CLI: (), ("run",), ..., ("baseline", "pin"), ..."""
+    import typer
+
+    from breve.cli import app
+
+    def walk(cmd, path):
+        yield path
+        for name, sub in getattr(cmd, "commands", {}).items():
+            yield from walk(sub, (*path, name))
+
+    return list(walk(typer.main.get_command(app), ()))
+
+
+def _collapse(text: str) -> str:
+    """Rendered help without the panels' borders and line wraps, to find a help string in it."""
+    for ch in "│┃╭╮╰╯─":
+        text = text.replace(ch, " ")
+    return " ".join(text.split())
+
+
+@pytest.mark.parametrize("path", _command_paths(), ids=lambda p: " ".join(p) or "breve")
+def test_help_shows_switches_and_argument_names(path, capsys, monkeypatch):
+    """No `--json <bool>` or `{spec} <str>`: switches bare, arguments by name, valued options by
+    metavar; -h is --help; every help text survives rich markup (`[s]` was read as a style)."""
+    import typer
+
+    from breve.cli import app
+
+    monkeypatch.setenv("COLUMNS", "100")
+    assert main([*path, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert main([*path, "-h"]) == 0
+    assert capsys.readouterr().out == out
+    assert "<bool>" not in out and "<str>" not in out and "<int>" not in out and "list[" not in out, out
+    usage = next(line for line in out.splitlines() if "Usage:" in line)
+    assert "{" not in usage, usage
+    cmd = typer.main.get_command(app)
+    for name in path:
+        cmd = cmd.commands[name]
+    flat = _collapse(out)
+    assert _collapse(cmd.help.split("\n\n")[0]) in flat
+    for param in cmd.params:
+        if param.help:
+            assert _collapse(param.help) in flat, (param.name, flat)
+        if getattr(param, "is_flag", False):
+            assert f"{param.opts[0]} " in out   # a bare switch
+        elif param.param_type_name == "argument":
+            assert param.metavar and param.metavar == param.metavar.upper() and param.metavar in usage
+    assert "-h" in out and "--help" in out
+
+
+def test_run_help_reads_as_documented(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "100")
+    assert main(["run", "-h"]) == 0
+    out = capsys.readouterr().out
+    assert "Usage: breve run [OPTIONS] SPEC" in out
+    flat = _collapse(out)
+    for text in ("--set KEY=VALUE", "--out DIR", "--json Print", "--strict Exit 1", "--no-progress No progress",
+                 "logging.out_dir defaults to runs"):
+        assert text in flat, (text, flat)
+    assert main(["diagnose", "-h"]) == 0
+    flat = _collapse(capsys.readouterr().out)
+    assert "--window T0:T1 Time window in seconds" in flat and "[default: v_breve]" in flat
+
+
+def test_no_arguments_prints_the_command_list_and_exits_0(capsys):
+    """`breve` alone is help (exit 0, as docker and cargo); usage errors stay exit 2."""
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    assert "Usage: breve [OPTIONS] COMMAND" in out
+    assert all(name in out for name in ("run", "check", "diagnose", "stability", "baseline"))
+    assert main(["baseline"]) == 0
+    out = capsys.readouterr().out
+    assert "pin" in out and "check" in out
+    assert main(["run"]) == 2
+    assert "Missing argument 'SPEC'" in capsys.readouterr().err
+    assert main(["no-such-command"]) == 2
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    """One second of the reference mission (implicit damping) and of the legacy one (explicit)."""
+    import warnings
+
+    import breve
+
+    base = tmp_path_factory.mktemp("tiny")
+    cut = ["simulation.duration=1", "simulation.termination=duration", "metrics.window_start=0",
+           "inspection.enabled=false"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the explicit law warns about dt * mu_max > 2, by design
+        return {name: breve.run(REPO / "specs" / f"{name}.yaml", out=base / name, overrides=cut)
+                for name in ("inspection", "legacy_explicit")}
+
+
+def test_dt_mu_max_row_says_what_it_means_under_the_runs_damping(tiny_runs):
+    from breve.runlog import open_run
+
+    implicit = tiny_runs["inspection"].scorecard.row("dt_mu_max_peak")
+    explicit = tiny_runs["legacy_explicit"].scorecard.row("dt_mu_max_peak")
+    for row, result in ((implicit, tiny_runs["inspection"]), (explicit, tiny_runs["legacy_explicit"])):
+        assert row.label == "peak dt * mu_max" and row.op is None and row.status == "report"
+        assert row.value == float(open_run(result.run_dir).signal("dt_mu_max").max())  # the value is as before
+    assert implicit.note.startswith("implicit damping: stable at any value; above 1 the fastest mode")
+    assert explicit.note.startswith("explicit damping: stable below 2")
+    assert "explicit" not in implicit.note and "explicit" not in implicit.label
+    assert implicit.note in _collapse(tiny_runs["inspection"].scorecard.render())
+    # Only the dt * mu_max rows get the law's note.
+    for result in tiny_runs.values():
+        assert [r.name for r in result.scorecard.rows if "damping" in r.note] == ["dt_mu_max_peak"]
+
+
+def test_stability_and_baselines_default_under_runs(tiny_runs, tmp_path, monkeypatch, capsys):
+    """Nothing lands in the current folder but `runs/`: stability/<name>/, baselines/."""
+    from breve.cli import stability_command
+
+    monkeypatch.chdir(tmp_path)
+    assert stability_command(str(REPO / "specs" / "legacy_explicit.yaml"), samples=8, as_json=True) == 0
+    assert (tmp_path / "runs" / "stability" / "legacy_explicit" / "stability.json").is_file()
+    run = str(tiny_runs["inspection"].run_dir)
+    assert main(["baseline", "pin", run, "ref"]) == 0
+    assert (tmp_path / "runs" / "baselines" / "ref.json").is_file()
+    assert main(["baseline", "check", "ref", "--run", run]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
+    assert main(["baseline", "pin", run, "ref", "--store", "mine"]) == 0   # --store still wins
+    assert (tmp_path / "mine" / "ref.json").is_file()
+    capsys.readouterr()
+
+
+def test_seed_ripple_example_defaults_under_runs():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("seed_ripple", REPO / "examples" / "seed_ripple.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.default_out_dir()
+    assert out.parts[:2] == ("runs", "seed_ripple") and len(out.parts) == 3
+
+
+def _readme_python_blocks() -> list[str]:
+    import re
+
+    text = (REPO / "README.md").read_text()
+    return re.findall(r"^```python\n(.*?)^```", text, flags=re.S | re.M)
+
+
+def test_readme_python_snippets_run(tmp_path, monkeypatch, capsys):
+    """Every ```python block of the README runs as written, from a folder holding the specs; the
+    first flies a mission that passes its gates, into runs/ there."""
+    blocks = _readme_python_blocks()
+    assert len(blocks) >= 2
+    (tmp_path / "specs").symlink_to(REPO / "specs")
+    monkeypatch.chdir(tmp_path)
+    spaces = []
+    for block in blocks:
+        namespace = {"__name__": "__readme__"}
+        exec(compile(block, "README.md", "exec"), namespace)
+        spaces.append(namespace)
+    result = spaces[0]["result"]
+    assert result.scorecard.passed and result.status == "complete"
+    assert result.run_dir.resolve().parent == (tmp_path / "runs").resolve()
+    assert "overall: PASS" in capsys.readouterr().out

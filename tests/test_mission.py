@@ -83,8 +83,8 @@ def test_reference_mission_scores(runs):
     card = runs["imex"].scorecard
     row = card.row("camera_position_error_p99")
     assert row.passed, row
-    within("camera position error p99 [m]", row.value, 0.02, measured=3.5e-4)
-    within("bus pointing error p99 [deg]", card.row("bus_pointing_error_p99").value, 0.1, measured=1.4e-2)
+    within("camera position error p99 [m]", row.value, 0.02, measured=2.5e-4)
+    within("bus pointing error p99 [deg]", card.row("bus_pointing_error_p99").value, 0.1, measured=1.1e-2)
 
 
 def _hashes(run_dir: Path) -> dict:
@@ -289,7 +289,7 @@ def test_reduced_and_multibody_plants_side_by_side(runs):
     for name in ("dt010", "dt010_truth", "imex_reduced", "imex"):  # smooth on both plants
         assert rows[name]["jump_rms"] < 1e-3 * rows["truth"]["jump_rms"], (name, rows[name])
         assert rows[name]["zb_p99"] < 0.1, (name, rows[name])
-    within("imex on the true robot: camera position error p99 [m]", rows["imex"]["pe_p99"], 0.02, measured=7.9e-5)
+    within("imex on the true robot: camera position error p99 [m]", rows["imex"]["pe_p99"], 0.02, measured=1.2e-4)
     # The same law on the two plants: the bus pointing p99 agrees to a few per cent when it ripples.
     within("legacy vs truth: relative bus pointing p99 difference",
            abs(rows["truth"]["zb_p99"] / rows["legacy"]["zb_p99"] - 1), 0.1, measured=1.8e-2)

@@ -2,6 +2,8 @@
 
 __version__ = "0.1.0.dev0"
 
+from breve.errors import RunInterrupted  # noqa: E402  (light: no dependency of breve's own)
+
 
 def run(spec, out=None, overrides=None, progress=None):
     """Run one mission; see :func:`breve.api.run`."""

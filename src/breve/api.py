@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import signal
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -11,11 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from breve.errors import SpecError
+from breve.control.digital import dt_mu_max_note
+from breve.errors import RunInterrupted, SpecError
 from breve.inspection import load_target
 from breve.metrics import Scorecard, compute_scorecard
 from breve.model import load_robot
 from breve.runlog import RunWriter, provenance
+from breve.sim.interrupt import SignalStop
 from breve.sim.loop import MissionOutcome, controller_record, plant_record, prepare, simulate
 from breve.spec import MissionSpec, dump_spec, load_spec, spec_hash
 
@@ -26,10 +29,14 @@ class RunResult:
 
     Attributes:
         run_dir: the run directory (see :mod:`breve.runlog` for its layout).
-        status: ``complete`` or ``diverged``.
+        status: ``complete``, ``diverged`` or ``interrupted`` (a signal stopped the loop; the
+            scorecard covers the steps run).
         scorecard: the scored gates over the operating window.
         outcome: steps run, end time, divergence details.
         wall_time: seconds of wall-clock time the loop took.
+        interrupt: for an interrupted run, the manifest's record: ``signal`` (``"SIGINT"``,
+            ``"SIGTERM"``), ``signum``, ``step`` (steps run, all published), ``t`` [s] (simulated
+            time reached, ``step * dt``), ``received`` (UTC time of the signal); else None.
     """
 
     run_dir: Path
@@ -37,6 +44,27 @@ class RunResult:
     scorecard: Scorecard
     outcome: MissionOutcome
     wall_time: float
+    interrupt: dict | None = None
+
+    @property
+    def exit_code(self) -> int | None:
+        """For an interrupted run, the shell's code for its signal (128 + its number: 130 for
+        SIGINT, 143 for SIGTERM); else None."""
+        return None if self.interrupt is None else 128 + int(self.interrupt.get("signum", signal.SIGINT))
+
+    def interrupt_message(self) -> str | None:
+        """One line: ``interrupted by SIGINT at t = 12.3 s (step 410): 410 steps published in DIR``."""
+        i = self.interrupt
+        if i is None:
+            return None
+        return (f"interrupted by {i['signal']} at t = {i['t']:.1f} s (step {i['step']}): "
+                f"{self.outcome.n_steps} steps published in {self.run_dir}")
+
+    def raise_if_interrupted(self) -> None:
+        """Raise :class:`~breve.errors.RunInterrupted` if a signal stopped the run (for callers that
+        run missions as part of a larger job and must end with it, whichever the signal)."""
+        if self.interrupt is not None:
+            raise RunInterrupted(self.interrupt_message(), self.interrupt["signal"], self.exit_code, self)
 
 
 def _default_run_dir(spec: MissionSpec) -> Path:
@@ -69,8 +97,26 @@ def run(
         overrides: ``"dotted.key=value"`` strings applied over the spec.
         progress: called as ``progress(fraction_done, t)`` during the loop.
 
+    Signals: while the loop runs (in the main thread), SIGINT and SIGTERM stop it at the end of the
+    current step instead of killing it; every step run is published, the manifest is closed with
+    status ``interrupted`` and an ``interrupt`` record (signal, step, simulated time) and
+    ``summary.json`` holds the scorecard of the steps run. Then
+
+    * SIGTERM: the :class:`RunResult` is returned with status ``interrupted`` (check it when
+      running missions in a loop; :meth:`RunResult.raise_if_interrupted` ends the loop);
+    * SIGINT (Ctrl-C): :class:`~breve.errors.RunInterrupted`, a ``KeyboardInterrupt`` carrying
+      the result, is raised once the run is closed, so Ctrl-C still stops a script or a
+      notebook cell (``breve run`` exits 130 either way, 143 for SIGTERM).
+
+    The previous handlers are restored when the loop ends; a signal ignored by the process
+    (``SIG_IGN``) stays ignored, and a run in another thread keeps the process's behaviour. A
+    ``KeyboardInterrupt`` from elsewhere while the run directory is open (e.g. a second Ctrl-C as
+    it closes) closes it as ``interrupted`` too and propagates unchanged; a signal that lands during
+    the last step, too late to stop the loop, is acted on (raised again) once the run is closed.
+
     Raises:
         SpecError, ModelError: bad input (nothing written).
+        RunInterrupted: SIGINT stopped the loop (the run directory is closed, see above).
     """
     spec = load_spec(spec, overrides)
     robot = load_robot(
@@ -109,12 +155,16 @@ def run(
                 if name in record:
                     values.append(record[name])
 
+        stopper = SignalStop()
         t0 = time.perf_counter()
-        outcome = simulate(spec, robot, target, sink=sink, progress=progress, setup=setup)
+        with stopper:   # only while the loop runs: SIGINT/SIGTERM end it after the current step
+            outcome = simulate(spec, robot, target, sink=sink, progress=progress, setup=setup,
+                               stop=stopper.requested)
         wall = time.perf_counter() - t0
         signals = {name: np.asarray(v) for name, v in kept.items() if v}
         t = signals.pop("t", np.zeros(0))
-        scorecard = compute_scorecard(signals, t, spec.metrics.gates, spec.metrics.window_start)
+        scorecard = compute_scorecard(signals, t, spec.metrics.gates, spec.metrics.window_start,
+                                      notes={"dt_mu_max": dt_mu_max_note(spec.controller)})
         summary = {
             "status": outcome.status,
             "n_steps": outcome.n_steps,
@@ -125,5 +175,15 @@ def run(
             "scorecard": scorecard.to_json(),
         }
         error = outcome.divergence.as_dict() if outcome.divergence else None
-        writer.close(outcome.status, summary=summary, error=error)
-    return RunResult(run_dir, outcome.status, scorecard, outcome, wall)
+        interrupt = None
+        if outcome.status == "interrupted":
+            interrupt = {"signal": stopper.name, "signum": stopper.signum, "step": outcome.n_steps,
+                         "t": outcome.t_end, "received": stopper.received}
+            summary["interrupt"] = interrupt
+        writer.close(outcome.status, summary=summary, error=error, interrupt=interrupt)
+    result = RunResult(run_dir, outcome.status, scorecard, outcome, wall, interrupt)
+    if interrupt is None:
+        stopper.redeliver()   # a signal during the last step: the run is closed, now act on it
+    elif stopper.signum == signal.SIGINT:
+        result.raise_if_interrupted()
+    return result

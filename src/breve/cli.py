@@ -9,13 +9,70 @@ from dataclasses import dataclass
 
 import numpy as np
 import typer
+from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
 from breve.errors import BreveError
+
+
+class _PlainArgument(TyperArgument):
+    """An argument shown by its name in capitals (``SPEC``, ``[SOURCE]`` when optional), not as
+    ``{spec} <str>``."""
+
+    def display_type_rich(self, ctx) -> str | None:
+        return None
+
+    def _usage_display_name(self) -> str:
+        name = self.display_name_raw + ("..." if self.nargs != 1 else "")
+        return name if self.required else f"[{name}]"
+
+
+class _PlainOption(TyperOption):
+    """A flag shown as a bare switch (``--json``), not ``--json <bool>``; a valued option shows its
+    metavar (``--out DIR``)."""
+
+    def display_type_rich(self, ctx) -> str | None:
+        return None if self.is_flag else super().display_type_rich(ctx)
+
+
+def _plain(param):
+    if type(param) is TyperArgument:
+        param.__class__ = _PlainArgument
+        if param.metavar is None:
+            param.metavar = param.name.upper()
+    elif type(param) is TyperOption:
+        param.__class__ = _PlainOption
+    return param
+
+
+class _HelpMixin:
+    """Help in the conventions of git/docker: switches without a type, arguments by name."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        for param in self.params:
+            _plain(param)
+
+    def get_help_option(self, ctx):
+        option = super().get_help_option(ctx)
+        return option if option is None else _plain(option)
+
+
+class _Command(_HelpMixin, TyperCommand):
+    pass
+
+
+class _Group(_HelpMixin, TyperGroup):
+    pass
+
+
+#: ``-h`` is ``--help`` in every command (subcommands inherit the root's context settings).
+_HELP = {"help_option_names": ["-h", "--help"]}
 
 app = typer.Typer(
     name="breve",
     help="Free-flying space manipulator inspection in circumcentroidal (breve) coordinates.",
-    no_args_is_help=True,
+    cls=_Group,
+    context_settings=_HELP,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
@@ -96,9 +153,10 @@ def robot_report(source: str = "ur3_box", as_json: bool = False) -> str:
     return "\n".join(lines)
 
 
-@app.command("robot")
+@app.command("robot", cls=_Command)
 def robot_cmd(
-    source: str = typer.Argument("ur3_box", help="Shipped robot name (ur3_box, ur5_box, ur10_box) or URDF/MJCF path."),
+    source: str = typer.Argument("ur3_box", metavar="NAME|PATH",
+                                 help="Shipped robot name (ur3_box, ur5_box, ur10_box) or URDF/MJCF path."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
 ) -> None:
     """Load a robot, print its summary and the conditioning of its nominal configuration."""
@@ -113,24 +171,40 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
     """``breve run``: run a mission, print its scorecard; returns the exit code.
 
     0 on a completed run whatever the gates say (1 with ``strict`` when a gate fails), 2 on bad
-    input (raised as BreveError to :func:`main`), 3 when the run diverged.
+    input (raised as BreveError to :func:`main`), 3 when the run diverged, 130 (SIGINT, Ctrl-C)
+    or 143 (SIGTERM) when a signal stopped it: the run is closed as ``interrupted`` with every
+    step published, and one line on stderr says where (``--json`` still prints the JSON).
     """
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     import breve
+    from breve.errors import RunInterrupted
 
     err = Console(stderr=True)
-    if show_progress and not as_json:
-        columns = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                   TextColumn("t = {task.fields[t]:7.1f} s"), TimeElapsedColumn(), TimeRemainingColumn())
-        with Progress(*columns, console=err, transient=False) as bar:
-            task = bar.add_task("mission", total=1.0, t=0.0)
-            result = breve.run(spec, out=out, overrides=overrides,
-                               progress=lambda f, t: bar.update(task, completed=f, t=t))
-            bar.update(task, completed=1.0)
-    else:
-        result = breve.run(spec, out=out, overrides=overrides)
+    try:
+        if show_progress and not as_json:
+            columns = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                       TextColumn("t = {task.fields[t]:7.1f} s"), TimeElapsedColumn(), TimeRemainingColumn())
+            with Progress(*columns, console=err, transient=False) as bar:
+                task = bar.add_task("mission", total=1.0, t=0.0)
+                result = breve.run(spec, out=out, overrides=overrides,
+                                   progress=lambda f, t: bar.update(task, completed=f, t=t))
+                bar.update(task, completed=1.0)
+        else:
+            result = breve.run(spec, out=out, overrides=overrides)
+    except RunInterrupted as exc:   # SIGINT: breve.run closed the run, then raised
+        if exc.result is None:
+            typer.echo(str(exc), err=True)
+            return exc.exit_code
+        result = exc.result
+    if result.status == "interrupted":
+        if as_json:
+            typer.echo(json.dumps({"run_dir": str(result.run_dir), "status": result.status,
+                                   "n_steps": result.outcome.n_steps, "interrupt": result.interrupt,
+                                   "scorecard": result.scorecard.to_json()}, indent=2))
+        typer.echo(result.interrupt_message(), err=True)   # one line: rich would wrap a long path
+        return result.exit_code
     card = result.scorecard
     if as_json:
         typer.echo(json.dumps({"run_dir": str(result.run_dir), "status": result.status,
@@ -183,10 +257,11 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     return EXIT_OK
 
 
-@app.command("check")
+@app.command("check", cls=_Command)
 def check_cmd(
     spec: str = typer.Argument(..., help="Mission spec YAML."),
-    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set controller.dt=0.01 (repeatable)."),
+    set_: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
+                              help="Override a key, e.g. --set controller.dt=0.01 (repeatable)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Only validate; do not print the resolved spec."),
 ) -> None:
     """Validate a spec without running it (robot, target, integrator, initial pose); print it resolved."""
@@ -195,11 +270,14 @@ def check_cmd(
         raise typer.Exit(code)
 
 
-@app.command("run")
+@app.command("run", cls=_Command)
 def run_cmd(
     spec: str = typer.Argument(..., help="Mission spec YAML (e.g. specs/inspection.yaml)."),
-    set_: list[str] = typer.Option(None, "--set", help="Override a key: --set controller.dt=0.01 (repeatable)."),
-    out: str = typer.Option(None, "--out", help="Run directory to create (default under logging.out_dir)."),
+    set_: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
+                              help="Override a key, e.g. --set controller.dt=0.01 (repeatable)."),
+    out: str = typer.Option(None, "--out", metavar="DIR",
+                            help="Run directory to create (default: a new <logging.out_dir>/<name>-<UTC time>; "
+                                 "logging.out_dir defaults to runs)."),
     as_json: bool = typer.Option(False, "--json", help="Print the scorecard as JSON on stdout."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when a gate fails."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
@@ -251,12 +329,13 @@ def diagnose_command(run_dir: str, window: str | None = None, signal: str = "v_b
     return EXIT_OK
 
 
-@app.command("diagnose")
+@app.command("diagnose", cls=_Command)
 def diagnose_cmd(
     run_dir: str = typer.Argument(..., help="A run directory written by `breve run`."),
-    window: str = typer.Option(None, "--window", help="Time window T0:T1 [s] inside the run, either side may be "
-                               "empty (default: the later half of the scored window)."),
-    signal: str = typer.Option("v_breve", "--signal", help="Signal to analyse: v_breve or omega_b."),
+    window: str = typer.Option(None, "--window", metavar="T0:T1",
+                               help="Time window in seconds inside the run, either side may be empty "
+                                    "(default: the later half of the scored window)."),
+    signal: str = typer.Option("v_breve", "--signal", metavar="NAME", help="Signal to analyse: v_breve or omega_b."),
     as_json: bool = typer.Option(False, "--json", help="Print the diagnosis as JSON."),
     causal: bool = typer.Option(False, "--causal", help="Also rerun the spec in the experiments that separate the "
                                 "causes (a faster rate, implicit damping, half the plant step, the multibody "
@@ -268,9 +347,23 @@ def diagnose_cmd(
         raise typer.Exit(code)
 
 
+def default_stability_dir(spec):
+    """Where ``breve stability SPEC`` writes without ``--out``: ``<logging.out_dir>/stability/<name>``
+    (``runs/stability/<name>`` by default), beside the runs rather than in the current folder."""
+    import re
+    from pathlib import Path
+
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "-", spec.name).strip("-.") or "mission"
+    return Path(spec.logging.out_dir) / "stability" / slug
+
+
 def stability_command(source: str, samples: int = 400, seed: int = 0, out: str | None = None,
                       as_json: bool = False) -> int:
-    """``breve stability``: dt * mu_max over sampled arm configurations (and along a run)."""
+    """``breve stability``: dt * mu_max over sampled arm configurations (and along a run).
+
+    Writes ``dt_mu_max.png`` and ``stability.json`` into ``out``; default ``RUN_DIR/stability`` for
+    a run directory, :func:`default_stability_dir` for a spec.
+    """
     from pathlib import Path
 
     from rich.console import Console
@@ -290,7 +383,7 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
     sets = [sm.sample_configurations(spec, samples, seed)]
     if reader is not None:
         sets.append(sm.from_run(reader, spec.controller.dt))
-    out_dir = Path(out) if out else (src / "stability" if reader is not None else Path(f"stability-{spec.name}"))
+    out_dir = Path(out) if out else (src / "stability" if reader is not None else default_stability_dir(spec))
     fig = sm.stability_figure(sets, out_dir / "dt_mu_max.png")
     result = {"spec": spec.name, "dt": spec.controller.dt, "damping": spec.controller.damping,
               "figure": str(fig), "sets": [s.summary() for s in sets]}
@@ -317,12 +410,15 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
     return EXIT_OK
 
 
-@app.command("stability")
+@app.command("stability", cls=_Command)
 def stability_cmd(
-    source: str = typer.Argument(..., help="A mission spec YAML, or a run directory (adds the mission's trace)."),
-    samples: int = typer.Option(400, "--samples", help="Number of sampled arm configurations."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the configuration sampler."),
-    out: str = typer.Option(None, "--out", help="Folder for the figure and JSON."),
+    source: str = typer.Argument(..., metavar="SPEC|RUN_DIR",
+                                 help="A mission spec YAML, or a run directory (adds the mission's trace)."),
+    samples: int = typer.Option(400, "--samples", metavar="N", help="Number of sampled arm configurations."),
+    seed: int = typer.Option(0, "--seed", metavar="N", help="Seed of the configuration sampler."),
+    out: str = typer.Option(None, "--out", metavar="DIR",
+                            help="Folder for the figure and JSON (default: RUN_DIR/stability for a run, "
+                                 "<logging.out_dir>/stability/<name> for a spec, i.e. runs/stability/<name>)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """Where does dt cross explicit damping's limit dt* = 2 / mu_max? (table and figure)"""
@@ -346,12 +442,13 @@ def report_command(run_dir: str, out: str | None = None, window: str | None = No
     return EXIT_OK
 
 
-@app.command("report")
+@app.command("report", cls=_Command)
 def report_cmd(
     run_dir: str = typer.Argument(..., help="A run directory written by `breve run`."),
-    out: str = typer.Option(None, "--out", help="Report folder (default RUN_DIR/report)."),
-    window: str = typer.Option(None, "--window", help="Diagnosis window T0:T1 [s]."),
-    signal: str = typer.Option("v_breve", "--signal", help="Diagnosed signal: v_breve or omega_b."),
+    out: str = typer.Option(None, "--out", metavar="DIR", help="Report folder (default: RUN_DIR/report)."),
+    window: str = typer.Option(None, "--window", metavar="T0:T1",
+                               help="Diagnosis window in seconds (default: the later half of the scored window)."),
+    signal: str = typer.Option("v_breve", "--signal", metavar="NAME", help="Diagnosed signal: v_breve or omega_b."),
     link: bool = typer.Option(False, "--link", help="Link the figures instead of embedding them in the HTML."),
 ) -> None:
     """Write an HTML and Markdown report of a run: scorecard, ripple evidence, figures."""
@@ -360,15 +457,18 @@ def report_cmd(
         raise typer.Exit(code)
 
 
-@app.command("campaign")
+@app.command("campaign", cls=_Command)
 def campaign_cmd(
     campaign: str = typer.Argument(..., help="Campaign spec YAML (e.g. specs/campaigns/omega_ripple.yaml)."),
-    out: str = typer.Option(None, "--out", help="Campaign folder (default campaigns/<file stem>); reruns resume."),
-    workers: int = typer.Option(None, "--workers", help="Workers of the embedded LocalCluster (default: cores)."),
-    scheduler: str = typer.Option(None, "--scheduler",
+    out: str = typer.Option(None, "--out", metavar="DIR",
+                            help="Campaign folder (default: campaigns/<file stem>); reruns resume."),
+    workers: int = typer.Option(None, "--workers", metavar="N",
+                                help="Workers of the embedded LocalCluster (default: one per core)."),
+    scheduler: str = typer.Option(None, "--scheduler", metavar="ADDRESS",
                                   help="Dask scheduler address to join (or set DASK_SCHEDULER_ADDRESS); "
-                                       "'synchronous' runs in this process."),
-    set_: list[str] = typer.Option(None, "--set", help="Override applied to every case (repeatable)."),
+                                       "'synchronous' runs in this process (default: an embedded LocalCluster)."),
+    set_: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
+                                   help="Override applied to every case (repeatable)."),
     as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
 ) -> None:
@@ -383,11 +483,12 @@ def campaign_cmd(
         raise typer.Exit(code)
 
 
-@app.command("replay")
+@app.command("replay", cls=_Command)
 def replay_cmd(
     campaign_dir: str = typer.Argument(..., help="A campaign folder written by `breve campaign`."),
-    case_id: str = typer.Argument(..., help="The case to rerun alone (see results.csv)."),
-    out: str = typer.Option(None, "--out", help="Run directory of the replay (default CAMPAIGN_DIR/replays/ID)."),
+    case_id: str = typer.Argument(..., help="The case to rerun alone: its id or a unique prefix (c000)."),
+    out: str = typer.Option(None, "--out", metavar="DIR",
+                            help="Run directory of the replay (default: CAMPAIGN_DIR/replays/CASE_ID)."),
     as_json: bool = typer.Option(False, "--json", help="Print the comparison as JSON."),
 ) -> None:
     """Rerun one campaign case alone from its archived spec and seed; compare log hashes."""
@@ -398,15 +499,24 @@ def replay_cmd(
         raise typer.Exit(code)
 
 
-baseline_app = typer.Typer(help="Pin and check bit-identical baselines of run logs.", no_args_is_help=True)
+baseline_app = typer.Typer(help="Pin and check bit-identical baselines of run logs.", cls=_Group)
 app.add_typer(baseline_app, name="baseline")
 
+_STORE_HELP = ("Folder of baseline files (default: runs/baselines, which git ignores; pass your own "
+               "to keep baselines in version control).")
 
-@baseline_app.command("pin")
+
+@baseline_app.callback(invoke_without_command=True)
+def _baseline_root(ctx: typer.Context) -> None:
+    """Pin and check bit-identical baselines of run logs."""
+    _help_without_command(ctx)
+
+
+@baseline_app.command("pin", cls=_Command)
 def baseline_pin_cmd(
     run_dir: str = typer.Argument(..., help="Run directory to pin."),
     name: str = typer.Argument(..., help="Baseline name."),
-    store: str = typer.Option("baselines", "--store", help="Folder of baseline files."),
+    store: str = typer.Option(None, "--store", metavar="DIR", help=_STORE_HELP),
     force: bool = typer.Option(False, "--force", help="Replace an existing baseline of that name."),
 ) -> None:
     """Record the hashes (and arrays) of every logged signal of a run as a named baseline."""
@@ -417,11 +527,11 @@ def baseline_pin_cmd(
         raise typer.Exit(code)
 
 
-@baseline_app.command("check")
+@baseline_app.command("check", cls=_Command)
 def baseline_check_cmd(
     name: str = typer.Argument(..., help="Baseline name."),
-    run_dir: str = typer.Option(None, "--run", help="Run to compare (default: rerun the pinned spec)."),
-    store: str = typer.Option("baselines", "--store", help="Folder of baseline files."),
+    run_dir: str = typer.Option(None, "--run", metavar="RUN_DIR", help="Run to compare (default: rerun the pinned spec)."),
+    store: str = typer.Option(None, "--store", metavar="DIR", help=_STORE_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print the diff as JSON."),
 ) -> None:
     """Compare a run (or a fresh rerun) with a baseline: identical, or which signals changed and by how much."""
@@ -440,12 +550,23 @@ def _print_version(value: bool) -> None:
         raise typer.Exit()
 
 
-@app.callback()
+def _help_without_command(ctx: typer.Context) -> None:
+    """``breve`` (or ``breve baseline``) alone prints its help and the command list and exits 0,
+    as docker, kubectl and cargo do (git exits 1); a missing argument or a bad option is still a
+    usage error, exit 2."""
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
+
+
+@app.callback(invoke_without_command=True)
 def _root(
+    ctx: typer.Context,
     version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
                                  help="Print the version and exit."),
 ) -> None:
     """Free-flying space manipulator inspection in circumcentroidal (breve) coordinates."""
+    _help_without_command(ctx)
 
 
 _python_showwarning = warnings.showwarning
@@ -461,7 +582,10 @@ def _user_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit code (0 ok, 2 bad input or usage)."""
+    """Entry point; returns the exit code (0 ok, 2 bad input or usage, 130/143 interrupted by
+    SIGINT/SIGTERM)."""
+    from breve.errors import RunInterrupted
+
     global _python_showwarning
     _python_showwarning = warnings.showwarning
     warnings.showwarning = _user_warning
@@ -471,7 +595,17 @@ def main(argv: list[str] | None = None) -> int:
         typer.echo(f"error: {exc}", err=True)
         return 2
     except SystemExit as exc:  # typer/click end every run with SystemExit(code)
-        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if code == 130:   # typer turned a KeyboardInterrupt into Exit(130): find it for the message
+            cause, seen = exc.__context__, 0
+            while cause is not None and not isinstance(cause, KeyboardInterrupt) and seen < 8:
+                cause, seen = cause.__cause__ or cause.__context__, seen + 1
+            if isinstance(cause, RunInterrupted):   # a run inside a command (replay, campaign, ...)
+                typer.echo(str(cause), err=True)
+                return cause.exit_code
+            if isinstance(cause, KeyboardInterrupt):
+                typer.echo("interrupted by SIGINT", err=True)
+        return code
     finally:
         warnings.showwarning = _python_showwarning
     return 0

@@ -39,3 +39,26 @@ class SpecError(BreveError):
 
 class DivergenceError(BreveError):
     """A simulation state went non-finite or absurd; the run was stopped and recorded."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by a signal, its run directory already closed with status ``interrupted``.
+
+    Raised by :func:`breve.run` on SIGINT (Ctrl-C) once the loop has stopped at the end of a step
+    and every step is published; breve's own commands that run missions as one part of a larger
+    job (a synchronous campaign, replay, baseline check, the causal reruns) also raise it on SIGTERM,
+    so that the job ends instead of going on to its next run. It is a ``KeyboardInterrupt``: code
+    that stops on Ctrl-C keeps doing so. Not a :class:`BreveError` (nothing was wrong with the input).
+
+    Attributes:
+        result: the interrupted run's :class:`~breve.api.RunResult` (status ``interrupted``).
+        signal: ``"SIGINT"`` or ``"SIGTERM"``.
+        exit_code: the shell's convention for a process ended by that signal, 128 + its number
+            (130 for SIGINT, 143 for SIGTERM).
+    """
+
+    def __init__(self, message: str, signal: str = "SIGINT", exit_code: int = 130, result=None):
+        super().__init__(message)
+        self.signal = signal
+        self.exit_code = exit_code
+        self.result = result

@@ -25,16 +25,17 @@ Layout of a campaign folder::
       figures/*.png        comparison figures (campaign_report)
       report.md            the table, failures and figures
       replays/<case_id>/   runs made by replay_case
+      .campaign.lock       held by the running driver (removed when it ends)
 
 Baselines (:mod:`breve.campaign.baseline`): :func:`pin_baseline` keeps a run's array hashes (and
-arrays) as ``baselines/<name>.json`` + ``.npz``; :func:`check_baseline` compares a run, or a
-re-run of the pinned spec, signal by signal.
+arrays) as ``<store>/<name>.json`` + ``.npz`` (default store ``runs/baselines``);
+:func:`check_baseline` compares a run, or a re-run of the pinned spec, signal by signal.
 """
 
 from breve.campaign._files import CampaignError
 from breve.campaign.baseline import BaselineDiff, BaselineError, SignalDiff, check_baseline, pin_baseline
 from breve.campaign.execute import MAX_ATTEMPTS, CampaignResult, jobqueue_cluster, local_cluster, run_campaign
-from breve.campaign.replay import archived_spec, replay_case
+from breve.campaign.replay import archived_spec, replay_case, resolve_case_id
 from breve.campaign.report import campaign_report
 from breve.campaign.results import read_results, ripple_verdict
 from breve.campaign.spec import Case, CampaignSpec, SeedCount, load_campaign, plan_cases
@@ -59,6 +60,7 @@ __all__ = [
     "plan_cases",
     "read_results",
     "replay_case",
+    "resolve_case_id",
     "ripple_verdict",
     "run_campaign",
 ]

@@ -46,8 +46,12 @@ def read_json(path: Path) -> Any:
 class DirLock:
     """Exclusive ``flock`` on ``<folder>/.campaign.lock``: one driver per campaign folder.
 
-    Advisory and per host (an NFS mount may not honour it); it keeps two drivers on one machine
-    from running the same cases into the same folder.
+    The file exists only while a driver holds it: it is removed (while still locked) when the
+    driver leaves, whether the campaign succeeded or raised. A file left by a driver that was
+    killed holds no lock and is taken over. Since a driver may remove the file between another's
+    ``open`` and ``flock``, a lock is held only if the path still names the locked file (else the
+    open is retried). Advisory and per host (an NFS mount may not honour it); it keeps two
+    drivers on one machine from running the same cases into the same folder.
     """
 
     def __init__(self, folder: Path):
@@ -55,20 +59,38 @@ class DirLock:
         self._fd: int | None = None
 
     def __enter__(self) -> DirLock:
-        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(self._fd)
-            self._fd = None
-            raise CampaignError(f"{self.path.parent}: another campaign driver is running into this folder; "
-                                "wait for it or choose another out_dir") from None
-        os.ftruncate(self._fd, 0)
-        os.write(self._fd, f"{os.getpid()}\n".encode())
+        for _ in range(100):   # each retry means another driver released the lock meanwhile
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise CampaignError(f"{self.path.parent}: another campaign driver is running into this folder; "
+                                    "wait for it or choose another out_dir") from None
+            if self._names(fd):
+                break
+            os.close(fd)   # locked a file its holder had already removed: open the new one
+        else:
+            raise CampaignError(f"{self.path}: could not lock it (it keeps being removed and recreated)")
+        self._fd = fd
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
         return self
+
+    def _names(self, fd: int) -> bool:
+        """The lock path still refers to the file open as ``fd``."""
+        try:
+            st = os.stat(self.path)
+        except FileNotFoundError:
+            return False
+        mine = os.fstat(fd)
+        return (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino)
 
     def __exit__(self, *exc) -> None:
         if self._fd is not None:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = None
+            try:
+                self.path.unlink(missing_ok=True)   # before unlocking: no one can hold a removed file
+            finally:
+                fcntl.flock(self._fd, fcntl.LOCK_UN)
+                os.close(self._fd)
+                self._fd = None

@@ -1,6 +1,8 @@
 """Pinned baselines: a run's array hashes (and arrays) kept to compare later runs against.
 
-``baselines/<name>.json`` (small, reviewable, meant for version control)::
+``<store>/<name>.json`` (small, reviewable; the default store is :data:`DEFAULT_STORE`,
+``runs/baselines/``, which git ignores: pass a store of your own, e.g. ``--store baselines``, to
+keep baselines under version control)::
 
     {"format": "breve.baseline", "format_version": 1, "name", "created",
      "run": {"path", "status", "n_steps", "spec_sha256", "provenance"},   # the pinned run
@@ -8,7 +10,7 @@
      "signals": {"<name>": {"sha256", "dtype", "shape" (per step), "n_steps"}, ...},
      "arrays": "<name>.npz", "provenance": {...at pin time...}}
 
-``baselines/<name>.npz`` holds the arrays themselves (``np.savez_compressed``, read back with
+``<store>/<name>.npz`` holds the arrays themselves (``np.savez_compressed``, read back with
 ``allow_pickle=False``) so a changed signal can report how much it changed. The hash is the
 verdict (R11: same spec, seed, versions and platform give identical bytes); the diffs say where.
 """
@@ -28,8 +30,13 @@ from rich.console import Console
 from rich.table import Table
 
 from breve.campaign._files import CampaignError, read_json, write_json
+from breve.spec.schema import RUNS_DIR
 
-__all__ = ["pin_baseline", "check_baseline", "BaselineDiff", "SignalDiff", "BaselineError"]
+__all__ = ["pin_baseline", "check_baseline", "BaselineDiff", "SignalDiff", "BaselineError", "DEFAULT_STORE"]
+
+#: Default folder of baselines: under the default runs folder (``logging.out_dir``), like every
+#: other default output of breve.
+DEFAULT_STORE = Path(RUNS_DIR) / "baselines"
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 
@@ -45,7 +52,7 @@ def _paths(name: str, store: Path) -> tuple[Path, Path]:
     return store / f"{name}.json", store / f"{name}.npz"
 
 
-def pin_baseline(run_dir: Path | str, name: str, store: Path | str = Path("baselines"), *,
+def pin_baseline(run_dir: Path | str, name: str, store: Path | str = DEFAULT_STORE, *,
                  force: bool = False) -> Path:
     """Record the run's array hashes, shapes, spec (and hash) and provenance as baseline ``name``.
 
@@ -227,7 +234,7 @@ def _diff_arrays(name: str, pinned: np.ndarray, run: np.ndarray) -> SignalDiff:
     return SignalDiff(name, "changed", max_abs, max_rel, int(nz[0]) if nz.size else None, note)
 
 
-def check_baseline(name: str, run_dir: Path | str | None = None, store: Path | str = Path("baselines"), *,
+def check_baseline(name: str, run_dir: Path | str | None = None, store: Path | str = DEFAULT_STORE, *,
                    out: Path | str | None = None) -> BaselineDiff:
     """Compare a run with baseline ``name``.
 
@@ -261,7 +268,9 @@ def check_baseline(name: str, run_dir: Path | str | None = None, store: Path | s
             target = tmp / "run"
         else:
             target = Path(out)
-        run_dir = breve.run(doc["spec"], out=target).run_dir
+        result = breve.run(doc["spec"], out=target)
+        result.raise_if_interrupted()   # SIGTERM: a partial rerun is not compared with the baseline
+        run_dir = result.run_dir
     try:
         reader = open_run(run_dir)
         hashes = reader.array_hashes()

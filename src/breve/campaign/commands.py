@@ -24,32 +24,48 @@ from rich.console import Console
 EXIT_OK, EXIT_DIFFERS, EXIT_DIVERGED = 0, 1, 3
 
 
+def campaign_progress(console: Console):
+    """A compact progress bar for ``run_campaign`` (fits 80 columns up to 9999 cases) and its
+    ``progress(done, total, record)`` callback: ``cases ━━━ 3/8 0:00:12 eta 00:20 c002 complete``,
+    then ``, N not ok`` once a case has failed, diverged or been lost."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+        TimeRemainingColumn
+
+    columns = (TextColumn("cases"), BarColumn(bar_width=16), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("eta"), TimeRemainingColumn(compact=True), TextColumn("{task.fields[last]}"))
+    bar = Progress(*columns, console=console)
+    task = bar.add_task("cases", total=None, last="")
+    bad = 0
+
+    def progress(done, total, rec):
+        nonlocal bad
+        last = ""
+        if rec is not None:
+            bad += rec["status"] != "complete"
+            # The index part of the id: the axis values are in the results table.
+            last = f"{rec['case_id'].split('-', 1)[0]} {rec['status']}" + (f", {bad} not ok" if bad else "")
+        bar.update(task, completed=done, total=total, last=last)
+
+    return bar, progress
+
+
 def campaign_command(path: str, out: str, workers: int | None = None, scheduler: str | None = None,
                      as_json: bool = False, overrides: list[str] | None = None,
                      show_progress: bool = True, report: bool = True) -> int:
     """``breve campaign SPEC --out DIR [--workers N] [--scheduler ADDR] [--set k=v] [--json]``."""
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
-
     from breve.campaign.execute import run_campaign
     from breve.campaign.report import campaign_report
     from breve.campaign.results import summary_table
+    from breve.campaign.spec import load_campaign
 
-    err = Console(stderr=True)
+    spec = load_campaign(path)   # a bad spec is reported before any progress bar is drawn
     if show_progress and not as_json:
-        columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("{task.fields[last]}"), TimeElapsedColumn(), TimeRemainingColumn())
-        with Progress(*columns, console=err) as bar:
-            task = bar.add_task("cases", total=None, last="")
-
-            def progress(done, total, rec):
-                last = "" if rec is None else f"{rec['case_id']}: {rec['status']}"
-                bar.update(task, completed=done, total=total, last=last)
-
-            result = run_campaign(path, out, workers=workers, scheduler=scheduler, progress=progress,
+        bar, progress = campaign_progress(Console(stderr=True))
+        with bar:
+            result = run_campaign(spec, out, workers=workers, scheduler=scheduler, progress=progress,
                                   extra_overrides=overrides)
     else:
-        result = run_campaign(path, out, workers=workers, scheduler=scheduler, extra_overrides=overrides)
+        result = run_campaign(spec, out, workers=workers, scheduler=scheduler, extra_overrides=overrides)
     figures = campaign_report(result.out_dir) if report else []
     if as_json:
         print(json.dumps({"out_dir": str(result.out_dir), "n_cases": len(result.records), "n_run": result.n_run,
@@ -58,10 +74,10 @@ def campaign_command(path: str, out: str, workers: int | None = None, scheduler:
                           "failures": [r["case_id"] for r in result.failures],
                           "figures": [str(p) for p in figures], "rows": result.rows()}, indent=2, default=str))
     else:
-        # Piped output is not cut to 80 columns: the table is wide (one column per gate).
-        console = Console() if sys.stdout.isatty() else Console(width=240)
-        console.print(summary_table(result.rows(), result.spec.axis_keys, result.title))
-        console.print(f"results: {result.paths['results']} (and .csv); manifest: {result.paths['manifest']}")
+        # Sized to the terminal (120 columns when piped); every column is in results.csv.
+        console = Console() if sys.stdout.isatty() else Console(width=120)
+        console.print(summary_table(result.rows(), result.spec.axis_keys, result.title, width=console.width))
+        console.print(f"full table: {result.paths['csv']} (and .parquet); manifest: {result.paths['manifest']}")
         if figures:
             console.print(f"report: {figures[-1]}")
         if result.failures:
@@ -70,11 +86,16 @@ def campaign_command(path: str, out: str, workers: int | None = None, scheduler:
 
 
 def replay_command(campaign_dir: str, case_id: str, out: str | None = None, as_json: bool = False) -> int:
-    """``breve replay CAMPAIGN_DIR CASE_ID [--out DIR]``: rerun one case alone, compare its hashes."""
+    """``breve replay CAMPAIGN_DIR CASE_ID [--out DIR]``: rerun one case alone, compare its hashes.
+
+    ``CASE_ID`` may be a unique prefix of the id (``c000``); an ambiguous one is an error listing
+    the ids it begins.
+    """
     from breve.campaign.execute import CASES_DIR
-    from breve.campaign.replay import replay_case
+    from breve.campaign.replay import replay_case, resolve_case_id
     from breve.runlog import open_run
 
+    case_id = resolve_case_id(campaign_dir, case_id)
     run_dir = replay_case(campaign_dir, case_id, out)
     replay = open_run(run_dir)
     original_dir = Path(campaign_dir) / CASES_DIR / case_id
@@ -92,21 +113,22 @@ def replay_command(campaign_dir: str, case_id: str, out: str | None = None, as_j
     return EXIT_DIFFERS if same is False else EXIT_OK
 
 
-def baseline_pin_command(run_dir: str, name: str, store: str = "baselines", force: bool = False) -> int:
-    """``breve baseline pin RUN_DIR NAME [--store DIR] [--force]``."""
-    from breve.campaign.baseline import pin_baseline
+def baseline_pin_command(run_dir: str, name: str, store: str | None = None, force: bool = False) -> int:
+    """``breve baseline pin RUN_DIR NAME [--store DIR] [--force]`` (default store ``runs/baselines``)."""
+    from breve.campaign.baseline import DEFAULT_STORE, pin_baseline
 
-    path = pin_baseline(run_dir, name, Path(store), force=force)
+    path = pin_baseline(run_dir, name, Path(store) if store else DEFAULT_STORE, force=force)
     print(f"pinned baseline '{name}': {path} (arrays in {path.with_suffix('.npz').name})")
     return EXIT_OK
 
 
-def baseline_check_command(name: str, run_dir: str | None = None, store: str = "baselines",
+def baseline_check_command(name: str, run_dir: str | None = None, store: str | None = None,
                            as_json: bool = False) -> int:
-    """``breve baseline check NAME [RUN_DIR] [--store DIR]``: without RUN_DIR the pinned spec is re-run."""
-    from breve.campaign.baseline import check_baseline
+    """``breve baseline check NAME [--run RUN_DIR] [--store DIR]``: without RUN_DIR the pinned spec is
+    re-run (default store ``runs/baselines``)."""
+    from breve.campaign.baseline import DEFAULT_STORE, check_baseline
 
-    diff = check_baseline(name, run_dir, Path(store))
+    diff = check_baseline(name, run_dir, Path(store) if store else DEFAULT_STORE)
     print(json.dumps(diff.to_json(), indent=2) if as_json else diff.render())
     return EXIT_OK if diff.identical else EXIT_DIFFERS
 

@@ -33,10 +33,12 @@ One case, one attempt directory
 Each attempt of case ``<id>`` runs :func:`breve.run` into
 ``cases/.<id>.attempt-<session>-<pid>-<token>`` (hidden; ``pid`` is the worker process's) and,
 once the run has *finished* (status ``complete`` or ``diverged``), writes ``case.json`` into it
-and renames it to ``cases/<id>``. A worker killed mid-case therefore leaves only a hidden folder
-(removed when the campaign ends), never a partial ``cases/<id>`` (R12; the trap of
-hats-import#634). If two attempts of one case both finish (a worker presumed dead was not), the
-second finds ``cases/<id>`` taken and discards its own copy.
+and renames it to ``cases/<id>`` (an ``interrupted`` run, stopped by SIGTERM under the synchronous
+scheduler, is never published: the campaign ends with :class:`~breve.errors.RunInterrupted`). A
+worker killed mid-case therefore leaves only a hidden folder (removed when the campaign ends),
+never a partial ``cases/<id>`` (R12; the trap of hats-import#634). If two attempts of one case
+both finish (a worker presumed dead was not), the second finds ``cases/<id>`` taken and discards
+its own copy.
 
 Retries (R12)
 -------------
@@ -226,6 +228,13 @@ def run_case(payload: Mapping[str, Any]) -> dict:
         return {**record, "status": "failed", "attempts": _count_attempts(cases_dir, case_id, session) + 1,
                 "run_dir": None, "case_wall_s": time.perf_counter() - t0,
                 "error": {"kind": type(exc).__name__, "message": str(exc)}}
+    if result.status not in FINAL_STATUSES:
+        # "interrupted": SIGTERM stopped the run (only a run in the main thread, i.e. the synchronous
+        # scheduler, sees signals; SIGINT raised in breve.run already). Not finished, so never
+        # published nor recorded: the campaign ends here (RunInterrupted, a KeyboardInterrupt, passes
+        # every `except Exception`), the hidden attempt is removed by the next session, which reruns it.
+        result.raise_if_interrupted()
+        raise CampaignError(f"case {case_id}: breve.run returned status {result.status!r}, which is never published")
     record.update(case_metrics(attempt))
     theirs = open_run(attempt).manifest.get("provenance") or {}
     mine = payload.get("provenance") or {}
@@ -302,8 +311,8 @@ class CampaignResult:
     def rows(self) -> list[dict]:
         return results_table(self.records, self.spec.axis_keys).to_pylist()
 
-    def render(self, width: int = 200) -> str:
-        """The summary table as plain text."""
+    def render(self, width: int = 120) -> str:
+        """The compact summary table as plain text (every column: ``paths["csv"]``)."""
         return render_summary(self.rows(), self.spec.axis_keys, self.title, width)
 
     @property

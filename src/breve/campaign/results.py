@@ -43,6 +43,7 @@ from breve.diagnostics.signals import direction_evidence
 import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
+from rich import box
 from rich.console import Console
 from rich.table import Table
 
@@ -50,7 +51,7 @@ from breve.campaign._files import fsync_dir
 from breve.runlog import open_run
 
 __all__ = ["ripple_verdict", "case_metrics", "results_table", "write_results", "read_results",
-           "summary_table", "render_summary", "PERIOD2_BELOW"]
+           "summary_table", "render_summary", "short_header", "PERIOD2_BELOW"]
 
 #: A dominant-direction lag-1 coefficient below this reads as a period-2 ripple (R6).
 PERIOD2_BELOW = -0.5
@@ -196,41 +197,121 @@ def read_results(campaign_dir: Path | str) -> list[dict]:
 
 _STATUS_STYLE = {"complete": "green", "diverged": "yellow", "failed": "red", "lost": "red"}
 
+#: Words of gate names shortened in the printed table's headers ("error" is dropped).
+_ABBREV = {"camera": "cam", "position": "pos", "pointing": "point", "coverage": "cov", "fraction": "frac",
+           "singular": "sing", "orientation": "orient", "velocity": "vel", "maximum": "max",
+           "minimum": "min", "error": "", "err": ""}
+#: Last words of gate names that go on the header's second line (the reduction).
+_REDUCTIONS = frozenset({"p99", "p95", "p90", "p50", "max", "min", "mean", "rms", "final", "frac", "peak"})
+#: Columns of the results table the printed summary does not show (or shows folded into another).
+_NOT_PRINTED = frozenset({"case_id", "seed", "status", "attempts", "resumed", "wall_time_s", "n_steps",
+                          "gates_passed", "dt_mu_max_peak", "ripple_lag1", "ripple_verdict", "spec_sha256",
+                          "error", "dt_mu_max_peak_gate"})
 
-def _fmt(value: Any) -> str:
+
+def _fmt(value: Any, digits: int = 3) -> str:
+    """A short cell: ``digits`` significant digits (no exponent from 1e-4 up to 1e5)."""
     if value is None:
         return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
     if isinstance(value, float):
-        return f"{value:.4g}"
+        if not math.isfinite(value):
+            return "-" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        if value == 0:
+            return "0"
+        if abs(value) >= 10 ** digits:
+            return f"{value:.0f}" if abs(value) < 1e5 else f"{value:.{digits - 1}e}"
+        return f"{value:.{digits}g}"
     return str(value)
 
 
-def summary_table(rows: Iterable[Mapping], axis_keys: Sequence[str], title: str = "campaign") -> Table:
-    """A rich table of results rows (as from :func:`read_results`)."""
+def short_header(name: str) -> str:
+    """A compact two-line header for a gate column (``camera_position_error_p99`` ->
+    ``cam pos`` over ``p99``)."""
+    words = [w for w in (_ABBREV.get(w, w) for w in name.split("_")) if w]
+    if not words:
+        return name
+    if len(words) > 1 and words[-1] in _REDUCTIONS:
+        return f"{' '.join(words[:-1])}\n{words[-1]}"
+    return " ".join(words)
+
+
+def _header_width(header: str) -> int:
+    return max(len(line) for line in header.splitlines())
+
+
+def summary_table(rows: Iterable[Mapping], axis_keys: Sequence[str], title: str = "campaign",
+                  digits: int = 3, width: int | None = None) -> Table:
+    """A compact rich table of results rows (as from :func:`read_results`), for a terminal.
+
+    One row per case: its id (never wrapped; it holds the axis values, so they get no columns of
+    their own), status, mission wall time, ripple verdict and lag-1, the run's peak ``dt mu_max``
+    and the scorecard rows under short headers, with ``digits`` significant digits. With
+    ``width``, scorecard columns are kept, in scorecard order, while the table fits that many
+    columns; the caption names those left out. The full table, every column at full precision,
+    is ``results.csv`` / ``results.parquet``.
+    """
     rows = list(rows)
-    skip = {"case_id", "seed", "status", "attempts", "resumed", "wall_time_s", "n_steps", "gates_passed",
-            "dt_mu_max_peak", "ripple_lag1", "ripple_verdict", "spec_sha256", "error", *axis_keys}
+    skip = {*_NOT_PRINTED, *axis_keys}
     gates = [k for k in (rows[0] if rows else {}) if k not in skip]
-    table = Table(title=title)
-    table.add_column("case", overflow="fold", min_width=12)
-    for key in axis_keys:
-        table.add_column(key, justify="right")
-    for name in ("status", "tries", "wall [s]", "lag-1", "ripple", "dt mu_max"):
-        table.add_column(name, justify="left" if name in ("status", "ripple") else "right")
-    for gate in gates:
-        table.add_column(gate.replace("_", " "), justify="right")
-    for row in rows:
-        status = row["status"] + (" (resumed)" if row.get("resumed") else "")
-        table.add_row(row["case_id"], *(_fmt(row.get(k)) for k in axis_keys),
-                      f"[{_STATUS_STYLE.get(row['status'], 'white')}]{status}[/]", _fmt(row.get("attempts")),
-                      _fmt(row.get("wall_time_s")), _fmt(row.get("ripple_lag1")), _fmt(row.get("ripple_verdict")),
-                      _fmt(row.get("dt_mu_max_peak")), *(_fmt(row.get(g)) for g in gates))
+    headers = [short_header(g) for g in gates]
+    headers = [h if headers.count(h) == 1 else g.replace("_", " ") for g, h in zip(gates, headers)]
+    columns = [[_fmt(row.get(g), digits) for row in rows] for g in gates]
+
+    fixed = [("case", [r["case_id"] for r in rows]),
+             ("status", [_status_text(r) for r in rows]),
+             ("wall\n[s]", [_fmt(r.get("wall_time_s"), 2) for r in rows]),
+             ("ripple", [_fmt(r.get("ripple_verdict")) for r in rows]),
+             ("lag-1", [_lag(r.get("ripple_lag1")) for r in rows]),
+             ("dt*mu\npeak", [_fmt(r.get("dt_mu_max_peak"), digits) for r in rows])]
+    # Columns are one space apart (the box's blank vertical line); a gate column is as narrow as
+    # its values, its header wrapping at spaces.
+    used = sum(max([_header_width(h), *map(len, cells)]) for h, cells in fixed) + len(fixed) - 1
+    shown, left_out = [], []
+    for i, (gate, header) in enumerate(zip(gates, headers)):
+        cap = max([max(len(w) for w in header.split()), *map(len, columns[i])])
+        need = min(cap, max([_header_width(header), *map(len, columns[i])])) + 1
+        if width is not None and (left_out or used + need > width):
+            left_out.append(gate)
+            continue
+        used += need
+        shown.append((i, header, cap))
+
+    table = Table(title=title, box=box.SIMPLE_HEAD, padding=0, show_edge=False, caption_justify="left")
+    table.add_column("case", no_wrap=True, min_width=max([len(r["case_id"]) for r in rows] or [4]))
+    table.add_column("status", no_wrap=True)
+    table.add_column("wall\n[s]", justify="right")
+    table.add_column("ripple", no_wrap=True)
+    table.add_column("lag-1", justify="right", no_wrap=True)
+    table.add_column("dt*mu\npeak", justify="right")
+    for _, header, cap in shown:
+        table.add_column(header, justify="right", max_width=cap)
+    for j, row in enumerate(rows):
+        style = _STATUS_STYLE.get(row["status"], "white")
+        table.add_row(fixed[0][1][j], f"[{style}]{fixed[1][1][j]}[/]", *(cells[j] for _, cells in fixed[2:]),
+                      *(columns[i][j] for i, _, _ in shown))
+    notes = [*(["* resumed (run in an earlier session)"] if any(r.get("resumed") for r in rows) else []),
+             *(["xN: N attempts"] if any((r.get("attempts") or 1) > 1 for r in rows) else []),
+             *([f"not shown (see results.csv): {', '.join(left_out)}"] if left_out else [])]
+    table.caption = "; ".join(notes) or None
     return table
 
 
+def _status_text(row: Mapping) -> str:
+    text = row["status"]
+    if (row.get("attempts") or 1) > 1:
+        text += f" x{row['attempts']}"
+    return text + ("*" if row.get("resumed") else "")
+
+
+def _lag(value: Any) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{value:+.2f}"
+
+
 def render_summary(rows: Iterable[Mapping], axis_keys: Sequence[str], title: str = "campaign",
-                   width: int = 200) -> str:
-    """:func:`summary_table` as plain text."""
+                   width: int = 120) -> str:
+    """:func:`summary_table` as plain text, for a terminal ``width`` columns wide."""
     console = Console(record=True, width=width, file=io.StringIO(), color_system=None)
-    console.print(summary_table(rows, axis_keys, title))
+    console.print(summary_table(rows, axis_keys, title, width=width))
     return console.export_text()

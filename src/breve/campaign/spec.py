@@ -16,6 +16,10 @@ A campaign file (YAML; unknown keys are errors, like mission specs)::
     seeds: {count: 3}                  # or a list of ints; the innermost axis
     entropy: 1234                      # optional; default from the name's SHA-256
 
+A mission spec given where a campaign is expected (no ``base``, and mission sections such as
+``simulation`` or ``controller``, or no campaign key at all) is refused with one error that says
+so: run it with ``breve run``, or name it as a campaign's ``base``.
+
 Cases are ``grid (product) x zip x seeds`` in that nesting order, numbered from 0. Each case id
 is ``c<index>-<label>=<value>-...`` (e.g. ``c002-dt=0.01-damping=explicit``),
 with the label the last segment of the dotted key unless that segment is generic (``name``,
@@ -221,6 +225,9 @@ def _validation_error(exc: ValidationError, data: dict, marks, source: str) -> S
         if err["type"] == "extra_forbidden":
             parent = path.rpartition(".")[0] if "." in path else ""
             msg = f"unknown key '{loc[-1]}' in a campaign spec; valid keys here: {_valid_keys(parent)}"
+            if not parent and loc[-1] in _mission_keys():
+                msg += (f" ('{loc[-1]}' is a mission section: put it in the base file, or set its values "
+                        f"with overrides, e.g. {loc[-1]}.<key>=<value>)")
             where = marks.for_key(path) if marks else None
         else:
             if err["type"] == "missing":
@@ -238,6 +245,26 @@ def _validation_error(exc: ValidationError, data: dict, marks, source: str) -> S
         msg = f"{len(problems)} errors in the campaign spec:\n" + "\n".join(
             f"  - {w} [{p}]: {m}" for p, w, m in problems)
     return SpecError(msg, key=path, location=where)
+
+
+def _mission_keys() -> frozenset[str]:
+    """Top-level keys of a mission spec that a campaign spec does not have (``name`` is both)."""
+    from breve.spec.loading import DEPRECATED_KEYS, EXTENDS_KEY
+
+    return frozenset({*MissionSpec.model_fields, EXTENDS_KEY, *(k.split(".")[0] for k in DEPRECATED_KEYS)}
+                     - {"name"})
+
+
+#: Keys only a campaign spec has.
+_CAMPAIGN_ONLY = frozenset({"base", "overrides", "grid", "zip", "seeds", "entropy"})
+
+
+def _looks_like_mission(data: Mapping[str, Any]) -> bool:
+    """A mission spec given where a campaign is expected: no ``base`` and either a mission section
+    (``simulation``, ``controller``, ``extends``, ...) or no campaign key at all (``name: x``)."""
+    if not data or "base" in data:
+        return False
+    return bool(set(data) & _mission_keys()) or not (set(data) & _CAMPAIGN_ONLY)
 
 
 def load_campaign(source: str | PathLike[str] | Mapping[str, Any] | CampaignSpec) -> CampaignSpec:
@@ -264,6 +291,10 @@ def load_campaign(source: str | PathLike[str] | Mapping[str, Any] | CampaignSpec
         root = path.resolve().parent
     else:
         raise SpecError(f"cannot load a campaign from {type(source).__name__}: pass a path or a mapping")
+    if _looks_like_mission(data):
+        raise SpecError(f"this is a mission spec, not a campaign; run it with `breve run {name}`, or write a "
+                        f"campaign with `base: {name}` (a path relative to the campaign file)",
+                        location=name)
     for key in ("root", "source"):
         if key in data:
             raise SpecError(f"unknown key '{key}' in a campaign spec", key=key,

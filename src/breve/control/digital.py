@@ -245,6 +245,28 @@ def effective_damping(damping: Integrator, M: np.ndarray, D: np.ndarray, dt: flo
     return modes
 
 
+def dt_mu_max_note(controller_spec) -> str:
+    """What the logged ``dt * mu_max`` means under the run's ``controller.damping`` (the note of the
+    scorecard's ``dt_mu_max`` rows): the stability limit of that law, and where it stops flying the
+    specified damping.
+
+    Args:
+        controller_spec: the spec's ``controller`` (``damping``, ``damping_options``).
+    """
+    law = damping_law(controller_spec)
+    damping = controller_spec.damping
+    limit = law.stability_limit
+    if limit == float("inf"):
+        # rho = 1 / (1 + dt mu): the mode decays at mu / (1 + dt mu), under half of mu past 1.
+        return (f"{damping} damping: stable at any value; above 1 the fastest mode gets less than "
+                "half its specified damping rate")
+    n = getattr(law, "substeps", 1)
+    if n > 1:   # rho = (1 - dt mu / n)^n
+        return f"{damping} damping in {n} substeps: stable below {limit:g}"
+    # rho = 1 - dt mu: negative (an alternating error) past 1, growing past 2.
+    return f"{damping} damping: stable below {limit:g}; between 1 and 2 the error alternates sign as it decays"
+
+
 def damping_summary(modes: list[DampingMode], damping: str, dt: float) -> str | None:
     """One line for the user when the law does not fly the damping the spec asks for.
 

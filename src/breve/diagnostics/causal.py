@@ -320,7 +320,8 @@ def _rerun(spec_dict: dict, out: Path, overrides: list[str], progress: Callable[
     with warnings.catch_warnings():
         # The reruns that keep the explicit law past dt* warn by design; their diagnoses say it.
         warnings.simplefilter("ignore", StabilityWarning)
-        breve.run(spec_dict, out=out, overrides=overrides, progress=progress)
+        result = breve.run(spec_dict, out=out, overrides=overrides, progress=progress)
+    result.raise_if_interrupted()   # SIGTERM ends the causal test, as SIGINT does (breve.run raised)
     return out, False
 
 

@@ -36,7 +36,7 @@ Verdicts (``verdict.kind`` in the JSON, stable strings):
 - ``no ripple``: smooth at the step scale.
 - ``diverged``: the run diverged; the field and step, and what the theory says about why.
 
-The run's state (complete, incomplete, diverged, failed) is named in the text and the JSON.
+The run's state (complete, incomplete, diverged, failed, interrupted) is named in the text and the JSON.
 
 JSON form (:meth:`Diagnosis.to_json`, keys stable)::
 
@@ -445,7 +445,7 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     """Diagnose a run directory from its own resolved spec and logged states.
 
     Args:
-        run_dir: a breve run directory (complete, diverged or incomplete).
+        run_dir: a breve run directory (complete, diverged, interrupted or incomplete).
         window: (t0, t1) [s], either may be None for the run's start or end; default (both None)
             the later half of the scored window (from the midpoint of ``metrics.window_start``
             and the last logged time to the end; all of a run shorter than that): a ripple that
@@ -515,8 +515,13 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
                                plant=plant.get("model", spec.plant.model), status=status, divergence=divergence,
                                mode_name=fastest.name, remedies=remedies)
     if status == "incomplete":
-        reason += (f" The run is incomplete (killed, interrupted or still running): {reader.n_steps} published "
-                   "steps were diagnosed.")
+        reason += (f" The run is incomplete (its writer was killed, or it is still running): {reader.n_steps} "
+                   "published steps were diagnosed.")
+    elif status == "interrupted":
+        stop = reader.interrupt or {}
+        at = f" at t = {stop['t']:.1f} s" if isinstance(stop.get("t"), (int, float)) else ""
+        reason += (f" The run was interrupted by {stop.get('signal', 'a signal')}{at} (step {stop.get('step', '?')}): "
+                   f"{reader.n_steps} published steps were diagnosed.")
     elif status == "failed":
         reason += f" The run failed: {reader.n_steps} published steps were diagnosed."
     if default and mask.all() and t[-1] < spec.metrics.window_start:

@@ -23,7 +23,8 @@ Publication: every file is written under a hidden temp name and moved into place
 ``report.html`` is published last, so a crash part-way leaves no complete-looking report beside
 figures of a different run: ``report.html`` present means the whole report is.
 
-A run that diverged, failed or is incomplete (its writer never closed it) still gets a report: a
+A run that diverged, failed, was interrupted (a signal stopped it; its writer closed it) or is
+incomplete (its writer never closed it) still gets a report: a
 banner says so, the scorecard is taken from ``summary.json`` or, when the run wrote none,
 computed from the published steps, and parts that cannot be computed (no diagnosis with fewer
 than 3 steps, a figure whose signal was not logged) are replaced by a note saying why.
@@ -78,6 +79,8 @@ _STATUS_TEXT = {
     "failed": "the run stopped on an error; the report covers the steps logged before it",
     "incomplete": ("the run's writer never closed it (it crashed, was killed, or is still running); "
                    "the report covers the published steps only and is not final"),
+    "interrupted": ("a signal (SIGINT or SIGTERM) stopped the run at the end of a step and its writer closed "
+                    "the log; the report covers the steps run before it"),
 }
 
 
@@ -137,11 +140,13 @@ def _scorecard(reader: RunReader) -> tuple[dict | None, str]:
     if isinstance(card, dict) and isinstance(card.get("rows"), list):
         return card, "from summary.json"
     try:
+        from breve.control.digital import dt_mu_max_note
         from breve.metrics import compute_scorecard
         from breve.spec import load_spec
 
         spec = load_spec(reader.spec)
-        card = compute_scorecard(reader, None, spec.metrics.gates, spec.metrics.window_start).to_json()
+        card = compute_scorecard(reader, None, spec.metrics.gates, spec.metrics.window_start,
+                                 notes={"dt_mu_max": dt_mu_max_note(spec.controller)}).to_json()
     except (BreveError, ValueError, KeyError, TypeError) as exc:
         return None, f"unavailable: the run wrote no summary.json and the scorecard cannot be computed ({exc})"
     return card, f"computed from the {reader.n_steps} published steps (the run wrote no summary.json)"
@@ -175,6 +180,10 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
         msg = err.get("message") or ", ".join(f"{k} {v}" for k, v in err.items())
         kind = f"{err['type']}: " if err.get("type") else ""
         status_text += f" ({kind}{msg})"
+    stop = reader.interrupt if status == "interrupted" else None
+    if stop:
+        at = f" at t = {stop['t']:.1f} s" if isinstance(stop.get("t"), (int, float)) else ""
+        status_text += f" ({stop.get('signal', 'a signal')}{at}, step {stop.get('step', '?')})"
     t = np.asarray(reader.signal("t")) if "t" in reader.signals() else np.zeros(0)
     summary = reader.summary or {}
     name = str(m.get("name") or run_dir.name)
@@ -327,7 +336,7 @@ table.facts td.key { font-weight: bold; background: #f7f7f7; }
 td.num { text-align: right; font-family: "DejaVu Sans Mono", monospace; }
 .badge { display: inline-block; padding: 0.1em 0.6em; border-radius: 0.8em; color: #fff; font-weight: bold; }
 .s-complete { background: #2e7d32; } .s-diverged, .s-failed { background: #c62828; }
-.s-incomplete { background: #ef6c00; }
+.s-incomplete, .s-interrupted { background: #ef6c00; }
 .banner { border-left: 6px solid #c62828; background: #fdecea; padding: 0.6em 1em; margin: 1em 0; }
 .banner.s-incomplete-b { border-color: #ef6c00; background: #fff3e0; }
 tr.r-pass td.res { color: #2e7d32; font-weight: bold; } tr.r-fail td.res { color: #c62828; font-weight: bold; }
@@ -381,7 +390,7 @@ def _render_html(c: _Content, embed: bool) -> str:
          f'<h1>{_e(c.title)} <span class="badge s-{_e(c.status)}">{_e(c.status)}</span></h1>',
          f'<p class="subtitle">{_e(c.subtitle)}</p>']
     if c.status != "complete":
-        extra = " s-incomplete-b" if c.status == "incomplete" else ""
+        extra = " s-incomplete-b" if c.status in ("incomplete", "interrupted") else ""
         H.append(f'<div class="banner{extra}" data-run-status="{_e(c.status)}"><strong>Run '
                  f'{_e(c.status.upper())}</strong>: {_e(c.status_text)}</div>')
     H.append(_html_table(None, c.facts, cell_class=lambda i: "key" if i == 0 else "", table_class="facts"))
@@ -441,7 +450,7 @@ def write_report(run_dir: str | Path, out_dir: str | Path | None = None,
     """Write the report of a run directory (see the module docstring for the layout).
 
     Args:
-        run_dir: a breve run directory (complete, diverged, failed or incomplete).
+        run_dir: a breve run directory (complete, diverged, failed, interrupted or incomplete).
         out_dir: where to write; default ``<run_dir>/report/``.
         window: diagnosis window (t0, t1) [s], either side None for the default
             (``metrics.window_start`` to the end of the log, as ``breve diagnose``).

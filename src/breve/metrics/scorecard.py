@@ -16,14 +16,17 @@ or the gate's own (``0``: the whole log, end included); None when a mask was giv
 
 ``status`` is ``"pass"``, ``"fail"``, ``"report"`` (no op) or ``"n/a"`` (signal missing, or no
 step in the window); ``value`` is None for n/a rows and for windows holding non-finite values
-(which fail a gated row).
+(which fail a gated row). ``note`` is what the scorer has to say about the row (why it is n/a,
+its non-finite values, its own window); a row without one gets what its value means for this run
+when the caller knows (``notes=`` of :func:`compute_scorecard`: ``breve.run`` explains
+``dt_mu_max`` under the run's ``controller.damping``); else it is empty.
 """
 
 from __future__ import annotations
 
 import io
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from rich.console import Console
@@ -144,7 +147,7 @@ def _accessor(signals):
 
 
 def compute_scorecard(signals, t: np.ndarray | None, gates: Iterable, window_start: float = 0.0, *,
-                      mask: np.ndarray | None = None) -> Scorecard:
+                      mask: np.ndarray | None = None, notes: Mapping[str, str] | None = None) -> Scorecard:
     """Reduce each gate's signal over the operating window and check its condition.
 
     Args:
@@ -153,6 +156,10 @@ def compute_scorecard(signals, t: np.ndarray | None, gates: Iterable, window_sta
         gates: ``Gate`` / ``GateSpec`` instances or dicts with the same fields.
         window_start: steps with ``t < window_start`` [s] are not scored.
         mask: ``(n,)`` bool, scored steps; overrides ``t`` and ``window_start``.
+        notes: signal name -> what its value means for this run (e.g. ``dt_mu_max`` under the
+            run's damping law): the note of every row of that signal that has none of its own
+            (n/a, non-finite and own-window rows keep theirs). Names, values and verdicts are
+            unchanged.
 
     Returns:
         A :class:`Scorecard`; a gate whose signal is not in ``signals`` becomes an ``n/a`` row.
@@ -193,6 +200,9 @@ def compute_scorecard(signals, t: np.ndarray | None, gates: Iterable, window_sta
         if gate.window_start is not None and t_arr is not None and start is not None:
             row_mask, row_start = window_mask(t_arr, gate.window_start), gate.window_start
         rows.append(_score(gate, per_step_scalar(x)[row_mask], row_start))
+    if notes:
+        rows = [replace(row, note=notes[row.signal]) if row.signal in notes and not row.note else row
+                for row in rows]
     if mask is None:
         mask = np.ones(n_total or 0, dtype=bool)
     scored_t = t_arr[mask] if t_arr is not None else None

@@ -19,8 +19,11 @@ from breve.runlog.errors import RunLogError
 from breve.runlog.schema import SignalSpec, from_arrow
 from breve.runlog.writer import FORMAT, SEGMENT_DIR
 
-# Manifest status -> reader status. A manifest still saying "running" means the writer died.
-_STATUS = {"running": "incomplete", "complete": "complete", "diverged": "diverged", "failed": "failed"}
+# Manifest status -> reader status. A manifest still saying "running" means the writer died
+# without a word (SIGKILL, power loss) or is still writing; "interrupted" means a signal (SIGINT,
+# SIGTERM) stopped the run on purpose and the writer closed it (see the manifest's "interrupt").
+_STATUS = {"running": "incomplete", "complete": "complete", "diverged": "diverged", "failed": "failed",
+           "interrupted": "interrupted"}
 
 
 def open_run(run_dir: Path | str) -> RunReader:
@@ -85,8 +88,17 @@ class RunReader:
 
     @property
     def status(self) -> str:
-        """``"complete"``, ``"diverged"``, ``"failed"``, or ``"incomplete"`` (the writer died)."""
+        """``"complete"``, ``"diverged"``, ``"failed"``, ``"interrupted"`` (a signal stopped the run
+        and its writer closed it; see :attr:`interrupt`) or ``"incomplete"`` (the writer died
+        without closing it, or is still running)."""
         return _STATUS[self.manifest["status"]]
+
+    @property
+    def interrupt(self) -> dict | None:
+        """For an ``interrupted`` run, the manifest's record of it: ``signal`` (``"SIGINT"``,
+        ``"SIGTERM"``), ``step`` (steps run when the loop stopped) and, when :func:`breve.run`
+        wrote it, ``t`` [s] (simulated time reached) and ``received`` (UTC time of the signal)."""
+        return self.manifest.get("interrupt")
 
     @property
     def error(self) -> dict | None:

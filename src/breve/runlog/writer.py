@@ -20,10 +20,13 @@ Publication order makes every state a reader can observe consistent:
 2. Each full segment is written to ``segments/.seg_NNNNNN.parquet.tmp``, fsynced, renamed and the
    folder fsynced; only then is the manifest, listing the segment with its sha256, replaced the same
    way. A crash between the two leaves an unlisted segment, which readers ignore.
-3. ``close()`` publishes the open partial segment, then ``summary.json``, then the final manifest.
+3. ``close()`` publishes the open partial segment (the same way: only whole, accepted records
+   are ever buffered), then ``summary.json``, then the final manifest.
 
 A SIGKILL therefore loses at most the steps buffered since the last published segment
-(fewer than ``segment_steps``) and the run reads as ``incomplete``.
+(fewer than ``segment_steps``) and the run reads as ``incomplete``. A run stopped on purpose by a
+signal (SIGINT, SIGTERM: see :func:`breve.run`) is closed with status ``interrupted`` and loses
+nothing: its manifest's ``interrupt`` record says which signal and at which step.
 """
 
 from __future__ import annotations
@@ -46,10 +49,10 @@ from breve.runlog.schema import SignalSpec, infer_signal, to_arrow
 
 FORMAT = "breve.runlog"
 FORMAT_VERSION = 1
-FINAL_STATUSES = ("complete", "diverged", "failed")
+FINAL_STATUSES = ("complete", "diverged", "failed", "interrupted")
 RESERVED_KEYS = frozenset(
     {"format", "format_version", "status", "created", "closed", "segment_steps", "schema", "n_steps",
-     "segments", "error"}
+     "segments", "error", "interrupt"}
 )
 SEGMENT_DIR = "segments"
 
@@ -87,7 +90,9 @@ class RunWriter:
 
     Use as a context manager: leaving the block normally closes with ``"complete"`` (unless
     :meth:`close` was called), a :class:`NonFiniteRecordError` closes with ``"diverged"`` and its
-    field/index/step, and any other exception with ``"failed"``; the exception is re-raised.
+    field/index/step, a ``KeyboardInterrupt`` with ``"interrupted"`` (``interrupt``: the signal,
+    ``SIGINT`` unless the exception's ``signal`` attribute says otherwise, and the step), and any
+    other exception with ``"failed"``; the exception is re-raised.
     """
 
     def __init__(self, run_dir: Path | str, spec: Mapping, manifest: Mapping | None = None,
@@ -337,24 +342,33 @@ class RunWriter:
 
     # ---- closing -------------------------------------------------------------------------------
 
-    def close(self, status: str, summary: Mapping | None = None, error: Mapping | None = None) -> None:
+    def close(self, status: str, summary: Mapping | None = None, error: Mapping | None = None,
+              interrupt: Mapping | None = None) -> None:
         """Publish the open segment, ``summary.json`` (if given) and the final manifest.
 
         Args:
-            status: ``"complete"``, ``"diverged"`` or ``"failed"``.
+            status: ``"complete"``, ``"diverged"``, ``"failed"`` or ``"interrupted"`` (stopped on
+                purpose by a signal, every accepted step published).
             summary: strict-JSON mapping written to ``summary.json`` (e.g. a scorecard).
             error: strict-JSON mapping stored as the manifest's ``error``, e.g.
                 ``{"field": "v", "index": 3, "step": 1200, "message": "..."}``
                 (:meth:`NonFiniteRecordError.to_error` builds one).
+            interrupt: strict-JSON mapping stored as the manifest's ``interrupt`` (only with
+                ``"interrupted"``), e.g. ``{"signal": "SIGTERM", "step": 410, "t": 12.3}``.
         """
         if self._closed:
             raise RunLogError("close() called twice", self.run_dir)
         if status not in FINAL_STATUSES:
             raise RunLogError(f"status must be one of {FINAL_STATUSES}, got {status!r}", self.run_dir)
+        if interrupt is not None and status != "interrupted":
+            raise RunLogError(f"an interrupt record goes with status 'interrupted', not {status!r}", self.run_dir)
         summary_bytes = None if summary is None else self._strict_json(dict(summary), "summary")
         if error is not None:
             error = dict(error)
             self._strict_json(error, "error")
+        if interrupt is not None:
+            interrupt = dict(interrupt)
+            self._strict_json(interrupt, "interrupt")
         self._flush()
         if summary_bytes is not None:
             publish_bytes(self.run_dir / "summary.json", summary_bytes)
@@ -365,6 +379,8 @@ class RunWriter:
             self._manifest["schema"] = {s.name: s.to_json() for s in self._specs}
         if error is not None:
             self._manifest["error"] = error
+        if interrupt is not None:
+            self._manifest["interrupt"] = interrupt
         self._write_manifest()
         self._closed = True
 
@@ -377,12 +393,16 @@ class RunWriter:
         if exc is None:
             self.close("complete")
             return False
+        interrupt = None
         if isinstance(exc, NonFiniteRecordError):
             status, error = "diverged", exc.to_error()
+        elif isinstance(exc, KeyboardInterrupt):   # Ctrl-C: every accepted step is still whole
+            status, error = "interrupted", None
+            interrupt = {"signal": str(getattr(exc, "signal", None) or "SIGINT"), "step": self.n_steps}
         else:
             status, error = "failed", {"type": exc_type.__name__, "message": str(exc), "step": self.n_steps}
         try:
-            self.close(status, error=error)
+            self.close(status, error=error, interrupt=interrupt)
         except Exception as close_exc:  # keep the original exception; say the log may be incomplete
             exc.add_note(f"closing the run log {self.run_dir} also failed: {close_exc}")
         return False

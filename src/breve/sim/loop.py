@@ -87,7 +87,9 @@ def _norm(x: np.ndarray) -> float:
 
 @dataclass
 class MissionOutcome:
-    """How the loop ended: status ``complete`` or ``diverged``, steps run, divergence info."""
+    """How the loop ended: status ``complete``, ``diverged`` or ``interrupted`` (``stop`` asked the
+    loop to end; ``t_end`` is then the simulated time reached, ``n_steps * dt``), steps run,
+    divergence info."""
 
     status: str
     n_steps: int
@@ -143,7 +145,7 @@ def prepare(spec, robot, target) -> MissionSetup:
 
 def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
              progress: Callable[[float, float], None] | None = None,
-             setup: MissionSetup | None = None) -> MissionOutcome:
+             setup: MissionSetup | None = None, stop: Callable[[], bool] | None = None) -> MissionOutcome:
     """Run the mission loop of ``spec`` and hand every step's record to ``sink``.
 
     Args:
@@ -153,6 +155,8 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         sink: called with each step's record (a dict of floats, ints, bools and arrays).
         progress: called as ``progress(fraction_done, t)`` about every second of simulated time.
         setup: the result of :func:`prepare` (built here when omitted).
+        stop: polled before each step (so between steps, never inside one); when it returns True
+            the loop ends with status ``interrupted`` after the last whole step.
 
     Returns:
         :class:`MissionOutcome`. Divergence does not raise: it ends the loop with status
@@ -175,9 +179,13 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     report_every = max(1, int(round(1.0 / dt)))
     k = 0
     t = 0.0
+    interrupted = False
     try:
         for k in range(n_max):
             t = k * dt
+            if stop is not None and stop():
+                interrupted = True
+                break
             dyn = circumcentroidal(robot, q, v, data)
             noise.tick()
             p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
@@ -271,7 +279,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         # diverged, and the last published step is the last sound one.
         info = Divergence("model", 0, k, float("nan"), detail=f"linear algebra failed at step {k}: {exc}")
         return MissionOutcome("diverged", k, t, info, warned)
-    return MissionOutcome("complete", k, t, None, warned)
+    return MissionOutcome("interrupted" if interrupted else "complete", k, t, None, warned)
 
 
 def plant_record(spec, plant) -> dict:

@@ -259,9 +259,15 @@ class PlantSpec(StrictModel):
     )
 
 
+#: Default ``logging.out_dir``: the one folder under which everything breve writes by default goes
+#: (run directories, ``stability/<name>/``, ``baselines/``, the examples' runs); git ignores ``/runs/``.
+RUNS_DIR = "runs"
+
+
 class LoggingSpec(StrictModel):
     segment_steps: Annotated[int, Field(ge=1)] = Field(500, description="steps per published Parquet segment")
-    out_dir: str = Field("runs", description="parent folder of run directories")
+    out_dir: str = Field(RUNS_DIR, description="parent folder of run directories (and of the default "
+                         "outputs of breve stability, breve baseline and the examples)")
 
 
 class GateSpec(StrictModel):
@@ -310,8 +316,10 @@ def _default_gates() -> list[GateSpec]:
                  label="reaction-wheel torque held, max norm over the whole log", window_start=0.0),
         GateSpec(name="near_singular_fraction", signal="s_min_J", reduction="frac_below", threshold=0.025,
                  unit="", label="fraction of steps with s_min_J below 0.025"),
+        # What the number means depends on controller.damping: breve.run puts that in the row's
+        # note (breve.control.digital.dt_mu_max_note), so the label does not claim one law's limit.
         GateSpec(name="dt_mu_max_peak", signal="dt_mu_max", reduction="max", unit="",
-                 label="peak dt * mu_max (explicit Euler is stable below 2)"),
+                 label="peak dt * mu_max"),
     ]
 
 
