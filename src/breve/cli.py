@@ -237,7 +237,7 @@ def _damping_note(run_dir) -> str | None:
 
 
 def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = False) -> int:
-    """``breve check``: validate a spec completely (robot, target, integrator, initial pose)
+    """``breve check``: validate a spec completely (robot, target, damping law, plant, initial pose)
     without running it, and print the resolved spec as YAML."""
     from breve.inspection import load_target
     from breve.model import load_robot
@@ -264,7 +264,7 @@ def check_cmd(
                               help="Override a key, e.g. --set controller.dt=0.01 (repeatable)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Only validate; do not print the resolved spec."),
 ) -> None:
-    """Validate a spec without running it (robot, target, integrator, initial pose); print it resolved."""
+    """Validate a spec without running it (robot, target, damping law, plant, initial pose); print it resolved."""
     code = check_command(spec, set_ or None, quiet)
     if code:
         raise typer.Exit(code)
