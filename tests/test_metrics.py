@@ -19,6 +19,7 @@ RAMP = np.arange(101.0)   # 0, 1, ..., 100
     ("rms", None, np.sqrt(np.mean(RAMP ** 2))),   # = sqrt(100 * 201 / 6) = 57.88...
     ("p99", None, 99.0),                         # linear interpolation: index 0.99 * 100 = 99
     ("max", None, 100.0),
+    ("min", None, 0.0),
     ("final", None, 100.0),
     ("frac_below", 10.0, 10 / 101),              # strict: 0..9
     ("frac_above", 90.0, 10 / 101),              # strict: 91..100

@@ -55,6 +55,7 @@ NON_DEFAULT = {
     "inspection": {"enabled": False, "mark_every": 3,
                    "camera": {"h_fov_deg": 40.0, "v_fov_deg": 30.0, "n_rays_h": 32, "n_rays_v": 24,
                               "near": 0.1, "far": 2.0}},
+    "keep_out": {"enabled": True, "distance": 0.5, "every": 2},
     "uncertainty": {"enabled": True, "camera_position_std": 0.01, "camera_angle_std": 0.002,
                     "state_position_std": 0.003, "state_velocity_std": 0.001, "force_std": 0.05},
     "guidance": {
@@ -92,6 +93,7 @@ NON_DEFAULT = {
             {"name": "g2", "signal": "on", "reduction": "frac_above", "threshold": 2.0},
         ],
     },
+    "resources": {"isp": 70.0, "wheel_capacity": None},
 }
 
 

@@ -51,6 +51,10 @@ def maximum(values: np.ndarray) -> float:
     return float(np.max(values))
 
 
+def minimum(values: np.ndarray) -> float:
+    return float(np.min(values))
+
+
 def final(values: np.ndarray) -> float:
     """Last value in the window."""
     return float(values[-1])
@@ -67,7 +71,7 @@ def frac_above(values: np.ndarray, threshold: float) -> float:
 
 
 PLAIN: dict[str, Callable[[np.ndarray], float]] = {
-    "mean": mean, "rms": rms, "p99": p99, "max": maximum, "final": final,
+    "mean": mean, "rms": rms, "p99": p99, "max": maximum, "min": minimum, "final": final,
 }
 THRESHOLDED: dict[str, Callable[[np.ndarray, float], float]] = {"frac_below": frac_below, "frac_above": frac_above}
 REDUCTIONS = (*PLAIN, *THRESHOLDED)

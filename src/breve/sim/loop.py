@@ -14,7 +14,9 @@ plant's business. One control period at the state (q, v):
    its damping discretisation and the held actuator commands (clipped to their limits);
 8.-9. the plant over the period: multibody dynamics under the held commands at the plant step
    (or, for the reduced plant, the controller's own step, limits, reconstruction, q update);
-10. coverage marking from the achieved camera pose every ``inspection.mark_every`` steps;
+10. coverage marking from the achieved camera pose every ``inspection.mark_every`` steps (the
+   robot's minimum distance to the target, :mod:`breve.inspection.keepout`, is taken right after
+   step 1's Pinocchio pass, every ``keep_out.every`` steps, and held in between);
 11. the step's record to the run log.
 
 The guard stops the run before a non-finite or absurd value (|x| > 1e10) can reach the log and
@@ -36,9 +38,11 @@ from breve.dynamics import circumcentroidal
 from breve.errors import DivergenceError
 from breve.guidance import MissionGuidance
 from breve.inspection import CoverageMap, PinholeCamera
+from breve.inspection.keepout import KeepOut
 from breve.integrators import stability_number
 from breve.sim.initial import initial_state
 from breve.sim.plants import make_plant
+from breve.sim.resources import ResourceTracker
 from breve.sim.uncertainty import Uncertainty
 
 ABSURD = 1e10
@@ -108,6 +112,7 @@ class MissionSetup:
         q0, v0: (nq,), (nv,) the initial state (camera on its reference pose, at rest).
         noise: the uncertainty model (draws nothing when off).
         camera, coverage: the inspection camera and coverage map, or None when disabled.
+        resources: the thruster and wheel resource tracker (:mod:`breve.sim.resources`).
     """
 
     guidance: MissionGuidance
@@ -119,6 +124,8 @@ class MissionSetup:
     noise: Uncertainty
     camera: PinholeCamera | None
     coverage: CoverageMap | None
+    resources: ResourceTracker | None = None
+    keep_out: KeepOut | None = None  # robot-to-target distance (breve.inspection.keepout), None when off
 
 
 def prepare(spec, robot, target) -> MissionSetup:
@@ -140,7 +147,15 @@ def prepare(spec, robot, target) -> MissionSetup:
         cam = spec.inspection.camera
         camera = PinholeCamera(cam.h_fov_deg, cam.v_fov_deg, cam.n_rays_h, cam.n_rays_v, cam.near, cam.far)
         coverage = CoverageMap(target)
-    return MissionSetup(guidance, controller, integrator, plant, q, v, noise, camera, coverage)
+    keep_out_on = spec.inspection.enabled if spec.keep_out.enabled is None else spec.keep_out.enabled
+    keep_out = KeepOut(robot, target) if keep_out_on else None
+    return MissionSetup(guidance, controller, integrator, plant, q, v, noise, camera, coverage,
+                        _resource_tracker(spec, robot), keep_out=keep_out)
+
+
+def _resource_tracker(spec, robot) -> ResourceTracker:
+    return ResourceTracker(robot.mass, spec.resources.isp, spec.controller.dt,
+                           wheel_capacity=spec.resources.wheel_capacity)
 
 
 def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
@@ -170,7 +185,9 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     no_sat3, no_sat_arm = np.zeros(3, dtype=bool), np.zeros(robot.n_arm, dtype=bool)
     q, v = setup.q0, setup.v0
     noise, camera, coverage = setup.noise, setup.camera, setup.coverage
+    resources = setup.resources or _resource_tracker(spec, robot)
     insp = spec.inspection
+    keep_out, keep_out_record = setup.keep_out, {}
     data = robot.create_data()
 
     n_max = int(math.floor(sim.duration / dt + 1e-9))
@@ -187,6 +204,9 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 interrupted = True
                 break
             dyn = circumcentroidal(robot, q, v, data)
+            if keep_out is not None and k % spec.keep_out.every == 0:  # data.oMi is at q here
+                ko = keep_out.update(q, data)
+                keep_out_record = {"keep_out_distance": ko.distance, "keep_out_body": ko.body}
             noise.tick()
             p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
             ref = guidance.update(t, p_c, dt)
@@ -214,6 +234,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 speed_lim = held.speed_limited
             check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
                              tau_held=tau_held, f_c=ctrl.f_c_W)
+            resources.update(tau_held[0:3], tau_held[3:6], dyn.omega_B)
             inspection_record = {}
             if coverage is not None:
                 if k % insp.mark_every == 0:
@@ -262,6 +283,8 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                         "rate_clipped": step.rate_clipped} if reduced_plant else {}),
                     "progress": ref.progress,
                     **inspection_record,
+                    **keep_out_record,
+                    **resources.record(),
                 })
             q, v = step.q, step.v
             if progress is not None and k % report_every == 0:

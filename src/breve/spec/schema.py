@@ -70,6 +70,27 @@ class InspectionSpec(StrictModel):
     camera: CameraSpec = CameraSpec()
 
 
+#: Default keep-out distance [m]; the default gate ``keep_out_min`` uses the same number.
+KEEP_OUT_DISTANCE = 0.3
+
+
+class KeepOutSpec(StrictModel):
+    enabled: bool | None = Field(
+        None, description="log the robot's minimum distance to the target (breve.inspection.keepout); "
+        "null = as inspection.enabled"
+    )
+    distance: PositiveFloat = Field(
+        KEEP_OUT_DISTANCE,
+        description="keep-out limit [m] between any robot body and the target surface (0.3: the camera "
+        "position error gate allows 0.2 m, plus 0.1 m for the bodies' primitive approximation); the "
+        "default gate keep_out_min carries its own limit, equal to this default",
+    )
+    every: Annotated[int, Field(ge=1)] = Field(
+        5, description="steps between distance computations, the value held in between (5: about 30 us a "
+        "step on the reference mission, and the held value at most 8 mm above the every-step one)"
+    )
+
+
 class UncertaintySpec(StrictModel):
     enabled: bool = Field(False, description="master switch; nothing is drawn when false")
     camera_position_std: NonNegFloat = Field(0.0, description="camera position offset per axis [m]")
@@ -259,6 +280,16 @@ class PlantSpec(StrictModel):
     )
 
 
+class ResourcesSpec(StrictModel):
+    isp: PositiveFloat = Field(
+        220.0, description="thruster specific impulse [s] (220 s: hydrazine monopropellant; cold-gas "
+        "nitrogen is ~70 s); propellant burnt = per-axis impulse / (isp g0), one thruster per bus axis each way",
+    )
+    wheel_capacity: PositiveFloat | None = Field(
+        0.05, description="reaction-wheel angular momentum capacity per bus axis [N m s]; null = none"
+    )
+
+
 #: Default ``logging.out_dir``: the one folder under which everything breve writes by default goes
 #: (run directories, ``stability/<name>/``, ``baselines/``, the examples' runs); git ignores ``/runs/``.
 RUNS_DIR = "runs"
@@ -273,7 +304,7 @@ class LoggingSpec(StrictModel):
 class GateSpec(StrictModel):
     name: str
     signal: str
-    reduction: Literal["mean", "p99", "max", "final", "frac_below", "frac_above", "rms"]
+    reduction: Literal["mean", "p99", "max", "min", "final", "frac_below", "frac_above", "rms"]
     threshold: FiniteFloat | None = Field(None, description="threshold of frac_below / frac_above")
     op: Literal["<", "<=", ">", ">="] | None = Field(None, description="pass when value op limit; null = report only")
     limit: FiniteFloat | None = None
@@ -320,6 +351,25 @@ def _default_gates() -> list[GateSpec]:
         # note (breve.control.digital.dt_mu_max_note), so the label does not claim one law's limit.
         GateSpec(name="dt_mu_max_peak", signal="dt_mu_max", reduction="max", unit="",
                  label="peak dt * mu_max"),
+        # Resources (breve.sim.resources): cumulative, so "final" is the mission's total.
+        GateSpec(name="delta_v_total", signal="delta_v", reduction="final", unit="m/s",
+                 label="thruster delta-v, whole mission", window_start=0.0),
+        GateSpec(name="propellant_total", signal="propellant", reduction="final", unit="kg",
+                 label="propellant burnt (per-axis thrusters, resources.isp), whole mission", window_start=0.0),
+        GateSpec(name="impulse_total", signal="impulse", reduction="final", unit="N s",
+                 label="thruster impulse |f_B| dt, whole mission", window_start=0.0),
+        GateSpec(name="wheel_momentum_max", signal="wheel_momentum_B", reduction="max", unit="N m s",
+                 label="reaction-wheel momentum, max norm over the whole log", window_start=0.0),
+        # max_i |h_i| / resources.wheel_capacity (0 when the capacity is null), so a limit of 1
+        # follows the spec's capacity. Report-only: the reference mission has no momentum
+        # dumping and reaches several times the default capacity (README, "Measured here").
+        GateSpec(name="wheel_momentum_capacity", signal="wheel_momentum_fraction", reduction="max",
+                 unit="", label="reaction-wheel momentum, max per axis over the capacity, whole log",
+                 window_start=0.0),
+        # Keep-out (breve.inspection.keepout): limit = keep_out.distance's default.
+        GateSpec(name="keep_out_min", signal="keep_out_distance", reduction="min", op=">",
+                 limit=KEEP_OUT_DISTANCE, unit="m",
+                 label="robot-to-target distance, min over bodies and the whole log", window_start=0.0),
     ]
 
 
@@ -336,12 +386,14 @@ class MissionSpec(StrictModel):
     robot: RobotSpec = RobotSpec()
     target: TargetSpec = TargetSpec()
     inspection: InspectionSpec = InspectionSpec()
+    keep_out: KeepOutSpec = KeepOutSpec()
     uncertainty: UncertaintySpec = UncertaintySpec()
     guidance: GuidanceSpec = GuidanceSpec()
     controller: ControllerSpec = ControllerSpec()
     plant: PlantSpec = PlantSpec()
     logging: LoggingSpec = LoggingSpec()
     metrics: MetricsSpec = MetricsSpec()
+    resources: ResourcesSpec = ResourcesSpec()
 
     @model_validator(mode="after")
     def _periods(self):

@@ -1,0 +1,304 @@
+"""Keep-out: the minimum distance between the robot's bodies and the target mesh, by coal.
+
+The robot is represented by simple, conservative convex primitives derived from its Pinocchio
+model (the shipped URDF has inertials only, no collision geometry):
+
+* the bus: the box of the bus joint's inertia (a uniform box with the same principal moments,
+  centred on its CoM: the 0.115 m cube of the reference robot, exactly);
+* per arm link, two capsules with the radius of the link's inertia cylinder (a solid cylinder
+  with the link's axial and transverse moments, as :mod:`breve.model.reference_robot` sized
+  them): one over that cylinder (where the link's mass is; the caps add a radius past each end),
+  one between consecutive joint origins (the kinematic chain, on which UR-type links are offset
+  from their mass: the covered union holds both the joint housings' line and the link tube);
+* the camera: a sphere of :data:`CAMERA_RADIUS` at the camera frame.
+
+The target is a coal ``BVHModelOBBRSS`` of the mesh (built once; the target does not move). Each
+primitive's distance to it is coal's shape-to-BVH distance (GJK/EPA per triangle: negative when
+a primitive crosses the surface). A primitive wholly inside a closed, consistently wound mesh
+touches no triangle, so the distance is negated when the body's nearest point is inside (the
+nearest triangle's outward normal points away from it and the mesh's ray-parity test agrees).
+
+Per step (:class:`KeepOut`) the exact minimum is found without computing every body: a body's
+distance can shrink at most by the largest displacement of its points since its last exact
+distance (the largest displacement of a rigid segment or box is at a vertex), so a body whose
+bound is above the current minimum cannot be the nearest and is skipped. The value logged is
+the exact minimum over all bodies every step; typically one or two coal calls are made.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+import trimesh
+
+#: Radius of the camera's sphere at the camera frame [m] (a small inspection camera's housing).
+CAMERA_RADIUS = 0.04
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """A convex body: ``kind`` ``"sphere"`` (``radius``), ``"capsule"`` (``radius``, ``length``:
+    the segment along local z, centred), or ``"box"`` (``half``: (3,) half extents), at ``pose``
+    (world-from-body ``pin.SE3``, or relative to its joint in a :class:`RobotBody`)."""
+
+    kind: str
+    pose: pin.SE3
+    radius: float = 0.0
+    length: float = 0.0
+    half: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def shape(self):
+        if self.kind == "sphere":
+            return coal.Sphere(self.radius)
+        if self.kind == "capsule":
+            return coal.Capsule(self.radius, self.length)
+        if self.kind == "box":
+            return coal.Box(*(2.0 * np.asarray(self.half)))
+        raise ValueError(f"unknown primitive kind {self.kind!r}")
+
+    def vertices(self) -> np.ndarray:
+        """(k, 3) points, in the body frame, whose largest displacement bounds any point's."""
+        if self.kind == "sphere":
+            return np.zeros((1, 3))
+        if self.kind == "capsule":
+            return np.array([[0.0, 0.0, -self.length / 2], [0.0, 0.0, self.length / 2]])
+        h = np.asarray(self.half)
+        return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
+
+
+def mesh_bvh(mesh: trimesh.Trimesh) -> coal.BVHModelOBBRSS:
+    """coal BVH of a triangle mesh, in the mesh's coordinates."""
+    V = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+    F = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(F), len(V))
+    bvh.addVertices(V)
+    bvh.addTriangles(F)
+    bvh.endModel()
+    return bvh
+
+
+class _Target:
+    """A mesh with its BVH, face normals and whether inside-ness can be told (closed, wound)."""
+
+    def __init__(self, mesh: trimesh.Trimesh):
+        self.mesh = mesh
+        self.bvh = mesh_bvh(mesh)
+        self.normals = np.asarray(mesh.face_normals, dtype=np.float64)
+        self.closed = bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0)
+        # No point inside is farther from the surface than from its bounding box's faces: a body
+        # farther than this from the surface is outside (no inside test needed).
+        self.max_depth = 0.5 * float(np.min(mesh.extents))
+        self.request = coal.DistanceRequest()
+        self.request.enable_signed_distance = True
+        self.result = coal.DistanceResult()
+
+    def distance(self, compute: coal.ComputeDistance, M: pin.SE3) -> float:
+        res = self.result
+        res.clear()
+        d = compute(coal.Transform3s(M.rotation, M.translation), _IDENTITY, self.request, res)
+        if 0.0 < d <= self.max_depth and self.closed:  # no triangle touched: outside, or wholly inside the volume
+            gap = res.getNearestPoint1() - res.getNearestPoint2()
+            tri = res.b2 if res.b2 >= 0 else res.b1  # coal may swap the pair (BVH first)
+            # the nearest face's normal says "inside" wrongly near edges (a thin shell's rim):
+            # then ask the mesh (ray parity) whether the body's nearest point is inside
+            if float(gap @ self.normals[tri]) < 0.0 and bool(self.mesh.contains(res.getNearestPoint1()[None])[0]):
+                d = -d
+        return float(d)
+
+
+_IDENTITY = coal.Transform3s()
+
+
+def _as_target(target) -> _Target:
+    if isinstance(target, _Target):
+        return target
+    return _Target(getattr(target, "mesh", target))
+
+
+def distance(primitives, target) -> tuple[float, int]:
+    """Minimum signed distance [m] between world-placed primitives and a mesh, and the index of
+    the nearest primitive.
+
+    Args:
+        primitives: :class:`Primitive` s with world poses.
+        target: a ``trimesh.Trimesh`` (or anything with a ``mesh``), in world coordinates.
+
+    Returns:
+        ``(d, i)``: ``d`` > 0 clear of the surface, <= 0 crossing it or inside a closed mesh.
+    """
+    tgt = _as_target(target)
+    best, arg = math.inf, -1
+    for i, p in enumerate(primitives):
+        shape = p.shape()  # coal's functor holds a reference only: keep the shape alive
+        d = tgt.distance(coal.ComputeDistance(shape, tgt.bvh), p.pose)
+        if d < best:
+            best, arg = d, i
+    return best, arg
+
+
+@dataclass(frozen=True)
+class RobotBody:
+    """A primitive fixed to a Pinocchio joint (``primitive.pose``: joint-from-body)."""
+
+    name: str
+    joint: int
+    primitive: Primitive
+
+
+def _z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is the unit ``axis``."""
+    z = axis / np.linalg.norm(axis)
+    x = np.cross(z, [1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _inertia_cylinder(inertia: pin.Inertia) -> tuple[float, float, np.ndarray]:
+    """(radius, length, axis) of the solid cylinder with this inertia's mass and moments."""
+    m = inertia.mass
+    w, U = np.linalg.eigh(inertia.inertia)
+    # the axial moment is the one apart from the other two
+    k = 0 if abs(w[0] - w[1]) >= abs(w[1] - w[2]) else 2
+    others = [w[j] for j in range(3) if j != k]
+    r = math.sqrt(2.0 * w[k] / m)
+    length = math.sqrt(max(0.0, 12.0 * float(np.mean(others)) / m - 3.0 * r * r))
+    return r, length, U[:, k]
+
+
+def _inertia_box(inertia: pin.Inertia) -> np.ndarray:
+    """(3,) half extents of the uniform box with this inertia's mass and moments (its axes)."""
+    m, (Ix, Iy, Iz) = inertia.mass, np.diag(inertia.inertia)
+    sq = 6.0 / m * np.array([Iy + Iz - Ix, Ix + Iz - Iy, Ix + Iy - Iz])
+    return np.sqrt(np.maximum(sq, 0.0)) / 2.0
+
+
+def _segment_capsule(a: np.ndarray, b: np.ndarray, radius: float) -> Primitive:
+    d = b - a
+    L = float(np.linalg.norm(d))
+    if L < 1e-9:
+        return Primitive("sphere", pin.SE3(np.eye(3), a), radius=radius)
+    return Primitive("capsule", pin.SE3(_z_to(d), (a + b) / 2.0), radius=radius, length=L)
+
+
+def robot_bodies(robot) -> list[RobotBody]:
+    """The robot's keep-out bodies (see the module docstring), each fixed to its joint."""
+    model = robot.model
+    bodies: list[RobotBody] = []
+    bus_joint = model.frames[robot.bus_frame_id].parentJoint
+    Y = model.inertias[bus_joint]
+    half = _inertia_box(Y)
+    bodies.append(RobotBody("bus", bus_joint, Primitive("box", pin.SE3(np.eye(3), Y.lever.copy()),
+                                                        half=tuple(float(h) for h in half))))
+    arm = [j for j in range(1, model.njoints) if j != bus_joint]
+    cam = model.frames[robot.camera_frame_id]
+    for n, j in enumerate(arm):
+        Y = model.inertias[j]
+        name = model.names[j]
+        r, L, axis = _inertia_cylinder(Y)
+        R = _z_to(axis)
+        bodies.append(RobotBody(f"{name}:link", j, Primitive("capsule", pin.SE3(R, Y.lever.copy()), radius=r, length=L)))
+        if n + 1 < len(arm):  # segment to the next joint's origin, in this joint's frame
+            b = model.jointPlacements[arm[n + 1]].translation
+        else:  # the last link: to the camera frame
+            b = cam.placement.translation if cam.parentJoint == j else np.zeros(3)
+        bodies.append(RobotBody(f"{name}:chain", j, _segment_capsule(np.zeros(3), np.array(b, dtype=float), r)))
+    bodies.append(RobotBody("camera", cam.parentJoint,
+                            Primitive("sphere", pin.SE3(cam.placement), radius=CAMERA_RADIUS)))
+    return bodies
+
+
+@dataclass
+class KeepOutResult:
+    distance: float  # [m], min over bodies
+    body: int        # index into KeepOut.names
+    n_exact: int     # coal calls made this step
+
+
+@dataclass
+class KeepOut:
+    """Per-step minimum distance of a robot's bodies to a target mesh (exact, pruned).
+
+    ``update(q, data)`` after the step's forward kinematics (``data.oMi`` at ``q``). A body is
+    computed again only when the bound ``d_last - displacement`` could be below the step's
+    minimum; the displacement of any point of body ``i`` since its last exact distance is bounded
+    from ``q`` alone: ``|dp_bus| + rho_i0 theta_bus + sum_j rho_ij |dq_j|`` with ``rho_ij`` the
+    chain length from joint ``j`` to the body's farthest vertex (configuration-independent).
+    Needs a free-flyer root and one-DoF arm joints; otherwise every body is computed each step.
+    """
+
+    robot: object
+    target: object
+    bodies: list[RobotBody] = field(default=None)
+
+    def __post_init__(self):
+        model = self.robot.model
+        self.bodies = self.bodies if self.bodies is not None else robot_bodies(self.robot)
+        self._tgt = _as_target(self.target)
+        self.names = [b.name for b in self.bodies]
+        self._shapes = [b.primitive.shape() for b in self.bodies]  # coal's functors only refer to them
+        self._compute = [coal.ComputeDistance(s, self._tgt.bvh) for s in self._shapes]
+        self._joints = [b.joint for b in self.bodies]
+        self._local = [b.primitive.pose for b in self.bodies]
+        n = len(self.bodies)
+        self._last_d = np.full(n, -np.inf)  # every body is computed on the first call
+        self._last_q = np.zeros((n, model.nq))
+        self._prune = (model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
+                       and all(model.joints[j].nq == 1 and model.joints[j].nv == 1 for j in range(2, model.njoints)))
+        if self._prune:
+            self._rho = np.zeros((n, model.njoints))  # column j: joint j's reach to body i (1 = the bus joint)
+            for i, b in enumerate(self.bodies):
+                v = b.primitive.vertices() @ b.primitive.pose.rotation.T + b.primitive.pose.translation
+                reach = float(np.max(np.linalg.norm(v, axis=1)))
+                j = b.joint
+                while j > 0:
+                    self._rho[i, j] = reach
+                    reach += float(np.linalg.norm(model.jointPlacements[j].translation))
+                    j = model.parents[j]
+            self._idx_q = np.array([model.joints[j].idx_q for j in range(2, model.njoints)], dtype=int)
+            self._rho_bus = self._rho[:, 1]
+            self._rho_arm = self._rho[:, 2:]
+
+    def exact(self, i: int, data) -> float:
+        """Body ``i``'s signed distance [m] at ``data.oMi``."""
+        return self._tgt.distance(self._compute[i], data.oMi[self._joints[i]] * self._local[i])
+
+    def bound(self, q: np.ndarray) -> np.ndarray:
+        """(n,) lower bound of each body's distance at ``q`` from its last exact distance."""
+        if not self._prune:
+            return np.full(len(self.bodies), -np.inf)
+        L = self._last_q
+        dp = np.sqrt(np.sum((L[:, 0:3] - q[0:3]) ** 2, axis=1))
+        c = np.minimum(np.abs(L[:, 3:7] @ q[3:7]), 1.0)
+        theta = 2.0 * np.arccos(c)
+        dq = np.abs(L[:, self._idx_q] - q[self._idx_q])
+        return self._last_d - (dp + self._rho_bus * theta + np.sum(self._rho_arm * dq, axis=1))
+
+    def update(self, q: np.ndarray, data) -> KeepOutResult:
+        bound = self.bound(q)
+        best, arg, n = math.inf, -1, 0
+        for i in np.argsort(bound):
+            if bound[i] >= best:
+                break
+            d = self.exact(int(i), data)
+            n += 1
+            self._last_d[i] = d
+            self._last_q[i] = q
+            if d < best:
+                best, arg = d, int(i)
+        return KeepOutResult(best, arg, n)
+
+    def brute(self, data) -> KeepOutResult:
+        """Every body's exact distance (no pruning): the reference of :meth:`update`."""
+        d = [self.exact(i, data) for i in range(len(self.bodies))]
+        i = int(np.argmin(d))
+        return KeepOutResult(float(d[i]), i, len(d))
+
+    def world_primitives(self, data) -> list[Primitive]:
+        """The bodies placed in the world at ``data.oMi`` (for :func:`distance`)."""
+        return [Primitive(b.primitive.kind, data.oMi[b.joint] * b.primitive.pose, b.primitive.radius,
+                          b.primitive.length, b.primitive.half) for b in self.bodies]

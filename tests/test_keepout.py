@@ -1,0 +1,138 @@
+"""Keep-out distance (breve.inspection.keepout): known-answer geometry, the reference robot
+against the satellite, and a short mission's log and gate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import trimesh
+
+import breve
+from breve.inspection import load_target
+from breve.inspection.keepout import KeepOut, Primitive, distance
+from breve.model import load_robot
+from breve.sim.loop import prepare
+from breve.spec import load_spec
+from breve.spec.schema import MissionSpec
+from conftest import SPECS, short
+from tolerance import within
+
+SPHERE = trimesh.creation.icosphere(subdivisions=4, radius=1.0)  # the 'sphere' target's mesh
+# Discretisation: the mesh lies between the unit sphere (its vertices) and the sphere through
+# the face planes' nearest point to the centre, 1 - EPS (EPS measured: 1.14e-3).
+EPS = 1.0 - float(np.min(np.abs(np.einsum("ij,ij->i", SPHERE.face_normals, SPHERE.triangles[:, 0]))))
+
+
+def _at(p, R=np.eye(3)):
+    return pin.SE3(np.asarray(R, float), np.asarray(p, float))
+
+
+def test_discretisation_error_is_small():
+    within("icosphere(4) face-plane depth below the unit sphere", EPS, 2e-3, 1.14e-3)
+
+
+@pytest.mark.parametrize("prim, analytic", [
+    (Primitive("sphere", _at([0, 0, 2.0]), radius=0.1), 0.9),                   # |c| - 1 - r
+    (Primitive("sphere", _at([1.2, -0.9, 0.4]), radius=0.05), math.sqrt(1.44 + 0.81 + 0.16) - 1.05),
+    # capsule along x at height 1.5: nearest point the segment's middle, 1.5 - 1 - r
+    (Primitive("capsule", _at([0, 0, 1.5], pin.utils.rotate("y", math.pi / 2)), radius=0.05, length=0.6), 0.45),
+    # capsule pointing at the centre: its lower end point 1.3 - 0.2, minus r
+    (Primitive("capsule", _at([0, 1.5, 0], pin.utils.rotate("x", math.pi / 2)), radius=0.02, length=0.4), 0.28),
+    # box centred at x = 1.6, half 0.1: its -x face at 1.5
+    (Primitive("box", _at([1.6, 0, 0]), half=(0.1, 0.2, 0.2)), math.sqrt(1.5 ** 2 + 0.0) - 1.0),
+])
+def test_known_answer_outside(prim, analytic):
+    d, i = distance([prim], SPHERE)
+    assert i == 0
+    # the mesh is inside the sphere: the distance is at least the analytic one, and at most EPS more
+    # (the box face is flat: its nearest surface point is on the x axis, the same bound holds)
+    within(f"{prim.kind} mesh distance minus analytic (below)", analytic - d, 1e-9, 0.0)
+    within(f"{prim.kind} mesh distance minus analytic (above)", d - analytic, EPS + 1e-9, 6.0e-4)
+
+
+def test_nearest_of_several_and_penetration():
+    far = Primitive("sphere", _at([0, 0, 3.0]), radius=0.1)
+    near = Primitive("sphere", _at([0, 0, 1.3]), radius=0.1)
+    d, i = distance([far, near], SPHERE)
+    assert i == 1 and abs(d - 0.2) <= EPS + 1e-9
+    crossing = Primitive("capsule", _at([0, 0, 1.0]), radius=0.05, length=0.2)   # across the surface
+    inside = Primitive("sphere", _at([0.1, 0, 0]), radius=0.1)                   # wholly inside
+    deep_box = Primitive("box", _at([0, 0, 0.3]), half=(0.1, 0.1, 0.1))
+    for p in (crossing, inside, deep_box):
+        assert distance([p], SPHERE)[0] <= 0.0, p
+    # wholly inside: minus the depth of its surface below the mesh, 1 - 0.2 (to EPS)
+    within("inside sphere's signed distance", abs(distance([inside], SPHERE)[0] + 0.8), EPS + 1e-9, 9.6e-4)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    spec = load_spec(SPECS / "inspection.yaml")
+    robot = load_robot(spec.robot.model)
+    target = load_target(spec.target)
+    return spec, robot, target, prepare(spec, robot, target)
+
+
+def test_reference_robot_initial_state(reference):
+    spec, robot, target, setup = reference
+    data = robot.create_data()
+    pin.forwardKinematics(robot.model, data, setup.q0)
+    ko = setup.keep_out
+    assert ko is not None and len(ko.names) == 14 and ko.names[0] == "bus" and ko.names[-1] == "camera"
+    res = ko.update(setup.q0, data)
+    ref = ko.brute(data)
+    assert (res.distance, res.body) == (ref.distance, ref.body)
+    # brute force on the vertices: every body's mesh distance is at most its distance to the
+    # nearest vertex, and at least that minus the largest triangle's circumradius
+    V = np.asarray(target.mesh.vertices)
+    tri = target.mesh.triangles
+    circum = float(np.max(np.linalg.norm(tri - tri.mean(axis=1, keepdims=True), axis=2)))
+    prims = ko.world_primitives(data)
+    cam = prims[-1]
+    d_cam = distance([cam], target.mesh)[0]
+    v_cam = float(np.min(np.linalg.norm(V - cam.pose.translation, axis=1))) - cam.radius
+    assert v_cam - circum <= d_cam <= v_cam + 1e-12
+    assert res.distance <= d_cam
+    # the start is above the north pole: CoM 1 m outside the bounding sphere, camera 0.275 m
+    # toward the target, nearest body the camera; measured 1.84277 m (the dish rim, z = 0.70)
+    assert ko.names[res.body] == "camera"
+    within("initial keep-out distance [m]", abs(res.distance - 1.84277), 1e-4, 2.2e-6)
+    assert res.distance > spec.keep_out.distance
+
+
+def test_pruned_matches_every_body_along_a_path(reference):
+    spec, robot, target, setup = reference
+    ko = KeepOut(robot, target)
+    data = robot.create_data()
+    rng = np.random.default_rng(0)
+    q = setup.q0.copy()
+    calls = 0
+    for _ in range(60):  # a random walk of the bus and joints
+        q[0:3] += rng.normal(0.0, 0.01, 3) - 0.02 * q[0:3] / np.linalg.norm(q[0:3])
+        q[7:] += rng.normal(0.0, 0.02, robot.n_arm)
+        pin.forwardKinematics(robot.model, data, q)
+        res = ko.update(q, data)
+        calls += res.n_exact
+        assert res.distance == ko.brute(data).distance
+    assert calls < 60 * len(ko.names) / 2  # the bound skips most bodies
+
+
+def test_defaults_and_short_mission(tmp_path):
+    spec = MissionSpec()
+    gate = spec.metrics.gates[-1]
+    assert gate.name == "keep_out_min" and gate.reduction == "min" and gate.op == ">"
+    assert gate.limit == spec.keep_out.distance and gate.window_start == 0.0
+    assert spec.keep_out.enabled is None and spec.keep_out.every >= 1
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "ko", overrides=short(3))
+    reader = breve.runlog.open_run(res.run_dir)
+    d = np.asarray(reader.signal("keep_out_distance"))
+    body = np.asarray(reader.signal("keep_out_body"))
+    assert len(d) == reader.n_steps and np.all(np.isfinite(d)) and body.min() >= 0
+    row = res.scorecard.row("keep_out_min")
+    assert row.value == pytest.approx(float(d.min()), rel=0, abs=0) and row.status == "pass"
+    # measured 1.84254 m (the camera descends 0.2 mm in the first 3 s)
+    within("short mission min keep-out distance [m]", abs(row.value - 1.84254), 1e-4, 5e-7)
+    off = breve.run(SPECS / "inspection.yaml", out=tmp_path / "off", overrides=short(0.3) + ["keep_out.enabled=false"])
+    assert "keep_out_distance" not in breve.runlog.open_run(off.run_dir).signals()
