@@ -268,3 +268,23 @@ def test_readme_python_snippets_run(tmp_path, monkeypatch, capsys):
     assert result.scorecard.passed and result.status == "complete"
     assert result.run_dir.resolve().parent == (tmp_path / "runs").resolve()
     assert "overall: PASS" in capsys.readouterr().out
+
+
+def test_check_warns_where_the_outcome_is_predictable(capsys):
+    """`breve check` passes a valid spec (exit 0) but says what will go wrong: the legacy law's
+    bus mode ripples (dt mu 3.86), the reference gains under explicit damping diverge (camera
+    rotation, dt mu 33.48), a run shorter than the scoring window scores nothing; the reference
+    mission itself gets no warning."""
+    from pathlib import Path
+
+    specs = Path(__file__).resolve().parents[1] / "specs"
+    assert main(["check", str(specs / "inspection.yaml"), "-q"]) == 0
+    assert "warning:" not in capsys.readouterr().err
+    assert main(["check", str(specs / "legacy_explicit.yaml"), "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "the bus rate mode has dt * mu = 3.86 > 2" in err and "ripple at the control rate" in err, err
+    assert main(["check", str(specs / "inspection.yaml"), "-q", "--set", "controller.damping=explicit",
+                 "--set", "simulation.duration=30"]) == 0
+    err = capsys.readouterr().err
+    assert "the camera rotation mode has dt * mu = 33.48 > 2" in err and "diverge within seconds" in err, err
+    assert "ends before metrics.window_start" in err and "the orbit needs about 655 s" in err, err

@@ -238,7 +238,9 @@ def _damping_note(run_dir) -> str | None:
 
 def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = False) -> int:
     """``breve check``: validate a spec completely (robot, target, damping law, plant, initial pose)
-    without running it, and print the resolved spec as YAML."""
+    without running it, print the resolved spec as YAML, and warn (exit 0) where the outcome is
+    predictable: explicit damping past ``dt mu = 2``, no scored step, an orbit longer than the
+    duration (:mod:`breve.sim.preflight`)."""
     from breve.inspection import load_target
     from breve.model import load_robot
     from breve.sim.loop import prepare
@@ -250,6 +252,10 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     setup = prepare(resolved, robot, load_target(resolved.target))
     if not quiet:
         typer.echo(dump_spec(resolved), nl=False)
+    from breve.sim.preflight import preflight_warnings
+
+    for text in preflight_warnings(resolved, setup, robot):  # valid, but predictably bad
+        typer.echo(f"warning: {text}", err=True)
     typer.echo(f"# ok: {resolved.name}, robot {robot.name} (n = {robot.n_arm}), controller {resolved.controller.damping} damping at "
         f"{resolved.controller.dt:g} s, plant {setup.plant.name}"
         f"{' ' + setup.plant.backend if setup.plant.backend else ''}, "
