@@ -44,6 +44,7 @@ FILE_NAMES: dict[str, str] = {
     "coverage": "coverage.png",
     "conditioning": "conditioning.png",
     "stability": "stability_number.png",
+    "actuators": "actuator_margin.png",
     "bus_rate": "bus_rate_window.png",
     "lag1": "lag1_directions.png",
 }
@@ -260,6 +261,35 @@ def stability_figure(reader, out_dir: Path, implicit_damping: bool | None = None
     return _save(fig, out_dir, "stability")
 
 
+def actuator_figure(reader, out_dir: Path) -> Path:
+    """Held reaction-wheel torque and thruster force per bus axis vs time, against their limits
+    (``controller.base.torque_limit``, ``thrust_limit``), with the whole-log margin in the title."""
+    s = _need(reader, "t", "wheel_torque_B", "thrust_B")
+    t = s["t"]
+    base = _spec_get(reader, "controller", "base", default={}) or {}
+    fig = _new_figure((10.0, 6.4))
+    axes = fig.subplots(2, 1, sharex=True)
+    titles = []
+    for ax, (name, key, unit, what) in zip(axes, (("wheel_torque_B", "torque_limit", "N m", "wheel torque"),
+                                                   ("thrust_B", "thrust_limit", "N", "thrust"))):
+        x = np.abs(s[name].reshape(len(t), -1))
+        for j, axis in enumerate("xyz"[:x.shape[1]]):
+            ax.plot(t, x[:, j], lw=0.9, color=_COLORS[j], label=f"|{what} {axis}|")
+        limit = base.get(key)
+        peak = float(np.nanmax(x)) if x.size else float("nan")
+        if isinstance(limit, (int, float)):
+            ax.axhline(limit, color="crimson", lw=1.2, label=f"limit {limit:g} {unit} (controller.base.{key})")
+            titles.append(f"{what} peak {peak:.3g} {unit} = {peak / limit:.2f} of its limit")
+        else:
+            titles.append(f"{what} peak {peak:.3g} {unit} (no limit)")
+        ax.set_ylabel(f"|{what}| per bus axis [{unit}]")
+        ax.grid(True, alpha=0.3)
+        _legend(ax)
+    axes[-1].set_xlabel("time t [s]")
+    axes[0].set_title(f"held actuator commands: {_run_label(reader)}\n" + "; ".join(titles))
+    return _save(fig, out_dir, "actuators")
+
+
 # ---- diagnosis figures -------------------------------------------------------------------------
 
 def _window_index(t: np.ndarray, diagnosis: Diagnosis) -> np.ndarray:
@@ -349,6 +379,7 @@ FIGURES: dict[str, tuple[Callable[..., Path], bool]] = {
     "coverage": (coverage_figure, False),
     "conditioning": (conditioning_figure, False),
     "stability": (stability_figure, False),
+    "actuators": (actuator_figure, False),
     "bus_rate": (bus_rate_figure, True),
     "lag1": (lag1_figure, True),
 }
@@ -359,6 +390,7 @@ __all__ = [
     "FILE_NAMES",
     "FigureUnavailable",
     "ZOOM_STEPS",
+    "actuator_figure",
     "atomic_write",
     "bus_rate_figure",
     "conditioning_figure",

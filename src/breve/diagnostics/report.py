@@ -64,6 +64,9 @@ CAPTIONS: dict[str, tuple[str, str]] = {
     "stability": ("Damping stability number",
                   "dt * mu_max logged each step; explicit damping is unstable above 2 (shaded). Under "
                   "implicit damping (controller.damping: implicit) the limit does not apply."),
+    "actuators": ("Actuator margin",
+                  "Held reaction-wheel torque and thruster force per bus axis over the whole log, against "
+                  "their limits: how close the mission comes to saturating its actuators (poles included)."),
     "bus_rate": ("Bus rate over the diagnosis window",
                  "Bus rate omega_b [rad/s] over the diagnosis window, a zoom on its last steps, and the "
                  "diagnosed signal projected on its dominant SVD direction: a period-2 ripple "
