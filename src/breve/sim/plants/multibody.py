@@ -31,6 +31,7 @@ by the impulse and by the resting torque (tests measure both).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,13 +102,17 @@ class PinocchioPlant:
         """Integrate ``duration`` [s] (a whole number of plant steps) under the held ``tau`` (nv,)."""
         n = substeps_of(duration, self.h)
         stopped = 0
+        gap = self._gap(q) if self._stops else -math.inf  # each state's gap is computed once
         for _ in range(n):
             # resting stop torques only where a joint starts the step on a stop (cheap to know)
-            self._on_stop = self._stops and self._gap(q) >= 0.0
+            self._on_stop = gap >= 0.0
             q_next, v_next = self._stage(q, v, tau, self.h)
-            if self._stops and self._gap(q_next) > 0.0:
-                q_next, v_next, events = self._step_to_stops(q, v, tau, self.h)
-                stopped += events
+            if self._stops:
+                gap = self._gap(q_next)
+                if gap > 0.0:
+                    q_next, v_next, events = self._step_to_stops(q, v, tau, self.h)
+                    stopped += events
+                    gap = self._gap(q_next)
             q, v = q_next, v_next
         return MultibodyStep(q, v, n, stopped)
 
