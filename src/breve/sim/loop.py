@@ -314,6 +314,16 @@ def plant_record(spec, plant) -> dict:
             "dt": h, "substeps": int(round(spec.controller.dt / h))}
 
 
+def initial_damping(setup: MissionSetup, robot) -> tuple[np.ndarray, np.ndarray]:
+    """(M_breve, D_breve) (nb, nb) at the mission's initial state with the law's full gains
+    (conditioning ramp at 1): what the manifest's effective damping and ``breve check``'s
+    preflight judge the damping law on."""
+    dyn = circumcentroidal(robot, setup.q0, setup.v0)
+    law = setup.controller.law
+    _, D = law.gains(1.0)
+    return dyn.M_breve, law.damping_matrix(D, dyn.oMcam.rotation)
+
+
 def controller_record(spec, setup: MissionSetup, robot) -> dict:
     """What the manifest says of the digital controller: period, damping law, delay, and per
     mode of ``M_breve^-1 D_breve`` at the initial state the damping the law flies
@@ -321,10 +331,6 @@ def controller_record(spec, setup: MissionSetup, robot) -> dict:
     from breve.control.digital import effective_damping
 
     c = spec.controller
-    dyn = circumcentroidal(robot, setup.q0, setup.v0)
-    law = setup.controller.law
-    K, D = law.gains(1.0)
-    D_breve = law.damping_matrix(D, dyn.oMcam.rotation)
-    modes = effective_damping(setup.integrator, dyn.M_breve, D_breve, c.dt)
+    modes = effective_damping(setup.integrator, *initial_damping(setup, robot), c.dt)
     return {"dt": c.dt, "damping": c.damping, "damping_integrator": setup.integrator.name, "delay": c.delay,
             "effective_damping": [m.as_dict() for m in modes]}

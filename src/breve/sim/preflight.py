@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from breve.dynamics import circumcentroidal
 
 #: Past this ``dt * mu`` an explicit mode grows so fast (|1 - dt mu| > 9 per period) that the
 #: actuator limits cannot hold it: the reference mission's gains with explicit damping (camera
@@ -27,15 +26,12 @@ DIVERGENT_DT_MU = 10.0
 def preflight_warnings(spec, setup, robot) -> list[str]:
     """Warnings for a prepared mission (``breve.sim.loop.prepare``), each one line."""
     from breve.diagnostics.modes import mode_shapes
+    from breve.sim.loop import initial_damping
 
     out: list[str] = []
     c = spec.controller
-    law = setup.controller.law
     if not setup.integrator.implicit_damping:
-        dyn = circumcentroidal(robot, setup.q0, setup.v0)
-        _, D = law.gains(1.0)
-        modes = mode_shapes(dyn.M_breve, law.damping_matrix(D, dyn.oMcam.rotation))
-        for m in modes:
+        for m in mode_shapes(*initial_damping(setup, robot)):
             dt_mu = c.dt * m.mu
             if dt_mu <= 2.0:
                 break
