@@ -30,7 +30,6 @@ from types import SimpleNamespace
 import numpy as np
 import pinocchio as pin
 import pytest
-import tolerance
 from conftest import SPECS
 from scipy.integrate import simpson
 from scipy.linalg import eigh

@@ -15,9 +15,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from tolerance import within
 
-from _runlog_writer_child import SIGNAL_NAMES, expected, record_at
+from _runlog_writer_child import SIGNAL_NAMES, expected
 from breve.errors import BreveError
 from breve.runlog import (
     NonFiniteRecordError,
