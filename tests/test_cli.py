@@ -93,6 +93,12 @@ def test_a_shipped_robot_file_describes_the_same_robot_as_its_name(tmp_path):
     by_path = json.loads(robot_report(str(Path(rr.ROBOTS_DIR) / "ur3_box.urdf"), as_json=True))
     assert by_path["frames"] == by_name["frames"] and by_path["q_nominal"] == by_name["q_nominal"]
     assert by_path["conditioning"] == by_name["conditioning"]
+    by_mjcf = json.loads(robot_report(str(Path(rr.ROBOTS_DIR) / "ur3_box.xml"), as_json=True))
+    for key in ("frames", "q_nominal", "joints"):  # the MJCF twin is the same robot
+        assert by_mjcf[key] == by_name[key], key
+    # ... up to the rounding of its joint placements (quaternions there, rpy in the URDF): measured
+    # 1.1e-15 relative on cond(Gamma)
+    assert by_mjcf["conditioning"] == pytest.approx(by_name["conditioning"], rel=1e-13)
     copy = tmp_path / "arm.urdf"
     shutil.copy(Path(rr.ROBOTS_DIR) / "ur3_box.urdf", copy)
     text = robot_report(str(copy))

@@ -285,6 +285,31 @@ def test_shipped_files_load(file):
     assert robot.mass == pytest.approx(15.68, abs=1e-12)
 
 
+def test_mjcf_twin_keeps_the_urdf_limits(tmp_path):
+    """MJCF has no speed limit; the twin carries the URDF's as ``velocity_limit/JOINT`` numerics."""
+    urdf, mjcf = load_robot(ROBOTS_DIR / "ur3_box.urdf"), load_robot(ROBOTS_DIR / "ur3_box.xml")
+    assert np.all(np.isfinite(urdf.velocity_limit))
+    for key in ("velocity_limit", "effort_limit", "lower_limit", "upper_limit"):
+        np.testing.assert_array_equal(getattr(mjcf, key), getattr(urdf, key), err_msg=key)
+    bare = _write(tmp_path, "nolimits.xml", _sub_once(mjcf_text(), r"\s*<custom>.*</custom>", ""))
+    assert np.all(np.isinf(load_robot(bare).velocity_limit))  # a file without them: inf, as Pinocchio
+
+
+@pytest.mark.parametrize(
+    "numeric, message",
+    [
+        ('<numeric name="velocity_limit/elbow" data="3"/>', r"names no joint of the model\. Did you mean 'elbow_joint'\?"),
+        ('<numeric name="velocity_limit/elbow_joint" data="-1"/>', r"data must hold 1 positive speed limit"),
+        ('<numeric name="velocity_limit/elbow_joint" data="1 2"/>', r"data must hold 1 positive speed limit"),
+        ('<numeric name="velocity_limit/elbow_joint" data="fast"/>', r"'data' is not a list of numbers"),
+    ],
+    ids=["unknown-joint", "negative", "two-values", "not-a-number"],
+)
+def test_bad_mjcf_speed_limit_names_the_element(tmp_path, numeric, message):
+    path = _write(tmp_path, "arm.xml", _sub_once(mjcf_text(), r"<custom>", "<custom>\n    " + numeric))
+    _load_error(path, message, path)
+
+
 def test_mjcf_without_root_joint_gets_a_free_flyer(tmp_path):
     path = _write(tmp_path, "ur3_box.xml", _sub_once(mjcf_text(), r"\s*" + FREEJOINT, ""))
     robot = load_robot(path)

@@ -134,6 +134,13 @@ def robot_report(source: str = "ur3_box", as_json: bool = False) -> str:
                 "mass": robot.mass,
                 "frames": {"bus": robot.bus_frame, "ee": robot.ee_frame, "camera": robot.camera_frame},
                 "q_nominal": robot.q_nominal.tolist(),
+                # Per arm joint: effort [N m], speed [rad/s] (null: the file gives none), range [rad].
+                "joints": [
+                    {"name": name, "effort": float(robot.effort_limit[i]),
+                     "speed": float(robot.velocity_limit[i]) if np.isfinite(robot.velocity_limit[i]) else None,
+                     "range": [float(robot.lower_limit[i]), float(robot.upper_limit[i])]}
+                    for i, name in enumerate(robot.arm_joint_names)
+                ],
                 "conditioning": cond.as_dict(),
             },
             indent=2,

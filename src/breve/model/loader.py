@@ -380,6 +380,38 @@ def _validate_mjcf(root: ET.Element, path: Path) -> bool:
     return bool(free)
 
 
+#: Prefix of the MJCF ``<custom><numeric>`` elements that carry joint speed limits. MJCF has no
+#: speed limit of its own (MuJoCo models none and Pinocchio's MJCF parser leaves them infinite), so
+#: a URDF's ``<limit velocity=...>`` would be lost in the MJCF twin; breve writes and reads
+#: ``<numeric name="velocity_limit/JOINT" data="RAD_PER_S"/>``, which MuJoCo accepts and ignores.
+MJCF_SPEED_LIMIT_PREFIX = "velocity_limit/"
+
+
+def _apply_mjcf_speed_limits(model: pin.Model, root: ET.Element, path: Path) -> None:
+    """Set ``model.velocityLimit`` from the MJCF's ``velocity_limit/JOINT`` custom numerics."""
+    limits = model.velocityLimit.copy()
+    for numeric in root.iterfind("custom/numeric"):
+        name = numeric.get("name", "")
+        if not name.startswith(MJCF_SPEED_LIMIT_PREFIX):
+            continue
+        joint = name[len(MJCF_SPEED_LIMIT_PREFIX):]
+        where = f"<numeric name='{name}'>"
+        if not model.existJointName(joint):
+            arm = [model.names[j] for j in range(2, model.njoints)]
+            close = difflib.get_close_matches(joint, arm, n=1)
+            hint = f" Did you mean '{close[0]}'?" if close else ""
+            raise ModelError(f"{where} names no joint of the model.{hint} Joints: {', '.join(arm)}", str(path))
+        values = _floats(numeric.get("data", ""), "data", path, where)
+        jmodel = model.joints[model.getJointId(joint)]
+        if values.size != jmodel.nv or not np.all(values > 0.0):
+            raise ModelError(
+                f"{where}: data must hold {jmodel.nv} positive speed limit(s) [rad/s], got {numeric.get('data')!r}",
+                str(path),
+            )
+        limits[jmodel.idx_v:jmodel.idx_v + jmodel.nv] = values
+    model.velocityLimit = limits
+
+
 def _build_pinocchio_model(path: Path) -> pin.Model:
     suffix = path.suffix.lower()
     if suffix not in (".urdf", ".xml", ".mjcf"):
@@ -391,8 +423,11 @@ def _build_pinocchio_model(path: Path) -> pin.Model:
             return pin.buildModelFromUrdf(str(path)) if floating else pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
         free = _validate_mjcf(root, path)
         if free:
-            return pin.buildModelFromMJCF(str(path))
-        return pin.buildModelFromMJCFAndRootJoint(str(path), pin.JointModelFreeFlyer(), "root_joint")
+            model = pin.buildModelFromMJCF(str(path))
+        else:
+            model = pin.buildModelFromMJCFAndRootJoint(str(path), pin.JointModelFreeFlyer(), "root_joint")
+        _apply_mjcf_speed_limits(model, root, path)
+        return model
     except ModelError:
         raise
     except Exception as exc:  # Pinocchio raises RuntimeError/ValueError with C++ messages

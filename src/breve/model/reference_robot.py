@@ -281,7 +281,13 @@ def mjcf_text() -> str:
     for _ in range(6):
         indent = indent[:-2]
         lines.append(f"{indent}</body>")
-    lines += ["    </body>", "  </worldbody>", "</mujoco>"]
+    lines += ["    </body>", "  </worldbody>"]
+    # MJCF has no joint speed limit: carry the URDF's as custom numerics (see
+    # breve.model.loader.MJCF_SPEED_LIMIT_PREFIX) so both files describe the same robot.
+    lines.append("  <custom>")
+    lines += [f'    <numeric name="velocity_limit/{UR3_JOINT_NAMES[i]}" data="{_f(UR3_VELOCITY_LIMIT[i])}"/>'
+              for i in range(6)]
+    lines += ["  </custom>", "</mujoco>"]
     return "\n".join(lines) + "\n"
 
 

@@ -35,4 +35,12 @@
       </body>
     </body>
   </worldbody>
+  <custom>
+    <numeric name="velocity_limit/shoulder_pan_joint" data="3.141592653589793"/>
+    <numeric name="velocity_limit/shoulder_lift_joint" data="3.141592653589793"/>
+    <numeric name="velocity_limit/elbow_joint" data="3.141592653589793"/>
+    <numeric name="velocity_limit/wrist_1_joint" data="6.283185307179586"/>
+    <numeric name="velocity_limit/wrist_2_joint" data="6.283185307179586"/>
+    <numeric name="velocity_limit/wrist_3_joint" data="6.283185307179586"/>
+  </custom>
 </mujoco>
