@@ -13,8 +13,9 @@ Figures (key: file name):
   [m] vs time;
 - ``pointing``: ``pointing.png``: ``z_b_err_deg`` and ``z_e_err_deg`` [deg] vs time;
 - ``coverage``: ``coverage.png``: ``coverage`` vs time (only runs that log it);
-- ``conditioning``: ``conditioning.png``: ``s_min_G`` and ``s_min_J`` with the ramp ``gamma`` on
-  a twin axis;
+- ``conditioning``: ``conditioning.png``: ``s_min_G`` (with the conditioning ramp's thresholds),
+  ``s_min_J`` (with the reconstruction's Tikhonov onset) and the ramp ``gamma``, each on its own
+  panel scaled to its own range;
 - ``stability``: ``stability_number.png``: ``dt * mu_max`` with the explicit limit 2 and the
   region above it shaded;
 - ``bus_rate``: ``bus_rate_window.png``: ``omega_b`` over the diagnosis window and a ~60-step zoom
@@ -52,6 +53,9 @@ DPI = 100
 ZOOM_STEPS = 60
 _WIDE = (10.0, 4.6)   # 1000 x 460 px at 100 dpi
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+#: A conditioning signal whose range over the run is at most this fraction of its mean is called
+#: essentially constant in its panel's title (the reference mission's s_min_G: 6.5e-5 on 0.0996).
+CONSTANT_RELATIVE_RANGE = 1e-2
 
 
 class FigureUnavailable(BreveError):
@@ -211,30 +215,128 @@ def coverage_figure(reader, out_dir: Path) -> Path:
     return _save(fig, out_dir, "coverage")
 
 
-def conditioning_figure(reader, out_dir: Path) -> Path:
-    """``s_min_G`` and ``s_min_J`` vs time, the conditioning ramp ``gamma`` on a twin axis."""
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x)
+
+
+def _plain_ticks(axis) -> None:
+    """Plain decimal tick labels (no offset, no ``1e-5 + 0.0996`` or ``3 x 10^0``) on a linear axis."""
+    from matplotlib.ticker import ScalarFormatter
+
+    fmt = ScalarFormatter(useOffset=False)
+    fmt.set_scientific(False)
+    axis.set_major_formatter(fmt)
+
+
+def _level_panel(ax, t: np.ndarray, x: np.ndarray, name: str, color: str,
+                 levels: list[tuple[float, str, str]]) -> dict:
+    """One conditioning signal on its own axis, scaled to its own range.
+
+    ``levels`` are (value, label, line style) thresholds the controller applies to it. A level
+    within one signal range of the data is drawn inside the view; one further away would squash
+    the signal to a flat line, so it is drawn off the view and named in a note at the panel's
+    edge instead. Returns the panel's data (see :func:`conditioning_plot`).
+    """
+    finite = x[np.isfinite(x)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (float("nan"),) * 2
+    mean = float(finite.mean()) if finite.size else float("nan")
+    span = hi - lo
+    constant = bool(finite.size) and span <= CONSTANT_RELATIVE_RANGE * max(abs(mean), 1e-300)
+    ax.plot(t, x, lw=1.1, color=color, label=name)
+    v_lo, v_hi = lo, hi
+    shown, off = [], []
+    for value, label, ls in levels:
+        near = np.isfinite(span) and lo - span <= value <= hi + span and not constant
+        if near:
+            v_lo, v_hi = min(v_lo, value), max(v_hi, value)
+            shown.append(label)
+        else:
+            off.append((value, label))
+        ax.axhline(value, color="0.35", ls=ls, lw=1.0, label=f"{label} {value:g}")
+    if np.isfinite(v_lo):
+        pad = 0.15 * (v_hi - v_lo) if v_hi > v_lo else max(1e-3 * abs(mean), 1e-12)
+        ax.set_ylim(v_lo - pad, v_hi + pad)
+    _plain_ticks(ax.yaxis)
+    notes = []
+    below = [(v, lab) for v, lab in off if v < lo]
+    above = [(v, lab) for v, lab in off if v > hi]
+    if below:
+        notes.append("off scale, below the view: " + ", ".join(f"{lab} {v:g}" for v, lab in below)
+                     + f"; the signal stays {lo - max(v for v, _ in below):.3g} above")
+    if above:
+        notes.append("off scale, above the view: " + ", ".join(f"{lab} {v:g}" for v, lab in above)
+                     + f"; the signal stays {min(v for v, _ in above) - hi:.3g} below")
+    if constant:
+        rel = 100.0 * span / abs(mean) if mean else 0.0
+        title = f"{name}: essentially constant at {mean:.5g} (range {span:.2g}, {rel:.2g} % of it)"
+    else:
+        title = f"{name}: from {lo:.4g} to {hi:.4g} (range {span:.3g})"
+    ax.set_title("\n".join([title, *notes]), fontsize=9, loc="left")
+    ax.grid(True, alpha=0.3)
+    _legend(ax)
+    return {"min": lo, "max": hi, "range": span, "constant": constant,
+            "levels_shown": shown, "levels_off_scale": [lab for _, lab in off]}
+
+
+def conditioning_plot(reader) -> Figure:
+    """The conditioning figure of a run, as a :class:`~matplotlib.figure.Figure` (not saved).
+
+    Three panels sharing the time axis [s]: ``s_min_G`` (smallest singular value of Gamma [-])
+    with the conditioning ramp's ``low``/``high`` thresholds (``controller.conditioning``),
+    ``s_min_J`` (smallest singular value of the arm Jacobian J_e [-]) with the reconstruction's
+    Tikhonov onset (``controller.reconstruction.onset``; the reduced plant applies it), and the
+    ramp ``gamma`` [-] with its floor. Each singular value is scaled to its own range; a
+    threshold far outside it is named at the panel's edge; a signal whose range is below
+    :data:`CONSTANT_RELATIVE_RANGE` of its mean is called essentially constant in its title.
+
+    ``fig.breve_data`` holds, per signal (``"s_min_G"``, ``"s_min_J"``), the min, max, range,
+    whether it is essentially constant and which thresholds are in view / off scale.
+    """
     s = _need(reader, "t", "s_min_G", "s_min_J", "gamma")
     t = s["t"]
-    fig = _new_figure()
-    ax = fig.add_subplot()
-    lines = ax.plot(t, s["s_min_G"], lw=1.0, color=_COLORS[0], label="s_min(Gamma) s_min_G")
-    lines += ax.plot(t, s["s_min_J"], lw=1.0, color=_COLORS[1], label="s_min(J_e) s_min_J")
     cond = _spec_get(reader, "controller", "conditioning", default={}) or {}
-    for key, ls in (("low", ":"), ("high", "-.")):
-        if isinstance(cond.get(key), (int, float)):
-            lines.append(ax.axhline(cond[key], color="0.4", ls=ls, lw=0.9,
-                                    label=f"ramp {key} = {cond[key]:g} (on s_min_G)"))
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("smallest singular value [-]")
-    ax.grid(True, alpha=0.3)
-    ax2 = ax.twinx()
-    lines += ax2.plot(t, s["gamma"], lw=1.2, color=_COLORS[3], alpha=0.8, label="conditioning ramp gamma")
-    ax2.set_ylabel("gamma [-]", color=_COLORS[3])
-    ax2.set_ylim(-0.05, 1.1)
-    ax2.tick_params(axis="y", colors=_COLORS[3])
-    ax.set_title(f"conditioning: {_run_label(reader)}")
-    _legend(ax2, handles=lines, below=True)
-    return _save(fig, out_dir, "conditioning")
+    rec = _spec_get(reader, "controller", "reconstruction", default={}) or {}
+    plant = _spec_get(reader, "plant", "model")
+    g_levels = [(float(cond[k]), f"ramp {k}", ls) for k, ls in (("high", "-."), ("low", ":"))
+                if _is_number(cond.get(k))]
+    j_levels = []
+    if _is_number(rec.get("onset")):
+        j_levels.append((float(rec["onset"]), "Tikhonov onset", "-."))
+    fig = _new_figure((10.0, 8.2))
+    ax_g, ax_j, ax_r = fig.subplots(3, 1, sharex=True)
+    data = {"s_min_G": _level_panel(ax_g, t, s["s_min_G"], "s_min(Gamma) s_min_G", _COLORS[0], g_levels),
+            "s_min_J": _level_panel(ax_j, t, s["s_min_J"], "s_min(J_e) s_min_J", _COLORS[1], j_levels)}
+    ax_g.set_ylabel("s_min_G [-]")
+    ax_j.set_ylabel("s_min_J [-]")
+    # Where the thresholds come from, under the panels' legends.
+    ax_g.text(1.01, 0.0, "gains scaled by gamma below ramp high,\nfloor at ramp low\n(controller.conditioning)",
+              transform=ax_g.transAxes, fontsize=7.5, va="bottom", color="0.3")
+    applies = "" if plant in (None, "reduced") else f"\n(the {plant} plant does not\nreconstruct: not applied)"
+    ax_j.text(1.01, 0.0, "arm row Tikhonov-damped below\nthe onset (controller.\nreconstruction.onset)" + applies,
+              transform=ax_j.transAxes, fontsize=7.5, va="bottom", color="0.3")
+    gamma = s["gamma"]
+    ax_r.plot(t, gamma, lw=1.2, color=_COLORS[3], label="conditioning ramp gamma")
+    if _is_number(cond.get("floor")):
+        ax_r.axhline(cond["floor"], color="0.35", ls=":", lw=1.0, label=f"ramp floor {cond['floor']:g}")
+    ax_r.set_ylim(-0.05, 1.1)
+    ax_r.set_ylabel("gamma [-]")
+    ax_r.set_xlabel("time t [s]")
+    g_min = float(np.nanmin(gamma))
+    if g_min >= 1.0:
+        note = "gamma = 1 throughout: the gains are never scaled down"
+    else:
+        note = f"gamma below 1 on {np.mean(gamma < 1.0):.1%} of steps, down to {g_min:.3g}"
+    ax_r.set_title(f"conditioning ramp gamma(s_min_G): {note}", fontsize=9, loc="left")
+    ax_r.grid(True, alpha=0.3)
+    _legend(ax_r)
+    fig.suptitle(f"conditioning: {_run_label(reader)}")
+    fig.breve_data = data
+    return fig
+
+
+def conditioning_figure(reader, out_dir: Path) -> Path:
+    """Write :func:`conditioning_plot` of the run to ``out_dir / conditioning.png``; returns the path."""
+    return _save(conditioning_plot(reader), out_dir, "conditioning")
 
 
 def stability_figure(reader, out_dir: Path, implicit_damping: bool | None = None) -> Path:

@@ -59,8 +59,9 @@ CAPTIONS: dict[str, tuple[str, str]] = {
                  "Bus pointing error z_b_err_deg and camera axis error z_e_err_deg [deg] against time."),
     "coverage": ("Coverage growth", "Inspected surface fraction against time."),
     "conditioning": ("Conditioning",
-                     "Smallest singular values of Gamma (s_min_G) and of the arm Jacobian (s_min_J), with the "
-                     "conditioning ramp gamma (right axis) and the ramp's thresholds on s_min_G."),
+                     "Smallest singular values of Gamma (s_min_G, with the conditioning ramp's thresholds) and "
+                     "of the arm Jacobian (s_min_J, with the reconstruction's Tikhonov onset), each scaled to its "
+                     "own range, and the conditioning ramp gamma."),
     "stability": ("Damping stability number",
                   "dt * mu_max logged each step; explicit damping is unstable above 2 (shaded). Under "
                   "implicit damping (controller.damping: implicit) the limit does not apply."),
