@@ -33,10 +33,16 @@ standoff along that axis: ``p_ed - p_cd = r_cam z_ed``. With the camera frame fi
     nu_e+_des = [r_cam omega_ed_W x z_ed ;  omega_ed_W],  omega_ed_W = R_ed w_e(s) s_dot        (2)
 
 where ``w_e`` is the field's rate per unit arc length (see :mod:`breve.guidance.frames`).
+
+That is ``guidance.camera.aim: inward`` (the default). With ``aim: scan`` the bus reference is the
+same and the camera axis is swung off the bus's inward axis, within a cone, toward the surface not
+yet seen (:mod:`breve.guidance.scan`); the planner needs the mission's coverage map, handed over
+by :meth:`MissionGuidance.attach_coverage`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -44,6 +50,7 @@ import numpy as np
 
 from breve.guidance.frames import RotationField, aim_frames, inward_frames
 from breve.guidance.helix import Helix
+from breve.guidance.scan import AimSlew, ScanPlanner, swing_rate, swing_rotation
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,6 +128,34 @@ class MissionGuidance:
                                      spec.orbit.max_acceleration)
         self._v_list = self.v_table.tolist()
         self._s_list = self.helix.s_table.tolist()
+        self.scan = None      # ScanPlanner once attach_coverage is called (aim: scan)
+        self.slew = None
+        if spec.camera.aim == "scan":
+            o = spec.camera.scan
+            self.slew = AimSlew(math.radians(o.cone_deg), math.radians(o.max_rate_deg), math.radians(o.max_accel_deg))
+            self._goal = np.zeros(2)
+            self._goal_aim_W = None
+            self._step = 0
+
+    def attach_coverage(self, coverage, camera, target) -> None:
+        """Give the scan aim its coverage map (read: ``coverage.counts``), camera and target.
+
+        Args:
+            coverage: the mission's :class:`~breve.inspection.CoverageMap` (marked by the loop).
+            camera: the inspection :class:`~breve.inspection.PinholeCamera`.
+            target: the inspection target (its Embree caster scores the candidates).
+        """
+        if self.slew is None:
+            raise ValueError("attach_coverage: guidance.camera.aim is 'inward'; only the scan aim uses coverage")
+        self.scan = ScanPlanner(target, camera, self.spec.camera.scan)
+        self.coverage = coverage
+
+    def record(self) -> dict:
+        """Extra run-log fields of the step just referenced (empty for the inward aim): the scan
+        swing ``aim_swing`` (2,) [rad], its rate ``aim_swing_rate`` (2,) [rad/s] and goal (2,) [rad]."""
+        if self.slew is None:
+            return {}
+        return {"aim_swing": self._ref_theta, "aim_swing_rate": self._ref_theta_dot, "aim_goal": self._goal.copy()}
 
     def speed(self, s: float) -> tuple[float, float]:
         """(v(s) [m/s], dv/ds [1/s]) of the speed profile (linear between table nodes)."""
@@ -136,8 +171,10 @@ class MissionGuidance:
         return self.helix.length
 
     def start(self) -> Reference:
-        """The reference at t = 0 (where the mission places the robot at rest)."""
-        return self.reference_at(0.0, 0.0, 0.0, 0.0)
+        """The reference at t = 0 (where the mission places the robot at rest; scan aim: on the
+        bus's inward axis)."""
+        ref = self.reference_at(0.0, 0.0, 0.0, 0.0)
+        return ref if self.slew is None else self._swung(ref, np.zeros(2), np.zeros(2), ref.aim_W)
 
     def update(self, t: float, p_c_W: np.ndarray, dt: float) -> Reference:
         """Reference for the step at time ``t`` given the CoM position; then advance ``s_d``.
@@ -159,8 +196,46 @@ class MissionGuidance:
         s_dot = 0.0 if done else v * gain
         s_ddot = 0.0 if done else dv_ds * v * gain * gain + (v * dramp / T * factor if T > 0 else 0.0)
         ref = self.reference_at(t, self.s_d, s_dot, s_ddot, point)
+        if self.slew is not None:
+            ref = self._scan_step(ref, s_dot, dt)
         self.s_d = min(self.s_d + s_dot * dt, self.length)
         return ref
+
+    def _scan_step(self, ref: Reference, s_dot: float, dt: float) -> Reference:
+        """Scan aim: re-plan if due, swing the camera reference, then advance the slew."""
+        if self.scan is None:
+            raise ValueError("guidance.camera.aim is 'scan' but no coverage map was attached (attach_coverage)")
+        o = self.spec.camera.scan
+        every = max(1, int(round(o.replan_period / dt)))
+        if self._step % every == 0:
+            s_h = min(ref.s + s_dot * o.horizon, self.length)   # the planned pose: horizon ahead
+            planned = self.reference_at(ref.t + o.horizon, s_h, s_dot, 0.0)
+            self._goal = self.scan.plan(planned.p_cd_W, planned.R_W_bd, self.r_cam, self.coverage.counts)
+            self._goal_aim_W = self._aim_point(planned.p_cd_W, planned.R_W_bd, self._goal)
+        self._step += 1
+        theta, theta_dot = self.slew.theta.copy(), self.slew.theta_dot.copy()
+        self._ref_theta, self._ref_theta_dot = theta, theta_dot
+        out = self._swung(ref, theta, theta_dot, self._goal_aim_W)
+        self.slew.advance(self._goal, dt)
+        return out
+
+    def _aim_point(self, p_cd_W: np.ndarray, R_W_bd: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """(3,) where the axis of the swing ``theta`` from the planned pose meets the target [m]
+        (the axis's far point when it misses)."""
+        z = R_W_bd @ swing_rotation(theta)[:, 2]
+        p = p_cd_W + self.r_cam * z
+        tri, t = self.scan.target.ray_caster.first_hit(p, z[None, :])
+        return p + (float(t[0]) if tri[0] >= 0 else self.scan.camera.far) * z
+
+    def _swung(self, ref: Reference, theta: np.ndarray, theta_dot: np.ndarray, aim_W) -> Reference:
+        """``ref`` with its camera turned by the swing (eqs. 1-2 of :mod:`breve.guidance.scan`)."""
+        R_bd = ref.R_W_bd
+        R_ed = R_bd @ swing_rotation(theta)
+        omega_ed_W = R_bd @ (ref.omega_bd_D + swing_rate(theta, theta_dot))
+        z_ed = R_ed[:, 2]
+        nu = np.concatenate([self.r_cam * cross3(omega_ed_W, z_ed), omega_ed_W])
+        return dataclasses.replace(ref, R_W_ed=R_ed, omega_ed_W=omega_ed_W, p_ed_W=ref.p_cd_W + self.r_cam * z_ed,
+                                   nu_e_plus_des=nu, aim_W=ref.aim_W if aim_W is None else aim_W)
 
     def reference_at(self, t: float, s: float, s_dot: float, s_ddot: float, point=None) -> Reference:
         """The reference at arc length ``s`` [m] moving at ``s_dot`` [m/s], ``s_ddot`` [m/s^2]

@@ -9,7 +9,8 @@ plant's business. One control period at the state (q, v):
    (``v_breve = Gamma(q) v`` is recomputed here every step, never carried as a separate state);
 2. uncertainty tick (draws nothing when every channel is off, so such a run is bit-identical
    to one without the block);
-3. guidance: CoM, bus and camera references with feed-forward;
+3. guidance: CoM, bus and camera references with feed-forward (the scan aim re-plans here from
+   the coverage counts marked so far, :mod:`breve.guidance.scan`);
 4.-7. the controller: conditioning ramp, CoM force, task errors, the reduced right-hand side,
    its damping discretisation and the held actuator commands (clipped to their limits);
 8.-9. the plant over the period: multibody dynamics under the held commands at the plant step
@@ -147,6 +148,8 @@ def prepare(spec, robot, target) -> MissionSetup:
         cam = spec.inspection.camera
         camera = PinholeCamera(cam.h_fov_deg, cam.v_fov_deg, cam.n_rays_h, cam.n_rays_v, cam.near, cam.far)
         coverage = CoverageMap(target)
+    if spec.guidance.camera.aim == "scan":  # the schema makes the scan aim require inspection.enabled
+        guidance.attach_coverage(coverage, camera, target)
     keep_out_on = spec.inspection.enabled if spec.keep_out.enabled is None else spec.keep_out.enabled
     keep_out = KeepOut(robot, target) if keep_out_on else None
     return MissionSetup(guidance, controller, integrator, plant, q, v, noise, camera, coverage,
@@ -285,6 +288,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                     **inspection_record,
                     **keep_out_record,
                     **resources.record(),
+                    **guidance.record(),  # the scan aim's swing; nothing for the inward aim
                 })
             q, v = step.q, step.v
             if progress is not None and k % report_every == 0:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -117,8 +117,52 @@ class StartupSpec(StrictModel):
     ramp_time: NonNegFloat = Field(20.0, description="time to ramp the reference speed up to cruise [s]")
 
 
+class ScanAimSpec(StrictModel):
+    """Options of ``guidance.camera.aim: scan`` (breve.guidance.scan)."""
+
+    cone_deg: Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)] = Field(
+        30.0, description="half-angle of the cone about the bus's inward axis the camera axis stays in "
+        "[deg] (30: the reference UR3 keeps s_min_J >= 0.087 on its boundary; 60 nears its singularity)",
+    )
+    rings: Annotated[int, Field(ge=1, le=20)] = Field(
+        3, description="rings of candidate aims at cone_deg * i / rings, i = 1..rings (plus the inward axis)"
+    )
+    per_ring: Annotated[int, Field(ge=1, le=64)] = Field(8, description="candidate aims on each ring")
+    replan_period: PositiveFloat = Field(
+        3.0, description="time between re-plans [s], rounded to whole control periods (at least one)"
+    )
+    horizon: NonNegFloat = Field(
+        3.0, description="candidates are scored from the planned pose this far ahead on the path [s]"
+    )
+    max_rate_deg: PositiveFloat = Field(6.0, description="slew rate limit of the aim relative to the bus [deg/s]")
+    max_accel_deg: PositiveFloat = Field(
+        3.0, description="slew acceleration limit of the aim relative to the bus [deg/s^2]"
+    )
+    score_rays_h: Annotated[int, Field(ge=1)] = Field(
+        16, description="ray grid columns of the scoring frustum (same field of view and depth band as inspection.camera)"
+    )
+    score_rays_v: Annotated[int, Field(ge=1)] = Field(12, description="ray grid rows of the scoring frustum")
+
+
 class CameraGuidanceSpec(StrictModel):
     standoff: PositiveFloat = Field(0.275, description="camera distance from the system CoM toward the target [m]")
+    aim: Literal["inward", "scan"] = Field(
+        "inward", description="'inward': the camera looks along the bus's inward axis at the aim point; "
+        "'scan': the arm points it within guidance.camera.scan.cone_deg of that axis at the surface "
+        "not yet seen (needs inspection.enabled)",
+    )
+    scan: ScanAimSpec = ScanAimSpec()
+
+    @model_serializer(mode="wrap")
+    def _omit_inward_defaults(self, handler):
+        # The aim keys are left out while they are all defaults: a spec that does not use the scan
+        # aim dumps (and hashes) exactly as before the key existed; loading the dump gives the
+        # defaults back, so the round trip is unchanged.
+        data = handler(self)
+        if self.aim == "inward" and self.scan == ScanAimSpec():
+            data.pop("aim", None)
+            data.pop("scan", None)
+        return data
 
 
 class GuidanceSpec(StrictModel):
@@ -394,6 +438,13 @@ class MissionSpec(StrictModel):
     logging: LoggingSpec = LoggingSpec()
     metrics: MetricsSpec = MetricsSpec()
     resources: ResourcesSpec = ResourcesSpec()
+
+    @model_validator(mode="after")
+    def _scan_needs_coverage(self):
+        if self.guidance.camera.aim == "scan" and not self.inspection.enabled:
+            raise ValueError("guidance.camera.aim: 'scan' aims at the area not yet seen, which needs the "
+                             "coverage map: set inspection.enabled true (or aim: inward)")
+        return self
 
     @model_validator(mode="after")
     def _periods(self):
