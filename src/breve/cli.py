@@ -470,6 +470,70 @@ def report_cmd(
         raise typer.Exit(code)
 
 
+def _can_open_browser() -> bool:
+    """A graphical browser can be opened here: not on a Linux box without a display, where
+    :mod:`webbrowser` would fall back to a text browser and take over the terminal."""
+    import os
+
+    return not sys.platform.startswith("linux") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def view_command(run_dir: str, port: int = 8080, host: str = "127.0.0.1", open_browser: bool = True,
+                 record: bool = False, out: str | None = None, show_progress: bool = True) -> int:
+    """``breve view``: serve a run's 3D replay until Ctrl-C (exit 0), or with ``record`` write the
+    standalone recording (``out``, default ``RUN_DIR/replay.html``) and exit."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from breve.viewer import load_replay, serve_forever, start_viewer, write_recording
+
+    err = Console(stderr=True)
+    if show_progress:
+        columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+        with Progress(*columns, console=err, transient=True) as bar:
+            task = bar.add_task("coverage per face from the logged poses", total=None)
+            replay = load_replay(run_dir, progress=lambda _what, done, total: bar.update(task, completed=done,
+                                                                                          total=total))
+    else:
+        replay = load_replay(run_dir)
+    typer.echo(f"run: {replay.run_dir} ({replay.status}, {replay.n_steps} steps, {len(replay.frames)} frames)")
+    if record:
+        path = write_recording(replay, out)
+        typer.echo(f"recording: {path} (opens in a browser without a server)")
+        return EXIT_OK
+    viewer = start_viewer(replay, port=port, host=host)
+    typer.echo(f"viewer: {viewer.url}  (Ctrl-C to stop)")
+    if open_browser and _can_open_browser():
+        import webbrowser
+
+        webbrowser.open(viewer.url)
+    try:
+        serve_forever(viewer)
+    except KeyboardInterrupt:
+        typer.echo("viewer stopped", err=True)
+    return EXIT_OK
+
+
+@app.command("view", cls=_Command)
+def view_cmd(
+    run_dir: str = typer.Argument(..., help="A run directory written by `breve run` (any status)."),
+    port: int = typer.Option(8080, "--port", metavar="N", help="HTTP port (the next free one if it is busy)."),
+    host: str = typer.Option("127.0.0.1", "--host", metavar="ADDRESS",
+                             help="Address to serve on (0.0.0.0 to reach it from other machines)."),
+    no_browser: bool = typer.Option(False, "--no-browser", help="Do not open a browser; just print the URL."),
+    record: bool = typer.Option(False, "--record",
+                                help="Write a standalone HTML recording (opens without a server) and exit."),
+    out: str = typer.Option(None, "--out", metavar="FILE",
+                            help="Recording file with --record (default: RUN_DIR/replay.html, which "
+                                 "`breve report` links)."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+) -> None:
+    """Replay a run in 3D in the web browser: robot, camera frustum, target coloured by coverage, timeline."""
+    code = view_command(run_dir, port, host, not no_browser, record, out, not no_progress)
+    if code:
+        raise typer.Exit(code)
+
+
 @app.command("campaign", cls=_Command)
 def campaign_cmd(
     campaign: str = typer.Argument(..., help="Campaign spec YAML (e.g. specs/campaigns/omega_ripple.yaml)."),

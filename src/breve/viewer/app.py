@@ -1,0 +1,124 @@
+"""Serving a replay in the browser, and writing it as a standalone recording.
+
+* :func:`start_viewer`: a ``viser.ViserServer`` with a :class:`~breve.viewer.scene.ReplayScene` on
+  it; returns at once (viser serves from its own threads). :func:`serve_forever` then drives the
+  playback clock until Ctrl-C.
+* :func:`write_recording`: the same scene played frame by frame into viser's scene serializer and
+  saved as one self-contained HTML file (viser's client with the recording inlined): it opens from
+  disk in a browser, no server, with viser's own play / pause / scrub bar. The GUI panel is not
+  part of a recording, so the readout is drawn into the scene as a label there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from breve.viewer.replay import Replay
+from breve.viewer.scene import ReplayScene
+
+#: Default HTTP port (viser's own default; the next free one is taken when it is busy).
+DEFAULT_PORT = 8080
+#: Wall-clock period of the playback clock [s] (a frame at most every 50 ms).
+TICK = 0.05
+#: Frames in a standalone recording at most (each carries the robot's poses and the coverage
+#: change since the last one; 300 keep the reference mission's file near a few MB).
+RECORDING_FRAMES = 300
+#: A recording plays the whole run in about this long at its own 1x [s] (never slower than real time).
+RECORDING_SECONDS = 60.0
+#: The standalone recording's default file name, in the run directory (``breve report`` links it).
+RECORDING_NAME = "replay.html"
+
+
+@dataclass
+class Viewer:
+    """A running viewer: the server, its scene and the URL it serves."""
+
+    server: object
+    scene: ReplayScene
+    url: str
+
+    def stop(self) -> None:
+        with _quiet():
+            self.server.stop()
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Swallow what viser prints on stdout (its banner on start, a line on stop): ``breve view``
+    prints its own URL line, and a recording should print nothing but its path."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
+
+
+def _server(host: str, port: int, label: str | None = None):
+    import viser
+
+    with _quiet():
+        return viser.ViserServer(host=host, port=port, label=label, verbose=False)
+
+
+def start_viewer(replay: Replay, port: int = DEFAULT_PORT, host: str = "127.0.0.1") -> Viewer:
+    """Serve ``replay`` on ``host:port`` (the next free port if that one is busy); returns at once."""
+    server = _server(host, port, f"breve view: {replay.run_dir.name}")
+    scene = ReplayScene(server, replay)
+    shown = "127.0.0.1" if host in ("0.0.0.0", "", "::") else host
+    return Viewer(server, scene, f"http://{shown}:{server.get_port()}")
+
+
+def serve_forever(viewer: Viewer) -> None:
+    """Run the playback clock until KeyboardInterrupt (Ctrl-C), then stop the server."""
+    last = time.monotonic()
+    try:
+        while True:
+            time.sleep(TICK)
+            now = time.monotonic()
+            viewer.scene.tick(now - last)
+            last = now
+    finally:
+        viewer.stop()
+
+
+def recording_frames(replay: Replay, max_frames: int = RECORDING_FRAMES) -> np.ndarray:
+    """(R,) indices into ``replay.frames`` put into a recording: evenly spread, first and last kept."""
+    n = len(replay.frames)
+    return np.unique(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int))
+
+
+def write_recording(replay: Replay, path: str | Path | None = None, max_frames: int = RECORDING_FRAMES) -> Path:
+    """Write the replay as a standalone HTML recording; returns its path.
+
+    Args:
+        replay: what to record.
+        path: output file (default ``RUN_DIR/replay.html``).
+        max_frames: most frames in the recording (:func:`recording_frames`).
+
+    The recording's clock: the run's simulated time scaled so that the whole run plays in about
+    :data:`RECORDING_SECONDS` (or in real time when it is shorter).
+    """
+    out = Path(path) if path is not None else replay.run_dir / RECORDING_NAME
+    # The serializer belongs to a server; this one is bound to loopback and stopped at the end.
+    server = _server("127.0.0.1", DEFAULT_PORT + 100)
+    try:
+        scene = ReplayScene(server, replay, gui=False, readout_label=True)
+        serializer = server.get_scene_serializer()   # the scene so far (frame 0), then what follows
+        times = replay.t[replay.frames]
+        rate = max(1.0, float(times[-1] - times[0]) / RECORDING_SECONDS)   # simulated s per recording s
+        frames = recording_frames(replay, max_frames)
+        for prev, frame in zip(frames[:-1], frames[1:], strict=True):
+            serializer.insert_sleep(float(times[frame] - times[prev]) / rate)
+            scene.show(int(frame))
+        html = serializer.as_html()
+    finally:
+        with _quiet():
+            server.stop()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(html, encoding="utf-8")
+    tmp.replace(out)   # a reader (breve report) never sees half a file
+    return out
