@@ -1,4 +1,5 @@
-"""The circumcentroidal map and transformed dynamics, on >= 50 random states of UR3 and UR5.
+"""The circumcentroidal map and transformed dynamics, on >= 50 random states of UR3, UR5 and the
+7-DoF UR3_7 (n = 7: Gamma with a null-space row).
 
 Residuals are relative to the size of the quantity compared unless said otherwise; each bound
 is written next to the value measured when it was set (max over the 50 states, both robots).
@@ -65,9 +66,33 @@ def test_gamma_matches_finite_differences_of_kinematics(robot):
         v_c = (cp - cm) / (2 * h)
         v_cam = (pp - pm) / (2 * h)
         omega_cam_W = pin.log3(Rp @ Rm.T) / (2 * h)
-        y_fd = np.concatenate([v_c, v[3:6], v_cam - v_c, omega_cam_W])
+        # A redundant arm's null rows are a definition (nu_N = Z^T theta_dot); their basis is
+        # checked against the kinematics in test_null_space_basis_is_the_kernel below.
+        y_fd = np.concatenate([v_c, v[3:6], v_cam - v_c, omega_cam_W, d.Z.T @ v[6:]])
         worst = max(worst, _rel(d.Gamma @ v, y_fd))
     within("Gamma v vs FD kinematics", worst, 1e-7, measured=3.1e-10)
+
+
+def test_null_space_basis_is_the_kernel(robot):
+    """Z spans the self-motion: moving the arm along z (bus still) leaves the camera's
+    CoM-relative pose unchanged to first order (central differences through pin.integrate); z is
+    a unit vector, and n - 6 of them (none for a 6-DoF arm)."""
+    h = 1e-6
+    worst = 0.0
+    for q, v in random_states(robot, seed=12, n=20, s_min_J_floor=1e-2):
+        d = circumcentroidal(robot, q, v)
+        assert d.Z.shape == (robot.n_arm, robot.n_arm - 6)
+        for z in d.Z.T:
+            assert abs(np.linalg.norm(z) - 1.0) < 1e-14
+            dv = np.concatenate([np.zeros(6), z])
+            cp, pp, Rp = _kinematics(robot, pin.integrate(robot.model, q, h * dv))
+            cm, pm, Rm = _kinematics(robot, pin.integrate(robot.model, q, -h * dv))
+            # The bus is held still, so the CoM moves; the camera relative to it must not.
+            rel_rate = ((pp - cp) - (pm - cm)) / (2 * h)
+            rot_rate = pin.log3(Rp @ Rm.T) / (2 * h)
+            worst = max(worst, np.abs(np.concatenate([rel_rate, rot_rate])).max())
+    if robot.n_arm > 6:
+        within("camera CoM-relative twist along z [m/s, rad/s per rad/s]", worst, 1e-8, measured=3.8e-10)
 
 
 def test_gamma_dot_matches_finite_differences(robot):
@@ -83,19 +108,26 @@ def test_gamma_dot_matches_finite_differences(robot):
 
 
 def test_gamma_structure_and_determinant(robot):
-    """The camera row is blind to v_B, the bus row selects omega_B, and det Gamma = det J_e."""
-    worst_det, worst_zero = 0.0, 0.0
+    """The camera row is blind to v_B, the bus row selects omega_B, and det Gamma = det J_arm."""
+    worst_det, worst_zero, worst_gram = 0.0, 0.0, 0.0
     for q, v in random_states(robot, seed=4):
         d = circumcentroidal(robot, q, v)
         worst_zero = max(worst_zero, np.abs(d.Gamma[6:, :3]).max())
         np.testing.assert_array_equal(d.Gamma[3:6], np.hstack([np.zeros((3, 3)), np.eye(3), np.zeros((3, robot.n_arm))]))
         # The CoM row's v_B block is the bus rotation: det = +1.
         assert abs(np.linalg.det(d.Gamma[:3, :3]) - 1.0) < 1e-12
-        worst_det = max(worst_det, abs(np.linalg.det(d.Gamma) - np.linalg.det(d.J_e)) / abs(np.linalg.det(d.J_e)))
+        # The arm block J_arm is J_e for n = 6, [J_e; Z^T] for n = 7: det = sqrt(det(J_e J_e^T))
+        det_arm = np.linalg.det(d.J_arm)
+        worst_det = max(worst_det, abs(np.linalg.det(d.Gamma) - det_arm) / abs(det_arm))
+        if robot.n_arm > 6:  # the oriented basis: det J_arm > 0, |det J_arm| = sqrt(det J_e J_e^T)
+            gram = np.sqrt(np.linalg.det(d.J_e @ d.J_e.T))
+            worst_gram = max(worst_gram, abs(det_arm - gram) / gram)
         s = np.linalg.svd(d.Gamma, compute_uv=False)
         assert abs(d.s_min_G - s[-1]) <= 1e-14 * s[0]
     within("camera row v_B block", worst_zero, 1e-14, measured=2.2e-16)
-    within("det Gamma vs det J_e", worst_det, 1e-12, measured=3.6e-15)
+    within("det Gamma vs det J_arm", worst_det, 1e-12, measured=3.6e-15)
+    if robot.n_arm > 6:  # det of a 7x7 from an SVD basis vs a 6x6 Gram determinant
+        within("det J_arm vs sqrt(det J_e J_e^T)", worst_gram, 1e-11, measured=3.4e-13)
 
 
 def test_reduced_dynamics_passivity(robot):

@@ -268,9 +268,14 @@ def test_hand_written_six_joint_chain_loads(tmp_path):
     assert robot.n_arm == 6 and robot.nq == 13
 
 
+def test_eight_joint_arm_is_unsupported(tmp_path):
+    path = _write(tmp_path, "chain8.urdf", _chain_urdf(8))
+    _load_error(path, r"the arm has n = 8 joints; breve supports n = \(6, 7\) today", path)
+
+
 def test_five_joint_arm_is_unsupported(tmp_path):
     path = _write(tmp_path, "chain5.urdf", _chain_urdf(5))
-    _load_error(path, r"the arm has n = 5 joints; breve supports n = \(6,\) today", path)
+    _load_error(path, r"the arm has n = 5 joints; breve supports n = \(6, 7\) today", path)
 
 
 # --------------------------------------------------------------------------- positive controls

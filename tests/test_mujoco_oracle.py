@@ -10,17 +10,18 @@ from __future__ import annotations
 
 import mujoco  # test-only dependency, installed by the test extra: a missing one must fail
 import numpy as np
+import pytest
 from conftest import random_states
 from tolerance import within
 
 from breve.model import ROBOTS_DIR, load_robot
 
 
-
-def test_mass_matrix_and_com_agree_with_mujoco():
+@pytest.mark.parametrize("name", ["ur3_box", "ur3_7_box"])
+def test_mass_matrix_and_com_agree_with_mujoco(name):
     import pinocchio as pin
 
-    path = ROBOTS_DIR / "ur3_box.xml"
+    path = ROBOTS_DIR / f"{name}.xml"
     robot = load_robot(path, bus_frame="bus", ee_frame="flange", camera_frame="camera")
     mj_model = mujoco.MjModel.from_xml_path(str(path))
     mj_data = mujoco.MjData(mj_model)

@@ -26,10 +26,15 @@ def test_round_trip_away_from_singularity(robot):
     within("Gamma^-1 (Gamma v) - v", worst, 1e-12, measured=2.9e-15)
 
 
+#: Index of the elbow joint: straight (angle 0) it is a singularity of J_e for both the UR
+#: family (theta_3) and the S-R-S arm (theta_4, shoulder and wrist centres aligned).
+ELBOW = {"ur3_box": 2, "ur5_box": 2, "ur3_7_box": 3}
+
+
 def _singular_ur_state(robot):
-    """Elbow straight (theta_3 = 0): the UR family's elbow singularity, det J_e = 0."""
+    """Elbow straight: the elbow singularity, s_min(J_e) = 0."""
     q = robot.q_nominal.copy()
-    q[7 + 2] = 0.0
+    q[7 + ELBOW[robot.name]] = 0.0
     return q
 
 
@@ -47,7 +52,7 @@ def test_exact_singularity_gives_bounded_finite_velocity(robot):
         assert rec.damping == pytest.approx(schedule.lambda_max, rel=1e-9)
         assert np.all(np.isfinite(rec.v))
         # Tikhonov bound: |(J^T J + l^2 I)^-1 J^T b| <= |b| / (2 l).
-        b = y[6:] - d.A_e @ y[3:6]
+        b = y[6:] - d.A_arm @ y[3:6]
         assert np.linalg.norm(rec.v[6:]) <= np.linalg.norm(b) / (2 * rec.damping) * (1 + 1e-12)
         # Hierarchy: the CoM and bus-rate rows stay exact even here.
         y_back = d.Gamma @ rec.v

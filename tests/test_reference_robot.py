@@ -42,10 +42,10 @@ def test_limits_are_the_datasheet(ur3):
     np.testing.assert_allclose(ur3.lower_limit, [-2 * math.pi] * 6, rtol=1e-15)
 
 
-def _dh_flange_in_arm_base(theta: np.ndarray) -> np.ndarray:
+def _dh_flange_in_arm_base(theta: np.ndarray, dh=ref.UR3_DH) -> np.ndarray:
     """Independent forward kinematics: the product of standard DH transforms (4, 4)."""
     T = np.eye(4)
-    for (d, a, alpha), th in zip(ref.UR3_DH, theta):
+    for (d, a, alpha), th in zip(dh, theta):
         ct, st, ca, sa = math.cos(th), math.sin(th), math.cos(alpha), math.sin(alpha)
         T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1]])
     return T
@@ -108,3 +108,58 @@ def test_urdf_and_mjcf_describe_the_same_robot(ur3):
         )
     within("URDF vs MJCF mass matrix", worst_M, 1e-13, measured=4.2e-17)
     within("URDF vs MJCF camera pose", worst_pose, 1e-14, measured=2.2e-16)
+
+
+# --- the 7-DoF S-R-S variant ur3_7_box -------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ur3_7():
+    return load_robot("ur3_7_box")
+
+
+def test_ur3_7_shares_the_ur3_masses_and_limits(ur3_7):
+    assert (ur3_7.nq, ur3_7.nv, ur3_7.n_arm) == (14, 13, 7)
+    within("total mass 15.68 kg", abs(ur3_7.mass - 15.68), 1e-12, measured=1.8e-15)
+    masses = [ur3_7.model.inertias[j].mass for j in range(2, ur3_7.model.njoints)]
+    # The UR3's six link masses, the 2.0 kg shoulder split into two housings.
+    assert sorted(masses) == sorted([1.0, 1.0, 3.42, 1.26, 0.8, 0.8, 0.35])
+    np.testing.assert_array_equal(ur3_7.effort_limit, [56, 56, 56, 28, 12, 12, 12])
+    np.testing.assert_allclose(ur3_7.velocity_limit, [math.pi] * 4 + [2 * math.pi] * 3, rtol=1e-15)
+
+
+def test_ur3_7_is_spherical_revolute_spherical(ur3_7):
+    """Flange pose = mount x product of the S-R-S DH transforms; the shoulder's three axes meet
+    in one point and so do the wrist's (the S-R-S layout)."""
+    rng = np.random.default_rng(22)
+    data = ur3_7.create_data()
+    worst, worst_meet = 0.0, 0.0
+    for _ in range(50):
+        q = pin.neutral(ur3_7.model)
+        q[7:] = rng.uniform(-np.pi, np.pi, 7)
+        pin.framesForwardKinematics(ur3_7.model, data, q)
+        T = _mount() @ _dh_flange_in_arm_base(q[7:], ref.UR3_7_DH)
+        worst = max(worst, np.abs(data.oMf[ur3_7.ee_frame_id].homogeneous - T).max())
+        # Joint k's axis: the z axis of its body frame (oMi[1 + k]), through the frame origin.
+        o = [data.oMi[1 + k].translation for k in range(1, 8)]
+        z = [data.oMi[1 + k].rotation[:, 2] for k in range(1, 8)]
+
+        def off_axis(point, k):  # distance from ``point`` to joint k's axis (k 1-based)
+            r = point - o[k - 1]
+            return np.linalg.norm(r - (r @ z[k - 1]) * z[k - 1])
+
+        # Shoulder: axes 1, 2, 3 through one point (joint 2's origin); wrist: 5, 6, 7 (joint 6's).
+        worst_meet = max(worst_meet, off_axis(o[1], 1), off_axis(o[1], 3), off_axis(o[5], 5), off_axis(o[5], 7))
+    within("flange pose vs S-R-S DH product [m]", worst, 1e-14, measured=6.9e-16)
+    within("shoulder / wrist axes meet in one point [m]", worst_meet, 1e-14, measured=9.5e-17)
+
+
+def test_ur3_7_urdf_and_mjcf_describe_the_same_robot(ur3_7):
+    mj = load_robot(ROBOTS_DIR / "ur3_7_box.xml")
+    d_u, d_m = ur3_7.create_data(), mj.create_data()
+    worst = 0.0
+    for q, _ in random_states(ur3_7, seed=23):
+        M_u, M_m = pin.crba(ur3_7.model, d_u, q), pin.crba(mj.model, d_m, q)
+        worst = max(worst, np.abs(M_u - M_m).max() / np.abs(M_u).max())
+    within("URDF vs MJCF mass matrix (7-DoF)", worst, 1e-13, measured=0.0)
+    np.testing.assert_array_equal(mj.velocity_limit, ur3_7.velocity_limit)

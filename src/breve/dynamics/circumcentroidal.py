@@ -26,6 +26,30 @@ block is the constant ``m I3``, ``dM_breve/dt - 2 C_breve`` inherits the skew-sy
 ``dM/dt - 2 C`` (Pinocchio's Coriolis matrix is the Christoffel one).
 
 Gamma_dot comes from Pinocchio's Jacobian time variations (no finite differences).
+
+Redundant arms (n = 7). ``J_e`` is then 6 x 7 and Gamma gains one null-space row, so that it
+stays square (Giordano, Ott, Albu-Schaeffer treat the redundant case the same way):
+
+    y = [v_c_W; omega_B; nu_e+; nu_N],   nu_N = z^T theta_dot,   Gamma[12] = [0 0 z^T]     (6)
+
+with ``z`` (7,) a unit vector spanning the kernel of ``J_e``. The arm block of Gamma is then
+``J_arm = [J_e; z^T]`` (n x n), whose singular values are those of J_e and 1, so
+``det Gamma = det J_arm = sqrt(det(J_e J_e^T))`` and ``s_min_G`` keeps its meaning. The basis:
+
+* **orientation**: of the two unit kernel vectors, the one with ``det [J_e; z^T] > 0``: it is
+  the normalized cofactor vector of J_e (the 7-D cross product of its rows), a continuous
+  function of the joint angles wherever J_e has full rank, so the basis never flips sign or
+  jumps between steps (z does not depend on the bus attitude: rotating J_e's rows leaves both
+  the kernel and the determinant unchanged);
+* **rate**: differentiating ``J_e z = 0`` and ``z^T z = 1`` gives ``J_e z_dot = -J_e_dot z``
+  with ``z_dot`` orthogonal to z, i.e. in the row space of J_e, so exactly
+  ``z_dot = -J_e^+ J_e_dot z`` (J_e_dot is Gamma_dot's camera-row arm block);
+* **freeze**: near a singularity of J_e the kernel swings fast (the seed saw 69 degrees per step
+  at sigma_6 ~ 1e-3); below ``freeze_floor`` on ``s_min_J`` the caller's last basis is held
+  (``null_basis=``), with ``z_dot = 0``, until s_min_J is back above the floor.
+
+The CoM row still decouples exactly (the null row does not involve the bus's linear velocity),
+and passivity holds for any such Gamma, since C_hat is built from the exact Gamma_dot.
 """
 
 from __future__ import annotations
@@ -63,8 +87,13 @@ class Circumcentroidal:
         C_breve: (nb, nb) reduced Coriolis matrix.
         C_c: (nb, 3) coupling of the CoM velocity into the reduced dynamics.
         J_com: (3, nv) world-frame CoM Jacobian.
-        J_e: (6, n) circumcentroidal end-effector (camera) Jacobian, the arm block of Gamma.
-        A_e: (6, 3) dependence of nu_e+ on omega_B (Gamma[6:, 3:6]).
+        J_e: (6, n) circumcentroidal end-effector (camera) Jacobian.
+        A_e: (6, 3) dependence of nu_e+ on omega_B (Gamma[6:12, 3:6]).
+        J_arm: (n, n) the arm block of Gamma, ``J_e`` stacked on the null rows ``Z^T`` (eq. 6);
+            ``J_e`` itself for n = 6.
+        A_arm: (n, 3) Gamma[6:, 3:6] (A_e with zero null rows).
+        Z: (n, n - 6) orthonormal null-space basis of J_e (empty for n = 6).
+        null_frozen: True when ``Z`` is the caller's held basis (s_min_J below the floor).
         s_min_G: smallest singular value of Gamma.
         s_min_J: smallest singular value of J_e.
         mass: total mass m [kg].
@@ -91,6 +120,10 @@ class Circumcentroidal:
     J_com: np.ndarray
     J_e: np.ndarray
     A_e: np.ndarray
+    J_arm: np.ndarray
+    A_arm: np.ndarray
+    Z: np.ndarray
+    null_frozen: bool
     s_min_G: float
     s_min_J: float
     mass: float
@@ -117,22 +150,64 @@ class Circumcentroidal:
     @property
     def nu_e_plus(self) -> np.ndarray:
         """(6,) CoM-relative camera twist, LOCAL_WORLD_ALIGNED [m/s, rad/s]."""
-        return self.y[6:]
+        return self.y[6:12]
+
+    @property
+    def nu_N(self) -> np.ndarray:
+        """(n - 6,) null-space velocity ``Z^T theta_dot`` [rad/s] (empty for n = 6)."""
+        return self.y[12:]
 
 
 def assemble_gamma(J_com: np.ndarray, J_cam_lwa: np.ndarray) -> np.ndarray:
     """Gamma (nv, nv) of eq. (1) from the CoM Jacobian (3, nv) and camera Jacobian (6, nv).
 
     Also used with the time variations (dJ_com, dJ_cam) to build Gamma_dot: the bus-rate rows
-    are a constant selector, so their derivative is zero.
+    are a constant selector, so their derivative is zero. The null rows of a redundant arm
+    (``G[12:]``) are left zero for :func:`_null_rows` to fill.
     """
     nv = J_com.shape[1]
-    G = np.empty((nv, nv))
+    G = np.zeros((nv, nv)) if nv > 12 else np.empty((nv, nv))
     G[0:3] = J_com
     G[3:6] = 0.0
     G[6:12] = J_cam_lwa
     G[6:9] -= J_com
     return G
+
+
+#: Arm sizes with a null-space basis this module can build (n - 6 = 1: one self-motion).
+NULL_SPACE_DOF = (0, 1)
+
+
+def null_space_basis(J_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The oriented unit kernel vector of a (6, 7) J_e (see the module docstring).
+
+    Returns:
+        (z (7, 1), J_e^+ (7, 6), singular values (6,)) from one SVD.
+    """
+    U, sv, Vt, info = lapack.dgesdd(J_e, full_matrices=1)
+    if info != 0:
+        U, sv, Vt = np.linalg.svd(J_e)
+    z = Vt[6].copy()
+    if np.linalg.det(np.vstack([J_e, z])) < 0.0:
+        z = -z
+    pinv = Vt[:6].T @ (U.T / sv[:, None]) if sv[-1] > 0.0 else np.linalg.pinv(J_e)
+    return z[:, None], pinv, sv
+
+
+def _null_rows(Gamma: np.ndarray, Gamma_dot: np.ndarray, J_e: np.ndarray, freeze_floor: float,
+               held: np.ndarray | None) -> tuple[np.ndarray, bool, float]:
+    """Fill Gamma's and Gamma_dot's null rows (eq. 6) in place; returns (Z, frozen, s_min_J)."""
+    z, pinv, sv = null_space_basis(J_e)
+    s_min_J = float(sv[-1])
+    frozen = held is not None and s_min_J < freeze_floor
+    if frozen:
+        z = np.asarray(held, dtype=float).reshape(-1, 1)
+        Gamma_dot[12:, 6:] = 0.0
+    else:
+        # z_dot = -J_e^+ J_e_dot z, J_e_dot the camera rows' arm block of Gamma_dot.
+        Gamma_dot[12:, 6:] = -(pinv @ (Gamma_dot[6:12, 6:] @ z)).T
+    Gamma[12:, 6:] = z.T
+    return z, frozen, s_min_J
 
 
 def smallest_singular_value(A: np.ndarray) -> float:
@@ -180,7 +255,8 @@ def pinocchio_calls(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarr
     return J_cam, dJ_cam, M, C
 
 
-def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.Data | None = None) -> Circumcentroidal:
+def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.Data | None = None,
+                     null_basis: np.ndarray | None = None, freeze_floor: float = 0.0) -> Circumcentroidal:
     """All circumcentroidal terms at ``(q, v)`` from one Pinocchio pass.
 
     Args:
@@ -188,6 +264,9 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
         q: (nq,) configuration.
         v: (nv,) generalized velocity (base twist in the bus frame).
         data: per-run Pinocchio data (``robot.create_data()``); a fresh one when omitted.
+        null_basis: (n, n - 6) the caller's last basis ``Z`` (redundant arms only), held instead
+            of the fresh one while ``s_min_J < freeze_floor``.
+        freeze_floor: ``s_min_J`` below which ``null_basis`` is held (0: never).
 
     Returns:
         A :class:`Circumcentroidal` with every term of eqs. (1)-(4).
@@ -211,10 +290,15 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
     _selector_rows(Gamma)
     Gamma_dot = assemble_gamma(dJ_com, dJ_cam)
 
-    J_e = Gamma[6:, 6:].copy()
-    A_e = Gamma[6:, 3:6].copy()
+    J_e = Gamma[6:12, 6:].copy()
+    A_e = Gamma[6:12, 3:6].copy()
+    frozen = False
+    if Gamma.shape[0] == 12:
+        Z = np.zeros((6, 0))
+        s_min_J = smallest_singular_value(J_e)
+    else:
+        Z, frozen, s_min_J = _null_rows(Gamma, Gamma_dot, J_e, freeze_floor, null_basis)
     s_min_G = smallest_singular_value(Gamma)
-    s_min_J = smallest_singular_value(J_e)
 
     Gamma_inv = _inverse(Gamma)
     singular = Gamma_inv is None
@@ -245,6 +329,10 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
         J_com=J_com,
         J_e=J_e,
         A_e=A_e,
+        J_arm=Gamma[6:, 6:],
+        A_arm=Gamma[6:, 3:6],
+        Z=Z,
+        null_frozen=frozen,
         s_min_G=s_min_G,
         s_min_J=s_min_J,
         mass=mass,

@@ -9,7 +9,8 @@ Gamma has the block structure (see :mod:`breve.dynamics.circumcentroidal`)
 so the inverse is solved row by row, in priority order:
 
 1. ``omega_B = y[3:6]`` exactly;
-2. ``theta_dot`` from the arm row ``J_e theta_dot = nu_e+ - A_e omega_B``: an exact solve when
+2. ``theta_dot`` from the arm row ``J_e theta_dot = nu_e+ - A_e omega_B`` (for a redundant arm
+   with the null rows ``Z^T theta_dot = nu_N`` stacked under it: ``J_arm``): an exact solve when
    ``s_min_J`` is above the damping onset, otherwise Tikhonov-damped
    ``(J_e^T J_e + lambda^2 I) theta_dot = J_e^T (nu_e+ - A_e omega_B)``;
 3. ``v_B`` from the CoM row, exactly, for whatever ``theta_dot`` step 2 gave:
@@ -107,16 +108,16 @@ def reconstruct_velocity(
     G = dyn.Gamma
     n = G.shape[0] - 6
     omega = y[3:6]
-    rhs_arm = y[6:] - dyn.A_e @ omega
+    rhs_arm = y[6:] - dyn.A_arm @ omega
     lam = schedule.damping(dyn.s_min_J)
     tier = ReconstructionTier.EXACT if lam == 0.0 else ReconstructionTier.DAMPED
     theta_dot = None
     if math.isfinite(rhs_arm.sum()):  # a sum is non-finite iff some entry is (and 3x cheaper)
         try:
             if tier is ReconstructionTier.EXACT:
-                theta_dot = solve(dyn.J_e, rhs_arm)
+                theta_dot = solve(dyn.J_arm, rhs_arm)
             else:
-                J = dyn.J_e
+                J = dyn.J_arm
                 theta_dot = solve_spd(J.T @ J + lam * lam * np.eye(n), J.T @ rhs_arm)
         except np.linalg.LinAlgError:
             theta_dot = None

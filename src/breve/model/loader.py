@@ -31,7 +31,7 @@ from breve.model.reference_robot import ROBOTS_DIR
 
 #: Arm size the dynamics support today. A redundant arm (n > 6) needs null-space rows in
 #: Gamma and a live posture term; both are planned, so the limit is checked in one place.
-SUPPORTED_ARM_DOF = (6,)
+SUPPORTED_ARM_DOF = (6, 7)  # n = 7: one null-space velocity (breve.dynamics.circumcentroidal)
 
 
 @dataclass(frozen=True)
@@ -212,23 +212,29 @@ def _ur_from_erd(model: str, bus: BusBox, nominal: tuple[float, ...], text: str)
     return make
 
 
-def _shipped_ur3_box() -> RobotSpec:
-    meta = json.loads((ROBOTS_DIR / "ur3_box.json").read_text())
-    return RobotSpec(
-        path=ROBOTS_DIR / meta["file"],
-        bus_frame=meta["frames"]["bus"],
-        ee_frame=meta["frames"]["ee"],
-        camera_frame=meta["frames"]["camera"],
-        nominal_arm=tuple(meta["nominal_arm"]),
-        description=meta["description"],
-    )
+def _shipped(name: str):
+    """Factory of a generated robot from its ``robots/<name>.json`` (file, frames, nominal arm)."""
+
+    def make() -> RobotSpec:
+        meta = json.loads((ROBOTS_DIR / f"{name}.json").read_text())
+        return RobotSpec(
+            path=ROBOTS_DIR / meta["file"],
+            bus_frame=meta["frames"]["bus"],
+            ee_frame=meta["frames"]["ee"],
+            camera_frame=meta["frames"]["camera"],
+            nominal_arm=tuple(meta["nominal_arm"]),
+            description=meta["description"],
+        )
+
+    return make
 
 
 _UR_NOMINAL = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
 
 #: Named robots. Values are factories so that optional packages are only needed on use.
 NAMED_ROBOTS = {
-    "ur3_box": _shipped_ur3_box,
+    "ur3_box": _shipped("ur3_box"),
+    "ur3_7_box": _shipped("ur3_7_box"),
     "ur5_box": _ur_from_erd(
         "ur5", BusBox(20.0, (0.3, 0.3, 0.3), mount="side"), _UR_NOMINAL,
         "UR5 (example-robot-data) on the +x face of a 20 kg, 0.3 m cube bus",
@@ -523,7 +529,8 @@ def load_robot(
     if n_arm not in SUPPORTED_ARM_DOF:
         raise ModelError(
             f"the arm has n = {n_arm} joints; breve supports n = {SUPPORTED_ARM_DOF} today "
-            "(a redundant arm needs the null-space rows of Gamma, which are planned)",
+            "(6: Gamma square as it is; 7: one null-space row; more needs a multi-dimensional "
+            "null-space basis, not built yet)",
             str(path),
         )
 

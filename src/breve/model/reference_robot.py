@@ -90,6 +90,101 @@ UR3_EFFORT_LIMIT = (56.0, 56.0, 28.0, 12.0, 12.0, 12.0)  # [N m]
 UR3_VELOCITY_LIMIT = (math.pi, math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)  # [rad/s]
 UR3_POSITION_LIMIT = 2 * math.pi  # [rad], symmetric
 
+
+@dataclass(frozen=True)
+class ArmLayout:
+    """One generated arm: standard DH chain, link inertials (cylinders), limits, names.
+
+    Attributes:
+        robot_name: file stem of the generated robot (``ur3_box``).
+        dh: per joint (d [m], a [m], alpha [rad]); the last joint's (d, a) place the flange.
+        link_mass: per link [kg]; link_com_dh: per link CoM in its DH frame [m];
+        link_cylinder: per link (radius [m], length [m], axis in the DH frame).
+        joint_names, link_names: per joint / link.
+        effort_limit [N m], velocity_limit [rad/s], position_limit [rad] (symmetric).
+    """
+
+    robot_name: str
+    dh: tuple[tuple[float, float, float], ...]
+    link_mass: tuple[float, ...]
+    link_com_dh: tuple[tuple[float, float, float], ...]
+    link_cylinder: tuple[tuple[float, float, str], ...]
+    joint_names: tuple[str, ...]
+    link_names: tuple[str, ...]
+    effort_limit: tuple[float, ...]
+    velocity_limit: tuple[float, ...]
+    position_limit: float
+
+    @property
+    def n(self) -> int:
+        """Number of arm joints."""
+        return len(self.dh)
+
+
+UR3 = ArmLayout(ROBOT_NAME, UR3_DH, UR3_LINK_MASS, UR3_LINK_COM_DH, UR3_LINK_CYLINDER, UR3_JOINT_NAMES,
+                UR3_LINK_NAMES, UR3_EFFORT_LIMIT, UR3_VELOCITY_LIMIT, UR3_POSITION_LIMIT)
+
+
+def _srs_link_com_dh(dh) -> tuple[tuple[float, float, float], ...]:
+    """CoM of each S-R-S link at the middle of its segment (body-frame (0, 0, d / 2)), in its DH
+    frame: ``Rx(alpha)^T ((0, 0, d / 2) - (0, 0, d))``."""
+    out = []
+    for d, _, alpha in dh:
+        c, s = math.cos(alpha), math.sin(alpha)
+        # Rx(alpha)^T (0, 0, -d/2) = (0, -d/2 sin(alpha), -d/2 cos(alpha))
+        out.append((0.0, -0.5 * d * s, -0.5 * d * c))
+    return tuple(out)
+
+
+#: The seed system's 7-DoF variant ``UR3_7``: an S-R-S arm (spherical shoulder, revolute elbow,
+#: spherical wrist, all offsets zero) on the UR3's links. What we assumed (the seed documents
+#: only "S-R-S, sharing the UR3 body inertia"): the UR3's segment lengths as the S-R-S's
+#: (base to shoulder d1 0.1519, shoulder to elbow |a2| 0.24365, elbow to wrist |a3| 0.21325,
+#: wrist to flange d6 0.0819 m), with the UR3's wrist offsets d4, d5 dropped so that the wrist
+#: axes intersect; standard DH alpha (-pi/2, pi/2, pi/2, -pi/2, -pi/2, pi/2, 0) (the layout of
+#: the common 7-DoF S-R-S arms); the UR3's six link masses on the seven bodies with the 2.0 kg
+#: shoulder split into two 1.0 kg housings (base link and the shoulder-pitch housing), the
+#: upper arm, wrist_1 (as the elbow housing), the forearm, wrist_2 (the wrist housing) and
+#: wrist_3, so the arm weighs the UR3's 8.63 kg; each CoM at the middle of its segment (a
+#: housing of zero length at its joint) and cylinder inertias as for the UR3; UR3 torque limits
+#: with the upper-arm roll at the shoulder's 56 N m, speed limits 180 deg/s up to the elbow and
+#: 360 deg/s on the wrist.
+UR3_7_DH: tuple[tuple[float, float, float], ...] = (
+    (0.1519, 0.0, -math.pi / 2),
+    (0.0, 0.0, math.pi / 2),
+    (0.24365, 0.0, math.pi / 2),
+    (0.0, 0.0, -math.pi / 2),
+    (0.21325, 0.0, -math.pi / 2),
+    (0.0, 0.0, math.pi / 2),
+    (0.0819, 0.0, 0.0),
+)
+UR3_7 = ArmLayout(
+    robot_name="ur3_7_box",
+    dh=UR3_7_DH,
+    link_mass=(1.0, 1.0, 3.42, 0.8, 1.26, 0.8, 0.35),
+    link_com_dh=_srs_link_com_dh(UR3_7_DH),
+    link_cylinder=(
+        # Along the segment in the body frame (a housing: along its joint axis), which is DH y
+        # for alpha = +-pi/2 and DH z for the last link.
+        (0.045, 0.150, "y"),
+        (0.045, 0.090, "y"),
+        (0.045, 0.244, "y"),
+        (0.032, 0.090, "y"),
+        (0.035, 0.213, "y"),
+        (0.032, 0.090, "y"),
+        (0.032, 0.040, "z"),
+    ),
+    joint_names=("shoulder_yaw_joint", "shoulder_pitch_joint", "upper_arm_roll_joint", "elbow_joint",
+                 "forearm_roll_joint", "wrist_pitch_joint", "wrist_roll_joint"),
+    link_names=("shoulder_link", "shoulder_pitch_link", "upper_arm_link", "elbow_link", "forearm_link",
+                "wrist_link", "wrist_roll_link"),
+    effort_limit=(56.0, 56.0, 56.0, 28.0, 12.0, 12.0, 12.0),
+    velocity_limit=(math.pi,) * 4 + (2 * math.pi,) * 3,
+    position_limit=2 * math.pi,
+)
+#: Every generated robot, written by :func:`write_reference_robot`.
+ARMS = (UR3, UR3_7)
+
 BUS_SIDE = 0.115  # [m]
 BUS_MASS = 7.05  # [kg]
 #: Arm base placement in the bus frame: translation [m] and rotation about bus y [rad].
@@ -125,26 +220,26 @@ def _cylinder_inertia(mass: float, radius: float, length: float, axis: str) -> n
     return np.diag(diag[axis])
 
 
-def dh_offset(i: int) -> tuple[np.ndarray, np.ndarray]:
+def dh_offset(i: int, arm: ArmLayout = UR3) -> tuple[np.ndarray, np.ndarray]:
     """Constant part ``Tz(d) Tx(a) Rx(alpha)`` of DH link ``i`` (0-based).
 
     Returns:
         (R (3, 3), p (3,)): the DH frame ``i`` expressed in link ``i``'s body frame, which is
         DH frame ``i-1`` rotated by the joint angle.
     """
-    d, a, alpha = UR3_DH[i]
+    d, a, alpha = arm.dh[i]
     return _rot_x(alpha), np.array([a, 0.0, d])
 
 
-def link_inertials() -> list[LinkInertial]:
-    """The six arm links' inertials, expressed in each link's body frame."""
+def link_inertials(arm: ArmLayout = UR3) -> list[LinkInertial]:
+    """The arm links' inertials, expressed in each link's body frame."""
     out = []
-    for i in range(6):
-        R_BD, p_BD = dh_offset(i)  # body-from-DH
-        com_D = np.array(UR3_LINK_COM_DH[i])
-        radius, length, axis = UR3_LINK_CYLINDER[i]
-        I_D = _cylinder_inertia(UR3_LINK_MASS[i], radius, length, axis)
-        out.append(LinkInertial(UR3_LINK_MASS[i], p_BD + R_BD @ com_D, R_BD @ I_D @ R_BD.T))
+    for i in range(arm.n):
+        R_BD, p_BD = dh_offset(i, arm)  # body-from-DH
+        com_D = np.array(arm.link_com_dh[i])
+        radius, length, axis = arm.link_cylinder[i]
+        I_D = _cylinder_inertia(arm.link_mass[i], radius, length, axis)
+        out.append(LinkInertial(arm.link_mass[i], p_BD + R_BD @ com_D, R_BD @ I_D @ R_BD.T))
     return out
 
 
@@ -166,11 +261,11 @@ def _vec(v) -> str:
     return " ".join(_f(x) for x in v)
 
 
-def _joint_origins() -> list[tuple[np.ndarray, tuple[float, float, float]]]:
+def _joint_origins(arm: ArmLayout) -> list[tuple[np.ndarray, tuple[float, float, float]]]:
     """Origin of each arm joint in its parent body: (xyz (3,), rpy [rad])."""
     origins = [(np.array(MOUNT_XYZ), (0.0, MOUNT_PITCH, 0.0))]
-    for i in range(5):
-        d, a, alpha = UR3_DH[i]
+    for i in range(arm.n - 1):
+        d, a, alpha = arm.dh[i]
         origins.append((np.array([a, 0.0, d]), (alpha, 0.0, 0.0)))
     return origins
 
@@ -187,12 +282,12 @@ def _quat_wxyz(rpy: tuple[float, float, float]) -> tuple[float, float, float, fl
     return tuple(quat)
 
 
-def urdf_text() -> str:
-    """The reference robot as URDF (fixed base: the loader adds the free-flyer root)."""
+def urdf_text(arm: ArmLayout = UR3) -> str:
+    """A reference robot as URDF (fixed base: the loader adds the free-flyer root)."""
     lines = [
         '<?xml version="1.0"?>',
         "<!-- Generated by breve.model.reference_robot; do not edit by hand. -->",
-        f'<robot name="{ROBOT_NAME}">',
+        f'<robot name="{arm.robot_name}">',
     ]
 
     def inertial(li: LinkInertial) -> list[str]:
@@ -207,26 +302,26 @@ def urdf_text() -> str:
         ]
 
     lines += ['  <link name="bus">', *inertial(bus_inertial()), "  </link>"]
-    parents = ("bus", *UR3_LINK_NAMES[:-1])
-    for i, ((xyz, rpy), li) in enumerate(zip(_joint_origins(), link_inertials())):
-        lim = UR3_POSITION_LIMIT
+    parents = ("bus", *arm.link_names[:-1])
+    for i, ((xyz, rpy), li) in enumerate(zip(_joint_origins(arm), link_inertials(arm))):
+        lim = arm.position_limit
         lines += [
-            f'  <joint name="{UR3_JOINT_NAMES[i]}" type="revolute">',
+            f'  <joint name="{arm.joint_names[i]}" type="revolute">',
             f'    <parent link="{parents[i]}"/>',
-            f'    <child link="{UR3_LINK_NAMES[i]}"/>',
+            f'    <child link="{arm.link_names[i]}"/>',
             f'    <origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>',
             '    <axis xyz="0 0 1"/>',
-            f'    <limit lower="{_f(-lim)}" upper="{_f(lim)}" effort="{_f(UR3_EFFORT_LIMIT[i])}" '
-            f'velocity="{_f(UR3_VELOCITY_LIMIT[i])}"/>',
+            f'    <limit lower="{_f(-lim)}" upper="{_f(lim)}" effort="{_f(arm.effort_limit[i])}" '
+            f'velocity="{_f(arm.velocity_limit[i])}"/>',
             "  </joint>",
-            f'  <link name="{UR3_LINK_NAMES[i]}">',
+            f'  <link name="{arm.link_names[i]}">',
             *inertial(li),
             "  </link>",
         ]
-    _, p_flange = dh_offset(5)
+    _, p_flange = dh_offset(arm.n - 1, arm)
     lines += [
         '  <joint name="flange_joint" type="fixed">',
-        f'    <parent link="{UR3_LINK_NAMES[-1]}"/>',
+        f'    <parent link="{arm.link_names[-1]}"/>',
         '    <child link="flange"/>',
         f'    <origin xyz="{_vec(p_flange)}" rpy="0 0 0"/>',
         "  </joint>",
@@ -242,8 +337,8 @@ def urdf_text() -> str:
     return "\n".join(lines) + "\n"
 
 
-def mjcf_text() -> str:
-    """The reference robot as MJCF, root body with a free joint (for Pinocchio and MuJoCo)."""
+def mjcf_text(arm: ArmLayout = UR3) -> str:
+    """A reference robot as MJCF, root body with a free joint (for Pinocchio and MuJoCo)."""
 
     def inertial(li: LinkInertial, indent: str) -> str:
         I = li.I_com_B
@@ -252,7 +347,7 @@ def mjcf_text() -> str:
 
     lines = [
         "<!-- Generated by breve.model.reference_robot; do not edit by hand. -->",
-        f'<mujoco model="{ROBOT_NAME}">',
+        f'<mujoco model="{arm.robot_name}">',
         # No gravity, no implicit inertia from geoms: the explicit inertials are the model.
         '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
         '  <option gravity="0 0 0"/>',
@@ -263,43 +358,45 @@ def mjcf_text() -> str:
         f'      <geom type="box" size="{_vec([BUS_SIDE / 2] * 3)}" contype="0" conaffinity="0"/>',
     ]
     indent = "      "
-    for i, ((xyz, rpy), li) in enumerate(zip(_joint_origins(), link_inertials())):
+    for i, ((xyz, rpy), li) in enumerate(zip(_joint_origins(arm), link_inertials(arm))):
         quat = _quat_wxyz(rpy)
-        lim = UR3_POSITION_LIMIT
+        lim = arm.position_limit
         lines += [
-            f'{indent}<body name="{UR3_LINK_NAMES[i]}" pos="{_vec(xyz)}" quat="{_vec(quat)}">',
-            f'{indent}  <joint name="{UR3_JOINT_NAMES[i]}" type="hinge" axis="0 0 1" '
-            f'range="{_f(-lim)} {_f(lim)}" actuatorfrcrange="{_f(-UR3_EFFORT_LIMIT[i])} {_f(UR3_EFFORT_LIMIT[i])}"/>',
+            f'{indent}<body name="{arm.link_names[i]}" pos="{_vec(xyz)}" quat="{_vec(quat)}">',
+            f'{indent}  <joint name="{arm.joint_names[i]}" type="hinge" axis="0 0 1" '
+            f'range="{_f(-lim)} {_f(lim)}" actuatorfrcrange="{_f(-arm.effort_limit[i])} {_f(arm.effort_limit[i])}"/>',
             inertial(li, indent + "  "),
         ]
         indent += "  "
-    _, p_flange = dh_offset(5)
+    _, p_flange = dh_offset(arm.n - 1, arm)
     lines += [
         f'{indent}<site name="flange" pos="{_vec(p_flange)}"/>',
         f'{indent}<site name="camera" pos="{_vec(p_flange)}"/>',
     ]
-    for _ in range(6):
+    for _ in range(arm.n):
         indent = indent[:-2]
         lines.append(f"{indent}</body>")
     lines += ["    </body>", "  </worldbody>"]
     # MJCF has no joint speed limit: carry the URDF's as custom numerics (see
     # breve.model.loader.MJCF_SPEED_LIMIT_PREFIX) so both files describe the same robot.
     lines.append("  <custom>")
-    lines += [f'    <numeric name="velocity_limit/{UR3_JOINT_NAMES[i]}" data="{_f(UR3_VELOCITY_LIMIT[i])}"/>'
-              for i in range(6)]
+    lines += [f'    <numeric name="velocity_limit/{arm.joint_names[i]}" data="{_f(arm.velocity_limit[i])}"/>'
+              for i in range(arm.n)]
     lines += ["  </custom>", "</mujoco>"]
     return "\n".join(lines) + "\n"
 
 
 def write_reference_robot(out_dir: Path = ROBOTS_DIR) -> list[Path]:
-    """Write ``ur3_box.urdf`` and ``ur3_box.xml`` into ``out_dir``; returns the paths."""
+    """Write each generated robot's URDF and MJCF (``ur3_box.urdf``, ``ur3_box.xml``,
+    ``ur3_7_box.urdf``, ...) into ``out_dir``; returns the paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for suffix, text in ((".urdf", urdf_text()), (".xml", mjcf_text())):
-        path = out_dir / f"{ROBOT_NAME}{suffix}"
-        path.write_text(text)
-        paths.append(path)
+    for arm in ARMS:
+        for suffix, text in ((".urdf", urdf_text(arm)), (".xml", mjcf_text(arm))):
+            path = out_dir / f"{arm.robot_name}{suffix}"
+            path.write_text(text)
+            paths.append(path)
     return paths
 
 
