@@ -89,3 +89,64 @@ def test_conditioning_thresholds_in_view_when_the_signal_crosses_them(tmp_path):
     # gamma < 1 wherever s_min_G < 0.05: 187 of the 400 samples.
     assert "gamma below 1 on 46.8% of steps, down to 0.2" in ax_r.get_title("left")
     assert any(isinstance(ln, Line2D) and ln.get_label() == "ramp floor 0.2" for ln in ax_r.get_lines())
+
+
+# --------------------------------------------------------------------------------------------
+# Stability: plain decimal ticks on log axes, the run above the configurations
+# --------------------------------------------------------------------------------------------
+
+
+def _tick_texts(axis) -> list[str]:
+    """Every non-empty tick label (major and minor) of a drawn axis."""
+    return [t.get_text() for t in [*axis.get_ticklabels(), *axis.get_ticklabels(minor=True)] if t.get_text()]
+
+
+def _assert_plain(axis) -> list[float]:
+    texts = _tick_texts(axis)
+    for text in texts:
+        assert "\\times" not in text and "^" not in text and "$" not in text and "e" not in text, texts
+    return [float(t.replace("\u2212", "-")) for t in texts]
+
+
+def test_stability_map_plain_log_ticks_and_the_run_on_top(legacy):
+    from breve.diagnostics.stability_map import StabilitySamples, from_run, stability_map_plot
+
+    rng = np.random.default_rng(3)
+    s_min = 10.0 ** rng.uniform(-5, -1, 300)
+    # Under a decade of dt mu (2.2-3.9, as the legacy map): matplotlib labelled this "3 x 10^0".
+    configs = StabilitySamples("configurations", s_min, rng.uniform(2.2, 3.9, 300) / 0.03, 0.03)
+    run = from_run(legacy, 0.03)
+    fig = stability_map_plot([configs, run])
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    xs, ys = _assert_plain(ax.xaxis), _assert_plain(ax.yaxis)
+    assert {0.0001, 0.001, 0.01, 0.1} <= set(xs)
+    assert {2.0, 2.5, 3.0, 3.5} <= set(ys)   # 0.34 decades in view
+    by_label = {c.get_label().split(" (")[0]: c for c in ax.collections}
+    conf, mine = by_label["sampled configurations"], by_label["this run"]
+    limit = next(ln for ln in ax.get_lines() if ln.get_label().startswith("explicit limit"))
+    assert mine.get_zorder() > limit.get_zorder() > conf.get_zorder()
+    assert not np.allclose(mine.get_facecolor()[0], conf.get_facecolor()[0])   # a distinct colour
+    assert len(mine.get_paths()[0].vertices) != len(conf.get_paths()[0].vertices)   # and marker
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert f"this run ({legacy.n_steps} steps)" in legend and "sampled configurations (300)" in legend
+
+
+def test_report_stability_figure_log_axis_only_when_wide_with_plain_ticks(legacy, tmp_path):
+    from breve.diagnostics.figures import stability_plot
+
+    fig = stability_plot(legacy, implicit_damping=False)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "linear" and "100% of steps past the limit" in ax.get_title()
+    with RunWriter(tmp_path / "wide", {"name": "wide"}, {"name": "wide", "dt": 0.03}) as w:
+        for k in range(300):   # dt mu from 0.05 to 50: three decades (a pass near a singularity)
+            w.append({"t": 0.03 * k, "dt_mu_max": 0.05 * 10.0 ** (3.0 * k / 299)})
+    fig = stability_plot(open_run(tmp_path / "wide"))
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"
+    ys = _assert_plain(ax.yaxis)
+    assert {0.1, 1.0, 10.0} <= set(ys)   # 3.4 decades in view: a tick per decade
+    assert ax.get_ylim()[0] == pytest.approx(0.025) and ax.get_ylim()[1] == pytest.approx(57.5)

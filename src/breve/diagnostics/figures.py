@@ -129,14 +129,47 @@ def _mark_scored_window(ax, reader, t: np.ndarray) -> None:
         ax.axvspan(t[0], ws, color="0.85", alpha=0.5, lw=0, label=f"before the scored window (t < {ws:g} s)")
 
 
-def _log_if_wide(ax, *ys: np.ndarray) -> None:
-    """Log y-scale when the positive values span more than two decades; the bottom is clipped at
-    a tenth of the 1st percentile so an exact-zero start (t = 0) does not squash the plot."""
+def _plain_number(value: float, _pos=None) -> str:
+    """A tick value as a plain decimal (``0.0001``, ``3``, ``20``): no exponent, no ``10^k``."""
+    return np.format_float_positional(float(value), precision=6, unique=True, trim="-")
+
+
+def plain_log_ticks(axis) -> None:
+    """Plain decimal tick labels on a log-scaled axis (``ax.xaxis`` or ``ax.yaxis``).
+
+    Matplotlib's default labels a log axis ``10^k`` and, when it spans less than a decade, labels
+    minor ticks ``3 x 10^0``. Here the major ticks are at 1, 2, 5 (or every integer, under a
+    decade; also 1.5, 2.5, 3.5 under half a decade) times the powers of ten in view, labelled as
+    plain decimals; minor ticks are unlabelled. Call it after the axis limits are final.
+    """
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    lo, hi = sorted(axis.get_view_interval())
+    decades = np.log10(hi / lo) if lo > 0 and np.isfinite(hi / lo) else np.inf
+    if decades < 0.5:
+        subs = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)
+    elif decades < 1:
+        subs = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)
+    else:
+        subs = (1.0, 2.0, 5.0) if decades <= 3 else (1.0,)
+    axis.set_major_locator(LogLocator(base=10.0, subs=subs))
+    axis.set_major_formatter(FuncFormatter(_plain_number))
+    axis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(2, 10) * 1.0))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _log_if_wide(ax, *ys: np.ndarray) -> bool:
+    """Log y-scale (plain decimal ticks) when the positive values span more than two decades; the
+    bottom is clipped at a tenth of the 1st percentile so an exact-zero start (t = 0) does not
+    squash the plot. Returns whether the axis went log."""
     vals = np.concatenate([np.ravel(y) for y in ys])
     vals = vals[np.isfinite(vals) & (vals > 0)]
     if vals.size and vals.max() / vals.min() > 100:
         ax.set_yscale("log")
         ax.set_ylim(bottom=max(float(vals.min()), float(np.percentile(vals, 1)) / 10), top=float(vals.max()) * 2)
+        plain_log_ticks(ax.yaxis)
+        return True
+    return False
 
 
 def _legend(ax, handles=None, below: bool = False) -> None:
@@ -339,17 +372,29 @@ def conditioning_figure(reader, out_dir: Path) -> Path:
     return _save(conditioning_plot(reader), out_dir, "conditioning")
 
 
-def stability_figure(reader, out_dir: Path, implicit_damping: bool | None = None) -> Path:
-    """``dt * mu_max`` vs time, the explicit-damping limit 2 and the region above it shaded."""
+def stability_plot(reader, implicit_damping: bool | None = None) -> Figure:
+    """The damping stability figure of a run, as a :class:`~matplotlib.figure.Figure` (not saved).
+
+    ``dt * mu_max`` [-] vs time [s], the explicit-damping limit 2 and the region above it
+    shaded. When the logged values span more than two decades (e.g. near a singularity) the y
+    axis is logarithmic with plain decimal ticks (:func:`plain_log_ticks`).
+    """
     s = _need(reader, "t", "dt_mu_max")
     t, x = s["t"], s["dt_mu_max"]
     fig = _new_figure()
     ax = fig.add_subplot()
-    ax.plot(t, x, lw=1.0, color=_COLORS[0], label="dt * mu_max (logged each step)")
+    ax.plot(t, x, lw=1.0, color=_COLORS[0], label="dt * mu_max (logged each step)", zorder=3)
     top = max(2.5, float(np.nanmax(x)) * 1.15)
+    pos = x[np.isfinite(x) & (x > 0)]
+    wide = bool(pos.size) and float(pos.max()) / float(pos.min()) > 100
+    bottom = min(1.0, float(pos.min()) / 2) if wide else 0.0
     ax.axhspan(2.0, top, color="crimson", alpha=0.12, lw=0, label="dt * mu_max > 2: explicit damping unstable")
     ax.axhline(2.0, color="crimson", lw=1.2, label="explicit limit dt * mu_max = 2")
-    ax.set_ylim(0.0, top)
+    if wide:
+        ax.set_yscale("log")
+    ax.set_ylim(bottom, top)
+    if wide:
+        plain_log_ticks(ax.yaxis)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("dt * mu_max [-]")
     note = ""
@@ -360,7 +405,12 @@ def stability_figure(reader, out_dir: Path, implicit_damping: bool | None = None
     ax.set_title(f"damping stability number: {_run_label(reader)}{note}")
     ax.grid(True, alpha=0.3)
     _legend(ax, below=True)
-    return _save(fig, out_dir, "stability")
+    return fig
+
+
+def stability_figure(reader, out_dir: Path, implicit_damping: bool | None = None) -> Path:
+    """Write :func:`stability_plot` of the run to ``out_dir / stability_number.png``; returns the path."""
+    return _save(stability_plot(reader, implicit_damping), out_dir, "stability")
 
 
 def actuator_figure(reader, out_dir: Path) -> Path:
@@ -496,9 +546,12 @@ __all__ = [
     "atomic_write",
     "bus_rate_figure",
     "conditioning_figure",
+    "conditioning_plot",
     "coverage_figure",
     "lag1_figure",
+    "plain_log_ticks",
     "pointing_figure",
     "pose_errors_figure",
     "stability_figure",
+    "stability_plot",
 ]

@@ -102,34 +102,66 @@ def from_run(reader, dt: float) -> StabilitySamples:
                             dt, t=np.asarray(reader.signal("t")))
 
 
-def stability_figure(samples: list[StabilitySamples], path: Path) -> Path:
-    """Scatter of dt*mu_max against s_min_G (and against time for a run), limit line at 2."""
+#: Drawing order of the map: the sampled configurations under the limit line, the run on top.
+CONFIGURATION_ZORDER = 2
+RUN_ZORDER = 4
+
+
+def stability_map_plot(samples: list[StabilitySamples]):
+    """The stability map as a :class:`~matplotlib.figure.Figure` (Agg canvas, not saved).
+
+    Left: ``dt * mu_max`` [-] against ``s_min_G`` [-] on log axes with plain decimal ticks,
+    the sampled configurations as small grey dots and a run's states on top of them
+    (:data:`RUN_ZORDER` above :data:`CONFIGURATION_ZORDER`, orange crosses), the explicit limit
+    2 as a line. Right, for a run: ``dt * mu_max`` against time [s], the part past 2 shaded.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    from breve.diagnostics.figures import plain_log_ticks
+
     run = next((s for s in samples if s.t is not None), None)
-    fig = Figure(figsize=(11, 4.2) if run is not None else (6, 4.2), dpi=100)
+    fig = Figure(figsize=(12, 4.6) if run is not None else (7.5, 4.6), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2 if run is not None else 1, squeeze=False)[0]
     ax = axes[0]
     for s in samples:
-        ax.scatter(s.s_min_G, s.dt_mu_max, s=6, alpha=0.5, label=f"{s.source} ({len(s.mu_max)})")
-    ax.axhline(2.0, color="crimson", lw=1.2, label="explicit limit dt mu = 2")
+        if s.t is None:
+            ax.scatter(s.s_min_G, s.dt_mu_max, s=8, color="0.55", alpha=0.5, marker="o", lw=0,
+                       zorder=CONFIGURATION_ZORDER, label=f"sampled configurations ({len(s.mu_max)})")
+        else:
+            ax.scatter(s.s_min_G, s.dt_mu_max, s=22, color="tab:orange", alpha=0.9, marker="x", lw=1.0,
+                       zorder=RUN_ZORDER, label=f"this run ({len(s.mu_max)} steps)")
+    ax.axhline(2.0, color="crimson", lw=1.2, zorder=CONFIGURATION_ZORDER + 1, label="explicit limit dt mu = 2")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("s_min(Gamma)")
-    ax.set_ylabel(f"dt * mu_max  (dt = {samples[0].dt:g} s)")
+    ax.autoscale_view()
+    y0, y1 = ax.get_ylim()
+    ax.set_ylim(min(y0, 1.8), max(y1, 2.2))   # the limit stays in view
+    plain_log_ticks(ax.xaxis)
+    plain_log_ticks(ax.yaxis)
+    ax.set_xlabel("s_min(Gamma) [-]")
+    ax.set_ylabel(f"dt * mu_max [-]  (dt = {samples[0].dt:g} s)")
     ax.set_title("damping stability number vs conditioning")
-    ax.legend(fontsize=8)
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.16), ncol=3, frameon=False)
     if run is not None:
         ax2 = axes[1]
-        ax2.plot(run.t, run.dt_mu_max, lw=0.8)
-        ax2.axhline(2.0, color="crimson", lw=1.2)
+        ax2.plot(run.t, run.dt_mu_max, lw=0.8, color="tab:orange", label="this run")
+        ax2.axhline(2.0, color="crimson", lw=1.2, label="explicit limit dt mu = 2")
         ax2.fill_between(run.t, 2.0, run.dt_mu_max, where=run.dt_mu_max > 2.0, color="crimson", alpha=0.2,
                          label="past the explicit limit")
         ax2.set_xlabel("t [s]")
-        ax2.set_ylabel("dt * mu_max")
+        ax2.set_ylabel("dt * mu_max [-]")
         ax2.set_title("along the mission")
-        ax2.legend(fontsize=8)
-    fig.tight_layout()
+        ax2.grid(True, alpha=0.3)
+        ax2.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.16), ncol=3, frameon=False)
+    return fig
+
+
+def stability_figure(samples: list[StabilitySamples], path: Path) -> Path:
+    """Write :func:`stability_map_plot` of ``samples`` to ``path`` (PNG, temp name then rename)."""
+    fig = stability_map_plot(samples)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     fig.savefig(tmp, format="png")
