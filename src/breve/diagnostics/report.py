@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import base64
 import html
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +50,9 @@ REPORT_DIR = "report"
 FIGURE_DIR = "figures"
 HTML_NAME = "report.html"
 MARKDOWN_NAME = "report.md"
+#: The standalone 3D replay ``breve view RUN_DIR --record`` writes (breve.viewer.RECORDING_NAME):
+#: linked from the report when it exists.
+REPLAY_NAME = "replay.html"
 
 #: Figure key -> (title, caption).
 CAPTIONS: dict[str, tuple[str, str]] = {
@@ -124,6 +128,7 @@ class _Content:
     figures: list[tuple[str, Path | None, str]]   # key, path or None, note when None
     provenance: list[tuple[str, str]]
     notes: list[str]
+    replay: str | None = None   # relative link to RUN_DIR/replay.html when it exists
 
 
 # ---- gathering ---------------------------------------------------------------------------------
@@ -244,6 +249,7 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
         title=f"breve run report: {name}", subtitle=subtitle, status=status, status_text=status_text, facts=facts,
         scorecard=card, scorecard_source=card_source, diagnosis=diagnosis, diagnosis_title=diag_title,
         diagnosis_rows=diag_rows, figures=figures, provenance=provenance, notes=notes,
+        replay=(os.path.relpath(run_dir / REPLAY_NAME, fig_dir.parent) if (run_dir / REPLAY_NAME).is_file() else None),
     )
 
 
@@ -297,6 +303,8 @@ def _render_markdown(c: _Content) -> str:
     if c.status != "complete":
         L += [f"> **Run {_md(c.status.upper())}**: {_md(c.status_text)}", ""]
     L += _md_table(("run", ""), c.facts) + [""]
+    if c.replay:
+        L += [f"[3D replay]({c.replay}) (`breve view --record`: opens in a browser without a server)", ""]
     L += ["## Scorecard", ""]
     if c.scorecard is None:
         L += [_md(f"Scorecard {c.scorecard_source}."), ""]
@@ -398,6 +406,9 @@ def _render_html(c: _Content, embed: bool) -> str:
         H.append(f'<div class="banner{extra}" data-run-status="{_e(c.status)}"><strong>Run '
                  f'{_e(c.status.upper())}</strong>: {_e(c.status_text)}</div>')
     H.append(_html_table(None, c.facts, cell_class=lambda i: "key" if i == 0 else "", table_class="facts"))
+    if c.replay:
+        H.append(f'<p id="replay"><a href="{_e(c.replay)}">3D replay</a> (<code>breve view --record</code>: '
+                 "opens in a browser without a server)</p>")
 
     H.append('<h2 id="scorecard">Scorecard</h2>')
     if c.scorecard is None:
