@@ -202,6 +202,22 @@ def test_recording_is_one_standalone_file(replay, tmp_path):
     assert not list(tmp_path.glob(".*.tmp"))
 
 
+def test_report_links_the_recording(replay, tmp_path):
+    from breve.diagnostics.report import REPLAY_NAME, write_report
+
+    assert REPLAY_NAME == RECORDING_NAME
+    run = tmp_path / "run"
+    shutil.copytree(replay.run_dir, run)
+    assert 'id="replay"' not in write_report(run).html.read_text()   # no recording: no link
+    assert main(["view", str(run), "--record", "--no-progress"]) == 0
+    assert (run / RECORDING_NAME).is_file()
+    paths = write_report(run)
+    page = paths.html.read_text()
+    assert f'<p id="replay"><a href="../{RECORDING_NAME}">' in page
+    assert (paths.html.parent / "../replay.html").resolve() == (run / RECORDING_NAME).resolve()
+    assert f"[3D replay](../{RECORDING_NAME})" in paths.markdown.read_text()
+
+
 def test_view_command_serves_until_ctrl_c(run_dir):
     port = _free_port()
     env = {**os.environ, "DISPLAY": ""}   # never open a browser here
