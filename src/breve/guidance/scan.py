@@ -118,7 +118,9 @@ class AimSlew:
         self.theta = self.theta + self.theta_dot * dt
         e = np.asarray(goal, dtype=float) - self.theta
         dist = math.hypot(e[0], e[1])
-        v_des = np.zeros(2) if dist < 1e-12 else e / dist * min(vmax, brake(dist))
+        # dist / dt: arrive in one step when that is slower (the braking curve alone, ~2 dist / dt
+        # for dist << a dt^2, would step over the goal and oscillate about it).
+        v_des = np.zeros(2) if dist < 1e-12 else e / dist * min(vmax, brake(dist), dist / dt)
         budget = a * dt
         dv = v_des - self.theta_dot
         size = math.hypot(dv[0], dv[1])
