@@ -3,7 +3,7 @@
 Continuous-time only: this module never steps anything (integrators own dt). Per control step
 it returns the CoM force and the reduced dynamics *split* the integrator needs.
 
-Reduced error coordinates (nb = 9 for n = 6)::
+Reduced error coordinates (nb = 9 for n = 6, 10 for n = 7)::
 
     x_tilde = [eps_b; x_pos; eps_e]      bus quaternion-error vector, camera position relative to
                                          the CoM minus its reference, camera quaternion-error vector
@@ -15,12 +15,26 @@ rate in the camera frame; nu_e+'s angular part is world-aligned, hence ``R_e^T``
 seed note's right-hand side
 
     M_breve e_dot = RHS = -C_breve e - D e - J_x^T K x_tilde + coupling + posture + FF   (2)
-    FF = M_breve v_breve_dot_des,  coupling = -C_c v_c,  posture = 0 for n = 6,
+    FF = M_breve v_breve_dot_des,  coupling = -C_c v_c,  posture = 0 for n = 6 (eq. 3 for n = 7),
 
 i.e. the commanded reduced wrench is ``F_breve = M_breve a_des + C_breve v_des - D e - J_x^T K x``
 and the plant's own CoM coupling ``C_c v_c`` (zero to round-off, see the dynamics tests) is not
 compensated. The damping ``-D e`` is handed to the integrator separately
 (``f_explicit = RHS + D e``) so that it may be treated implicitly.
+
+Redundant arms (n = 7, nb = 10). ``v_breve`` gains the null velocity ``nu_N = Z^T theta_dot``
+(see :mod:`breve.dynamics.circumcentroidal`) and ``x_tilde`` the posture error
+``x_N = Z^T (theta - theta_ref)``. The task impedance (K, D) has no null entries; the posture
+is a PD on the null coordinate applied through the inertia's null columns,
+
+    posture = M_breve[:, N] a_N,   a_N = -K_N x_N - D_N nu_N                             (3)
+
+so that in the nominal model it accelerates the null coordinate alone: ``M_breve^-1 posture =
+[0; a_N]``, the bus and camera accelerations are exactly those without it (the task is never
+disturbed; tests check this through ABA). ``theta_ref`` is ``controller.arm.posture`` or the
+mission's initial arm angles (the best-conditioned IK solution, so the pull is away from the
+singularities and the joint limits the initial pose avoided). Its damping is explicit; it is
+stable while ``dt D_N < 2`` (0.06 at the defaults).
 
 The camera position error is taken relative to the CoM, ``(p_e - p_c) - r_cam z_ed``, so the
 breve law stays decoupled from the CoM channel (whose own loop holds ~mm errors); the world-frame
@@ -83,10 +97,15 @@ class CoordinatedController:
             integrators that treat the stiffness implicitly need it; it costs a 9x9 product).
     """
 
-    def __init__(self, spec, r_cam: float, with_stiffness: bool = False):
+    def __init__(self, spec, r_cam: float, with_stiffness: bool = False, n_null: int = 0):
         self.spec = spec
         self.r_cam = r_cam
         self.with_stiffness = with_stiffness
+        self.n_null = n_null
+        null = spec.arm.null_space
+        self.posture_on = n_null > 0 and null.enable
+        self.K_N, self.D_N = null.K, null.D
+        self.posture_ref: np.ndarray | None = None  # (n,) [rad], set_posture()
         g_b, g_e = spec.base.gains, spec.ee.gains
         self.K_b, self.D_b = _diag3(g_b.K), _diag3(g_b.D)
         self.K_e = np.concatenate([_diag3(g_e.K_pos), _diag3(g_e.K_rot)])
@@ -105,8 +124,8 @@ class CoordinatedController:
         if gamma == self._gains_cache[0]:  # the ramp sits at 1 most of a mission
             return self._gains_cache[1]
         k_bus = gamma if self.spec.base.derate.gain else 1.0
-        K = np.concatenate([k_bus * self.K_b, gamma * self.K_e])
-        D = np.concatenate([k_bus * self.D_b, gamma * self.D_e])
+        K = np.concatenate([k_bus * self.K_b, gamma * self.K_e, np.zeros(self.n_null)])
+        D = np.concatenate([k_bus * self.D_b, gamma * self.D_e, np.zeros(self.n_null)])
         if self.spec.mode == "base":
             K[3:] = 0.0
         elif self.spec.mode == "com":
@@ -125,16 +144,24 @@ class CoordinatedController:
         return D
 
     @staticmethod
-    def task_jacobian(J_b: np.ndarray, J_e: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
-        """J_x (nb, nb) of eq. (1): ``blkdiag(J_b, I3, J_e R_e^T)``.
+    def task_jacobian(J_b: np.ndarray, J_e: np.ndarray, R_W_cam: np.ndarray, n_null: int = 0) -> np.ndarray:
+        """J_x (nb, nb) of eq. (1): ``blkdiag(J_b, I3, J_e R_e^T, I_null)``.
 
-        At zero attitude error both quaternion Jacobians are ``0.5 I``.
+        At zero attitude error both quaternion Jacobians are ``0.5 I``. The null block (n = 7)
+        is the identity; it carries no task stiffness.
         """
-        J_x = np.zeros((9, 9))
+        nb = 9 + n_null
+        J_x = np.zeros((nb, nb))
         J_x[0:3, 0:3] = J_b
         J_x[3, 3] = J_x[4, 4] = J_x[5, 5] = 1.0
         J_x[6:9, 6:9] = J_e @ R_W_cam.T
+        for i in range(9, nb):
+            J_x[i, i] = 1.0
         return J_x
+
+    def set_posture(self, theta_ref: np.ndarray) -> None:
+        """The posture reference (n,) [rad] of a redundant arm's null-space pull."""
+        self.posture_ref = np.array(theta_ref, dtype=float)
 
     def reset(self) -> None:
         """Forget the previous desired velocity (the feed-forward's finite difference) and the
@@ -172,12 +199,17 @@ class CoordinatedController:
         eps_e, _, J_e = attitude_error(R_We, ref.R_W_ed)
         omega_des_B = R_err_b.T @ ref.omega_bd_D
         x_pos = (dyn.oMcam.translation - p_c) - self.r_cam * ref.R_W_ed[:, 2]
-        x = np.concatenate([eps_b, x_pos, eps_e])
+        if self.n_null:
+            theta_ref = dyn.q[7:] if self.posture_ref is None else self.posture_ref
+            x_N = dyn.Z.T @ (dyn.q[7:] - theta_ref)
+            x = np.concatenate([eps_b, x_pos, eps_e, x_N])
+        else:
+            x = np.concatenate([eps_b, x_pos, eps_e])
         nb = x.size
 
         gamma = conditioning_ramp(dyn.s_min_G, spec.conditioning.low, spec.conditioning.high, spec.conditioning.floor)
         K, Dd = self.gains(gamma)
-        v_des = np.concatenate([omega_des_B, ref.nu_e_plus_des])
+        v_des = np.concatenate([omega_des_B, ref.nu_e_plus_des, np.zeros(self.n_null)])
         if mode == "base":
             v_des[3:] = 0.0
         elif mode == "com":
@@ -186,7 +218,7 @@ class CoordinatedController:
         a_des = np.zeros(nb) if self._v_des_prev is None else (v_des - self._v_des_prev) / dt
         self._v_des_prev = v_des
 
-        J_x = self.task_jacobian(J_b, J_e, R_We)
+        J_x = self.task_jacobian(J_b, J_e, R_We, self.n_null)
         D = self.damping_matrix(Dd, R_We)
 
         v = dyn.v_breve
@@ -201,6 +233,10 @@ class CoordinatedController:
         coupling = -dyn.C_c @ dyn.v_c
         f_explicit = -dyn.C_breve @ e - stiffness + coupling + FF
         F_breve = FF + dyn.C_breve @ v_des - D @ e - stiffness
+        if self.posture_on:  # eq. (3): through the inertia's null columns, invisible to the task
+            posture = dyn.M_breve[:, 9:] @ (-self.K_N * x[9:] - self.D_N * v[9:])
+            f_explicit = f_explicit + posture
+            F_breve = F_breve + posture
         S = J_x.T @ (K[:, None] * J_x) if self.with_stiffness else None
         return ControlOutput(
             f_c_W=f_c,

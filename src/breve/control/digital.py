@@ -138,7 +138,8 @@ class DigitalController:
         self.spec = spec
         self.dt = spec.dt
         self.damping = damping_law(spec)
-        self.law = CoordinatedController(spec, r_cam, with_stiffness=self.damping.implicit_stiffness)
+        self.law = CoordinatedController(spec, r_cam, with_stiffness=self.damping.implicit_stiffness,
+                                         n_null=robot.n_arm - 6)
         self.thrust_limit = spec.base.thrust_limit
         self.wheel_limit = spec.base.torque_limit
         self.joint_limit = np.asarray(robot.effort_limit, dtype=float)

@@ -44,9 +44,12 @@ with ``z`` (7,) a unit vector spanning the kernel of ``J_e``. The arm block of G
 * **rate**: differentiating ``J_e z = 0`` and ``z^T z = 1`` gives ``J_e z_dot = -J_e_dot z``
   with ``z_dot`` orthogonal to z, i.e. in the row space of J_e, so exactly
   ``z_dot = -J_e^+ J_e_dot z`` (J_e_dot is Gamma_dot's camera-row arm block);
-* **freeze**: near a singularity of J_e the kernel swings fast (the seed saw 69 degrees per step
-  at sigma_6 ~ 1e-3); below ``freeze_floor`` on ``s_min_J`` the caller's last basis is held
-  (``null_basis=``), with ``z_dot = 0``, until s_min_J is back above the floor.
+* **along a trajectory** (the caller passes its last basis, ``null_basis=``): the sign follows
+  the previous basis (``z . z_prev >= 0``), since through a singularity the cofactor vector
+  passes through zero and flips; and near a singularity of J_e, where the kernel swings fast
+  (the seed saw 69 degrees per step at sigma_6 ~ 1e-3), the last basis is held, with
+  ``z_dot = 0``, while ``s_min_J < freeze_floor``. Without ``null_basis`` the terms are a pure
+  function of the state, oriented by the determinant.
 
 The CoM row still decouples exactly (the null row does not involve the bus's linear velocity),
 and passivity holds for any such Gamma, since C_hat is built from the exact Gamma_dot.
@@ -200,6 +203,10 @@ def _null_rows(Gamma: np.ndarray, Gamma_dot: np.ndarray, J_e: np.ndarray, freeze
     z, pinv, sv = null_space_basis(J_e)
     s_min_J = float(sv[-1])
     frozen = held is not None and s_min_J < freeze_floor
+    if held is not None and not frozen and float(z[:, 0] @ np.ravel(held)) < 0.0:
+        # Through a singularity the cofactor vector passes through zero and its direction flips:
+        # along a trajectory the sign follows the previous basis instead (no 180 degree jump).
+        z = -z
     if frozen:
         z = np.asarray(held, dtype=float).reshape(-1, 1)
         Gamma_dot[12:, 6:] = 0.0

@@ -36,7 +36,7 @@ import numpy as np
 
 from breve.control.digital import DigitalController
 from breve.dynamics import circumcentroidal
-from breve.errors import DivergenceError
+from breve.errors import DivergenceError, SpecError
 from breve.guidance import MissionGuidance
 from breve.inspection import CoverageMap, PinholeCamera
 from breve.inspection.keepout import KeepOut
@@ -142,6 +142,11 @@ def prepare(spec, robot, target) -> MissionSetup:
     plant = make_plant(spec, robot, integrator)
     initial_arm = None if spec.robot.initial_arm is None else np.asarray(spec.robot.initial_arm)
     q, v = initial_state(robot, guidance.start(), spec.guidance.camera.standoff, initial_arm)
+    posture = spec.controller.arm.posture
+    if posture is not None and len(posture) != robot.n_arm:
+        raise SpecError(f"needs one angle per arm joint ({robot.n_arm} for {robot.name}), got {len(posture)}",
+                        key="controller.arm.posture")
+    controller.law.set_posture(q[7:] if posture is None else np.asarray(posture, dtype=float))
     noise = Uncertainty(spec.uncertainty, np.random.default_rng(spec.simulation.seed))
     camera = coverage = None
     if spec.inspection.enabled:
@@ -192,6 +197,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     insp = spec.inspection
     keep_out, keep_out_record = setup.keep_out, {}
     data = robot.create_data()
+    null_basis, freeze_floor = None, spec.controller.arm.null_space.freeze_floor
 
     n_max = int(math.floor(sim.duration / dt + 1e-9))
     expected = min(n_max, int(guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
@@ -206,7 +212,8 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
             if stop is not None and stop():
                 interrupted = True
                 break
-            dyn = circumcentroidal(robot, q, v, data)
+            dyn = circumcentroidal(robot, q, v, data, null_basis, freeze_floor)
+            null_basis = dyn.Z  # held while s_min_J < freeze_floor (redundant arms; empty for n = 6)
             if keep_out is not None and k % spec.keep_out.every == 0:  # data.oMi is at q here
                 ko = keep_out.update(q, data)
                 keep_out_record = {"keep_out_distance": ko.distance, "keep_out_body": ko.body}

@@ -263,6 +263,24 @@ class ReconstructionSpec(StrictModel):
     lambda_max: NonNegFloat = Field(0.025, description="damping at s_min_J = 0")
 
 
+class NullSpaceSpec(StrictModel):
+    """The self-motion of a redundant arm (n = 7; ignored for n = 6). See breve.control.coordinated."""
+
+    enable: bool = Field(True, description="pull the arm toward controller.arm.posture in the null space of the task")
+    freeze_floor: NonNegFloat = Field(
+        0.025, description="s_min_J below which the null-space basis is held (its kernel swings fast near a singularity)"
+    )
+    K: NonNegFloat = Field(1.0, description="posture stiffness on the null coordinate [1/s^2]")
+    D: NonNegFloat = Field(2.0, description="posture damping on the null velocity [1/s]")
+
+
+class ArmControlSpec(StrictModel):
+    null_space: NullSpaceSpec = NullSpaceSpec()
+    posture: list[FiniteFloat] | None = Field(
+        None, description="posture reference [rad], one per arm joint; null = the mission's initial arm angles"
+    )
+
+
 #: How the digital controller discretises its damping (the registered reduced-velocity step
 #: whose nominal-model motion the command reproduces; see ``breve.control.digital``).
 DAMPING_LAWS = {
@@ -293,6 +311,7 @@ class ControllerSpec(StrictModel):
     com: ComGainsSpec = ComGainsSpec()
     base: BaseControlSpec = BaseControlSpec()
     ee: EEControlSpec = EEControlSpec()
+    arm: ArmControlSpec = ArmControlSpec()
     conditioning: ConditioningSpec = ConditioningSpec()
     reconstruction: ReconstructionSpec = ReconstructionSpec()
     v_max: PositiveFloat = Field(50.0, description="joint rate clip of the reduced plant [rad/s]")
@@ -302,6 +321,16 @@ class ControllerSpec(StrictModel):
     def damping_integrator(self) -> str:
         """Registered name of the reduced-velocity step behind ``damping``."""
         return DAMPING_LAWS[self.damping]
+
+    @model_serializer(mode="wrap")
+    def _omit_arm_defaults(self, handler):
+        # ``arm`` is left out of the dump while all defaults (it acts only on redundant arms): a
+        # spec that does not touch it dumps and hashes as before the key existed; loading the
+        # dump gives the defaults back.
+        data = handler(self)
+        if self.arm == ArmControlSpec():
+            data.pop("arm", None)
+        return data
 
 
 class PlantSpec(StrictModel):
