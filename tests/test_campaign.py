@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -570,3 +571,111 @@ def test_a_mission_spec_given_as_a_campaign_is_one_clear_error(tmp_path, capsys,
         load_campaign({"name": "x", "base": base, "controller": {"dt": 0.01}})
     with pytest.raises(SpecError, match="required key 'base' is missing"):
         load_campaign({"name": "x", "grid": {"controller.dt": [0.01]}})
+
+
+# --------------------------------------------------------------------------------------------
+# Campaign figures (issue 14), read through their matplotlib objects
+# --------------------------------------------------------------------------------------------
+
+
+def test_metric_panels_one_per_metric_with_units_and_points_on_a_categorical_axis(parallel):
+    from breve.campaign.report import _metric_plot, metric_columns, metric_infos
+    from breve.campaign.results import read_results
+
+    out = parallel.out_dir
+    rows, keys = read_results(out), ["controller.dt", "controller.damping"]
+    infos = metric_infos(out, rows)
+    metrics = metric_columns(rows, keys)
+    assert "dt_mu_max_peak_gate" in metrics and "dt_mu_max_peak" in metrics   # the same metric, twice
+    for key in keys:
+        fig = _metric_plot(rows, keys, key, metrics, infos)
+        axes = [a for a in fig.axes if a.get_title()]
+        titles = [a.get_title() for a in axes]
+        assert len(titles) == len(set(titles))
+        idents = [infos[m].identity for m in metrics if any(t.split(" (")[0] == m.replace("_", " ") for t in titles)]
+        assert len(idents) == len(set(idents)) == len(axes)   # no two panels share a metric
+        assert not any(t.startswith("dt mu max peak gate") for t in titles)
+        for ax in axes:
+            assert re.search(r"\[[^\]]+\]$", ax.get_ylabel()), ax.get_title()
+        ylabel = {a.get_title().split(" (")[0]: a.get_ylabel() for a in axes}
+        assert ylabel["camera position error p99"] == "pe_err p99 [m]"
+        assert ylabel["bus pointing error p99"] == "z_b_err_deg p99 [deg]"
+        assert ylabel["dt mu max peak"] == "dt_mu_max max [-]"
+        if key == "controller.damping":   # categorical: each value a tick, points only
+            for ax in axes:
+                assert ax.get_lines() == [], ax.get_title()
+                assert [t.get_text() for t in ax.get_xticklabels()] == ["explicit", "implicit"]
+            assert axes[0].get_xlabel() == "controller.damping"
+        else:   # numeric: a line per damping law through its 2 dt values
+            lines = axes[0].get_lines()
+            assert len(lines) == 2 and all(len(ln.get_xdata()) == 2 for ln in lines)
+            assert axes[0].get_xlabel() == "controller.dt [s]"
+
+
+def _lag_panel(fig):
+    return next(a for a in fig.axes if a.get_ylabel().startswith("lag-1"))
+
+
+def _points_by_verdict(ax) -> dict[str, np.ndarray]:
+    return {c.get_label().split(" (")[0]: np.asarray(c.get_offsets()) for c in ax.collections
+            if "verdict" in c.get_label()}
+
+
+def _ripple_span(ax) -> tuple[float, float]:
+    """The y extent [-] of the shaded ripple side (an axhspan: x in axes, y in data coordinates)."""
+    patch = next(p for p in ax.patches if p.get_label().startswith("ripple side"))
+    ys = [patch.get_y(), patch.get_y() + patch.get_height()]
+    return float(min(ys)), float(max(ys))
+
+
+def test_ripple_figure_period2_cases_on_the_side_labelled_ripple(parallel):
+    from breve.campaign.report import _ripple_plot, ripple_evidence
+    from breve.campaign.results import read_results
+    from breve.diagnostics.signals import RIPPLE_LAG1
+
+    rows = read_results(parallel.out_dir)
+    evidence = ripple_evidence(parallel.out_dir, rows)
+    assert set(evidence) == {r["case_id"] for r in rows}
+    ax = _lag_panel(_ripple_plot(rows, ["controller.dt", "controller.damping"], evidence))
+    lo, hi = _ripple_span(ax)
+    assert hi == pytest.approx(RIPPLE_LAG1) and lo < -1.0
+    side = {t.get_text(): t.get_position()[1] for t in ax.texts if t.get_text() in ("ripple", "no ripple")}
+    assert side["ripple"] < RIPPLE_LAG1 < side["no ripple"]
+    pts = _points_by_verdict(ax)
+    assert len(pts["period-2"]) == 1 and pts["period-2"][0, 0] == 0.03
+    # Measured on these 30 s cases: the rippling jump direction -0.991; the other three -0.30 .. +0.97.
+    assert np.all(pts["period-2"][:, 1] < RIPPLE_LAG1) and np.all(pts["smooth"][:, 1] > RIPPLE_LAG1)
+
+
+def test_ripple_figure_reads_the_jumps_when_the_signal_lag1_looks_smooth(tmp_path):
+    """The gain_dt_sweep case D 4, dt 0.01 (a period-2 read +0.48 on v_breve's own dominant
+    direction, above any lag-1 threshold) in miniature: a slow sine of amplitude 1 carries the
+    signal, a 0.3 period-2 rides on another axis; its jumps alternate."""
+    from breve.campaign.report import _ripple_plot, campaign_report, ripple_evidence
+    from breve.campaign.results import case_metrics, read_results, results_table, write_results
+    from breve.diagnostics.signals import RIPPLE_LAG1
+
+    k = np.arange(1000)
+    cases = {"c000-dt=0.01": (0.01, 0.3), "c001-dt=0.02": (0.02, 0.0)}
+    records = []
+    for cid, (dt, ripple) in cases.items():
+        with RunWriter(tmp_path / "cases" / cid, {"name": cid}, {"name": cid, "dt": dt}) as w:
+            for i in k:
+                v = np.array([np.sin(0.004 * i), ripple * (-1.0) ** i, 0.0, 0.0])
+                w.append({"t": dt * i, "v_breve": v, "dt_mu_max": 1.0 + ripple * 10})
+        records.append({**case_metrics(tmp_path / "cases" / cid), "case_id": cid, "values": {"controller.dt": dt},
+                        "seed": 1, "attempts": 1, "resumed": False})
+    write_results(results_table(records, ["controller.dt"]), tmp_path)
+    (tmp_path / "campaign.json").write_text(json.dumps({"name": "mini", "axis_keys": ["controller.dt"]}))
+    rows = read_results(tmp_path)
+    assert [r["ripple_verdict"] for r in rows] == ["period-2", "smooth"]
+    assert rows[0]["ripple_lag1"] > 0.9   # the table's dominant-direction lag-1: on the smooth side
+    evidence = ripple_evidence(tmp_path, rows)
+    assert evidence["c000-dt=0.01"]["ripples"] and evidence["c000-dt=0.01"]["lag1"] < -0.99
+    ax = _lag_panel(_ripple_plot(rows, ["controller.dt"], evidence))
+    pts = _points_by_verdict(ax)
+    assert pts["period-2"].tolist() == [[0.01, pytest.approx(evidence["c000-dt=0.01"]["lag1"])]]
+    assert pts["period-2"][0, 1] < RIPPLE_LAG1 and _ripple_span(ax)[1] == pytest.approx(RIPPLE_LAG1)
+    assert pts["smooth"][0, 1] > RIPPLE_LAG1
+    assert [p.name for p in campaign_report(tmp_path)] == ["ripple_vs_dt.png", "metrics_vs_controller.dt.png",
+                                                          "report.md"]
