@@ -334,7 +334,8 @@ def test_browser_scrubbing_the_timeline_moves_the_robot(replay, viewer, page):
     assert len(scene.body_nodes) == 14 and scene.target_nodes["unseen"].visible
     time.sleep(2.0)   # let the software renderer draw the scene
     before = page.screenshot()
-    assert float(before.std()) > 0.02   # not a blank canvas (measured 0.116; a white page is 0)
+    view = np.s_[:, 330:840]   # the 3D view: right of the "software WebGL" notice, left of the panel
+    assert float(before[view].std()) > 0.02   # the scene is drawn (measured 0.062; a blank canvas is 0)
 
     page.js("document.querySelector('[role=slider]').focus()")
     page.key("End", 35)   # the slider's keyboard control: to the last frame, as a user would
@@ -355,9 +356,9 @@ def test_browser_scrubbing_the_timeline_moves_the_robot(replay, viewer, page):
     page.wait_for("document.body.innerText.includes('t = 19.95 s')")
     time.sleep(2.0)
     after = page.screenshot()
-    changed = np.abs(after - before).max(axis=2) > 0.1
-    # the drawn robot moved (and the coverage grew): measured 3.4 % of the pixels changed
-    assert changed.mean() > 0.001, changed.mean()
+    changed = np.abs(after[view] - before[view]).max(axis=2) > 0.1
+    # the drawn robot moved (and the coverage grew): measured 3.9 % of the view's pixels changed
+    assert changed.mean() > 0.005, changed.mean()
 
 
 def test_browser_opens_the_recording_from_disk(replay, page, tmp_path):
