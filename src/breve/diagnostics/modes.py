@@ -26,6 +26,17 @@ from breve.dynamics import circumcentroidal
 BLOCKS = (("bus rate", slice(0, 3), "controller.base.gains.D"),
           ("camera translation", slice(3, 6), "controller.ee.gains.D_pos"),
           ("camera rotation", slice(6, 9), "controller.ee.gains.D_rot"))
+#: The null-space block of a redundant arm (nb > 9). Its posture damping is applied through the
+#: inertia, explicitly (breve.control.coordinated eq. 3), not through D_breve: its modes have
+#: mu = 0 here, and the gain key names the posture's own damping.
+NULL_BLOCK = ("null space", slice(9, None), "controller.arm.null_space.D")
+
+
+def blocks_for(nb: int) -> tuple:
+    """The named blocks of a reduced system of size ``nb`` (9: bus, camera; 10: and null space)."""
+    return BLOCKS + (NULL_BLOCK,) if nb > 9 else BLOCKS
+
+
 #: A mode whose rate varies less than this ratio (max / min) is configuration-independent.
 CONFIGURATION_RATIO = 1.25
 
@@ -36,7 +47,7 @@ class DampingModeShape:
 
     mu: float
     name: str
-    shares: tuple[float, float, float]
+    shares: tuple[float, ...]
     gain_key: str
 
     def as_dict(self) -> dict:
@@ -46,16 +57,17 @@ class DampingModeShape:
 def mode_shapes(M: np.ndarray, D: np.ndarray) -> list[DampingModeShape]:
     """The modes of ``M^-1 D``, fastest first, each named by its dominant block."""
     mus, U = eigh(D, M)
+    blocks = blocks_for(M.shape[0])
     out = []
     for i in np.argsort(-mus):
         u = U[:, i]
         Mu = M @ u
-        shares = np.array([float(u[b] @ Mu[b]) for _, b, _ in BLOCKS])
+        shares = np.array([float(u[b] @ Mu[b]) for _, b, _ in blocks])
         shares = np.clip(shares, 0.0, None)
         shares = shares / shares.sum() if shares.sum() > 0 else shares
         j = int(np.argmax(shares))
-        out.append(DampingModeShape(max(float(mus[i]), 0.0), BLOCKS[j][0], tuple(float(x) for x in shares),
-                                    BLOCKS[j][2]))
+        out.append(DampingModeShape(max(float(mus[i]), 0.0), blocks[j][0], tuple(float(x) for x in shares),
+                                    blocks[j][2]))
     return out
 
 
@@ -78,10 +90,10 @@ class RateRange:
 
 
 def _rates_by_name(spec, robot, states) -> dict[str, list[float]]:
-    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
+    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
     c = spec.controller.conditioning
     data = robot.create_data()
-    rates: dict[str, list[float]] = {name: [] for name, _, _ in BLOCKS}
+    rates: dict[str, list[float]] = {name: [] for name, _, _ in blocks_for(robot.nv - 3)}
     for q, v in states:
         dyn = circumcentroidal(robot, q, v, data)
         if dyn.singular:

@@ -79,7 +79,7 @@ def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> Stab
     robot = robot or load_robot(spec.robot.model, bus_frame=spec.robot.bus_frame, ee_frame=spec.robot.ee_frame,
                                 camera_frame=spec.robot.camera_frame)
     rng = np.random.default_rng(seed)
-    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
+    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
     c = spec.controller.conditioning
     data = robot.create_data()
     s_min, mu = np.empty(n), np.empty(n)

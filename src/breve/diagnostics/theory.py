@@ -91,7 +91,7 @@ class StepTheory:
 def linear_stiffness(K_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
     """``J_x^T diag(K) J_x`` at zero task error (both quaternion Jacobians 0.5 I)."""
     half = 0.5 * np.eye(3)
-    J_x = CoordinatedController.task_jacobian(half, half, R_W_cam)
+    J_x = CoordinatedController.task_jacobian(half, half, R_W_cam, K_diag.size - 9)
     return J_x.T @ (K_diag[:, None] * J_x)
 
 
@@ -134,7 +134,7 @@ def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt
     dyn = circumcentroidal(robot, q, v)
     c = spec.controller.conditioning
     gamma = conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor)
-    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
+    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
     K, Dd = ctrl.gains(gamma)
     R_We = dyn.oMcam.rotation
     D = ctrl.damping_matrix(Dd, R_We)
