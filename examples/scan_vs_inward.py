@@ -112,6 +112,15 @@ def figure(rows: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=130)
 
 
+def run(out_dir: Path) -> list[dict]:
+    """Fly the four cases into ``out_dir``; their :func:`summarize` rows, in ``CASES`` order."""
+    rows = []
+    for label, spec, overrides in CASES:
+        name = label.replace(", ", "_").replace(" ", "")
+        rows.append(summarize(label, breve.run(SPECS / spec, out=out_dir / name, overrides=overrides)))
+    return rows
+
+
 def default_out_dir() -> Path:
     """``<logging.out_dir>/scan_vs_inward/<UTC time>``: ``runs/scan_vs_inward/...``."""
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
@@ -123,10 +132,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: runs/scan_vs_inward/<UTC time>)")
     args = parser.parse_args()
     out = args.out or default_out_dir()
-    rows = []
-    for label, spec, overrides in CASES:
-        name = label.replace(", ", "_").replace(" ", "")
-        rows.append(summarize(label, breve.run(SPECS / spec, out=out / name, overrides=overrides)))
+    rows = run(out)
     base = rows[0]["t99"]
     for r in rows:
         frac = f"{r['t99'] / base:.3f}" if r["t99"] and base else "-"

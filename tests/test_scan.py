@@ -31,7 +31,7 @@ DT = 0.03
 INSPECTION_HASH = "61b5a2a8dc5ed5bc3acac46950dca653d095cef983345013c6afd40f5d07e408"
 
 #: Time [s] at which the inward aim's coverage first reaches 0.99 on specs/inspection.yaml,
-#: measured (examples/scan_vs_inward.py; the slow test below measures it again).
+#: measured (examples/scan_vs_inward.py; tests/scenarios/test_scan_vs_inward.py measures it again).
 INWARD_T99 = 426.0
 
 
@@ -294,17 +294,3 @@ def test_scan_mission_covers_in_three_quarters_of_the_inward_time(tmp_path, ur3)
     within("0.05 / s_min_J min over the log", 0.05 / reader.signal("s_min_J").min(), 1.0, measured=0.05 / 0.091)
     swing = np.degrees(np.linalg.norm(reader.signal("aim_swing"), axis=1)).max()
     within("largest swing [deg] (cone 30)", swing, 30.0 + 1e-3, measured=28.6)
-
-
-@pytest.mark.slow
-def test_what_the_arm_buys(tmp_path):
-    """The inward aim's t99 on the reference helix (the constant above); on the same helix the
-    scan aim gains little (the path, not the aim, bounds coverage there); on the 3-turn helix the
-    inward aim cannot pass the coverage gate at all."""
-    inward = open_run(breve.run(SPECS / "inspection.yaml", out=tmp_path / "inward").run_dir)
-    within("inward t99 - 426 s [s]", abs(_t99(inward) - INWARD_T99), 1.0, measured=0.0)
-    same = open_run(breve.run(SCAN, out=tmp_path / "scan5", overrides=["guidance.orbit.revolutions=5"]).run_dir)
-    within("scan on the 5-turn helix: t99 / inward t99 - 0.93", abs(_t99(same) / INWARD_T99 - 0.93), 0.03,
-           measured=0.0)
-    coarse = breve.run(SPECS / "inspection.yaml", out=tmp_path / "inward3", overrides=["guidance.orbit.revolutions=3"])
-    assert _t99(open_run(coarse.run_dir)) is None and not coarse.scorecard.row("coverage_final").passed
