@@ -4,27 +4,37 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+# `make demo` installs what a mission needs (the package alone); `make test` adds the test extras
+# (MuJoCo, example-robot-data, pytest, ...) to the same environment. Each stamp is redone when
+# pyproject.toml changes.
+RUN_STAMP  := $(VENV)/.installed-run
+TEST_STAMP := $(VENV)/.installed-test
 
 .PHONY: demo test test-all bench bench-convergence robot-files clean
 
-$(STAMP): pyproject.toml
-	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
-	@touch $(STAMP)
 
-demo: $(STAMP)
+$(RUN_STAMP): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -e .
+	@touch $(RUN_STAMP)
+
+$(TEST_STAMP): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(TEST_STAMP) $(RUN_STAMP)
+
+demo: $(RUN_STAMP)
 	$(BIN)/breve run specs/inspection.yaml
 
-test: $(STAMP)
+test: $(TEST_STAMP)
 	$(BIN)/python -m pytest -m "not slow"
 
-test-all: $(STAMP)
+test-all: $(TEST_STAMP)
 	$(BIN)/python -m pytest
 
 # Benchmarks print figures and ratios (and write bench/results/*.json); tests never time anything.
-bench: $(STAMP)
+bench: $(TEST_STAMP)
 	$(BIN)/python bench/dynamics_cost.py
 	$(BIN)/python bench/step_cost.py
 	$(BIN)/python bench/plant_cost.py
@@ -32,11 +42,11 @@ bench: $(STAMP)
 	$(BIN)/python bench/campaign_scaling.py
 
 # The convergence study behind the default plant step (about 2 min).
-bench-convergence: $(STAMP)
+bench-convergence: $(TEST_STAMP)
 	$(BIN)/python bench/plant_convergence.py
 
 # Regenerate the shipped reference robot files (a test checks they match).
-robot-files: $(STAMP)
+robot-files: $(RUN_STAMP)
 	$(BIN)/python -m breve.model.reference_robot
 
 clean:
