@@ -41,9 +41,10 @@ ahead on the path (the CoM reference advanced at its current speed, the bus fram
 All candidates go to Embree in one batched cast. The goal is the best candidate; ties go to the
 lower index, so to the inward axis and inner rings, and when nothing unseen is in view the goal is
 the inward axis. Choice: greedy over the next horizon, no tour planning -- coverage is limited by
-what the path brings into line of sight (see the README: on the reference helix no aim reaches
-0.99 before ~400 s), so what the arm buys is filling the gaps between helix turns, which a greedy
-score finds. Coverage itself is still marked from the achieved camera pose by the existing
+what the path brings into line of sight (on the reference 5-turn helix the bus's underside, 7.2 %
+of the area, is seen only once the camera passes below it, at 375-387 s whatever the aim), so
+what the arm buys is filling the gaps between helix turns, which a greedy score finds: a helix
+of 3 turns instead of 5 (``specs/inspection_scan.yaml``). Coverage itself is still marked from the achieved camera pose by the existing
 :class:`~breve.inspection.CoverageMap`.
 
 Deterministic: no randomness, no wall clock; the scores depend only on the coverage counts.
