@@ -12,7 +12,7 @@ from breve.dynamics import circumcentroidal
 from breve.model import load_robot
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
-ROBOT_NAMES = ("ur3_box", "ur5_box", "ur3_7_box")
+ROBOT_NAMES = ("ur3_box", "ur5_box", "ur3_7_box", "xarm7_box")
 N_STATES = 50
 
 

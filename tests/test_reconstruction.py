@@ -33,6 +33,8 @@ ELBOW = {"ur3_box": 2, "ur5_box": 2, "ur3_7_box": 3}
 
 def _singular_ur_state(robot):
     """Elbow straight: the elbow singularity, s_min(J_e) = 0."""
+    if robot.name not in ELBOW:  # the xArm7's elbow offset keeps it regular there
+        pytest.skip(f"no exact singular pose written down for {robot.name}")
     q = robot.q_nominal.copy()
     q[7 + ELBOW[robot.name]] = 0.0
     return q

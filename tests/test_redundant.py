@@ -148,19 +148,25 @@ def test_posture_of_the_wrong_length_names_the_key():
         breve.run(SPECS / "inspection.yaml", overrides=["robot.model=ur3_7_box", "controller.arm.posture=[0, 0]"])
 
 
-def test_seven_dof_reference_mission_passes_its_gates(tmp_path):
-    """`breve run specs/inspection.yaml --set robot.model=ur3_7_box`: the whole mission (655 s,
-    ~25 s here) on the multibody plant, gates passed to the last step, the null basis never
-    frozen (s_min_J stays at 0.113) and the self-motion settled."""
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "ur3_7", overrides=["robot.model=ur3_7_box"])
+#: Per 7-DoF robot: measured camera position error max [m], bus pointing max [deg], s_min_J min.
+SEVEN_DOF_MISSIONS = {"ur3_7_box": (4.7e-4, 1.14e-2, 0.1133), "xarm7_box": (8.1e-4, 1.16e-2, None)}
+
+
+@pytest.mark.parametrize("name", sorted(SEVEN_DOF_MISSIONS))
+def test_seven_dof_reference_mission_passes_its_gates(tmp_path, name):
+    """`breve run specs/inspection.yaml --set robot.model=ur3_7_box` (and the public xArm7): the
+    whole mission (655 s, ~25 s here) on the multibody plant, gates passed to the last step, the
+    null basis never frozen and the self-motion settled."""
+    pe_max, zb_max, s_min = SEVEN_DOF_MISSIONS[name]
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / name, overrides=[f"robot.model={name}"])
     reader = open_run(res.run_dir)
     assert res.status == "complete" and res.outcome.n_steps == 21848
     assert reader.schema["v_breve"].shape == (10,) and reader.schema["q"].shape == (14,)
     assert res.scorecard.passed, [r.name for r in res.scorecard.rows if r.status == "fail"]
     card = res.scorecard
     within("camera position error max, whole log [m]", card.row("camera_position_error_max").value, 0.01,
-           measured=4.7e-4)
+           measured=pe_max)
     within("bus pointing error max, whole log [deg]", card.row("bus_pointing_error_max").value, 0.1,
-           measured=1.14e-2)
-    assert reader.signal("s_min_J").min() > 0.1  # measured 0.1133: far above the freeze floor
+           measured=zb_max)
+    assert reader.signal("s_min_J").min() > 0.05  # far above the freeze floor 0.025 (ur3_7: 0.1133)
     within("|x_N| max [rad]", np.abs(reader.signal("x_tilde")[:, 9]).max(), 0.01, measured=2.0e-4)

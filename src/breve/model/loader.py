@@ -191,25 +191,31 @@ def _example_robot_data_dir() -> Path | None:
     return None
 
 
-def _ur_from_erd(model: str, bus: BusBox, nominal: tuple[float, ...], text: str):
+def _from_erd(name: str, relpath: str, ee_frame: str, bus: BusBox, nominal: tuple[float, ...], text: str):
+    """Factory of an example-robot-data arm (``relpath`` under its ``robots`` folder) on a bus."""
+
     def make() -> RobotSpec:
         erd = _example_robot_data_dir()
         if erd is None:
             raise ModelError(
-                f"robot '{model}_box' needs the example-robot-data package: "
+                f"robot '{name}' needs the example-robot-data package: "
                 "pip install 'breve[robots]' (or pip install example-robot-data)"
             )
         return RobotSpec(
-            path=erd / "ur_description" / "urdf" / f"{model}_robot.urdf",
+            path=erd / relpath,
             bus_frame="bus",
-            ee_frame="tool0",
-            camera_frame="tool0",
+            ee_frame=ee_frame,
+            camera_frame=ee_frame,
             nominal_arm=nominal,
             bus=bus,
             description=text,
         )
 
     return make
+
+
+def _ur_from_erd(model: str, bus: BusBox, nominal: tuple[float, ...], text: str):
+    return _from_erd(f"{model}_box", f"ur_description/urdf/{model}_robot.urdf", "tool0", bus, nominal, text)
 
 
 def _shipped(name: str):
@@ -230,6 +236,9 @@ def _shipped(name: str):
 
 
 _UR_NOMINAL = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
+#: xArm7 nominal arm: camera 0.275 m from the system CoM along bus z, the best-conditioned of 400
+#: IK starts inside the joint limits (s_min_J 0.159); the mission refines it for its own standoff.
+_XARM7_NOMINAL = (1.5635, -1.5002, 2.4648, 0.7226, -2.1181, 1.1495, -2.2415)
 
 #: Named robots. Values are factories so that optional packages are only needed on use.
 NAMED_ROBOTS = {
@@ -238,6 +247,11 @@ NAMED_ROBOTS = {
     "ur5_box": _ur_from_erd(
         "ur5", BusBox(20.0, (0.3, 0.3, 0.3), mount="side"), _UR_NOMINAL,
         "UR5 (example-robot-data) on the +x face of a 20 kg, 0.3 m cube bus",
+    ),
+    "xarm7_box": _from_erd(
+        "xarm7_box", "xarm_description/urdf/xarm7.urdf", "link_eef",
+        BusBox(20.0, (0.3, 0.3, 0.3), mount="side"), _XARM7_NOMINAL,
+        "xArm7 (example-robot-data, 7-DoF, 11.3 kg) on the +x face of a 20 kg, 0.3 m cube bus",
     ),
     "ur10_box": _ur_from_erd(
         "ur10", BusBox(40.0, (0.4, 0.4, 0.4), mount="side"), _UR_NOMINAL,
