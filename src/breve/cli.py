@@ -163,7 +163,7 @@ def robot_report(source: str = "ur3_box", as_json: bool = False) -> str:
 @app.command("robot", cls=_Command)
 def robot_cmd(
     source: str = typer.Argument("ur3_box", metavar="NAME|PATH",
-                                 help="Shipped robot name (ur3_box, ur5_box, ur10_box) or URDF/MJCF path."),
+                                 help="Shipped robot name (ur3_box, ur3_7_box, ur5_box, ur10_box, xarm7_box) or URDF/MJCF path."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
 ) -> None:
     """Load a robot, print its summary and the conditioning of its nominal configuration."""

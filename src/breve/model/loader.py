@@ -490,7 +490,8 @@ def load_robot(
     """Load a free-flying robot.
 
     Args:
-        source: a shipped name (``"ur3_box"``, ``"ur5_box"``, ``"ur10_box"``) or the path of
+        source: a shipped name (``"ur3_box"``, ``"ur3_7_box"``, ``"ur5_box"``, ``"ur10_box"``,
+            ``"xarm7_box"``) or the path of
             a URDF (``.urdf``) or MJCF (``.xml``/``.mjcf``) file. A fixed-base description
             gets a free-flyer root; an MJCF root body with a single free joint keeps it.
         bus_frame, ee_frame, camera_frame: frame names; default to the named robot's, or for

@@ -831,7 +831,8 @@ def load_spec(
 
 
 #: Keys whose value may be a file, and the shipped names that are not files.
-_FILE_KEYS = (("robot", "model", ("ur3_box", "ur5_box", "ur10_box")), ("target", "mesh", ("sphere", "satellite")))
+_FILE_KEYS = (("robot", "model", ("ur3_box", "ur3_7_box", "ur5_box", "ur10_box", "xarm7_box")),
+              ("target", "mesh", ("sphere", "satellite")))
 
 
 def _resolve_file_paths(data: dict, spec_dir: Path) -> None:
