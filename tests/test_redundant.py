@@ -24,6 +24,7 @@ from breve.guidance import MissionGuidance
 from breve.inspection import load_target
 from breve.model import load_robot
 from breve.runlog import open_run
+from breve.sim.loop import StabilityWarning
 from breve.spec import load_spec
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
@@ -170,3 +171,24 @@ def test_seven_dof_reference_mission_passes_its_gates(tmp_path, name):
            measured=zb_max)
     assert reader.signal("s_min_J").min() > 0.05  # far above the freeze floor 0.025 (ur3_7: 0.1133)
     within("|x_N| max [rad]", np.abs(reader.signal("x_tilde")[:, 9]).max(), 0.01, measured=2.0e-4)
+
+
+def test_doctor_finds_the_seed_ripple_on_the_seven_dof_robot(tmp_path):
+    """The seed's evidence on the 7-DoF robot: the legacy law (explicit damping, bus D = 2, 33 Hz)
+    on the true multibody dynamics ripples with period 2 and the doctor names the bus-rate mode
+    at dt mu_max 3.86 (the bus inertia is the same as ur3_box's); the reference law does not.
+    The 10x10 reduced system's modes carry a null-space share; the report draws every figure."""
+    from breve.diagnostics import diagnose
+    from breve.diagnostics.report import write_report
+
+    short = ["robot.model=ur3_7_box", "simulation.duration=150", "simulation.termination=duration"]
+    with pytest.warns(StabilityWarning):
+        legacy = breve.run(SPECS / "legacy_truth.yaml", out=tmp_path / "legacy", overrides=short)
+    d = diagnose(legacy.run_dir)
+    assert d.verdict == "sampled-data instability", d.reason
+    within("dt mu_max of the bus-rate mode", abs(d.theory.dt_mu_max - 3.86) / 3.86, 1e-3, measured=3.0e-4)
+    assert d.mode["fastest"]["name"] == "bus rate" and len(d.mode["fastest"]["shares"]) == 4
+    imex = breve.run(SPECS / "inspection.yaml", out=tmp_path / "imex", overrides=short)
+    assert diagnose(imex.run_dir).verdict == "no ripple"
+    paths = write_report(imex.run_dir, embed=False)
+    assert paths.html.exists() and len(paths.figures) >= 6
