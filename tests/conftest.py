@@ -53,6 +53,12 @@ def short(seconds: float) -> list[str]:
     return [f"simulation.duration={seconds}", "simulation.termination=duration"]
 
 
+#: Overrides under which the reference mission blows up within its first seconds (explicit
+#: damping far past its limit, no wheel torque limit to hold it), logged in 50-step segments.
+DIVERGING = ["controller.damping=explicit", "controller.ee.gains.D_rot=5.0",
+             "controller.base.torque_limit=null", "logging.segment_steps=50"]
+
+
 @pytest.fixture(scope="session")
 def runs(tmp_path_factory):
     """The shipped specs on both plants, shortened, run once per test session (about 40 s).

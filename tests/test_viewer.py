@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import SPECS, short
+from conftest import DIVERGING, SPECS, short
 
 import breve
 from breve.cli import main
@@ -149,8 +149,7 @@ def test_incomplete_run_loads(run_dir, tmp_path):
 
 
 def test_diverged_run_loads(tmp_path):
-    overrides = short(20) + ["controller.damping=explicit", "controller.ee.gains.D_rot=5.0",
-                             "controller.base.torque_limit=null", "logging.segment_steps=50"]
+    overrides = short(20) + DIVERGING
     with pytest.warns(UserWarning):
         res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "boom", overrides=overrides)
     assert res.status == "diverged"
