@@ -61,9 +61,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
-
 from breve._linalg import solve_spd
+from breve.dynamics import _kernel
 from breve.model.loader import RobotModel
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -161,88 +160,6 @@ class Circumcentroidal:
         return self.y[12:]
 
 
-def assemble_gamma(J_com: np.ndarray, J_cam_lwa: np.ndarray) -> np.ndarray:
-    """Gamma (nv, nv) of eq. (1) from the CoM Jacobian (3, nv) and camera Jacobian (6, nv).
-
-    Also used with the time variations (dJ_com, dJ_cam) to build Gamma_dot: the bus-rate rows
-    are a constant selector, so their derivative is zero. The null rows of a redundant arm
-    (``G[12:]``) are left zero for :func:`_null_rows` to fill.
-    """
-    nv = J_com.shape[1]
-    G = np.zeros((nv, nv)) if nv > 12 else np.empty((nv, nv))
-    G[0:3] = J_com
-    G[3:6] = 0.0
-    G[6:12] = J_cam_lwa
-    G[6:9] -= J_com
-    return G
-
-
-#: Arm sizes with a null-space basis this module can build (n - 6 = 1: one self-motion).
-NULL_SPACE_DOF = (0, 1)
-
-
-def null_space_basis(J_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The oriented unit kernel vector of a (6, 7) J_e (see the module docstring).
-
-    Returns:
-        (z (7, 1), J_e^+ (7, 6), singular values (6,)) from one SVD.
-    """
-    U, sv, Vt, info = lapack.dgesdd(J_e, full_matrices=1)
-    if info != 0:
-        U, sv, Vt = np.linalg.svd(J_e)
-    z = Vt[6].copy()
-    if np.linalg.det(np.vstack([J_e, z])) < 0.0:
-        z = -z
-    pinv = Vt[:6].T @ (U.T / sv[:, None]) if sv[-1] > 0.0 else np.linalg.pinv(J_e)
-    return z[:, None], pinv, sv
-
-
-def _null_rows(Gamma: np.ndarray, Gamma_dot: np.ndarray, J_e: np.ndarray, freeze_floor: float,
-               held: np.ndarray | None) -> tuple[np.ndarray, bool, float]:
-    """Fill Gamma's and Gamma_dot's null rows (eq. 6) in place; returns (Z, frozen, s_min_J)."""
-    z, pinv, sv = null_space_basis(J_e)
-    s_min_J = float(sv[-1])
-    frozen = held is not None and s_min_J < freeze_floor
-    if held is not None and not frozen and float(z[:, 0] @ np.ravel(held)) < 0.0:
-        # Through a singularity the cofactor vector passes through zero and its direction flips:
-        # along a trajectory the sign follows the previous basis instead (no 180 degree jump).
-        z = -z
-    if frozen:
-        z = np.asarray(held, dtype=float).reshape(-1, 1)
-        Gamma_dot[12:, 6:] = 0.0
-    else:
-        # z_dot = -J_e^+ J_e_dot z, J_e_dot the camera rows' arm block of Gamma_dot.
-        Gamma_dot[12:, 6:] = -(pinv @ (Gamma_dot[6:12, 6:] @ z)).T
-    Gamma[12:, 6:] = z.T
-    return z, frozen, s_min_J
-
-
-def smallest_singular_value(A: np.ndarray) -> float:
-    """sigma_min of a small dense matrix (LAPACK gesdd, values only).
-
-    Called twice per step; going to LAPACK directly skips about 4 us of NumPy wrapper per call
-    on 12x12. Falls back to NumPy's SVD if LAPACK reports a failure.
-    """
-    _, s, _, info = lapack.dgesdd(A, compute_uv=0)
-    if info != 0:
-        s = np.linalg.svd(A, compute_uv=False)
-    return float(s[-1])
-
-
-def _inverse(A: np.ndarray) -> np.ndarray | None:
-    """Inverse by LU (LAPACK getrf/getri); None when A is exactly singular."""
-    lu, piv, info = lapack.dgetrf(A)
-    if info != 0:
-        return None
-    inv, info = lapack.dgetri(lu, piv)
-    return inv if info == 0 else None
-
-
-def _selector_rows(G: np.ndarray) -> None:
-    """Set the bus-rate rows of Gamma to the selector [0 I 0] (in place; the rows are zero)."""
-    G[3, 3] = G[4, 4] = G[5, 5] = 1.0
-
-
 def pinocchio_calls(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, cam: int):
     """The Pinocchio algorithms one pass needs (and, alone, the floor the benchmarks time).
 
@@ -287,37 +204,24 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
     J_cam, dJ_cam, M, C = pinocchio_calls(model, data, q, v, robot.camera_frame_id)
     oMcam = data.oMf[robot.camera_frame_id].copy()
     oMbus = data.oMf[robot.bus_frame_id].copy()
-    # Centroidal map and its time variation: the linear rows are m J_com and m dJ_com/dt.
-    mass = robot.mass
-    J_com = data.Ag[:3] / mass
-    dJ_com = data.dAg[:3] / mass
     com = data.com[0].copy()
-
-    Gamma = assemble_gamma(J_com, J_cam)
-    _selector_rows(Gamma)
-    Gamma_dot = assemble_gamma(dJ_com, dJ_cam)
-
-    J_e = Gamma[6:12, 6:].copy()
-    A_e = Gamma[6:12, 3:6].copy()
-    frozen = False
-    if Gamma.shape[0] == 12:
-        Z = np.zeros((6, 0))
-        s_min_J = smallest_singular_value(J_e)
-    else:
-        Z, frozen, s_min_J = _null_rows(Gamma, Gamma_dot, J_e, freeze_floor, null_basis)
-    s_min_G = smallest_singular_value(Gamma)
-
-    Gamma_inv = _inverse(Gamma)
-    singular = Gamma_inv is None
+    n_arm = robot.n_arm
+    held = np.zeros(n_arm) if null_basis is None or null_basis.size == 0 else np.ravel(null_basis).astype(float)
+    # The whole post-Pinocchio algebra, compiled (breve.dynamics._kernel). The centroidal map's
+    # linear rows are m J_com and its time variation m dJ_com/dt.
+    status, J_com, Gamma, Gamma_dot, Gamma_inv, M_hat, C_hat, y, z, s_min_G, s_min_J, frozen = _kernel.algebra(
+        data.Ag, data.dAg, J_cam, dJ_cam, M, C, v, robot.mass, held, null_basis is not None and n_arm > 6,
+        freeze_floor)
+    if status == _kernel.SVD_FAILED:
+        raise np.linalg.LinAlgError("the SVD of Gamma or J_e did not converge (non-finite state?)")
+    singular = status == _kernel.SINGULAR
     if singular:
         # Exactly singular (measure zero): keep going with the pseudo-inverse and flag it, so
         # that a caller can hold its last good terms instead of crashing mid-mission.
         Gamma_inv = np.linalg.pinv(Gamma)
-
-    M_hat = Gamma_inv.T @ M @ Gamma_inv
-    M_hat = 0.5 * (M_hat + M_hat.T)
-    C_hat = Gamma_inv.T @ (C - M @ (Gamma_inv @ Gamma_dot)) @ Gamma_inv
-    y = Gamma @ v
+        M_hat, C_hat = _kernel.transformed(Gamma_inv, Gamma_dot, M, C)
+    Z = z.reshape(-1, 1) if n_arm > 6 else np.zeros((6, 0))
+    mass = robot.mass
 
     return Circumcentroidal(
         q=q,
@@ -334,8 +238,8 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
         C_breve=C_hat[3:, 3:],
         C_c=C_hat[3:, :3],
         J_com=J_com,
-        J_e=J_e,
-        A_e=A_e,
+        J_e=Gamma[6:12, 6:].copy(),
+        A_e=Gamma[6:12, 3:6].copy(),
         J_arm=Gamma[6:, 6:],
         A_arm=Gamma[6:, 3:6],
         Z=Z,

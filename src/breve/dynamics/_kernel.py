@@ -1,0 +1,117 @@
+"""The circumcentroidal algebra after the Pinocchio pass, compiled (Numba, cached on disk).
+
+This is the only copy of eqs. (1)-(3) and (6) of :mod:`breve.dynamics.circumcentroidal` (see its
+docstring for the mathematics): Gamma and Gamma_dot from the centroidal map and the camera
+Jacobian, the null rows of a redundant arm, the smallest singular values, the LU inverse and
+the transformed inertia and Coriolis matrices. LAPACK goes through :mod:`breve._lapack_jit`
+with the arguments scipy's wrappers use and the products through BLAS as NumPy's ``@`` does, so
+the numbers are those the pure-Python implementation gave, bit for bit on the 6-DoF robots.
+
+``algebra.py_func`` is the same source run by the interpreter (``NUMBA_DISABLE_JIT=1`` makes
+every kernel do so): the explicit fallback, which a test runs against the compiled kernel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from breve._lapack_jit import det_sign, inverse, singular_values, svd
+
+#: Status codes of :func:`algebra`.
+OK, SINGULAR, SVD_FAILED = 0, 1, 2
+
+
+@njit(cache=True)
+def _assemble(J_com: np.ndarray, J_cam: np.ndarray, nv: int) -> np.ndarray:
+    """Rows ``[J_com; 0; J_cam - [J_com; 0]; 0]`` (nv, nv): Gamma without its selector, or
+    Gamma_dot from the time variations (the bus-rate rows are a constant selector)."""
+    G = np.zeros((nv, nv))
+    for j in range(nv):
+        for i in range(3):
+            G[i, j] = J_com[i, j]
+            G[6 + i, j] = J_cam[i, j] - J_com[i, j]
+            G[9 + i, j] = J_cam[3 + i, j]
+    return G
+
+
+@njit(cache=True)
+def transformed(Gi: np.ndarray, Gd: np.ndarray, M: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``M_hat = Gi^T M Gi`` (symmetrized) and ``C_hat = Gi^T (C - M Gi Gd) Gi``, eqs. (2)-(3)."""
+    MH = np.dot(np.dot(Gi.T, M), Gi)
+    MH = 0.5 * (MH + MH.T)
+    CH = np.dot(np.dot(Gi.T, C - np.dot(M, np.dot(Gi, Gd))), Gi)
+    return MH, CH
+
+
+@njit(cache=True)
+def algebra(Ag: np.ndarray, dAg: np.ndarray, J_cam: np.ndarray, dJ_cam: np.ndarray, M: np.ndarray,
+            C: np.ndarray, v: np.ndarray, mass: float, held: np.ndarray, has_held: bool, freeze_floor: float):
+    """Every post-Pinocchio term of one state.
+
+    Args:
+        Ag, dAg: (6, nv) centroidal map and its time variation (``data.Ag``, ``data.dAg``).
+        J_cam, dJ_cam: (6, nv) camera Jacobian and its time variation, LOCAL_WORLD_ALIGNED.
+        M, C: (nv, nv) mass and Coriolis matrices; v: (nv,) generalized velocity.
+        mass: total mass [kg].
+        held: (n,) the caller's last null basis vector (n = 7), used when ``has_held``.
+        freeze_floor: ``s_min_J`` below which ``held`` is kept.
+
+    Returns:
+        ``(status, J_com, Gamma, Gamma_dot, Gamma_inv, M_hat, C_hat, y, z, s_min_G, s_min_J,
+        frozen)``; ``status`` is ``SINGULAR`` when Gamma could not be inverted (the caller then
+        falls back to a pseudo-inverse; M_hat, C_hat are not computed) and ``SVD_FAILED`` when
+        LAPACK's SVD did not converge. ``z`` is (n,) for n = 7 and empty for n = 6.
+    """
+    nv = M.shape[0]
+    J_com = Ag[:3] / mass
+    dJ_com = dAg[:3] / mass
+    G = _assemble(J_com, J_cam, nv)
+    G[3, 3] = 1.0
+    G[4, 4] = 1.0
+    G[5, 5] = 1.0
+    Gd = _assemble(dJ_com, dJ_cam, nv)
+    J_e = G[6:12, 6:].copy()
+    frozen = False
+    z = np.zeros(nv - 6 if nv > 12 else 0)  # the (n,) kernel vector of a redundant arm
+    Gi = np.empty((0, 0))
+    MH, CH = Gi, Gi
+    s_min_G, s_min_J = 0.0, 0.0
+    status = OK
+    if nv == 12:
+        sv_J, info = singular_values(J_e)
+        s_min_J = sv_J[-1]
+    else:
+        # eq. (6): the oriented unit kernel of J_e, its rate -J_e^+ J_e_dot z, the freeze.
+        U, sv_J, Vt, info = svd(J_e)
+        s_min_J = sv_J[-1]
+        z[:] = Vt[6]
+        aug = np.empty((7, 7))
+        aug[:6] = J_e
+        aug[6] = z
+        if det_sign(aug) < 0.0:
+            z[:] = -z
+        frozen = has_held and s_min_J < freeze_floor
+        if has_held and not frozen and np.dot(z, held) < 0.0:
+            z[:] = -z  # along a trajectory the sign follows the previous basis
+        if frozen:
+            z[:] = held
+        elif sv_J[-1] > 0.0:  # J_e^+ = Vt[:6]^T diag(1/s) U^T (exactly singular: rate left 0)
+            w = np.dot(Gd[6:12, 6:].copy(), z)
+            Gd[12, 6:] = -np.dot(Vt[:6].T.copy(), np.dot(U.T.copy(), w) / sv_J)
+        G[12, 6:] = z
+    y = np.dot(G, v)
+    if info != 0:
+        status = SVD_FAILED
+    else:
+        sv_G, info = singular_values(G)
+        s_min_G = sv_G[-1]
+        if info != 0:
+            status = SVD_FAILED
+        else:
+            Gi, info = inverse(G)
+            if info != 0:
+                status = SINGULAR
+            else:
+                MH, CH = transformed(Gi, Gd, M, C)
+    return status, J_com, G, Gd, Gi, MH, CH, y, z, s_min_G, s_min_J, frozen
