@@ -239,6 +239,9 @@ def test_stability_and_baselines_default_under_runs(tiny_runs, tmp_path, monkeyp
     assert main(["baseline", "pin", run, "ref", "--store", "mine"]) == 0   # --store still wins
     assert (tmp_path / "mine" / "ref.json").is_file()
     capsys.readouterr()
+    from breve.campaign.commands import default_campaign_dir
+
+    assert default_campaign_dir("specs/campaigns/omega_ripple.yaml") == Path("runs/campaigns/omega_ripple")
 
 
 def test_seed_ripple_example_defaults_under_runs():

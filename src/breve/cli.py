@@ -538,7 +538,7 @@ def view_cmd(
 def campaign_cmd(
     campaign: str = typer.Argument(..., help="Campaign spec YAML (e.g. specs/campaigns/omega_ripple.yaml)."),
     out: str = typer.Option(None, "--out", metavar="DIR",
-                            help="Campaign folder (default: campaigns/<file stem>); reruns resume."),
+                            help="Campaign folder (default: runs/campaigns/<file stem>); reruns resume."),
     workers: int = typer.Option(None, "--workers", metavar="N",
                                 help="Workers of the embedded LocalCluster (default: one per core)."),
     scheduler: str = typer.Option(None, "--scheduler", metavar="ADDRESS",
@@ -550,11 +550,9 @@ def campaign_cmd(
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
 ) -> None:
     """Run every case of a campaign on Dask; write results.parquet, failures.json and figures."""
-    from pathlib import Path
+    from breve.campaign.commands import campaign_command, default_campaign_dir
 
-    from breve.campaign.commands import campaign_command
-
-    out = out or str(Path("campaigns") / Path(campaign).stem)
+    out = out or str(default_campaign_dir(campaign))
     code = campaign_command(campaign, out, workers, scheduler, as_json, set_ or None, not no_progress)
     if code:
         raise typer.Exit(code)

@@ -49,6 +49,14 @@ def campaign_progress(console: Console):
     return bar, progress
 
 
+def default_campaign_dir(path: str) -> Path:
+    """Where ``breve campaign SPEC`` writes without ``--out``: ``runs/campaigns/<file stem>``,
+    beside the runs (git-ignored) rather than in the current folder."""
+    from breve.spec.schema import RUNS_DIR
+
+    return Path(RUNS_DIR) / "campaigns" / Path(path).stem
+
+
 def campaign_command(path: str, out: str, workers: int | None = None, scheduler: str | None = None,
                      as_json: bool = False, overrides: list[str] | None = None,
                      show_progress: bool = True, report: bool = True) -> int:
