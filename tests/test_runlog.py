@@ -275,6 +275,26 @@ def test_reader_on_missing_or_corrupt_directory_names_the_path(tmp_path):
     assert "manifest.json" in str(err.value)
 
 
+def test_format_versions_older_read_newer_refused(tmp_path):
+    """A version-1 manifest (before ``interrupted``) still reads; a newer version than this
+    breve knows is refused with what to do, and so is a manifest without a version."""
+    import json
+
+    write_run(tmp_path / "run", synthetic_records(3), segment_steps=2)
+    path = tmp_path / "run" / "manifest.json"
+    manifest = json.loads(path.read_text())
+    assert manifest["format_version"] == 2
+    for version, error in ((1, None), (3, "newer than this breve reads .* upgrade breve"),
+                           (None, "no valid format_version")):
+        manifest["format_version"] = version
+        path.write_text(json.dumps(manifest))
+        if error is None:
+            np.testing.assert_array_equal(open_run(tmp_path / "run").steps(), np.arange(3))
+        else:
+            with pytest.raises(RunLogError, match=error):
+                open_run(tmp_path / "run")
+
+
 def test_listed_segment_with_wrong_sha256_is_refused(tmp_path):
     write_run(tmp_path / "run", synthetic_records(30), segment_steps=10)
     seg = tmp_path / "run" / "segments" / "seg_000001.parquet"

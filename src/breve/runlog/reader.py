@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 
 from breve.runlog.errors import RunLogError
 from breve.runlog.schema import SignalSpec, from_arrow
-from breve.runlog.writer import FORMAT, SEGMENT_DIR
+from breve.runlog.writer import FORMAT, FORMAT_VERSION, SEGMENT_DIR
 
 # Manifest status -> reader status. A manifest still saying "running" means the writer died
 # without a word (SIGKILL, power loss) or is still writing; "interrupted" means a signal (SIGINT,
@@ -61,6 +61,12 @@ class RunReader:
         self.manifest = _read_json(self.path / "manifest.json", "manifest.json")
         if self.manifest.get("format") != FORMAT:
             raise RunLogError(f"manifest.json is not a {FORMAT} manifest", self.path)
+        version = self.manifest.get("format_version")
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise RunLogError(f"manifest.json has no valid format_version (got {version!r})", self.path)
+        if version > FORMAT_VERSION:
+            raise RunLogError(f"manifest.json is format_version {version}, newer than this breve reads "
+                              f"(up to {FORMAT_VERSION}): upgrade breve to read it", self.path)
         if self.manifest.get("status") not in _STATUS:
             raise RunLogError(f"manifest.json has unknown status {self.manifest.get('status')!r}", self.path)
         self.spec = _read_json(self.path / "spec.json", "spec.json")

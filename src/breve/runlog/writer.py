@@ -48,7 +48,9 @@ from breve.runlog.errors import NonFiniteRecordError, RecordSchemaError, RunLogE
 from breve.runlog.schema import SignalSpec, infer_signal, to_arrow
 
 FORMAT = "breve.runlog"
-FORMAT_VERSION = 1
+#: 1: the first format; 2: adds the final status ``interrupted`` with its ``interrupt`` record
+#: (SIGINT/SIGTERM). Readers read every version up to theirs and refuse newer ones.
+FORMAT_VERSION = 2
 FINAL_STATUSES = ("complete", "diverged", "failed", "interrupted")
 RESERVED_KEYS = frozenset(
     {"format", "format_version", "status", "created", "closed", "segment_steps", "schema", "n_steps",
