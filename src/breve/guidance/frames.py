@@ -14,6 +14,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from breve.guidance import _kernel
+
 
 def _normalize(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
@@ -35,19 +37,15 @@ class RotationField:
 
     def segment(self, s: float) -> int:
         """Index i of the segment [s_i, s_(i+1)] holding ``s`` (clamped)."""
-        i = int(self.s.searchsorted(s, side="right")) - 1
-        return 0 if i < 0 else min(i, len(self.ds) - 1)
+        return _kernel.segment(self.s, float(s))
 
     def at(self, s: float, i: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(R_W_frame (3, 3), omega per unit arc length in the frame (3,) [rad/m]) at ``s``.
 
         ``i`` is the segment index if the caller already has it (fields sharing one table).
         """
-        if i is None:
-            i = self.segment(s)
-        alpha = min(max((s - self.s[i]) / self.ds[i], 0.0), 1.0)
-        R = self.R[i] @ pin.exp3(alpha * self.w[i])
-        return R, self.w[i] / self.ds[i]
+        s = float(s)
+        return _kernel.field_at(s, self.segment(s) if i is None else i, self.s, self.R, self.w, self.ds)
 
 
 def inward_frames(points_W: np.ndarray, tangent0_W: np.ndarray) -> np.ndarray:

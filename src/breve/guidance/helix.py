@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from breve.guidance import _kernel
+
 
 def _rot_x(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
@@ -67,7 +69,6 @@ class Helix:
         self.u_table = u
         self.s_table = np.concatenate([[0.0], np.cumsum(seg)])
         self.du_ds = 1.0 / speed
-        self._s, self._u, self._du = self.s_table.tolist(), u.tolist(), self.du_ds.tolist()
         self.points_W = pts
         self.length = float(self.s_table[-1])
 
@@ -84,21 +85,6 @@ class Helix:
         local = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], axis=-1)
         return self.radius * local @ self.R_tilt.T
 
-    def _derivs(self, u: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """p, p_u, p_uu at scalar u (world frame)."""
-        th, ph = self._angles(u)
-        a, b = math.pi, 2.0 * math.pi * self.revolutions
-        st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
-        ab2 = a * a + b * b
-        # Columns p, p_u, p_uu in the untilted frame; one product maps all three.
-        local = np.array([
-            [st * cp, a * ct * cp - b * st * sp, -ab2 * st * cp - 2 * a * b * ct * sp],
-            [st * sp, a * ct * sp + b * st * cp, -ab2 * st * sp + 2 * a * b * ct * cp],
-            [ct, -a * st, -a * a * ct],
-        ])
-        W = self._R_scaled @ local
-        return W[:, 0], W[:, 1], W[:, 2]
-
     def curvature_table(self) -> np.ndarray:
         """(samples,) path curvature ``|p_ss|`` [1/m] at the table's nodes (analytic)."""
         u = self.u_table
@@ -114,23 +100,11 @@ class Helix:
         normal = p_uu - np.sum(t * p_uu, axis=1)[:, None] * t
         return np.linalg.norm(normal, axis=1) / speed2 / self.radius  # the radius scales p_u, p_uu
 
-    def u_of_s(self, s: float) -> float:
-        """u at arc length s: cubic Hermite on the table with exact node slopes du/ds."""
-        i = int(self.s_table.searchsorted(s, side="right")) - 1
-        i = 0 if i < 0 else min(i, len(self.s_table) - 2)
-        # Plain floats from lists: NumPy scalar arithmetic costs several times more per operation.
-        s0, s1 = self._s[i], self._s[i + 1]
-        h = s1 - s0
-        x = (s - s0) / h
-        x2, x3 = x * x, x * x * x
-        return ((2 * x3 - 3 * x2 + 1) * self._u[i] + (x3 - 2 * x2 + x) * h * self._du[i]
-                + (-2 * x3 + 3 * x2) * self._u[i + 1] + (x3 - x2) * h * self._du[i + 1])
-
     def at(self, s: float) -> HelixPoint:
-        """Position, tangent and curvature vector at arc length ``s`` (clamped to the path)."""
+        """Position, tangent and curvature vector at arc length ``s`` (clamped to the path); u(s)
+        is a cubic Hermite on the table with the exact node slopes du/ds (compiled:
+        :func:`breve.guidance._kernel.helix_point`)."""
         s = min(max(float(s), 0.0), self.length)
-        p, p_u, p_uu = self._derivs(self.u_of_s(s))
-        speed = math.sqrt(p_u @ p_u)
-        t = p_u / speed
-        p_ss = (p_uu - (t @ p_uu) * t) / (speed * speed)
+        p, t, p_ss = _kernel.helix_point(s, self.s_table, self.u_table, self.du_ds, self._R_scaled,
+                                         self.revolutions, self.length)
         return HelixPoint(s=s, p_W=p, t_W=t, p_ss_W=p_ss)

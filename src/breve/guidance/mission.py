@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from breve.guidance import _kernel
 from breve.guidance.frames import RotationField, aim_frames, inward_frames
 from breve.guidance.helix import Helix
 from breve.guidance.scan import AimSlew, ScanPlanner, swing_rate, swing_rotation
@@ -89,18 +90,12 @@ class Reference:
     aim_W: np.ndarray
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors (np.cross costs ~20 us per call on the step path)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+#: Cross product of two 3-vectors (compiled; np.cross costs ~20 us per call on the step path).
+cross3 = _kernel.cross3
 
 
-def smoothstep(x: float) -> tuple[float, float]:
-    """(3 x^2 - 2 x^3, its derivative) with x clamped to [0, 1]."""
-    if x <= 0.0:
-        return 0.0, 0.0
-    if x >= 1.0:
-        return 1.0, 0.0
-    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
+#: (3 x^2 - 2 x^3, its derivative), x clamped to [0, 1]: the startup ramp (compiled).
+smoothstep = _kernel.smoothstep
 
 
 class MissionGuidance:
@@ -126,8 +121,6 @@ class MissionGuidance:
         self.s_d = 0.0
         self.v_table = speed_profile(self.helix.s_table, self.helix.curvature_table(), spec.orbit.cruise_speed,
                                      spec.orbit.max_acceleration)
-        self._v_list = self.v_table.tolist()
-        self._s_list = self.helix.s_table.tolist()
         self.scan = None      # ScanPlanner once attach_coverage is called (aim: scan)
         self.slew = None
         if spec.camera.aim == "scan":
@@ -159,11 +152,7 @@ class MissionGuidance:
 
     def speed(self, s: float) -> tuple[float, float]:
         """(v(s) [m/s], dv/ds [1/s]) of the speed profile (linear between table nodes)."""
-        i = int(self.helix.s_table.searchsorted(s, side="right")) - 1
-        i = 0 if i < 0 else min(i, len(self._s_list) - 2)
-        s0, s1, v0, v1 = self._s_list[i], self._s_list[i + 1], self._v_list[i], self._v_list[i + 1]
-        slope = (v1 - v0) / (s1 - s0)
-        return v0 + slope * (min(max(s, s0), s1) - s0), slope
+        return _kernel.speed(float(s), self.helix.s_table, self.v_table)
 
     @property
     def length(self) -> float:
@@ -184,18 +173,11 @@ class MissionGuidance:
             p_c_W: (3,) achieved CoM position [m].
             dt: control step [s].
         """
-        spec = self.spec
-        T = spec.startup.ramp_time
-        ramp, dramp = smoothstep(t / T) if T > 0 else (1.0, 0.0)
-        point = self.helix.at(self.s_d)
-        lag = float((point.p_W - p_c_W) @ point.t_W)
-        factor = min(max(1.0 - max(lag, 0.0) / spec.lookahead, 0.0), 1.0)
-        v, dv_ds = self.speed(self.s_d)
-        done = self.s_d >= self.length
-        gain = ramp * factor
-        s_dot = 0.0 if done else v * gain
-        s_ddot = 0.0 if done else dv_ds * v * gain * gain + (v * dramp / T * factor if T > 0 else 0.0)
-        ref = self.reference_at(t, self.s_d, s_dot, s_ddot, point)
+        h = self.helix
+        s_dot, s_ddot = _kernel.progress(float(t), np.asarray(p_c_W, dtype=float), self.s_d,
+                                         self.spec.startup.ramp_time, self.spec.lookahead, h.length, h.s_table,
+                                         h.u_table, h.du_ds, h._R_scaled, h.revolutions, self.v_table)
+        ref = self.reference_at(t, self.s_d, s_dot, s_ddot)
         if self.slew is not None:
             ref = self._scan_step(ref, s_dot, dt)
         self.s_d = min(self.s_d + s_dot * dt, self.length)
@@ -239,28 +221,25 @@ class MissionGuidance:
 
     def reference_at(self, t: float, s: float, s_dot: float, s_ddot: float, point=None) -> Reference:
         """The reference at arc length ``s`` [m] moving at ``s_dot`` [m/s], ``s_ddot`` [m/s^2]
-        (pure: does not advance the progress law; ``point`` is ``helix.at(s)`` if already known)."""
-        point = point or self.helix.at(s)
-        i = self.bus_field.segment(s)  # both fields share the helix's arc-length table
-        R_bd, w_b = self.bus_field.at(s, i)
-        R_ed, w_e = self.cam_field.at(s, i)
-        omega_ed_W = R_ed @ (w_e * s_dot)
-        z_ed = R_ed[:, 2]
-        p_ed = point.p_W + self.r_cam * z_ed
-        nu = np.concatenate([self.r_cam * cross3(omega_ed_W, z_ed), omega_ed_W])
+        (pure: does not advance the progress law; compiled: :func:`breve.guidance._kernel.reference`;
+        ``point`` is accepted for compatibility and not needed)."""
+        h, bf, cf = self.helix, self.bus_field, self.cam_field
+        i, p_cd, v_cd, a_cd, R_bd, omega_bd, R_ed, omega_ed, p_ed, nu = _kernel.reference(
+            float(s), float(s_dot), float(s_ddot), self.r_cam, h.s_table, h.u_table, h.du_ds, h._R_scaled,
+            h.revolutions, h.length, bf.R, bf.w, cf.R, cf.w, bf.ds)
         return Reference(
             t=t,
             s=s,
             s_dot=s_dot,
             progress=s / self.length,
             complete=s >= self.length,
-            p_cd_W=point.p_W,
-            v_cd_W=s_dot * point.t_W,
-            a_cd_W=s_ddot * point.t_W + s_dot * s_dot * point.p_ss_W,
+            p_cd_W=p_cd,
+            v_cd_W=v_cd,
+            a_cd_W=a_cd,
             R_W_bd=R_bd,
-            omega_bd_D=w_b * s_dot,
+            omega_bd_D=omega_bd,
             R_W_ed=R_ed,
-            omega_ed_W=omega_ed_W,
+            omega_ed_W=omega_ed,
             p_ed_W=p_ed,
             nu_e_plus_des=nu,
             aim_W=self.aim_table_W[i],  # nearest sample at or below s
