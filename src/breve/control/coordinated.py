@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from breve.control.laws import angle_between_deg, attitude_error, com_force, conditioning_ramp
+from breve.control import _kernel
 from breve.dynamics import Circumcentroidal
 from breve.integrators import ReducedDynamics
 
@@ -113,6 +113,8 @@ class CoordinatedController:
         self._v_des_prev: np.ndarray | None = None
         self._integral = np.zeros(3)  # integrated camera position error [m s]
         self._gains_cache: tuple[float, tuple[np.ndarray, np.ndarray]] = (float("nan"), (None, None))
+        self._mode = _kernel.MODES[spec.mode]
+        self._no_prev = np.zeros(9 + n_null)  # stands in for the previous v_des before the first step
 
     def gains(self, gamma: float) -> tuple[np.ndarray, np.ndarray]:
         """(K (nb,), D (nb,)) diagonal gains after the conditioning ramp ``gamma`` and the mode.
@@ -123,13 +125,8 @@ class CoordinatedController:
         """
         if gamma == self._gains_cache[0]:  # the ramp sits at 1 most of a mission
             return self._gains_cache[1]
-        k_bus = gamma if self.spec.base.derate.gain else 1.0
-        K = np.concatenate([k_bus * self.K_b, gamma * self.K_e, np.zeros(self.n_null)])
-        D = np.concatenate([k_bus * self.D_b, gamma * self.D_e, np.zeros(self.n_null)])
-        if self.spec.mode == "base":
-            K[3:] = 0.0
-        elif self.spec.mode == "com":
-            K[:] = 0.0
+        K, D = _kernel.gains(float(gamma), self.K_b, self.D_b, self.K_e, self.D_e, self.n_null,
+                             self.spec.base.derate.gain, self._mode)
         K.flags.writeable = False
         D.flags.writeable = False
         self._gains_cache = (gamma, (K, D))
@@ -139,9 +136,7 @@ class CoordinatedController:
     def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
         """D_breve (nb, nb): diagonal, with the camera's rotational block given in camera axes
         (``R D R^T``; the angular part of nu_e+ is world-aligned)."""
-        D = np.diag(D_diag)
-        D[6:9, 6:9] = (R_W_cam * D_diag[6:9]) @ R_W_cam.T  # R diag(d) R^T without forming diag(d)
-        return D
+        return _kernel.damping_matrix(np.asarray(D_diag, dtype=float), R_W_cam)
 
     @staticmethod
     def task_jacobian(J_b: np.ndarray, J_e: np.ndarray, R_W_cam: np.ndarray, n_null: int = 0) -> np.ndarray:
@@ -150,14 +145,7 @@ class CoordinatedController:
         At zero attitude error both quaternion Jacobians are ``0.5 I``. The null block (n = 7)
         is the identity; it carries no task stiffness.
         """
-        nb = 9 + n_null
-        J_x = np.zeros((nb, nb))
-        J_x[0:3, 0:3] = J_b
-        J_x[3, 3] = J_x[4, 4] = J_x[5, 5] = 1.0
-        J_x[6:9, 6:9] = J_e @ R_W_cam.T
-        for i in range(9, nb):
-            J_x[i, i] = 1.0
-        return J_x
+        return _kernel.task_jacobian(np.asarray(J_b, dtype=float), np.asarray(J_e, dtype=float), R_W_cam, n_null)
 
     def set_posture(self, theta_ref: np.ndarray) -> None:
         """The posture reference (n,) [rad] of a redundant arm's null-space pull."""
@@ -185,70 +173,34 @@ class CoordinatedController:
         p_c = dyn.com if p_c is None else p_c
         v_c = dyn.v_c if v_c is None else v_c
         spec = self.spec
-        mode = spec.mode
-        R_WB = dyn.oMbus.rotation
-        R_We = dyn.oMcam.rotation
-
-        f_c, f_sat = com_force(
-            dyn.mass, p_c, v_c, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
-            spec.com.K, spec.com.D, spec.com.F_max,
-        )
-
-        R_err_b = ref.R_W_bd.T @ R_WB
-        eps_b, _, J_b = attitude_error(R_WB, ref.R_W_bd, R_err_b)
-        eps_e, _, J_e = attitude_error(R_We, ref.R_W_ed)
-        omega_des_B = R_err_b.T @ ref.omega_bd_D
-        x_pos = (dyn.oMcam.translation - p_c) - self.r_cam * ref.R_W_ed[:, 2]
-        if self.n_null:
-            theta_ref = dyn.q[7:] if self.posture_ref is None else self.posture_ref
-            x_N = dyn.Z.T @ (dyn.q[7:] - theta_ref)
-            x = np.concatenate([eps_b, x_pos, eps_e, x_N])
-        else:
-            x = np.concatenate([eps_b, x_pos, eps_e])
-        nb = x.size
-
-        gamma = conditioning_ramp(dyn.s_min_G, spec.conditioning.low, spec.conditioning.high, spec.conditioning.floor)
-        K, Dd = self.gains(gamma)
-        v_des = np.concatenate([omega_des_B, ref.nu_e_plus_des, np.zeros(self.n_null)])
-        if mode == "base":
-            v_des[3:] = 0.0
-        elif mode == "com":
-            v_des[:] = 0.0
-
-        a_des = np.zeros(nb) if self._v_des_prev is None else (v_des - self._v_des_prev) / dt
+        c, integ = spec.conditioning, spec.ee.integral
+        q_arm = dyn.q[7:]
+        theta_ref = q_arm if self.posture_ref is None else self.posture_ref
+        prev = self._v_des_prev
+        has_prev = prev is not None
+        (f_c, f_sat, D, f_explicit, v_des, S, F_breve, x, e, gamma, K, Dd, z_b, z_e,
+         self._integral) = _kernel.law(
+            dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
+            dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c,
+            dyn.v_breve, q_arm, dyn.Z, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W, ref.R_W_bd, ref.omega_bd_D,
+            ref.R_W_ed, ref.nu_e_plus_des, spec.com.K, spec.com.D, spec.com.F_max, c.low, c.high, c.floor,
+            self.K_b, self.D_b, self.K_e, self.D_e, spec.base.derate.gain, self._mode, integ.enabled,
+            integ.K_i, integ.limit, self.r_cam, self.n_null, self.posture_on, self.K_N, self.D_N, theta_ref,
+            self.with_stiffness, dt, prev if has_prev else self._no_prev, has_prev, self._integral)
         self._v_des_prev = v_des
-
-        J_x = self.task_jacobian(J_b, J_e, R_We, self.n_null)
-        D = self.damping_matrix(Dd, R_We)
-
         v = dyn.v_breve
-        e = v - v_des
-        stiffness = J_x.T @ (K * x)
-        integ = spec.ee.integral
-        if integ.enabled and mode == "coordinated":
-            # Camera position integral with anti-windup: the integrated error is clamped per axis.
-            self._integral = np.clip(self._integral + dt * x_pos, -integ.limit, integ.limit)
-            stiffness[3:6] += gamma * integ.K_i * self._integral
-        FF = dyn.M_breve @ a_des
-        coupling = -dyn.C_c @ dyn.v_c
-        f_explicit = -dyn.C_breve @ e - stiffness + coupling + FF
-        F_breve = FF + dyn.C_breve @ v_des - D @ e - stiffness
-        if self.posture_on:  # eq. (3): through the inertia's null columns, invisible to the task
-            posture = dyn.M_breve[:, 9:] @ (-self.K_N * x[9:] - self.D_N * v[9:])
-            f_explicit = f_explicit + posture
-            F_breve = F_breve + posture
-        S = J_x.T @ (K[:, None] * J_x) if self.with_stiffness else None
         return ControlOutput(
             f_c_W=f_c,
             f_c_saturated=f_sat,
-            reduced=ReducedDynamics(M=dyn.M_breve, D=D, f_explicit=f_explicit, v=v, v_des=v_des, S=S),
+            reduced=ReducedDynamics(M=dyn.M_breve, D=D, f_explicit=f_explicit, v=v, v_des=v_des,
+                                    S=S if self.with_stiffness else None),
             F_breve=F_breve,
             x_tilde=x,
             e=e,
             gamma=gamma,
             K_diag=K,
             D_diag=Dd,
-            z_b_err_deg=angle_between_deg(R_WB[:, 2], ref.R_W_bd[:, 2]),
-            z_e_err_deg=angle_between_deg(R_We[:, 2], ref.R_W_ed[:, 2]),
+            z_b_err_deg=z_b,
+            z_e_err_deg=z_e,
         )
 

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigh
 
+from breve.control import _kernel
 from breve.control.coordinated import ControlOutput, CoordinatedController
 from breve.integrators import Integrator, get_integrator
 
@@ -142,6 +143,8 @@ class DigitalController:
                                          n_null=robot.n_arm - 6)
         self.thrust_limit = spec.base.thrust_limit
         self.wheel_limit = spec.base.torque_limit
+        self._thrust_limit = 0.0 if self.thrust_limit is None else float(self.thrust_limit)
+        self._wheel_limit = 0.0 if self.wheel_limit is None else float(self.wheel_limit)
         self.joint_limit = np.asarray(robot.effort_limit, dtype=float)
         self.speed_limit = np.asarray(robot.velocity_limit, dtype=float)
         self.delay = spec.delay
@@ -169,33 +172,12 @@ class DigitalController:
         return Decision(ctrl, command, held, v_next, f_c)
 
     def command(self, dyn, ctrl: ControlOutput, v_breve_next: np.ndarray, f_c_W: np.ndarray) -> ActuatorCommand:
-        """Eqs. (1)-(2) and the actuator limits."""
+        """Eqs. (1)-(2) and the actuator limits (compiled: :func:`breve.control._kernel.command`)."""
         red = ctrl.reduced
-        F = red.M @ (v_breve_next - red.v) / self.dt + dyn.C_hat[3:] @ dyn.y
-        demand = dyn.Gamma.T @ np.concatenate([f_c_W, F])
-        tau = demand.copy()
-        thrust_sat = _clip_block(tau, 0, self.thrust_limit)
-        wheel_sat = _clip_block(tau, 3, self.wheel_limit)
-        arm = tau[6:]
-        theta_dot = dyn.v[6:]
-        speed_lim = (np.abs(theta_dot) >= self.speed_limit) & (arm * theta_dot > 0.0)
-        if speed_lim.any():  # the drive withholds torque that would drive it past its rated speed
-            arm[speed_lim] = 0.0
-        joint_sat = np.abs(arm) > self.joint_limit
-        if joint_sat.any():
-            np.clip(arm, -self.joint_limit, self.joint_limit, out=arm)
-        return ActuatorCommand(tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim)
-
-
-def _clip_block(tau: np.ndarray, start: int, limit: float | None) -> np.ndarray:
-    """Clip ``tau[start:start+3]`` in place to ``[-limit, limit]``; the saturated axes."""
-    block = tau[start:start + 3]
-    if limit is None:
-        return np.zeros(3, dtype=bool)
-    sat = np.abs(block) > limit
-    if sat.any():
-        np.clip(block, -limit, limit, out=block)
-    return sat
+        return ActuatorCommand(*_kernel.command(
+            red.M, red.v, v_breve_next, self.dt, dyn.C_hat[3:], dyn.y, dyn.Gamma, np.asarray(f_c_W, dtype=float),
+            self._thrust_limit, self.thrust_limit is not None, self._wheel_limit, self.wheel_limit is not None,
+            self.joint_limit, self.speed_limit, dyn.v[6:]))
 
 
 @dataclass(frozen=True)

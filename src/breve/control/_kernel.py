@@ -1,0 +1,251 @@
+"""The control law of one step, compiled (Numba, cached on disk).
+
+The only copy of the building blocks of :mod:`breve.control.laws` (conditioning ramp, quaternion
+error and its rate Jacobian, CoM force, pointing angle) and of the coordinated law's arithmetic,
+eqs. (1)-(3) of :mod:`breve.control.coordinated` (see their docstrings for the mathematics). The
+Python classes keep the spec, the gains and the law's state and call :func:`law`; products go
+through BLAS (``np.dot``) as NumPy's ``@`` computes them, so the numbers are the pure-Python
+implementation's, bit for bit. ``func.py_func`` runs the same source in the interpreter.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: ``controller.mode`` codes.
+MODES = {"coordinated": 0, "base": 1, "com": 2}
+
+
+@njit(cache=True)
+def conditioning_ramp(s_min: float, low: float, high: float, floor: float) -> float:
+    """Gain scale gamma(s_min): ``floor`` at and below ``low``, 1 at and above ``high``, linear between."""
+    if s_min <= low:
+        return floor
+    if s_min >= high:
+        return 1.0
+    return floor + (1.0 - floor) * (s_min - low) / (high - low)
+
+
+@njit(cache=True)
+def quaternion_error(R_err: np.ndarray) -> tuple[np.ndarray, float]:
+    """Unit quaternion (epsilon (3,), eta) of a rotation matrix, with eta >= 0 (shortest way)."""
+    tr = R_err[0, 0] + R_err[1, 1] + R_err[2, 2]
+    eps = np.zeros(3)
+    if tr > 0.0:
+        w = 0.5 * math.sqrt(1.0 + tr)
+        d = 4.0 * w
+        eps[0] = (R_err[2, 1] - R_err[1, 2]) / d
+        eps[1] = (R_err[0, 2] - R_err[2, 0]) / d
+        eps[2] = (R_err[1, 0] - R_err[0, 1]) / d
+        return eps, w
+    # Near a half turn: take the largest diagonal term for a stable extraction.
+    i = 0
+    if R_err[1, 1] > R_err[0, 0]:
+        i = 1
+    if R_err[2, 2] > R_err[i, i]:
+        i = 2
+    j, k = (i + 1) % 3, (i + 2) % 3
+    r = math.sqrt(max(1.0 + R_err[i, i] - R_err[j, j] - R_err[k, k], 0.0))
+    eps[i] = 0.5 * r
+    s = 0.5 / r
+    w = (R_err[k, j] - R_err[j, k]) * s
+    eps[j] = (R_err[j, i] + R_err[i, j]) * s
+    eps[k] = (R_err[k, i] + R_err[i, k]) * s
+    if w < 0.0:
+        return -eps, -w
+    return eps, w
+
+
+@njit(cache=True)
+def attitude_error(R_err: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """(eps (3,), eta, J (3, 3)) of ``R_err = R_desired^T R_actual``: the quaternion-error vector
+    and its rate Jacobian ``J = 0.5 (eta I + [eps]x)`` (rate in the actual body frame)."""
+    eps, eta = quaternion_error(R_err)
+    h, x, y, z = 0.5 * eta, 0.5 * eps[0], 0.5 * eps[1], 0.5 * eps[2]
+    J = np.empty((3, 3))
+    J[0, 0], J[0, 1], J[0, 2] = h, -z, y
+    J[1, 0], J[1, 1], J[1, 2] = z, h, -x
+    J[2, 0], J[2, 1], J[2, 2] = -y, x, h
+    return eps, eta, J
+
+
+@njit(cache=True)
+def angle_between_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle between two unit vectors [deg]: ``2 atan2(|a - b|, |a + b|)``, accurate near 0 and
+    near 180 deg, where ``acos(a . b)`` loses half the digits."""
+    d, s = a - b, a + b
+    return math.degrees(2.0 * math.atan2(math.sqrt(np.dot(d, d)), math.sqrt(np.dot(s, s))))
+
+
+@njit(cache=True)
+def com_force(mass, p_c, v_c, p_cd, v_cd, a_cd, K, D, F_max) -> tuple[np.ndarray, bool]:
+    """CoM law ``f_c = m a_cd - K (p_c - p_cd) - D (v_c - v_cd)``, norm-saturated at ``F_max``;
+    returns (f_c_W (3,) [N], saturated)."""
+    f = mass * a_cd - K * (p_c - p_cd) - D * (v_c - v_cd)
+    n = math.sqrt(np.dot(f, f))
+    if n > F_max:
+        return f * (F_max / n), True
+    return f, False
+
+
+@njit(cache=True)
+def gains(gamma: float, K_b, D_b, K_e, D_e, n_null: int, derate_bus: bool, mode: int):
+    """(K (nb,), D (nb,)) diagonal gains after the conditioning ramp and the mode (see
+    :meth:`breve.control.coordinated.CoordinatedController.gains`)."""
+    k_bus = gamma if derate_bus else 1.0
+    nb = 9 + n_null
+    K = np.zeros(nb)
+    D = np.zeros(nb)
+    K[:3] = k_bus * K_b
+    D[:3] = k_bus * D_b
+    K[3:9] = gamma * K_e
+    D[3:9] = gamma * D_e
+    if mode == 1:
+        K[3:] = 0.0
+    elif mode == 2:
+        K[:] = 0.0
+    return K, D
+
+
+@njit(cache=True)
+def task_jacobian(J_b: np.ndarray, J_e: np.ndarray, R_W_cam: np.ndarray, n_null: int) -> np.ndarray:
+    """J_x (nb, nb) of eq. (1): ``blkdiag(J_b, I3, J_e R_e^T, I_null)``."""
+    nb = 9 + n_null
+    J_x = np.zeros((nb, nb))
+    J_x[0:3, 0:3] = J_b
+    J_x[3, 3] = J_x[4, 4] = J_x[5, 5] = 1.0
+    J_x[6:9, 6:9] = np.dot(J_e, R_W_cam.T)
+    for i in range(9, nb):
+        J_x[i, i] = 1.0
+    return J_x
+
+
+@njit(cache=True)
+def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
+    """D_breve (nb, nb): diagonal, with the camera's rotational block in camera axes (``R D R^T``)."""
+    D = np.diag(D_diag)
+    Rd = R_W_cam * D_diag[6:9]  # R diag(d) without forming diag(d)
+    D[6:9, 6:9] = np.dot(Rd, R_W_cam.T)
+    return D
+
+
+@njit(cache=True)
+def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
+        p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
+        com_K, com_D, F_max, c_low, c_high, c_floor, K_b, D_b, K_e, D_e, derate_bus, mode,
+        integ_on, K_i, integ_limit, r_cam, n_null, posture_on, K_N, D_N, theta_ref, with_stiffness,
+        dt, v_des_prev, has_prev, integral):
+    """One decision of the coordinated law (eqs. (1)-(3) of :mod:`breve.control.coordinated`).
+
+    ``p_c``, ``v_c`` are the CoM position and velocity as navigation reports them, ``v_c_true``
+    the true one (``dyn.v_c``); ``theta_ref`` (n,) is the posture reference (the arm angles
+    themselves when none is set).
+
+    Returns:
+        ``(f_c, f_sat, D, f_explicit, v_des, S, F_breve, x, e, gamma, K, Dd, z_b_deg, z_e_deg,
+        integral)``: the CoM force and its saturation flag, the damping matrix, the explicit
+        forces, the desired velocity, the linearised stiffness (empty unless ``with_stiffness``),
+        the commanded reduced wrench, task and velocity errors, the ramp and the gains used, the
+        pointing errors [deg] and the updated camera position integral.
+    """
+    nb = 9 + n_null
+    f_c, f_sat = com_force(mass, p_c, v_c, p_cd, v_cd, a_cd, com_K, com_D, F_max)
+    R_err_b = np.dot(R_bd.T, R_WB)
+    eps_b, _, J_b = attitude_error(R_err_b)
+    eps_e, _, J_e = attitude_error(np.dot(R_ed.T, R_We))
+    omega_des_B = np.dot(R_err_b.T, omega_bd_D)
+    x_pos = (p_cam - p_c) - r_cam * R_ed[:, 2]
+    x = np.zeros(nb)
+    x[0:3] = eps_b
+    x[3:6] = x_pos
+    x[6:9] = eps_e
+    if n_null > 0:
+        x[9:] = np.dot(Z.T, q_arm - theta_ref)
+    gamma = conditioning_ramp(s_min_G, c_low, c_high, c_floor)
+    K, Dd = gains(gamma, K_b, D_b, K_e, D_e, n_null, derate_bus, mode)
+    v_des = np.zeros(nb)
+    v_des[0:3] = omega_des_B
+    v_des[3:9] = nu_des
+    if mode == 1:
+        v_des[3:] = 0.0
+    elif mode == 2:
+        v_des[:] = 0.0
+    a_des = (v_des - v_des_prev) / dt if has_prev else np.zeros(nb)
+    J_x = task_jacobian(J_b, J_e, R_We, n_null)
+    D = damping_matrix(Dd, R_We)
+    e = v - v_des
+    stiffness = np.dot(J_x.T, K * x)
+    if integ_on and mode == 0:
+        # Camera position integral with anti-windup: the integrated error is clamped per axis.
+        integral = np.minimum(np.maximum(integral + dt * x_pos, -integ_limit), integ_limit)
+        stiffness[3:6] += gamma * K_i * integral
+    FF = np.dot(M_breve, a_des)
+    coupling = -np.dot(C_c, v_c_true)  # the plant's own CoM coupling, at the true CoM velocity
+    f_explicit = -np.dot(C_breve, e) - stiffness + coupling + FF
+    F_breve = FF + np.dot(C_breve, v_des) - np.dot(D, e) - stiffness
+    if posture_on and n_null > 0:
+        # eq. (3): through the inertia's null columns, invisible to the task
+        a_N = -K_N * x[9:] - D_N * v[9:]
+        posture = np.dot(M_breve[:, 9:].copy(), a_N)
+        f_explicit = f_explicit + posture
+        F_breve = F_breve + posture
+    if with_stiffness:
+        S = np.dot(J_x.T, K.reshape(-1, 1) * J_x)
+    else:
+        S = np.empty((0, 0))
+    z_b = angle_between_deg(R_WB[:, 2].copy(), R_bd[:, 2].copy())
+    z_e = angle_between_deg(R_We[:, 2].copy(), R_ed[:, 2].copy())
+    return f_c, f_sat, D, f_explicit, v_des, S, F_breve, x, e, gamma, K, Dd, z_b, z_e, integral
+
+
+@njit(cache=True)
+def _clip_block(tau: np.ndarray, start: int, limit: float, limited: bool) -> np.ndarray:
+    """Clip ``tau[start:start+3]`` in place to ``[-limit, limit]``; the saturated axes."""
+    sat = np.zeros(3, dtype=np.bool_)
+    if limited:
+        for k in range(3):
+            a = tau[start + k]
+            if abs(a) > limit:
+                sat[k] = True
+                tau[start + k] = min(max(a, -limit), limit)
+    return sat
+
+
+@njit(cache=True)
+def command(M, v, v_next, dt, C_hat_rows, y, Gamma, f_c, thrust_limit, thrust_limited, wheel_limit,
+            wheel_limited, joint_limit, speed_limit, theta_dot):
+    """The actuator command of a decision (:meth:`breve.control.digital.DigitalController.command`).
+
+    ``F = M (v_next - v) / dt + C_hat[3:] y`` is the reduced wrench under which the nominal model
+    moves as the damping law says; ``tau = Gamma^T [f_c; F]`` (eq. (5) of the dynamics), then the
+    thruster and wheel limits per bus axis, the joint drives' rated speed (no torque that would
+    drive a joint past it) and their torque limits.
+
+    Returns:
+        (tau, demand, F, thrust_sat (3,), wheel_sat (3,), joint_sat (n,), speed_limited (n,)).
+    """
+    F = np.dot(M, v_next - v) / dt + np.dot(C_hat_rows, y)
+    nb = F.shape[0]
+    wrench = np.empty(nb + 3)
+    wrench[:3] = f_c
+    wrench[3:] = F
+    demand = np.dot(Gamma.T, wrench)
+    tau = demand.copy()
+    thrust_sat = _clip_block(tau, 0, thrust_limit, thrust_limited)
+    wheel_sat = _clip_block(tau, 3, wheel_limit, wheel_limited)
+    n = tau.shape[0] - 6
+    speed_lim = np.zeros(n, dtype=np.bool_)
+    joint_sat = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        a = tau[6 + i]
+        if abs(theta_dot[i]) >= speed_limit[i] and a * theta_dot[i] > 0.0:
+            speed_lim[i] = True  # the drive withholds torque that would drive it past its rated speed
+            a = 0.0
+        if abs(a) > joint_limit[i]:
+            joint_sat[i] = True
+            a = min(max(a, -joint_limit[i]), joint_limit[i])
+        tau[6 + i] = a
+    return tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim
