@@ -16,12 +16,16 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# After an install the compiled kernels are built once (about 30 s) and cached on disk, so that
+# no mission, test or Dask worker pays for it by surprise (see breve.kernels).
 $(RUN_STAMP): pyproject.toml | $(VENV)/bin/python
 	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m breve.kernels
 	@touch $(RUN_STAMP)
 
 $(TEST_STAMP): pyproject.toml | $(VENV)/bin/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m breve.kernels
 	@touch $(TEST_STAMP) $(RUN_STAMP)
 
 demo: $(RUN_STAMP)

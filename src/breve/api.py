@@ -15,6 +15,7 @@ import numpy as np
 from breve.control.digital import dt_mu_max_note
 from breve.errors import RunInterrupted, SpecError
 from breve.inspection import load_target
+from breve.kernels import announce_if_cold
 from breve.metrics import Scorecard, compute_scorecard
 from breve.model import load_robot
 from breve.runlog import RunWriter, provenance
@@ -128,6 +129,7 @@ def run(
     if spec.robot.initial_arm is not None and len(spec.robot.initial_arm) != robot.n_arm:
         raise SpecError(f"needs {robot.n_arm} joint angles, got {len(spec.robot.initial_arm)}", key="robot.initial_arm")
     target = load_target(spec.target)
+    announce_if_cold()  # the compiled kernels' first use after an install says so (stderr)
     setup = prepare(spec, robot, target)  # unknown integrator, unreachable camera pose, ...
     integrator = setup.integrator
 

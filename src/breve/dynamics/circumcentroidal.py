@@ -234,9 +234,9 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
         C=C,
         M_hat=M_hat,
         C_hat=C_hat,
-        M_breve=M_hat[3:, 3:],
-        C_breve=C_hat[3:, 3:],
-        C_c=C_hat[3:, :3],
+        M_breve=np.ascontiguousarray(M_hat[3:, 3:]),  # contiguous for the compiled law's BLAS calls
+        C_breve=np.ascontiguousarray(C_hat[3:, 3:]),
+        C_c=np.ascontiguousarray(C_hat[3:, :3]),
         J_com=J_com,
         J_e=Gamma[6:12, 6:].copy(),
         A_e=Gamma[6:12, 3:6].copy(),

@@ -1,0 +1,87 @@
+"""breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
+
+The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
+``breve.control._kernel``, with LAPACK through :mod:`breve._lapack_jit`) and cached on disk
+beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
+writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
+compiles them (about 30 s here); afterwards they load in a fraction of a second, in every
+process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
+install (``python -m breve.kernels``), and ``breve run`` says so when it has to compile.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+
+def _dispatchers() -> list:
+    from breve import _lapack_jit
+    from breve.control import _kernel as control
+    from breve.dynamics import _kernel as dynamics
+    from breve.guidance import _kernel as guidance
+
+    out = []
+    for module in (_lapack_jit, dynamics, guidance, control):
+        for name in sorted(vars(module)):
+            obj = getattr(module, name)
+            if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
+                out.append(obj)
+    return out
+
+
+def cold_kernels() -> list[str]:
+    """Names of the kernels whose on-disk cache is missing or older than their source (those the
+    next use will compile). Empty when the cache cannot be inspected."""
+    cold = []
+    for d in _dispatchers():
+        try:
+            index = Path(d._cache._cache_file._index_path)  # Numba's cache index of the function
+            source = Path(d.py_func.__code__.co_filename)
+            if not index.exists() or index.stat().st_mtime < source.stat().st_mtime:
+                cold.append(f"{d.py_func.__module__}.{d.py_func.__name__}")
+        except (AttributeError, OSError):  # another Numba layout: say nothing rather than guess
+            return []
+    return cold
+
+
+def warm_up(report: Callable[[str], None] | None = None) -> float:
+    """Compile (or load) every kernel the mission step uses, for the 6- and 7-DoF reference
+    robots, by flying one control period of each; returns the wall time [s]."""
+    from breve.control.digital import DigitalController
+    from breve.dynamics import circumcentroidal
+    from breve.guidance import MissionGuidance
+    from breve.inspection import load_target
+    from breve.model import load_robot
+    from breve.spec import load_spec
+
+    start = time.perf_counter()
+    spec = load_spec({"target": {"mesh": "sphere"}, "inspection": {"enabled": False}})
+    guidance = MissionGuidance(load_target(spec.target), spec.guidance, samples=201)
+    ref = guidance.update(0.0, guidance.start().p_cd_W, spec.controller.dt)
+    for name in ("ur3_box", "ur3_7_box"):
+        robot = load_robot(name)
+        q = robot.q_nominal.copy()
+        dyn = circumcentroidal(robot, q, np.zeros(robot.nv), None, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
+        DigitalController(spec.controller, robot, spec.guidance.camera.standoff).decide(dyn, ref, dyn.com, dyn.v_c)
+    wall = time.perf_counter() - start
+    if report is not None:
+        report(f"breve: kernels ready in {wall:.1f} s")
+    return wall
+
+
+def announce_if_cold(stream=None) -> None:
+    """Print one line to ``stream`` (stderr) when the next step will compile the kernels."""
+    cold = cold_kernels()
+    if cold:
+        print(f"breve: compiling {len(cold)} kernels (first use after an install or an edit; "
+              "about 30 s, cached afterwards)", file=stream or sys.stderr, flush=True)
+
+
+if __name__ == "__main__":
+    announce_if_cold(sys.stdout)
+    warm_up(print)

@@ -1,0 +1,101 @@
+"""The compiled kernels: the interpreted fallback (``py_func``, the same source) gives the same
+numbers, LAPACK from compiled code is scipy's to the bit, and a cold cache is detected.
+
+The physics the kernels compute is checked against independent references elsewhere (finite
+differences, ABA, MuJoCo: test_circumcentroidal.py, test_control.py, test_guidance.py); here the
+compiled and the interpreted runs of one source must agree.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import SPECS, random_states
+from scipy.linalg import lapack
+
+from breve import _lapack_jit
+from breve.control import _kernel as control_kernel
+from breve.control.digital import DigitalController
+from breve.dynamics import circumcentroidal
+from breve.guidance import MissionGuidance
+from breve.guidance import _kernel as guidance_kernel
+from breve.inspection import load_target
+from breve.kernels import cold_kernels, warm_up
+from breve.model import load_robot
+from breve.spec import load_spec
+
+
+def test_lapack_from_compiled_code_is_scipys_to_the_bit():
+    rng = np.random.default_rng(50)
+    for _ in range(50):
+        A = rng.standard_normal((12, 12))
+        np.testing.assert_array_equal(_lapack_jit.singular_values(A)[0], lapack.dgesdd(A, compute_uv=0)[1])
+        lu, piv, _ = lapack.dgetrf(A)
+        np.testing.assert_array_equal(_lapack_jit.inverse(A)[0], lapack.dgetri(lu, piv)[0])
+        B = A[:6, :7].copy()
+        U, s, Vt, _ = lapack.dgesdd(B, full_matrices=1)
+        got = _lapack_jit.svd(B)
+        for a, b in zip(got[:3], (U, s, Vt)):
+            np.testing.assert_array_equal(a, b)
+        assert _lapack_jit.det_sign(A) == np.sign(np.linalg.det(A))
+
+
+@pytest.fixture(scope="module")
+def mission_parts():
+    spec = load_spec(SPECS / "inspection.yaml")
+    guidance = MissionGuidance(load_target(spec.target), spec.guidance)
+    return spec, guidance
+
+
+def test_guidance_kernels_interpreted_agree(mission_parts):
+    """The reference and the progress law, compiled vs interpreted, at 200 arc lengths."""
+    _, g = mission_parts
+    h, bf, cf = g.helix, g.bus_field, g.cam_field
+    rng = np.random.default_rng(51)
+    for s in rng.uniform(0.0, h.length, 200):
+        args = (s, 0.02, 1e-4, g.r_cam, h.s_table, h.u_table, h.du_ds, h._R_scaled, h.revolutions, h.length,
+                bf.R, bf.w, cf.R, cf.w, bf.ds)
+        for a, b in zip(guidance_kernel.reference(*args), guidance_kernel.reference.py_func(*args)):
+            np.testing.assert_array_equal(a, b)
+        p_c = h.at(s).p_W + rng.normal(0.0, 0.01, 3)
+        args = (30.0, p_c, s, 20.0, 0.5, h.length, h.s_table, h.u_table, h.du_ds, h._R_scaled, h.revolutions,
+                g.v_table)
+        assert guidance_kernel.progress(*args) == guidance_kernel.progress.py_func(*args)
+
+
+@pytest.mark.parametrize("name", ["ur3_box", "ur3_7_box"])
+def test_control_kernels_interpreted_agree(mission_parts, name):
+    """The law and the actuator command, compiled vs interpreted, at 20 random states: equal to
+    1e-12 relative (the interpreted NumPy and the compiled BLAS calls measured bit-equal)."""
+    spec, g = mission_parts
+    robot = load_robot(name)
+    ctrl = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
+    ref = g.start()
+    for q, v in random_states(robot, seed=52, n=20, s_min_J_floor=0.03):
+        dyn = circumcentroidal(robot, q, 0.1 * v)
+        out = ctrl.law.compute(dyn, ref, spec.controller.dt)
+        v_next = ctrl.damping.step(out.reduced, spec.controller.dt)
+        args = (out.reduced.M, out.reduced.v, v_next, spec.controller.dt, dyn.C_hat[3:], dyn.y, dyn.Gamma,
+                out.f_c_W, 10.0, True, 0.05, True, ctrl.joint_limit, ctrl.speed_limit, dyn.v[6:])
+        for a, b in zip(control_kernel.command(*args), control_kernel.command.py_func(*args)):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(b).max()))
+        for fn in (control_kernel.quaternion_error, control_kernel.attitude_error):
+            for a, b in zip(fn(dyn.oMcam.rotation), fn.py_func(dyn.oMcam.rotation)):
+                np.testing.assert_array_equal(a, b)
+
+
+def test_warm_cache_is_warm_and_a_fresh_cache_dir_is_cold(tmp_path):
+    """After warm_up every kernel's cache index is on disk; a process pointed at an empty cache
+    folder (NUMBA_CACHE_DIR) sees every one of them cold, and says so before compiling."""
+    warm_up()
+    assert cold_kernels() == []
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    code = "from breve.kernels import cold_kernels, announce_if_cold; import sys; print(len(cold_kernels())); announce_if_cold(sys.stdout)"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120, check=True)
+    n_cold, message = out.stdout.splitlines()[:2]
+    assert int(n_cold) >= 20  # measured 30: every compiled function of the step
+    assert message.startswith("breve: compiling") and "cached afterwards" in message
