@@ -59,6 +59,18 @@ DIVERGING = ["controller.damping=explicit", "controller.ee.gains.D_rot=5.0",
              "controller.base.torque_limit=null", "logging.segment_steps=50"]
 
 
+def diverging_run(run_dir: Path):
+    """The reference mission under ``DIVERGING`` (20 s at most) written to ``run_dir``; its
+    RunResult, status ``diverged`` (the stability warning it raises is expected)."""
+    import breve
+    from breve.sim.loop import StabilityWarning
+
+    with pytest.warns(StabilityWarning):
+        res = breve.run(SPECS / "inspection.yaml", out=run_dir, overrides=short(20) + DIVERGING)
+    assert res.status == "diverged"
+    return res
+
+
 @pytest.fixture(scope="session")
 def runs(tmp_path_factory):
     """The shipped specs on both plants, shortened, run once per test session (about 40 s).

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import DIVERGING, SPECS, short
+from conftest import SPECS, diverging_run, short
 from tolerance import SCALE, within
 
 import breve
@@ -101,10 +101,7 @@ def test_same_spec_and_seed_give_identical_logs_in_two_processes(tmp_path):
 
 def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
     """R8: huge explicit damping with no wheel limit diverges; nothing non-finite is published."""
-    overrides = short(20) + DIVERGING
-    with pytest.warns(StabilityWarning):
-        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "boom", overrides=overrides)
-    assert res.status == "diverged"
+    res = diverging_run(tmp_path / "boom")
     reader = open_run(tmp_path / "boom")
     assert reader.status == "diverged"
     err = reader.manifest["error"]

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import DIVERGING, SPECS, short
+from conftest import SPECS, diverging_run, short
 
 import breve
 from breve.cli import main
@@ -149,10 +149,7 @@ def test_incomplete_run_loads(run_dir, tmp_path):
 
 
 def test_diverged_run_loads(tmp_path):
-    overrides = short(20) + DIVERGING
-    with pytest.warns(UserWarning):
-        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "boom", overrides=overrides)
-    assert res.status == "diverged"
+    res = diverging_run(tmp_path / "boom")
     replay = load_replay(tmp_path / "boom")
     assert replay.status == "diverged" and replay.n_steps == res.outcome.n_steps
     assert replay.frames[-1] == replay.n_steps - 1   # the last published step, where it stopped
