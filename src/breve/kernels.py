@@ -14,7 +14,6 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
@@ -35,17 +34,18 @@ def _dispatchers() -> list:
 
 
 def cold_kernels() -> list[str]:
-    """Names of the kernels whose on-disk cache is missing or older than their source (those the
-    next use will compile). Empty when the cache cannot be inspected."""
+    """Names of the kernels with no valid entry in their on-disk cache (those the next use will
+    compile). Empty when the cache cannot be inspected."""
     cold = []
     for d in _dispatchers():
         try:
-            index = Path(d._cache._cache_file._index_path)  # Numba's cache index of the function
-            source = Path(d.py_func.__code__.co_filename)
-            if not index.exists() or index.stat().st_mtime < source.stat().st_mtime:
-                cold.append(f"{d.py_func.__module__}.{d.py_func.__name__}")
+            # Numba's own index of the function's cached compilations: empty when it is missing or
+            # stale for this source (Numba checks the source's stamp when it loads it).
+            entries = d._cache._cache_file._load_index()
         except (AttributeError, OSError):  # another Numba layout: say nothing rather than guess
             return []
+        if not entries:
+            cold.append(f"{d.py_func.__module__}.{d.py_func.__name__}")
     return cold
 
 
