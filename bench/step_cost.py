@@ -5,8 +5,8 @@
 Reports medians [us] of: the whole control step (dynamics pass, guidance, the digital
 controller with its damping law and actuator commands, the stability number, the spec's plant:
 everything but logging and coverage), each part alone on the same states, the bare Pinocchio
-calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate), their
-ratio, and whole-mission steps per second with logging on (``breve.run`` on the reference
+calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate; and the
+multibody plant's own ABA / integrate / exp6 calls, ``plant_floor``), their ratios, and whole-mission steps per second with logging on (``breve.run`` on the reference
 mission, shortened). ``bench/plant_cost.py`` compares the plants alone.
 """
 
@@ -55,6 +55,18 @@ def _states(spec, robot, target, n):
     return guidance, ctrl, plant, states
 
 
+def _plant_pinocchio_calls(model, data, q, v, tau, substeps: int) -> None:
+    """The Pinocchio calls of the multibody plant's period (Lie-group RK4 per substep: 4 ABA,
+    4 integrate, 3 exp6 + Jlog6), without the NumPy arithmetic around them: the plant's floor."""
+    for _ in range(substeps):
+        for _ in range(3):
+            pin.aba(model, data, q, v, tau)
+            pin.integrate(model, q, v)
+            pin.Jlog6(pin.exp6(v[:6]))
+        pin.aba(model, data, q, v, tau)
+        pin.integrate(model, q, v)
+
+
 def _median_us(samples_ns) -> float:
     return statistics.median(samples_ns) / 1e3
 
@@ -68,7 +80,11 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
     states = states[200:]  # past the startup transient
     model, data = robot.model, robot.create_data()
     cam = robot.camera_frame_id
-    parts = {k: [] for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor")}
+    parts = {k: [] for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor",
+                             "plant_floor")}
+    plant_data = model.createData()
+    tau = np.zeros(model.nv)
+    substeps = getattr(plant, "h", None) and int(round(dt / plant.h)) or 1
     clock = time.perf_counter_ns
     for q, v, dyn, ref, out in states:
         t0 = clock()
@@ -92,6 +108,9 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
         pinocchio_calls(model, data, q, v, cam)
         pin.integrate(model, q, v * dt)
         parts["floor"].append(clock() - t6)
+        t7 = clock()
+        _plant_pinocchio_calls(model, plant_data, q, v, tau, substeps)
+        parts["plant_floor"].append(clock() - t7)
     med = {k: round(_median_us(v), 1) for k, v in parts.items()}
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -103,6 +122,9 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
     return {
         "median_us": med,
         "ratio_step_to_floor": round(med["step"] / med["floor"], 2),
+        # The multibody plant's own Pinocchio calls belong to the step's floor too.
+        "ratio_step_to_floor_with_plant": round(med["step"] / (med["floor"] + med["plant_floor"]), 2),
+        "ratio_plant_to_its_floor": round(med["plant"] / med["plant_floor"], 2),
         "mission": mission,
         "samples": len(states),
         "plant": f"{spec.plant.model} {plant.backend} {plant.integrator_name}".strip(),
@@ -119,9 +141,11 @@ def main() -> None:
     result = run(args.steps)
     med = result["median_us"]
     print(f"one control step on the {result['plant']} plant (median over {result['samples']} mission states):")
-    for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor"):
+    for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor", "plant_floor"):
         print(f"  {k:<11} {med[k]:8.1f} us")
-    print(f"  ratio step / Pinocchio floor: {result['ratio_step_to_floor']:.2f}")
+    print(f"  ratio step / Pinocchio floor: {result['ratio_step_to_floor']:.2f} (floor with the plant's own "
+          f"calls: {result['ratio_step_to_floor_with_plant']:.2f}; plant / its calls: "
+          f"{result['ratio_plant_to_its_floor']:.2f})")
     m = result["mission"]
     print(f"mission with logging: {m['steps']} steps in {m['wall_s']} s = {m['steps_per_s']} steps/s "
           f"({m['us_per_step_with_logging']} us/step)")

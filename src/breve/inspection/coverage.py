@@ -37,6 +37,7 @@ class CoverageMap:
         self._counts = np.zeros(len(self._areas), dtype=np.int64)
         self.n_marks = 0
         self.last_rays_counted = 0
+        self._fractions: tuple[float, float] | None = None  # (once, twice), until the next marking
 
     def mark(self, camera, R_W_cam: np.ndarray, p_W: np.ndarray) -> int:
         """Cast ``camera`` from the pose ``(R_W_cam (3, 3), p_W (3,) [m])``; count what it sees.
@@ -54,6 +55,7 @@ class CoverageMap:
         seen[tri[tri >= 0]] = True  # once per marking, however many rays hit the triangle
         new = int(np.count_nonzero(seen & (self._counts == 0)))
         self._counts[seen] += 1
+        self._fractions = None
         self.n_marks += 1
         self.last_rays_counted = int(np.count_nonzero(tri >= 0))
         return new
@@ -65,15 +67,23 @@ class CoverageMap:
         view.setflags(write=False)
         return view
 
+    def _area_fractions(self) -> tuple[float, float]:
+        # Read every step but changed only by a marking (every inspection.mark_every steps): the
+        # sums over the triangles are redone once per marking, not per read.
+        if self._fractions is None:
+            self._fractions = (float(self._areas[self._counts >= 1].sum() / self._total),
+                               float(self._areas[self._counts >= 2].sum() / self._total))
+        return self._fractions
+
     @property
     def coverage(self) -> float:
         """Area seen at least once / total area, eq. (1), in [0, 1]."""
-        return float(self._areas[self._counts >= 1].sum() / self._total)
+        return self._area_fractions()[0]
 
     @property
     def coverage_twice(self) -> float:
         """Area seen in at least two markings / total area, in [0, 1]."""
-        return float(self._areas[self._counts >= 2].sum() / self._total)
+        return self._area_fractions()[1]
 
     @property
     def seen_area(self) -> float:
@@ -88,5 +98,6 @@ class CoverageMap:
     def reset(self) -> None:
         """Forget every marking."""
         self._counts[:] = 0
+        self._fractions = None
         self.n_marks = 0
         self.last_rays_counted = 0
