@@ -133,6 +133,25 @@ def test_stability_map_plain_log_ticks_and_the_run_on_top(legacy):
     assert f"this run ({legacy.n_steps} steps)" in legend and "sampled configurations (300)" in legend
 
 
+def test_stability_map_says_past_two_is_stable_under_implicit_damping(legacy):
+    """The legacy run (explicit damping) shades its states past dt mu = 2 as past the limit; the
+    same trace under an implicit law is shaded as stable there (it loses damping, not stability),
+    and the run says which law it flew."""
+    import dataclasses
+
+    from breve.diagnostics.stability_map import from_run, stability_map_plot
+
+    run = from_run(legacy, 0.03)
+    assert run.damping == "explicit" and run.explicit
+    implicit = dataclasses.replace(run, damping="implicit")
+    labels = {}
+    for name, samples in (("explicit", run), ("implicit", implicit)):
+        ax = stability_map_plot([samples]).axes[1]
+        labels[name] = [c.get_label() for c in ax.collections]
+    assert labels["explicit"] == ["past the explicit limit"]
+    assert labels["implicit"] == ["past 2: stable (implicit), damping lost"]
+
+
 def test_report_stability_figure_log_axis_only_when_wide_with_plain_ticks(legacy, tmp_path):
     from breve.diagnostics.figures import stability_plot
 

@@ -418,6 +418,9 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
                f"{100 * summ['frac_above_2']:.1f}% of states past the explicit limit"
         if "first_crossing_t" in summ:
             line += f", first crossing at t = {summ['first_crossing_t']:.2f} s"
+        if not s.explicit:
+            line += (f" (the run's {s.damping} damping is stable at any dt mu: past 2 it flies less than "
+                     "the specified damping, it does not ripple)")
         typer.echo(line)
     typer.echo(f"figure: {fig}")
     return EXIT_OK

@@ -35,6 +35,7 @@ class StabilitySamples:
         mu_max: (n,) fastest damping rate [1/s].
         dt: the step judged [s].
         t: (n,) time [s] for a run, None for sampled configurations.
+        damping: the run's ``controller.damping`` (None for sampled configurations).
     """
 
     source: str
@@ -42,6 +43,12 @@ class StabilitySamples:
     mu_max: np.ndarray
     dt: float
     t: np.ndarray | None = None
+    damping: str | None = None
+
+    @property
+    def explicit(self) -> bool:
+        """True when the run's damping law is explicit (for which dt mu = 2 is its stability limit)."""
+        return self.damping is None or self.damping.startswith("explicit")
 
     @property
     def dt_mu_max(self) -> np.ndarray:
@@ -98,8 +105,9 @@ def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> Stab
 
 def from_run(reader, dt: float) -> StabilitySamples:
     """The logged ``dt_mu_max`` of a run, as rates."""
+    damping = (reader.spec.get("controller") or {}).get("damping")
     return StabilitySamples("run", np.asarray(reader.signal("s_min_G")), np.asarray(reader.signal("dt_mu_max")) / dt,
-                            dt, t=np.asarray(reader.signal("t")))
+                            dt, t=np.asarray(reader.signal("t")), damping=damping)
 
 
 #: Drawing order of the map: the sampled configurations under the limit line, the run on top.
@@ -149,13 +157,17 @@ def stability_map_plot(samples: list[StabilitySamples]):
         ax2 = axes[1]
         ax2.plot(run.t, run.dt_mu_max, lw=0.8, color="tab:orange", label="this run")
         ax2.axhline(2.0, color="crimson", lw=1.2, label="explicit limit dt mu = 2")
-        ax2.fill_between(run.t, 2.0, run.dt_mu_max, where=run.dt_mu_max > 2.0, color="crimson", alpha=0.2,
-                         label="past the explicit limit")
+        if run.explicit:
+            ax2.fill_between(run.t, 2.0, run.dt_mu_max, where=run.dt_mu_max > 2.0, color="crimson", alpha=0.2,
+                             label="past the explicit limit")
+        else:  # stable there: the number says how much of the specified damping the law gives up
+            ax2.fill_between(run.t, 2.0, run.dt_mu_max, where=run.dt_mu_max > 2.0, color="0.6", alpha=0.25,
+                             label=f"past 2: stable ({run.damping}), damping lost")
         ax2.set_xlabel("t [s]")
         ax2.set_ylabel("dt * mu_max [-]")
         ax2.set_title("along the mission")
         ax2.grid(True, alpha=0.3)
-        ax2.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.16), ncol=3, frameon=False)
+        ax2.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.16), ncol=2, frameon=False)
     return fig
 
 
