@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from breve.sim.plants import _kernel
+
 
 @dataclass(frozen=True, slots=True)
 class MultibodyStep:
@@ -179,29 +181,23 @@ class PinocchioPlant:
     def _tangent_rate(xi: np.ndarray, w: np.ndarray) -> np.ndarray:
         """``xi_dot`` for ``q = q0 (+) xi`` moving at velocity ``w``: ``Jexp6(xi)^-1`` on the
         free flyer, identity on the arm."""
-        out = w.copy()
-        out[:6] = pin.Jlog6(pin.exp6(xi[:6])) @ w[:6]
-        return out
+        return _kernel.tangent_rate(pin.Jlog6(pin.exp6(xi[:6])), w)
 
     def _rk4(self, q0, v0, tau, h):
-        model, acc = self.model, self.acceleration
+        model, acc, rate, stage = self.model, self.acceleration, self._tangent_rate, _kernel.stage
         a1 = acc(q0, v0, tau)
         k1 = v0
-        xi = 0.5 * h * k1
-        v2 = v0 + 0.5 * h * a1
+        xi, v2 = stage(k1, v0, a1, h, 0.5)
         a2 = acc(pin.integrate(model, q0, xi), v2, tau)
-        k2 = self._tangent_rate(xi, v2)
-        xi = 0.5 * h * k2
-        v3 = v0 + 0.5 * h * a2
+        k2 = rate(xi, v2)
+        xi, v3 = stage(k2, v0, a2, h, 0.5)
         a3 = acc(pin.integrate(model, q0, xi), v3, tau)
-        k3 = self._tangent_rate(xi, v3)
-        xi = h * k3
-        v4 = v0 + h * a3
+        k3 = rate(xi, v3)
+        xi, v4 = stage(k3, v0, a3, h, 1.0)
         a4 = acc(pin.integrate(model, q0, xi), v4, tau)
-        k4 = self._tangent_rate(xi, v4)
-        q = pin.integrate(model, q0, (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4))
-        v = v0 + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
-        return q, v
+        k4 = rate(xi, v4)
+        dq, v = _kernel.combine(k1, k2, k3, k4, a1, a2, a3, a4, v0, h)
+        return pin.integrate(model, q0, dq), v
 
     # -- hardware limits --------------------------------------------------------------------
 

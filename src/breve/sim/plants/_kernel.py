@@ -1,0 +1,37 @@
+"""The vector arithmetic of the multibody plant's Runge-Kutta-Munthe-Kaas step, compiled.
+
+The Pinocchio calls of a stage (ABA, integrate, exp6, Jlog6) stay in Python; what lies between
+them (a stage's tangent point and velocity, the free flyer's tangent rate, the final weighted
+sums) is done here in one call each instead of a few NumPy operations each (see
+:mod:`breve.sim.plants.multibody` for the scheme). The operations are NumPy's, in its order and
+through BLAS for the product, so the step is the one the pure-Python code took, to the bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def stage(k: np.ndarray, v0: np.ndarray, a: np.ndarray, h: float, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """(xi, v) of the next stage: ``xi = c h k`` (tangent point) and ``v = v0 + c h a``."""
+    ch = c * h
+    return ch * k, v0 + ch * a
+
+
+@njit(cache=True)
+def tangent_rate(J6: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``xi_dot`` for ``q = q0 (+) xi`` moving at ``w``: ``J6 w[:6]`` on the free flyer (``J6`` =
+    ``Jlog6(exp6(xi[:6]))``), ``w`` itself on the arm."""
+    out = w.copy()
+    out[:6] = np.dot(J6, w[:6].copy())
+    return out
+
+
+@njit(cache=True)
+def combine(k1, k2, k3, k4, a1, a2, a3, a4, v0, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The step's tangent displacement ``h/6 (k1 + 2 (k2 + k3) + k4)`` and new velocity
+    ``v0 + h/6 (a1 + 2 (a2 + a3) + a4)``."""
+    w = h / 6.0
+    return w * (k1 + 2.0 * (k2 + k3) + k4), v0 + w * (a1 + 2.0 * (a2 + a3) + a4)
