@@ -43,6 +43,7 @@ from breve.inspection.keepout import KeepOut
 from breve.integrators import stability_number
 from breve.sim.initial import initial_state
 from breve.sim.plants import make_plant
+from breve.sim.plants._kernel import within
 from breve.sim.resources import ResourceTracker
 from breve.sim.uncertainty import Uncertainty
 
@@ -72,8 +73,10 @@ class Divergence:
 
 def check_divergence(step: int, **fields: np.ndarray) -> None:
     """Raise :class:`DivergenceError` (carrying a :class:`Divergence`) if any value is bad."""
-    flat = np.concatenate([np.ravel(v) for v in fields.values()])
-    if np.isfinite(flat).all() and np.abs(flat).max() <= ABSURD:  # the fast, common path
+    for value in fields.values():  # the fast, common path: every field finite and bounded
+        if not within(np.asarray(value, dtype=float), ABSURD):
+            break
+    else:
         return
     for name, value in fields.items():
         a = np.asarray(value, dtype=float).ravel()

@@ -35,3 +35,22 @@ def combine(k1, k2, k3, k4, a1, a2, a3, a4, v0, h: float) -> tuple[np.ndarray, n
     ``v0 + h/6 (a1 + 2 (a2 + a3) + a4)``."""
     w = h / 6.0
     return w * (k1 + 2.0 * (k2 + k3) + k4), v0 + w * (a1 + 2.0 * (a2 + a3) + a4)
+
+
+@njit(cache=True)
+def joint_gap(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Largest distance [rad] of a joint past its range, ``max(max(theta - upper), max(lower -
+    theta))`` (<= 0: every joint inside; NaN propagates as in NumPy's ``max``)."""
+    a = np.max(theta - upper)
+    b = np.max(lower - theta)
+    return b if b > a else a  # Python's max(a, b), which keeps a NaN ``a``
+
+
+@njit(cache=True)
+def within(a: np.ndarray, bound: float) -> bool:
+    """True when every entry of ``a`` is finite and at most ``bound`` in magnitude (a NaN or an
+    infinity fails the comparison)."""
+    for x in a.flat:
+        if not abs(x) <= bound:
+            return False
+    return True

@@ -120,8 +120,7 @@ class PinocchioPlant:
 
     def _gap(self, q: np.ndarray) -> float:
         """Largest distance [rad] of a joint past its range (<= 0: every joint inside)."""
-        theta = q[7:]
-        return max((theta - self._upper).max(), (self._lower - theta).max())
+        return _kernel.joint_gap(q[7:], self._lower, self._upper)
 
     def _step_to_stops(self, q0, v0, tau, h, depth: int = 0):
         """One plant step in which a joint reaches its stop: locate the contact time by the
