@@ -6,8 +6,10 @@ Reports medians [us] of: the whole control step (dynamics pass, guidance, the di
 controller with its damping law and actuator commands, the stability number, the spec's plant:
 everything but logging and coverage), each part alone on the same states, the bare Pinocchio
 calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate; and the
-multibody plant's own ABA / integrate / exp6 calls, ``plant_floor``), their ratios, and whole-mission steps per second with logging on (``breve.run`` on the reference
-mission, shortened). ``bench/plant_cost.py`` compares the plants alone.
+multibody plant's own ABA / integrate / exp6 calls, ``plant_floor``), their ratios, and the
+whole mission's steps per second with logging, coverage and keep-out on (``breve.run`` on the
+reference mission, shortened) with its ratios to the same floors. ``bench/plant_cost.py``
+compares the plants alone.
 """
 
 from __future__ import annotations
@@ -125,6 +127,10 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
         # The multibody plant's own Pinocchio calls belong to the step's floor too.
         "ratio_step_to_floor_with_plant": round(med["step"] / (med["floor"] + med["plant_floor"]), 2),
         "ratio_plant_to_its_floor": round(med["plant"] / med["plant_floor"], 2),
+        # The whole mission step (logging, coverage, keep-out on) against the same floors.
+        "ratio_mission_to_floor": round(mission["us_per_step_with_logging"] / med["floor"], 1),
+        "ratio_mission_to_floor_with_plant": round(mission["us_per_step_with_logging"]
+                                                   / (med["floor"] + med["plant_floor"]), 1),
         "mission": mission,
         "samples": len(states),
         "plant": f"{spec.plant.model} {plant.backend} {plant.integrator_name}".strip(),
@@ -148,7 +154,8 @@ def main() -> None:
           f"{result['ratio_plant_to_its_floor']:.2f})")
     m = result["mission"]
     print(f"mission with logging: {m['steps']} steps in {m['wall_s']} s = {m['steps_per_s']} steps/s "
-          f"({m['us_per_step_with_logging']} us/step)")
+          f"({m['us_per_step_with_logging']} us/step; {result['ratio_mission_to_floor']}x the floor, "
+          f"{result['ratio_mission_to_floor_with_plant']}x with the plant's calls)")
     write_result(result, args.out)
 
 
