@@ -52,7 +52,8 @@ def mission_parts():
 
 
 def test_guidance_kernels_interpreted_agree(mission_parts):
-    """The reference and the progress law, compiled vs interpreted, at 200 arc lengths."""
+    """The reference and the guidance step (progress law and reference), compiled vs
+    interpreted, at 200 arc lengths."""
     _, g = mission_parts
     h, bf, cf = g.helix, g.bus_field, g.cam_field
     rng = np.random.default_rng(51)
@@ -62,9 +63,12 @@ def test_guidance_kernels_interpreted_agree(mission_parts):
         for a, b in zip(guidance_kernel.reference(*args), guidance_kernel.reference.py_func(*args)):
             np.testing.assert_array_equal(a, b)
         p_c = h.at(s).p_W + rng.normal(0.0, 0.01, 3)
-        args = (30.0, p_c, s, 20.0, 0.5, h.length, h.s_table, h.u_table, h.du_ds, h._R_scaled, h.revolutions,
-                g.v_table)
-        assert guidance_kernel.progress(*args) == guidance_kernel.progress.py_func(*args)
+        args = (30.0, p_c, s, 20.0, 0.5, g.r_cam, h.s_table, h.u_table, h.du_ds, h._R_scaled, h.revolutions,
+                h.length, g.v_table, bf.R, bf.w, cf.R, cf.w, bf.ds)
+        (sd, sdd, ref), (sd_i, sdd_i, ref_i) = guidance_kernel.update(*args), guidance_kernel.update.py_func(*args)
+        assert (sd, sdd) == (sd_i, sdd_i)
+        for a, b in zip(ref, ref_i):
+            np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("name", ["ur3_box", "ur3_7_box"])

@@ -129,16 +129,8 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def reference(s: float, s_dot: float, s_ddot: float, r_cam: float, s_tab, u_tab, du_tab, R_scaled,
-              revolutions: float, length: float, bus_R, bus_w, cam_R, cam_w, ds_tab):
-    """The reference at arc length ``s`` moving at ``s_dot``, ``s_ddot`` (see
-    :meth:`breve.guidance.mission.MissionGuidance.reference_at`).
-
-    Returns:
-        ``(i, p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, omega_ed_W, p_ed, nu)``: the table
-        segment and the (3,) / (3, 3) / (6,) terms of :class:`~breve.guidance.mission.Reference`.
-    """
-    p, t, p_ss = helix_point(s, s_tab, u_tab, du_tab, R_scaled, revolutions, length)
+def _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w, cam_R, cam_w, ds_tab):
+    """The reference at arc length ``s`` whose helix point ``(p, t, p_ss)`` is known."""
     i = segment(s_tab, s)  # both fields share the helix's arc-length table
     R_bd, w_b = field_at(s, i, s_tab, bus_R, bus_w, ds_tab)
     R_ed, w_e = field_at(s, i, s_tab, cam_R, cam_w, ds_tab)
@@ -152,6 +144,20 @@ def reference(s: float, s_dot: float, s_ddot: float, r_cam: float, s_tab, u_tab,
 
 
 @njit(cache=True)
+def reference(s: float, s_dot: float, s_ddot: float, r_cam: float, s_tab, u_tab, du_tab, R_scaled,
+              revolutions: float, length: float, bus_R, bus_w, cam_R, cam_w, ds_tab):
+    """The reference at arc length ``s`` moving at ``s_dot``, ``s_ddot`` (see
+    :meth:`breve.guidance.mission.MissionGuidance.reference_at`).
+
+    Returns:
+        ``(i, p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, omega_ed_W, p_ed, nu)``: the table
+        segment and the (3,) / (3, 3) / (6,) terms of :class:`~breve.guidance.mission.Reference`.
+    """
+    p, t, p_ss = helix_point(s, s_tab, u_tab, du_tab, R_scaled, revolutions, length)
+    return _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w, cam_R, cam_w, ds_tab)
+
+
+@njit(cache=True)
 def smoothstep(x: float) -> tuple[float, float]:
     """(3 x^2 - 2 x^3, its derivative) with x clamped to [0, 1]."""
     if x <= 0.0:
@@ -162,11 +168,9 @@ def smoothstep(x: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def progress(t: float, p_c_W: np.ndarray, s_d: float, ramp_time: float, lookahead: float, length: float,
-             s_tab, u_tab, du_tab, R_scaled, revolutions: float, v_tab) -> tuple[float, float]:
-    """(s_dot, s_ddot) of the progress law (eq. (1) of :mod:`breve.guidance.mission`) at ``s_d``."""
+def _progress_at_point(t, p_c_W, s_d, p, tW, ramp_time, lookahead, length, s_tab, v_tab):
+    """(s_dot, s_ddot) of the progress law at ``s_d``, whose helix point and tangent are known."""
     ramp, dramp = smoothstep(t / ramp_time) if ramp_time > 0 else (1.0, 0.0)
-    p, tW, _ = helix_point(s_d, s_tab, u_tab, du_tab, R_scaled, revolutions, length)
     lag = np.dot(p - p_c_W, tW)
     factor = min(max(1.0 - max(lag, 0.0) / lookahead, 0.0), 1.0)
     v, dv_ds = speed(s_d, s_tab, v_tab)
@@ -175,3 +179,15 @@ def progress(t: float, p_c_W: np.ndarray, s_d: float, ramp_time: float, lookahea
     gain = ramp * factor
     s_ddot = dv_ds * v * gain * gain + (v * dramp / ramp_time * factor if ramp_time > 0 else 0.0)
     return v * gain, s_ddot
+
+
+@njit(cache=True)
+def update(t: float, p_c_W: np.ndarray, s_d: float, ramp_time: float, lookahead: float, r_cam: float,
+           s_tab, u_tab, du_tab, R_scaled, revolutions: float, length: float, v_tab, bus_R, bus_w, cam_R,
+           cam_w, ds_tab):
+    """One step of the guidance: the progress law at ``s_d`` and the reference there, from one
+    helix evaluation. Returns ``(s_dot, s_ddot, reference)`` (``reference`` as :func:`reference`)."""
+    p, tW, p_ss = helix_point(s_d, s_tab, u_tab, du_tab, R_scaled, revolutions, length)
+    s_dot, s_ddot = _progress_at_point(t, p_c_W, s_d, p, tW, ramp_time, lookahead, length, s_tab, v_tab)
+    ref = _reference_at_point(s_d, s_dot, s_ddot, r_cam, p, tW, p_ss, s_tab, bus_R, bus_w, cam_R, cam_w, ds_tab)
+    return s_dot, s_ddot, ref

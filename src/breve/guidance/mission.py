@@ -173,11 +173,12 @@ class MissionGuidance:
             p_c_W: (3,) achieved CoM position [m].
             dt: control step [s].
         """
-        h = self.helix
-        s_dot, s_ddot = _kernel.progress(float(t), np.asarray(p_c_W, dtype=float), self.s_d,
-                                         self.spec.startup.ramp_time, self.spec.lookahead, h.length, h.s_table,
-                                         h.u_table, h.du_ds, h._R_scaled, h.revolutions, self.v_table)
-        ref = self.reference_at(t, self.s_d, s_dot, s_ddot)
+        h, bf, cf = self.helix, self.bus_field, self.cam_field
+        s_dot, s_ddot, terms = _kernel.update(
+            float(t), np.asarray(p_c_W, dtype=float), self.s_d, self.spec.startup.ramp_time, self.spec.lookahead,
+            self.r_cam, h.s_table, h.u_table, h.du_ds, h._R_scaled, h.revolutions, h.length, self.v_table,
+            bf.R, bf.w, cf.R, cf.w, bf.ds)
+        ref = self._reference(t, self.s_d, s_dot, terms)
         if self.slew is not None:
             ref = self._scan_step(ref, s_dot, dt)
         self.s_d = min(self.s_d + s_dot * dt, self.length)
@@ -219,14 +220,17 @@ class MissionGuidance:
         return dataclasses.replace(ref, R_W_ed=R_ed, omega_ed_W=omega_ed_W, p_ed_W=ref.p_cd_W + self.r_cam * z_ed,
                                    nu_e_plus_des=nu, aim_W=ref.aim_W if aim_W is None else aim_W)
 
-    def reference_at(self, t: float, s: float, s_dot: float, s_ddot: float, point=None) -> Reference:
+    def reference_at(self, t: float, s: float, s_dot: float, s_ddot: float) -> Reference:
         """The reference at arc length ``s`` [m] moving at ``s_dot`` [m/s], ``s_ddot`` [m/s^2]
-        (pure: does not advance the progress law; compiled: :func:`breve.guidance._kernel.reference`;
-        ``point`` is accepted for compatibility and not needed)."""
+        (pure: does not advance the progress law; compiled: :func:`breve.guidance._kernel.reference`)."""
         h, bf, cf = self.helix, self.bus_field, self.cam_field
-        i, p_cd, v_cd, a_cd, R_bd, omega_bd, R_ed, omega_ed, p_ed, nu = _kernel.reference(
-            float(s), float(s_dot), float(s_ddot), self.r_cam, h.s_table, h.u_table, h.du_ds, h._R_scaled,
-            h.revolutions, h.length, bf.R, bf.w, cf.R, cf.w, bf.ds)
+        terms = _kernel.reference(float(s), float(s_dot), float(s_ddot), self.r_cam, h.s_table, h.u_table, h.du_ds,
+                                  h._R_scaled, h.revolutions, h.length, bf.R, bf.w, cf.R, cf.w, bf.ds)
+        return self._reference(t, s, s_dot, terms)
+
+    def _reference(self, t: float, s: float, s_dot: float, terms: tuple) -> Reference:
+        """A :class:`Reference` from the kernel's terms (see :func:`breve.guidance._kernel.reference`)."""
+        i, p_cd, v_cd, a_cd, R_bd, omega_bd, R_ed, omega_ed, p_ed, nu = terms
         return Reference(
             t=t,
             s=s,
