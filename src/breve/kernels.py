@@ -1,7 +1,8 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.control._kernel``, ``breve.sim.plants._kernel``, with LAPACK through :mod:`breve._lapack_jit`) and cached on disk
+``breve.control._kernel``, ``breve.sim.plants._kernel``, ``breve.sim._guard``, with LAPACK through
+:mod:`breve._lapack_jit`) and cached on disk
 beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
 compiles them (about 30 s here); afterwards they load in a fraction of a second, in every
@@ -23,10 +24,11 @@ def _dispatchers() -> list:
     from breve.control import _kernel as control
     from breve.dynamics import _kernel as dynamics
     from breve.guidance import _kernel as guidance
+    from breve.sim import _guard as guard
     from breve.sim.plants import _kernel as plant
 
     out = []
-    for module in (_lapack_jit, dynamics, guidance, control, plant):
+    for module in (_lapack_jit, dynamics, guidance, control, plant, guard):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -58,6 +60,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
     from breve.guidance import MissionGuidance
     from breve.inspection import load_target
     from breve.model import load_robot
+    from breve.sim.loop import check_divergence
     from breve.sim.plants.multibody import PinocchioPlant
     from breve.spec import load_spec
 
@@ -72,6 +75,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         DigitalController(spec.controller, robot, spec.guidance.camera.standoff).decide(dyn, ref, dyn.com, dyn.v_c)
         dt = spec.controller.dt
         PinocchioPlant(robot, dt / 2).run(q, np.zeros(robot.nv), np.zeros(robot.nv), dt)
+    check_divergence(0, q=q, v=np.zeros(3))
     wall = time.perf_counter() - start
     if report is not None:
         report(f"breve: kernels ready in {wall:.1f} s")

@@ -42,8 +42,8 @@ from breve.inspection import CoverageMap, PinholeCamera
 from breve.inspection.keepout import KeepOut
 from breve.integrators import stability_number
 from breve.sim.initial import initial_state
+from breve.sim._guard import within
 from breve.sim.plants import make_plant
-from breve.sim.plants._kernel import within
 from breve.sim.resources import ResourceTracker
 from breve.sim.uncertainty import Uncertainty
 

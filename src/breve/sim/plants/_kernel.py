@@ -2,8 +2,9 @@
 
 The Pinocchio calls of a stage (ABA, integrate, exp6, Jlog6) stay in Python; what lies between
 them (a stage's tangent point and velocity, the free flyer's tangent rate, the final weighted
-sums) is done here in one call each instead of a few NumPy operations each (see
-:mod:`breve.sim.plants.multibody` for the scheme). The operations are NumPy's, in its order and
+sums) is done here in one call each instead of a few NumPy operations each, and so is the
+joint-stop gap checked after every plant step (see :mod:`breve.sim.plants.multibody` for the
+scheme). The operations are NumPy's, in its order and
 through BLAS for the product, so the step is the one the pure-Python code took, to the bit.
 """
 
@@ -45,12 +46,3 @@ def joint_gap(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
     b = np.max(lower - theta)
     return b if b > a else a  # Python's max(a, b), which keeps a NaN ``a``
 
-
-@njit(cache=True)
-def within(a: np.ndarray, bound: float) -> bool:
-    """True when every entry of ``a`` is finite and at most ``bound`` in magnitude (a NaN or an
-    infinity fails the comparison)."""
-    for x in a.flat:
-        if not abs(x) <= bound:
-            return False
-    return True

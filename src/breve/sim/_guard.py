@@ -1,0 +1,20 @@
+"""The mission loop's divergence guard's common path, compiled (Numba, cached on disk).
+
+:func:`breve.sim.loop.check_divergence` asks :func:`within` of every guarded field each step; only
+when one fails does it look, in Python, for the field, index and value to report.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def within(a: np.ndarray, bound: float) -> bool:
+    """True when every entry of ``a`` is finite and at most ``bound`` in magnitude (a NaN or an
+    infinity fails the comparison)."""
+    for x in a.flat:
+        if not abs(x) <= bound:
+            return False
+    return True
