@@ -154,12 +154,14 @@ def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
     from breve.runlog import RunLogError
 
     rng = np.random.default_rng(7)
-    # 900 s of mission is ~12 s of wall time here: every kill lands mid-run.
+    # 900 s of mission is ~12 s of wall time here: every kill lands mid-run. The run directory
+    # opens 2.0-3.8 s after the start (measured: Python, Numba and the kernel cache load, the
+    # robot, the target), so the kills come from 3 s on.
     cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection.yaml"), "--no-progress",
            "--set", "simulation.duration=900", "--set", "simulation.termination=duration",
            "--set", "logging.segment_steps=100"]
     checked = 0
-    for i, delay in enumerate(rng.uniform(1.5, 5.0, size=4)):
+    for i, delay in enumerate(rng.uniform(3.0, 7.0, size=4)):
         out = tmp_path / f"kill{i}"
         proc = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
