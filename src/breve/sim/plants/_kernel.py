@@ -31,6 +31,36 @@ def tangent_rate(J6: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def first_stage(v0: np.ndarray, a: np.ndarray, h: float, K: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 1 (rate ``k1 = v0``: the tangent map is the identity at ``xi = 0``) stored in row 0 of
+    ``K`` and ``A``, and stage 2's point."""
+    K[0] = v0
+    A[0] = a
+    return stage(v0, v0, a, h, 0.5)
+
+
+@njit(cache=True)
+def rate_and_stage(J6: np.ndarray, w: np.ndarray, v0: np.ndarray, a: np.ndarray, h: float, c: float,
+                   K: np.ndarray, A: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """One call between two ABA evaluations: stage ``i``'s tangent rate ``k_i`` (of
+    :func:`tangent_rate`, at velocity ``w``) and the next stage's point (of :func:`stage`);
+    ``k_i`` and the acceleration ``a`` are stored in row ``i`` of ``K`` and ``A`` (3, nv) for
+    :func:`finish`."""
+    k = tangent_rate(J6, w)
+    K[i] = k
+    A[i] = a
+    return stage(k, v0, a, h, c)
+
+
+@njit(cache=True)
+def finish(J6: np.ndarray, w: np.ndarray, a: np.ndarray, K: np.ndarray, A: np.ndarray, v0: np.ndarray,
+           h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The last stage's rate and :func:`combine` of the four stored stages."""
+    k4 = tangent_rate(J6, w)
+    return combine(K[0], K[1], K[2], k4, A[0], A[1], A[2], a, v0, h)
+
+
+@njit(cache=True)
 def combine(k1, k2, k3, k4, a1, a2, a3, a4, v0, h: float) -> tuple[np.ndarray, np.ndarray]:
     """The step's tangent displacement ``h/6 (k1 + 2 (k2 + k3) + k4)`` and new velocity
     ``v0 + h/6 (a1 + 2 (a2 + a3) + a4)``."""

@@ -95,6 +95,7 @@ class PinocchioPlant:
         self._lower, self._upper = lower, upper
         self._on_stop = False
         self.n_aba = 0
+        self._K, self._A = np.empty((3, robot.nv)), np.empty((3, robot.nv))  # RK4 stage storage
 
     def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> MultibodyStep:
         """Move the robot over one control period under ``decision.held.tau``."""
@@ -176,26 +177,19 @@ class PinocchioPlant:
         v_next = v + h * self.acceleration(q, v, tau)
         return pin.integrate(self.model, q, h * v_next), v_next
 
-    @staticmethod
-    def _tangent_rate(xi: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """``xi_dot`` for ``q = q0 (+) xi`` moving at velocity ``w``: ``Jexp6(xi)^-1`` on the
-        free flyer, identity on the arm."""
-        return _kernel.tangent_rate(pin.Jlog6(pin.exp6(xi[:6])), w)
-
     def _rk4(self, q0, v0, tau, h):
-        model, acc, rate, stage = self.model, self.acceleration, self._tangent_rate, _kernel.stage
+        # Between two ABA calls one compiled call does the stage's tangent rate and the next
+        # stage's point (breve.sim.plants._kernel.rate_and_stage), keeping the earlier stages'
+        # rates and accelerations in self._K, self._A for the final combination.
+        model, acc, K, A = self.model, self.acceleration, self._K, self._A
         a1 = acc(q0, v0, tau)
-        k1 = v0
-        xi, v2 = stage(k1, v0, a1, h, 0.5)
+        xi, v2 = _kernel.first_stage(v0, a1, h, K, A)
         a2 = acc(pin.integrate(model, q0, xi), v2, tau)
-        k2 = rate(xi, v2)
-        xi, v3 = stage(k2, v0, a2, h, 0.5)
+        xi, v3 = _kernel.rate_and_stage(pin.Jlog6(pin.exp6(xi[:6])), v2, v0, a2, h, 0.5, K, A, 1)
         a3 = acc(pin.integrate(model, q0, xi), v3, tau)
-        k3 = rate(xi, v3)
-        xi, v4 = stage(k3, v0, a3, h, 1.0)
+        xi, v4 = _kernel.rate_and_stage(pin.Jlog6(pin.exp6(xi[:6])), v3, v0, a3, h, 1.0, K, A, 2)
         a4 = acc(pin.integrate(model, q0, xi), v4, tau)
-        k4 = rate(xi, v4)
-        dq, v = _kernel.combine(k1, k2, k3, k4, a1, a2, a3, a4, v0, h)
+        dq, v = _kernel.finish(pin.Jlog6(pin.exp6(xi[:6])), v4, a4, K, A, v0, h)
         return pin.integrate(model, q0, dq), v
 
     # -- hardware limits --------------------------------------------------------------------
