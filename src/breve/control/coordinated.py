@@ -56,9 +56,9 @@ def _diag3(g) -> np.ndarray:
     return np.asarray(g if isinstance(g, list) else [g, g, g], dtype=float)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ControlOutput:
-    """What one control step decides.
+    """What one control step decides (read-only by convention, like the step's other records).
 
     Attributes:
         f_c_W: (3,) CoM force [N] (after saturation).
@@ -189,18 +189,7 @@ class CoordinatedController:
             self.with_stiffness, dt, prev if has_prev else self._no_prev, has_prev, self._integral)
         self._v_des_prev = v_des
         v = dyn.v_breve
-        return ControlOutput(
-            f_c_W=f_c,
-            f_c_saturated=f_sat,
-            reduced=ReducedDynamics(M=dyn.M_breve, D=D, f_explicit=f_explicit, v=v, v_des=v_des,
-                                    S=S if self.with_stiffness else None),
-            F_breve=F_breve,
-            x_tilde=x,
-            e=e,
-            gamma=gamma,
-            K_diag=K,
-            D_diag=Dd,
-            z_b_err_deg=z_b,
-            z_e_err_deg=z_e,
-        )
+        # The kernel's shapes are right by construction: skip ReducedDynamics' shape checks.
+        reduced = ReducedDynamics.trusted(dyn.M_breve, D, f_explicit, v, v_des, S if self.with_stiffness else None)
+        return ControlOutput(f_c, f_sat, reduced, F_breve, x, e, gamma, K, Dd, z_b, z_e)
 

@@ -59,7 +59,7 @@ def damping_law(controller_spec) -> Integrator:
         raise SpecError(str(exc.args[0]) if exc.args else str(exc), key=key) from None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ActuatorCommand:
     """What the actuators are commanded over one control period (held constant over it).
 
@@ -106,7 +106,7 @@ class ActuatorCommand:
                    np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Decision:
     """One control period: the law's output, the command to hold and the nominal target.
 

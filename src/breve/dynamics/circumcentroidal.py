@@ -68,9 +68,11 @@ from breve.model.loader import RobotModel
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-@dataclass(frozen=True, eq=False, slots=True)
+@dataclass(eq=False, slots=True)
 class Circumcentroidal:
-    """Every kinematic and dynamic term of one state, from one Pinocchio pass.
+    """Every kinematic and dynamic term of one state, from one Pinocchio pass (read-only by
+    convention: not ``frozen``, whose per-field ``object.__setattr__`` made building one of these
+    every control step cost 2-3 us more).
 
     Shapes are for nv = 6 + n; the reduced ("breve") block has nb = nv - 3 rows.
 
@@ -89,11 +91,6 @@ class Circumcentroidal:
         C_breve: (nb, nb) reduced Coriolis matrix.
         C_c: (nb, 3) coupling of the CoM velocity into the reduced dynamics.
         J_com: (3, nv) world-frame CoM Jacobian.
-        J_e: (6, n) circumcentroidal end-effector (camera) Jacobian.
-        A_e: (6, 3) dependence of nu_e+ on omega_B (Gamma[6:12, 3:6]).
-        J_arm: (n, n) the arm block of Gamma, ``J_e`` stacked on the null rows ``Z^T`` (eq. 6);
-            ``J_e`` itself for n = 6.
-        A_arm: (n, 3) Gamma[6:, 3:6] (A_e with zero null rows).
         Z: (n, n - 6) orthonormal null-space basis of J_e (empty for n = 6).
         null_frozen: True when ``Z`` is the caller's held basis (s_min_J below the floor).
         s_min_G: smallest singular value of Gamma.
@@ -120,10 +117,6 @@ class Circumcentroidal:
     C_breve: np.ndarray
     C_c: np.ndarray
     J_com: np.ndarray
-    J_e: np.ndarray
-    A_e: np.ndarray
-    J_arm: np.ndarray
-    A_arm: np.ndarray
     Z: np.ndarray
     null_frozen: bool
     s_min_G: float
@@ -133,6 +126,27 @@ class Circumcentroidal:
     oMcam: pin.SE3
     oMbus: pin.SE3
     singular: bool
+
+    @property
+    def J_e(self) -> np.ndarray:
+        """(6, n) circumcentroidal end-effector (camera) Jacobian (a view of Gamma)."""
+        return self.Gamma[6:12, 6:]
+
+    @property
+    def A_e(self) -> np.ndarray:
+        """(6, 3) dependence of nu_e+ on omega_B, ``Gamma[6:12, 3:6]`` (a view)."""
+        return self.Gamma[6:12, 3:6]
+
+    @property
+    def J_arm(self) -> np.ndarray:
+        """(n, n) the arm block of Gamma, ``J_e`` stacked on the null rows ``Z^T`` (eq. 6);
+        ``J_e`` itself for n = 6 (a view)."""
+        return self.Gamma[6:, 6:]
+
+    @property
+    def A_arm(self) -> np.ndarray:
+        """(n, 3) ``Gamma[6:, 3:6]`` (A_e with zero null rows; a view)."""
+        return self.Gamma[6:, 3:6]
 
     @property
     def v_c(self) -> np.ndarray:
@@ -221,36 +235,14 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
         Gamma_inv = np.linalg.pinv(Gamma)
         M_hat, C_hat = _kernel.transformed(Gamma_inv, Gamma_dot, M, C)
     Z = z.reshape(-1, 1) if n_arm > 6 else np.zeros((6, 0))
-    mass = robot.mass
 
+    # Positional, in field order (cheaper than keywords on the step path).
     return Circumcentroidal(
-        q=q,
-        v=v,
-        Gamma=Gamma,
-        Gamma_dot=Gamma_dot,
-        Gamma_inv=Gamma_inv,
-        y=y,
-        M=M,
-        C=C,
-        M_hat=M_hat,
-        C_hat=C_hat,
-        M_breve=np.ascontiguousarray(M_hat[3:, 3:]),  # contiguous for the compiled law's BLAS calls
-        C_breve=np.ascontiguousarray(C_hat[3:, 3:]),
-        C_c=np.ascontiguousarray(C_hat[3:, :3]),
-        J_com=J_com,
-        J_e=Gamma[6:12, 6:].copy(),
-        A_e=Gamma[6:12, 3:6].copy(),
-        J_arm=Gamma[6:, 6:],
-        A_arm=Gamma[6:, 3:6],
-        Z=Z,
-        null_frozen=frozen,
-        s_min_G=s_min_G,
-        s_min_J=s_min_J,
-        mass=mass,
-        com=com,
-        oMcam=oMcam,
-        oMbus=oMbus,
-        singular=singular,
+        q, v, Gamma, Gamma_dot, Gamma_inv, y, M, C, M_hat, C_hat,
+        np.ascontiguousarray(M_hat[3:, 3:]),  # M_breve, C_breve, C_c: contiguous for the law's BLAS calls
+        np.ascontiguousarray(C_hat[3:, 3:]),
+        np.ascontiguousarray(C_hat[3:, :3]),
+        J_com, Z, frozen, s_min_G, s_min_J, robot.mass, com, oMcam, oMbus, singular,
     )
 
 

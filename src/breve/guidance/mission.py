@@ -54,9 +54,10 @@ from breve.guidance.helix import Helix
 from breve.guidance.scan import AimSlew, ScanPlanner, swing_rate, swing_rotation
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Reference:
-    """Desired state at one control step.
+    """Desired state at one control step (read-only by convention; see
+    :class:`~breve.dynamics.Circumcentroidal` on why the step's records are not ``frozen``).
 
     Attributes:
         t: time [s].
@@ -231,23 +232,11 @@ class MissionGuidance:
     def _reference(self, t: float, s: float, s_dot: float, terms: tuple) -> Reference:
         """A :class:`Reference` from the kernel's terms (see :func:`breve.guidance._kernel.reference`)."""
         i, p_cd, v_cd, a_cd, R_bd, omega_bd, R_ed, omega_ed, p_ed, nu = terms
-        return Reference(
-            t=t,
-            s=s,
-            s_dot=s_dot,
-            progress=s / self.length,
-            complete=s >= self.length,
-            p_cd_W=p_cd,
-            v_cd_W=v_cd,
-            a_cd_W=a_cd,
-            R_W_bd=R_bd,
-            omega_bd_D=omega_bd,
-            R_W_ed=R_ed,
-            omega_ed_W=omega_ed,
-            p_ed_W=p_ed,
-            nu_e_plus_des=nu,
-            aim_W=self.aim_table_W[i],  # nearest sample at or below s
-        )
+        # Positional, in field order: t, s, s_dot, progress, complete, p_cd_W, v_cd_W, a_cd_W,
+        # R_W_bd, omega_bd_D, R_W_ed, omega_ed_W, p_ed_W, nu_e_plus_des, aim_W (the nearest
+        # sample at or below s).
+        return Reference(t, s, s_dot, s / self.length, s >= self.length, p_cd, v_cd, a_cd, R_bd, omega_bd, R_ed,
+                         omega_ed, p_ed, nu, self.aim_table_W[i])
 
 
 #: Floor of the speed profile [m/s]: a profile ending exactly at rest would approach the path's

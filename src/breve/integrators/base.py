@@ -67,6 +67,15 @@ class ReducedDynamics:
     v_des: np.ndarray
     S: np.ndarray | None = None
 
+    @classmethod
+    def trusted(cls, M, D, f_explicit, v, v_des, S=None) -> ReducedDynamics:
+        """The same object without the shape checks, for a caller whose arrays have the right
+        shapes by construction (the controller's compiled law, every control step)."""
+        obj = object.__new__(cls)
+        for name, value in (("M", M), ("D", D), ("f_explicit", f_explicit), ("v", v), ("v_des", v_des), ("S", S)):
+            object.__setattr__(obj, name, value)
+        return obj
+
     def __post_init__(self) -> None:
         if self.v.ndim != 1:
             raise ValueError(f"ReducedDynamics.v has shape {self.v.shape}, expected (nb,)")

@@ -40,7 +40,7 @@ import pinocchio as pin
 from breve.sim.plants import _kernel
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class MultibodyStep:
     """Result of one control period on a multibody plant.
 
