@@ -97,10 +97,25 @@ class _Target:
         self.request.enable_signed_distance = True
         self.result = coal.DistanceResult()
 
-    def distance(self, compute: coal.ComputeDistance, M: pin.SE3) -> float:
+    def distance(self, compute: coal.ComputeDistance, M: pin.SE3, below: float = math.inf) -> float:
+        """The body's signed distance [m] at world pose ``M``; with ``below`` (> 0, and only for a
+        body known to be outside the mesh) either that exact distance when it is below ``below``,
+        or ``below`` itself, meaning "at least ``below``".
+
+        ``below`` is coal's running minimum preset: the BVH traversal then prunes every node whose
+        bound is not below it and keeps only triangles nearer than it, so the triangles it does
+        test, their distances and the minimum are those of the full traversal (the same bits,
+        checked in the tests) at a fraction of the cost when the body is farther. A body inside a
+        closed mesh is why ``below`` needs "outside": its signed distance is minus its distance to
+        the surface, which a preset cut at a positive ``below`` would miss.
+        """
         res = self.result
         res.clear()
+        if below < math.inf:
+            res.min_distance = below  # coal's traversal starts from this minimum (see above)
         d = compute(coal.Transform3s(M.rotation, M.translation), _IDENTITY, self.request, res)
+        if d >= below:
+            return below
         if 0.0 < d <= self.max_depth and self.closed:  # no triangle touched: outside, or wholly inside the volume
             gap = res.getNearestPoint1() - res.getNearestPoint2()
             tri = res.b2 if res.b2 >= 0 else res.b1  # coal may swap the pair (BVH first)
@@ -217,26 +232,47 @@ class KeepOutResult:
     distance: float  # [m], min over bodies
     body: int        # index into KeepOut.names
     n_exact: int     # coal calls made this step
+    n_cut: int = 0   # of which answered "not below the running minimum" only (KeepOut.update)
+
+
+#: Slack [m] subtracted from every pruning bound: it covers coal's own error, which the bounds'
+#: geometry does not see (its GJK stops at a relative gap of ``gjk_tolerance`` = 1e-6, 2e-6 m at
+#: the reference mission's 2 m), 50 times over; the gaps the bounds separate are millimetres.
+BOUND_SLACK = 1e-4
 
 
 @dataclass
 class KeepOut:
     """Per-step minimum distance of a robot's bodies to a target mesh (exact, pruned).
 
-    ``update(q, data)`` after the step's forward kinematics (``data.oMi`` at ``q``). A body is
-    computed again only when the bound ``d_last - displacement`` could be below the step's
-    minimum; the displacement of any point of body ``i`` since its last exact distance is bounded
-    from ``q`` alone: ``|dp_bus| + rho_i0 theta_bus + sum_j rho_ij |dq_j|`` with ``rho_ij`` the
-    chain length from joint ``j`` to the body's farthest vertex (configuration-independent).
-    Needs a free-flyer root and one-DoF arm joints; otherwise every body is computed each step.
+    ``update(q, data)`` after the step's forward kinematics (``data.oMi`` at ``q``). The value is
+    the minimum of every body's coal distance, bit for bit :meth:`brute`'s (the lowest index on a
+    tie), with far fewer and cheaper coal calls:
+
+    * **Bound.** Each body keeps a floor ``f_i`` of its signed distance at the world pose it had
+      when last computed: its distance, or a level it was shown not to be below. The distance is
+      1-Lipschitz in the body's displacement, and the largest displacement of a rigid box or
+      segment (a capsule's or sphere's core: their distance is the core's minus the radius) is at
+      a vertex, so at the new pose ``d_i >= f_i - delta_i - BOUND_SLACK`` (eq. 1), ``delta_i`` the
+      largest displacement of body ``i``'s vertices, placed from ``data.oMi``: the displacement
+      itself, not a bound of it from ``q``. A body whose bound is not below the running minimum
+      ``m`` is skipped.
+    * **Cut calls.** The body with the lowest last distance is computed first, in full; every
+      later one with coal's traversal cut at a level ``c >= m`` (:meth:`_Target.distance`'s
+      ``below``), which returns the body's distance when it is below ``c`` and otherwise only "not
+      below ``c``" (then ``f_i = c``) for a fraction of a full call. ``c = m`` for a body last
+      within ``near_margin`` of ``m`` (it is visited at every update anyway: only certify it),
+      ``m + cut_margin`` for a farther one (its floor then lasts a few updates). A body whose
+      bound is not positive (it may be inside the mesh) is always computed in full.
     """
 
     robot: object
     target: object
     bodies: list[RobotBody] = field(default=None)
+    near_margin: float = 0.01  # [m] cut a body last this near the minimum at the minimum (class doc)
+    cut_margin: float = 0.1    # [m] and a farther one this far above it
 
     def __post_init__(self):
-        model = self.robot.model
         self.bodies = self.bodies if self.bodies is not None else robot_bodies(self.robot)
         self._tgt = _as_target(self.target)
         self.names = [b.name for b in self.bodies]
@@ -244,53 +280,73 @@ class KeepOut:
         self._compute = [coal.ComputeDistance(s, self._tgt.bvh) for s in self._shapes]
         self._joints = [b.joint for b in self.bodies]
         self._local = [b.primitive.pose for b in self.bodies]
-        n = len(self.bodies)
-        self._last_d = np.full(n, -np.inf)  # every body is computed on the first call
-        self._last_q = np.zeros((n, model.nq))
-        self._prune = (model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
-                       and all(model.joints[j].nq == 1 and model.joints[j].nv == 1 for j in range(2, model.njoints)))
-        if self._prune:
-            self._rho = np.zeros((n, model.njoints))  # column j: joint j's reach to body i (1 = the bus joint)
-            for i, b in enumerate(self.bodies):
-                v = b.primitive.vertices() @ b.primitive.pose.rotation.T + b.primitive.pose.translation
-                reach = float(np.max(np.linalg.norm(v, axis=1)))
-                j = b.joint
-                while j > 0:
-                    self._rho[i, j] = reach
-                    reach += float(np.linalg.norm(model.jointPlacements[j].translation))
-                    j = model.parents[j]
-            self._idx_q = np.array([model.joints[j].idx_q for j in range(2, model.njoints)], dtype=int)
-            self._rho_bus = self._rho[:, 1]
-            self._rho_arm = self._rho[:, 2:]
+        # every body's bound vertices in its joint's frame, stacked: body i owns rows
+        # _starts[i]:_starts[i + 1], placed by joint _uj[_vj[row]]
+        self._uj = sorted(set(self._joints))
+        verts, vj, starts = [], [], []
+        for b in self.bodies:
+            starts.append(sum(len(v) for v in verts))
+            v = b.primitive.vertices() @ b.primitive.pose.rotation.T + b.primitive.pose.translation
+            verts.append(v)
+            vj += [self._uj.index(b.joint)] * len(v)
+        self._V = np.concatenate(verts)       # (K, 3) [m], joint frames
+        self._vj = np.array(vj, dtype=int)    # (K,)
+        self._starts = np.array(starts, dtype=int)
+        self._Vh = np.hstack([self._V, np.ones((len(self._V), 1))])[:, :, None]  # (K, 4, 1) homogeneous
+        ends = list(starts[1:]) + [len(self._V)]
+        self._rows = [slice(a, b) for a, b in zip(starts, ends)]
+        self._floor = np.full(len(self.bodies), -np.inf)  # f_i [m]: every body is computed on the first call
+        self._last = np.full(len(self.bodies), np.inf)  # [m] each body's last exact distance (visit order)
+        self._W = np.zeros_like(self._V)      # (K, 3) [m] vertices in the world where f_i holds
 
     def exact(self, i: int, data) -> float:
         """Body ``i``'s signed distance [m] at ``data.oMi``."""
         return self._tgt.distance(self._compute[i], data.oMi[self._joints[i]] * self._local[i])
 
-    def bound(self, q: np.ndarray) -> np.ndarray:
-        """(n,) lower bound of each body's distance at ``q`` from its last exact distance."""
-        if not self._prune:
-            return np.full(len(self.bodies), -np.inf)
-        L = self._last_q
-        dp = np.sqrt(np.sum((L[:, 0:3] - q[0:3]) ** 2, axis=1))
-        c = np.minimum(np.abs(L[:, 3:7] @ q[3:7]), 1.0)
-        theta = 2.0 * np.arccos(c)
-        dq = np.abs(L[:, self._idx_q] - q[self._idx_q])
-        return self._last_d - (dp + self._rho_bus * theta + np.sum(self._rho_arm * dq, axis=1))
+    def _vertices(self, data) -> np.ndarray:
+        """(K, 3) [m] every body's bound vertices in the world at ``data.oMi``."""
+        H = np.array([data.oMi[j].homogeneous for j in self._uj])  # (J, 4, 4) world-from-joint
+        return np.matmul(H[self._vj, :3, :], self._Vh)[:, :, 0]
+
+    def _bound(self, W: np.ndarray) -> np.ndarray:
+        dW = W - self._W
+        disp = np.sqrt(np.einsum("ij,ij->i", dW, dW))  # (K,) [m]
+        return self._floor - np.maximum.reduceat(disp, self._starts) - BOUND_SLACK
+
+    def bound(self, data) -> np.ndarray:
+        """(n,) lower bound [m] of each body's signed distance at ``data.oMi`` (from its floor)."""
+        return self._bound(self._vertices(data))
 
     def update(self, q: np.ndarray, data) -> KeepOutResult:
-        bound = self.bound(q)
-        best, arg, n = math.inf, -1, 0
-        for i in np.argsort(bound):
-            if bound[i] >= best:
-                break
-            d = self.exact(int(i), data)
+        """The minimum over bodies at ``data.oMi`` (``q``: (nq,) configuration, unused: the
+        bound reads the placements), with the coal calls it took."""
+        W = self._vertices(data)
+        bound = self._bound(W).tolist()
+        oMi, tgt, last, floor, Wl = data.oMi, self._tgt, self._last, self._floor, self._W
+        best, arg, n, n_cut = math.inf, -1, 0, 0
+        for i in np.argsort(last, kind="stable").tolist():  # likeliest nearest first (the full call)
+            b = bound[i]
+            if b > best or (b == best and i > arg):
+                continue
+            if b <= 0.0 or best == math.inf:  # may be inside, or nothing to cut at: in full
+                below = math.inf
+            elif last[i] - best < self.near_margin:
+                # only certify "not below m"; a lower index must also show a tie with m (brute's argmin)
+                below = best if i > arg else math.nextafter(best, math.inf)
+            else:
+                below = best + self.cut_margin
+            d = tgt.distance(self._compute[i], oMi[self._joints[i]] * self._local[i], below)
             n += 1
-            self._last_d[i] = d
-            self._last_q[i] = q
-            if d < best:
-                best, arg = d, int(i)
-        return KeepOutResult(best, arg, n)
+            s = self._rows[i]
+            Wl[s] = W[s]
+            floor[i] = d  # its distance, or the level it is not below (d == below)
+            if d < below:
+                last[i] = d
+            else:
+                n_cut += 1
+            if d < best or (d == best and i < arg):
+                best, arg = d, i
+        return KeepOutResult(best, arg, n, n_cut)
 
     def brute(self, data) -> KeepOutResult:
         """Every body's exact distance (no pruning): the reference of :meth:`update`."""
