@@ -12,7 +12,7 @@ import trimesh
 
 import breve
 from breve.inspection import load_target
-from breve.inspection.keepout import KeepOut, Primitive, distance
+from breve.inspection.keepout import BOUND_SLACK, KeepOut, Primitive, distance, robot_bodies
 from breve.model import load_robot
 from breve.sim.loop import prepare
 from breve.spec import load_spec
@@ -136,3 +136,89 @@ def test_defaults_and_short_mission(tmp_path):
     within("short mission min keep-out distance [m]", abs(row.value - 1.84254), 1e-4, 5e-7)
     off = breve.run(SPECS / "inspection.yaml", out=tmp_path / "off", overrides=short(0.3) + ["keep_out.enabled=false"])
     assert "keep_out_distance" not in breve.runlog.open_run(off.run_dir).signals()
+
+
+def _walk(robot, q0, rng, n, step_p=0.01, step_R=0.02, step_q=0.05, inward=0.02):
+    """n configurations of a random walk of the bus (drifting ``inward`` [m] a step toward the
+    target) and the joints."""
+    q = q0.copy()
+    for _ in range(n):
+        q[0:3] += rng.normal(0.0, step_p, 3) - inward * q[0:3] / np.linalg.norm(q[0:3])
+        R = pin.exp3(rng.normal(0.0, step_R, 3)) @ pin.Quaternion(q[3:7]).matrix()
+        q[3:7] = pin.Quaternion(R).coeffs()
+        q[7:] += rng.normal(0.0, step_q, robot.n_arm)
+        yield q.copy()
+
+
+def test_bound_is_a_lower_bound(reference):
+    """Eq. 1 of KeepOut: at every state each body's bound is below its exact distance, with
+    margin to spare beyond BOUND_SLACK (which covers coal's own error only)."""
+    spec, robot, target, setup = reference
+    ko = KeepOut(robot, target)
+    data = robot.create_data()
+    pin.forwardKinematics(robot.model, data, setup.q0)
+    ko.update(setup.q0, data)
+    slack = []
+    for q in _walk(robot, setup.q0, np.random.default_rng(1), 80):
+        pin.forwardKinematics(robot.model, data, q)
+        b = ko.bound(data)
+        exact = np.array([ko.exact(i, data) for i in range(len(ko.names))])
+        slack.append(exact - (b + BOUND_SLACK))
+        ko.update(q, data)
+    slack = np.concatenate(slack)
+    # the geometric bound alone (without BOUND_SLACK) holds: smallest margin measured 1.56e-5 m,
+    # median 2.1e-2 m; every body is bounded (a floor for each after the first update)
+    assert np.all(np.isfinite(slack)) and float(slack.min()) >= 0.0
+
+
+def test_cut_call_is_the_full_call_or_its_level(reference):
+    """_Target.distance(..., below): the full call's bits when the distance is below ``below``,
+    ``below`` itself otherwise (coal's traversal started from that minimum)."""
+    spec, robot, target, setup = reference
+    ko = KeepOut(robot, target)
+    data = robot.create_data()
+    for q in _walk(robot, setup.q0, np.random.default_rng(2), 5):
+        pin.forwardKinematics(robot.model, data, q)
+        for i in range(len(ko.names)):
+            M = data.oMi[ko._joints[i]] * ko._local[i]
+            d = ko._tgt.distance(ko._compute[i], M)
+            assert d > 0.0
+            for below in (d * 0.5, d, math.nextafter(d, math.inf), d + 1e-6, d + 0.1):
+                cut = ko._tgt.distance(ko._compute[i], M, below)
+                assert cut == (d if d < below else below), (ko.names[i], below)
+
+
+def test_tie_goes_to_the_lower_index_as_brute(reference):
+    """Two identical bodies: brute's argmin is the first; so is update's, whichever it visits
+    first (the later one is cut just above the minimum so that a tie shows)."""
+    spec, robot, target, setup = reference
+    bodies = robot_bodies(robot)
+    ko = KeepOut(robot, target, bodies=[bodies[-1]] + bodies)  # the camera twice: 0 and 14
+    data = robot.create_data()
+    for k, q in enumerate(_walk(robot, setup.q0, np.random.default_rng(3), 6)):
+        pin.forwardKinematics(robot.model, data, q)
+        if k % 2:
+            ko._last[0] += 1.0  # visit the twin at 14 first
+        res, ref = ko.update(q, data), ko.brute(data)
+        assert (res.distance, res.body) == (ref.distance, ref.body) and ref.body == 0
+
+
+def test_pruned_cost_on_mission_states(reference):
+    """Along a mission-like path (the bus about 1.5 cm per update, the arm barely moving) most
+    bodies are skipped, and most of the calls made are cut ones."""
+    spec, robot, target, setup = reference
+    ko = KeepOut(robot, target)
+    data = robot.create_data()
+    full, calls, n = 0, 0, 0
+    for q in _walk(robot, setup.q0, np.random.default_rng(4), 60, step_p=0.009, step_R=0.002, step_q=0.002, inward=0.0):
+        pin.forwardKinematics(robot.model, data, q)
+        res = ko.update(q, data)
+        assert (res.distance, res.body) == (ko.brute(data).distance, ko.brute(data).body)
+        if n:  # after the first update, which computes every body in full
+            calls += res.n_exact
+            full += res.n_exact - res.n_cut
+        n += 1
+    # measured: 2.68 coal calls per update, of which 1.88 not cut (found below the level); the
+    # former q-based bound made 3.10 full calls on this walk (the reference mission: 3.20 and
+    # 1.56 against 3.11 full, bench/keepout_cost.py)
+    assert calls < 3.0 * (n - 1) and full < 2.2 * (n - 1)
