@@ -12,19 +12,26 @@ call after a warm-up; the median is robust to the noise of a shared machine. Rep
   (``intersects_first``) inside it;
 * ``mission_pose``: ``mark`` from a desired camera pose of the reference helix around the satellite
   (about 2 m from the bus: the clearance is measured from the panel tips);
-* ``numpy_fallback``: ``mark`` with the NumPy Moller-Trumbore caster (what runs without embreex).
+* ``numpy_fallback``: ``mark`` with the NumPy Moller-Trumbore caster (what runs without embreex);
+* ``vs_trimesh_path``: ``mark`` as it was before it called the embreex scene directly (rays through
+  trimesh's ``intersects_first``, the broadcast normalisation, the boolean-indexed counter
+  update; :func:`legacy_mark` below) against today's, both poses, timed interleaved in one
+  process (one sample of each in turn) so that the shared machine's load falls on both alike;
+  the results of the two are checked bit for bit first.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
+import time
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from breve.inspection import CoverageMap, PinholeCamera, SatelliteTarget
-from breve.inspection.raycast import NumpyRayCaster
+from breve.inspection.raycast import T_MIN, NumpyRayCaster
 from _common import environment, median_ns, write_result  # bench/ is on sys.path when run as a script
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
@@ -58,6 +65,63 @@ def mission_pose(target, s_fraction: float = 0.37):
     return ref.R_W_ed, ref.p_ed_W
 
 
+def legacy_first_hit(caster, origins, directions):
+    """``EmbreeRayCaster.first_hit`` as it was before it called the embreex scene itself."""
+    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+    n = np.sqrt(np.einsum("ij,ij->i", d, d))
+    if not np.all(n > 0):
+        raise ValueError("ray directions must be non-zero")
+    d = d / n[:, None]
+    o = np.asarray(origins, dtype=float)
+    o_rays = np.broadcast_to(o, (len(d), 3)) if o.shape == (3,) else o
+    tri = np.asarray(caster._intersector.intersects_first(o_rays, d), dtype=np.int64)
+    hit = tri >= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = caster._tables.plane_distance(o, d, np.where(hit, tri, 0))
+    ok = hit & (t > T_MIN)
+    return np.where(ok, tri, -1), np.where(ok, t, np.inf)
+
+
+def legacy_mark(counts: np.ndarray, camera, caster, R_W_cam, p_W) -> int:
+    """``CoverageMap.mark`` as it was (camera cast, then the boolean-indexed counter update),
+    on the counters ``counts`` (T,) in place; returns the triangles seen for the first time."""
+    origin, d = camera.rays_W(R_W_cam, p_W)
+    tri, t = legacy_first_hit(caster, origin, d)
+    tri = np.where((t >= camera.near) & (t <= camera.far), tri, -1)
+    seen = np.zeros(len(counts), dtype=bool)
+    seen[tri[tri >= 0]] = True
+    new = int(np.count_nonzero(seen & (counts == 0)))
+    counts[seen] += 1
+    return new
+
+
+def interleaved_median_ns(fns: dict, repeats: int, warmup: int = 200) -> dict:
+    """Median wall time [ns] of each of ``fns`` (name -> callable), calling them in turn."""
+    for _ in range(min(warmup, repeats)):
+        for fn in fns.values():
+            fn()
+    samples = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter_ns()
+            fn()
+            samples[name].append(time.perf_counter_ns() - t0)
+    return {name: float(statistics.median(s)) for name, s in samples.items()}
+
+
+def check_same_as_legacy(target, camera, poses) -> None:
+    """Today's cast and marking give the legacy path's triangles, distances, counters, bit for bit."""
+    caster = target.ray_caster
+    cover = CoverageMap(target)
+    counts = np.zeros(target.n_triangles, dtype=np.int64)
+    for R, p in poses:
+        origin, d = camera.rays_W(R, p)
+        (tri, t), (tri_l, t_l) = caster.first_hit(origin, d), legacy_first_hit(caster, origin, d)
+        assert np.array_equal(tri, tri_l) and np.array_equal(t.view(np.int64), t_l.view(np.int64))
+        assert cover.mark(camera, R, p) == legacy_mark(counts, camera, caster, R, p)
+        assert np.array_equal(cover.counts, counts)
+
+
 def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
     target = SatelliteTarget()
     cam = PinholeCamera()
@@ -70,11 +134,21 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
     t_cast = median_ns(lambda: cam.cast(target, R, p), repeats)
     origin, d = cam.rays_W(R, p)
     o = np.broadcast_to(origin, d.shape)
-    t_embree = median_ns(lambda: target.ray_caster._intersector.intersects_first(o, d), repeats)
+    t_embree = median_ns(lambda: target.ray_caster._intersector.intersects_first(o, d), repeats)  # trimesh's call
 
     R_m, p_m = mission_pose(target)
     t_mission = median_ns(lambda: cover.mark(cam, R_m, p_m), repeats)
     counted_mission = cover.last_rays_counted
+
+    check_same_as_legacy(target, cam, [(R, p), (R_m, p_m)])
+    legacy_counts = np.zeros(target.n_triangles, dtype=np.int64)
+    caster = target.ray_caster
+    vs = interleaved_median_ns({
+        "typical_legacy": lambda: legacy_mark(legacy_counts, cam, caster, R, p),
+        "typical": lambda: cover.mark(cam, R, p),
+        "mission_legacy": lambda: legacy_mark(legacy_counts, cam, caster, R_m, p_m),
+        "mission": lambda: cover.mark(cam, R_m, p_m),
+    }, repeats)
 
     slow = SatelliteTarget(backend="numpy")
     assert isinstance(slow.ray_caster, NumpyRayCaster)
@@ -96,6 +170,10 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
                          "embree_call_us": round(t_embree / 1e3, 1), "embree_rays_per_s": rate(t_embree)},
         "mission_pose": {"camera_to_origin_m": round(float(np.linalg.norm(p_m)), 3), "rays_counted": counted_mission,
                          "mark_us": round(t_mission / 1e3, 1), "mark_rays_per_s": rate(t_mission)},
+        "vs_trimesh_path": {pose: {"legacy_mark_us": round(vs[f"{pose}_legacy"] / 1e3, 1),
+                                   "mark_us": round(vs[pose] / 1e3, 1),
+                                   "speedup": round(vs[f"{pose}_legacy"] / vs[pose], 2)}
+                            for pose in ("typical", "mission")},
         "numpy_fallback": {"repeats": fallback_repeats, "mark_us": round(t_numpy / 1e3, 1),
                            "mark_rays_per_s": rate(t_numpy), "slowdown_vs_embree": round(t_numpy / t_mark, 1)},
         **environment(trimesh=trimesh.__version__),
@@ -118,6 +196,9 @@ def main() -> None:
     print(f"  Embree call alone    {tp['embree_call_us']:8.1f} us  {tp['embree_rays_per_s'] / 1e6:6.2f} M rays/s")
     print(f"  mark, mission pose   {mp['mark_us']:8.1f} us  {mp['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({mp['rays_counted']} rays counted)")
+    for pose, v in r["vs_trimesh_path"].items():
+        print(f"  {pose + ' mark, legacy':20s} {v['legacy_mark_us']:8.1f} us -> {v['mark_us']:8.1f} us today "
+              f"({v['speedup']:.2f}x; interleaved, same results bit for bit)")
     print(f"  NumPy fallback mark  {nf['mark_us']:8.1f} us  {nf['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({nf['slowdown_vs_embree']}x slower)")
     write_result(r, args.out)

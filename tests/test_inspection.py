@@ -345,6 +345,65 @@ def test_numpy_caster_agrees_with_embree(satellite):
     assert 0.3 < np.mean(te >= 0) < 1.0                 # both hits and misses are compared
 
 
+def _trimesh_first_hit(caster: EmbreeRayCaster, origins, directions):
+    """first_hit as it was before it called the embreex scene itself: the broadcast normalisation,
+    trimesh's ``intersects_first`` on broadcast origins, the float64 plane distance."""
+    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+    d = d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+    o = np.asarray(origins, dtype=float)
+    tri = np.asarray(caster._intersector.intersects_first(np.broadcast_to(o, d.shape), d), dtype=np.int64)
+    hit = tri >= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = caster._tables.plane_distance(o, d, np.where(hit, tri, 0))
+    ok = hit & (t > raycast.T_MIN)
+    return np.where(ok, tri, -1), np.where(ok, t, np.inf)
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_embree_scene_call_is_bit_identical_to_trimesh(satellite):
+    """The direct embreex call gives trimesh's triangles, and first_hit the former distances, bit
+    for bit: from camera poses (shared origin; the edges between triangles are crossed by many of
+    the 46 080 rays), from own origins with unnormalised directions, and through the coverage map."""
+    emb = satellite.ray_caster
+    assert emb._scene is not None                  # the direct path is the one under test
+    cam = PinholeCamera()                          # the reference mission's 64 x 48 rays
+    poses = satellite_poses(satellite, 10, standoff=0.5, seed=21) + satellite_poses(satellite, 5, standoff=2.0, seed=4)
+    cover, counts = CoverageMap(satellite), np.zeros(satellite.n_triangles, dtype=np.int64)
+    n_hit = 0
+    for R, p in poses:
+        o, d = cam.rays_W(R, p)
+        tri, t = emb.first_hit(o, d)
+        tri_ref, t_ref = _trimesh_first_hit(emb, o, d)
+        assert _same_bits(tri, tri_ref) and _same_bits(t, t_ref)
+        d_unit = raycast._unit(d)
+        assert _same_bits(d_unit, d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None])
+        assert np.array_equal(emb._embree_first(o, d_unit),
+                              emb._intersector.intersects_first(np.broadcast_to(o, d.shape), d_unit))
+        n_hit += int(np.count_nonzero(tri >= 0))
+        # The counters as the boolean-indexed update left them.
+        band = np.where((t_ref >= cam.near) & (t_ref <= cam.far), tri_ref, -1)
+        seen = np.zeros(satellite.n_triangles, dtype=bool)
+        seen[band[band >= 0]] = True
+        assert cover.mark(cam, R, p) == int(np.count_nonzero(seen & (counts == 0)))
+        counts[seen] += 1
+        assert np.array_equal(cover.counts, counts)
+        assert cover.last_rays_counted == int(np.count_nonzero(band >= 0))
+    assert n_hit > 0.5 * len(poses) * cam.n_rays   # mostly hits: the comparison is not vacuous
+    rng = np.random.default_rng(8)
+    o = rng.normal(scale=2.0, size=(3000, 3))
+    # Roughly at the satellite, lengths over six decades (both normalisations are exercised).
+    d = (-o + 0.5 * rng.standard_normal((3000, 3))) * rng.uniform(1e-3, 1e3, size=(3000, 1))
+    tri, t = emb.first_hit(o, d)
+    tri_ref, t_ref = _trimesh_first_hit(emb, o, d)
+    assert _same_bits(tri, tri_ref) and _same_bits(t, t_ref)
+    assert 0.1 < np.mean(tri >= 0) < 0.9               # both hits and misses
+    with pytest.raises(ValueError, match="don't match"):
+        emb.first_hit(o[:10], d[:11])
+
+
 def test_fallback_warns_without_embree(monkeypatch, satellite):
     monkeypatch.setattr(raycast, "HAVE_EMBREE", False)
     with pytest.warns(EmbreeFallbackWarning, match="embreex"):

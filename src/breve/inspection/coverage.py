@@ -35,6 +35,7 @@ class CoverageMap:
         self._areas = np.asarray(target.triangle_areas, dtype=float)
         self._total = float(target.total_area)
         self._counts = np.zeros(len(self._areas), dtype=np.int64)
+        self._seen = np.zeros(len(self._areas), dtype=bool)  # mark_triangles' scratch mask
         self.n_marks = 0
         self.last_rays_counted = 0
         self._fractions: tuple[float, float] | None = None  # (once, twice), until the next marking
@@ -51,13 +52,16 @@ class CoverageMap:
     def mark_triangles(self, tri: np.ndarray) -> int:
         """Count one marking from its per-ray triangle indices (``-1`` = nothing counted)."""
         tri = np.asarray(tri)
-        seen = np.zeros(len(self._counts), dtype=bool)
-        seen[tri[tri >= 0]] = True  # once per marking, however many rays hit the triangle
-        new = int(np.count_nonzero(seen & (self._counts == 0)))
-        self._counts[seen] += 1
+        hit = tri >= 0
+        seen = self._seen
+        seen[:] = False
+        seen[tri[hit]] = True  # once per marking, however many rays hit the triangle
+        counts = self._counts
+        new = int(np.count_nonzero(seen & (counts == 0)))
+        counts += seen  # adding the mask, not counts[seen] += 1: no boolean indexing
         self._fractions = None
         self.n_marks += 1
-        self.last_rays_counted = int(np.count_nonzero(tri >= 0))
+        self.last_rays_counted = int(np.count_nonzero(hit))
         return new
 
     @property

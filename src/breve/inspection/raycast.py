@@ -2,9 +2,12 @@
 
 Two casters share one interface, ``first_hit(origins, directions) -> (tri, t)``:
 
-* :class:`EmbreeRayCaster` -- Intel Embree through trimesh's ``RayMeshIntersector`` (embreex).
-  Embree finds the triangle (single precision, on a copy of the mesh scaled to a ~100 m box);
-  the distance ``t`` is then recomputed in double precision on that triangle's plane (eq. 1).
+* :class:`EmbreeRayCaster` -- Intel Embree (embreex) on the scene trimesh's ``RayMeshIntersector``
+  builds. Embree finds the triangle (single precision, on a copy of the mesh shifted and scaled
+  to a ~100 m box); the distance ``t`` is then recomputed in double precision on that triangle's
+  plane (eq. 1). The rays are handed to the embreex scene directly, transformed exactly as
+  trimesh's ``intersects_first`` would (same operations in the same order, so the same float32
+  bits), without its per-call copies of the origins and its bookkeeping.
 * :class:`NumpyRayCaster` -- a vectorized Moller-Trumbore reference in pure NumPy, used only when
   embreex is missing (:func:`make_ray_caster` warns), and by the tests as an oracle.
 
@@ -31,15 +34,19 @@ import numpy as np
 
 try:  # embreex is a declared dependency; the fallback exists for platforms without wheels
     from trimesh.ray.ray_pyembree import RayMeshIntersector
+    from trimesh.util import TOL_ZERO as _TRIMESH_TOL_ZERO
 
     HAVE_EMBREE = True
 except ImportError:  # pragma: no cover - exercised only where embreex is missing
     RayMeshIntersector = None
+    _TRIMESH_TOL_ZERO = 0.0
     HAVE_EMBREE = False
 
 # Pairs (ray x triangle) evaluated at once by the NumPy paths: ~10 float arrays of this size live
 # at a time, so 2^18 keeps the working set near 20 MB.
 _PAIRS_PER_CHUNK = 1 << 18
+# trimesh's util.unitize sums the squares by np.dot with a float64 ones vector (eq. 2).
+_ONES3 = np.ones(3)
 # Hits closer than this along the ray are ignored (the ray's own start surface) [m].
 T_MIN = 1e-9
 
@@ -53,7 +60,12 @@ def _unit(directions: np.ndarray) -> np.ndarray:
     n = np.sqrt(np.einsum("ij,ij->i", d, d))   # 2x faster than np.linalg.norm(..., keepdims=True)
     if not np.all(n > 0):
         raise ValueError("ray directions must be non-zero")
-    return d / n[:, None]
+    # d / n[:, None], one column at a time: a broadcast over rows of length 3 runs NumPy's inner
+    # loop once per row (~1.7x slower on 3072 rays); division is exact, so the bits are the same.
+    u = np.empty_like(d)
+    for j in range(3):
+        np.divide(d[:, j], n, out=u[:, j])
+    return u
 
 
 def _broadcast_origins(origins: np.ndarray, n: int) -> np.ndarray:
@@ -90,10 +102,20 @@ class _TriangleTables:
 
 
 class EmbreeRayCaster:
-    """First hits by Embree (through ``trimesh.ray.ray_pyembree.RayMeshIntersector``).
+    """First hits by Embree (the embreex scene of ``trimesh.ray.ray_pyembree.RayMeshIntersector``).
+
+    trimesh's ``intersects_first(o, d)`` hands embreex the rays
+
+        o_s = f32((f64(f32(o)) - o_min) * s),   d_s = f32(f32(d) * (1 / sqrt((f32(d) * f32(d)) . 1)))   (2)
+
+    (``o_min`` the mesh's lowest corner, ``s = 100 / mesh.scale``; the products and the norm as
+    trimesh's ``util.unitize`` takes them). :meth:`_embree_first` does exactly (2), with the
+    origin transformed once when all rays share it, and calls the scene itself: the same float32
+    rays, so the same triangles (a test holds it to ``intersects_first`` bit for bit).
 
     Args:
-        mesh: a ``trimesh.Trimesh``.
+        mesh: a ``trimesh.Trimesh``. It must not change afterwards: the scene is taken once (trimesh
+            would rebuild its cached scene on a change; this caster keeps the first).
     """
 
     backend = "embree"
@@ -103,7 +125,48 @@ class EmbreeRayCaster:
             raise ImportError("embreex is not installed: pip install embreex (or use NumpyRayCaster)")
         self._intersector = RayMeshIntersector(mesh)
         self._tables = _TriangleTables(mesh.vertices, mesh.faces)
-        self._intersector.intersects_first(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))  # build BVH now
+        wrap = self._intersector._scene  # trimesh's _EmbreeWrap: the scene, its shift and scale
+        self._scene = getattr(wrap, "scene", None)
+        if self._scene is not None and hasattr(wrap, "origin") and hasattr(wrap, "scale"):
+            self._scene_origin = np.array(wrap.origin, dtype=np.float64)  # o_min of eq. (2) [m]
+            self._scene_scale = float(wrap.scale)                          # s of eq. (2) [1/m]
+        else:  # pragma: no cover - a trimesh whose wrapper differs: go through intersects_first
+            self._scene = None
+        self._embree_first(np.zeros(3), np.array([[0.0, 0.0, 1.0]]))  # build the BVH now
+
+    def _embree_first(self, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """Embree's first-hit triangle per ray, as ``intersects_first`` gives it (eq. 2).
+
+        Args:
+            o: (3,) shared origin or (N, 3) origins [m], float64; d: (N, 3) directions, float64.
+
+        Returns:
+            (N,) int32 face index, -1 for a miss.
+        """
+        if self._scene is None:  # pragma: no cover - see __init__
+            return self._intersector.intersects_first(_broadcast_origins(o, len(d)), d)
+        if o.shape != (3,) and o.shape != d.shape:
+            raise ValueError(f"ray origins {o.shape} and directions {d.shape} don't match")
+        # Origins: an elementwise chain, so one shared origin transformed alone gives the bits
+        # every broadcast copy would get.
+        o_s = ((o.astype(np.float32).astype(np.float64) - self._scene_origin) * self._scene_scale).astype(np.float32)
+        if o_s.ndim == 1:
+            o_s = np.broadcast_to(o_s, d.shape)  # embreex reads it through its strides: no copy
+        # Directions: trimesh's util.unitize on the float32 copy, operation for operation (its
+        # norm sums the float32 squares in float64 through np.dot with a float64 ones vector).
+        d32 = d.astype(np.float32)
+        norm = np.sqrt(np.dot(d32 * d32, _ONES3))
+        valid = norm > _TRIMESH_TOL_ZERO
+        if valid.all():          # always, for the unit directions first_hit passes
+            norm **= -1
+        else:                    # pragma: no cover - unitize leaves (near-)zero rows as they are
+            norm[valid] **= -1
+        # unitize's d32 * norm[:, None] promotes to float64 and multiplies there; done a column
+        # at a time here (a length-3 broadcast is slow, see _unit): the same exact products.
+        d_s = d32.astype(np.float64)
+        for j in range(3):
+            np.multiply(d_s[:, j], norm, out=d_s[:, j])
+        return self._scene.run(o_s, d_s.astype(np.float32))
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """First triangle hit by each ray and the distance to it.
@@ -118,7 +181,7 @@ class EmbreeRayCaster:
         """
         d = _unit(directions)
         o = np.asarray(origins, dtype=float)
-        tri = np.asarray(self._intersector.intersects_first(_broadcast_origins(o, len(d)), d), dtype=np.int64)
+        tri = self._embree_first(o, d).astype(np.int64)
         hit = tri >= 0
         # Embree works in float32 on a rescaled copy; recompute t in float64 on the hit plane.
         # (All rays at once with a dummy index for misses: cheaper than compressing to the hits.)
