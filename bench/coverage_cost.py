@@ -15,9 +15,11 @@ call after a warm-up; the median is robust to the noise of a shared machine. Rep
 * ``numpy_fallback``: ``mark`` with the NumPy Moller-Trumbore caster (what runs without embreex);
 * ``vs_trimesh_path``: ``mark`` as it was before it called the embreex scene directly (rays through
   trimesh's ``intersects_first``, the broadcast normalisation, the boolean-indexed counter
-  update; :func:`legacy_mark` below) against today's, both poses, timed interleaved in one
-  process (one sample of each in turn) so that the shared machine's load falls on both alike;
-  the results of the two are checked bit for bit first.
+  update, both coverage sums redone after every marking; :class:`LegacyCoverage` below) against
+  today's, timed interleaved in one process (one sample of each in turn) so that the shared
+  machine's load falls on both alike: from both poses, and over a ``sequence`` of consecutive
+  mission markings (desired camera poses 0.03 m apart along the helix, each marking followed by
+  the coverage reads the mission loop does); the results of the two are checked bit for bit first.
 """
 
 from __future__ import annotations
@@ -82,17 +84,43 @@ def legacy_first_hit(caster, origins, directions):
     return np.where(ok, tri, -1), np.where(ok, t, np.inf)
 
 
-def legacy_mark(counts: np.ndarray, camera, caster, R_W_cam, p_W) -> int:
-    """``CoverageMap.mark`` as it was (camera cast, then the boolean-indexed counter update),
-    on the counters ``counts`` (T,) in place; returns the triangles seen for the first time."""
-    origin, d = camera.rays_W(R_W_cam, p_W)
-    tri, t = legacy_first_hit(caster, origin, d)
-    tri = np.where((t >= camera.near) & (t <= camera.far), tri, -1)
-    seen = np.zeros(len(counts), dtype=bool)
-    seen[tri[tri >= 0]] = True
-    new = int(np.count_nonzero(seen & (counts == 0)))
-    counts[seen] += 1
-    return new
+class LegacyCoverage:
+    """``CoverageMap`` as it was: the legacy cast, the boolean-indexed counter update, both sums of
+    eq. (1) redone after every marking (read as the mission loop reads them, after each mark)."""
+
+    def __init__(self, target):
+        self.caster = target.ray_caster
+        self.areas = np.asarray(target.triangle_areas, dtype=float)
+        self.total = float(target.total_area)
+        self.counts = np.zeros(len(self.areas), dtype=np.int64)
+
+    def mark(self, camera, R_W_cam, p_W) -> int:
+        origin, d = camera.rays_W(R_W_cam, p_W)
+        tri, t = legacy_first_hit(self.caster, origin, d)
+        tri = np.where((t >= camera.near) & (t <= camera.far), tri, -1)
+        seen = np.zeros(len(self.counts), dtype=bool)
+        seen[tri[tri >= 0]] = True
+        new = int(np.count_nonzero(seen & (self.counts == 0)))
+        self.counts[seen] += 1
+        return new
+
+    def fractions(self) -> tuple[float, float]:
+        return (float(self.areas[self.counts >= 1].sum() / self.total),
+                float(self.areas[self.counts >= 2].sum() / self.total))
+
+
+def mission_sequence(target, camera_spec=None, n: int = 300, s_fraction: float = 0.3):
+    """``n`` consecutive desired camera poses of the reference helix, one per marking: spaced
+    ``mark_every * controller.dt * cruise_speed`` along the path (0.03 m)."""
+    from breve.guidance import MissionGuidance
+    from breve.spec import load_spec
+
+    spec = load_spec(SPEC)
+    guidance = MissionGuidance(target, spec.guidance)
+    ds = spec.inspection.mark_every * spec.controller.dt * spec.guidance.orbit.cruise_speed  # [m]
+    s0 = s_fraction * guidance.length
+    refs = [guidance.reference_at(0.0, s0 + k * ds, 0.0, 0.0) for k in range(n)]
+    return [(ref.R_W_ed, ref.p_ed_W) for ref in refs]
 
 
 def interleaved_median_ns(fns: dict, repeats: int, warmup: int = 200) -> dict:
@@ -110,16 +138,37 @@ def interleaved_median_ns(fns: dict, repeats: int, warmup: int = 200) -> dict:
 
 
 def check_same_as_legacy(target, camera, poses) -> None:
-    """Today's cast and marking give the legacy path's triangles, distances, counters, bit for bit."""
+    """Today's cast and marking give the legacy path's triangles, distances, counters and
+    coverage, bit for bit, over ``poses`` marked in turn."""
     caster = target.ray_caster
-    cover = CoverageMap(target)
-    counts = np.zeros(target.n_triangles, dtype=np.int64)
+    cover, legacy = CoverageMap(target), LegacyCoverage(target)
     for R, p in poses:
         origin, d = camera.rays_W(R, p)
         (tri, t), (tri_l, t_l) = caster.first_hit(origin, d), legacy_first_hit(caster, origin, d)
         assert np.array_equal(tri, tri_l) and np.array_equal(t.view(np.int64), t_l.view(np.int64))
-        assert cover.mark(camera, R, p) == legacy_mark(counts, camera, caster, R, p)
-        assert np.array_equal(cover.counts, counts)
+        assert cover.mark(camera, R, p) == legacy.mark(camera, R, p)
+        assert np.array_equal(cover.counts, legacy.counts)
+        assert (cover.coverage, cover.coverage_twice) == legacy.fractions()
+
+
+def sequence_median_ns(cover: CoverageMap, legacy: LegacyCoverage, camera, poses, rounds: int) -> dict:
+    """Per-marking median [ns] of mark + coverage reads over the pose sequence, legacy and today
+    one after the other at each pose; the maps start empty at each round, as a mission does."""
+    samples = {"legacy": [], "today": []}
+    for _ in range(rounds):
+        cover.reset()
+        legacy.counts[:] = 0
+        for R, p in poses:
+            t0 = time.perf_counter_ns()
+            legacy.mark(camera, R, p)
+            legacy.fractions()
+            t1 = time.perf_counter_ns()
+            cover.mark(camera, R, p)
+            cover.coverage, cover.coverage_twice
+            t2 = time.perf_counter_ns()
+            samples["legacy"].append(t1 - t0)
+            samples["today"].append(t2 - t1)
+    return {name: float(statistics.median(s)) for name, s in samples.items()}
 
 
 def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
@@ -135,20 +184,28 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
     origin, d = cam.rays_W(R, p)
     o = np.broadcast_to(origin, d.shape)
     t_embree = median_ns(lambda: target.ray_caster._intersector.intersects_first(o, d), repeats)  # trimesh's call
+    scene = target.ray_caster._scene
+    o_s = ((o.astype(np.float32).astype(np.float64) - target.ray_caster._scene_origin)
+           * target.ray_caster._scene_scale).astype(np.float32)
+    d_s = trimesh.util.unitize(d.astype(np.float32)).astype(np.float32)
+    t_scene = median_ns(lambda: scene.run(o_s, d_s), repeats)  # the embreex scene on ready float32 rays
 
     R_m, p_m = mission_pose(target)
     t_mission = median_ns(lambda: cover.mark(cam, R_m, p_m), repeats)
     counted_mission = cover.last_rays_counted
 
-    check_same_as_legacy(target, cam, [(R, p), (R_m, p_m)])
-    legacy_counts = np.zeros(target.n_triangles, dtype=np.int64)
-    caster = target.ray_caster
+    sequence = mission_sequence(target)
+    check_same_as_legacy(target, cam, [(R, p), (R_m, p_m)] + sequence)
+    legacy = LegacyCoverage(target)
     vs = interleaved_median_ns({
-        "typical_legacy": lambda: legacy_mark(legacy_counts, cam, caster, R, p),
+        "typical_legacy": lambda: legacy.mark(cam, R, p),
         "typical": lambda: cover.mark(cam, R, p),
-        "mission_legacy": lambda: legacy_mark(legacy_counts, cam, caster, R_m, p_m),
+        "mission_legacy": lambda: legacy.mark(cam, R_m, p_m),
         "mission": lambda: cover.mark(cam, R_m, p_m),
     }, repeats)
+    rounds = max(1, repeats // len(sequence))
+    seq = sequence_median_ns(cover, legacy, cam, sequence, rounds)
+    vs["sequence_legacy"], vs["sequence"] = seq["legacy"], seq["today"]
 
     slow = SatelliteTarget(backend="numpy")
     assert isinstance(slow.ray_caster, NumpyRayCaster)
@@ -167,13 +224,16 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
         "typical_pose": {"standoff_m": 0.7, "rays_counted": counted,
                          "mark_us": round(t_mark / 1e3, 1), "mark_rays_per_s": rate(t_mark),
                          "cast_us": round(t_cast / 1e3, 1), "cast_rays_per_s": rate(t_cast),
-                         "embree_call_us": round(t_embree / 1e3, 1), "embree_rays_per_s": rate(t_embree)},
+                         "embree_call_us": round(t_embree / 1e3, 1), "embree_rays_per_s": rate(t_embree),
+                         "embree_scene_us": round(t_scene / 1e3, 1), "embree_scene_rays_per_s": rate(t_scene)},
         "mission_pose": {"camera_to_origin_m": round(float(np.linalg.norm(p_m)), 3), "rays_counted": counted_mission,
                          "mark_us": round(t_mission / 1e3, 1), "mark_rays_per_s": rate(t_mission)},
         "vs_trimesh_path": {pose: {"legacy_mark_us": round(vs[f"{pose}_legacy"] / 1e3, 1),
                                    "mark_us": round(vs[pose] / 1e3, 1),
                                    "speedup": round(vs[f"{pose}_legacy"] / vs[pose], 2)}
-                            for pose in ("typical", "mission")},
+                            for pose in ("typical", "mission", "sequence")},
+        "sequence": {"markings": len(sequence), "rounds": rounds,
+                     "spacing_m": round(float(np.linalg.norm(sequence[1][1] - sequence[0][1])), 4)},
         "numpy_fallback": {"repeats": fallback_repeats, "mark_us": round(t_numpy / 1e3, 1),
                            "mark_rays_per_s": rate(t_numpy), "slowdown_vs_embree": round(t_numpy / t_mark, 1)},
         **environment(trimesh=trimesh.__version__),
@@ -193,12 +253,19 @@ def main() -> None:
     print(f"  mark at 0.7 m        {tp['mark_us']:8.1f} us  {tp['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({tp['rays_counted']} rays counted)")
     print(f"  cast alone           {tp['cast_us']:8.1f} us  {tp['cast_rays_per_s'] / 1e6:6.2f} M rays/s")
-    print(f"  Embree call alone    {tp['embree_call_us']:8.1f} us  {tp['embree_rays_per_s'] / 1e6:6.2f} M rays/s")
+    print(f"  intersects_first     {tp['embree_call_us']:8.1f} us  {tp['embree_rays_per_s'] / 1e6:6.2f} M rays/s "
+          "(trimesh's call)")
+    print(f"  Embree scene alone   {tp['embree_scene_us']:8.1f} us  {tp['embree_scene_rays_per_s'] / 1e6:6.2f} M rays/s "
+          "(float32 rays ready: the floor)")
     print(f"  mark, mission pose   {mp['mark_us']:8.1f} us  {mp['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({mp['rays_counted']} rays counted)")
+    sq = r["sequence"]
+    print("  before -> today (interleaved in this process; same triangles, distances, coverage bit for bit):")
+    labels = {"typical": "mark at 0.7 m", "mission": "mark, mission pose",
+              "sequence": f"mission marking + coverage reads ({sq['markings']} poses {sq['spacing_m']} m apart, "
+                          f"x{sq['rounds']})"}
     for pose, v in r["vs_trimesh_path"].items():
-        print(f"  {pose + ' mark, legacy':20s} {v['legacy_mark_us']:8.1f} us -> {v['mark_us']:8.1f} us today "
-              f"({v['speedup']:.2f}x; interleaved, same results bit for bit)")
+        print(f"    {v['legacy_mark_us']:8.1f} us -> {v['mark_us']:8.1f} us  {v['speedup']:.2f}x  {labels[pose]}")
     print(f"  NumPy fallback mark  {nf['mark_us']:8.1f} us  {nf['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({nf['slowdown_vs_embree']}x slower)")
     write_result(r, args.out)

@@ -371,6 +371,9 @@ def test_embree_scene_call_is_bit_identical_to_trimesh(satellite):
     assert emb._scene is not None                  # the direct path is the one under test
     cam = PinholeCamera()                          # the reference mission's 64 x 48 rays
     poses = satellite_poses(satellite, 10, standoff=0.5, seed=21) + satellite_poses(satellite, 5, standoff=2.0, seed=4)
+    # Pose 2 three times: its second marking sees nothing new (only the twice-seen set grows),
+    # its third changes neither set (both sums are kept from before).
+    poses = poses[:3] + [poses[2]] * 2 + poses[3:]
     cover, counts = CoverageMap(satellite), np.zeros(satellite.n_triangles, dtype=np.int64)
     n_hit = 0
     for R, p in poses:
@@ -391,6 +394,11 @@ def test_embree_scene_call_is_bit_identical_to_trimesh(satellite):
         counts[seen] += 1
         assert np.array_equal(cover.counts, counts)
         assert cover.last_rays_counted == int(np.count_nonzero(band >= 0))
+        # eq. (1) summed afresh, as after every marking before: a sum kept from an earlier
+        # marking (its set unchanged) is the same float.
+        area, total = satellite.triangle_areas, satellite.total_area
+        assert cover.coverage == float(area[counts >= 1].sum() / total)
+        assert cover.coverage_twice == float(area[counts >= 2].sum() / total)
     assert n_hit > 0.5 * len(poses) * cam.n_rays   # mostly hits: the comparison is not vacuous
     rng = np.random.default_rng(8)
     o = rng.normal(scale=2.0, size=(3000, 3))

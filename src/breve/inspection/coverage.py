@@ -38,7 +38,10 @@ class CoverageMap:
         self._seen = np.zeros(len(self._areas), dtype=bool)  # mark_triangles' scratch mask
         self.n_marks = 0
         self.last_rays_counted = 0
-        self._fractions: tuple[float, float] | None = None  # (once, twice), until the next marking
+        # Area fractions seen once and twice, eq. (1): None until recomputed after a marking that
+        # changed the set they sum over.
+        self._once: float | None = None
+        self._twice: float | None = None
 
     def mark(self, camera, R_W_cam: np.ndarray, p_W: np.ndarray) -> int:
         """Cast ``camera`` from the pose ``(R_W_cam (3, 3), p_W (3,) [m])``; count what it sees.
@@ -58,8 +61,15 @@ class CoverageMap:
         seen[tri[hit]] = True  # once per marking, however many rays hit the triangle
         counts = self._counts
         new = int(np.count_nonzero(seen & (counts == 0)))
+        again = int(np.count_nonzero(seen & (counts == 1)))
         counts += seen  # adding the mask, not counts[seen] += 1: no boolean indexing
-        self._fractions = None
+        # A sum of eq. (1) is redone only when its set of triangles grew (then from scratch, in
+        # index order: the same float as ever). On the reference mission 56 % of the markings
+        # see nothing new and 44 % change neither set.
+        if new:
+            self._once = None
+        if again:
+            self._twice = None
         self.n_marks += 1
         self.last_rays_counted = int(np.count_nonzero(hit))
         return new
@@ -71,23 +81,21 @@ class CoverageMap:
         view.setflags(write=False)
         return view
 
-    def _area_fractions(self) -> tuple[float, float]:
-        # Read every step but changed only by a marking (every inspection.mark_every steps): the
-        # sums over the triangles are redone once per marking, not per read.
-        if self._fractions is None:
-            self._fractions = (float(self._areas[self._counts >= 1].sum() / self._total),
-                               float(self._areas[self._counts >= 2].sum() / self._total))
-        return self._fractions
-
+    # Read every step but changed only by a marking (every inspection.mark_every steps): the sums
+    # over the triangles are redone at most once per marking, not per read.
     @property
     def coverage(self) -> float:
         """Area seen at least once / total area, eq. (1), in [0, 1]."""
-        return self._area_fractions()[0]
+        if self._once is None:
+            self._once = float(self._areas[self._counts >= 1].sum() / self._total)
+        return self._once
 
     @property
     def coverage_twice(self) -> float:
         """Area seen in at least two markings / total area, in [0, 1]."""
-        return self._area_fractions()[1]
+        if self._twice is None:
+            self._twice = float(self._areas[self._counts >= 2].sum() / self._total)
+        return self._twice
 
     @property
     def seen_area(self) -> float:
@@ -102,6 +110,6 @@ class CoverageMap:
     def reset(self) -> None:
         """Forget every marking."""
         self._counts[:] = 0
-        self._fractions = None
+        self._once = self._twice = None
         self.n_marks = 0
         self.last_rays_counted = 0
