@@ -121,7 +121,7 @@ def tree_of(model: pin.Model) -> Tree:
 # -- spatial algebra on preallocated rows ---------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _quat_matrix(x, y, z, w, R):
     """Eigen's ``Quaternion::toRotationMatrix`` (no normalisation, as Pinocchio's free flyer)."""
     tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
@@ -139,7 +139,7 @@ def _quat_matrix(x, y, z, w, R):
     R[2, 2] = 1.0 - (txx + tyy)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _joint_rotation(kind, axis, c, s, R):
     """The revolute joint's rotation by the angle of cosine ``c``, sine ``s`` (Pinocchio's)."""
     if kind == RX:
@@ -167,7 +167,7 @@ def _joint_rotation(kind, axis, c, s, R):
         R[0, 0], R[1, 1], R[2, 2] = cx * ax + c, cy * ay + c, cz * az + c
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _act_inv_motion(R, p, m, out):
     """``out = liMi^-1 m``: a parent-frame motion in the child frame, ``[R^T (v - p x w); R^T w]``."""
     wx, wy, wz = m[3], m[4], m[5]
@@ -179,7 +179,7 @@ def _act_inv_motion(R, p, m, out):
         out[3 + r] = R[0, r] * wx + R[1, r] * wy + R[2, r] * wz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _inertia_matrix(b, I6):
     """The (6, 6) spatial inertia ``[[m 1, -m c^], [m c^, I_c - m c^ c^]]`` of body row ``b``."""
     m = b[B_MASS]
@@ -203,6 +203,14 @@ def _inertia_matrix(b, I6):
 
 
 @njit(cache=True)
+def _workspace(nb):
+    """ABA's work arrays for ``nb`` bodies, allocated once per compiled call (an allocation costs
+    ~60 ns, as much as a body's forward pass)."""
+    return (np.empty((nb, 3, 3)), np.empty((nb, 3)), np.empty((6, nb, 6)), np.empty((nb, 6, 6)),
+            np.empty((2, nb)), np.empty((3, 3)), np.empty((4, 6)), np.empty((6, 6)))
+
+
+@njit(cache=True)
 def aba(joint, body, extra, q, v, tau):
     """(nv,) ``a = ABA(q, v, tau)`` [m/s^2, rad/s^2], Featherstone's articulated-body algorithm.
 
@@ -220,23 +228,26 @@ def aba(joint, body, extra, q, v, tau):
     Args:
         joint, body, extra: the :class:`Tree`.
         q: (nq,) configuration. v: (nv,) velocity. tau: (nv,) generalized force [N, N m].
+
+    As ``pin.aba``: ``model.gravity`` and ``model.armature`` are honoured, ``model.damping`` and
+    ``model.friction`` are not; the quaternion is used as given (not normalised).
     """
+    a = np.empty(v.shape[0])
+    _aba_into(joint, body, extra, q, v, tau, _workspace(joint.shape[0]), a)
+    return a
+
+
+@njit(cache=True)
+def _aba_into(joint, body, extra, q, v, tau, ws, a):
+    """:func:`aba` into ``a`` (nv,), with the work arrays ``ws`` of :func:`_workspace`."""
     nb = joint.shape[0]
-    nv = v.shape[0]
-    R = np.empty((nb, 3, 3))   # parent_from_child rotation (liMi)
-    P = np.empty((nb, 3))      # parent_from_child translation [m]
-    V = np.empty((nb, 6))      # body twist in the body frame
-    Cb = np.empty((nb, 6))     # velocity-product acceleration c_i
-    IA = np.empty((nb, 6, 6))  # articulated inertia
-    PA = np.empty((nb, 6))     # articulated bias force
-    U = np.empty((nb, 6))
-    D = np.empty(nb)
-    u = np.empty(nb)
-    Rj = np.empty((3, 3))
-    vJ = np.empty(6)
-    t6 = np.empty(6)
-    T = np.empty((6, 6))
-    a = np.empty(nv)
+    R, P, rows, IA, DU, Rj, small, T = ws
+    # R, P: parent_from_child rotation and translation (liMi); V: body twist, body frame;
+    # Cb: velocity-product acceleration c_i (then the body's acceleration); IA, PA: articulated
+    # inertia and bias force; U = IA S; D, u: S^T IA S (+ armature), tau - S^T pA
+    V, Cb, PA, U = rows[0], rows[1], rows[2], rows[3]
+    D, u = DU[0], DU[1]
+    vJ, t6, g, rhs = small[0], small[1], small[2], small[3]
 
     # pass 1: kinematics and rigid-body bias forces
     for i in range(nb):
@@ -353,11 +364,9 @@ def aba(joint, body, extra, q, v, tau):
     iv0 = joint[0, J_IV]
     for k in range(6):
         t6[k] = -extra[k]
-    g = np.empty(6)
     _act_inv_motion(R[0], P[0], t6, g)
     # root: (IA + diag(arm)) qdd = tau_B - pA - IA (g + c), by Cholesky of the 6 x 6
     L = T
-    rhs = np.empty(6)
     for r in range(6):
         s = tau[iv0 + r] - PA[0, r]
         for k in range(6):
@@ -399,7 +408,6 @@ def aba(joint, body, extra, q, v, tau):
         a[iv] = qdd
         for k in range(3):
             A[i, 3 + k] += body[i, B_AXIS + k] * qdd
-    return a
 
 
 # -- the free flyer's Lie-group maps ----------------------------------------------------------------
@@ -494,7 +502,7 @@ _DALPHA = _series([(2 * n - 2) * b / math.factorial(2 * n) for n, b in enumerate
 _SINC3 = _series([Fraction((-1) ** k, math.factorial(2 * k + 3)) for k in range(9)])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _horner(c, x):
     s = c[c.shape[0] - 1]
     for k in range(c.shape[0] - 2, -1, -1):
@@ -535,7 +543,6 @@ def _jlog6_exp6_into(xi, J):
     for r in range(3):
         for k in range(3):
             J[r, k] = alpha * w[r] * w[k]
-            J[3 + r, k] = 0.0
         J[r, r] += diag
     J[0, 1] -= 0.5 * wz
     J[0, 2] += 0.5 * wy
@@ -547,7 +554,8 @@ def _jlog6_exp6_into(xi, J):
     wTp = wx * px + wy * py + wz * pz
     c1 = dalpha * wTp
     c2 = t2 * dalpha + 2.0 * alpha
-    C = np.empty((3, 3))
+    # C is built in the (still zero) lower-left block, then B = C A goes to the upper right
+    C = J[3:, :3]
     for r in range(3):
         v3 = c1 * w[r] - c2 * pv[r]
         for k in range(3):
@@ -561,8 +569,11 @@ def _jlog6_exp6_into(xi, J):
     C[2, 1] += 0.5 * px
     for r in range(3):
         for k in range(3):
-            J[3 + r, 3 + k] = J[r, k]
             J[r, 3 + k] = C[r, 0] * J[0, k] + C[r, 1] * J[1, k] + C[r, 2] * J[2, k]
+    for r in range(3):
+        for k in range(3):
+            J[3 + r, 3 + k] = J[r, k]
+            J[3 + r, k] = 0.0
 
 
 @njit(cache=True)
@@ -584,7 +595,7 @@ def jlog6_exp6(xi):
 # -- RK4 and a run ----------------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rate_into(J, w, k):
     """``k = xi_dot``: ``J w[:6]`` on the free flyer, ``w`` on the arm."""
     for r in range(6):
@@ -609,6 +620,11 @@ def rk4_step(joint, body, extra, q0, v0, tau, h):
         v4 = v0 + h a3,   xi4 = h k3,     a4 = ABA(q0 (+) xi4, v4), k4 = J(xi4) v4
         q = q0 (+) h/6 (k1 + 2 (k2 + k3) + k4),   v = v0 + h/6 (a1 + 2 (a2 + a3) + a4)
 
+    Not bit-identical to the Python plant: besides ABA's arithmetic, ``J`` here is the accurate
+    :func:`jlog6_exp6`, where Pinocchio's ``Jlog6`` carries up to ~1e-8 of rounding at stage
+    points ``|xi| ~ h |v| ~ 1e-4 .. 1e-2``; one step differs by ~1e-12 relative in ``q`` (and
+    ~1e-16 in ``v``) on mission-like states (tests/test_aba_kernel.py).
+
     Args:
         joint, body, extra: the :class:`Tree`. q0: (nq,), v0: (nv,) state. tau: (nv,) held
         generalized force. h: step [s].
@@ -616,45 +632,47 @@ def rk4_step(joint, body, extra, q0, v0, tau, h):
     Returns:
         (q, v): (nq,), (nv,) new arrays.
     """
+    q = np.empty_like(q0)
+    v = np.empty_like(v0)
+    _rk4_into(joint, body, extra, q0, v0, tau, h, _workspace(joint.shape[0]),
+              np.empty((9, v0.shape[0])), np.empty((6, 6)), np.empty_like(q0), q, v)
+    return q, v
+
+
+@njit(cache=True)
+def _rk4_into(joint, body, extra, q0, v0, tau, h, ws, S, J, qs, q, v):
+    """:func:`rk4_step` into ``q``, ``v``, with the work arrays ``ws`` (:func:`_workspace`),
+    ``S`` (9, nv), ``J`` (6, 6) and ``qs`` (nq,)."""
     nv = v0.shape[0]
-    J = np.empty((6, 6))
-    qs = np.empty_like(q0)
-    xi = np.empty(nv)
-    vs = np.empty(nv)
-    k2 = np.empty(nv)
-    k3 = np.empty(nv)
-    k4 = np.empty(nv)
-    a1 = aba(joint, body, extra, q0, v0, tau)
+    a1, a2, a3, a4, k2, k3, k4, xi, vs = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8]
+    _aba_into(joint, body, extra, q0, v0, tau, ws, a1)
     hh = 0.5 * h
     for r in range(nv):
         xi[r] = hh * v0[r]
         vs[r] = v0[r] + hh * a1[r]
     _integrate_into(joint, q0, xi, qs)
-    a2 = aba(joint, body, extra, qs, vs, tau)
+    _aba_into(joint, body, extra, qs, vs, tau, ws, a2)
     _jlog6_exp6_into(xi, J)
     _rate_into(J, vs, k2)
     for r in range(nv):
         xi[r] = hh * k2[r]
         vs[r] = v0[r] + hh * a2[r]
     _integrate_into(joint, q0, xi, qs)
-    a3 = aba(joint, body, extra, qs, vs, tau)
+    _aba_into(joint, body, extra, qs, vs, tau, ws, a3)
     _jlog6_exp6_into(xi, J)
     _rate_into(J, vs, k3)
     for r in range(nv):
         xi[r] = h * k3[r]
         vs[r] = v0[r] + h * a3[r]
     _integrate_into(joint, q0, xi, qs)
-    a4 = aba(joint, body, extra, qs, vs, tau)
+    _aba_into(joint, body, extra, qs, vs, tau, ws, a4)
     _jlog6_exp6_into(xi, J)
     _rate_into(J, vs, k4)
     w = h / 6.0
-    v = np.empty(nv)
     for r in range(nv):  # _kernel.combine's order of operations
         xi[r] = w * (v0[r] + 2.0 * (k2[r] + k3[r]) + k4[r])
         v[r] = v0[r] + w * (a1[r] + 2.0 * (a2[r] + a3[r]) + a4[r])
-    q = np.empty_like(q0)
     _integrate_into(joint, q0, xi, q)
-    return q, v
 
 
 @njit(cache=True)
@@ -680,6 +698,9 @@ def run_free(joint, body, extra, q, v, tau, h, n, lower, upper):
     redoes that step with its stop handling. A state that starts on or past a stop (gap >= 0)
     returns at once.
 
+    A NaN state is not a stop (NaN > 0 is false, as in the Python plant): divergence is the
+    caller's check.
+
     Returns:
         (q, v, k_done): the state after ``k_done`` accepted steps (copies), ``0 <= k_done <= n``.
     """
@@ -687,9 +708,12 @@ def run_free(joint, body, extra, q, v, tau, h, n, lower, upper):
     v = v.copy()
     if not joint_gap(q[7:], lower, upper) < 0.0:  # on a stop (or NaN): the caller's business
         return q, v, 0
+    ws, S, J, qs = _workspace(joint.shape[0]), np.empty((9, v.shape[0])), np.empty((6, 6)), np.empty_like(q)
+    q_next, v_next = np.empty_like(q), np.empty_like(v)
     for k in range(n):
-        q_next, v_next = rk4_step(joint, body, extra, q, v, tau, h)
+        _rk4_into(joint, body, extra, q, v, tau, h, ws, S, J, qs, q_next, v_next)
         if joint_gap(q_next[7:], lower, upper) > 0.0:
             return q, v, k
-        q, v = q_next, v_next
+        q, q_next = q_next, q
+        v, v_next = v_next, v
     return q, v, n
