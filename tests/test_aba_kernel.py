@@ -20,6 +20,9 @@ from breve.model import load_robot
 from breve.sim.plants import _aba
 from breve.sim.plants.multibody import PinocchioPlant
 
+#: Joint limits for a step that starts off every stop (rk4_step reads them only on a stop).
+NO_STOP = np.zeros(0)
+
 ROBOTS = ["ur3_box", "ur5_box", "ur3_7_box", "xarm7_box"]
 
 
@@ -197,13 +200,15 @@ def test_jlog6_exp6_inverts_jexp6():
 # -- RK4 ----------------------------------------------------------------------------------------
 
 
-def _rk4_reference(m, data, q0, v0, tau, h):
+def _rk4_reference(m, data, q0, v0, tau, h, pinocchio_jlog6=False):
     """The plant's scheme from Pinocchio's ABA and integrate, with the series dexp^-1 (accurate
-    where Pinocchio's Jlog6 is not, at stage points |xi| ~ h |v|)."""
+    where Pinocchio's Jlog6 is not, at stage points |xi| ~ h |v|), or with Pinocchio's
+    ``Jlog6(exp6(xi))`` (the plant's Python implementation before the compiled one)."""
 
     def rate(xi, w):
         k = w.copy()
-        k[:6] = dexp_inv_series(xi[:6]) @ w[:6]
+        J = pin.Jlog6(pin.exp6(xi[:6])) if pinocchio_jlog6 else dexp_inv_series(xi[:6])
+        k[:6] = J @ w[:6]
         return k
 
     def acc(xi, v):
@@ -232,12 +237,14 @@ def test_rk4_step_matches_plant(robot):
     worst_plant, worst_ref = np.zeros(2), np.zeros(2)
     for _ in range(20):
         q, v, tau = mission_state(robot, rng)
-        qa, va = _aba.rk4_step(*tree, q, v, tau, h)
-        for worst, (qb, vb) in ((worst_plant, plant._rk4(q, v, tau, h)),
+        qa, va = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
+        assert all(np.array_equal(x, y) for x, y in zip(plant._rk4(q, v, tau, h), (qa, va)))  # the plant's step
+        for worst, (qb, vb) in ((worst_plant, _rk4_reference(m, data, q, v, tau, h, pinocchio_jlog6=True)),
                                 (worst_ref, _rk4_reference(m, data, q, v, tau, h))):
             worst[0] = max(worst[0], np.max(np.abs(qa - qb)) / np.max(np.abs(qb)))
             worst[1] = max(worst[1], np.max(np.abs(va - vb)) / np.max(np.abs(vb)))
-    # against the plant: q differs by Pinocchio's Jlog6 rounding at |xi| ~ 1e-3 (measured
+    # against the scheme on Pinocchio's Jlog6 (the plant before it was compiled): q differs by
+    # Pinocchio's Jlog6 rounding at |xi| ~ 1e-3 (measured
     # 2.1e-13 .. 1.6e-12 relative on q, 1.6e-16 .. 5.6e-16 on v)
     assert worst_plant[0] <= 1e-11 and worst_plant[1] <= 1e-14
     # against the same scheme with an accurate dexp^-1: measured <= 1.9e-16 (q), 5.6e-16 (v)
@@ -260,7 +267,7 @@ def test_free_floating_momentum_conserved():
     tau = np.r_[np.zeros(6), rng.normal(scale=0.05, size=m.nv - 6)]
     h0 = _momentum(m, data, q, v)
     for _ in range(67):  # ~1 s at h = 0.015 s
-        q, v = _aba.rk4_step(*tree, q, v, tau, 0.015)
+        q, v = _aba.rk4_step(*tree, q, v, tau, 0.015, False, NO_STOP, NO_STOP)
     drift = np.max(np.abs(_momentum(m, data, q, v) - h0)) / np.max(np.abs(h0))
     assert drift <= 1e-9  # measured 2.7e-11 (relative to max |h|)
 
@@ -276,7 +283,7 @@ def test_rk4_order_four():
     def run(n):
         q, v = q0, v0
         for _ in range(n):
-            q, v = _aba.rk4_step(*tree, q, v, tau, 0.24 / n)
+            q, v = _aba.rk4_step(*tree, q, v, tau, 0.24 / n, False, NO_STOP, NO_STOP)
         return q, v
 
     q_ref, v_ref = run(256)
@@ -303,14 +310,14 @@ def test_run_free_steps_and_stops():
     # free: n steps, each bit-identical to rk4_step
     q, v = q0, v0
     for _ in range(3):
-        q, v = _aba.rk4_step(*tree, q, v, tau, h)
+        q, v = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
     q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 3, lower, upper)
     assert k == 3 and np.array_equal(q_run, q) and np.array_equal(v_run, v)
 
     # a stop put between the third step's start and end on an arm joint that passes there
     q, v, theta = q0, v0, [q0[7:]]
     for _ in range(3):
-        q, v = _aba.rk4_step(*tree, q, v, tau, h)
+        q, v = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
         theta.append(q[7:])
     theta = np.array(theta)
     j = int(np.argmax(theta[3] - theta[:3].max(axis=0)))

@@ -105,7 +105,11 @@ def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
     reader = open_run(tmp_path / "boom")
     assert reader.status == "diverged"
     err = reader.manifest["error"]
-    assert err["field"] in ("q", "v", "F_breve", "F_applied", "tau_held", "f_c") and err["step"] == res.outcome.n_steps
+    # The blow-up meets an absurd value or, first, a model whose M_breve is no longer SPD ("model",
+    # the loop's record of a linear-algebra failure); which comes first is round-off in a state
+    # growing 100x per step (v at step 7 on Pinocchio's ABA, model at step 8 on the compiled one).
+    assert err["field"] in ("q", "v", "F_breve", "F_applied", "tau_held", "f_c", "model")
+    assert err["step"] == res.outcome.n_steps
     for name in reader.signals():
         assert np.isfinite(reader.signal(name).astype(float)).all(), name
 

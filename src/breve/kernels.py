@@ -1,7 +1,7 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.control._kernel``, ``breve.sim.plants._kernel``, ``breve.sim._guard``, with LAPACK through
+``breve.control._kernel``, ``breve.sim.plants._aba``, ``breve.sim._guard``, with LAPACK through
 :mod:`breve._lapack_jit`) and cached on disk
 beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
@@ -25,7 +25,7 @@ def _dispatchers() -> list:
     from breve.dynamics import _kernel as dynamics
     from breve.guidance import _kernel as guidance
     from breve.sim import _guard as guard
-    from breve.sim.plants import _kernel as plant
+    from breve.sim.plants import _aba as plant
 
     out = []
     for module in (_lapack_jit, dynamics, guidance, control, plant, guard):
@@ -61,6 +61,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
     from breve.inspection import load_target
     from breve.model import load_robot
     from breve.sim.loop import check_divergence
+    from breve.sim.plants import _aba as plant_kernels
     from breve.sim.plants.multibody import PinocchioPlant
     from breve.spec import load_spec
 
@@ -74,7 +75,14 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         dyn = circumcentroidal(robot, q, np.zeros(robot.nv), None, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
         DigitalController(spec.controller, robot, spec.guidance.camera.standoff).decide(dyn, ref, dyn.com, dyn.v_c)
         dt = spec.controller.dt
-        PinocchioPlant(robot, dt / 2).run(q, np.zeros(robot.nv), np.zeros(robot.nv), dt)
+        plant = PinocchioPlant(robot, dt / 2)
+        plant.run(q, np.zeros(robot.nv), np.zeros(robot.nv), dt)
+        # the joint-stop path (rare in a mission, so not flown above) and the test-only kernels
+        plant._on_stop = True
+        plant._rk4(q, np.zeros(robot.nv), np.zeros(robot.nv), dt / 2)
+        plant._euler(q, np.zeros(robot.nv), np.zeros(robot.nv), dt / 2)
+        plant_kernels.aba(*plant._tree, q, np.zeros(robot.nv), np.zeros(robot.nv))
+        plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))
     wall = time.perf_counter() - start
     if report is not None:

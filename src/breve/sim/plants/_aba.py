@@ -608,7 +608,74 @@ def _rate_into(J, w, k):
 
 
 @njit(cache=True)
-def rk4_step(joint, body, extra, q0, v0, tau, h):
+def _resting_into(joint, body, extra, q, v, tau, lower, upper, ws, a):
+    """Hold the joints resting on a stop: a joint on its stop, not moving out and accelerated
+    outward is held there by the joint torque that zeroes its acceleration, ``a += M^-1 E lambda``
+    with ``E^T (a + M^-1 E lambda) = 0`` over those joints (columns ``E``; arm angles ``q[7:]``,
+    rates ``v[6:]``). ``M^-1 E`` is read off ABA itself: ``ABA(q, 0, e_j) - ABA(q, 0, 0)``."""
+    nv = v.shape[0]
+    n_arm = nv - 6
+    cols = np.empty(n_arm, dtype=np.int64)
+    r = 0
+    for j in range(n_arm):
+        theta, theta_dot, alpha = q[7 + j], v[6 + j], a[6 + j]
+        if ((theta >= upper[j] and theta_dot >= 0.0 and alpha > 0.0)
+                or (theta <= lower[j] and theta_dot <= 0.0 and alpha < 0.0)):
+            cols[r] = 6 + j
+            r += 1
+    if r == 0:
+        return
+    zero, unit = np.zeros(nv), np.zeros(nv)
+    bias, col = np.empty(nv), np.empty(nv)
+    Minv_E = np.empty((nv, r))
+    _aba_into(joint, body, extra, q, zero, zero, ws, bias)  # M^-1 (-g): zero without gravity
+    for c in range(r):
+        unit[cols[c]] = 1.0
+        _aba_into(joint, body, extra, q, zero, unit, ws, col)
+        unit[cols[c]] = 0.0
+        for i in range(nv):
+            Minv_E[i, c] = col[i] - bias[i]
+    G = np.empty((r, r))
+    rhs = np.empty(r)
+    for c in range(r):
+        rhs[c] = -a[cols[c]]
+        for d in range(r):
+            G[c, d] = Minv_E[cols[c], d]
+    if not (np.all(np.isfinite(G)) and np.all(np.isfinite(rhs))):
+        return  # a state gone non-finite: leave it to the loop's divergence check (no LinAlgError)
+    lam = np.linalg.solve(G, rhs)
+    for i in range(nv):
+        s = 0.0
+        for c in range(r):
+            s += Minv_E[i, c] * lam[c]
+        a[i] += s
+    # Exactly zero, against rounding (as the impact zeroes the rates): a held joint's stage
+    # velocity then stays exactly 0, and the next stage's "not moving out" test cannot flip on
+    # a -1e-19 from the solve's last bit (it did: the joint then went unheld for a stage).
+    for c in range(r):
+        a[cols[c]] = 0.0
+
+
+@njit(cache=True)
+def _acceleration_into(joint, body, extra, q, v, tau, on_stop, lower, upper, ws, a):
+    """``a = ABA(q, v, tau)``, with the resting stop torques (:func:`_resting_into`) when
+    ``on_stop`` (the step started with a joint on a stop)."""
+    _aba_into(joint, body, extra, q, v, tau, ws, a)
+    if on_stop:
+        _resting_into(joint, body, extra, q, v, tau, lower, upper, ws, a)
+
+
+@njit(cache=True)
+def acceleration(joint, body, extra, q, v, tau, on_stop, lower, upper):
+    """(nv,) :func:`aba` with the resting stop torques when ``on_stop`` (see
+    :func:`_resting_into`; ``lower``, ``upper`` (n_arm,) the arm's limits [rad])."""
+    a = np.empty_like(v)
+    _acceleration_into(joint, body, extra, q, v, tau, on_stop, lower, upper, _workspace(joint.shape[0]), a)
+    return a
+
+
+@njit(cache=True)
+def rk4_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper):
     """One Runge-Kutta-Munthe-Kaas step of order 4 (``PinocchioPlant._rk4``'s scheme).
 
     Stages in the tangent space at ``q0``, ``q = q0 (+) xi``, with the tangent rate
@@ -627,45 +694,47 @@ def rk4_step(joint, body, extra, q0, v0, tau, h):
 
     Args:
         joint, body, extra: the :class:`Tree`. q0: (nq,), v0: (nv,) state. tau: (nv,) held
-        generalized force. h: step [s].
+        generalized force. h: step [s]. on_stop: the step starts with a joint on a stop (every
+        stage's acceleration then holds the joints resting there, :func:`_resting_into`).
+        lower, upper: (n_arm,) the arm's joint limits [rad].
 
     Returns:
         (q, v): (nq,), (nv,) new arrays.
     """
     q = np.empty_like(q0)
     v = np.empty_like(v0)
-    _rk4_into(joint, body, extra, q0, v0, tau, h, _workspace(joint.shape[0]),
+    _rk4_into(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, _workspace(joint.shape[0]),
               np.empty((9, v0.shape[0])), np.empty((6, 6)), np.empty_like(q0), q, v)
     return q, v
 
 
 @njit(cache=True)
-def _rk4_into(joint, body, extra, q0, v0, tau, h, ws, S, J, qs, q, v):
+def _rk4_into(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, ws, S, J, qs, q, v):
     """:func:`rk4_step` into ``q``, ``v``, with the work arrays ``ws`` (:func:`_workspace`),
     ``S`` (9, nv), ``J`` (6, 6) and ``qs`` (nq,)."""
     nv = v0.shape[0]
     a1, a2, a3, a4, k2, k3, k4, xi, vs = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8]
-    _aba_into(joint, body, extra, q0, v0, tau, ws, a1)
+    _acceleration_into(joint, body, extra, q0, v0, tau, on_stop, lower, upper, ws, a1)
     hh = 0.5 * h
     for r in range(nv):
         xi[r] = hh * v0[r]
         vs[r] = v0[r] + hh * a1[r]
     _integrate_into(joint, q0, xi, qs)
-    _aba_into(joint, body, extra, qs, vs, tau, ws, a2)
+    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a2)
     _jlog6_exp6_into(xi, J)
     _rate_into(J, vs, k2)
     for r in range(nv):
         xi[r] = hh * k2[r]
         vs[r] = v0[r] + hh * a2[r]
     _integrate_into(joint, q0, xi, qs)
-    _aba_into(joint, body, extra, qs, vs, tau, ws, a3)
+    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a3)
     _jlog6_exp6_into(xi, J)
     _rate_into(J, vs, k3)
     for r in range(nv):
         xi[r] = h * k3[r]
         vs[r] = v0[r] + h * a3[r]
     _integrate_into(joint, q0, xi, qs)
-    _aba_into(joint, body, extra, qs, vs, tau, ws, a4)
+    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a4)
     _jlog6_exp6_into(xi, J)
     _rate_into(J, vs, k4)
     w = h / 6.0
@@ -711,7 +780,7 @@ def run_free(joint, body, extra, q, v, tau, h, n, lower, upper):
     ws, S, J, qs = _workspace(joint.shape[0]), np.empty((9, v.shape[0])), np.empty((6, 6)), np.empty_like(q)
     q_next, v_next = np.empty_like(q), np.empty_like(v)
     for k in range(n):
-        _rk4_into(joint, body, extra, q, v, tau, h, ws, S, J, qs, q_next, v_next)
+        _rk4_into(joint, body, extra, q, v, tau, h, False, lower, upper, ws, S, J, qs, q_next, v_next)
         if joint_gap(q_next[7:], lower, upper) > 0.0:
             return q, v, k
         q, q_next = q_next, q

@@ -1,10 +1,16 @@
 """The multibody plant: the robot's free-flying dynamics under held actuator commands.
 
-Continuous physics, independent of the controller's model: Pinocchio's articulated-body
-algorithm gives ``a = ABA(q, v, tau)`` for the generalized force ``tau = [f_B; tau_B; tau_arm]``
-held over the control period, and the plant's own integrator advances ``(q, v)`` on the Lie group
-at the plant step ``h`` (``plant.dt``, a whole fraction of ``controller.dt``). Nothing here
-projects the state onto a conserved quantity: momentum is what the integrator keeps.
+Continuous physics, independent of the controller's model: the articulated-body algorithm on
+the robot's Pinocchio model gives ``a = ABA(q, v, tau)`` for the generalized force
+``tau = [f_B; tau_B; tau_arm]`` held over the control period, and the plant's own integrator
+advances ``(q, v)`` on the Lie group at the plant step ``h`` (``plant.dt``, a whole fraction of
+``controller.dt``). Nothing here projects the state onto a conserved quantity: momentum is what
+the integrator keeps.
+
+ABA, the free flyer's ``integrate`` and ``Jlog6(exp6(.))`` and the RK4 step run compiled
+(:mod:`breve.sim.plants._aba`, checked against Pinocchio's own ``aba``, ``integrate`` and
+``Jlog6`` in tests/test_aba_kernel.py), so that a control period of free flight is one call;
+only the joint-stop events (rare) come back to Python.
 
 Integrators (``plant.integrator``):
 
@@ -37,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from breve.sim.plants import _kernel
+from breve.sim.plants import _aba
 
 
 @dataclass(slots=True)
@@ -69,7 +75,7 @@ def substeps_of(dt_control: float, h: float) -> int:
 
 
 class PinocchioPlant:
-    """Pinocchio ABA with a Lie-group integrator, the command held over each period.
+    """ABA on the Pinocchio model with a Lie-group integrator, the command held over each period.
 
     Args:
         robot: the :class:`~breve.model.RobotModel`.
@@ -90,12 +96,15 @@ class PinocchioPlant:
         self.h = float(h)
         self.integrator_name = integrator
         self._stage = self._rk4 if integrator == "rk4" else self._euler
-        lower, upper = robot.lower_limit, robot.upper_limit
+        self._tree = _aba.tree_of(robot.model)  # raises for joints the compiled ABA does not know
+        lower = np.ascontiguousarray(robot.lower_limit, dtype=float)
+        upper = np.ascontiguousarray(robot.upper_limit, dtype=float)
         self._stops = joint_stops and bool(np.isfinite(lower).any() or np.isfinite(upper).any())
         self._lower, self._upper = lower, upper
+        # What the compiled free-flight run checks: no stop at all when stops are off.
+        self._run_lower = lower if self._stops else np.full_like(lower, -np.inf)
+        self._run_upper = upper if self._stops else np.full_like(upper, np.inf)
         self._on_stop = False
-        self.n_aba = 0
-        self._K, self._A = np.empty((3, robot.nv)), np.empty((3, robot.nv))  # RK4 stage storage
 
     def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> MultibodyStep:
         """Move the robot over one control period under ``decision.held.tau``."""
@@ -104,9 +113,15 @@ class PinocchioPlant:
     def run(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, duration: float) -> MultibodyStep:
         """Integrate ``duration`` [s] (a whole number of plant steps) under the held ``tau`` (nv,)."""
         n = substeps_of(duration, self.h)
+        done = 0
+        if self.integrator_name == "rk4":
+            # Free flight in one compiled call; it stops before a step that would reach a joint
+            # stop, or at once when one is on a stop, and the loop below takes it from there.
+            q, v, done = _aba.run_free(*self._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
+                                       np.asarray(tau, dtype=float), self.h, n, self._run_lower, self._run_upper)
         stopped = 0
         gap = self._gap(q) if self._stops else -math.inf  # each state's gap is computed once
-        for _ in range(n):
+        for _ in range(done, n):
             # resting stop torques only where a joint starts the step on a stop (cheap to know)
             self._on_stop = gap >= 0.0
             q_next, v_next = self._stage(q, v, tau, self.h)
@@ -121,7 +136,7 @@ class PinocchioPlant:
 
     def _gap(self, q: np.ndarray) -> float:
         """Largest distance [rad] of a joint past its range (<= 0: every joint inside)."""
-        return _kernel.joint_gap(q[7:], self._lower, self._upper)
+        return _aba.joint_gap(q[7:], self._lower, self._upper)
 
     def _step_to_stops(self, q0, v0, tau, h, depth: int = 0):
         """One plant step in which a joint reaches its stop: locate the contact time by the
@@ -157,40 +172,18 @@ class PinocchioPlant:
         return q, v, events
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """(nv,) ``ABA(q, v, tau)`` [m/s^2, rad/s^2] (a copy), with the joints resting on a
-        stop and pushed into it held there by their internal stop torque (see ``_joint_stops``)."""
-        self.n_aba += 1
-        a = pin.aba(self.model, self.data, q, v, tau).copy()
-        if self._on_stop:
-            theta, theta_dot, alpha = q[7:], v[6:], a[6:]
-            resting = (((theta >= self._upper) & (theta_dot >= 0.0) & (alpha > 0.0))
-                       | ((theta <= self._lower) & (theta_dot <= 0.0) & (alpha < 0.0)))
-            if resting.any():
-                cols = 6 + np.flatnonzero(resting)
-                Minv = self._minverse(q)
-                a += Minv[:, cols] @ np.linalg.solve(Minv[np.ix_(cols, cols)], -a[cols])
-        return a
+        """(nv,) ``ABA(q, v, tau)`` [m/s^2, rad/s^2], with the joints resting on a stop and pushed
+        into it held there by their internal stop torque (when the step started on a stop)."""
+        return _aba.acceleration(*self._tree, q, v, tau, self._on_stop, self._lower, self._upper)
 
     # -- integrators ------------------------------------------------------------------------
 
     def _euler(self, q, v, tau, h):
         v_next = v + h * self.acceleration(q, v, tau)
-        return pin.integrate(self.model, q, h * v_next), v_next
+        return _aba.integrate(self._tree.joint, q, h * v_next), v_next
 
     def _rk4(self, q0, v0, tau, h):
-        # Between two ABA calls one compiled call does the stage's tangent rate and the next
-        # stage's point (breve.sim.plants._kernel.rate_and_stage), keeping the earlier stages'
-        # rates and accelerations in self._K, self._A for the final combination.
-        model, acc, K, A = self.model, self.acceleration, self._K, self._A
-        a1 = acc(q0, v0, tau)
-        xi, v2 = _kernel.first_stage(v0, a1, h, K, A)
-        a2 = acc(pin.integrate(model, q0, xi), v2, tau)
-        xi, v3 = _kernel.rate_and_stage(pin.Jlog6(pin.exp6(xi[:6])), v2, v0, a2, h, 0.5, K, A, 1)
-        a3 = acc(pin.integrate(model, q0, xi), v3, tau)
-        xi, v4 = _kernel.rate_and_stage(pin.Jlog6(pin.exp6(xi[:6])), v3, v0, a3, h, 1.0, K, A, 2)
-        a4 = acc(pin.integrate(model, q0, xi), v4, tau)
-        dq, v = _kernel.finish(pin.Jlog6(pin.exp6(xi[:6])), v4, a4, K, A, v0, h)
-        return pin.integrate(model, q0, dq), v
+        return _aba.rk4_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper)
 
     # -- hardware limits --------------------------------------------------------------------
 
@@ -211,7 +204,7 @@ class PinocchioPlant:
             cols = 6 + past
             Minv = self._minverse(q)
             mu = np.linalg.solve(Minv[np.ix_(cols, cols)], -over[past])
-            q[:] = pin.integrate(self.model, q, Minv[:, cols] @ mu)
+            q[:] = _aba.integrate(self._tree.joint, q, Minv[:, cols] @ mu)
             q[7 + past] = np.clip(q[7 + past], self._lower[past], self._upper[past])  # rounding only
         at_low, at_high = q[7:] <= self._lower, q[7:] >= self._upper
         active = np.zeros(self.model.nv - 6, dtype=bool)
