@@ -455,6 +455,38 @@ def test_identical_records_give_identical_hashes_and_files(tmp_path):
     assert a.array_hashes()["q"] == hashlib.sha256(a.signal("q").tobytes()).hexdigest()
 
 
+def test_fast_row_fill_stores_what_the_checked_path_stores(tmp_path, monkeypatch):
+    """The one-concatenation fill of a row (arrays of the stored dtype and shape, scalars of an
+    accepted type) stores the same values as the signal-by-signal path, and a record it cannot
+    take (an int array in a float signal, a list, a NumPy scalar) falls back to that path."""
+    records = synthetic_records(230, seed=5)
+    for k in range(0, 230, 7):  # values only the checked path takes
+        records[k]["q"] = records[k]["q"].astype(np.float32).astype(float).tolist()
+        records[k]["x"] = np.float32(records[k]["x"])
+        records[k]["idx"] = records[k]["idx"].astype(np.int16)
+    took = {"fast": 0, "checked": 0}
+    fast, checked = RunWriter._fill_fast, RunWriter._fill_checked
+
+    def counted_fast(self, record, i):
+        ok = fast(self, record, i)
+        took["fast"] += ok
+        return ok
+
+    def counted_checked(self, record, i):
+        took["checked"] += 1
+        return checked(self, record, i)
+
+    monkeypatch.setattr(RunWriter, "_fill_fast", counted_fast)
+    monkeypatch.setattr(RunWriter, "_fill_checked", counted_checked)
+    a = write_run(tmp_path / "fast", records, segment_steps=100)
+    assert took == {"fast": 230 - 33, "checked": 33}
+    monkeypatch.setattr(RunWriter, "_fill_fast", lambda self, record, i: False)
+    b = write_run(tmp_path / "checked", records, segment_steps=100)
+    assert a.array_hashes() == b.array_hashes()
+    assert [s["sha256"] for s in a.segments] == [s["sha256"] for s in b.segments]
+    np.testing.assert_array_equal(a.signal("R")[3], records[3]["R"])   # a matrix through the fast path
+
+
 def test_separate_processes_write_identical_files(tmp_path):
     runs = []
     for name in ("p1", "p2"):

@@ -126,6 +126,7 @@ class RunWriter:
         self._specs: list[SignalSpec] | None = None
         self._names: frozenset[str] = frozenset()
         self._slots: list[tuple] = []
+        self._fast: list[tuple] = []
         self._blocks: dict[str, np.ndarray] = {}
         self._fblock: np.ndarray | None = None
         self._fill = 0           # steps buffered in the open segment
@@ -173,17 +174,25 @@ class RunWriter:
     def _fix_schema(self, record: Mapping) -> None:
         """Preallocate the segment buffer from the first record: one (segment_steps, width) block
         per dtype, each signal a (segment_steps, *shape) view into it, so that the finiteness check
-        of a whole record is one call on one float row."""
+        of a whole record is one call on one float row.
+
+        Within a block the array signals come first and the scalars after them (the columns keep
+        the record's order), so that :meth:`append` fills a row with one ``np.concatenate`` of
+        the arrays and one assignment of the scalars instead of one NumPy call per signal."""
         if not isinstance(record, Mapping) or not record:
             raise RecordSchemaError("a record is a non-empty mapping of signal name to value", self.run_dir)
         specs = [infer_signal(name, value) for name, value in record.items()]
         widths = {dtype: sum(s.size for s in specs if s.dtype == dtype) for dtype in ("float64", "int64", "bool")}
         blocks = {d: np.zeros((self.segment_steps, w), dtype=d) for d, w in widths.items()}
-        offsets = dict.fromkeys(widths, 0)
+        offsets = {}
+        for dtype in widths:
+            off = 0
+            for s in sorted((s for s in specs if s.dtype == dtype), key=lambda s: s.shape == ()):
+                offsets[s.name] = off
+                off += s.size
         slots = []
         for s in specs:
-            off = offsets[s.dtype]
-            offsets[s.dtype] += s.size
+            off = offsets[s.name]
             block = blocks[s.dtype]
             if s.shape == ():
                 view = block[:, off]
@@ -191,14 +200,24 @@ class RunWriter:
                 view = block[:, off:off + s.size].reshape((self.segment_steps, *s.shape))
             assert np.shares_memory(view, block)
             slots.append((s.name, view, s.shape, s.dtype, _SCALAR_TYPES[s.dtype], _ARRAY_KINDS[s.dtype], off, s.size))
+        fast = []
+        for dtype, block in blocks.items():
+            arrays = sorted((s for s in specs if s.dtype == dtype and s.shape != ()), key=lambda s: offsets[s.name])
+            scalars = sorted((s for s in specs if s.dtype == dtype and s.shape == ()), key=lambda s: offsets[s.name])
+            if arrays or scalars:
+                fast.append((block, tuple(s.name for s in arrays), tuple(s.shape for s in arrays),
+                             tuple(len(s.shape) != 1 for s in arrays), sum(s.size for s in arrays),
+                             tuple(s.name for s in scalars), _SCALAR_TYPES[dtype], np.dtype(dtype).num))
         self._specs = specs
         self._names = frozenset(s.name for s in specs)
         self._slots = slots
+        self._fast = fast
         self._blocks = blocks
         self._fblock = blocks["float64"] if widths["float64"] else None
 
     def _unfix_schema(self) -> None:
         self._specs, self._names, self._slots, self._blocks, self._fblock = None, frozenset(), [], {}, None
+        self._fast = []
 
     @property
     def schema(self) -> dict[str, SignalSpec] | None:
@@ -244,16 +263,8 @@ class RunWriter:
                                         self.run_dir) from None
             if not same_keys:
                 self._key_error(record)
-            for name, view, shape, dtype, scalar_types, kinds, _, _ in self._slots:
-                value = record[name]
-                if type(value) is np.ndarray:
-                    if value.shape != shape or value.dtype.kind not in kinds:
-                        self._value_error(name, value, shape, dtype)
-                    view[i] = value
-                elif type(value) in scalar_types and shape == ():
-                    view[i] = value
-                else:
-                    view[i] = self._coerce(name, value, shape, dtype)
+            if not self._fill_fast(record, i):
+                self._fill_checked(record, i)
             fblock = self._fblock
             if fblock is not None and not np.isfinite(fblock[i]).all():
                 self._non_finite(i)
@@ -266,6 +277,45 @@ class RunWriter:
         self._fill = i + 1
         if self._fill == self.segment_steps:
             self._flush()
+
+    def _fill_fast(self, record: Mapping, i: int) -> bool:
+        """Row ``i`` from a record whose arrays have exactly their stored dtype and shape and whose
+        scalars are of an accepted type (what a simulation loop sends): per block one
+        ``np.concatenate`` of the arrays and one assignment of the scalars. False (nothing
+        guaranteed about the row) when a value needs :meth:`_fill_checked`'s conversions or
+        errors."""
+        for block, names, shapes, flatten, width, scalar_names, scalar_types, num in self._fast:
+            row = block[i]
+            if names:
+                values = [record[n] for n in names]
+                for value, shape in zip(values, shapes):
+                    # the type number: cheaper than comparing dtypes (an other-endian twin is
+                    # converted by the concatenation, exactly)
+                    if value.__class__ is not np.ndarray or value.shape != shape or value.dtype.num != num:
+                        return False
+                if True in flatten:
+                    values = [v.reshape(-1) if f else v for v, f in zip(values, flatten)]
+                np.concatenate(values, out=row[:width])
+            if scalar_names:
+                scalars = [record[n] for n in scalar_names]
+                for value in scalars:
+                    if value.__class__ not in scalar_types:
+                        return False
+                row[width:] = scalars
+        return True
+
+    def _fill_checked(self, record: Mapping, i: int) -> None:
+        """Row ``i`` signal by signal, converting what may be converted and refusing the rest."""
+        for name, view, shape, dtype, scalar_types, kinds, _, _ in self._slots:
+            value = record[name]
+            if type(value) is np.ndarray:
+                if value.shape != shape or value.dtype.kind not in kinds:
+                    self._value_error(name, value, shape, dtype)
+                view[i] = value
+            elif type(value) in scalar_types and shape == ():
+                view[i] = value
+            else:
+                view[i] = self._coerce(name, value, shape, dtype)
 
     def _key_error(self, record) -> None:
         keys = set(record.keys()) if isinstance(record, Mapping) else set()
