@@ -1,6 +1,6 @@
 """Benchmark: campaign throughput on 1 and 2 Dask workers, speed-up, and per-case engine overhead.
 
-    python bench/campaign_scaling.py [--cases 6] [--duration 20] [--out bench/results/campaign_scaling.json]
+    python bench/campaign_scaling.py [--cases 6] [--duration 60] [--repeats 3] [--out bench/results/campaign_scaling.json]
 
 A small grid of equal-cost cases (the reference mission, ``controller.base.gains.K`` x replicates,
 ``--duration`` s of simulated time each) runs:
@@ -8,7 +8,9 @@ A small grid of equal-cost cases (the reference mission, ``controller.base.gains
 * ``synchronous``: in this process, no Dask (the floor: what a case costs outside the loop);
 * on an embedded ``LocalCluster`` of 1 and of 2 workers, *cold* (``run_campaign`` starts and
   stops the cluster, as ``breve campaign`` does) and *warm* (a cluster started beforehand, so
-  worker start-up and the first ``import breve`` are not counted).
+  worker start-up and the first ``import breve`` are not counted); the warm settings are
+  measured alternately ``--repeats`` times and the speed-up is the median of the back-to-back
+  pairs' ratios (the load of a shared machine drifts between measurements a minute apart).
 
 Reported per setting: wall time [s], cases per minute, the sum of the cases' loop wall times
 (``RunResult.wall_time``) and of their whole task times (spec check, robot load, run, metrics,
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -63,7 +66,8 @@ def measure(label: str, spec: dict, workers: int, scheduler=None) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=6)
-    ap.add_argument("--duration", type=float, default=20.0, help="simulated time per case [s]")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated time per case [s]")
+    ap.add_argument("--repeats", type=int, default=3, help="warm 1- and 2-worker measurements, alternated")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "campaign_scaling.json"))
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
@@ -73,21 +77,34 @@ def main(argv=None) -> int:
     rows = [measure("synchronous (no Dask)", spec, 1, "synchronous")]
     for w in (1, 2):
         rows.append(measure(f"LocalCluster {w} worker(s), cold", spec, w))
-    for w in (1, 2):
-        t0 = time.perf_counter()
-        cluster = local_cluster(w)
-        startup = time.perf_counter() - t0
-        try:
-            measure(f"warm-up {w}", spec, w, cluster.scheduler_address)   # first import breve on the workers
-            row = measure(f"LocalCluster {w} worker(s), warm", spec, w, cluster.scheduler_address)
-            row["cluster_startup_s"] = startup
-            rows.append(row)
-        finally:
+    # Warm: both clusters up at once, measured alternately --repeats times (a shared machine's
+    # load drifts over a minute; pairs measured back to back see the same), medians reported.
+    clusters, startup = {}, {}
+    try:
+        for w in (1, 2):
+            t0 = time.perf_counter()
+            clusters[w] = local_cluster(w)
+            startup[w] = time.perf_counter() - t0
+            measure(f"warm-up {w}", spec, w, clusters[w].scheduler_address)   # first import breve on the workers
+        warm = {1: [], 2: []}
+        for _ in range(args.repeats):
+            for w in (1, 2):
+                warm[w].append(measure(f"LocalCluster {w} worker(s), warm", spec, w, clusters[w].scheduler_address))
+    finally:
+        for cluster in clusters.values():
             cluster.close()
+    pair_ratios = [b["cases_per_min"] / a["cases_per_min"] for a, b in zip(warm[1], warm[2])]
+    for w in (1, 2):
+        runs = sorted(warm[w], key=lambda r: r["cases_per_min"])
+        row = dict(runs[len(runs) // 2])  # the median run
+        row["cluster_startup_s"] = startup[w]
+        row["cases_per_min_runs"] = [r["cases_per_min"] for r in warm[w]]
+        rows.append(row)
 
     by = {r["label"]: r for r in rows}
-    speedup = {kind: by[f"LocalCluster 2 worker(s), {kind}"]["cases_per_min"]
-               / by[f"LocalCluster 1 worker(s), {kind}"]["cases_per_min"] for kind in ("cold", "warm")}
+    speedup = {"cold": by["LocalCluster 2 worker(s), cold"]["cases_per_min"]
+               / by["LocalCluster 1 worker(s), cold"]["cases_per_min"],
+               "warm": statistics.median(pair_ratios), "warm_pairs": pair_ratios}
     print(f"{spec['grid']} x {spec['seeds']['count']} replicates = {rows[0]['cases']} cases, "
           f"{args.duration:g} s simulated each; {os.cpu_count()} CPUs")
     print(f"{'setting':36s} {'wall [s]':>9s} {'cases/min':>10s} {'sum loop [s]':>13s} {'overhead/case [s]':>18s}")
@@ -95,7 +112,8 @@ def main(argv=None) -> int:
         print(f"{r['label']:36s} {r['wall_s']:9.2f} {r['cases_per_min']:10.1f} {r['sum_loop_wall_s']:13.2f} "
               f"{r['overhead_per_case_s']:18.3f}")
     load_after = os.getloadavg()
-    print(f"speed-up 2 vs 1 worker: cold {speedup['cold']:.2f}x, warm {speedup['warm']:.2f}x "
+    print(f"speed-up 2 vs 1 worker: cold {speedup['cold']:.2f}x, warm {speedup['warm']:.2f}x (median of "
+          f"{len(pair_ratios)} back-to-back pairs: {', '.join(f'{r:.2f}' for r in pair_ratios)}) "
           f"(1-min load average {load_before[0]:.2f} before, {load_after[0]:.2f} after)")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,14 +1,16 @@
 """Benchmark: wall time of one full control step against its Pinocchio floor, and mission speed.
 
-    python bench/step_cost.py [--steps 2000] [--out bench/results/step_cost.json]
+    python bench/step_cost.py [--steps 2000] [--missions 3] [--out bench/results/step_cost.json]
 
 Reports medians [us] of: the whole control step (dynamics pass, guidance, the digital
 controller with its damping law and actuator commands, the stability number, the spec's plant:
 everything but logging and coverage), each part alone on the same states, the bare Pinocchio
-calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate; and the
-multibody plant's own ABA / integrate / exp6 calls, ``plant_floor``), their ratios, and the
-whole mission's steps per second with logging, coverage and keep-out on (``breve.run`` on the
-reference mission, shortened) with its ratios to the same floors. ``bench/plant_cost.py``
+calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate; and
+``plant_floor``, the Pinocchio calls of the multibody plant's algorithms, 4 ABA, 4 integrate and
+3 exp6 + Jlog6 per RK4 step: what the same work costs through Pinocchio's bindings, although
+the compiled plant makes none of them), their ratios, and the whole mission's cost per step
+with logging, coverage and keep-out on (``breve.run`` on the reference mission, shortened; the
+median of ``--missions`` runs) with its ratios to the same floors. ``bench/plant_cost.py``
 compares the plants alone.
 """
 
@@ -73,7 +75,7 @@ def _median_us(samples_ns) -> float:
     return statistics.median(samples_ns) / 1e3
 
 
-def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
+def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) -> dict:
     spec = load_spec(SPEC)
     robot = load_robot(spec.robot.model)
     target = load_target(spec.target)
@@ -115,12 +117,16 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
         parts["plant_floor"].append(clock() - t7)
     med = {k: round(_median_us(v), 1) for k, v in parts.items()}
 
+    walls = []
     with tempfile.TemporaryDirectory() as tmp:
-        res = breve.run(spec, out=Path(tmp) / "run",
-                        overrides=[f"simulation.duration={mission_seconds}", "simulation.termination=duration"])
-        mission = {"steps": res.outcome.n_steps, "wall_s": round(res.wall_time, 3),
-                   "steps_per_s": round(res.outcome.n_steps / res.wall_time, 1),
-                   "us_per_step_with_logging": round(res.wall_time / res.outcome.n_steps * 1e6, 1)}
+        for i in range(missions):
+            res = breve.run(spec, out=Path(tmp) / f"run{i}",
+                            overrides=[f"simulation.duration={mission_seconds}", "simulation.termination=duration"])
+            walls.append(res.wall_time)
+    wall = statistics.median(walls)
+    mission = {"steps": res.outcome.n_steps, "wall_s": round(wall, 3), "wall_s_runs": [round(w, 3) for w in walls],
+               "steps_per_s": round(res.outcome.n_steps / wall, 1),
+               "us_per_step_with_logging": round(wall / res.outcome.n_steps * 1e6, 1)}
     return {
         "median_us": med,
         "ratio_step_to_floor": round(med["step"] / med["floor"], 2),
@@ -142,9 +148,10 @@ def run(steps: int = 2000, mission_seconds: float = 120.0) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--missions", type=int, default=3, help="mission runs (the median is reported)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "step_cost.json")
     args = parser.parse_args()
-    result = run(args.steps)
+    result = run(args.steps, missions=args.missions)
     med = result["median_us"]
     print(f"one control step on the {result['plant']} plant (median over {result['samples']} mission states):")
     for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor", "plant_floor"):
@@ -153,7 +160,7 @@ def main() -> None:
           f"calls: {result['ratio_step_to_floor_with_plant']:.2f}; plant / its calls: "
           f"{result['ratio_plant_to_its_floor']:.2f})")
     m = result["mission"]
-    print(f"mission with logging: {m['steps']} steps in {m['wall_s']} s = {m['steps_per_s']} steps/s "
+    print(f"mission with logging (median of {len(m['wall_s_runs'])} runs): {m['steps']} steps in {m['wall_s']} s = {m['steps_per_s']} steps/s "
           f"({m['us_per_step_with_logging']} us/step; {result['ratio_mission_to_floor']}x the floor, "
           f"{result['ratio_mission_to_floor_with_plant']}x with the plant's calls)")
     write_result(result, args.out)
