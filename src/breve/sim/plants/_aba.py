@@ -687,7 +687,7 @@ def rk4_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper):
         v4 = v0 + h a3,   xi4 = h k3,     a4 = ABA(q0 (+) xi4, v4), k4 = J(xi4) v4
         q = q0 (+) h/6 (k1 + 2 (k2 + k3) + k4),   v = v0 + h/6 (a1 + 2 (a2 + a3) + a4)
 
-    Not bit-identical to the Python plant: besides ABA's arithmetic, ``J`` here is the accurate
+    Not bit-identical to the same scheme on Pinocchio's calls: besides ABA's arithmetic, ``J`` here is the accurate
     :func:`jlog6_exp6`, where Pinocchio's ``Jlog6`` carries up to ~1e-8 of rounding at stage
     points ``|xi| ~ h |v| ~ 1e-4 .. 1e-2``; one step differs by ~1e-12 relative in ``q`` (and
     ~1e-16 in ``v``) on mission-like states (tests/test_aba_kernel.py).
@@ -709,36 +709,30 @@ def rk4_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper):
 
 
 @njit(cache=True)
+def _stage_into(joint, body, extra, q0, v0, tau, ch, k, a, on_stop, lower, upper, ws, J, xi, vs, qs, a_out, k_out):
+    """The RK4 stage at ``xi = ch k``, ``v = v0 + ch a``: its acceleration ``a_out`` and tangent
+    rate ``k_out`` (``xi``, ``vs``, ``qs`` hold the stage's point)."""
+    for r in range(v0.shape[0]):
+        xi[r] = ch * k[r]
+        vs[r] = v0[r] + ch * a[r]
+    _integrate_into(joint, q0, xi, qs)
+    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a_out)
+    _jlog6_exp6_into(xi, J)
+    _rate_into(J, vs, k_out)
+
+
+@njit(cache=True)
 def _rk4_into(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, ws, S, J, qs, q, v):
     """:func:`rk4_step` into ``q``, ``v``, with the work arrays ``ws`` (:func:`_workspace`),
     ``S`` (9, nv), ``J`` (6, 6) and ``qs`` (nq,)."""
-    nv = v0.shape[0]
     a1, a2, a3, a4, k2, k3, k4, xi, vs = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8]
     _acceleration_into(joint, body, extra, q0, v0, tau, on_stop, lower, upper, ws, a1)
     hh = 0.5 * h
-    for r in range(nv):
-        xi[r] = hh * v0[r]
-        vs[r] = v0[r] + hh * a1[r]
-    _integrate_into(joint, q0, xi, qs)
-    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a2)
-    _jlog6_exp6_into(xi, J)
-    _rate_into(J, vs, k2)
-    for r in range(nv):
-        xi[r] = hh * k2[r]
-        vs[r] = v0[r] + hh * a2[r]
-    _integrate_into(joint, q0, xi, qs)
-    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a3)
-    _jlog6_exp6_into(xi, J)
-    _rate_into(J, vs, k3)
-    for r in range(nv):
-        xi[r] = h * k3[r]
-        vs[r] = v0[r] + h * a3[r]
-    _integrate_into(joint, q0, xi, qs)
-    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a4)
-    _jlog6_exp6_into(xi, J)
-    _rate_into(J, vs, k4)
+    _stage_into(joint, body, extra, q0, v0, tau, hh, v0, a1, on_stop, lower, upper, ws, J, xi, vs, qs, a2, k2)
+    _stage_into(joint, body, extra, q0, v0, tau, hh, k2, a2, on_stop, lower, upper, ws, J, xi, vs, qs, a3, k3)
+    _stage_into(joint, body, extra, q0, v0, tau, h, k3, a3, on_stop, lower, upper, ws, J, xi, vs, qs, a4, k4)
     w = h / 6.0
-    for r in range(nv):  # _kernel.combine's order of operations
+    for r in range(v0.shape[0]):  # k1 = v0; NumPy's order for w * (k1 + 2 (k2 + k3) + k4)
         xi[r] = w * (v0[r] + 2.0 * (k2[r] + k3[r]) + k4[r])
         v[r] = v0[r] + w * (a1[r] + 2.0 * (a2[r] + a3[r]) + a4[r])
     _integrate_into(joint, q0, xi, q)
@@ -747,7 +741,7 @@ def _rk4_into(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, ws, S, 
 @njit(cache=True)
 def joint_gap(theta, lower, upper):
     """Largest distance [rad] of a joint past its range, ``max(theta - upper, lower - theta)``
-    over the joints (<= 0: every joint inside; a NaN angle gives NaN, as ``_kernel.joint_gap``)."""
+    over the joints (<= 0: every joint inside; a NaN angle gives NaN, as NumPy's ``max`` would)."""
     g = -math.inf
     for j in range(theta.shape[0]):
         d = theta[j] - upper[j]
