@@ -544,12 +544,7 @@ def _jlog6_exp6_into(xi, J):
         for k in range(3):
             J[r, k] = alpha * w[r] * w[k]
         J[r, r] += diag
-    J[0, 1] -= 0.5 * wz
-    J[0, 2] += 0.5 * wy
-    J[1, 0] += 0.5 * wz
-    J[1, 2] -= 0.5 * wx
-    J[2, 0] -= 0.5 * wy
-    J[2, 1] += 0.5 * wx
+    _add_half_skew(J, wx, wy, wz)
     # C = v3 w^T + beta w p^T + (w.p) beta 1 + (p/2)^, with beta = alpha; B = C A
     wTp = wx * px + wy * py + wz * pz
     c1 = dalpha * wTp
@@ -561,12 +556,7 @@ def _jlog6_exp6_into(xi, J):
         for k in range(3):
             C[r, k] = v3 * w[k] + alpha * w[r] * pv[k]
         C[r, r] += wTp * alpha
-    C[0, 1] -= 0.5 * pz
-    C[0, 2] += 0.5 * py
-    C[1, 0] += 0.5 * pz
-    C[1, 2] -= 0.5 * px
-    C[2, 0] -= 0.5 * py
-    C[2, 1] += 0.5 * px
+    _add_half_skew(C, px, py, pz)
     for r in range(3):
         for k in range(3):
             J[r, 3 + k] = C[r, 0] * J[0, k] + C[r, 1] * J[1, k] + C[r, 2] * J[2, k]
@@ -574,6 +564,17 @@ def _jlog6_exp6_into(xi, J):
         for k in range(3):
             J[3 + r, 3 + k] = J[r, k]
             J[3 + r, k] = 0.0
+
+
+@njit(cache=True)
+def _add_half_skew(M, x, y, z):
+    """``M[:3, :3] += (u / 2)^`` for ``u = (x, y, z)`` (the cross-product matrix, in place)."""
+    M[0, 1] -= 0.5 * z
+    M[0, 2] += 0.5 * y
+    M[1, 0] += 0.5 * z
+    M[1, 2] -= 0.5 * x
+    M[2, 0] -= 0.5 * y
+    M[2, 1] += 0.5 * x
 
 
 @njit(cache=True)
