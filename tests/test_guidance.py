@@ -524,3 +524,40 @@ def test_speed_profile_bounds_centripetal_and_path_acceleration():
     within("max |a_cd| after the ramp - sqrt(2) a (relative)", max(worst / (np.sqrt(2) * a) - 1, 0.0), 1e-2,
            measured=0.0)
     assert refs[-1].complete
+
+
+class _Unfingerprinted:
+    """A target without ``fingerprint``: its path tables are built afresh every time."""
+
+    def __init__(self, target):
+        self._target = target
+        self.bounding_radius = target.bounding_radius
+
+    def aim_points(self, points_W):
+        return self._target.aim_points(points_W)
+
+
+def test_path_tables_are_reused_per_target_and_orbit_and_read_only():
+    """A second mission on the same target and orbit shares the first one's tables (read-only),
+    and flies the references a fresh build gives, bit for bit; another orbit builds its own."""
+    from breve.inspection import load_target
+
+    spec = MissionSpec.model_validate({"target": {"mesh": "satellite"}})
+    first = MissionGuidance(load_target(spec.target), spec.guidance, samples=2001)
+    again = MissionGuidance(load_target(spec.target), spec.guidance, samples=2001)
+    fresh = MissionGuidance(_Unfingerprinted(load_target(spec.target)), spec.guidance, samples=2001)
+    assert again.helix is first.helix and again.aim_table_W is first.aim_table_W
+    assert fresh.helix is not first.helix
+    with pytest.raises(ValueError):
+        first.aim_table_W[0, 0] = 0.0  # read-only: no mission can change another's path
+    p = first.start().p_cd_W
+    for k in range(50):
+        a, b = again.update(0.03 * k, p, 0.03), fresh.update(0.03 * k, p, 0.03)
+        for field in ("p_cd_W", "v_cd_W", "a_cd_W", "R_W_bd", "omega_bd_D", "R_W_ed", "nu_e_plus_des", "aim_W"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    other = spec.guidance.model_copy(update={"orbit": spec.guidance.orbit.model_copy(update={"revolutions": 4.0})})
+    assert MissionGuidance(load_target(spec.target), other, samples=2001).helix is not first.helix
+    sphere = MissionSpec.model_validate({"target": {"mesh": "sphere", "radius": 0.7}})
+    assert (MissionGuidance(load_target(sphere.target), sphere.guidance, samples=2001).helix
+            is not MissionGuidance(load_target(sphere.target.model_copy(update={"radius": 0.8})), sphere.guidance,
+                                   samples=2001).helix)

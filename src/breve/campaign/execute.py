@@ -107,7 +107,8 @@ def _now() -> str:
 
 def local_cluster(workers: int | None = None, max_attempts: int = MAX_ATTEMPTS, **kw):
     """The embedded cluster: ``LocalCluster(n_workers=workers or nproc, threads_per_worker=1,
-    processes=True)``, its scheduler allowing ``max_attempts - 1`` worker deaths per task.
+    processes=True)``, its scheduler allowing ``max_attempts - 1`` worker deaths per task, its
+    workers without Dask's statistical profiler.
 
     One thread per worker process: the step loop is serial NumPy/Pinocchio, and separate processes
     keep runs independent (a crash or a leak stays in its worker; the nanny restarts it).
@@ -121,8 +122,13 @@ def local_cluster(workers: int | None = None, max_attempts: int = MAX_ATTEMPTS, 
     kw.setdefault("dashboard_address", None)
     if kw["dashboard_address"] is None:
         kw["scheduler_kwargs"] = {"dashboard_address": "127.0.0.1:0", **(kw.get("scheduler_kwargs") or {})}
-    # The scheduler reads allowed-failures when it starts, i.e. inside this block.
-    with dask.config.set({"distributed.scheduler.allowed-failures": max(0, max_attempts - 1)}):
+    # The scheduler reads allowed-failures when it starts, and each nanny takes the config its
+    # worker will run with when it is made, i.e. inside this block. The workers' statistical
+    # profiler is off: it samples the task thread's stack every 10 ms, taking the GIL from a
+    # mission loop that holds it (see bench/campaign_scaling.py for what it cost).
+    settings = {"distributed.scheduler.allowed-failures": max(0, max_attempts - 1),
+                "distributed.worker.profile.enabled": False}
+    with dask.config.set(settings):
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, **kw)
 
 

@@ -99,6 +99,42 @@ cross3 = _kernel.cross3
 smoothstep = _kernel.smoothstep
 
 
+#: The path tables of the last few (target, orbit, samples) this process flew, read-only: a
+#: campaign's cases mostly share one path, whose tables take ~0.2 s to build at 20001 samples.
+_PATHS: dict[tuple, tuple] = {}
+_PATHS_KEPT = 4
+
+
+def path_tables(target, orbit, samples: int) -> tuple:
+    """``(helix, bus_field, cam_field, aim_table_W, v_table)`` of a mission: the helix of
+    ``orbit`` around ``target``, the bus and camera frame fields along it, the aim points on the
+    target and the speed profile. Built once per ``(target.fingerprint(), orbit, samples)`` in a
+    process (targets without ``fingerprint`` are never reused); the arrays are read-only.
+    """
+    fingerprint = getattr(target, "fingerprint", None)
+    key = None if fingerprint is None else (fingerprint(), orbit.model_dump_json(), int(samples))
+    if key in _PATHS:
+        return _PATHS[key]
+    helix = Helix(target.bounding_radius + orbit.clearance, orbit.revolutions, orbit.tilt, samples)
+    pts = helix.points_W
+    bus_field = RotationField(helix.s_table, inward_frames(pts, helix.at(0.0).t_W))
+    aim_table_W = target.aim_points(pts)
+    axis = aim_table_W - pts
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    cam_field = RotationField(helix.s_table, aim_frames(bus_field.R, axis))
+    v_table = speed_profile(helix.s_table, helix.curvature_table(), orbit.cruise_speed, orbit.max_acceleration)
+    for a in (helix.u_table, helix.s_table, helix.du_ds, helix.points_W, helix._R_scaled, helix.R_tilt,
+              bus_field.s, bus_field.R, bus_field.w, bus_field.ds, cam_field.s, cam_field.R, cam_field.w,
+              cam_field.ds, aim_table_W, v_table):
+        a.flags.writeable = False
+    tables = (helix, bus_field, cam_field, aim_table_W, v_table)
+    if key is not None:
+        if len(_PATHS) >= _PATHS_KEPT:
+            del _PATHS[next(iter(_PATHS))]  # the oldest
+        _PATHS[key] = tables
+    return tables
+
+
 class MissionGuidance:
     """Stateful guidance of one mission (deterministic: no randomness, no wall clock).
 
@@ -109,19 +145,11 @@ class MissionGuidance:
     """
 
     def __init__(self, target, spec, samples: int = 20001):
-        orbit = spec.orbit
         self.spec = spec
-        self.helix = Helix(target.bounding_radius + orbit.clearance, orbit.revolutions, orbit.tilt, samples)
-        pts = self.helix.points_W
-        self.bus_field = RotationField(self.helix.s_table, inward_frames(pts, self.helix.at(0.0).t_W))
-        self.aim_table_W = target.aim_points(pts)
-        axis = self.aim_table_W - pts
-        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-        self.cam_field = RotationField(self.helix.s_table, aim_frames(self.bus_field.R, axis))
+        self.helix, self.bus_field, self.cam_field, self.aim_table_W, self.v_table = path_tables(
+            target, spec.orbit, samples)
         self.r_cam = spec.camera.standoff
         self.s_d = 0.0
-        self.v_table = speed_profile(self.helix.s_table, self.helix.curvature_table(), spec.orbit.cruise_speed,
-                                     spec.orbit.max_acceleration)
         self.scan = None      # ScanPlanner once attach_coverage is called (aim: scan)
         self.slew = None
         if spec.camera.aim == "scan":

@@ -24,6 +24,8 @@ and puts the aim on a surface the camera can actually see from ``p_i``.
 
 from __future__ import annotations
 
+import hashlib
+
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -84,6 +86,10 @@ class SphereTarget(_TriangleTables):
     def bounding_radius(self) -> float:
         """Radius of the smallest origin-centred sphere holding the target [m]."""
         return self.radius
+
+    def fingerprint(self) -> tuple:
+        """What guidance's path tables depend on (:func:`breve.guidance.mission.path_tables`)."""
+        return ("sphere", float(self.radius))
 
     @cached_property
     def mesh(self) -> trimesh.Trimesh:
@@ -235,6 +241,13 @@ class MeshTarget(_TriangleTables):
     @cached_property
     def ray_caster(self):
         return make_ray_caster(self.mesh, self._backend)
+
+    def fingerprint(self) -> tuple:
+        """What guidance's path tables depend on (:func:`breve.guidance.mission.path_tables`):
+        the mesh's vertices and faces, the aim smoothing and the ray-casting backend."""
+        h = hashlib.sha256(np.ascontiguousarray(self.mesh.vertices, dtype=float).tobytes())
+        h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
+        return ("mesh", h.hexdigest(), self.smooth_window, self._backend)
 
     @cached_property
     def bounding_radius(self) -> float:
