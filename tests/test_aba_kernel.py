@@ -333,3 +333,46 @@ def test_run_free_steps_and_stops():
     on[0] = q0[7]
     q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 5, lower, on)
     assert k == 0 and np.array_equal(q_run, q0) and np.array_equal(v_run, v0)
+
+
+_INTERPRETED = """
+import sys, numpy as np
+from breve.model import load_robot
+from breve.sim.plants import _aba
+data = dict(np.load(sys.argv[1]))
+robot = load_robot("ur3_box")
+tree = _aba.tree_of(robot.model)
+q, v, tau, lower, upper = data["q"], data["v"], data["tau"], data["lower"], data["upper"]
+out = {"a": _aba.aba(*tree, q, v, tau)}
+out["q1"], out["v1"] = _aba.rk4_step(*tree, q, v, tau, 0.015, False, lower, upper)
+qs = q.copy(); qs[8] = upper[1]  # the shoulder on its upper stop, pushed into it
+out["qs"], out["vs"] = _aba.rk4_step(*tree, qs, np.r_[v[:7], 0.0, v[8:]], tau, 0.015, True, lower, upper)
+np.savez(sys.argv[2], **out)
+"""
+
+
+def test_interpreted_fallback_agrees(tmp_path):
+    """``NUMBA_DISABLE_JIT=1`` runs the same source in the interpreter (the explicit fallback):
+    ABA and an RK4 step, off and on a joint stop, to the bit as compiled (no fast-math: the
+    compiled code keeps Python's order of operations)."""
+    import os
+    import subprocess
+    import sys
+
+    robot = load_robot("ur3_box")
+    q, v, tau = mission_state(robot, np.random.default_rng(31))
+    tau[7] = 20.0  # [N m] pushes the shoulder into its upper stop
+    lower, upper = np.ascontiguousarray(robot.lower_limit), np.ascontiguousarray(robot.upper_limit)
+    np.savez(tmp_path / "in.npz", q=q, v=v, tau=tau, lower=lower, upper=upper)
+    subprocess.run([sys.executable, "-c", _INTERPRETED, str(tmp_path / "in.npz"), str(tmp_path / "out.npz")],
+                   check=True, env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
+    got = np.load(tmp_path / "out.npz")
+    tree = _aba.tree_of(robot.model)
+    want = {"a": _aba.aba(*tree, q, v, tau)}
+    want["q1"], want["v1"] = _aba.rk4_step(*tree, q, v, tau, 0.015, False, lower, upper)
+    qs = q.copy()
+    qs[8] = upper[1]
+    want["qs"], want["vs"] = _aba.rk4_step(*tree, qs, np.r_[v[:7], 0.0, v[8:]], tau, 0.015, True, lower, upper)
+    assert want["vs"][7] == 0.0  # held on its stop by the resting torque
+    for key, value in want.items():
+        np.testing.assert_array_equal(got[key], value, err_msg=key)  # measured: every entry equal
