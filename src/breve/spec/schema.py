@@ -340,7 +340,9 @@ class PlantSpec(StrictModel):
         "the seed system's plant, the controller's own discretised closed loop at the control period",
     )
     backend: Literal["pinocchio", "mujoco"] = Field(
-        "pinocchio", description="multibody plant engine: Pinocchio ABA + Lie-group RK4, or MuJoCo on the robot's MJCF"
+        "pinocchio",
+        description="multibody plant engine: ABA on the robot's Pinocchio model with a Lie-group RK4 (compiled), "
+        "or MuJoCo on the robot's MJCF",
     )
     dt: PositiveFloat | None = Field(
         None, description="plant step [s], dividing controller.dt; null = the backend's default (see README)"
