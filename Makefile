@@ -41,6 +41,7 @@ test-all: $(TEST_STAMP)
 bench: $(TEST_STAMP)
 	$(BIN)/python bench/dynamics_cost.py
 	$(BIN)/python bench/step_cost.py
+	$(BIN)/python bench/mission_breakdown.py
 	$(BIN)/python bench/plant_cost.py
 	$(BIN)/python bench/coverage_cost.py
 	$(BIN)/python bench/campaign_scaling.py
