@@ -74,14 +74,16 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         q = robot.q_nominal.copy()
         dyn = circumcentroidal(robot, q, np.zeros(robot.nv), None, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
         DigitalController(spec.controller, robot, spec.guidance.camera.standoff).decide(dyn, ref, dyn.com, dyn.v_c)
-        dt = spec.controller.dt
-        plant = PinocchioPlant(robot, dt / 2)
-        plant.run(q, np.zeros(robot.nv), np.zeros(robot.nv), dt)
-        # the joint-stop path (rare in a mission, so not flown above) and the test-only kernels
-        plant._on_stop = True
-        plant._rk4(q, np.zeros(robot.nv), np.zeros(robot.nv), dt / 2)
-        plant._euler(q, np.zeros(robot.nv), np.zeros(robot.nv), dt / 2)
-        plant_kernels.aba(*plant._tree, q, np.zeros(robot.nv), np.zeros(robot.nv))
+        dt, rest = spec.controller.dt, np.zeros(robot.nv)
+        PinocchioPlant(robot, dt / 2).run(q, rest, rest, dt)
+        # A joint on its stop and pushed into it (the resting-torque path, rare in a mission),
+        # the Euler plant, and the kernels only the tests call.
+        j = int(np.flatnonzero(np.isfinite(robot.upper_limit))[0])
+        on_stop, push = q.copy(), rest.copy()
+        on_stop[7 + j], push[6 + j] = robot.upper_limit[j], 1.0
+        PinocchioPlant(robot, dt / 2).run(on_stop, rest, push, dt)
+        PinocchioPlant(robot, dt / 2, integrator="euler").run(q, rest, rest, dt)
+        plant_kernels.aba(*plant_kernels.tree_of(robot.model), q, rest, rest)
         plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))
     wall = time.perf_counter() - start
