@@ -3,8 +3,8 @@
     python bench/mission_breakdown.py [--duration 120] [--out bench/results/mission_breakdown.json]
 
 Runs ``breve.run`` on the reference mission (shortened to ``--duration`` s) with a timer around
-each part the loop calls (the dynamics pass, guidance, the digital controller, the stability
-number, the plant, the divergence guard, the resource tracker, coverage marking, keep-out, the
+each part the loop calls (the dynamics pass, guidance, the digital controller (its period
+includes the stability number), the plant, the divergence guard, the resource tracker, coverage marking, keep-out, the
 run-log writer) and prints each part's mean cost per step [us], the loop's own remainder (the
 record, the noise model, bookkeeping) and, for the dynamics pass, the median of the same call in
 a tight loop over 2000 stored mission states: inside the loop every part costs more than alone (the
@@ -56,7 +56,7 @@ def _timed(owner, name: str, key: str, acc: Counter) -> None:
 def run(duration: float = 120.0) -> dict:
     acc: Counter = Counter()
     for owner, name, key in ((loop, "circumcentroidal", "dynamics"), (MissionGuidance, "update", "guidance"),
-                             (DigitalController, "decide", "controller"), (loop, "stability_number", "stability"),
+                             (DigitalController, "decide", "controller"),
                              (PinocchioPlant, "advance", "plant"), (loop, "check_divergence", "divergence"),
                              (ResourceTracker, "update", "resources"), (CoverageMap, "mark", "coverage"),
                              (KeepOut, "update", "keep_out"), (RunWriter, "append", "writer")):

@@ -3,7 +3,8 @@
     python bench/step_cost.py [--steps 2000] [--missions 3] [--out bench/results/step_cost.json]
 
 Reports medians [us] of: the whole control step (dynamics pass, guidance, the digital
-controller with its damping law and actuator commands, the stability number, the spec's plant:
+controller's compiled period (law, damping law, actuator commands and the stability number
+``dt mu_max`` in one call), the spec's plant:
 everything but logging and coverage), each part alone on the same states, the bare Pinocchio
 calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate; and
 ``plant_floor``, the Pinocchio calls of the multibody plant's algorithms, 4 ABA, 4 integrate and
@@ -31,7 +32,6 @@ from breve.dynamics import circumcentroidal
 from breve.dynamics.circumcentroidal import pinocchio_calls
 from breve.guidance import MissionGuidance
 from breve.inspection import load_target
-from breve.integrators import stability_number
 from breve.model import load_robot
 from breve.sim.initial import initial_state
 from breve.sim.plants import make_plant
@@ -84,8 +84,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) ->
     states = states[200:]  # past the startup transient
     model, data = robot.model, robot.create_data()
     cam = robot.camera_frame_id
-    parts = {k: [] for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor",
-                             "plant_floor")}
+    parts = {k: [] for k in ("step", "dynamics", "guidance", "controller", "plant", "floor", "plant_floor")}
     plant_data = model.createData()
     tau = np.zeros(model.nv)
     substeps = getattr(plant, "h", None) and int(round(dt / plant.h)) or 1
@@ -98,15 +97,12 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) ->
         t2 = clock()
         c = ctrl.decide(d, r, d.com, d.v_c)
         t3 = clock()
-        stability_number(c.ctrl.reduced.M, c.ctrl.reduced.D, dt)
-        t4 = clock()
         plant.advance(q, v, d, c, dt)
         t5 = clock()
         parts["dynamics"].append(t1 - t0)
         parts["guidance"].append(t2 - t1)
         parts["controller"].append(t3 - t2)
-        parts["stability"].append(t4 - t3)
-        parts["plant"].append(t5 - t4)
+        parts["plant"].append(t5 - t3)
         parts["step"].append(t5 - t0)
         t6 = clock()
         pinocchio_calls(model, data, q, v, cam)
@@ -154,7 +150,7 @@ def main() -> None:
     result = run(args.steps, missions=args.missions)
     med = result["median_us"]
     print(f"one control step on the {result['plant']} plant (median over {result['samples']} mission states):")
-    for k in ("step", "dynamics", "guidance", "controller", "stability", "plant", "floor", "plant_floor"):
+    for k in ("step", "dynamics", "guidance", "controller", "plant", "floor", "plant_floor"):
         print(f"  {k:<11} {med[k]:8.1f} us")
     print(f"  ratio step / Pinocchio floor: {result['ratio_step_to_floor']:.2f} (floor with the plant's own "
           f"calls: {result['ratio_step_to_floor_with_plant']:.2f}; plant / its calls: "

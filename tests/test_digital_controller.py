@@ -15,7 +15,7 @@ import breve
 from breve.control.digital import ActuatorCommand, DampingMode, damping_summary, effective_damping
 from breve.dynamics import circumcentroidal
 from breve.inspection import load_target
-from breve.integrators import get_integrator
+from breve.integrators import ImexEuler, get_integrator
 from breve.model import load_robot
 from breve.runlog import open_run
 from breve.sim.loop import StabilityWarning, prepare
@@ -147,3 +147,118 @@ def test_one_period_delay_holds_the_previous_command(mission):
         step = prompt.plant.advance(q, v, dyn, p, 0.03)
         q, v = step.q, step.v
     assert np.abs(previous).max() > 0
+
+
+class _PythonImex(ImexEuler):
+    """IMEX Euler written in Python on scipy's LAPACK wrapper (no compiled update): makes the
+    controller take its stage-by-stage path."""
+
+    kernel_code = None
+
+    def _step_impl(self, sys, dt):
+        return sys.v + self._solve(sys.M + dt * sys.D, dt * self._residual(sys, sys.v), "M + dt D")
+
+
+def _decisions(spec, robot, target, controller, n=40, force=None):
+    """n consecutive decisions of ``controller`` along the mission's first periods (the states
+    flown by a separate controller, so that both see the same inputs)."""
+    setup = prepare(spec, robot, target)
+    q, v = setup.q0, setup.v0
+    out = []
+    for k in range(n):
+        dyn = circumcentroidal(robot, q, v)
+        ref = setup.guidance.update(0.03 * k, dyn.com, 0.03)
+        out.append(controller.decide(dyn, ref, dyn.com, dyn.v_c, force))
+        step = setup.plant.advance(q, v, dyn, setup.controller.decide(dyn, ref, dyn.com, dyn.v_c, force), 0.03)
+        q, v = step.q, step.v
+    return out
+
+
+def _fields(d):
+    c, a = d.ctrl, d.command
+    red = c.reduced
+    return [c.f_c_W, c.f_c_saturated, red.D, red.f_explicit, red.v_des, red.S, c.F_breve, c.x_tilde, c.e, c.gamma,
+            c.K_diag, c.D_diag, c.z_b_err_deg, c.z_e_err_deg, a.tau, a.tau_demand, a.F_breve, a.thrust_saturated,
+            a.wheel_saturated, a.joint_saturated, a.speed_limited, d.held.tau, d.v_breve_next, d.f_c_W, d.mu_max,
+            d.sound]
+
+
+@pytest.mark.parametrize(("robot_name", "damping", "overrides"), [
+    ("ur3_box", "implicit", []),
+    ("ur3_box", "explicit", ["controller.base.thrust_limit=1e-3", "controller.delay=1"]),
+    ("ur3_box", "implicit_pd", []),
+    ("ur3_box", "explicit_substeps", ["controller.damping_options.substeps=3"]),
+    ("ur3_7_box", "implicit", []),
+])
+def test_compiled_period_is_its_stages_called_one_by_one(robot_name, damping, overrides):
+    """The controller's one compiled call per period (law, actuation noise, damping step,
+    command with limits, mu_max) gives, bit for bit, what the same kernels give called one by
+    one from Python (``law.compute``, ``Integrator.step``, ``command``, ``max_damping_rate``):
+    the buffer layout and the state carried between periods (the feed-forward's last v_des,
+    the camera integral, the delayed command) are right."""
+    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", f"robot.model={robot_name}",
+                                                 f"controller.damping={damping}", "controller.ee.integral.enabled=true",
+                                                 *overrides])
+    robot, target = load_robot(spec.robot.model), load_target(spec.target)
+    fused = prepare(spec, robot, target).controller
+    stepwise = prepare(spec, robot, target).controller
+    stepwise._compiled = False
+    force = np.array([1e-4, -2e-4, 5e-5])
+    assert fused._compiled
+    for a, b in zip(_decisions(spec, robot, target, fused, force=force),
+                    _decisions(spec, robot, target, stepwise, force=force)):
+        for x, y in zip(_fields(a), _fields(b)):
+            if x is None or y is None:
+                assert x is y
+            else:
+                np.testing.assert_array_equal(x, y)
+    assert fused.damping.n_steps == stepwise.damping.n_steps == 40
+    assert fused.damping.n_linear_solves == stepwise.damping.n_linear_solves
+
+
+def test_a_python_damping_law_flies_the_compiled_laws_numbers(mission):
+    """A registered-style damping law with a Python update (scipy's ``dposv``) takes the
+    stage-by-stage path and reproduces the compiled IMEX step to the bit (the compiled
+    LAPACK bridge passes scipy's arguments)."""
+    spec, robot, target = mission
+    compiled = prepare(spec, robot, target).controller
+    python = prepare(spec, robot, target).controller
+    python.damping = _PythonImex()
+    python._period_setup(robot)
+    assert not python._compiled
+    for a, b in zip(_decisions(spec, robot, target, compiled), _decisions(spec, robot, target, python)):
+        for x, y in zip(_fields(a), _fields(b)):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_a_failed_period_says_which_matrix(mission):
+    """M_breve not positive definite: the compiled period raises LinAlgError naming the damping
+    law's matrix, as the stage-by-stage path does."""
+    spec, robot, target = mission
+    setup = prepare(spec, robot, target)
+    dyn = circumcentroidal(robot, setup.q0, setup.v0)
+    ref = setup.guidance.update(0.0, dyn.com, 0.03)
+    dyn.M_breve = -np.eye(9)
+    for compiled in (True, False):
+        ctl = prepare(spec, robot, target).controller
+        ctl._compiled = compiled
+        with pytest.raises(np.linalg.LinAlgError, match=r"M \+ dt D is not positive definite"):
+            ctl.decide(dyn, ref, dyn.com, dyn.v_c)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_an_absurd_command_is_not_sound(mission, compiled):
+    """The divergence guard's common path, folded into the period: ``sound`` is true on the
+    mission's states and false once the command passes 1e10 (a Coriolis block inflated to 1e12)
+    or is not finite, on both paths."""
+    spec, robot, target = mission
+    setup = prepare(spec, robot, target)
+    ctl = setup.controller
+    ctl._compiled = compiled
+    dyn = circumcentroidal(robot, setup.q0, setup.v0 + 0.01)
+    ref = setup.guidance.update(0.0, dyn.com, 0.03)
+    assert ctl.decide(dyn, ref, dyn.com, dyn.v_c).sound
+    dyn.C_breve = np.full((9, 9), 1e12)
+    assert not ctl.decide(dyn, ref, dyn.com, dyn.v_c).sound
+    dyn.C_breve = np.full((9, 9), np.nan)
+    assert not ctl.decide(dyn, ref, dyn.com, dyn.v_c).sound

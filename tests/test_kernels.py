@@ -42,6 +42,21 @@ def test_lapack_from_compiled_code_is_scipys_to_the_bit():
         for a, b in zip(got[:3], (U, s, Vt)):
             np.testing.assert_array_equal(a, b)
         assert _lapack_jit.det_sign(A) == np.sign(np.linalg.det(A))
+        # The SPD solves and the generalized eigenvalues of the damping laws and mu_max, on a
+        # matrix whose two triangles differ in the last bits (as R diag(d) R^T's do).
+        P = A[:9, :9] @ A[:9, :9].T + 0.1 * np.eye(9)
+        P[0, 1] += 1e-15
+        D, b = A[3:, 3:] @ A[3:, 3:].T, A[:9, 11].copy()
+        x, info = _lapack_jit.spd_solve(P, b)
+        np.testing.assert_array_equal(x, lapack.dposv(P, b)[1])
+        F, info = _lapack_jit.cholesky_upper(P)
+        c = lapack.dpotrf(P, lower=0, clean=0)[0]
+        np.testing.assert_array_equal(F.T, c)
+        np.testing.assert_array_equal(_lapack_jit.cholesky_solve(F, b), lapack.dpotrs(c, b, lower=0)[0])
+        np.testing.assert_array_equal(_lapack_jit.generalized_eigenvalues(D, P)[0], lapack.dsygv(D, P, jobz="N")[0])
+    # Not positive definite: the same info as the wrappers'.
+    assert _lapack_jit.spd_solve(-np.eye(9), np.ones(9))[1] == lapack.dposv(-np.eye(9), np.ones(9))[2] == 1
+    assert _lapack_jit.generalized_eigenvalues(np.eye(9), -np.eye(9))[1] == 10
 
 
 @pytest.fixture(scope="module")

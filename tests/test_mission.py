@@ -115,23 +115,26 @@ def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
 
 
 def test_nan_injected_mid_run_stops_the_run(tmp_path, monkeypatch):
-    from breve.control import CoordinatedController
+    """A NaN in the navigation input at step 119 (the CoM position the controller sees): the
+    controller's compiled period finds its outputs unsound, the guard names the first bad field
+    in its order (q: the plant moved under the NaN command) and nothing non-finite is logged."""
+    from breve.control.digital import DigitalController
 
-    compute = CoordinatedController.compute
+    decide = DigitalController.decide
     calls = {"n": 0}
 
-    def poisoned(self, dyn, ref, dt, *args):
-        out = compute(self, dyn, ref, dt, *args)
+    def poisoned(self, dyn, ref, p_c, v_c, *args):
         calls["n"] += 1
         if calls["n"] == 120:
-            out.F_breve[4] = np.nan
-        return out
+            p_c = p_c.copy()
+            p_c[1] = np.nan
+        return decide(self, dyn, ref, p_c, v_c, *args)
 
-    monkeypatch.setattr(CoordinatedController, "compute", poisoned)
+    monkeypatch.setattr(DigitalController, "decide", poisoned)
     res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "nan", overrides=short(10) + ["logging.segment_steps=50"])
     reader = open_run(tmp_path / "nan")
     assert res.status == reader.status == "diverged"
-    assert reader.manifest["error"]["field"] == "F_breve" and reader.manifest["error"]["index"] == 4
+    assert reader.manifest["error"]["field"] == "q" and reader.manifest["error"]["index"] == 0
     assert reader.manifest["error"]["step"] == 119 and reader.n_steps == 119
     assert all(np.isfinite(reader.signal(n).astype(float)).all() for n in reader.signals())
 

@@ -35,9 +35,19 @@ _dgesdd = _external("dgesdd", 14)
 _dgetrf = _external("dgetrf", 6)
 # dgetri(n, a, lda, ipiv, work, lwork, info)
 _dgetri = _external("dgetri", 7)
+# dposv(uplo, n, nrhs, a, lda, b, ldb, info)
+_dposv = _external("dposv", 8)
+# dpotrf(uplo, n, a, lda, info)
+_dpotrf = _external("dpotrf", 5)
+# dpotrs(uplo, n, nrhs, a, lda, b, ldb, info)
+_dpotrs = _external("dpotrs", 8)
+# dsygv(itype, jobz, uplo, n, a, lda, b, ldb, w, work, lwork, info)
+_dsygv = _external("dsygv", 12)
 
 _JOBZ_N = np.array([ord("N")], dtype=np.int8)
 _JOBZ_A = np.array([ord("A")], dtype=np.int8)
+_UPLO_U = np.array([ord("U")], dtype=np.int8)
+_UPLO_L = np.array([ord("L")], dtype=np.int8)
 
 
 @njit(cache=True)
@@ -139,3 +149,56 @@ def det_sign(A: np.ndarray) -> float:
         if piv[i] != i + 1:
             sign = -sign
     return sign
+
+
+@njit(cache=True)
+def spd_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
+    """``x = A^-1 b`` for SPD ``A`` (n, n) and one right-hand side ``b`` (n,), as
+    ``lapack.dposv(A, b)`` (upper triangle of A's column-major copy); info > 0: not SPD."""
+    n = A.shape[0]
+    F = to_fortran(A)
+    x = b.copy()
+    ints = np.array([n, 1, n, n, 0], dtype=np.int32)  # n nrhs lda ldb info
+    _dposv(_UPLO_U.ctypes, ints[0:].ctypes, ints[1:].ctypes, F.ctypes, ints[2:].ctypes, x.ctypes,
+           ints[3:].ctypes, ints[4:].ctypes)
+    return x, ints[4]
+
+
+@njit(cache=True)
+def cholesky_upper(A: np.ndarray) -> tuple[np.ndarray, int]:
+    """The upper Cholesky factor of SPD ``A`` as ``lapack.dpotrf(A, lower=0, clean=0)`` (the
+    column-major factor, its strict lower part left as A's); info > 0: not SPD."""
+    n = A.shape[0]
+    F = to_fortran(A)
+    ints = np.array([n, n, 0], dtype=np.int32)  # n lda info
+    _dpotrf(_UPLO_U.ctypes, ints[0:].ctypes, F.ctypes, ints[1:].ctypes, ints[2:].ctypes)
+    return F, ints[2]
+
+
+@njit(cache=True)
+def cholesky_solve(F: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``x = A^-1 b`` from ``cholesky_upper``'s column-major factor ``F``, as
+    ``lapack.dpotrs(c, b, lower=0)``."""
+    n = F.shape[0]
+    x = b.copy()
+    ints = np.array([n, 1, n, n, 0], dtype=np.int32)
+    _dpotrs(_UPLO_U.ctypes, ints[0:].ctypes, ints[1:].ctypes, F.ctypes, ints[2:].ctypes, x.ctypes,
+            ints[3:].ctypes, ints[4:].ctypes)
+    return x
+
+
+@njit(cache=True)
+def generalized_eigenvalues(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, int]:
+    """Eigenvalues (ascending) of ``A u = w B u`` for symmetric ``A`` and SPD ``B``, as
+    ``lapack.dsygv(A, B, jobz="N")`` (itype 1, lower triangles, scipy's ``lwork = 3 n - 1``);
+    info > n: B is not positive definite (leading minor ``info - n``)."""
+    n = A.shape[0]
+    FA = to_fortran(A)
+    FB = to_fortran(B)
+    w = np.empty(n)
+    lwork = max(3 * n - 1, 1)
+    work = np.empty(lwork)
+    ints = np.array([1, n, n, n, lwork, 0], dtype=np.int32)  # itype n lda ldb lwork info
+    _dsygv(ints[0:].ctypes, _JOBZ_N.ctypes, _UPLO_L.ctypes, ints[1:].ctypes, FA.ctypes, ints[2:].ctypes,
+           FB.ctypes, ints[3:].ctypes, w.ctypes, work.ctypes, ints[4:].ctypes, ints[5:].ctypes)
+    return w, ints[5]

@@ -1,7 +1,7 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.control._kernel``, ``breve.sim.plants._aba``, ``breve.sim._guard``, with LAPACK through
+``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``, ``breve.sim._guard``, with LAPACK through
 :mod:`breve._lapack_jit`) and cached on disk
 beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
@@ -24,11 +24,12 @@ def _dispatchers() -> list:
     from breve.control import _kernel as control
     from breve.dynamics import _kernel as dynamics
     from breve.guidance import _kernel as guidance
+    from breve.integrators import _kernel as integrators
     from breve.sim import _guard as guard
     from breve.sim.plants import _aba as plant
 
     out = []
-    for module in (_lapack_jit, dynamics, guidance, control, plant, guard):
+    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, guard):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -86,10 +87,30 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         plant_kernels.aba(*plant_kernels.tree_of(robot.model), q, rest, rest)
         plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))
+    _warm_lapack()
     wall = time.perf_counter() - start
     if report is not None:
         report(f"breve: kernels ready in {wall:.1f} s")
     return wall
+
+
+def _warm_lapack() -> None:
+    """Call each LAPACK bridge once by itself: the other kernels compile them into their own
+    code, so without a direct call they would have no cache entry and read as cold."""
+    from breve import _lapack_jit as lj
+
+    A = np.eye(3) * 2.0
+    b = np.ones(3)
+    lj.to_fortran(A)
+    lj.gesdd_lwork(3, 3, False)
+    lj.singular_values(A)
+    lj.svd(A)
+    lj.lu_factor(A)
+    lj.inverse(A)
+    lj.det_sign(A)
+    lj.spd_solve(A, b)
+    lj.cholesky_solve(lj.cholesky_upper(A)[0], b)
+    lj.generalized_eigenvalues(A, A)
 
 
 def announce_if_cold(stream=None) -> None:

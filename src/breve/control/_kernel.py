@@ -15,6 +15,9 @@ import math
 import numpy as np
 from numba import njit
 
+from breve.integrators._kernel import max_damping_rate, reduced_step
+from breve.sim._guard import within
+
 #: ``controller.mode`` codes.
 MODES = {"coordinated": 0, "base": 1, "com": 2}
 
@@ -249,3 +252,122 @@ def command(M, v, v_next, dt, C_hat_rows, y, Gamma, f_c, thrust_limit, thrust_li
             a = min(max(a, -joint_limit[i]), joint_limit[i])
         tau[6 + i] = a
     return tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim
+
+
+#: Layout of :func:`period`'s ``par`` (float64) and ``flags`` (int64) arrays, built once per
+#: controller by :meth:`breve.control.digital.DigitalController` (configuration is passed as
+#: arguments, never read from globals, which Numba would freeze into its cache).
+(P_COM_K, P_COM_D, P_F_MAX, P_C_LOW, P_C_HIGH, P_C_FLOOR, P_K_I, P_INTEG_LIMIT, P_R_CAM, P_K_N, P_D_N,
+ P_THRUST_LIMIT, P_WHEEL_LIMIT, P_DT, P_ABSURD, N_PAR) = range(16)
+(F_DERATE_BUS, F_MODE, F_INTEG_ON, F_N_NULL, F_POSTURE_ON, F_WITH_STIFFNESS, F_THRUST_LIMITED, F_WHEEL_LIMITED,
+ F_DAMPING, F_SUBSTEPS, N_FLAGS) = range(11)
+#: :func:`period`'s status: the damping law's factorization or dsygv failed (the caller raises).
+PERIOD_OK, PERIOD_STEP_FAILED, PERIOD_EIG_FAILED = 0, 1, 2
+
+
+def period_layout(nb: int, n: int, with_stiffness: bool) -> tuple[dict, dict]:
+    """Where :func:`period` puts each output: ``{name: (start, stop)}`` in its float buffer and
+    in its bool buffer (nv = nb + 3 for the command's generalized forces, n arm joints)."""
+    nv = nb + 3
+    floats, bools = {}, {}
+    at = 0
+    for name, size in (("f_c", 3), ("D", nb * nb), ("f_explicit", nb), ("v_des", nb),
+                       ("S", nb * nb if with_stiffness else 0), ("F_law", nb), ("x", nb), ("e", nb),
+                       ("K", nb), ("Dd", nb), ("integral", 3), ("v_next", nb), ("tau", nv), ("demand", nv),
+                       ("F", nb), ("gamma", 1), ("z_b", 1), ("z_e", 1), ("mu_max", 1), ("f_applied", 3)):
+        floats[name] = (at, at + size)
+        at += size
+    at = 0
+    for name, size in (("f_sat", 1), ("thrust_sat", 3), ("wheel_sat", 3), ("joint_sat", n), ("speed_lim", n),
+                       ("sound", 1)):
+        bools[name] = (at, at + size)
+        at += size
+    return floats, bools
+
+
+@njit(cache=True)
+def period(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
+           C_hat_rows, y, Gamma, theta_dot, p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
+           par, flags, gain_tab, drive_tab, theta_ref, v_des_prev, has_prev, integral, force_offset, force_noisy):
+    """One whole control period of the digital controller, in one call: the law (:func:`law`),
+    the actuation noise on the saturated CoM force (``+ force_offset`` when ``force_noisy``),
+    the damping law's reduced step (:func:`breve.integrators._kernel.reduced_step`), the
+    actuator command with its limits (:func:`command`) and ``mu_max`` of the law's ``(M, D)``
+    (:func:`breve.integrators._kernel.max_damping_rate`).
+
+    ``par``/``flags`` hold the configuration (layout ``P_*``/``F_*``), ``gain_tab`` the diagonal
+    gains ``[K_b; D_b; K_e; D_e]`` (18,), ``drive_tab`` the joint torque and speed limits (2 n,).
+    The divergence guard's common path is folded in: the ``sound`` bit says that the CoM force,
+    the law's wrench and the command (``F``, ``tau``) are finite and within ``par[P_ABSURD]``.
+
+    Returns:
+        ``(status, info, which, out, bits)``: ``out`` (float64) and ``bits`` (bool) hold the
+        outputs at :func:`period_layout`'s offsets; ``status`` says which stage failed (``info``
+        its LAPACK info, ``which`` the factored matrix of a failed reduced step).
+    """
+    n_null = flags[F_N_NULL]
+    nb = 9 + n_null
+    with_stiffness = flags[F_WITH_STIFFNESS] != 0
+    dt = par[P_DT]
+    (f_c, f_sat, D, f_explicit, v_des, S, F_law, x, e, gamma, K, Dd, z_b, z_e, integral_next) = law(
+        mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
+        p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
+        par[P_COM_K], par[P_COM_D], par[P_F_MAX], par[P_C_LOW], par[P_C_HIGH], par[P_C_FLOOR],
+        gain_tab[0:3], gain_tab[3:6], gain_tab[6:12], gain_tab[12:18], flags[F_DERATE_BUS] != 0, flags[F_MODE],
+        flags[F_INTEG_ON] != 0, par[P_K_I], par[P_INTEG_LIMIT], par[P_R_CAM], n_null, flags[F_POSTURE_ON] != 0,
+        par[P_K_N], par[P_D_N], theta_ref, with_stiffness, dt, v_des_prev, has_prev, integral)
+    f_applied = f_c + force_offset if force_noisy else f_c
+    n = drive_tab.shape[0] // 2
+    nv = nb + 3
+    n_s = nb * nb if with_stiffness else 0
+    size = 3 + nb * nb + 2 * nb + n_s + 5 * nb + 3 + nb + 2 * nv + nb + 4 + 3  # period_layout's
+    out = np.zeros(size)
+    bits = np.zeros(8 + 2 * n, dtype=np.bool_)
+    at = 0
+    out[at:at + 3] = f_c
+    at += 3
+    out[at:at + nb * nb] = D.ravel()
+    at += nb * nb
+    out[at:at + nb] = f_explicit
+    at += nb
+    out[at:at + nb] = v_des
+    at += nb
+    if with_stiffness:
+        out[at:at + n_s] = S.ravel()
+        at += n_s
+    for part in (F_law, x, e, K, Dd):
+        out[at:at + nb] = part
+        at += nb
+    out[at:at + 3] = integral_next
+    at += 3
+    bits[0] = f_sat
+    tail = size - 7  # gamma, z_b, z_e, mu_max, f_applied
+    out[tail] = gamma
+    out[tail + 1] = z_b
+    out[tail + 2] = z_e
+    out[tail + 4:tail + 7] = f_applied
+    v_next, info, which = reduced_step(flags[F_DAMPING], flags[F_SUBSTEPS], M_breve, D, S, f_explicit, v, v_des, dt)
+    if info != 0:
+        return PERIOD_STEP_FAILED, info, which, out, bits
+    out[at:at + nb] = v_next
+    at += nb
+    tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim = command(
+        M_breve, v, v_next, dt, C_hat_rows, y, Gamma, f_applied, par[P_THRUST_LIMIT],
+        flags[F_THRUST_LIMITED] != 0, par[P_WHEEL_LIMIT], flags[F_WHEEL_LIMITED] != 0, drive_tab[:n],
+        drive_tab[n:], theta_dot)
+    out[at:at + nv] = tau
+    at += nv
+    out[at:at + nv] = demand
+    at += nv
+    out[at:at + nb] = F
+    bits[1:4] = thrust_sat
+    bits[4:7] = wheel_sat
+    bits[7:7 + n] = joint_sat
+    bits[7 + n:7 + 2 * n] = speed_lim
+    bound = par[P_ABSURD]
+    bits[7 + 2 * n] = within(f_c, bound) and within(F_law, bound) and within(F, bound) and within(tau, bound)
+    mu_max, info = max_damping_rate(M_breve, D)
+    out[tail + 3] = mu_max
+    if info != 0:
+        return PERIOD_EIG_FAILED, info, 0, out, bits
+    return PERIOD_OK, 0, 0, out, bits

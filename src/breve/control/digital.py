@@ -41,7 +41,11 @@ from scipy.linalg import eigh
 
 from breve.control import _kernel
 from breve.control.coordinated import ControlOutput, CoordinatedController
-from breve.integrators import Integrator, get_integrator
+from breve.integrators import Integrator, get_integrator, max_damping_rate
+from breve.integrators._kernel import FACTORED
+from breve.integrators.base import ReducedDynamics, not_spd
+from breve.integrators.stability import damping_rate_error
+from breve.sim._guard import ABSURD, within
 
 
 def damping_law(controller_spec) -> Integrator:
@@ -117,6 +121,10 @@ class Decision:
             period's under ``controller.delay: 1``).
         v_breve_next: (nb,) the velocity the nominal model reaches under the discretised law.
         f_c_W: (3,) CoM force the command was built from [N] (after saturation and noise).
+        mu_max: the fastest decay rate of the law's ``M_breve^-1 D_breve`` [1/s]
+            (``dt * mu_max`` is the stability number the run logs).
+        sound: the CoM force, the law's wrench and this period's command are finite and
+            within the divergence guard's bound (``breve.sim.loop.ABSURD``).
     """
 
     ctrl: ControlOutput
@@ -124,6 +132,8 @@ class Decision:
     held: ActuatorCommand
     v_breve_next: np.ndarray
     f_c_W: np.ndarray
+    mu_max: float
+    sound: bool
 
 
 class DigitalController:
@@ -145,31 +155,125 @@ class DigitalController:
         self.wheel_limit = spec.base.torque_limit
         self._thrust_limit = 0.0 if self.thrust_limit is None else float(self.thrust_limit)
         self._wheel_limit = 0.0 if self.wheel_limit is None else float(self.wheel_limit)
-        self.joint_limit = np.asarray(robot.effort_limit, dtype=float)
-        self.speed_limit = np.asarray(robot.velocity_limit, dtype=float)
+        self._drive_tab = np.concatenate([np.asarray(robot.effort_limit, dtype=float),
+                                          np.asarray(robot.velocity_limit, dtype=float)])
         self.delay = spec.delay
         self._pending = ActuatorCommand.zero(robot.nv)
+        self._period_setup(robot)
 
-    def decide(self, dyn, ref, p_c: np.ndarray, v_c: np.ndarray, force_noise=None) -> Decision:
+    @property
+    def joint_limit(self) -> np.ndarray:
+        """(n,) joint torque limits [N m] (the robot's datasheet; settable)."""
+        return self._drive_tab[:self._drive_tab.shape[0] // 2]
+
+    @joint_limit.setter
+    def joint_limit(self, value) -> None:
+        self._drive_tab = np.concatenate([np.asarray(value, dtype=float), self.speed_limit])
+
+    @property
+    def speed_limit(self) -> np.ndarray:
+        """(n,) joint rated speeds [rad/s] (settable)."""
+        return self._drive_tab[self._drive_tab.shape[0] // 2:]
+
+    @speed_limit.setter
+    def speed_limit(self, value) -> None:
+        self._drive_tab = np.concatenate([self.joint_limit, np.asarray(value, dtype=float)])
+
+    def _period_setup(self, robot) -> None:
+        """The compiled period's configuration arrays and output layout (built once)."""
+        law, spec, k = self.law, self.spec, _kernel
+        # A registered Python damping law (no compiled update) takes the step by step path.
+        self._compiled = self.damping.kernel_code is not None
+        c, integ = spec.conditioning, spec.ee.integral
+        par = np.zeros(k.N_PAR)
+        for i, value in ((k.P_COM_K, spec.com.K), (k.P_COM_D, spec.com.D), (k.P_F_MAX, spec.com.F_max),
+                         (k.P_C_LOW, c.low), (k.P_C_HIGH, c.high), (k.P_C_FLOOR, c.floor), (k.P_K_I, integ.K_i),
+                         (k.P_INTEG_LIMIT, integ.limit), (k.P_R_CAM, law.r_cam), (k.P_K_N, law.K_N),
+                         (k.P_D_N, law.D_N), (k.P_THRUST_LIMIT, self._thrust_limit),
+                         (k.P_WHEEL_LIMIT, self._wheel_limit), (k.P_DT, self.dt), (k.P_ABSURD, ABSURD)):
+            par[i] = value
+        flags = np.zeros(k.N_FLAGS, dtype=np.int64)
+        for i, value in ((k.F_DERATE_BUS, spec.base.derate.gain), (k.F_MODE, law._mode), (k.F_INTEG_ON, integ.enabled),
+                         (k.F_N_NULL, law.n_null), (k.F_POSTURE_ON, law.posture_on),
+                         (k.F_WITH_STIFFNESS, law.with_stiffness), (k.F_THRUST_LIMITED, self.thrust_limit is not None),
+                         (k.F_WHEEL_LIMITED, self.wheel_limit is not None),
+                         (k.F_DAMPING, -1 if self.damping.kernel_code is None else self.damping.kernel_code),
+                         (k.F_SUBSTEPS, self.damping.substeps)):
+            flags[i] = int(value)
+        self._par, self._flags = par, flags
+        self._gain_tab = np.concatenate([law.K_b, law.D_b, law.K_e, law.D_e])
+        nb = 9 + law.n_null
+        floats, bits = k.period_layout(nb, robot.n_arm, law.with_stiffness)
+        self._slices = {name: slice(*span) for name, span in {**floats, **bits}.items()}
+        self._nb = nb
+        self._zero3 = np.zeros(3)
+
+    def decide(self, dyn, ref, p_c: np.ndarray, v_c: np.ndarray, force_offset: np.ndarray | None = None) -> Decision:
         """One control period at the measured state ``dyn``.
 
         Args:
             dyn: circumcentroidal terms at the measured state.
             ref: the guidance reference for this period.
             p_c, v_c: (3,) CoM position [m] and velocity [m/s] as navigation reports them.
-            force_noise: ``f_c -> f_c`` applied after the CoM law's saturation (actuation noise),
-                or None.
+            force_offset: (3,) actuation noise [N] added to the CoM force after the law's
+                saturation (``Uncertainty.force_offset``), or None.
+
+        Raises:
+            numpy.linalg.LinAlgError: the damping law's matrix or ``M_breve`` is not SPD.
         """
+        if not self._compiled:
+            return self._decide_stepwise(dyn, ref, p_c, v_c, force_offset)
+        law = self.law
+        q_arm = dyn.q[7:]
+        prev = law._v_des_prev
+        noisy = force_offset is not None
+        status, info, which, out, bits = _kernel.period(
+            dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
+            dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c, dyn.v_breve,
+            q_arm, dyn.Z, dyn.C_hat[3:], dyn.y, dyn.Gamma, dyn.v[6:], ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
+            ref.R_W_bd, ref.omega_bd_D, ref.R_W_ed, ref.nu_e_plus_des, self._par, self._flags, self._gain_tab,
+            self._drive_tab, q_arm if law.posture_ref is None else law.posture_ref,
+            law._no_prev if prev is None else prev, prev is not None, law._integral,
+            force_offset if noisy else self._zero3, noisy)
+        damping = self.damping
+        damping.n_steps += 1
+        damping.count_compiled_step()
+        if status == _kernel.PERIOD_STEP_FAILED:
+            raise not_spd(FACTORED[which], info, damping.factorization)
+        if status == _kernel.PERIOD_EIG_FAILED:
+            raise damping_rate_error(info, self._nb)
+        sl, nb = self._slices, self._nb
+        v_des = out[sl["v_des"]]
+        law._v_des_prev = v_des
+        law._integral = out[sl["integral"]]
+        D = out[sl["D"]].reshape(nb, nb)
+        S = out[sl["S"]].reshape(nb, nb) if law.with_stiffness else None
+        reduced = ReducedDynamics.trusted(dyn.M_breve, D, out[sl["f_explicit"]], dyn.v_breve, v_des, S)
+        gamma, z_b, z_e, mu_max = out[sl["gamma"].start:sl["mu_max"].stop].tolist()
+        ctrl = ControlOutput(out[sl["f_c"]], bool(bits[0]), reduced, out[sl["F_law"]], out[sl["x"]], out[sl["e"]],
+                             gamma, out[sl["K"]], out[sl["Dd"]], z_b, z_e)
+        command = ActuatorCommand(out[sl["tau"]], out[sl["demand"]], out[sl["F"]], bits[sl["thrust_sat"]],
+                                  bits[sl["wheel_sat"]], bits[sl["joint_sat"]], bits[sl["speed_lim"]])
+        return self._decision(ctrl, command, out[sl["v_next"]], out[sl["f_applied"]], mu_max, bool(bits[-1]))
+
+    def _decide_stepwise(self, dyn, ref, p_c, v_c, force_offset) -> Decision:
+        """:meth:`decide` for a damping law with no compiled update (the same stages, each
+        called from Python)."""
         dt = self.dt
         ctrl = self.law.compute(dyn, ref, dt, p_c, v_c)
-        f_c = ctrl.f_c_W if force_noise is None else force_noise(ctrl.f_c_W)
+        f_c = ctrl.f_c_W if force_offset is None else np.asarray(ctrl.f_c_W, dtype=float) + force_offset
         v_next = self.damping.step(ctrl.reduced, dt)
         command = self.command(dyn, ctrl, v_next, f_c)
+        sound = all(within(np.asarray(a, dtype=float), ABSURD) for a in (ctrl.f_c_W, ctrl.F_breve, command.F_breve,
+                                                                          command.tau))
+        return self._decision(ctrl, command, v_next, f_c, max_damping_rate(ctrl.reduced.M, ctrl.reduced.D), sound)
+
+    def _decision(self, ctrl, command, v_next, f_c, mu_max, sound) -> Decision:
         if self.delay:
             held, self._pending = self._pending, command
         else:
             held = command
-        return Decision(ctrl, command, held, v_next, f_c)
+        return Decision(ctrl, command, held, v_next, f_c, mu_max, sound)
 
     def command(self, dyn, ctrl: ControlOutput, v_breve_next: np.ndarray, f_c_W: np.ndarray) -> ActuatorCommand:
         """Eqs. (1)-(2) and the actuator limits (compiled: :func:`breve.control._kernel.command`)."""

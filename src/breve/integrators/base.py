@@ -36,6 +36,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from breve.errors import SpecError
+from breve.integrators import _kernel
 
 _TRAITS = {"name": str, "order": int, "implicit_damping": bool, "implicit_stiffness": bool}
 
@@ -110,31 +111,15 @@ def spd_solve(A: np.ndarray, b: np.ndarray, what: str) -> np.ndarray:
     """
     _, x, info = lapack.dposv(A, b)
     if info != 0:
-        raise _not_spd(what, info, "dposv")
+        raise not_spd(what, info, "dposv")
     return x
 
 
-def spd_factor(A: np.ndarray, what: str) -> np.ndarray:
-    """Cholesky factor of SPD A (LAPACK ``potrf``, upper), for repeated ``spd_solve_factored``.
-
-    Raises:
-        numpy.linalg.LinAlgError: A is not positive definite.
-    """
-    c, info = lapack.dpotrf(A, lower=0, clean=0)
-    if info != 0:
-        raise _not_spd(what, info, "dpotrf")
-    return c
+_NO_S = np.empty((0, 0))  # the compiled update's "no stiffness matrix"
 
 
-def spd_solve_factored(c: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x = A^-1 b from the factor ``c = spd_factor(A, ...)`` (LAPACK ``potrs``, 0.5 us on 9 x 9)."""
-    x, info = lapack.dpotrs(c, b, lower=0)
-    if info != 0:  # only for an illegal argument: the factor exists
-        raise np.linalg.LinAlgError(f"LAPACK dpotrs rejected argument {-info}")
-    return x
-
-
-def _not_spd(what: str, info: int, routine: str) -> np.linalg.LinAlgError:
+def not_spd(what: str, info: int, routine: str) -> np.linalg.LinAlgError:
+    """The error of a failed Cholesky factorization of ``what`` (LAPACK ``routine``'s ``info``)."""
     if info < 0:
         return np.linalg.LinAlgError(f"LAPACK {routine} rejected argument {-info} while factoring {what}")
     return np.linalg.LinAlgError(
@@ -147,8 +132,10 @@ def _not_spd(what: str, info: int, routine: str) -> np.linalg.LinAlgError:
 class Integrator(ABC):
     """One-step integrator of eq. (1): ``v+ = step(sys, dt)``.
 
-    Subclasses declare their traits as class variables and implement ``_step_impl``,
-    ``amplification``, ``stability_limit`` and ``_linear_maps``. There is no ``init``: every
+    Subclasses declare their traits as class variables and implement ``_step_impl`` (or name
+    a compiled update, ``kernel_code``: the shipped methods' updates live in
+    :mod:`breve.integrators._kernel`), ``amplification``, ``stability_limit`` and
+    ``_linear_maps``. There is no ``init``: every
     method here is one-step (no history to start), so the only state is the work counters.
 
     Traits:
@@ -167,6 +154,11 @@ class Integrator(ABC):
     order: ClassVar[int]
     implicit_damping: ClassVar[bool]
     implicit_stiffness: ClassVar[bool]
+    #: The compiled update (a code of :mod:`breve.integrators._kernel`), or None for a method
+    #: whose ``_step_impl`` is Python.
+    kernel_code: ClassVar[int | None] = None
+    #: Substeps of the compiled update (``SUBSTEPS`` only).
+    substeps: int = 1
 
     def __init__(self) -> None:
         self.reset_counters()
@@ -202,9 +194,28 @@ class Integrator(ABC):
         self.n_steps += 1
         return v_next
 
-    @abstractmethod
     def _step_impl(self, sys: ReducedDynamics, dt: float) -> np.ndarray:
-        """The update itself; count work through ``_residual`` and ``_solve``."""
+        """The update itself (a Python override counts its work through ``_residual`` and
+        ``_solve``); by default the compiled update ``kernel_code``."""
+        if self.kernel_code is None:
+            raise NotImplementedError(f"{type(self).__name__} has neither kernel_code nor _step_impl")
+        S = _NO_S if sys.S is None else sys.S
+        v_next, info, which = _kernel.reduced_step(self.kernel_code, self.substeps, sys.M, sys.D, S,
+                                                   sys.f_explicit, sys.v, sys.v_des, dt)
+        self.count_compiled_step()
+        if info != 0:
+            raise not_spd(_kernel.FACTORED[which], info, self.factorization)
+        return v_next
+
+    def count_compiled_step(self) -> None:
+        """Count the work of one compiled update (its residuals and solves; not ``n_steps``)."""
+        self.n_rhs_evals += self.substeps
+        self.n_linear_solves += self.substeps
+
+    @property
+    def factorization(self) -> str:
+        """The LAPACK routine that factors the compiled update's matrix (for error messages)."""
+        return "dpotrf" if self.kernel_code == _kernel.SUBSTEPS else "dposv"
 
     @abstractmethod
     def amplification(self, mu: float, dt: float) -> float:
@@ -292,9 +303,11 @@ def register(cls: _I) -> _I:
         # bool is an int subclass: an order of True would pass isinstance(value, int)
         if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
             raise TypeError(f"{cls.__qualname__} must declare {trait}: ClassVar[{kind.__name__}]")
-    if inspect.isabstract(cls):
-        missing = ", ".join(sorted(cls.__abstractmethods__))
-        raise TypeError(f"{cls.__qualname__} does not implement {missing}")
+    missing = set(cls.__abstractmethods__) if inspect.isabstract(cls) else set()
+    if cls.kernel_code is None and cls._step_impl is Integrator._step_impl:
+        missing.add("_step_impl")  # (or a compiled update, kernel_code)
+    if missing:
+        raise TypeError(f"{cls.__qualname__} does not implement {', '.join(sorted(missing))}")
     if cls.name in _REGISTRY:
         raise TypeError(f"integrator name {cls.name!r} is already registered by {_REGISTRY[cls.name].__qualname__}")
     _REGISTRY[cls.name] = cls

@@ -18,10 +18,9 @@ from breve.integrators.base import (
     Integrator,
     ReducedDynamics,
     register,
-    spd_factor,
     spd_solve,
-    spd_solve_factored,
 )
+from breve.integrators import _kernel
 
 
 @register
@@ -57,9 +56,7 @@ class ExplicitEuler(Integrator):
     implicit_damping: ClassVar[bool] = False
     implicit_stiffness: ClassVar[bool] = False
 
-    def _step_impl(self, sys: ReducedDynamics, dt: float) -> np.ndarray:
-        r = self._residual(sys, sys.v)
-        return sys.v + self._solve(sys.M, dt * r, "M")
+    kernel_code: ClassVar[int] = _kernel.EXPLICIT
 
     def amplification(self, mu: float, dt: float) -> float:
         return 1.0 - dt * mu
@@ -99,9 +96,7 @@ class ImexEuler(Integrator):
     implicit_damping: ClassVar[bool] = True
     implicit_stiffness: ClassVar[bool] = False
 
-    def _step_impl(self, sys: ReducedDynamics, dt: float) -> np.ndarray:
-        r = self._residual(sys, sys.v)
-        return sys.v + self._solve(sys.M + dt * sys.D, dt * r, "M + dt D")
+    kernel_code: ClassVar[int] = _kernel.IMEX
 
     def amplification(self, mu: float, dt: float) -> float:
         return 1.0 / (1.0 + dt * mu)
@@ -135,12 +130,7 @@ class ImplicitPD(ImexEuler):
     implicit_damping: ClassVar[bool] = True
     implicit_stiffness: ClassVar[bool] = True
 
-    def _step_impl(self, sys: ReducedDynamics, dt: float) -> np.ndarray:
-        r = self._residual(sys, sys.v)
-        if sys.S is None:
-            return sys.v + self._solve(sys.M + dt * sys.D, dt * r, "M + dt D")
-        r = r - dt * (sys.S @ (sys.v - sys.v_des))
-        return sys.v + self._solve(sys.M + dt * sys.D + (dt * dt) * sys.S, dt * r, "M + dt D + dt^2 S")
+    kernel_code: ClassVar[int] = _kernel.IMPLICIT_PD
 
     # amplification and stability_limit: inherited from ImexEuler (same damping multiplier).
 
@@ -185,15 +175,7 @@ class ExplicitEulerSubsteps(Integrator):
     def options(self) -> dict[str, object]:
         return {"substeps": self.substeps}
 
-    def _step_impl(self, sys: ReducedDynamics, dt: float) -> np.ndarray:
-        h = dt / self.substeps
-        c = spd_factor(sys.M, "M")
-        v = sys.v
-        for _ in range(self.substeps):
-            r = self._residual(sys, v)
-            self.n_linear_solves += 1
-            v = v + spd_solve_factored(c, h * r)
-        return v
+    kernel_code: ClassVar[int] = _kernel.SUBSTEPS
 
     def amplification(self, mu: float, dt: float) -> float:
         return (1.0 - dt * mu / self.substeps) ** self.substeps

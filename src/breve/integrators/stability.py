@@ -7,7 +7,9 @@ The decay rates mu of ``e_dot = -M^-1 D e`` solve the generalized symmetric eige
 Explicit Euler is stable iff ``dt * mu_max < 2`` (diagnosis note 000); compare the number with
 ``Integrator.stability_limit`` for any registered method.
 
-These are called every control step on 9 x 9, so they go to LAPACK ``dsygv`` (values only).
+These are called every control step on 9 x 9, so they go to LAPACK ``dsygv`` (values only;
+compiled, :func:`breve.integrators._kernel.max_damping_rate`, the digital controller's period
+calls the same kernel).
 Median of 1e4 calls on 9 x 9 (this machine, numpy 2.4 / scipy 1.17):
 
     lapack.dsygv(D, M, jobz="N")                          5.4 us   <- used
@@ -27,7 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import lapack
+
+from breve.integrators import _kernel
 
 
 def max_damping_rate(M: np.ndarray, D: np.ndarray) -> float:
@@ -43,16 +46,20 @@ def max_damping_rate(M: np.ndarray, D: np.ndarray) -> float:
     Raises:
         numpy.linalg.LinAlgError: M is not positive definite, or the eigensolver failed.
     """
-    w, _, info = lapack.dsygv(D, M, jobz="N")
+    mu_max, info = _kernel.max_damping_rate(M, D)
     if info != 0:
-        n = M.shape[0]
-        if info > n:
-            raise np.linalg.LinAlgError(
-                f"M is not positive definite (leading minor {info - n} of the Cholesky factor): "
-                "M_breve must be SPD; near a singular Gamma check s_min_G"
-            )
-        raise np.linalg.LinAlgError(f"LAPACK dsygv failed (info = {info}) on D u = mu M u")
-    return max(float(w[-1]), 0.0)
+        raise damping_rate_error(info, M.shape[0])
+    return mu_max
+
+
+def damping_rate_error(info: int, n: int) -> np.linalg.LinAlgError:
+    """The error of a failed ``mu_max`` (dsygv's ``info`` on (n, n) matrices)."""
+    if info > n:
+        return np.linalg.LinAlgError(
+            f"M is not positive definite (leading minor {info - n} of the Cholesky factor): "
+            "M_breve must be SPD; near a singular Gamma check s_min_G"
+        )
+    return np.linalg.LinAlgError(f"LAPACK dsygv failed (info = {info}) on D u = mu M u")
 
 
 def stability_number(M: np.ndarray, D: np.ndarray, dt: float) -> float:

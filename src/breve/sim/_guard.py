@@ -9,6 +9,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: The guard's bound: a value beyond it (or not finite) ends the run as diverged.
+ABSURD = 1e10
+
 
 @njit(cache=True)
 def within(a: np.ndarray, bound: float) -> bool:

@@ -40,14 +40,11 @@ from breve.errors import DivergenceError, SpecError
 from breve.guidance import MissionGuidance
 from breve.inspection import CoverageMap, PinholeCamera
 from breve.inspection.keepout import KeepOut
-from breve.integrators import stability_number
 from breve.sim.initial import initial_state
-from breve.sim._guard import within
+from breve.sim._guard import ABSURD, within
 from breve.sim.plants import make_plant
 from breve.sim.resources import ResourceTracker
 from breve.sim.uncertainty import Uncertainty
-
-ABSURD = 1e10
 
 
 class StabilityWarning(UserWarning):
@@ -225,10 +222,10 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
             ref = guidance.update(t, p_c, dt)
             if sim.termination == "orbit_complete" and ref.complete:
                 break
-            decision = controller.decide(dyn, ref, p_c, v_c, noise.force)  # actuation noise after saturation
+            decision = controller.decide(dyn, ref, p_c, v_c, noise.force_offset)  # actuation noise after saturation
             ctrl, held = decision.ctrl, decision.held
             red = ctrl.reduced
-            dt_mu = dt * stability_number(red.M, red.D, 1.0)
+            dt_mu = dt * decision.mu_max
             if dt_mu > 2.0 and not integrator.implicit_damping and not warned:
                 warnings.warn(
                     f"dt * mu_max = {dt_mu:.2f} > 2 at t = {t:.2f} s under controller.damping "
@@ -245,8 +242,11 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 tau_held, F_applied = held.tau, held.F_breve
                 thrust_sat, wheel_sat, joint_sat = held.thrust_saturated, held.wheel_saturated, held.joint_saturated
                 speed_lim = held.speed_limited
-            check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
-                             tau_held=tau_held, f_c=ctrl.f_c_W)
+            # The controller's period checked its own outputs (decision.sound); the held command
+            # was this period's or, under a delay, the last one's (checked then).
+            if reduced_plant or not (decision.sound and within(step.q, ABSURD) and within(step.v, ABSURD)):
+                check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
+                                 tau_held=tau_held, f_c=ctrl.f_c_W, tau_command=decision.command.tau)
             resources.update(tau_held[0:3], tau_held[3:6], dyn.omega_B)
             inspection_record = {}
             if coverage is not None:

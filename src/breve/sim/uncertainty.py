@@ -176,9 +176,16 @@ class Uncertainty:
 
     def force(self, f: np.ndarray) -> np.ndarray:
         """f + df: the CoM force actually applied [N]; call it on the *saturated* force."""
+        df = self.force_offset
+        return f if df is None else np.asarray(f, dtype=float) + df
+
+    @property
+    def force_offset(self) -> np.ndarray | None:
+        """This step's actuation noise df (3,) [N] on the CoM force, or None when the channel is
+        off (what :meth:`breve.control.digital.DigitalController.decide` takes)."""
         if self.live["force_std"] and self.n_ticks:
-            return np.asarray(f, dtype=float) + self.sample.df
-        return f
+            return self.sample.df
+        return None
 
 
 __all__ = ["NoiseSample", "Uncertainty", "UncertaintyConfig", "rodrigues", "STD_FIELDS"]
