@@ -118,3 +118,29 @@ def test_warm_cache_is_warm_and_a_fresh_cache_dir_is_cold(tmp_path):
     n_cold, message = out.stdout.splitlines()[:2]
     assert int(n_cold) >= 20  # measured 30: every compiled function of the step
     assert message.startswith("breve: compiling") and "cached afterwards" in message
+
+
+_FALLBACK_RUN = """
+import hashlib, sys
+import numpy as np
+import breve
+from breve.runlog import open_run
+res = breve.run(sys.argv[1], out=sys.argv[2], overrides=["simulation.duration=1", "simulation.termination=duration"])
+reader = open_run(res.run_dir)
+for name in reader.signals():
+    print(name, hashlib.sha256(np.ascontiguousarray(reader.signal(name)).tobytes()).hexdigest())
+"""
+
+
+def test_interpreted_fallback_flies_the_same_mission(tmp_path):
+    """``NUMBA_DISABLE_JIT=1`` (every kernel's source run by the interpreter, LAPACK through
+    ctypes on the same symbols) flies 1 s of the reference mission to the same log as the
+    compiled kernels, every signal to the bit (measured: all 46 equal). Before the ctypes
+    route the interpreted LAPACK calls silently did nothing."""
+    logs = []
+    for name, env in (("interpreted", {"NUMBA_DISABLE_JIT": "1"}), ("compiled", {})):
+        done = subprocess.run([sys.executable, "-c", _FALLBACK_RUN, str(SPECS / "inspection.yaml"), str(tmp_path / name)],
+                              check=True, capture_output=True, text=True, env={**os.environ, **env})
+        logs.append(done.stdout.splitlines())
+    assert len(logs[0]) > 40
+    assert logs[0] == logs[1]

@@ -16,14 +16,20 @@ array), LAPACK integers are 32-bit, and every call returns LAPACK's ``info``.
 
 from __future__ import annotations
 
+import ctypes
+
 import llvmlite.binding as llvm
 import numpy as np
-from numba import njit, types
+from numba import config, njit, types
 from numba.extending import get_cython_function_address
 
 
 def _external(name: str, nargs: int):
     address = get_cython_function_address("scipy.linalg.cython_lapack", name)
+    if config.DISABLE_JIT:
+        # The interpreted fallback (NUMBA_DISABLE_JIT=1) runs these sources in Python, where a
+        # Numba ExternalFunction would do nothing at all: call the same symbol through ctypes.
+        return ctypes.CFUNCTYPE(None, *([ctypes.c_void_p] * nargs))(address)
     symbol = f"breve_lapack_{name}"
     llvm.add_symbol(symbol, address)
     return types.ExternalFunction(symbol, types.void(*([types.voidptr] * nargs)))
