@@ -1,11 +1,13 @@
 """Benchmark: wall time of one full control step against its Pinocchio floor, and mission speed.
 
-    python bench/step_cost.py [--steps 2000] [--missions 3] [--out bench/results/step_cost.json]
+    python bench/step_cost.py [--spec specs/inspection.yaml] [--steps 2000] [--missions 3]
+                              [--out bench/results/step_cost.json]
 
 Reports medians [us] of: the whole control step (dynamics pass, guidance, the digital
 controller's compiled period (law, damping law, actuator commands and the stability number
 ``dt mu_max`` in one call), the spec's plant:
-everything but logging and coverage), each part alone on the same states, the bare Pinocchio
+everything but logging and coverage), ``control`` (the same without the plant: the period's
+work on the Pinocchio pass's outputs), each part alone on the same states, the bare Pinocchio
 calls a step needs (the floor: the dynamics pass's calls plus the Lie-group integrate; and
 ``plant_floor``, the Pinocchio calls of the multibody plant's algorithms, 4 ABA, 4 integrate and
 3 exp6 + Jlog6 per RK4 step: what the same work costs through Pinocchio's bindings, although
@@ -75,8 +77,8 @@ def _median_us(samples_ns) -> float:
     return statistics.median(samples_ns) / 1e3
 
 
-def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) -> dict:
-    spec = load_spec(SPEC)
+def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3, spec_path: Path = SPEC) -> dict:
+    spec = load_spec(spec_path)
     robot = load_robot(spec.robot.model)
     target = load_target(spec.target)
     dt = spec.controller.dt
@@ -84,7 +86,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) ->
     states = states[200:]  # past the startup transient
     model, data = robot.model, robot.create_data()
     cam = robot.camera_frame_id
-    parts = {k: [] for k in ("step", "dynamics", "guidance", "controller", "plant", "floor", "plant_floor")}
+    parts = {k: [] for k in ("step", "control", "dynamics", "guidance", "controller", "plant", "floor", "plant_floor")}
     plant_data = model.createData()
     tau = np.zeros(model.nv)
     substeps = getattr(plant, "h", None) and int(round(dt / plant.h)) or 1
@@ -103,6 +105,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) ->
         parts["guidance"].append(t2 - t1)
         parts["controller"].append(t3 - t2)
         parts["plant"].append(t5 - t3)
+        parts["control"].append(t3 - t0)
         parts["step"].append(t5 - t0)
         t6 = clock()
         pinocchio_calls(model, data, q, v, cam)
@@ -126,6 +129,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) ->
     return {
         "median_us": med,
         "ratio_step_to_floor": round(med["step"] / med["floor"], 2),
+        "ratio_control_to_floor": round(med["control"] / med["floor"], 2),
         # The multibody plant's own Pinocchio calls belong to the step's floor too.
         "ratio_step_to_floor_with_plant": round(med["step"] / (med["floor"] + med["plant_floor"]), 2),
         "ratio_plant_to_its_floor": round(med["plant"] / med["plant_floor"], 2),
@@ -135,6 +139,7 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) ->
                                                    / (med["floor"] + med["plant_floor"]), 1),
         "mission": mission,
         "samples": len(states),
+        "spec": spec_path.name,
         "plant": f"{spec.plant.model} {plant.backend} {plant.integrator_name}".strip(),
         "numpy": np.__version__,
         "pinocchio": pin.__version__,
@@ -143,15 +148,17 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3) ->
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--spec", type=Path, default=SPEC, help="mission spec (default the reference mission)")
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--missions", type=int, default=3, help="mission runs (the median is reported)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "step_cost.json")
     args = parser.parse_args()
-    result = run(args.steps, missions=args.missions)
+    result = run(args.steps, missions=args.missions, spec_path=args.spec)
     med = result["median_us"]
     print(f"one control step on the {result['plant']} plant (median over {result['samples']} mission states):")
-    for k in ("step", "dynamics", "guidance", "controller", "plant", "floor", "plant_floor"):
+    for k in ("step", "control", "dynamics", "guidance", "controller", "plant", "floor", "plant_floor"):
         print(f"  {k:<11} {med[k]:8.1f} us")
+    print(f"  ratio control (no plant) / Pinocchio floor: {result['ratio_control_to_floor']:.2f}")
     print(f"  ratio step / Pinocchio floor: {result['ratio_step_to_floor']:.2f} (floor with the plant's own "
           f"calls: {result['ratio_step_to_floor_with_plant']:.2f}; plant / its calls: "
           f"{result['ratio_plant_to_its_floor']:.2f})")

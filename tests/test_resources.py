@@ -13,6 +13,7 @@ import pytest
 
 import breve
 from breve.runlog import RunReader
+from breve.sim import _resources
 from breve.sim.resources import G0, ResourceTracker
 from tolerance import within
 
@@ -83,7 +84,7 @@ def test_wheel_momentum_turns_with_a_spinning_bus():
     within("h_w vs the rotated h_w(0)", np.linalg.norm(h - expect) / np.linalg.norm(h0), 1e-11, 1.6e-13)
     # the series branch (|omega| dt < 1e-2) against the same closed form
     slow = ResourceTracker(15.68, 220.0, dt)
-    slow._h = list(h0)
+    slow.wheel_momentum_B = h0
     omega_s = omega / 100.0
     for _ in range(n):
         slow.update(np.zeros(3), np.zeros(3), omega_s)
@@ -99,7 +100,7 @@ def test_wheel_step_under_torque_and_rate_matches_a_fine_integration():
     dt = 0.03
     tau, omega = np.array([0.01, -0.02, 0.005]), np.array([0.4, 0.9, -1.1])
     h0 = np.array([0.01, 0.02, -0.03])
-    h = np.array(ResourceTracker._wheel_step(list(h0), tau, omega, dt))
+    h = _resources.wheel_step(h0, tau, omega, dt)
     x, m = h0.copy(), 2000  # RK4 at dt / 2000
     f = lambda y: -tau - np.cross(omega, y)  # noqa: E731
     for _ in range(m):

@@ -1,9 +1,9 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``, ``breve.sim._guard``, with LAPACK through
-:mod:`breve._lapack_jit`) and cached on disk
-beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
+``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``,
+``breve.sim._guard``, ``breve.sim._resources``, with LAPACK through :mod:`breve._lapack_jit`) and
+cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
 compiles them (about 40 s here); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
@@ -26,10 +26,11 @@ def _dispatchers() -> list:
     from breve.guidance import _kernel as guidance
     from breve.integrators import _kernel as integrators
     from breve.sim import _guard as guard
+    from breve.sim import _resources as resources
     from breve.sim.plants import _aba as plant
 
     out = []
-    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, guard):
+    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, guard, resources):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -64,6 +65,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
     from breve.sim.loop import check_divergence
     from breve.sim.plants import _aba as plant_kernels
     from breve.sim.plants.multibody import PinocchioPlant
+    from breve.sim.resources import ResourceTracker
     from breve.spec import load_spec
 
     start = time.perf_counter()
@@ -87,6 +89,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         plant_kernels.aba(*plant_kernels.tree_of(robot.model), q, rest, rest)
         plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))
+    ResourceTracker(1.0, 200.0, 0.03).update(np.ones(3), np.ones(3), np.ones(3))
     _warm_lapack()
     wall = time.perf_counter() - start
     if report is not None:

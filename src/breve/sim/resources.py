@@ -38,15 +38,16 @@ rounding. Holding the rate over the period is first order in the rate's change o
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from breve.sim import _resources
 
 G0 = 9.80665  # standard gravity [m/s^2]
 
 
 class ResourceTracker:
-    """Cumulative thruster and wheel resources of one mission.
+    """Cumulative thruster and wheel resources of one mission (the update is compiled:
+    :mod:`breve.sim._resources`).
 
     Args:
         mass0: initial (wet) mass of the robot [kg], > 0.
@@ -56,8 +57,7 @@ class ResourceTracker:
         wheel_capacity: per-axis wheel momentum capacity [N m s], or None (no capacity).
     """
 
-    __slots__ = ("mass0", "isp", "g0", "dt", "wheel_capacity", "_c", "impulse", "impulse_axes",
-                 "propellant", "delta_v", "_h")
+    __slots__ = ("mass0", "isp", "g0", "dt", "wheel_capacity", "_c", "_state")
 
     def __init__(self, mass0: float, isp: float, dt: float, g0: float = G0,
                  wheel_capacity: float | None = None):
@@ -66,8 +66,27 @@ class ResourceTracker:
         self.mass0, self.isp, self.g0, self.dt = float(mass0), float(isp), float(g0), float(dt)
         self.wheel_capacity = None if wheel_capacity is None else float(wheel_capacity)
         self._c = self.isp * self.g0  # effective exhaust velocity [m/s]
-        self.impulse = self.impulse_axes = self.propellant = self.delta_v = 0.0
-        self._h = [0.0, 0.0, 0.0]
+        self._state = np.zeros(_resources.STATE_SIZE)
+
+    @property
+    def impulse(self) -> float:
+        """``int |f_B| dt`` [N s]."""
+        return float(self._state[_resources.IMPULSE])
+
+    @property
+    def impulse_axes(self) -> float:
+        """``int sum_i |f_i| dt`` [N s]."""
+        return float(self._state[_resources.IMPULSE_AXES])
+
+    @property
+    def propellant(self) -> float:
+        """Propellant burnt [kg]."""
+        return float(self._state[_resources.PROPELLANT])
+
+    @property
+    def delta_v(self) -> float:
+        """``int |f_B| / m dt`` [m/s]."""
+        return float(self._state[_resources.DELTA_V])
 
     @property
     def mass(self) -> float:
@@ -76,73 +95,38 @@ class ResourceTracker:
 
     @property
     def wheel_momentum_B(self) -> np.ndarray:
-        """(3,) wheel angular momentum in the bus frame [N m s]."""
-        return np.array(self._h)
+        """(3,) wheel angular momentum in the bus frame [N m s] (settable: a tracker may start
+        from stored momentum)."""
+        return self._state[_resources.H:_resources.H + 3].copy()
+
+    @wheel_momentum_B.setter
+    def wheel_momentum_B(self, h) -> None:
+        self._state[_resources.H:_resources.H + 3] = np.asarray(h, dtype=float)
 
     def update(self, thrust_B, wheel_torque_B, omega_B) -> None:
         """Advance one control period under the held ``thrust_B`` (3,) [N] and ``wheel_torque_B``
-        (3,) [N m], with the bus rate ``omega_B`` (3,) [rad/s] held at its starting value."""
-        dt = self.dt
-        fx, fy, fz = float(thrust_B[0]), float(thrust_B[1]), float(thrust_B[2])
-        f = math.sqrt(fx * fx + fy * fy + fz * fz)
-        f1 = abs(fx) + abs(fy) + abs(fz)
-        self.impulse += f * dt
-        self.impulse_axes += f1 * dt
-        if f1 > 0.0:
-            m = self.mass0 - self.propellant
-            dm = f1 * dt / self._c
-            if dm >= m:
-                raise ValueError(f"propellant exhausted the mass ({m} kg left, {dm} kg asked)")
-            # int_0^dt f / (m - mdot s) ds = (f / mdot) ln(m / (m - dm)), mdot = f1 / c
-            self.delta_v += (f / f1) * self._c * -math.log1p(-dm / m)
-            self.propellant += dm
-        self._h = self._wheel_step(self._h, wheel_torque_B, omega_B, dt)
+        (3,) [N m], with the bus rate ``omega_B`` (3,) [rad/s] held at its starting value.
 
-    @staticmethod
-    def _wheel_step(h, tau, omega, dt):
-        """Exact step of ``dh/dt = -tau - omega x h`` over ``dt`` with tau, omega held."""
-        hx, hy, hz = h
-        tx, ty, tz = float(tau[0]), float(tau[1]), float(tau[2])
-        wx, wy, wz = float(omega[0]), float(omega[1]), float(omega[2])
-        w2 = wx * wx + wy * wy + wz * wz
-        th2 = w2 * dt * dt
-        if th2 < 1e-4:  # series, |omega| dt < 1e-2: truncation below 1e-16 relative
-            a = dt * (1.0 - th2 / 6.0 * (1.0 - th2 / 20.0))            # sin(th) / |w|
-            b = dt * dt * (0.5 - th2 / 24.0 * (1.0 - th2 / 30.0))      # (1 - cos th) / |w|^2
-            c = dt ** 3 * (1.0 / 6.0 - th2 / 120.0 * (1.0 - th2 / 42.0))  # (dt - sin th / |w|) / |w|^2
-        else:
-            wn = math.sqrt(w2)
-            th = wn * dt
-            s, co = math.sin(th), math.cos(th)
-            a, b, c = s / wn, (1.0 - co) / w2, (dt - s / wn) / w2
-        # E = I - a W + b W^2 with W = [omega]x (E = exp(-W dt)); S = dt I - b W + c W^2.
-        # W v = omega x v; W^2 v = omega (omega . v) - w2 v.
-        def cross(vx, vy, vz):
-            return wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
-
-        def sq(vx, vy, vz):
-            d = wx * vx + wy * vy + wz * vz
-            return wx * d - w2 * vx, wy * d - w2 * vy, wz * d - w2 * vz
-
-        ch, sh = cross(hx, hy, hz), sq(hx, hy, hz)
-        ct, st = cross(tx, ty, tz), sq(tx, ty, tz)
-        return [
-            hx - a * ch[0] + b * sh[0] - (dt * tx - b * ct[0] + c * st[0]),
-            hy - a * ch[1] + b * sh[1] - (dt * ty - b * ct[1] + c * st[1]),
-            hz - a * ch[2] + b * sh[2] - (dt * tz - b * ct[2] + c * st[2]),
-        ]
+        Raises:
+            ValueError: the burn would exhaust the robot's mass.
+        """
+        f = np.asarray(thrust_B, dtype=float)
+        if not _resources.update(self._state, f, np.asarray(wheel_torque_B, dtype=float),
+                                 np.asarray(omega_B, dtype=float), self.dt, self._c, self.mass0):
+            m, dm = self.mass, float(np.abs(f).sum()) * self.dt / self._c
+            raise ValueError(f"propellant exhausted the mass ({m} kg left, {dm} kg asked)")
 
     def record(self) -> dict:
         """The values to log after the latest update."""
-        hx, hy, hz = self._h
+        impulse, impulse_axes, propellant, delta_v, hx, hy, hz = self._state.tolist()
         h_max = max(abs(hx), abs(hy), abs(hz))
         cap = self.wheel_capacity
         return {
-            "impulse": self.impulse,
-            "impulse_axes": self.impulse_axes,
-            "propellant": self.propellant,
-            "delta_v": self.delta_v,
-            "wheel_momentum_B": np.array(self._h),
+            "impulse": impulse,
+            "impulse_axes": impulse_axes,
+            "propellant": propellant,
+            "delta_v": delta_v,
+            "wheel_momentum_B": self._state[_resources.H:_resources.H + 3].copy(),
             "wheel_momentum_max_axis": h_max,
             "wheel_momentum_fraction": 0.0 if cap is None else h_max / cap,
         }
