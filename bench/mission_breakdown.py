@@ -53,7 +53,7 @@ def _timed(owner, name: str, key: str, acc: Counter) -> None:
     setattr(owner, name, timed)
 
 
-def run(duration: float = 120.0) -> dict:
+def run(duration: float = 120.0, overrides: tuple[str, ...] = ()) -> dict:
     acc: Counter = Counter()
     for owner, name, key in ((loop, "circumcentroidal", "dynamics"), (MissionGuidance, "update", "guidance"),
                              (DigitalController, "decide", "controller"),
@@ -63,7 +63,7 @@ def run(duration: float = 120.0) -> dict:
         _timed(owner, name, key, acc)
     _timed(loop, "simulate", "loop", acc)
     breve.api.simulate = loop.simulate  # breve.run calls the name it imported
-    spec = load_spec(SPEC)
+    spec = load_spec(SPEC, list(overrides))
     with tempfile.TemporaryDirectory() as tmp:
         breve.run(spec, out=Path(tmp) / "warm", overrides=["simulation.duration=3", "simulation.termination=duration"])
         acc.clear()
@@ -89,23 +89,27 @@ def run(duration: float = 120.0) -> dict:
         circumcentroidal(robot, q, v, data)
         samples.append(time.perf_counter_ns() - t0)
     alone = statistics.median(samples) / 1e3
-    return {"steps": n, "loop_us_per_step": round(loop_us, 1), "parts_us_per_step": per_step,
-            "rest_us_per_step": round(rest, 1), "dynamics_alone_median_us": round(alone, 1),
-            "dynamics_in_loop_over_alone": round(per_step["dynamics"] / alone, 2)}
+    alone_mean = statistics.fmean(samples) / 1e3  # the loop's figures are means: compare like with like
+    return {"steps": n, "overrides": list(overrides), "loop_us_per_step": round(loop_us, 1),
+            "parts_us_per_step": per_step, "rest_us_per_step": round(rest, 1),
+            "dynamics_alone_median_us": round(alone, 1), "dynamics_alone_mean_us": round(alone_mean, 1),
+            "dynamics_in_loop_over_alone": round(per_step["dynamics"] / alone_mean, 2)}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=120.0, help="simulated time [s]")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="spec override, e.g. inspection.enabled=false (repeatable)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "mission_breakdown.json")
     args = parser.parse_args()
-    result = run(args.duration)
+    result = run(args.duration, tuple(args.set))
     print(f"reference mission, {result['steps']} steps: {result['loop_us_per_step']} us per step in the loop")
     for k, v in result["parts_us_per_step"].items():
         print(f"  {k:<11} {v:8.1f} us/step")
     print(f"  {'rest':<11} {result['rest_us_per_step']:8.1f} us/step (record, noise model, bookkeeping)")
-    print(f"the dynamics pass alone (tight loop): {result['dynamics_alone_median_us']} us median; in the loop "
-          f"{result['dynamics_in_loop_over_alone']}x that")
+    print(f"the dynamics pass alone (tight loop): {result['dynamics_alone_median_us']} us median, "
+          f"{result['dynamics_alone_mean_us']} us mean; in the loop {result['dynamics_in_loop_over_alone']}x the mean")
     write_result(result, args.out)
 
 
