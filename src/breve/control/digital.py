@@ -250,11 +250,12 @@ class DigitalController:
         S = out[sl["S"]].reshape(nb, nb) if law.with_stiffness else None
         reduced = ReducedDynamics.trusted(dyn.M_breve, D, out[sl["f_explicit"]], dyn.v_breve, v_des, S)
         gamma, z_b, z_e, mu_max = out[sl["gamma"].start:sl["mu_max"].stop].tolist()
-        ctrl = ControlOutput(out[sl["f_c"]], bool(bits[0]), reduced, out[sl["F_law"]], out[sl["x"]], out[sl["e"]],
+        ctrl = ControlOutput(out[sl["f_c"]], bool(bits[sl["f_sat"].start]), reduced, out[sl["F_law"]], out[sl["x"]], out[sl["e"]],
                              gamma, out[sl["K"]], out[sl["Dd"]], z_b, z_e)
         command = ActuatorCommand(out[sl["tau"]], out[sl["demand"]], out[sl["F"]], bits[sl["thrust_sat"]],
                                   bits[sl["wheel_sat"]], bits[sl["joint_sat"]], bits[sl["speed_lim"]])
-        return self._decision(ctrl, command, out[sl["v_next"]], out[sl["f_applied"]], mu_max, bool(bits[-1]))
+        return self._decision(ctrl, command, out[sl["v_next"]], out[sl["f_applied"]], mu_max,
+                              bool(bits[sl["sound"].start]))
 
     def _decide_stepwise(self, dyn, ref, p_c, v_c, force_offset) -> Decision:
         """:meth:`decide` for a damping law with no compiled update (the same stages, each

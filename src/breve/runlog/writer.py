@@ -205,9 +205,9 @@ class RunWriter:
             arrays = sorted((s for s in specs if s.dtype == dtype and s.shape != ()), key=lambda s: offsets[s.name])
             scalars = sorted((s for s in specs if s.dtype == dtype and s.shape == ()), key=lambda s: offsets[s.name])
             if arrays or scalars:
-                fast.append((block, tuple(s.name for s in arrays), tuple(s.shape for s in arrays),
+                fast.append((block, tuple(s.name for s in arrays), [s.shape for s in arrays],
                              tuple(len(s.shape) != 1 for s in arrays), sum(s.size for s in arrays),
-                             tuple(s.name for s in scalars), _SCALAR_TYPES[dtype], np.dtype(dtype).num))
+                             tuple(s.name for s in scalars), _SCALAR_TYPES[dtype]))
         self._specs = specs
         self._names = frozenset(s.name for s in specs)
         self._slots = slots
@@ -284,18 +284,24 @@ class RunWriter:
         ``np.concatenate`` of the arrays and one assignment of the scalars. False (nothing
         guaranteed about the row) when a value needs :meth:`_fill_checked`'s conversions or
         errors."""
-        for block, names, shapes, flatten, width, scalar_names, scalar_types, num in self._fast:
+        for block, names, shapes, flatten, width, scalar_names, scalar_types in self._fast:
             row = block[i]
             if names:
                 values = [record[n] for n in names]
-                for value, shape in zip(values, shapes):
-                    # the type number: cheaper than comparing dtypes (an other-endian twin is
-                    # converted by the concatenation, exactly)
-                    if value.__class__ is not np.ndarray or value.shape != shape or value.dtype.num != num:
+                try:
+                    # every shape exactly its signal's (a size-preserving mix-up would shift columns)
+                    if [v.shape for v in values] != shapes:
                         return False
+                except AttributeError:  # not an array
+                    return False
                 if True in flatten:
                     values = [v.reshape(-1) if f else v for v, f in zip(values, flatten)]
-                np.concatenate(values, out=row[:width])
+                try:
+                    # casting "no": only the block's own dtype goes in unconverted (checked before
+                    # anything is written); anything else takes the checked path's rules
+                    np.concatenate(values, out=row[:width], casting="no")
+                except TypeError:
+                    return False
             if scalar_names:
                 scalars = [record[n] for n in scalar_names]
                 for value in scalars:
