@@ -124,7 +124,7 @@ class Decision:
         mu_max: the fastest decay rate of the law's ``M_breve^-1 D_breve`` [1/s]
             (``dt * mu_max`` is the stability number the run logs).
         sound: the CoM force, the law's wrench and this period's command are finite and
-            within the divergence guard's bound (``breve.sim.loop.ABSURD``).
+            within the divergence guard's bound (``breve.sim._guard.ABSURD``).
     """
 
     ctrl: ControlOutput
