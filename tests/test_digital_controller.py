@@ -262,3 +262,36 @@ def test_an_absurd_command_is_not_sound(mission, compiled):
     assert not ctl.decide(dyn, ref, dyn.com, dyn.v_c).sound
     dyn.C_breve = np.full((9, 9), np.nan)
     assert not ctl.decide(dyn, ref, dyn.com, dyn.v_c).sound
+
+
+def test_a_subclass_overriding_the_update_is_flown_by_its_own_update(mission):
+    """A damping law deriving from a shipped one with its own ``_step_impl`` is not flown by the
+    parent's compiled update: the controller takes the stage-by-stage path and its
+    ``v_breve_next`` is the subclass's step."""
+    spec, robot, target = mission
+
+    class Halved(ImexEuler):
+        def _step_impl(self, sys, dt):
+            return sys.v + 0.5 * (super()._step_impl(sys, dt) - sys.v)
+
+    setup = prepare(spec, robot, target)
+    ctl = setup.controller
+    ctl.damping = Halved()
+    ctl._period_setup(robot)
+    assert not ctl._compiled
+    dyn = circumcentroidal(robot, setup.q0, setup.v0 + 0.01)
+    ref = setup.guidance.update(0.0, dyn.com, 0.03)
+    d = ctl.decide(dyn, ref, dyn.com, dyn.v_c)
+    np.testing.assert_array_equal(d.v_breve_next, Halved().step(d.ctrl.reduced, 0.03))
+
+
+def test_bad_arguments_are_refused_clearly(mission):
+    spec, robot, target = mission
+    setup = prepare(spec, robot, target)
+    ctl = setup.controller
+    with pytest.raises(ValueError, match=r"joint_limit needs one value per arm joint, shape \(6,\)"):
+        ctl.joint_limit = np.ones(5)
+    dyn = circumcentroidal(robot, setup.q0, setup.v0)
+    ref = setup.guidance.update(0.0, dyn.com, 0.03)
+    with pytest.raises(TypeError, match="force_offset"):
+        ctl.decide(dyn, ref, dyn.com, dyn.v_c, lambda f: f)

@@ -139,6 +139,34 @@ def test_nan_injected_mid_run_stops_the_run(tmp_path, monkeypatch):
     assert all(np.isfinite(reader.signal(n).astype(float)).all() for n in reader.signals())
 
 
+def test_an_unsound_command_under_a_delay_ends_the_run_before_it_is_held(tmp_path, monkeypatch):
+    """``controller.delay: 1``: a command whose wrench passes the 1e10 bound (its torques still
+    clipped by the actuator limits) ends the run in the period that computed it, named
+    ``F_command``, instead of being held, unchecked, over the next period (the guard's common
+    path trusts the period's own check, ``Decision.sound``)."""
+    from breve.control.digital import DigitalController
+    from breve.sim._guard import ABSURD, within
+
+    decide = DigitalController.decide
+    calls = {"n": 0}
+
+    def inflated(self, *args, **kw):
+        d = decide(self, *args, **kw)
+        calls["n"] += 1
+        if calls["n"] == 4:
+            d.command.F_breve[0] = 1e11
+            d.sound = d.sound and within(d.command.F_breve, ABSURD)  # what the period's check says of it
+        return d
+
+    monkeypatch.setattr(DigitalController, "decide", inflated)
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "run", overrides=short(1) + ["controller.delay=1"])
+    reader = open_run(tmp_path / "run")
+    assert res.status == reader.status == "diverged"
+    assert reader.manifest["error"]["field"] == "F_command" and reader.manifest["error"]["step"] == 3
+    assert all(np.isfinite(reader.signal(n).astype(float)).all() for n in reader.signals())
+    assert np.abs(reader.signal("F_applied")).max() < 1e10
+
+
 def test_cli_exit_codes(tmp_path, capsys):
     spec = SPECS / "inspection.yaml"
     # Bad input: exit 2, message names the key, no run directory left behind.

@@ -455,15 +455,20 @@ def test_identical_records_give_identical_hashes_and_files(tmp_path):
     assert a.array_hashes()["q"] == hashlib.sha256(a.signal("q").tobytes()).hexdigest()
 
 
+@pytest.mark.filterwarnings("ignore:the matrix subclass:PendingDeprecationWarning")  # np.matrix on purpose
 def test_fast_row_fill_stores_what_the_checked_path_stores(tmp_path, monkeypatch):
     """The one-concatenation fill of a row (arrays of the stored dtype and shape, scalars of an
     accepted type) stores the same values as the signal-by-signal path, and a record it cannot
-    take (an int array in a float signal, a list, a NumPy scalar) falls back to that path."""
+    take (an int array in a float signal, a list, a NumPy scalar, an ndarray subclass such as
+    np.matrix, which the concatenation would not flatten) falls back to that path."""
     records = synthetic_records(230, seed=5)
     for k in range(0, 230, 7):  # values only the checked path takes
         records[k]["q"] = records[k]["q"].astype(np.float32).astype(float).tolist()
         records[k]["x"] = np.float32(records[k]["x"])
         records[k]["idx"] = records[k]["idx"].astype(np.int16)
+    for k in range(3, 230, 11):  # ndarray subclasses: converted by the checked path, never raw
+        records[k]["R"] = np.asmatrix(records[k]["R"])
+    n_checked = len(set(range(0, 230, 7)) | set(range(3, 230, 11)))
     took = {"fast": 0, "checked": 0}
     fast, checked = RunWriter._fill_fast, RunWriter._fill_checked
 
@@ -479,7 +484,7 @@ def test_fast_row_fill_stores_what_the_checked_path_stores(tmp_path, monkeypatch
     monkeypatch.setattr(RunWriter, "_fill_fast", counted_fast)
     monkeypatch.setattr(RunWriter, "_fill_checked", counted_checked)
     a = write_run(tmp_path / "fast", records, segment_steps=100)
-    assert took == {"fast": 230 - 33, "checked": 33}
+    assert took == {"fast": 230 - n_checked, "checked": n_checked}
     monkeypatch.setattr(RunWriter, "_fill_fast", lambda self, record, i: False)
     b = write_run(tmp_path / "checked", records, segment_steps=100)
     assert a.array_hashes() == b.array_hashes()

@@ -143,6 +143,9 @@ class DigitalController:
         spec: the mission's ``ControllerSpec`` (period, damping law, delay, actuator limits).
         robot: the robot (joint torque and speed limits).
         r_cam: camera standoff from the CoM [m].
+
+    The spec's gains and limits are packed for the compiled period when the controller is built
+    (a new spec needs a new controller); ``joint_limit`` and ``speed_limit`` stay settable.
     """
 
     def __init__(self, spec, robot, r_cam: float):
@@ -168,7 +171,7 @@ class DigitalController:
 
     @joint_limit.setter
     def joint_limit(self, value) -> None:
-        self._drive_tab = np.concatenate([np.asarray(value, dtype=float), self.speed_limit])
+        self._drive_tab = np.concatenate([self._per_joint(value, "joint_limit"), self.speed_limit])
 
     @property
     def speed_limit(self) -> np.ndarray:
@@ -177,13 +180,22 @@ class DigitalController:
 
     @speed_limit.setter
     def speed_limit(self, value) -> None:
-        self._drive_tab = np.concatenate([self.joint_limit, np.asarray(value, dtype=float)])
+        self._drive_tab = np.concatenate([self.joint_limit, self._per_joint(value, "speed_limit")])
+
+    def _per_joint(self, value, name: str) -> np.ndarray:
+        a = np.asarray(value, dtype=float)
+        n = self._drive_tab.shape[0] // 2
+        if a.shape != (n,):
+            raise ValueError(f"{name} needs one value per arm joint, shape ({n},), got {a.shape}")
+        return a
 
     def _period_setup(self, robot) -> None:
         """The compiled period's configuration arrays and output layout (built once)."""
         law, spec, k = self.law, self.spec, _kernel
-        # A registered Python damping law (no compiled update) takes the step by step path.
-        self._compiled = self.damping.kernel_code is not None
+        # A damping law with a Python update (no kernel_code, or a subclass overriding
+        # _step_impl) takes the stage-by-stage path, so that its own update is the one flown.
+        self._compiled = (self.damping.kernel_code is not None
+                          and type(self.damping)._step_impl is Integrator._step_impl)
         c, integ = spec.conditioning, spec.ee.integral
         par = np.zeros(k.N_PAR)
         for i, value in ((k.P_COM_K, spec.com.K), (k.P_COM_D, spec.com.D), (k.P_F_MAX, spec.com.F_max),
@@ -221,6 +233,9 @@ class DigitalController:
         Raises:
             numpy.linalg.LinAlgError: the damping law's matrix or ``M_breve`` is not SPD.
         """
+        if callable(force_offset):
+            raise TypeError("decide() takes the actuation noise as an array, Uncertainty.force_offset, "
+                            "not a callable")
         if not self._compiled:
             return self._decide_stepwise(dyn, ref, p_c, v_c, force_offset)
         law = self.law
@@ -236,10 +251,10 @@ class DigitalController:
             law._no_prev if prev is None else prev, prev is not None, law._integral,
             force_offset if noisy else self._zero3, noisy)
         damping = self.damping
-        damping.n_steps += 1
         damping.count_compiled_step()
         if status == _kernel.PERIOD_STEP_FAILED:
             raise not_spd(FACTORED[which], info, damping.factorization)
+        damping.n_steps += 1  # as Integrator.step counts: a step that raised is not counted
         if status == _kernel.PERIOD_EIG_FAILED:
             raise damping_rate_error(info, self._nb)
         sl, nb = self._slices, self._nb

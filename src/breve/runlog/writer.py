@@ -288,11 +288,9 @@ class RunWriter:
             row = block[i]
             if names:
                 values = [record[n] for n in names]
-                try:
-                    # every shape exactly its signal's (a size-preserving mix-up would shift columns)
-                    if [v.shape for v in values] != shapes:
-                        return False
-                except AttributeError:  # not an array
+                # plain ndarrays only, each of exactly its signal's shape (a size-preserving mix-up
+                # would shift columns): anything else leaves the list shorter or different
+                if [v.shape for v in values if v.__class__ is np.ndarray] != shapes:
                     return False
                 if True in flatten:
                     values = [v.reshape(-1) if f else v for v, f in zip(values, flatten)]

@@ -242,11 +242,15 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 tau_held, F_applied = held.tau, held.F_breve
                 thrust_sat, wheel_sat, joint_sat = held.thrust_saturated, held.wheel_saturated, held.joint_saturated
                 speed_lim = held.speed_limited
-            # The controller's period checked its own outputs (decision.sound); the held command
-            # was this period's or, under a delay, the last one's (checked then).
+            # The controller's period checked its own outputs (decision.sound: the law's force and
+            # wrench, this period's command); the held command is this period's or, under a delay,
+            # the last one's, which the slow path below checked then (a command it finds unsound
+            # ends the run in the period that computed it, before any period holds it).
             if reduced_plant or not (decision.sound and within(step.q, ABSURD) and within(step.v, ABSURD)):
+                command = decision.command
                 check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
-                                 tau_held=tau_held, f_c=ctrl.f_c_W, tau_command=decision.command.tau)
+                                 tau_held=tau_held, f_c=ctrl.f_c_W, F_command=command.F_breve,
+                                 tau_command=command.tau)
             resources.update(tau_held[0:3], tau_held[3:6], dyn.omega_B)
             inspection_record = {}
             if coverage is not None:
