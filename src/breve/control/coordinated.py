@@ -147,6 +147,23 @@ class CoordinatedController:
         """
         return _kernel.task_jacobian(np.asarray(J_b, dtype=float), np.asarray(J_e, dtype=float), R_W_cam, n_null)
 
+    @property
+    def mode_code(self) -> int:
+        """``controller.mode`` as the compiled law's code (``_kernel.MODES``)."""
+        return self._mode
+
+    def carried(self) -> tuple[np.ndarray, bool, np.ndarray]:
+        """The state a decision reads: ``(last v_des (nb,), whether there is one, camera position
+        integral (3,) [m s])`` (zeros stand in for v_des before the first decision)."""
+        prev = self._v_des_prev
+        return (self._no_prev if prev is None else prev), prev is not None, self._integral
+
+    def carry(self, v_des: np.ndarray, integral: np.ndarray) -> None:
+        """Keep a decision's desired velocity (the next feed-forward's backward difference) and
+        camera position integral for the next decision."""
+        self._v_des_prev = v_des
+        self._integral = integral
+
     def set_posture(self, theta_ref: np.ndarray) -> None:
         """The posture reference (n,) [rad] of a redundant arm's null-space pull."""
         self.posture_ref = np.array(theta_ref, dtype=float)
@@ -176,18 +193,17 @@ class CoordinatedController:
         c, integ = spec.conditioning, spec.ee.integral
         q_arm = dyn.q[7:]
         theta_ref = q_arm if self.posture_ref is None else self.posture_ref
-        prev = self._v_des_prev
-        has_prev = prev is not None
+        prev, has_prev, integral = self.carried()
         (f_c, f_sat, D, f_explicit, v_des, S, F_breve, x, e, gamma, K, Dd, z_b, z_e,
-         self._integral) = _kernel.law(
+         integral) = _kernel.law(
             dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
             dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c,
             dyn.v_breve, q_arm, dyn.Z, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W, ref.R_W_bd, ref.omega_bd_D,
             ref.R_W_ed, ref.nu_e_plus_des, spec.com.K, spec.com.D, spec.com.F_max, c.low, c.high, c.floor,
             self.K_b, self.D_b, self.K_e, self.D_e, spec.base.derate.gain, self._mode, integ.enabled,
             integ.K_i, integ.limit, self.r_cam, self.n_null, self.posture_on, self.K_N, self.D_N, theta_ref,
-            self.with_stiffness, dt, prev if has_prev else self._no_prev, has_prev, self._integral)
-        self._v_des_prev = v_des
+            self.with_stiffness, dt, prev, has_prev, integral)
+        self.carry(v_des, integral)
         v = dyn.v_breve
         # The kernel's shapes are right by construction: skip ReducedDynamics' shape checks.
         reduced = ReducedDynamics.trusted(dyn.M_breve, D, f_explicit, v, v_des, S if self.with_stiffness else None)

@@ -205,7 +205,7 @@ class DigitalController:
                          (k.P_WHEEL_LIMIT, self._wheel_limit), (k.P_DT, self.dt), (k.P_ABSURD, ABSURD)):
             par[i] = value
         flags = np.zeros(k.N_FLAGS, dtype=np.int64)
-        for i, value in ((k.F_DERATE_BUS, spec.base.derate.gain), (k.F_MODE, law._mode), (k.F_INTEG_ON, integ.enabled),
+        for i, value in ((k.F_DERATE_BUS, spec.base.derate.gain), (k.F_MODE, law.mode_code), (k.F_INTEG_ON, integ.enabled),
                          (k.F_N_NULL, law.n_null), (k.F_POSTURE_ON, law.posture_on),
                          (k.F_WITH_STIFFNESS, law.with_stiffness), (k.F_THRUST_LIMITED, self.thrust_limit is not None),
                          (k.F_WHEEL_LIMITED, self.wheel_limit is not None),
@@ -240,7 +240,7 @@ class DigitalController:
             return self._decide_stepwise(dyn, ref, p_c, v_c, force_offset)
         law = self.law
         q_arm = dyn.q[7:]
-        prev = law._v_des_prev
+        prev, has_prev, integral = law.carried()
         noisy = force_offset is not None
         status, info, which, out, bits = _kernel.period(
             dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
@@ -248,7 +248,7 @@ class DigitalController:
             q_arm, dyn.Z, dyn.C_hat[3:], dyn.y, dyn.Gamma, dyn.v[6:], ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
             ref.R_W_bd, ref.omega_bd_D, ref.R_W_ed, ref.nu_e_plus_des, self._par, self._flags, self._gain_tab,
             self._drive_tab, q_arm if law.posture_ref is None else law.posture_ref,
-            law._no_prev if prev is None else prev, prev is not None, law._integral,
+            prev, has_prev, integral,
             force_offset if noisy else self._zero3, noisy)
         damping = self.damping
         damping.count_compiled_step()
@@ -259,8 +259,7 @@ class DigitalController:
             raise damping_rate_error(info, self._nb)
         sl, nb = self._slices, self._nb
         v_des = out[sl["v_des"]]
-        law._v_des_prev = v_des
-        law._integral = out[sl["integral"]]
+        law.carry(v_des, out[sl["integral"]])
         D = out[sl["D"]].reshape(nb, nb)
         S = out[sl["S"]].reshape(nb, nb) if law.with_stiffness else None
         reduced = ReducedDynamics.trusted(dyn.M_breve, D, out[sl["f_explicit"]], dyn.v_breve, v_des, S)
