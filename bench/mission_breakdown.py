@@ -11,6 +11,9 @@ a tight loop over 2000 stored mission states: inside the loop every part costs m
 other parts between two calls evict the caches it ran from), which is why the mission's cost
 per step is well above the sum of the parts' tight-loop medians (``bench/step_cost.py``).
 
+Also printed: the writer's segment publication (part of ``writer``) and the same mission's loop
+with no record and no run log, untimed (what logging costs the loop as a whole).
+
 Means, not medians: a part that works every k steps (coverage every 10, keep-out every 5) is
 charged per step. The timers add about 0.1 us per call.
 """
@@ -53,7 +56,22 @@ def _timed(owner, name: str, key: str, acc: Counter) -> None:
     setattr(owner, name, timed)
 
 
+def _loop_without_logging(spec) -> float:
+    """The same mission's loop with no sink (no record, no run log), untimed inside [us/step]."""
+    from breve.inspection import load_target
+    from breve.model import load_robot
+
+    robot, target = load_robot(spec.robot.model), load_target(spec.target)
+    setup = loop.prepare(spec, robot, target)
+    t0 = time.perf_counter()
+    out = loop.simulate(spec, robot, target, sink=None, setup=setup)
+    return (time.perf_counter() - t0) / out.n_steps * 1e6
+
+
 def run(duration: float = 120.0, overrides: tuple[str, ...] = ()) -> dict:
+    # before the timers below are installed
+    no_logging = _loop_without_logging(load_spec(SPEC, [*overrides, f"simulation.duration={duration}",
+                                                        "simulation.termination=duration"]))
     acc: Counter = Counter()
     for owner, name, key in ((loop, "circumcentroidal", "dynamics"), (MissionGuidance, "update", "guidance"),
                              (DigitalController, "decide", "controller"),
@@ -61,6 +79,7 @@ def run(duration: float = 120.0, overrides: tuple[str, ...] = ()) -> dict:
                              (ResourceTracker, "update", "resources"), (CoverageMap, "mark", "coverage"),
                              (KeepOut, "update", "keep_out"), (RunWriter, "append", "writer")):
         _timed(owner, name, key, acc)
+    _timed(RunWriter, "_flush", "writer_flush", acc)  # inside "writer": reported apart, not summed
     _timed(loop, "simulate", "loop", acc)
     breve.api.simulate = loop.simulate  # breve.run calls the name it imported
     spec = load_spec(SPEC, list(overrides))
@@ -70,7 +89,8 @@ def run(duration: float = 120.0, overrides: tuple[str, ...] = ()) -> dict:
         res = breve.run(spec, out=Path(tmp) / "run",
                         overrides=[f"simulation.duration={duration}", "simulation.termination=duration"])
     n = res.outcome.n_steps
-    per_step = {k: round(v / n / 1e3, 1) for k, v in acc.most_common() if k != "loop"}
+    per_step = {k: round(v / n / 1e3, 1) for k, v in acc.most_common() if k not in ("loop", "writer_flush")}
+    flush = acc["writer_flush"] / n / 1e3
     loop_us = acc["loop"] / n / 1e3
     rest = loop_us - sum(per_step.values())
 
@@ -93,7 +113,9 @@ def run(duration: float = 120.0, overrides: tuple[str, ...] = ()) -> dict:
     return {"steps": n, "overrides": list(overrides), "loop_us_per_step": round(loop_us, 1),
             "parts_us_per_step": per_step, "rest_us_per_step": round(rest, 1),
             "dynamics_alone_median_us": round(alone, 1), "dynamics_alone_mean_us": round(alone_mean, 1),
-            "dynamics_in_loop_over_alone": round(per_step["dynamics"] / alone_mean, 2)}
+            "dynamics_in_loop_over_alone": round(per_step["dynamics"] / alone_mean, 2),
+            "writer_flush_us_per_step": round(flush, 1),
+            "loop_without_logging_us_per_step": round(no_logging, 1)}
 
 
 def main() -> None:
@@ -108,6 +130,8 @@ def main() -> None:
     for k, v in result["parts_us_per_step"].items():
         print(f"  {k:<11} {v:8.1f} us/step")
     print(f"  {'rest':<11} {result['rest_us_per_step']:8.1f} us/step (record, noise model, bookkeeping)")
+    print(f"  of the writer, publishing segments: {result['writer_flush_us_per_step']} us/step")
+    print(f"the same loop with no record and no run log, untimed: {result['loop_without_logging_us_per_step']} us/step")
     print(f"the dynamics pass alone (tight loop): {result['dynamics_alone_median_us']} us median, "
           f"{result['dynamics_alone_mean_us']} us mean; in the loop {result['dynamics_in_loop_over_alone']}x the mean")
     write_result(result, args.out)
