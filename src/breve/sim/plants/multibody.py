@@ -120,7 +120,8 @@ class PinocchioPlant:
             q, v, done = _aba.run_free(*self._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
                                        np.asarray(tau, dtype=float), self.h, n, self._run_lower, self._run_upper)
         stopped = 0
-        gap = self._gap(q) if self._stops else -math.inf  # each state's gap is computed once
+        # each state's gap is computed once, and not at all when the compiled run flew the period
+        gap = self._gap(q) if self._stops and done < n else -math.inf
         for _ in range(done, n):
             # resting stop torques only where a joint starts the step on a stop (cheap to know)
             self._on_stop = gap >= 0.0
