@@ -32,11 +32,13 @@ nothing: its manifest's ``interrupt`` record says which signal and at which step
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import secrets
 import shutil
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from datetime import datetime, timezone
+from operator import attrgetter, itemgetter
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +68,20 @@ _SCALAR_TYPES = {
     "bool": frozenset({bool, np.bool_}),
 }
 _ARRAY_KINDS = {"float64": "fiu", "int64": "iu", "bool": "b"}
+
+
+_SHAPE = attrgetter("shape")
+
+
+def _getter(names) -> Callable[[Mapping], tuple] | None:
+    """A C-level getter of ``names`` from a record, always returning a tuple (None: no names)."""
+    names = tuple(names)
+    if not names:
+        return None
+    if len(names) == 1:
+        get = itemgetter(names[0])
+        return lambda record: (get(record),)
+    return itemgetter(*names)
 
 
 def _now() -> str:
@@ -205,9 +221,9 @@ class RunWriter:
             arrays = sorted((s for s in specs if s.dtype == dtype and s.shape != ()), key=lambda s: offsets[s.name])
             scalars = sorted((s for s in specs if s.dtype == dtype and s.shape == ()), key=lambda s: offsets[s.name])
             if arrays or scalars:
-                fast.append((block, tuple(s.name for s in arrays), [s.shape for s in arrays],
-                             tuple(len(s.shape) != 1 for s in arrays), sum(s.size for s in arrays),
-                             tuple(s.name for s in scalars), _SCALAR_TYPES[dtype]))
+                fast.append((block, _getter(s.name for s in arrays), [np.ndarray] * len(arrays),
+                             [s.shape for s in arrays], tuple(len(s.shape) != 1 for s in arrays),
+                             sum(s.size for s in arrays), _getter(s.name for s in scalars), _SCALAR_TYPES[dtype]))
         self._specs = specs
         self._names = frozenset(s.name for s in specs)
         self._slots = slots
@@ -266,7 +282,9 @@ class RunWriter:
             if not self._fill_fast(record, i):
                 self._fill_checked(record, i)
             fblock = self._fblock
-            if fblock is not None and not np.isfinite(fblock[i]).all():
+            # a NaN or an infinity makes the row's sum non-finite (so does an overflow of finite
+            # values, which the exact test below then clears): one reduction on the common path
+            if fblock is not None and not math.isfinite(fblock[i].sum()) and not np.isfinite(fblock[i]).all():
                 self._non_finite(i)
         except BaseException:
             for block in self._blocks.values():
@@ -284,13 +302,14 @@ class RunWriter:
         ``np.concatenate`` of the arrays and one assignment of the scalars. False (nothing
         guaranteed about the row) when a value needs :meth:`_fill_checked`'s conversions or
         errors."""
-        for block, names, shapes, flatten, width, scalar_names, scalar_types in self._fast:
+        for block, arrays_of, plain, shapes, flatten, width, scalars_of, scalar_types in self._fast:
             row = block[i]
-            if names:
-                values = [record[n] for n in names]
-                # plain ndarrays only, each of exactly its signal's shape (a size-preserving mix-up
-                # would shift columns): anything else leaves the list shorter or different
-                if [v.shape for v in values if v.__class__ is np.ndarray] != shapes:
+            if arrays_of is not None:
+                values = arrays_of(record)
+                # plain ndarrays only (np.matrix and other subclasses take the checked path), each
+                # of exactly its signal's shape (a size-preserving mix-up would shift columns);
+                # map() with a C callable: one pass each, no Python frame per value
+                if list(map(type, values)) != plain or list(map(_SHAPE, values)) != shapes:
                     return False
                 if True in flatten:
                     values = [v.reshape(-1) if f else v for v, f in zip(values, flatten)]
@@ -300,11 +319,10 @@ class RunWriter:
                     np.concatenate(values, out=row[:width], casting="no")
                 except TypeError:
                     return False
-            if scalar_names:
-                scalars = [record[n] for n in scalar_names]
-                for value in scalars:
-                    if value.__class__ not in scalar_types:
-                        return False
+            if scalars_of is not None:
+                scalars = scalars_of(record)
+                if not set(map(type, scalars)) <= scalar_types:
+                    return False
                 row[width:] = scalars
         return True
 
