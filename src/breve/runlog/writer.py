@@ -32,7 +32,6 @@ nothing: its manifest's ``interrupt`` record says which signal and at which step
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import secrets
 import shutil
@@ -282,9 +281,7 @@ class RunWriter:
             if not self._fill_fast(record, i):
                 self._fill_checked(record, i)
             fblock = self._fblock
-            # a NaN or an infinity makes the row's sum non-finite (so does an overflow of finite
-            # values, which the exact test below then clears): one reduction on the common path
-            if fblock is not None and not math.isfinite(fblock[i].sum()) and not np.isfinite(fblock[i]).all():
+            if fblock is not None and not np.isfinite(fblock[i]).all():
                 self._non_finite(i)
         except BaseException:
             for block in self._blocks.values():
