@@ -12,6 +12,9 @@ call after a warm-up; the median is robust to the noise of a shared machine. Rep
   (``intersects_first``) inside it;
 * ``mission_pose``: ``mark`` from a desired camera pose of the reference helix around the satellite
   (about 2 m from the bus: the clearance is measured from the panel tips);
+* ``batched``: the Embree scene on the rays of ``k`` consecutive mission markings in one call
+  against ``k`` calls of one marking each, per marking (k = 1, 2, 5, 10), interleaved: what
+  batching several camera poses per Embree call would save (Embree's cost is per ray);
 * ``numpy_fallback``: ``mark`` with the NumPy Moller-Trumbore caster (what runs without embreex);
 * ``vs_trimesh_path``: ``mark`` as it was before it called the embreex scene directly (rays through
   trimesh's ``intersects_first``, the broadcast normalisation, the boolean-indexed counter
@@ -171,6 +174,37 @@ def sequence_median_ns(cover: CoverageMap, legacy: LegacyCoverage, camera, poses
     return {name: float(statistics.median(s)) for name, s in samples.items()}
 
 
+def scene_rays(caster, camera, poses) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per pose, the float32 (origins, directions) the embreex scene takes (contiguous)."""
+    rays = []
+    for R, p in poses:
+        origin, d = camera.rays_W(R, p)
+        o = np.broadcast_to(origin, d.shape)
+        o_s = ((o.astype(np.float32).astype(np.float64) - caster._scene_origin) * caster._scene_scale).astype(np.float32)
+        rays.append((np.ascontiguousarray(o_s), trimesh.util.unitize(d.astype(np.float32)).astype(np.float32)))
+    return rays
+
+
+def batched_median_ns(caster, camera, poses, sizes=(1, 2, 5, 10), repeats: int = 200) -> dict:
+    """Per marking [ns]: ``k`` scene calls of one pose's rays each vs one call on all ``k``
+    poses' rays (the same rays), interleaved, over ``poses`` taken ``k`` at a time."""
+    scene, out = caster._scene, {}
+    for k in sizes:
+        per_marking = {"separate": [], "batched": []}
+        groups = [scene_rays(caster, camera, poses[i:i + k]) for i in range(0, len(poses) - k + 1, k)]
+        for g in groups:
+            o, d = np.concatenate([o for o, _ in g]), np.concatenate([d for _, d in g])
+            # the same triangles either way
+            assert np.array_equal(scene.run(o, d), np.concatenate([scene.run(oi, di) for oi, di in g]))
+            fns = {"separate": lambda g=g: [scene.run(oi, di) for oi, di in g],
+                   "batched": lambda o=o, d=d: scene.run(o, d)}
+            medians = interleaved_median_ns(fns, max(3, repeats // len(groups)), warmup=2)
+            for name, ns in medians.items():
+                per_marking[name].append(ns / k)
+        out[k] = {name: float(statistics.median(v)) for name, v in per_marking.items()}
+    return out
+
+
 def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
     target = SatelliteTarget()
     cam = PinholeCamera()
@@ -207,6 +241,8 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
     seq = sequence_median_ns(cover, legacy, cam, sequence, rounds)
     vs["sequence_legacy"], vs["sequence"] = seq["legacy"], seq["today"]
 
+    batched = batched_median_ns(target.ray_caster, cam, sequence[:100], repeats=repeats // 4)
+
     slow = SatelliteTarget(backend="numpy")
     assert isinstance(slow.ray_caster, NumpyRayCaster)
     slow_cover = CoverageMap(slow)
@@ -234,6 +270,9 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
                             for pose in ("typical", "mission", "sequence")},
         "sequence": {"markings": len(sequence), "rounds": rounds,
                      "spacing_m": round(float(np.linalg.norm(sequence[1][1] - sequence[0][1])), 4)},
+        "batched": {str(k): {"separate_us_per_marking": round(v["separate"] / 1e3, 1),
+                             "batched_us_per_marking": round(v["batched"] / 1e3, 1),
+                             "saving": round(1.0 - v["batched"] / v["separate"], 3)} for k, v in batched.items()},
         "numpy_fallback": {"repeats": fallback_repeats, "mark_us": round(t_numpy / 1e3, 1),
                            "mark_rays_per_s": rate(t_numpy), "slowdown_vs_embree": round(t_numpy / t_mark, 1)},
         **environment(trimesh=trimesh.__version__),
@@ -266,6 +305,10 @@ def main() -> None:
                           f"x{sq['rounds']})"}
     for pose, v in r["vs_trimesh_path"].items():
         print(f"    {v['legacy_mark_us']:8.1f} us -> {v['mark_us']:8.1f} us  {v['speedup']:.2f}x  {labels[pose]}")
+    print("  Embree scene, k consecutive mission markings' rays in one call vs k calls (per marking):")
+    for k, v in r["batched"].items():
+        print(f"    k = {k:>2}: {v['separate_us_per_marking']:8.1f} us -> {v['batched_us_per_marking']:8.1f} us "
+              f"({100 * v['saving']:+.1f} % saved)")
     print(f"  NumPy fallback mark  {nf['mark_us']:8.1f} us  {nf['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({nf['slowdown_vs_embree']}x slower)")
     write_result(r, args.out)
