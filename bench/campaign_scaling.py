@@ -1,6 +1,6 @@
 """Benchmark: campaign throughput on 1 and 2 Dask workers, speed-up, and per-case engine overhead.
 
-    python bench/campaign_scaling.py [--cases 6] [--duration 60] [--repeats 3] [--out bench/results/campaign_scaling.json]
+    python bench/campaign_scaling.py [--cases 6] [--duration 60] [--repeats 5] [--out bench/results/campaign_scaling.json]
 
 A small grid of equal-cost cases (the reference mission, ``controller.base.gains.K`` x replicates,
 ``--duration`` s of simulated time each) runs:
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=6)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated time per case [s]")
-    ap.add_argument("--repeats", type=int, default=3, help="warm 1- and 2-worker measurements, alternated")
+    ap.add_argument("--repeats", type=int, default=5, help="warm 1- and 2-worker measurements, alternated")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "campaign_scaling.json"))
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
@@ -94,6 +94,9 @@ def main(argv=None) -> int:
         for cluster in clusters.values():
             cluster.close()
     pair_ratios = [b["cases_per_min"] / a["cases_per_min"] for a, b in zip(warm[1], warm[2])]
+    # the same cases' loops with both cores busy against one: what caps the speed-up below 2
+    loop_ratios = [b["sum_loop_wall_s"] / a["sum_loop_wall_s"] for a, b in zip(warm[1], warm[2])]
+    busy = [b["sum_task_wall_s"] / (2 * b["wall_s"]) for b in warm[2]]
     for w in (1, 2):
         runs = sorted(warm[w], key=lambda r: r["cases_per_min"])
         row = dict(runs[len(runs) // 2])  # the median run
@@ -104,7 +107,9 @@ def main(argv=None) -> int:
     by = {r["label"]: r for r in rows}
     speedup = {"cold": by["LocalCluster 2 worker(s), cold"]["cases_per_min"]
                / by["LocalCluster 1 worker(s), cold"]["cases_per_min"],
-               "warm": statistics.median(pair_ratios), "warm_pairs": pair_ratios}
+               "warm": statistics.median(pair_ratios), "warm_pairs": pair_ratios,
+               "loop_slowdown_2_vs_1": statistics.median(loop_ratios), "loop_slowdown_pairs": loop_ratios,
+               "workers_busy_fraction_2": statistics.median(busy)}
     print(f"{spec['grid']} x {spec['seeds']['count']} replicates = {rows[0]['cases']} cases, "
           f"{args.duration:g} s simulated each; {os.cpu_count()} CPUs")
     print(f"{'setting':36s} {'wall [s]':>9s} {'cases/min':>10s} {'sum loop [s]':>13s} {'overhead/case [s]':>18s}")
@@ -115,6 +120,9 @@ def main(argv=None) -> int:
     print(f"speed-up 2 vs 1 worker: cold {speedup['cold']:.2f}x, warm {speedup['warm']:.2f}x (median of "
           f"{len(pair_ratios)} back-to-back pairs: {', '.join(f'{r:.2f}' for r in pair_ratios)}) "
           f"(1-min load average {load_before[0]:.2f} before, {load_after[0]:.2f} after)")
+    print(f"with 2 workers each case's loop took {speedup['loop_slowdown_2_vs_1']:.2f}x its 1-worker time "
+          f"(median of the pairs: {', '.join(f'{r:.2f}' for r in loop_ratios)}); the workers ran cases "
+          f"{100 * speedup['workers_busy_fraction_2']:.0f} % of the 2-worker wall time")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"benchmark": "campaign_scaling", "n_cases": rows[0]["cases"],
