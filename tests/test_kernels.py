@@ -42,6 +42,8 @@ def test_lapack_from_compiled_code_is_scipys_to_the_bit():
         for a, b in zip(got[:3], (U, s, Vt)):
             np.testing.assert_array_equal(a, b)
         assert _lapack_jit.det_sign(A) == np.sign(np.linalg.det(A))
+        x, info = _lapack_jit.general_solve(A[:7, :7], A[:7, 8].copy())   # the reconstruction's exact tier
+        np.testing.assert_array_equal(x, lapack.dgesv(A[:7, :7], A[:7, 8])[2])
         # The SPD solves and the generalized eigenvalues of the damping laws and mu_max, on a
         # matrix whose two triangles differ in the last bits (as R diag(d) R^T's do).
         P = A[:9, :9] @ A[:9, :9].T + 0.1 * np.eye(9)
@@ -56,6 +58,8 @@ def test_lapack_from_compiled_code_is_scipys_to_the_bit():
         np.testing.assert_array_equal(_lapack_jit.generalized_eigenvalues(D, P)[0], lapack.dsygv(D, P, jobz="N")[0])
     # Not positive definite: the same info as the wrappers'.
     assert _lapack_jit.spd_solve(-np.eye(9), np.ones(9))[1] == lapack.dposv(-np.eye(9), np.ones(9))[2] == 1
+    singular = np.diag([1.0, 0.0, 2.0])   # exactly singular: info names the zero pivot, as dgesv's
+    assert _lapack_jit.general_solve(singular, np.ones(3))[1] == lapack.dgesv(singular, np.ones(3))[3] == 2
     assert _lapack_jit.generalized_eigenvalues(np.eye(9), -np.eye(9))[1] == 10
 
 
@@ -138,14 +142,16 @@ os._exit(0)
 """
 
 
-def test_interpreted_fallback_flies_the_same_mission(tmp_path):
+@pytest.mark.parametrize("spec", ["inspection.yaml", "legacy_explicit.yaml"])
+def test_interpreted_fallback_flies_the_same_mission(tmp_path, spec):
     """``NUMBA_DISABLE_JIT=1`` (every kernel's source run by the interpreter, LAPACK through
-    ctypes on the same symbols) flies 1 s of the reference mission to the same log as the
-    compiled kernels, every signal to the bit (measured: all 46 equal). Before the ctypes
-    route the interpreted LAPACK calls silently did nothing."""
+    ctypes on the same symbols) flies 1 s of the reference mission, on the multibody and on the
+    reduced plant, to the same log as the compiled kernels, every signal to the bit (measured:
+    all 47 and 50 equal). Before the ctypes route the interpreted LAPACK calls silently did
+    nothing."""
     logs = []
     for name, env in (("interpreted", {"NUMBA_DISABLE_JIT": "1"}), ("compiled", {})):
-        done = subprocess.run([sys.executable, "-c", _FALLBACK_RUN, str(SPECS / "inspection.yaml"), str(tmp_path / name)],
+        done = subprocess.run([sys.executable, "-c", _FALLBACK_RUN, str(SPECS / spec), str(tmp_path / name)],
                               check=True, capture_output=True, text=True, env={**os.environ, **env})
         logs.append(done.stdout.splitlines())
     assert len(logs[0]) > 40

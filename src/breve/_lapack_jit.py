@@ -37,6 +37,8 @@ def _external(name: str, nargs: int):
 
 # dgesdd(jobz, m, n, a, lda, s, u, ldu, vt, ldvt, work, lwork, iwork, info)
 _dgesdd = _external("dgesdd", 14)
+# dgesv(n, nrhs, a, lda, ipiv, b, ldb, info)
+_dgesv = _external("dgesv", 8)
 # dgetrf(m, n, a, lda, ipiv, info)
 _dgetrf = _external("dgetrf", 6)
 # dgetri(n, a, lda, ipiv, work, lwork, info)
@@ -155,6 +157,20 @@ def det_sign(A: np.ndarray) -> float:
         if piv[i] != i + 1:
             sign = -sign
     return sign
+
+
+@njit(cache=True)
+def general_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
+    """``x = A^-1 b`` for square ``A`` (n, n) and one right-hand side ``b`` (n,) by LU with
+    partial pivoting, as ``lapack.dgesv(A, b)``; info > 0: ``A`` is exactly singular."""
+    n = A.shape[0]
+    F = to_fortran(A)
+    x = b.copy()
+    piv = np.empty(n, dtype=np.int32)
+    ints = np.array([n, 1, n, n, 0], dtype=np.int32)  # n nrhs lda ldb info
+    _dgesv(ints[0:].ctypes, ints[1:].ctypes, F.ctypes, ints[2:].ctypes, piv.ctypes, x.ctypes, ints[3:].ctypes,
+           ints[4:].ctypes)
+    return x, ints[4]
 
 
 @njit(cache=True)

@@ -11,14 +11,6 @@ import numpy as np
 from scipy.linalg import lapack
 
 
-def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``A^-1 b`` by LU with partial pivoting; ``LinAlgError`` if A is exactly singular."""
-    _, _, x, info = lapack.dgesv(A, b)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"singular matrix (dgesv info {info})")
-    return x
-
-
 def solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``A^-1 b`` for symmetric positive definite A by Cholesky; ``LinAlgError`` otherwise."""
     _, x, info = lapack.dposv(A, b)

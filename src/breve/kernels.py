@@ -1,7 +1,7 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``,
+``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``, ``breve.sim.plants._reduced``,
 ``breve.sim._guard``, ``breve.sim._resources``, with LAPACK through :mod:`breve._lapack_jit`) and
 cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
@@ -28,9 +28,10 @@ def _dispatchers() -> list:
     from breve.sim import _guard as guard
     from breve.sim import _resources as resources
     from breve.sim.plants import _aba as plant
+    from breve.sim.plants import _reduced as reduced_plant
 
     out = []
-    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, guard, resources):
+    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, reduced_plant, guard, resources):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -58,13 +59,14 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
     """Compile (or load) every kernel the mission step uses, for the 6- and 7-DoF reference
     robots, by flying one control period of each; returns the wall time [s]."""
     from breve.control.digital import DigitalController
-    from breve.dynamics import circumcentroidal
+    from breve.dynamics import circumcentroidal, gamma_rate_corrected, reconstruct_velocity
     from breve.guidance import MissionGuidance
     from breve.inspection import load_target
     from breve.model import load_robot
     from breve.sim.loop import check_divergence
     from breve.sim.plants import _aba as plant_kernels
     from breve.sim.plants.multibody import PinocchioPlant
+    from breve.sim.plants.reduced import ReducedPlant
     from breve.sim.resources import ResourceTracker
     from breve.spec import load_spec
 
@@ -76,8 +78,11 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         robot = load_robot(name)
         q = robot.q_nominal.copy()
         dyn = circumcentroidal(robot, q, np.zeros(robot.nv), None, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
-        DigitalController(spec.controller, robot, spec.guidance.camera.standoff).decide(dyn, ref, dyn.com, dyn.v_c)
+        controller = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
+        decision = controller.decide(dyn, ref, dyn.com, dyn.v_c)
         dt, rest = spec.controller.dt, np.zeros(robot.nv)
+        ReducedPlant(robot, controller.damping, spec.controller).advance(q, rest, dyn, decision, dt)
+        reconstruct_velocity(dyn, gamma_rate_corrected(dyn, dyn.y, dt))
         PinocchioPlant(robot, dt / 2).run(q, rest, rest, dt)
         # A joint on its stop and pushed into it (the resting-torque path, rare in a mission),
         # the Euler plant, and the kernels only the tests call.
@@ -112,6 +117,7 @@ def _warm_lapack() -> None:
     lj.inverse(A)
     lj.det_sign(A)
     lj.spd_solve(A, b)
+    lj.general_solve(A, b)
     lj.cholesky_solve(lj.cholesky_upper(A)[0], b)
     lj.generalized_eigenvalues(A, A)
 

@@ -16,10 +16,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from breve._lapack_jit import det_sign, inverse, singular_values, svd
+import math
+
+from breve._lapack_jit import det_sign, general_solve, inverse, singular_values, spd_solve, svd
 
 #: Status codes of :func:`algebra`.
 OK, SINGULAR, SVD_FAILED = 0, 1, 2
+#: Tiers of :func:`reconstruct` (``breve.dynamics.reconstruction.ReconstructionTier``).
+TIER_EXACT, TIER_DAMPED, TIER_HOLD = 0, 1, 2
 
 
 @njit(cache=True)
@@ -115,3 +119,39 @@ def algebra(Ag: np.ndarray, dAg: np.ndarray, J_cam: np.ndarray, dJ_cam: np.ndarr
             else:
                 MH, CH = transformed(Gi, Gd, M, C)
     return status, J_com, G, Gd, Gi, MH, CH, y, z, s_min_G, s_min_J, frozen
+
+
+@njit(cache=True)
+def rate_corrected(y_next: np.ndarray, Gamma_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+    """``y_next - dt Gamma_dot v`` (nv,): what a step reconstructs at the current configuration
+    (``breve.dynamics.circumcentroidal.gamma_rate_corrected`` explains why)."""
+    return y_next - dt * np.dot(Gamma_dot, v)
+
+
+@njit(cache=True)
+def reconstruct(Gamma: np.ndarray, y: np.ndarray, lam: float, theta_dot_last: np.ndarray) -> tuple[np.ndarray, int]:
+    """``v = Gamma^-1 y`` row by row in priority order (:mod:`breve.dynamics.reconstruction`, its
+    only copy): ``omega_B`` exactly, the arm rates by an exact LU solve (``lam == 0``) or the
+    Tikhonov-damped normal equations, held at ``theta_dot_last`` (n,) when that fails or is not
+    finite, then ``v_B`` from the CoM row. Returns ``(v (nv,), tier)``."""
+    n = Gamma.shape[0] - 6
+    omega = y[3:6].copy()
+    rhs = y[6:] - np.dot(np.ascontiguousarray(Gamma[6:, 3:6]), omega)
+    tier = TIER_EXACT if lam == 0.0 else TIER_DAMPED
+    theta_dot = theta_dot_last.copy()
+    solved = False
+    if math.isfinite(rhs.sum()):  # a sum is non-finite iff some entry is
+        J = np.ascontiguousarray(Gamma[6:, 6:])
+        if tier == TIER_EXACT:
+            x, info = general_solve(J, rhs)
+        else:
+            x, info = spd_solve(np.dot(J.T, J) + lam * lam * np.eye(n), np.dot(J.T, rhs))
+        if info == 0 and math.isfinite(x.sum()):
+            theta_dot, solved = x, True
+    if not solved:
+        tier = TIER_HOLD
+    # The CoM row's v_B block is exactly R_WB (the CoM moves rigidly with a bus translation),
+    # so its inverse is the transpose.
+    rest = np.concatenate((omega, theta_dot))
+    v_B = np.dot(np.ascontiguousarray(Gamma[0:3, 0:3]).T, y[0:3] - np.dot(np.ascontiguousarray(Gamma[0:3, 3:]), rest))
+    return np.concatenate((v_B, omega, theta_dot)), tier

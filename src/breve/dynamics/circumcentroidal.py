@@ -296,6 +296,6 @@ def gamma_rate_corrected(dyn: Circumcentroidal, y_next: np.ndarray, dt: float) -
         dt: step [s].
 
     Returns:
-        (nv,) ``y_next - dt Gamma_dot v``.
+        (nv,) ``y_next - dt Gamma_dot v`` (compiled: the reduced plant's own call).
     """
-    return y_next - dt * (dyn.Gamma_dot @ dyn.v)
+    return _kernel.rate_corrected(np.asarray(y_next, dtype=float), dyn.Gamma_dot, dyn.v, float(dt))

@@ -21,6 +21,9 @@ absorbs the damping error (homogeneous damping of all of Gamma would corrupt the
 If even the damped solve fails (non-finite input or result), the last good ``theta_dot`` is held
 (tier ``HOLD``).
 
+The rows are solved by :func:`breve.dynamics._kernel.reconstruct` (compiled; the only copy, which
+the reduced plant's compiled period calls too); the schedule below is this module's.
+
 Damping schedule (Maciejewski-Klein / Chiaverini), on ``s = s_min_J``:
 
     lambda^2 = lambda_max^2 (1 - (s / onset)^2)   for s < onset,   0 otherwise
@@ -29,21 +32,20 @@ Damping schedule (Maciejewski-Klein / Chiaverini), on ``s = s_min_J``:
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from breve._linalg import solve, solve_spd
+from breve.dynamics import _kernel
 from breve.dynamics.circumcentroidal import Circumcentroidal
 
 
 class ReconstructionTier(enum.IntEnum):
     """Which tier of the reconstruction produced the arm rates (logged as an integer)."""
 
-    EXACT = 0
-    DAMPED = 1
-    HOLD = 2
+    EXACT = _kernel.TIER_EXACT
+    DAMPED = _kernel.TIER_DAMPED
+    HOLD = _kernel.TIER_HOLD
 
 
 @dataclass(frozen=True)
@@ -105,29 +107,11 @@ def reconstruct_velocity(
     Returns:
         :class:`Reconstruction` with ``v`` (nv,) and the tier used.
     """
-    G = dyn.Gamma
-    n = G.shape[0] - 6
-    omega = y[3:6]
-    rhs_arm = y[6:] - dyn.A_arm @ omega
+    n = dyn.Gamma.shape[0] - 6
     lam = schedule.damping(dyn.s_min_J)
-    tier = ReconstructionTier.EXACT if lam == 0.0 else ReconstructionTier.DAMPED
-    theta_dot = None
-    if math.isfinite(rhs_arm.sum()):  # a sum is non-finite iff some entry is (and 3x cheaper)
-        try:
-            if tier is ReconstructionTier.EXACT:
-                theta_dot = solve(dyn.J_arm, rhs_arm)
-            else:
-                J = dyn.J_arm
-                theta_dot = solve_spd(J.T @ J + lam * lam * np.eye(n), J.T @ rhs_arm)
-        except np.linalg.LinAlgError:
-            theta_dot = None
-    if theta_dot is None or not math.isfinite(theta_dot.sum()):
-        tier = ReconstructionTier.HOLD
-        theta_dot = np.zeros(n) if theta_dot_last is None else np.array(theta_dot_last, dtype=float)
-    # The CoM row's v_B block is exactly R_WB (the CoM moves rigidly with a bus translation),
-    # so its inverse is the transpose.
-    v_B = G[0:3, 0:3].T @ (y[0:3] - G[0:3, 3:] @ np.concatenate([omega, theta_dot]))
-    return Reconstruction(v=np.concatenate([v_B, omega, theta_dot]), tier=tier, damping=lam)
+    last = np.zeros(n) if theta_dot_last is None else np.asarray(theta_dot_last, dtype=float)
+    v, tier = _kernel.reconstruct(dyn.Gamma, np.asarray(y, dtype=float), lam, last)  # compiled, its only copy
+    return Reconstruction(v=v, tier=ReconstructionTier(tier), damping=lam)
 
 
 def project_momentum(J_com: np.ndarray, v: np.ndarray, v_c_W: np.ndarray) -> np.ndarray:

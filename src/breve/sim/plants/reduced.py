@@ -7,7 +7,8 @@ clips joint rates at ``v_max``, stops joints at their position limits and moves 
 configuration on the Lie group at the control period. It cannot say whether a set of gains
 flies on a robot whose controller runs at ``dt``: that is the multibody plant's job
 (:mod:`breve.sim.plants.multibody`). It stays to reproduce the seed (``specs/legacy_explicit.yaml``)
-bit for bit.
+bit for bit. Its arithmetic is compiled (:mod:`breve.sim.plants._reduced`, one call a period);
+the configuration update and the momentum projection are two Pinocchio calls.
 """
 
 from __future__ import annotations
@@ -17,14 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from breve._linalg import solve_spd
-from breve.dynamics import (
-    DampingSchedule,
-    ReconstructionTier,
-    gamma_rate_corrected,
-    project_momentum,
-    reconstruct_velocity,
-)
+from breve.dynamics import DampingSchedule, ReconstructionTier, project_momentum
+from breve.sim.plants import _reduced
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +78,7 @@ class ReducedPlant:
         self._theta_dot_last: np.ndarray | None = None
         self.momentum_projection = momentum_projection
         self._com_data = robot.create_data()
+        self._no_rates = np.zeros(robot.n_arm)  # the held arm rates before any step
 
     name = "reduced"
     backend = ""
@@ -107,42 +103,16 @@ class ReducedPlant:
         robot = self.robot
         red = ctrl.reduced
         v_b = self.integrator.step(red, dt) if v_breve_next is None else v_breve_next
-        F = red.M @ (v_b - red.v) / dt
         f_c = ctrl.f_c_W if f_c_W is None else f_c_W
-        tau = dyn.Gamma.T @ np.concatenate([f_c, F])
-
-        bus_sat = np.zeros(3, dtype=bool)
-        if self.bus_torque_limit is not None:
-            lim = self.bus_torque_limit
-            tau_b = tau[3:6]
-            bus_sat = np.abs(tau_b) > lim
-            if bus_sat.any():
-                # A change of the bus generalized torque maps one-to-one onto the bus block of
-                # F_breve (the tau_B column of Gamma^-T is [0; I; 0]); re-solve the step with it.
-                delta = np.clip(tau_b, -lim, lim) - tau_b
-                F[0:3] += delta
-                tau[3:6] += delta
-                d = np.zeros_like(F)
-                d[0:3] = delta
-                v_b = v_b + dt * solve_spd(red.M, d)
-        arm_sat = np.abs(tau[6:]) > robot.effort_limit
-
-        v_c_next = dyn.v_c + dt * (f_c - dyn.C_hat[:3] @ dyn.y) / dyn.mass
-        y_next = np.concatenate([v_c_next, v_b])
-        rec = reconstruct_velocity(dyn, gamma_rate_corrected(dyn, y_next, dt), self.schedule, self._theta_dot_last)
-        v_new = rec.v
-        th_dot = v_new[6:]
-        clipped = int(np.count_nonzero(np.abs(th_dot) > self.v_max))
-        if clipped:
-            np.clip(th_dot, -self.v_max, self.v_max, out=th_dot)
-        stopped = 0
-        if self.joint_limit_clip:
-            theta = q[7:]
-            out = ((theta >= robot.upper_limit) & (th_dot > 0)) | ((theta <= robot.lower_limit) & (th_dot < 0))
-            stopped = int(np.count_nonzero(out))
-            if stopped:
-                th_dot[out] = 0.0
-        self._theta_dot_last = th_dot.copy()
+        last, lam, bus_limit = self._theta_dot_last, self.schedule.damping(dyn.s_min_J), self.bus_torque_limit
+        status, v_new, v_c_next, F, tau, tau_held, bus_sat, arm_sat, tier, clipped, stopped, info = _reduced.period(
+            red.M, red.v, np.asarray(v_b, dtype=float), np.asarray(f_c, dtype=float), dyn.Gamma, dyn.Gamma_dot,
+            dyn.v, dyn.C_hat, dyn.y, dyn.mass, dt, 0.0 if bus_limit is None else float(bus_limit), bus_limit is not None,
+            robot.effort_limit, lam, self._no_rates if last is None else last,
+            self.v_max, self.joint_limit_clip, q[7:], robot.upper_limit, robot.lower_limit)
+        if status == _reduced.BUS_SOLVE_FAILED:
+            raise np.linalg.LinAlgError(f"matrix not positive definite (dposv info {info})")
+        self._theta_dot_last = v_new[6:].copy()
         q_new = pin.integrate(robot.model, q, v_new * dt)
         if self.momentum_projection:
             # Re-impose the integrated CoM velocity at the new configuration (only v_B changes):
@@ -150,6 +120,5 @@ class ReducedPlant:
             # the linear momentum.
             J_com = pin.jacobianCenterOfMass(robot.model, self._com_data, q_new)
             v_new = project_momentum(J_com, v_new, v_c_next)
-        Fh = F + dyn.C_hat[3:] @ dyn.y
-        tau_held = dyn.Gamma.T @ np.concatenate([f_c, Fh])
-        return PlantStep(q_new, v_new, F, tau, tau_held, bus_sat, arm_sat, rec.tier, rec.damping, clipped, stopped)
+        return PlantStep(q_new, v_new, F, tau, tau_held, bus_sat, arm_sat, ReconstructionTier(tier), lam,
+                         clipped, stopped)
