@@ -353,8 +353,10 @@ def _trimesh_first_hit(caster: EmbreeRayCaster, origins, directions):
     o = np.asarray(origins, dtype=float)
     tri = np.asarray(caster._intersector.intersects_first(np.broadcast_to(o, d.shape), d), dtype=np.int64)
     hit = tri >= 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = caster._tables.plane_distance(o, d, np.where(hit, tri, 0))
+    with np.errstate(divide="ignore", invalid="ignore"):   # the float64 plane distance as NumPy had it
+        n = np.take(caster._tables.normal, np.where(hit, tri, 0), axis=0)
+        n_o = n @ o if o.ndim == 1 else np.einsum("ij,ij->i", n, o)
+        t = (np.take(caster._tables.offset, np.where(hit, tri, 0)) - n_o) / np.einsum("ij,ij->i", n, d)
     ok = hit & (t > raycast.T_MIN)
     return np.where(ok, tri, -1), np.where(ok, t, np.inf)
 

@@ -1,9 +1,10 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``, ``breve.sim.plants._reduced``,
-``breve.sim._guard``, ``breve.sim._resources``, with LAPACK through :mod:`breve._lapack_jit`) and
-cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
+``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``,
+``breve.sim.plants._reduced``, ``breve.sim._guard``, ``breve.sim._resources``,
+``breve.inspection._raycast``, with LAPACK through :mod:`breve._lapack_jit`) and cached on disk
+beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
 compiles them (about 50 s here); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
@@ -24,6 +25,7 @@ def _dispatchers() -> list:
     from breve.control import _kernel as control
     from breve.dynamics import _kernel as dynamics
     from breve.guidance import _kernel as guidance
+    from breve.inspection import _raycast as raycast
     from breve.integrators import _kernel as integrators
     from breve.sim import _guard as guard
     from breve.sim import _resources as resources
@@ -31,7 +33,8 @@ def _dispatchers() -> list:
     from breve.sim.plants import _reduced as reduced_plant
 
     out = []
-    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, reduced_plant, guard, resources):
+    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, reduced_plant, guard, resources,
+                   raycast):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -95,11 +98,25 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))
     ResourceTracker(1.0, 200.0, 0.03).update(np.ones(3), np.ones(3), np.ones(3))
+    _warm_ray_arithmetic()
     _warm_lapack()
     wall = time.perf_counter() - start
     if report is not None:
         report(f"breve: kernels ready in {wall:.1f} s")
     return wall
+
+
+def _warm_ray_arithmetic() -> None:
+    """The ray casts' arithmetic (coverage marking, scan planning, aim points), with the types
+    :mod:`breve.inspection.raycast` passes."""
+    from breve.inspection import _raycast as rc
+
+    d = np.eye(3)
+    rc._dot3(d[0], d[1])  # inlined into the others: its own cache entry only from a direct call
+    u, _ = rc.unit(d)
+    tri = np.array([0, -1, 1], dtype=np.int32)
+    rc.first_hits(np.zeros(3), u, tri, d, np.ones(3), 1e-9)
+    rc.first_hits_from(np.zeros((3, 3)), u, tri, d, np.ones(3), 1e-9)
 
 
 def _warm_lapack() -> None:

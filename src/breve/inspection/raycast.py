@@ -32,6 +32,8 @@ import warnings
 
 import numpy as np
 
+from breve.inspection import _raycast
+
 try:  # embreex is a declared dependency; the fallback exists for platforms without wheels
     from trimesh.ray.ray_pyembree import RayMeshIntersector
     from trimesh.util import TOL_ZERO as _TRIMESH_TOL_ZERO
@@ -56,15 +58,10 @@ class EmbreeFallbackWarning(UserWarning):
 
 
 def _unit(directions: np.ndarray) -> np.ndarray:
-    d = np.asarray(directions, dtype=float).reshape(-1, 3)
-    n = np.sqrt(np.einsum("ij,ij->i", d, d))   # 2x faster than np.linalg.norm(..., keepdims=True)
-    if not np.all(n > 0):
+    """(N, 3) unit rows of ``directions`` (compiled, :func:`breve.inspection._raycast.unit`)."""
+    u, nonzero = _raycast.unit(np.ascontiguousarray(directions, dtype=float).reshape(-1, 3))
+    if not nonzero:
         raise ValueError("ray directions must be non-zero")
-    # d / n[:, None], one column at a time: a broadcast over rows of length 3 runs NumPy's inner
-    # loop once per row (~1.7x slower on 3072 rays); division is exact, so the bits are the same.
-    u = np.empty_like(d)
-    for j in range(3):
-        np.divide(d[:, j], n, out=u[:, j])
     return u
 
 
@@ -89,16 +86,20 @@ class _TriangleTables:
         self.centre = tri.mean(axis=1)
         self.radius = np.linalg.norm(tri - self.centre[:, None, :], axis=2).max(axis=1) * (1 + 1e-9)
 
-    def plane_distance(self, origins: np.ndarray, directions: np.ndarray, tri: np.ndarray) -> np.ndarray:
-        """Distance along ray i to the plane of triangle ``tri[i]`` (no inside test) [m]:
-        ``t = (n . a - n . o) / (n . d)``, the ``t`` of eq. (1).
+    def first_hits(self, origins: np.ndarray, directions: np.ndarray, tri32: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Embree's triangles ``tri32`` (N,) (-1: miss) with ``t = (n . a - n . o) / (n . d)``,
+        the ``t`` of eq. (1), recomputed in float64 on each hit triangle's plane; a hit at or
+        behind ``T_MIN`` is dropped (compiled: :func:`breve.inspection._raycast.first_hits`).
 
         Args:
-            origins: (3,) shared origin or (N, 3); directions: (N, 3) unit; tri: (N,) indices.
+            origins: (3,) shared origin or (N, 3) [m]; directions: (N, 3) unit; tri32: (N,).
+
+        Returns:
+            ``(tri (N,) int64, -1 for a miss; t (N,) [m], inf for a miss)``.
         """
-        n = np.take(self.normal, tri, axis=0)
-        n_o = n @ origins if origins.ndim == 1 else np.einsum("ij,ij->i", n, origins)
-        return (np.take(self.offset, tri) - n_o) / np.einsum("ij,ij->i", n, directions)
+        o = np.ascontiguousarray(origins, dtype=float)
+        hits = _raycast.first_hits if o.ndim == 1 else _raycast.first_hits_from
+        return hits(o, directions, np.ascontiguousarray(tri32, dtype=np.int32), self.normal, self.offset, T_MIN)
 
 
 class EmbreeRayCaster:
@@ -154,6 +155,7 @@ class EmbreeRayCaster:
             o_s = np.broadcast_to(o_s, d.shape)  # embreex reads it through its strides: no copy
         # Directions: trimesh's util.unitize on the float32 copy, operation for operation (its
         # norm sums the float32 squares in float64 through np.dot with a float64 ones vector).
+        # (Left in NumPy: compiled, the same steps measured 30 us against 28 on 3072 rays.)
         d32 = d.astype(np.float32)
         norm = np.sqrt(np.dot(d32 * d32, _ONES3))
         valid = norm > _TRIMESH_TOL_ZERO
@@ -162,7 +164,7 @@ class EmbreeRayCaster:
         else:                    # pragma: no cover - unitize leaves (near-)zero rows as they are
             norm[valid] **= -1
         # unitize's d32 * norm[:, None] promotes to float64 and multiplies there; done a column
-        # at a time here (a length-3 broadcast is slow, see _unit): the same exact products.
+        # at a time here (a length-3 broadcast is slow): the same exact products.
         d_s = d32.astype(np.float64)
         for j in range(3):
             np.multiply(d_s[:, j], norm, out=d_s[:, j])
@@ -181,14 +183,8 @@ class EmbreeRayCaster:
         """
         d = _unit(directions)
         o = np.asarray(origins, dtype=float)
-        tri = self._embree_first(o, d).astype(np.int64)
-        hit = tri >= 0
-        # Embree works in float32 on a rescaled copy; recompute t in float64 on the hit plane.
-        # (All rays at once with a dummy index for misses: cheaper than compressing to the hits.)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = self._tables.plane_distance(o, d, np.where(hit, tri, 0))
-        ok = hit & (t > T_MIN)  # a hit at or behind the origin after the recompute is dropped
-        return np.where(ok, tri, -1), np.where(ok, t, np.inf)
+        # Embree works in float32 on a rescaled copy; t is recomputed in float64 on the hit plane.
+        return self._tables.first_hits(o, d, self._embree_first(o, d))
 
 
 class NumpyRayCaster:
