@@ -3,8 +3,8 @@
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
 ``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``,
 ``breve.sim.plants._reduced``, ``breve.sim._guard``, ``breve.sim._resources``,
-``breve.inspection._raycast``, with LAPACK through :mod:`breve._lapack_jit`) and cached on disk
-beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
+``breve.inspection._raycast``, ``breve.inspection._keepout``, with LAPACK through
+:mod:`breve._lapack_jit`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
 compiles them (about 50 s here); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
@@ -25,6 +25,7 @@ def _dispatchers() -> list:
     from breve.control import _kernel as control
     from breve.dynamics import _kernel as dynamics
     from breve.guidance import _kernel as guidance
+    from breve.inspection import _keepout as keepout
     from breve.inspection import _raycast as raycast
     from breve.integrators import _kernel as integrators
     from breve.sim import _guard as guard
@@ -34,7 +35,7 @@ def _dispatchers() -> list:
 
     out = []
     for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, reduced_plant, guard, resources,
-                   raycast):
+                   raycast, keepout):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -107,8 +108,8 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
 
 
 def _warm_ray_arithmetic() -> None:
-    """The ray casts' arithmetic (coverage marking, scan planning, aim points), with the types
-    :mod:`breve.inspection.raycast` passes."""
+    """The ray casts' arithmetic (coverage marking, scan planning, aim points) and the keep-out
+    bound, with the types :mod:`breve.inspection.raycast` and ``keepout`` pass."""
     from breve.inspection import _raycast as rc
 
     d = np.eye(3)
@@ -117,6 +118,9 @@ def _warm_ray_arithmetic() -> None:
     tri = np.array([0, -1, 1], dtype=np.int32)
     rc.first_hits(np.zeros(3), u, tri, d, np.ones(3), 1e-9)
     rc.first_hits_from(np.zeros((3, 3)), u, tri, d, np.ones(3), 1e-9)
+    from breve.inspection import _keepout
+
+    _keepout.vertex_bounds(np.eye(4)[None], d, np.zeros(3, dtype=int), d, np.zeros(2), np.array([0, 1]), 1e-4)
 
 
 def _warm_lapack() -> None:

@@ -35,6 +35,8 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
+from breve.inspection import _keepout
+
 #: Radius of the camera's sphere at the camera frame [m] (a small inspection camera's housing).
 CAMERA_RADIUS = 0.04
 
@@ -292,7 +294,6 @@ class KeepOut:
         self._V = np.concatenate(verts)       # (K, 3) [m], joint frames
         self._vj = np.array(vj, dtype=int)    # (K,)
         self._starts = np.array(starts, dtype=int)
-        self._Vh = np.hstack([self._V, np.ones((len(self._V), 1))])[:, :, None]  # (K, 4, 1) homogeneous
         ends = list(starts[1:]) + [len(self._V)]
         self._rows = [slice(a, b) for a, b in zip(starts, ends)]
         self._floor = np.full(len(self.bodies), -np.inf)  # f_i [m]: every body is computed on the first call
@@ -303,25 +304,22 @@ class KeepOut:
         """Body ``i``'s signed distance [m] at ``data.oMi``."""
         return self._tgt.distance(self._compute[i], data.oMi[self._joints[i]] * self._local[i])
 
-    def _vertices(self, data) -> np.ndarray:
-        """(K, 3) [m] every body's bound vertices in the world at ``data.oMi``."""
+    def _placed(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """``(W (K, 3) [m], bound (n,) [m])``: every body's bound vertices in the world at
+        ``data.oMi`` and each body's lower bound from its floor (eq. 1; compiled,
+        :func:`breve.inspection._keepout.vertex_bounds`)."""
         H = np.array([data.oMi[j].homogeneous for j in self._uj])  # (J, 4, 4) world-from-joint
-        return np.matmul(H[self._vj, :3, :], self._Vh)[:, :, 0]
-
-    def _bound(self, W: np.ndarray) -> np.ndarray:
-        dW = W - self._W
-        disp = np.sqrt(np.einsum("ij,ij->i", dW, dW))  # (K,) [m]
-        return self._floor - np.maximum.reduceat(disp, self._starts) - BOUND_SLACK
+        return _keepout.vertex_bounds(H, self._V, self._vj, self._W, self._floor, self._starts, BOUND_SLACK)
 
     def bound(self, data) -> np.ndarray:
         """(n,) lower bound [m] of each body's signed distance at ``data.oMi`` (from its floor)."""
-        return self._bound(self._vertices(data))
+        return self._placed(data)[1]
 
     def update(self, q: np.ndarray, data) -> KeepOutResult:
         """The minimum over bodies at ``data.oMi`` (``q``: (nq,) configuration, unused: the
         bound reads the placements), with the coal calls it took."""
-        W = self._vertices(data)
-        bound = self._bound(W).tolist()
+        W, bound = self._placed(data)
+        bound = bound.tolist()
         oMi, tgt, last, floor, Wl = data.oMi, self._tgt, self._last, self._floor, self._W
         best, arg, n, n_cut = math.inf, -1, 0, 0
         for i in np.argsort(last, kind="stable").tolist():  # likeliest nearest first (the full call)
