@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from conftest import SPECS
+
 from breve.errors import SpecError
 from breve.spec import MissionSpec, dump_spec, load_spec, load_spec_text, spec_hash
 from breve.spec.loading import DEPRECATED_KEYS, SpecDeprecationWarning
@@ -200,6 +202,26 @@ def test_exponent_floats_without_a_dot():
     assert (spec.controller.dt, spec.simulation.duration, spec.plant.dt) == (1e-3, 200.0, 5e-4)
     assert load_spec_text("name: '1e-3'\n").name == "1e-3"
     assert load_spec_text(dump_spec(load_spec({"name": "1e-3"}))).name == "1e-3"
+
+
+def test_dump_writes_the_pure_python_emitters_text():
+    """dump_spec uses libyaml's emitter when PyYAML has it: the text must be the pure-Python
+    emitter's, on the shipped specs and on names that need quoting, escaping or unicode."""
+    from breve.spec import loading
+
+    class PurePython(yaml.SafeDumper):
+        pass
+
+    PurePython.add_implicit_resolver("tag:yaml.org,2002:float", loading._EXP_FLOAT, loading._FLOAT_FIRST)
+    PurePython.add_representer(str, loading._represent_str)
+    specs = [load_spec(p) for p in sorted(SPECS.glob("*.yaml"))]   # the mission specs (campaigns/ apart)
+    names = ["1e-3", "héllo wörld", "a\x85b", "x" * 200, "yes", "null", "  lead", "trail  ", "tab\there", "#hash",
+             "a: b", "- dash", "multi\nline", "\u2028", "'q'", '"dq"', "0x1F", ".inf", "~", "ü" * 100]
+    specs += [load_spec({"name": name}) for name in names]
+    for spec in specs:
+        pure = yaml.dump(spec.model_dump(mode="json"), Dumper=PurePython, sort_keys=False,
+                         default_flow_style=False, allow_unicode=True)
+        assert dump_spec(spec) == pure, spec.name
 
 
 def test_merge_keys(tmp_path):

@@ -282,7 +282,13 @@ class _MarkedLoader(yaml.SafeLoader):
 _MarkedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, _FLOAT_FIRST)
 
 
-class _SpecDumper(yaml.SafeDumper):
+#: libyaml's emitter where PyYAML was built with it: the same text as the pure-Python emitter on
+#: the shipped specs and on awkward strings (quotes, breaks, unicode, YAML keywords; a test holds
+#: it), 4x faster (2.4 against 10.4 ms for the reference spec; every run writes its spec.yaml).
+_SafeDumperBase = yaml.CSafeDumper if getattr(yaml, "__with_libyaml__", False) else yaml.SafeDumper
+
+
+class _SpecDumper(_SafeDumperBase):
     """SafeDumper that knows ``1e-3`` is a float, so such strings get quoted on output."""
 
 
@@ -293,7 +299,7 @@ _SpecDumper.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, _FLOAT_
 _YAML_BREAKS = frozenset("\x85\u2028\u2029")
 
 
-def _represent_str(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+def _represent_str(dumper: _SafeDumperBase, value: str) -> yaml.ScalarNode:
     style = '"' if _YAML_BREAKS.intersection(value) else None
     return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
 
