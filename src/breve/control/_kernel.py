@@ -265,24 +265,39 @@ def command(M, v, v_next, dt, C_hat_rows, y, Gamma, f_c, thrust_limit, thrust_li
 PERIOD_OK, PERIOD_STEP_FAILED, PERIOD_EIG_FAILED = 0, 1, 2
 
 
+#: :func:`period`'s outputs: the float buffer's fields in order (ids ``O_*``) and the bool
+#: buffer's (ids ``B_*``); their sizes are :func:`output_offsets`'s, the only description of
+#: where each field lies (the kernel writes by it, :func:`period_layout` reads it for Python).
+FLOAT_OUTPUTS = ("f_c", "D", "f_explicit", "v_des", "S", "F_law", "x", "e", "K", "Dd", "integral", "v_next", "tau",
+                 "demand", "F", "gamma", "z_b", "z_e", "mu_max", "f_applied")
+(O_F_C, O_D, O_F_EXPLICIT, O_V_DES, O_S, O_F_LAW, O_X, O_E, O_K, O_DD, O_INTEGRAL, O_V_NEXT, O_TAU, O_DEMAND, O_F,
+ O_GAMMA, O_Z_B, O_Z_E, O_MU_MAX, O_F_APPLIED) = range(len(FLOAT_OUTPUTS))
+BOOL_OUTPUTS = ("f_sat", "thrust_sat", "wheel_sat", "joint_sat", "speed_lim", "sound")
+(B_F_SAT, B_THRUST_SAT, B_WHEEL_SAT, B_JOINT_SAT, B_SPEED_LIM, B_SOUND) = range(len(BOOL_OUTPUTS))
+
+
+@njit(cache=True)
+def output_offsets(nb: int, n: int, with_stiffness: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Start offsets of :func:`period`'s float fields (``FLOAT_OUTPUTS`` order, one more entry:
+    the buffer's size) and of its bool fields, for ``nb`` reduced coordinates, ``n`` arm joints
+    (nv = nb + 3 for the command's generalized forces); ``S`` is empty without stiffness."""
+    nv = nb + 3
+    sizes = np.array([3, nb * nb, nb, nb, nb * nb if with_stiffness else 0, nb, nb, nb, nb, nb, 3, nb, nv, nv, nb,
+                      1, 1, 1, 1, 3])
+    floats = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
+    floats[1:] = np.cumsum(sizes)
+    bit_sizes = np.array([1, 3, 3, n, n, 1])
+    bools = np.zeros(bit_sizes.shape[0] + 1, dtype=np.int64)
+    bools[1:] = np.cumsum(bit_sizes)
+    return floats, bools
+
+
 def period_layout(nb: int, n: int, with_stiffness: bool) -> tuple[dict, dict]:
     """Where :func:`period` puts each output: ``{name: (start, stop)}`` in its float buffer and
-    in its bool buffer (nv = nb + 3 for the command's generalized forces, n arm joints)."""
-    nv = nb + 3
-    floats, bools = {}, {}
-    at = 0
-    for name, size in (("f_c", 3), ("D", nb * nb), ("f_explicit", nb), ("v_des", nb),
-                       ("S", nb * nb if with_stiffness else 0), ("F_law", nb), ("x", nb), ("e", nb),
-                       ("K", nb), ("Dd", nb), ("integral", 3), ("v_next", nb), ("tau", nv), ("demand", nv),
-                       ("F", nb), ("gamma", 1), ("z_b", 1), ("z_e", 1), ("mu_max", 1), ("f_applied", 3)):
-        floats[name] = (at, at + size)
-        at += size
-    at = 0
-    for name, size in (("f_sat", 1), ("thrust_sat", 3), ("wheel_sat", 3), ("joint_sat", n), ("speed_lim", n),
-                       ("sound", 1)):
-        bools[name] = (at, at + size)
-        at += size
-    return floats, bools
+    in its bool buffer (:func:`output_offsets` by name)."""
+    floats, bools = output_offsets(nb, n, with_stiffness)
+    return ({name: (int(floats[i]), int(floats[i + 1])) for i, name in enumerate(FLOAT_OUTPUTS)},
+            {name: (int(bools[i]), int(bools[i + 1])) for i, name in enumerate(BOOL_OUTPUTS)})
 
 
 @njit(cache=True)
@@ -302,7 +317,7 @@ def period(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_brev
 
     Returns:
         ``(status, info, which, out, bits)``: ``out`` (float64) and ``bits`` (bool) hold the
-        outputs at :func:`period_layout`'s offsets; ``status`` says which stage failed (``info``
+        outputs at :func:`output_offsets`'s offsets (:func:`period_layout` names them); ``status`` says which stage failed (``info``
         its LAPACK info, ``which`` the factored matrix of a failed reduced step).
     """
     n_null = flags[F_N_NULL]
@@ -318,56 +333,45 @@ def period(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_brev
         par[P_K_N], par[P_D_N], theta_ref, with_stiffness, dt, v_des_prev, has_prev, integral)
     f_applied = f_c + force_offset if force_noisy else f_c
     n = drive_tab.shape[0] // 2
-    nv = nb + 3
-    n_s = nb * nb if with_stiffness else 0
-    size = 3 + nb * nb + 2 * nb + n_s + 5 * nb + 3 + nb + 2 * nv + nb + 4 + 3  # period_layout's
-    out = np.zeros(size)
-    bits = np.zeros(8 + 2 * n, dtype=np.bool_)
-    at = 0
-    out[at:at + 3] = f_c
-    at += 3
-    out[at:at + nb * nb] = D.ravel()
-    at += nb * nb
-    out[at:at + nb] = f_explicit
-    at += nb
-    out[at:at + nb] = v_des
-    at += nb
+    at, bit_at = output_offsets(nb, n, with_stiffness)
+    out = np.zeros(at[-1])
+    bits = np.zeros(bit_at[-1], dtype=np.bool_)
+    out[at[O_F_C]:at[O_F_C + 1]] = f_c
+    out[at[O_D]:at[O_D + 1]] = D.ravel()
+    out[at[O_F_EXPLICIT]:at[O_F_EXPLICIT + 1]] = f_explicit
+    out[at[O_V_DES]:at[O_V_DES + 1]] = v_des
     if with_stiffness:
-        out[at:at + n_s] = S.ravel()
-        at += n_s
-    for part in (F_law, x, e, K, Dd):
-        out[at:at + nb] = part
-        at += nb
-    out[at:at + 3] = integral_next
-    at += 3
-    bits[0] = f_sat
-    tail = size - 7  # gamma, z_b, z_e, mu_max, f_applied
-    out[tail] = gamma
-    out[tail + 1] = z_b
-    out[tail + 2] = z_e
-    out[tail + 4:tail + 7] = f_applied
+        out[at[O_S]:at[O_S + 1]] = S.ravel()
+    out[at[O_F_LAW]:at[O_F_LAW + 1]] = F_law
+    out[at[O_X]:at[O_X + 1]] = x
+    out[at[O_E]:at[O_E + 1]] = e
+    out[at[O_K]:at[O_K + 1]] = K
+    out[at[O_DD]:at[O_DD + 1]] = Dd
+    out[at[O_INTEGRAL]:at[O_INTEGRAL + 1]] = integral_next
+    bits[bit_at[B_F_SAT]] = f_sat
+    out[at[O_GAMMA]] = gamma
+    out[at[O_Z_B]] = z_b
+    out[at[O_Z_E]] = z_e
+    out[at[O_F_APPLIED]:at[O_F_APPLIED + 1]] = f_applied
     v_next, info, which = reduced_step(flags[F_DAMPING], flags[F_SUBSTEPS], M_breve, D, S, f_explicit, v, v_des, dt)
     if info != 0:
         return PERIOD_STEP_FAILED, info, which, out, bits
-    out[at:at + nb] = v_next
-    at += nb
+    out[at[O_V_NEXT]:at[O_V_NEXT + 1]] = v_next
     tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim = command(
         M_breve, v, v_next, dt, C_hat_rows, y, Gamma, f_applied, par[P_THRUST_LIMIT],
         flags[F_THRUST_LIMITED] != 0, par[P_WHEEL_LIMIT], flags[F_WHEEL_LIMITED] != 0, drive_tab[:n],
         drive_tab[n:], theta_dot)
-    out[at:at + nv] = tau
-    at += nv
-    out[at:at + nv] = demand
-    at += nv
-    out[at:at + nb] = F
-    bits[1:4] = thrust_sat
-    bits[4:7] = wheel_sat
-    bits[7:7 + n] = joint_sat
-    bits[7 + n:7 + 2 * n] = speed_lim
+    out[at[O_TAU]:at[O_TAU + 1]] = tau
+    out[at[O_DEMAND]:at[O_DEMAND + 1]] = demand
+    out[at[O_F]:at[O_F + 1]] = F
+    bits[bit_at[B_THRUST_SAT]:bit_at[B_THRUST_SAT + 1]] = thrust_sat
+    bits[bit_at[B_WHEEL_SAT]:bit_at[B_WHEEL_SAT + 1]] = wheel_sat
+    bits[bit_at[B_JOINT_SAT]:bit_at[B_JOINT_SAT + 1]] = joint_sat
+    bits[bit_at[B_SPEED_LIM]:bit_at[B_SPEED_LIM + 1]] = speed_lim
     bound = par[P_ABSURD]
-    bits[7 + 2 * n] = within(f_c, bound) and within(F_law, bound) and within(F, bound) and within(tau, bound)
+    bits[bit_at[B_SOUND]] = within(f_c, bound) and within(F_law, bound) and within(F, bound) and within(tau, bound)
     mu_max, info = max_damping_rate(M_breve, D)
-    out[tail + 3] = mu_max
+    out[at[O_MU_MAX]] = mu_max
     if info != 0:
         return PERIOD_EIG_FAILED, info, 0, out, bits
     return PERIOD_OK, 0, 0, out, bits
