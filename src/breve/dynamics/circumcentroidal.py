@@ -61,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from breve._linalg import solve_spd
+from breve._linalg import spd_solve
 from breve.dynamics import _kernel
 from breve.model.loader import RobotModel
 
@@ -271,7 +271,7 @@ def reduced_acceleration(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.n
     y = dyn.y
     v_c_dot = (f_c_W - dyn.C_hat[:3] @ y) / dyn.mass
     rhs = F_breve - dyn.C_breve @ dyn.v_breve - dyn.C_c @ dyn.v_c
-    v_breve_dot = solve_spd(dyn.M_breve, rhs)
+    v_breve_dot = spd_solve(dyn.M_breve, rhs, "M_breve")
     return np.concatenate([v_c_dot, v_breve_dot])
 
 

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 from typing import ClassVar, TypeVar
 
 import numpy as np
-from scipy.linalg import lapack
 
+from breve._linalg import not_spd, spd_solve  # noqa: F401  (re-exported: the integrators' SPD solve)
 from breve.errors import SpecError
 from breve.integrators import _kernel
 
@@ -92,41 +92,7 @@ class ReducedDynamics:
                 )
 
 
-def spd_solve(A: np.ndarray, b: np.ndarray, what: str) -> np.ndarray:
-    """x = A^-1 b for symmetric positive definite A by one Cholesky solve (LAPACK ``posv``).
-
-    Uses one triangle of A. Timing on 9 x 9 (median of 2e4 calls, this machine, numpy 2.4 /
-    scipy 1.17): ``lapack.dposv`` 1.1 us, ``np.linalg.solve`` (LU) 6.6-7.1 us,
-    ``cho_factor`` + ``cho_solve`` 11.1 us, ``np.linalg.cholesky`` + two ``np.linalg.solve``
-    12.4 us, ``scipy.linalg.solve(assume_a="pos")`` 26 us: the wrappers, not the flops, dominate
-    at this size, so go to LAPACK directly (as ``breve.dynamics`` does for its SVD and LU).
-
-    Args:
-        A: (n, n) SPD matrix.
-        b: (n,) or (n, k) right-hand side.
-        what: how to name A in the error message (e.g. ``"M + dt D"``).
-
-    Raises:
-        numpy.linalg.LinAlgError: A is not positive definite.
-    """
-    _, x, info = lapack.dposv(A, b)
-    if info != 0:
-        raise not_spd(what, info, "dposv")
-    return x
-
-
 _NO_S = np.empty((0, 0))  # the compiled update's "no stiffness matrix"
-
-
-def not_spd(what: str, info: int, routine: str) -> np.linalg.LinAlgError:
-    """The error of a failed Cholesky factorization of ``what`` (LAPACK ``routine``'s ``info``)."""
-    if info < 0:
-        return np.linalg.LinAlgError(f"LAPACK {routine} rejected argument {-info} while factoring {what}")
-    return np.linalg.LinAlgError(
-        f"{what} is not positive definite (Cholesky failed at leading minor {info}): M_breve must "
-        "be SPD and D_breve, S symmetric PSD and finite; near a singular Gamma check s_min_G and "
-        "the reconstruction damping"
-    )
 
 
 class Integrator(ABC):

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from breve._linalg import not_spd
 from breve.dynamics import DampingSchedule, ReconstructionTier, project_momentum
 from breve.sim.plants import _reduced
 
@@ -111,7 +112,7 @@ class ReducedPlant:
             robot.effort_limit, lam, self._no_rates if last is None else last,
             self.v_max, self.joint_limit_clip, q[7:], robot.upper_limit, robot.lower_limit)
         if status == _reduced.BUS_SOLVE_FAILED:
-            raise np.linalg.LinAlgError(f"matrix not positive definite (dposv info {info})")
+            raise not_spd("M_breve", info, "dposv")  # the bus torque limit's re-solve
         self._theta_dot_last = v_new[6:].copy()
         q_new = pin.integrate(robot.model, q, v_new * dt)
         if self.momentum_projection:
