@@ -65,7 +65,8 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
     from breve.control.digital import DigitalController
     from breve.dynamics import circumcentroidal, gamma_rate_corrected, reconstruct_velocity
     from breve.guidance import MissionGuidance
-    from breve.inspection import load_target
+    from breve.inspection import CoverageMap, PinholeCamera, load_target
+    from breve.inspection.keepout import KeepOut
     from breve.model import load_robot
     from breve.sim.loop import check_divergence
     from breve.sim.plants import _aba as plant_kernels
@@ -76,14 +77,18 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
 
     start = time.perf_counter()
     spec = load_spec({"target": {"mesh": "sphere"}, "inspection": {"enabled": False}})
-    guidance = MissionGuidance(load_target(spec.target), spec.guidance, samples=201)
+    target = load_target(spec.target)
+    guidance = MissionGuidance(target, spec.guidance, samples=201)
     ref = guidance.update(0.0, guidance.start().p_cd_W, spec.controller.dt)
     for name in ("ur3_box", "ur3_7_box"):
         robot = load_robot(name)
         q = robot.q_nominal.copy()
-        dyn = circumcentroidal(robot, q, np.zeros(robot.nv), None, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
+        data = robot.create_data()
+        dyn = circumcentroidal(robot, q, np.zeros(robot.nv), data, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
+        KeepOut(robot, target).update(q, data)  # data.oMi is at q
         controller = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
         decision = controller.decide(dyn, ref, dyn.com, dyn.v_c)
+        controller.law.damping_matrix(controller.law.gains(1.0)[1], dyn.oMcam.rotation)  # the manifest's
         dt, rest = spec.controller.dt, np.zeros(robot.nv)
         ReducedPlant(robot, controller.damping, spec.controller).advance(q, rest, dyn, decision, dt)
         reconstruct_velocity(dyn, gamma_rate_corrected(dyn, dyn.y, dt))
@@ -99,28 +104,22 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))
     ResourceTracker(1.0, 200.0, 0.03).update(np.ones(3), np.ones(3), np.ones(3))
-    _warm_ray_arithmetic()
+    # a coverage marking's ray cast (one origin), and the scan aim's step (its swing, its re-plan
+    # and aim points: rays with one origin each)
+    CoverageMap(target).mark(PinholeCamera(), ref.R_W_ed, ref.p_ed_W)
+    scan_spec = load_spec({"target": {"mesh": "sphere"}, "guidance": {"camera": {"aim": "scan"}}})
+    scan = MissionGuidance(target, scan_spec.guidance, samples=201)
+    scan.attach_coverage(CoverageMap(target), PinholeCamera(), target)
+    scan.update(0.0, scan.start().p_cd_W, scan_spec.controller.dt)
+    target.ray_caster.first_hit(np.zeros((2, 3)), np.ones((2, 3)))
+    from breve.inspection import _raycast
+
+    _raycast._dot3(np.ones(3), np.ones(3))  # inlined into the others: its own cache entry only from a direct call
     _warm_lapack()
     wall = time.perf_counter() - start
     if report is not None:
         report(f"breve: kernels ready in {wall:.1f} s")
     return wall
-
-
-def _warm_ray_arithmetic() -> None:
-    """The ray casts' arithmetic (coverage marking, scan planning, aim points) and the keep-out
-    bound, with the types :mod:`breve.inspection.raycast` and ``keepout`` pass."""
-    from breve.inspection import _raycast as rc
-
-    d = np.eye(3)
-    rc._dot3(d[0], d[1])  # inlined into the others: its own cache entry only from a direct call
-    u, _ = rc.unit(d)
-    tri = np.array([0, -1, 1], dtype=np.int32)
-    rc.first_hits(np.zeros(3), u, tri, d, np.ones(3), 1e-9)
-    rc.first_hits_from(np.zeros((3, 3)), u, tri, d, np.ones(3), 1e-9)
-    from breve.inspection import _keepout
-
-    _keepout.vertex_bounds(np.eye(4)[None], d, np.zeros(3, dtype=int), d, np.zeros(2), np.array([0, 1]), 1e-4)
 
 
 def _warm_lapack() -> None:
