@@ -39,11 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigh
 
+from breve._linalg import not_spd
 from breve.control import _kernel
 from breve.control.coordinated import ControlOutput, CoordinatedController
 from breve.integrators import Integrator, get_integrator, max_damping_rate
 from breve.integrators._kernel import FACTORED
-from breve.integrators.base import ReducedDynamics, not_spd
+from breve.integrators.base import ReducedDynamics
 from breve.integrators.stability import damping_rate_error
 from breve.sim._guard import ABSURD, within
 

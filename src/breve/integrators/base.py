@@ -34,7 +34,7 @@ from typing import ClassVar, TypeVar
 
 import numpy as np
 
-from breve._linalg import not_spd, spd_solve  # noqa: F401  (re-exported: the integrators' SPD solve)
+from breve._linalg import not_spd, spd_solve
 from breve.errors import SpecError
 from breve.integrators import _kernel
 

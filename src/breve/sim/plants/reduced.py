@@ -76,10 +76,9 @@ class ReducedPlant:
         self.bus_torque_limit = controller_spec.base.torque_limit
         rec = controller_spec.reconstruction
         self.schedule = DampingSchedule(onset=rec.onset, lambda_max=rec.lambda_max)
-        self._theta_dot_last: np.ndarray | None = None
+        self._theta_dot_last = np.zeros(robot.n_arm)  # the arm rates held if a reconstruction fails
         self.momentum_projection = momentum_projection
         self._com_data = robot.create_data()
-        self._no_rates = np.zeros(robot.n_arm)  # the held arm rates before any step
 
     name = "reduced"
     backend = ""
@@ -105,11 +104,11 @@ class ReducedPlant:
         red = ctrl.reduced
         v_b = self.integrator.step(red, dt) if v_breve_next is None else v_breve_next
         f_c = ctrl.f_c_W if f_c_W is None else f_c_W
-        last, lam, bus_limit = self._theta_dot_last, self.schedule.damping(dyn.s_min_J), self.bus_torque_limit
+        lam, bus_limit = self.schedule.damping(dyn.s_min_J), self.bus_torque_limit
         status, v_new, v_c_next, F, tau, tau_held, bus_sat, arm_sat, tier, clipped, stopped, info = _reduced.period(
             red.M, red.v, np.asarray(v_b, dtype=float), np.asarray(f_c, dtype=float), dyn.Gamma, dyn.Gamma_dot,
             dyn.v, dyn.C_hat, dyn.y, dyn.mass, dt, 0.0 if bus_limit is None else float(bus_limit), bus_limit is not None,
-            robot.effort_limit, lam, self._no_rates if last is None else last,
+            robot.effort_limit, lam, self._theta_dot_last,
             self.v_max, self.joint_limit_clip, q[7:], robot.upper_limit, robot.lower_limit)
         if status == _reduced.BUS_SOLVE_FAILED:
             raise not_spd("M_breve", info, "dposv")  # the bus torque limit's re-solve
