@@ -4,7 +4,8 @@ The pipeline is::
 
     YAML text --(compose + walk, marks recorded)--> dict + side table of locations
               --(extends: parent files, deep-merged under the child)--> dict
-              --(overrides: "dotted.key=value", checked against the schema)--> dict
+              --(overrides: "dotted.key=value", checked against the schema; a mapping value
+                 merges into the mapping it names, as under extends)--> dict
               --(MissionSpec.model_validate, errors mapped back to locations)--> MissionSpec
 
 Every failure is a :class:`~breve.errors.SpecError` whose message names the dotted key path
@@ -627,9 +628,18 @@ def _apply_override(data: dict, marks: _Marks, override: str, defaults: dict) ->
         elif not isinstance(node, dict):
             raise SpecError(f"override {override!r}: '{here}' is {type(node).__name__} {_short(node)} "
                             "in the spec, not a mapping", key=path, location=OVERRIDE_LOCATION)
-    node[segments[-1]] = value
-    marks.drop(path)  # also forgets a deprecated spelling the files used here
-    marks.set_all(path, OVERRIDE_LOCATION, value)
+    last = segments[-1]
+    current = node[last] if isinstance(node, list) else node.get(last)
+    if isinstance(value, dict) and isinstance(current, dict):
+        # A mapping merges into the mapping it names exactly as a child file's does over its
+        # parent under `extends` (the same merge): keys it does not give keep their values.
+        given = _Marks()
+        given.set_all(path, OVERRIDE_LOCATION, value)
+        _deep_merge(current, marks, value, given, path)
+    else:
+        node[last] = value
+        marks.drop(path)  # also forgets a deprecated spelling the files used here
+        marks.set_all(path, OVERRIDE_LOCATION, value)
     if renamed is not None:
         marks.renamed[path] = renamed[1] + _renamed_tail(renamed[1], override)
 
@@ -804,7 +814,10 @@ def load_spec(
             and scalars replace.
         overrides: ``"dotted.key=value"`` strings (the CLI's ``--set``), applied in order after
             layering; ``value`` is parsed as YAML (``0.01``, ``true``, ``[1, 2, 3]``,
-            ``explicit_euler``); list items as ``metrics.gates[0].limit=0.3``.
+            ``explicit_euler``); list items as ``metrics.gates[0].limit=0.3``. A mapping value
+            merges into the mapping at that key exactly as ``extends`` merges a child file over
+            its parent (``controller={dt: 0.01}`` changes ``dt`` and keeps the rest); lists and
+            scalars replace.
 
     A relative ``robot.model`` or ``target.mesh`` in a spec *file* that names a file next to
     that spec resolves against the spec's folder (else against the working directory).
