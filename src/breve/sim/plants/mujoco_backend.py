@@ -44,8 +44,13 @@ actuator command (``mjWARN_BADCTRL``) is silently zeroed instead. The plant turn
 off, watches the four warning counters after every period, and raises
 :class:`~breve.errors.DivergenceError`, which the mission loop records as a ``diverged`` run.
 All warning counters are kept at 1 between periods, which also keeps MuJoCo from printing
-warnings and writing ``MUJOCO_LOG.TXT`` into the working directory (it does so only on the first
-of each kind).
+those warnings (it does so only on the first of each kind). Messages MuJoCo raises through
+``mju_warning`` outside the counters (the constraint solver's "Linesearch objective is not
+convex", seen with a 1e9 N m command on MuJoCo 4.2) would be printed and appended to
+``MUJOCO_LOG.TXT`` in the working directory: the plant installs a handler for them (unless the
+process already has one of its own) that collects them, so that none is written to a file; they
+end up in the divergence message of the period that raised them, or else as a
+:class:`MujocoWarning`.
 
 Integrators. ``rk4`` is the default (``plant.integrator: null``): on MuJoCo >= 4 it agrees with
 the Pinocchio plant's Lie-group RK4 to about 1e-10 per control period and 1e-11 over a smooth
@@ -70,6 +75,7 @@ comparable as "at a stop or not", not in number.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +89,25 @@ _MJCF_SUFFIXES = (".xml", ".mjcf")
 _SITE = "breve_bus_actuation"
 #: Mismatch of the acceleration (relative) / CoM [m] above which the MJCF is not the Pinocchio robot.
 _SAME_ROBOT_TOL = 1e-8
+
+
+class MujocoWarning(UserWarning):
+    """A message MuJoCo's own ``mju_warning`` raised during a plant period that did not diverge."""
+
+
+#: Messages collected by :func:`_collect_warning` since the plant last read them (MuJoCo's user
+#: warning handler is one per process; so is this list).
+_MUJOCO_MESSAGES: list[str] = []
+
+
+def _collect_warning(message: str) -> None:
+    _MUJOCO_MESSAGES.append(str(message).strip())
+
+
+def _take_messages() -> list[str]:
+    out = list(dict.fromkeys(_MUJOCO_MESSAGES))  # each distinct message once, in order
+    _MUJOCO_MESSAGES.clear()
+    return out
 
 
 def _import_mujoco():
@@ -157,6 +182,8 @@ class MujocoPlant:
             raise ValueError(f"mujoco plant integrator must be one of {sorted(_INTEGRATORS)}, got {integrator!r}")
         mj = _import_mujoco()
         self._mj = mj
+        if mj.get_mju_user_warning() is None:  # keep a handler the user's process installed
+            mj.set_mju_user_warning(_collect_warning)
         self.robot = robot
         self.h = float(h)
         self.integrator_name = integrator
@@ -339,8 +366,11 @@ class MujocoPlant:
         d.qacc_warmstart[:] = 0.0  # the result is a function of (q, v, tau) alone
         d.time = self.t
         self._mj.mj_step(self.model, d, nstep=n)
+        messages = _take_messages() if _MUJOCO_MESSAGES else []
         if (self._warnings[self._bad_idx] != 1).any():
-            self._diverged()
+            self._diverged(messages)
+        for message in messages:
+            warnings.warn(f"MuJoCo, plant period at t = {self.t:.4f} s: {message}", MujocoWarning, stacklevel=2)
         self.t += n * self.h
         q_next, v_next = self._get_state()
         stopped = 0
@@ -355,7 +385,7 @@ class MujocoPlant:
         printed or logged (a blown-up state goes on to raise others, e.g. mjWARN_INERTIA)."""
         self._warnings[:] = 1
 
-    def _diverged(self) -> None:
+    def _diverged(self, messages: list[str]) -> None:
         from breve.sim.loop import Divergence
 
         d = self.data
@@ -367,6 +397,7 @@ class MujocoPlant:
             f"starting at t = {self.t:.4f} s. MuJoCo's auto-reset would silently put the robot back at the "
             "model's default pose qpos0 (and a bad command is zeroed) and carry on; breve turns the "
             "auto-reset off and stops the run here"
+            + "".join(f"; MuJoCo also said: {m}" for m in messages)
         )
         err.info = Divergence("mujoco", 0, -1, float("nan"))  # step -1: the mission loop fills in its own
         if hasattr(err.info, "detail"):  # the run's error record then carries this message
