@@ -19,6 +19,7 @@ import pytest
 from _runlog_writer_child import SIGNAL_NAMES, expected
 from breve.errors import BreveError
 from breve.runlog import (
+    CorruptSegmentWarning,
     NonFiniteRecordError,
     RecordSchemaError,
     RunLogError,
@@ -295,22 +296,67 @@ def test_format_versions_older_read_newer_refused(tmp_path):
                 open_run(tmp_path / "run")
 
 
-def test_listed_segment_with_wrong_sha256_is_refused(tmp_path):
-    write_run(tmp_path / "run", synthetic_records(30), segment_steps=10)
-    seg = tmp_path / "run" / "segments" / "seg_000001.parquet"
-    data = bytearray(seg.read_bytes())
+def _flip_a_byte(path: Path) -> bytes:
+    data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
-    seg.write_bytes(bytes(data))
+    path.write_bytes(bytes(data))
+    return bytes(data)
+
+
+def test_corrupt_segment_reads_the_intact_prefix_and_names_every_corrupt_one(tmp_path):
+    """Five 10-step segments, the second with a flipped byte and the fourth truncated: the reader
+    returns steps 0-9 (bit-identical to what was written), names both corrupt segments and says
+    that the intact ones after the gap are not read; never a value of a corrupt segment."""
+    records = synthetic_records(50)
+    write_run(tmp_path / "run", records, segment_steps=10)
+    segments = tmp_path / "run" / "segments"
+    _flip_a_byte(segments / "seg_000001.parquet")
+    truncated = segments / "seg_000003.parquet"
+    truncated.write_bytes(truncated.read_bytes()[:-1])
     run = open_run(tmp_path / "run")
-    with pytest.raises(RunLogError, match="sha256") as err:
-        run.signal("x")
-    assert "seg_000001.parquet" in str(err.value)
-    seg.write_bytes(bytes(data[:-1]))   # truncated: also refused
+    assert run.n_steps_listed == 50   # the manifest alone: no segment read, no warning
+    with pytest.warns(CorruptSegmentWarning, match=r"steps 0-9 of 50 read; segment seg_000001\.parquet corrupt"):
+        q = run.signal("q")
+    assert q.shape == (10, 13) and run.n_steps == 10 and not run.intact
+    np.testing.assert_array_equal(q, np.stack([r["q"] for r in records[:10]]))
+    np.testing.assert_array_equal(run.steps(), np.arange(10))
+    assert [(c.name, c.first_step, c.n_steps, c.reason) for c in run.corrupt_segments] == [
+        ("seg_000001.parquet", 10, 10, "sha256 mismatch"), ("seg_000003.parquet", 30, 10, "sha256 mismatch")]
+    assert run.coverage_note == (
+        "steps 0-9 of 50 read; segment seg_000001.parquet corrupt (sha256 mismatch, steps 10-19); "
+        "segment seg_000003.parquet corrupt (sha256 mismatch, steps 30-39); 20 steps of intact segments "
+        "after the first corrupt one are not read (signals have no gaps)")
+    # Strictness where it matters: verify, the bit-identity hashes and a strict reader refuse.
+    with pytest.raises(RunLogError, match="seg_000001.parquet corrupt") as err:
+        run.verify()
+    assert "seg_000003.parquet" in str(err.value) and str(tmp_path / "run") in str(err.value)
     with pytest.raises(RunLogError, match="sha256"):
-        open_run(tmp_path / "run").verify()
-    seg.unlink()
-    with pytest.raises(RunLogError, match="cannot be read"):
-        open_run(tmp_path / "run").verify()
+        run.array_hashes()
+    strict = open_run(tmp_path / "run", strict=True)
+    for access in (lambda: strict.signal("x"), strict.steps, lambda: strict.n_steps):
+        with pytest.raises(RunLogError, match="steps 0-9 of 50 read"):
+            access()
+    assert len(strict.corrupt_segments) == 2   # naming them never raises
+
+    (segments / "seg_000000.parquet").unlink()   # the first one missing: nothing is read
+    with pytest.warns(CorruptSegmentWarning):
+        run = open_run(tmp_path / "run")
+        assert run.signal("R").shape == (0, 3, 3)
+    assert run.corrupt_segments[0].reason == "missing"
+    assert run.coverage_note.startswith("no step of 50 read; segment seg_000000.parquet corrupt (missing, steps 0-9)")
+
+
+def test_intact_run_reads_as_before(tmp_path):
+    """No corrupt segment: every step read, no warning, the hashes as ever."""
+    import warnings
+
+    records = synthetic_records(25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        run = write_run(tmp_path / "run", records, segment_steps=10)
+        assert run.n_steps == run.n_steps_listed == 25 and run.intact and run.coverage_note is None
+        assert run.corrupt_segments == () and len(run.array_hashes()) == len(records[0])
+        open_run(tmp_path / "run", strict=True).verify()
 
 
 def test_unlisted_segment_from_a_crash_is_ignored(tmp_path):

@@ -524,6 +524,8 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
                    f"{reader.n_steps} published steps were diagnosed.")
     elif status == "failed":
         reason += f" The run failed: {reader.n_steps} published steps were diagnosed."
+    if reader.corrupt_segments:   # the reader returned the intact prefix only
+        reason += f" Corrupt segments: {reader.coverage_note}; the steps read were diagnosed."
     if default and mask.all() and t[-1] < spec.metrics.window_start:
         reason += " (The run ends before the scored window: the whole log was diagnosed.)"
     return Diagnosis(

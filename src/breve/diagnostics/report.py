@@ -193,6 +193,10 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
     if stop:
         at = f" at t = {stop['t']:.1f} s" if isinstance(stop.get("t"), (int, float)) else ""
         status_text += f" ({stop.get('signal', 'a signal')}{at}, step {stop.get('step', '?')})"
+    # A corrupt segment: everything below uses the intact prefix the reader returns; say which.
+    coverage = reader.coverage_note
+    if coverage:
+        notes.append(f"corrupt segments: {coverage}; the figures and the diagnosis use the steps read")
     t = np.asarray(reader.signal("t")) if "t" in reader.signals() else np.zeros(0)
     summary = reader.summary or {}
     name = str(m.get("name") or run_dir.name)
@@ -201,7 +205,8 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
         ("status", status),
         ("integrator", str(m.get("integrator", "?"))),
         ("dt", f"{m['dt']:g} s" if isinstance(m.get("dt"), (int, float)) else "?"),
-        ("steps", f"{reader.n_steps}" + (" (published so far)" if status == "incomplete" else "")),
+        ("steps", f"{reader.n_steps}" + (" (published so far)" if status == "incomplete" else "")
+         + (f" of {reader.n_steps_listed} read ({len(reader.corrupt_segments)} corrupt segments)" if coverage else "")),
         ("simulated time", f"{t[0]:.2f} to {t[-1]:.2f} s" if t.size else "none"),
         ("robot", str(m.get("robot", "?"))),
         ("seed", _fmt(m.get("seed"))),

@@ -46,3 +46,9 @@ class NonFiniteRecordError(RunLogError):
     def to_error(self) -> dict:
         """The ``error`` record for :meth:`RunWriter.close`: field, index, step, message."""
         return {"field": self.field, "index": self.index, "step": self.step, "message": self.reason}
+
+
+class CorruptSegmentWarning(UserWarning):
+    """A run has corrupt segments: the reader returns only the contiguous intact prefix of its
+    steps (see :attr:`breve.runlog.RunReader.corrupt_segments`). The message says which steps
+    were read and which segments are corrupt."""
