@@ -164,12 +164,13 @@ def _decisions(spec, robot, target, controller, n=40, force=None):
     flown by a separate controller, so that both see the same inputs)."""
     setup = prepare(spec, robot, target)
     q, v = setup.q0, setup.v0
+    dt = spec.controller.dt
     out = []
     for k in range(n):
         dyn = circumcentroidal(robot, q, v)
-        ref = setup.guidance.update(0.03 * k, dyn.com, 0.03)
+        ref = setup.guidance.update(dt * k, dyn.com, dt)
         out.append(controller.decide(dyn, ref, dyn.com, dyn.v_c, force))
-        step = setup.plant.advance(q, v, dyn, setup.controller.decide(dyn, ref, dyn.com, dyn.v_c, force), 0.03)
+        step = setup.plant.advance(q, v, dyn, setup.controller.decide(dyn, ref, dyn.com, dyn.v_c, force), dt)
         q, v = step.q, step.v
     return out
 
@@ -185,7 +186,11 @@ def _fields(d):
 
 @pytest.mark.parametrize(("robot_name", "damping", "overrides"), [
     ("ur3_box", "implicit", []),
-    ("ur3_box", "explicit", ["controller.base.thrust_limit=1e-3", "controller.delay=1"]),
+    # Explicit damping with a one-period delay is stable iff dt mu_max < 1 (the roots of
+    # z^2 - z + dt mu): at 0.03 s (dt mu_max 33.5, the camera's modes) the flown states diverge
+    # within the 40 periods, and where depends on the CPU's rounding; at 0.5 ms dt mu_max is 0.56
+    # (measured over 200 periods); the 1e-6 N thrust limit saturates in all 40 periods.
+    ("ur3_box", "explicit", ["controller.base.thrust_limit=1e-6", "controller.delay=1", "controller.dt=0.0005"]),
     ("ur3_box", "implicit_pd", []),
     ("ur3_box", "explicit_substeps", ["controller.damping_options.substeps=3"]),
     ("ur3_7_box", "implicit", []),
