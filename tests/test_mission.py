@@ -186,35 +186,32 @@ def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
     import signal
     import time
 
-    from breve.runlog import RunLogError
-
     rng = np.random.default_rng(7)
     # 900 s of mission is ~12 s of wall time here: every kill lands mid-run. The run directory
-    # opens 2.0-3.8 s after the start (measured: Python, Numba and the kernel cache load, the
-    # robot, the target), so the kills come from 3 s on.
+    # opens 2.0-3.8 s after the start on a quiet machine (Python, Numba and the kernel cache load,
+    # the robot, the target) and later on a busy one, so each kill waits for the directory to
+    # appear (its manifest is published atomically with it) and lands 0.2-4 s after that.
     cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection.yaml"), "--no-progress",
            "--set", "simulation.duration=900", "--set", "simulation.termination=duration",
            "--set", "logging.segment_steps=100"]
-    checked = 0
-    for i, delay in enumerate(rng.uniform(3.0, 7.0, size=4)):
+    for i, delay in enumerate(rng.uniform(0.2, 4.0, size=4)):
         out = tmp_path / f"kill{i}"
         proc = subprocess.Popen([*cmd, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 120
+        while not (out / "manifest.json").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert (out / "manifest.json").exists(), f"the run directory did not open (exit code {proc.poll()})"
         time.sleep(delay)
+        assert proc.poll() is None, "the 900 s mission ended before the kill"
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        try:
-            reader = open_run(out)
-        except RunLogError:
-            assert not out.exists(), "a half-opened run directory must not be visible"
-            continue
+        reader = open_run(out)
         assert reader.status == "incomplete"
         steps = reader.steps()
         np.testing.assert_array_equal(steps, np.arange(len(steps)))
         assert reader.n_steps % 100 == 0  # only whole published segments
         for name in ("q", "v", "tau_held", "pe_err"):
             assert np.isfinite(reader.signal(name)).all()
-        checked += 1
-    assert checked >= 2, "most kills should land after the run directory opened"
 
 
 def test_uncertainty_off_draws_nothing_and_camera_noise_touches_only_coverage(tmp_path):

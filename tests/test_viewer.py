@@ -300,6 +300,18 @@ class _Page:
         png = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
         return imread(io.BytesIO(png), format="png")[..., :3]
 
+    def screenshot_when(self, drawn, timeout: float = 60.0) -> np.ndarray:
+        """The first screenshot for which ``drawn(image)`` holds, polled until ``timeout`` [s]:
+        headless Chromium's software WebGL draws its first frames after the page reports ready,
+        and how long after depends on the machine's load (a fixed 2 s sleep once captured a blank
+        view), so the tests wait for the frame instead of a time."""
+        deadline = time.monotonic() + timeout
+        while True:
+            image = self.screenshot()
+            if drawn(image) or time.monotonic() > deadline:
+                return image
+            time.sleep(0.25)
+
     def close(self) -> None:
         self.ws.close()
         self.proc.terminate()
@@ -328,10 +340,10 @@ def test_browser_scrubbing_the_timeline_moves_the_robot(replay, viewer, page):
     assert page.js("document.querySelectorAll('[role=slider]').length") == 1
     assert page.js("document.querySelector('[role=slider]').getAttribute('aria-valuemax')") == "665"
     assert len(scene.body_nodes) == 14 and scene.target_nodes["unseen"].visible
-    time.sleep(2.0)   # let the software renderer draw the scene
-    before = page.screenshot()
     view = np.s_[:, 330:840]   # the 3D view: right of the "software WebGL" notice, left of the panel
-    assert float(before[view].std()) > 0.02   # the scene is drawn (measured 0.062; a blank canvas is 0)
+    # the scene is drawn (measured 0.062; a blank canvas is 0, one captured too early 0.0073)
+    before = page.screenshot_when(lambda image: float(image[view].std()) > 0.02)
+    assert float(before[view].std()) > 0.02
 
     page.js("document.querySelector('[role=slider]').focus()")
     page.key("End", 35)   # the slider's keyboard control: to the last frame, as a user would
@@ -350,9 +362,11 @@ def test_browser_scrubbing_the_timeline_moves_the_robot(replay, viewer, page):
     assert scene.frame == 0
     page.key("End", 35)
     page.wait_for("document.body.innerText.includes('t = 19.95 s')")
-    time.sleep(2.0)
-    after = page.screenshot()
-    changed = np.abs(after[view] - before[view]).max(axis=2) > 0.1
+
+    def changed_pixels(image):
+        return np.abs(image[view] - before[view]).max(axis=2) > 0.1
+
+    changed = changed_pixels(page.screenshot_when(lambda image: changed_pixels(image).mean() > 0.005))
     # the drawn robot moved (and the coverage grew): measured 3.9 % of the view's pixels changed
     assert changed.mean() > 0.005, changed.mean()
 
@@ -363,5 +377,5 @@ def test_browser_opens_the_recording_from_disk(replay, page, tmp_path):
     # viser's playback bar: a slider over the recording's duration (the 19.95 s run at real time)
     value = page.wait_for("(s => s && s.getAttribute('aria-valuemax'))(document.querySelector('[role=slider]'))")
     assert float(value) == pytest.approx(19.95, abs=1e-9)
-    time.sleep(2.0)
-    assert float(page.screenshot().std()) > 0.02   # drawn, not blank (measured 0.045)
+    image = page.screenshot_when(lambda image: float(image.std()) > 0.02)
+    assert float(image.std()) > 0.02   # drawn, not blank (measured 0.045)
