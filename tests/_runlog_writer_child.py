@@ -1,4 +1,4 @@
-"""Child process of the R10 SIGKILL test: writes a long run of exactly known values.
+"""Child process of the R10 (docs/reliability.md) SIGKILL test: writes a long run of exactly known values.
 
 Usage::
 

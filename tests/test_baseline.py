@@ -46,7 +46,8 @@ def test_same_run_and_a_rerun_of_the_pinned_spec_are_identical(pinned):
     same = check_baseline("ref", pinned["run"], store=pinned["store"])
     assert same.identical and not (same.changed or same.missing or same.added)
     assert same.render().startswith("baseline 'ref': IDENTICAL")
-    rerun = check_baseline("ref", store=pinned["store"])   # re-runs the archived spec (R11)
+    # Re-runs the archived spec (R11 of docs/reliability.md).
+    rerun = check_baseline("ref", store=pinned["store"])
     assert rerun.identical and rerun.rerun and rerun.spec_sha256_run == rerun.spec_sha256_pinned
 
 

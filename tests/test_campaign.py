@@ -1,4 +1,5 @@
-"""Campaigns on a real Dask LocalCluster: specs, results, R11 serial vs parallel, R12 worker death.
+"""Campaigns on a real Dask LocalCluster: specs, results, R11 serial vs parallel, R12 worker death
+(figures of docs/reliability.md).
 
 The shipped ``omega_ripple`` campaign is shortened to 30 s of mission with a stronger reaction-wheel
 limit (``controller.base.torque_limit=0.2``): the wheel limit bounds the explicit period-2 cycle,
@@ -242,7 +243,8 @@ def test_results_table_manifest_and_layout(parallel):
 
 
 def test_serial_and_parallel_give_identical_hashes(parallel, tmp_path):
-    """R11 (d): the synchronous path (in this process, case after case) vs 2 worker processes."""
+    """R11 (d) of docs/reliability.md: the synchronous path (in this process, case after case) vs 2
+    worker processes."""
     serial = run_campaign(OMEGA, tmp_path / "serial", scheduler="synchronous", extra_overrides=SHORT)
     assert serial.ok and serial.n_run == 4
     a, b = _hashes(parallel.out_dir), _hashes(serial.out_dir)
@@ -250,7 +252,8 @@ def test_serial_and_parallel_give_identical_hashes(parallel, tmp_path):
 
 
 def test_replay_reproduces_the_case_bit_for_bit(parallel, tmp_path):
-    """R11 (c), R12: a case replayed alone from its archived spec and seed gives the same arrays."""
+    """R11 (c) and R12 of docs/reliability.md: a case replayed alone from its archived spec and seed
+    gives the same arrays."""
     run_dir = replay_case(parallel.out_dir, RIPPLE_CASE, out=tmp_path / "replay")
     assert open_run(run_dir).array_hashes() == open_run(parallel.run_dir(RIPPLE_CASE)).array_hashes()
     assert open_run(run_dir).manifest["seed"] == parallel.record(RIPPLE_CASE)["seed"]
@@ -277,7 +280,8 @@ def test_resume_skips_published_cases(parallel, tmp_path, cluster):
 
 
 def test_worker_killed_mid_case_is_retried_to_the_same_hashes(parallel, cluster, tmp_path):
-    """R12: SIGKILL the worker running a dt 0.01 case (about 2 s of wall time each) 0.4 s into it."""
+    """R12 of docs/reliability.md: SIGKILL the worker running a dt 0.01 case (about 2 s of wall time
+    each) 0.4 s into it."""
     from distributed import Client
 
     out = tmp_path / "killed"

@@ -2,7 +2,7 @@
 
 Every numeric bound is ``within(name, residual, bound, measured)``: run with ``RELTOL_SCALE=0`` to
 print the residuals. Jacobians are checked against finite differences through ``pin.integrate``
-(R2 of RELIABILITY.md: forward difference with alpha = 1e-8, relative error <= 1e-4; central
+(R2 of docs/reliability.md: forward difference with alpha = 1e-8, relative error <= 1e-4; central
 differences are held tighter). The controller's J_x is rebuilt from the module docstring,
 ``J_x = blkdiag(J_b, I3, J_e R_e^T)``, with the attitude Jacobians of ``attitude_error``.
 """

@@ -1,6 +1,6 @@
-"""R7: with damping only (no stiffness, no CoM force), kinetic energy never grows under IMEX,
-and grows under explicit Euler past dt mu_max = 2 (the negative control). Checked at every step
-on the real robot, through the mission's own controller and plant."""
+"""R7 of docs/reliability.md: with damping only (no stiffness, no CoM force), kinetic energy never
+grows under IMEX, and grows under explicit Euler past dt mu_max = 2 (the negative control). Checked
+at every step on the real robot, through the mission's own controller and plant."""
 
 from __future__ import annotations
 

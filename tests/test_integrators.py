@@ -1,4 +1,4 @@
-"""breve.integrators: one shared suite over every registered integrator (RELIABILITY R5, R6).
+"""breve.integrators: one shared suite over every registered integrator (R5, R6 of docs/reliability.md).
 
 Every test named ``test_*(name)`` runs for each name in ``INTEGRATORS``; integrator-specific
 facts (the seed's regime table for explicit Euler, IMEX = backward Euler, ...) are written against
@@ -32,7 +32,7 @@ from breve.integrators import (
 from breve.integrators.base import Integrator
 
 NB = 9
-SEED_DT_MU = 3.84  # dt mu_max at the nominal dt = 0.03 s, near-singular step (diagnosis note 000)
+SEED_DT_MU = 3.84  # dt mu_max at the nominal dt = 0.03 s, near-singular step (docs/seed_diagnosis.md)
 SEED_MU = 128.0  # mu_max there [1/s] (dt* = 2 / 128 = 0.0156 s)
 
 
@@ -103,7 +103,7 @@ def _sweep_targets() -> np.ndarray:
     return np.logspace(-3.0, 6.0, 37)  # dt mu_max; 0.25-decade grid, never exactly 2 or 2N
 
 
-# -- R5: convergence order --------------------------------------------------------------------------
+# -- R5 of docs/reliability.md: convergence order --------------------------------------------------------
 
 LEVELS = [32 * 2**j for j in range(6)]  # steps over T: 5 halvings
 
@@ -266,7 +266,7 @@ def test_damping_only_imex_is_backward_euler(name):
     within(f"{name}: |v+ - backward Euler (exact)|", worst_forward, 1e-13, measured=2.7e-14)
 
 
-# -- R6: stability sweep ----------------------------------------------------------------------------
+# -- R6 of docs/reliability.md: stability sweep ----------------------------------------------------------
 
 
 def _sweep(name: str):

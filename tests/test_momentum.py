@@ -1,4 +1,4 @@
-"""Momentum under the reduced dynamics (RELIABILITY.md R3), asserted at every step.
+"""Momentum under the reduced dynamics (R3 of docs/reliability.md), asserted at every step.
 
 Two integrations of the free system (zero applied forces), momentum always measured by
 Pinocchio's centroidal momentum (an independent computation):
@@ -116,7 +116,7 @@ def test_free_motion_conserves_momentum(ur3):
         worst_L = max(worst_L, np.linalg.norm(L - L0) / np.linalg.norm(L0))
         d = circumcentroidal(ur3, q, v)
         worst_vc = max(worst_vc, np.linalg.norm(d.mass * d.v_c - p) / np.linalg.norm(p0))
-    # Truncation level of RK4 at dt 1e-3 (RELIABILITY.md R3 quotes 1.6e-7 at dt 3e-3).
+    # Truncation level of RK4 at dt 1e-3 (R3 of docs/reliability.md: 1.6e-7 at dt 3e-3).
     within("RK4 linear momentum drift, every step", worst_p, 1e-7, measured=3.2e-9)
     within("RK4 angular momentum drift, every step", worst_L, 1e-7, measured=2.3e-9)
     within("m v_c vs centroidal momentum", worst_vc, 1e-13, measured=6.8e-16)

@@ -1,12 +1,13 @@
 """Physics of the multibody plant (Pinocchio ABA + Lie-group RK4) and the digital controller.
 
 Every number here is a measurement of the plant, never a quantity the code imposes: the plant
-projects nothing onto a conserved quantity (RELIABILITY.md R3), so momentum, Newton's law and the
+projects nothing onto a conserved quantity (R3 of docs/reliability.md), so momentum, Newton's law and the
 one-step damping multipliers are what the integrator and the held commands actually give. Each
 bound sits next to the value measured when it was set (``RELTOL_SCALE=0`` prints the residuals).
 
-1. Convergence order of ``PinocchioPlant.run`` on a tumbling robot under a held force (R5 on the
-   plant itself): log-log fitted order and Drake's halving ratio, for rk4 and euler.
+1. Convergence order of ``PinocchioPlant.run`` on a tumbling robot under a held force (R5 of
+   docs/reliability.md on the plant itself): log-log fitted order and Drake's halving ratio, for
+   rk4 and euler.
 2. Free flight with an internal joint PD held per period: linear momentum and angular momentum
    about the CoM at every period, at RK4 truncation level and ~16x smaller per halving; a
    thruster must break the bound (negative control).
@@ -162,8 +163,8 @@ def _free_flight(robot, h, n_periods, integrator="rk4", f_B=None, seed=2):
 
 def test_free_flight_momentum_drift_is_rk4_truncation(ur3):
     """5000 periods (150 s, 10^4 plant steps at the default h = 0.015 s), |omega_B| = 1 rad/s.
-    Measured at h: p 2.7e-6, L 6.3e-7 (R3 asks 1e-6 at a 5x smaller step); at h/2: 1.9e-7,
-    3.9e-8 (ratios 13.9, 16.4)."""
+    Measured at h: p 2.7e-6, L 6.3e-7 (R3 of docs/reliability.md asks 1e-6 at a 5x smaller step);
+    at h/2: 1.9e-7, 3.9e-8 (ratios 13.9, 16.4)."""
     n = 5000
     p1, L1 = _free_flight(ur3, H_DEFAULT, n)
     p2, L2 = _free_flight(ur3, H_DEFAULT / 2, n)
@@ -176,8 +177,9 @@ def test_free_flight_momentum_drift_is_rk4_truncation(ur3):
 
 
 def test_free_flight_euler_drift_is_first_order(ur3):
-    """Semi-implicit Euler plant: drift(h/2) / drift(h) near 1/2 (R3). Measured at h = 3e-3 over
-    300 periods (9 s): p 5.3e-2 -> 2.6e-2 (0.494), L 2.7e-2 -> 1.4e-2 (0.499)."""
+    """Semi-implicit Euler plant: drift(h/2) / drift(h) near 1/2 (R3 of docs/reliability.md).
+    Measured at h = 3e-3 over 300 periods (9 s): p 5.3e-2 -> 2.6e-2 (0.494), L 2.7e-2 -> 1.4e-2
+    (0.499)."""
     n = 300
     p1, L1 = _free_flight(ur3, 0.003, n, "euler")
     p2, L2 = _free_flight(ur3, 0.0015, n, "euler")

@@ -1,5 +1,5 @@
 """Run directories: round trip, schema and finiteness guards (R8), SIGKILL safety (R10) and
-bit-for-bit determinism (R11)."""
+bit-for-bit determinism (R11): figures of docs/reliability.md."""
 
 from __future__ import annotations
 
@@ -372,7 +372,7 @@ def test_unlisted_segment_from_a_crash_is_ignored(tmp_path):
     np.testing.assert_array_equal(run.signal("x"), np.arange(20.0))
 
 
-# ---- R10: SIGKILL at random times ---------------------------------------------------------------
+# ---- R10 of docs/reliability.md: SIGKILL at random times ----------------------------------------
 
 KILL_SEGMENT = 100
 KILL_CHILD_STEPS = 4000   # ~4.5 s of run at 1 ms per step; every kill comes well before its end
@@ -438,7 +438,8 @@ def _run_batch(tmp_path: Path, batch: list[tuple[int, tuple[str, float]]]) -> li
 
 
 def _check_killed_run(c: dict) -> tuple[int, int]:
-    """Assert the R10 figures for one killed child; return (segments checked, steps lost)."""
+    """Assert the R10 figures (docs/reliability.md) for one killed child; return (segments checked,
+    steps lost)."""
     run_dir, reported = c["run_dir"], c["reported"]
     if not run_dir.exists():
         # Killed before the run directory was published: nothing half-made is visible and a
@@ -488,7 +489,7 @@ def test_sigkill_at_random_times_loses_at_most_one_segment(tmp_path):
     assert n_segments >= 50   # the plan reaches well into the run, not only its start
 
 
-# ---- R11: determinism ---------------------------------------------------------------------------
+# ---- R11 of docs/reliability.md: determinism ----------------------------------------------------
 
 def test_identical_records_give_identical_hashes_and_files(tmp_path):
     records = synthetic_records(230, seed=3)

@@ -1,4 +1,5 @@
-"""Mission-spec loading: round trip, layering, overrides, error messages, bad-input corpus (R9)."""
+"""Mission-spec loading: round trip, layering, overrides, error messages, bad-input corpus (R9 of
+docs/reliability.md)."""
 
 from __future__ import annotations
 
@@ -754,7 +755,7 @@ def test_cross_section_checks_pass(text):
 
 
 # --------------------------------------------------------------------------------------------
-# Bad-input corpus (RELIABILITY.md R9)
+# Bad-input corpus (R9 of docs/reliability.md)
 # --------------------------------------------------------------------------------------------
 
 

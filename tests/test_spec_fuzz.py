@@ -1,7 +1,8 @@
-"""R9 fuzz: random single mutations of a valid spec either load or raise SpecError, nothing else.
+"""R9 fuzz (docs/reliability.md): random single mutations of a valid spec either load or raise
+SpecError, nothing else.
 
 The default run tries ``BREVE_FUZZ_EXAMPLES`` (200) mutations in a few seconds; a nightly job can
-raise it (RELIABILITY.md asks for 10 CPU-minutes). Each mutation replaces, deletes or adds one
+raise it (R9 of docs/reliability.md asks for 10 CPU-minutes). Each mutation replaces, deletes or adds one
 key anywhere in the tree with a hostile value. The same is done to the default spec written in
 the deprecated keys (``DEPRECATED_KEYS``), so that the renaming meets hostile input too.
 """

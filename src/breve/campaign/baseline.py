@@ -12,7 +12,8 @@ keep baselines under version control)::
 
 ``<store>/<name>.npz`` holds the arrays themselves (``np.savez_compressed``, read back with
 ``allow_pickle=False``) so a changed signal can report how much it changed. The hash is the
-verdict (R11: same spec, seed, versions and platform give identical bytes); the diffs say where.
+verdict (R11 of docs/reliability.md: same spec, seed, versions and platform give identical bytes);
+the diffs say where.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Where the cases run
 ``run_campaign(spec, out_dir)`` picks its cluster in this order:
 
 1. ``scheduler="synchronous"``: no Dask at all, the cases run one after another in this process
-   (debugging, and the serial half of the R11 serial-vs-parallel check);
+   (debugging, and the serial half of the R11 serial-vs-parallel check of docs/reliability.md);
 2. ``scheduler=`` a ``distributed.Client`` (used as is), a cluster object, or a scheduler
    address (``tcp://head:8786``), else the ``DASK_SCHEDULER_ADDRESS`` environment variable: a
    ``Client`` joins that cluster, which is left running afterwards;
@@ -36,12 +36,12 @@ once the run has *finished* (status ``complete`` or ``diverged``), writes ``case
 and renames it to ``cases/<id>`` (an ``interrupted`` run, stopped by SIGTERM under the synchronous
 scheduler, is never published: the campaign ends with :class:`~breve.errors.RunInterrupted`). A
 worker killed mid-case therefore leaves only a hidden folder (removed when the campaign ends),
-never a partial ``cases/<id>`` (R12; the trap of hats-import#634). If two attempts of one case
-both finish (a worker presumed dead was not), the second finds ``cases/<id>`` taken and discards
-its own copy.
+never a partial ``cases/<id>`` (R12 of docs/reliability.md; the trap of hats-import#634). If two
+attempts of one case both finish (a worker presumed dead was not), the second finds
+``cases/<id>`` taken and discards its own copy.
 
-Retries (R12)
--------------
+Retries (R12 of docs/reliability.md)
+------------------------------------
 * A *deterministic* failure is recorded once and never retried: an invalid case spec (caught
   before submission), any :class:`~breve.errors.BreveError` in the worker (``ModelError``, ...),
   and a diverged run (published; the divergence is in its log). They are listed in
@@ -86,7 +86,8 @@ from breve.kernels import announce_if_cold, cold_kernels, warm_up
 __all__ = ["run_campaign", "CampaignResult", "local_cluster", "jobqueue_cluster", "MAX_ATTEMPTS",
            "CASES_DIR", "FINAL_STATUSES", "run_case"]
 
-#: Attempts per case at most (1 + worker deaths tolerated); R12 bounds retries (Dask's own is 4).
+#: Attempts per case at most (1 + worker deaths tolerated); R12 (docs/reliability.md)
+#: bounds retries (Dask's own is 4).
 MAX_ATTEMPTS = 3
 CASES_DIR = "cases"
 SPECS_DIR = "specs"

@@ -1,4 +1,5 @@
-"""Replaying one case of a campaign alone, from its archived resolved spec (R11 c, R12)."""
+"""Replaying one case of a campaign alone, from its archived resolved spec (R11 c and R12 of
+docs/reliability.md)."""
 
 from __future__ import annotations
 

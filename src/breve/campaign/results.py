@@ -53,7 +53,8 @@ from breve.runlog import open_run
 __all__ = ["ripple_verdict", "case_metrics", "results_table", "write_results", "read_results",
            "summary_table", "render_summary", "short_header", "PERIOD2_BELOW"]
 
-#: A dominant-direction lag-1 coefficient below this reads as a period-2 ripple (R6).
+#: A dominant-direction lag-1 coefficient below this reads as a period-2 ripple (R6 of
+#: docs/reliability.md).
 PERIOD2_BELOW = -0.5
 _TAIL = 0.4
 

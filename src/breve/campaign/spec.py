@@ -26,8 +26,9 @@ with the label the last segment of the dotted key unless that segment is generic
 ``K``, ``D``, ...), then the last two, sanitized to ``[A-Za-z0-9._=,+-]`` so it is a file name.
 Ids only change if the campaign's axes change.
 
-Seeds (R11, STYLE habit 14). ``seeds: [3, 7]`` sets ``simulation.seed`` to exactly those values
-(the same seed for every variant: paired comparisons, and a known run can be reproduced). Otherwise
+Seeds (R11 of docs/reliability.md; docs/style.md habit 14). ``seeds: [3, 7]`` sets
+``simulation.seed`` to exactly those values (the same seed for every variant: paired comparisons,
+and a known run can be reproduced). Otherwise
 (``seeds: {count: N}`` or no seed axis) case ``i`` gets its own stream,
 ``SeedSequence(entropy).spawn(n_cases)[i]``, whose first 63 bits become ``simulation.seed``;
 ``entropy`` defaults to the first 16 bytes of ``sha256(name)`` and is recorded in the campaign

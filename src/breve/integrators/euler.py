@@ -33,7 +33,7 @@ class ExplicitEuler(Integrator):
 
         e+ = rho e,   rho = 1 - dt mu                                                     (E2)
 
-    and the seed's regime table (diagnosis note 000, "period-2 above dt mu = 2"):
+    and the seed's regime table (docs/seed_diagnosis.md, "period-2 above dt mu = 2"):
 
         ============== ================ ============== ==================================
         regime         condition        multiplier     behaviour
@@ -85,7 +85,7 @@ class ImexEuler(Integrator):
         e+ = rho e,   rho = 1 / (1 + dt mu) in (0, 1]   for every mu >= 0, dt > 0          (I3)
 
     so it is unconditionally (A- and L-) stable there, monotone, and never rings: no timestep
-    bound and no gain re-tuning (the fix of diagnosis note 000). ``||e||_M`` never grows:
+    bound and no gain re-tuning (the fix of docs/seed_diagnosis.md). ``||e||_M`` never grows:
     from (I1) with f = 0, ``e+^T (M + dt D) e+ = e+^T M e`` so ``||e+||_M <= ||e||_M``. With
     ``f_explicit`` independent of v (no stiffness) it is backward Euler exactly. The stiffness in
     f_explicit stays explicit (semi-implicit through ``x+ = x + dt e+``); see ``implicit_pd``.

@@ -4,7 +4,7 @@ The decay rates mu of ``e_dot = -M^-1 D e`` solve the generalized symmetric eige
 
     D u = mu M u,   M SPD, D symmetric PSD  =>  mu real, >= 0                            (1)
 
-Explicit Euler is stable iff ``dt * mu_max < 2`` (diagnosis note 000); compare the number with
+Explicit Euler is stable iff ``dt * mu_max < 2`` (docs/seed_diagnosis.md); compare the number with
 ``Integrator.stability_limit`` for any registered method.
 
 These are called every control step on 9 x 9, so they go to LAPACK ``dsygv`` (values only;

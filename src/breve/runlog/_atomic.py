@@ -46,5 +46,6 @@ def publish_bytes(path: Path, data: bytes) -> None:
 
 
 def json_bytes(obj) -> bytes:
-    """Strict JSON (NaN and infinities are refused, R8), indented, UTF-8, trailing newline."""
+    """Strict JSON (NaN and infinities are refused: R8 of docs/reliability.md), indented, UTF-8,
+    trailing newline."""
     return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()

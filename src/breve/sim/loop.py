@@ -1,4 +1,4 @@
-"""The mission step loop (DESIGN.md section 3), its divergence guard and stability monitor.
+"""The mission step loop (docs/design.md section 3), its divergence guard and stability monitor.
 
 Three parts, each in its own place: the digital controller (:mod:`breve.control.digital`) runs
 once per control period ``controller.dt`` and outputs actuator commands held over the period;

@@ -19,7 +19,8 @@ perpendicular to the optical axis (camera z): the optical axis is tilted by exac
 in a uniformly random direction, with no roll about itself. Its RMS tilt is ``s_a``; each of the
 two tilt components (about camera x and y) has standard deviation ``s_a / sqrt(2)``.
 
-Timing (DESIGN.md section 3, step 2): call :meth:`tick` once at the start of every control step.
+Timing (docs/design.md section 3, step 2): call :meth:`tick` once at the start of every control
+step.
 It draws that step's noise for every live channel in the fixed order of the table (so a seed
 gives the same sequence whatever else the run does), and every accessor called during the step
 reuses it (one draw per step, shared by every consumer). With no live channel ``tick`` draws
