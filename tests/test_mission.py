@@ -100,7 +100,8 @@ def test_same_spec_and_seed_give_identical_logs_in_two_processes(tmp_path):
 
 
 def test_forced_explicit_blow_up_is_recorded_as_diverged(tmp_path):
-    """R8: huge explicit damping with no wheel limit diverges; nothing non-finite is published."""
+    """R8 of docs/reliability.md: huge explicit damping with no wheel limit diverges; nothing
+    non-finite is published."""
     res = diverging_run(tmp_path / "boom")
     reader = open_run(tmp_path / "boom")
     assert reader.status == "diverged"
@@ -182,7 +183,8 @@ def test_cli_exit_codes(tmp_path, capsys):
 
 
 def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
-    """R10 on a real mission: SIGKILL `breve run` at random moments, read every segment back."""
+    """R10 of docs/reliability.md on a real mission: SIGKILL `breve run` at random moments, read
+    every segment back."""
     import signal
     import time
 
@@ -234,9 +236,10 @@ def test_uncertainty_off_draws_nothing_and_camera_noise_touches_only_coverage(tm
 
 
 def test_newton_holds_at_every_step_with_momentum_projection(tmp_path):
-    """R3 on the reduced plant: v_c(k+1) = v_c(k) + dt f_c(k) / m to round-off at dt 0.03, where
-    v_c is read from Gamma(q) v at each step start; without the projection it drifts. (The
-    multibody plant never projects: its momentum is measured in test_plant_multibody.)"""
+    """R3 of docs/reliability.md on the reduced plant: v_c(k+1) = v_c(k) + dt f_c(k) / m to
+    round-off at dt 0.03, where v_c is read from Gamma(q) v at each step start; without the
+    projection it drifts. (The multibody plant never projects: its momentum is measured in
+    test_plant_multibody.)"""
     def residual(extra):
         res = breve.run(SPECS / "inspection.yaml", out=tmp_path / str(len(extra)),
                         overrides=short(30) + ["plant.model=reduced", *extra])
@@ -348,7 +351,8 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
 
 #: SHA-256 of the legacy spec's logged q and v over its first 20 s (666 steps), pinned on the
 #: commit before the truth plant, when the reduced plant was the only plant (x86-64, NumPy 2,
-#: Pinocchio 4.1). Bit-identity is promised on one platform and package set only (R11).
+#: Pinocchio 4.1). Bit-identity is promised on one platform and package set only
+#: (R11 of docs/reliability.md).
 LEGACY_BASELINE = {
     "q": "a94084ccfb518175b86dc79836555dcb493c9e6ee330fe023dffcbc47571f101",
     "v": "75ed58a7ee8851bc72eefc6a7ab1c54c6a6300b92b7c581a7e70b2c358ff5ed5",
