@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import signal
 import time
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -21,6 +22,7 @@ from breve.model import load_robot
 from breve.runlog import RunWriter, provenance
 from breve.sim.interrupt import SignalStop
 from breve.sim.loop import MissionOutcome, controller_record, plant_record, prepare, simulate
+from breve.sim.preflight import PreflightWarning, preflight
 from breve.spec import MissionSpec, dump_spec, load_spec, spec_hash
 
 
@@ -88,8 +90,11 @@ def run(
     """Run one mission and write its run directory.
 
     Everything that can be checked before the loop (spec, robot file, target, integrator name,
-    the reachability of the initial camera pose) is checked before the run directory is
-    created, so bad input leaves nothing behind.
+    the reachability of the initial camera pose, and ``breve check``'s preflight: a robot that
+    starts inside the keep-out distance, a control period of seconds that leaves the mission a
+    few commands) is checked before the run directory is created, so bad input leaves nothing
+    behind. What ``breve check`` would warn of is warned here, before the loop, as a
+    :class:`~breve.sim.preflight.PreflightWarning` each (:func:`breve.sim.preflight.preflight`).
 
     Args:
         spec: a spec file path, a mapping, or a :class:`MissionSpec`.
@@ -131,6 +136,10 @@ def run(
     target = load_target(spec.target)
     announce_if_cold()  # the compiled kernels' first use after an install says so (stderr)
     setup = prepare(spec, robot, target)  # unknown integrator, unreachable camera pose, ...
+    # breve check's checks: a robot starting inside the keep-out raises; the warnings it would
+    # print are warned here (PreflightWarning; `breve run` prints them as `warning: ...` lines).
+    for text in preflight(spec, setup, robot, target):
+        warnings.warn(text, PreflightWarning, stacklevel=3)  # the caller of breve.run
     integrator = setup.integrator
 
     run_dir = Path(out) if out is not None else _default_run_dir(spec)

@@ -193,11 +193,25 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
         if show_progress and not as_json:
             columns = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
                        TextColumn("t = {task.fields[t]:7.1f} s"), TimeElapsedColumn(), TimeRemainingColumn())
-            with Progress(*columns, console=err, transient=False) as bar:
-                task = bar.add_task("mission", total=1.0, t=0.0)
-                result = breve.run(spec, out=out, overrides=overrides,
-                                   progress=lambda f, t: bar.update(task, completed=f, t=t))
-                bar.update(task, completed=1.0)
+            bar = Progress(*columns, console=err, transient=False)
+            task = None
+
+            def tick(f: float, t: float) -> None:
+                # The bar starts with the loop's first report: bad input, the preflight's warnings
+                # and the kernels' compile line come before it, not under a "mission 0.0%".
+                nonlocal task
+                if task is None:
+                    bar.start()
+                    task = bar.add_task("mission", total=1.0, t=0.0)
+                bar.update(task, completed=f, t=t)
+
+            try:
+                result = breve.run(spec, out=out, overrides=overrides, progress=tick)
+                if task is not None:
+                    bar.update(task, completed=1.0)
+            finally:
+                if task is not None:   # Progress.stop prints a newline even when never started
+                    bar.stop()
         else:
             result = breve.run(spec, out=out, overrides=overrides)
     except RunInterrupted as exc:   # SIGINT: breve.run closed the run, then raised
@@ -247,7 +261,8 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     """``breve check``: validate a spec completely (robot, target, damping law, plant, initial pose)
     without running it, print the resolved spec as YAML, and warn (exit 0) where the outcome is
     predictable: explicit damping past ``dt mu = 2``, no scored step, an orbit longer than the
-    duration (:mod:`breve.sim.preflight`)."""
+    duration, a likely unit slip (:mod:`breve.sim.preflight`). A robot that starts inside the
+    keep-out distance is an error (exit 2), as in ``breve run``, which warns the same lines."""
     from breve.inspection import load_target
     from breve.model import load_robot
     from breve.sim.loop import prepare
@@ -256,12 +271,14 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     resolved = load_spec(spec, overrides)
     robot = load_robot(resolved.robot.model, bus_frame=resolved.robot.bus_frame,
                        ee_frame=resolved.robot.ee_frame, camera_frame=resolved.robot.camera_frame)
-    setup = prepare(resolved, robot, load_target(resolved.target))
+    target = load_target(resolved.target)
+    setup = prepare(resolved, robot, target)
+    from breve.sim.preflight import preflight
+
+    found = preflight(resolved, setup, robot, target)  # raises what breve run would refuse
     if not quiet:
         typer.echo(dump_spec(resolved), nl=False)
-    from breve.sim.preflight import preflight_warnings
-
-    for text in preflight_warnings(resolved, setup, robot):  # valid, but predictably bad
+    for text in found:  # valid, but predictably bad (breve run warns the same lines)
         typer.echo(f"warning: {text}", err=True)
     typer.echo(f"# ok: {resolved.name}, robot {robot.name} (n = {robot.n_arm}), controller {resolved.controller.damping} damping at "
         f"{resolved.controller.dt:g} s, plant {setup.plant.name}"

@@ -1,4 +1,4 @@
-"""Preflight: what a spec predictably gets wrong, said before it runs (``breve check``).
+"""Preflight: what a spec predictably gets wrong, said before it runs (``breve check``, ``breve run``).
 
 These are warnings, not errors: the spec is valid and will run, but its outcome is predictable
 from the spec and the initial state alone:
@@ -9,18 +9,128 @@ from the spec and the initial state alone:
 * a mission that ends before the scoring window starts: no step is scored, the gated rows read
   n/a and the scorecard fails;
 * an orbit that cannot complete within ``simulation.duration`` at the reference's speed profile:
-  coverage is judged on a partial sweep.
+  coverage is judged on a partial sweep;
+* a value that reads like a unit slip: a control period of a second or more (milliseconds typed
+  as seconds: ``controller.dt: 30``), a field of view of a few degrees (radians typed as degrees:
+  ``inspection.camera.h_fov_deg: 1.05``), an orbit tilt past a full turn (degrees typed as radians).
+
+Two things are errors instead (:func:`preflight` raises them, for ``breve check`` and ``breve
+run`` alike), because the run could only be meaningless:
+
+* a mission that starts inside the keep-out distance: the robot's bodies at the initial state
+  nearer the target's surface than ``keep_out.distance`` (or inside the target, whether or not
+  the keep-out is logged), measured by :mod:`breve.inspection.keepout`;
+* a control period of a second or more (:data:`SLOW_DT`) that is also longer than
+  :data:`MAX_DT_FRACTION` of the mission: fewer than ten commands, each held for seconds (a short
+  test mission at the reference's 0.03 s, three steps, is not refused).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from breve.errors import SpecError
 
 
 #: Past this ``dt * mu`` an explicit mode grows so fast (|1 - dt mu| > 9 per period) that the
 #: actuator limits cannot hold it: the reference mission's gains with explicit damping (camera
 #: rotation at 33.5) diverge within 1.5 s.
 DIVERGENT_DT_MU = 10.0
+
+
+#: A control period of :data:`SLOW_DT` or more past this fraction of ``simulation.duration`` is
+#: refused: the mission would get fewer than ten commands (``controller.dt: 30`` on a 60 s
+#: mission: two).
+MAX_DT_FRACTION = 0.1
+#: A control period of this many seconds or more is warned of: a free flyer's attitude loop runs
+#: at tens of hertz (the reference: 0.03 s), so ``30`` is most likely milliseconds.
+SLOW_DT = 1.0
+#: A field of view below this many degrees is warned of: it is a valid angle in radians (below
+#: 180 deg), and an inspection camera's field is tens of degrees (the default: 60 x 45).
+NARROW_FOV_DEG = math.pi
+
+
+class PreflightWarning(UserWarning):
+    """A valid spec whose outcome is predictable (the text of a :func:`preflight_warnings` line);
+    ``breve.run`` warns with it before the loop starts, ``breve check`` prints the same lines."""
+
+
+def preflight(spec, setup, robot, target) -> list[str]:
+    """The checks ``breve check`` and ``breve run`` make on a prepared mission
+    (``breve.sim.loop.prepare``) before it runs: raise what would make the run meaningless,
+    return the warnings (:func:`preflight_warnings`).
+
+    Raises:
+        SpecError: a control period of :data:`SLOW_DT` or more that is longer than
+            :data:`MAX_DT_FRACTION` of the mission, or a
+            robot that starts inside the keep-out distance (:func:`start_clearance`), naming the
+            key to change and the numbers.
+    """
+    dt, duration = spec.controller.dt, spec.simulation.duration
+    if dt >= SLOW_DT and dt > MAX_DT_FRACTION * duration:
+        raise SpecError(f"a control period of {dt:g} s gives the {duration:g} s mission only "
+                        f"{int(duration // dt + 1e-9)} commands (a period of {SLOW_DT:g} s or more may be at most "
+                        f"{MAX_DT_FRACTION:g} of simulation.duration, {MAX_DT_FRACTION * duration:g} s); "
+                        f"controller.dt is in seconds: {dt:g} ms is controller.dt={dt / 1000:g}", key="controller.dt")
+    start_clearance(spec, setup, robot, target)
+    return preflight_warnings(spec, setup, robot)
+
+
+#: Slack [m] of the start's keep-out test: coal's distance is good to ~2e-6 m at the reference
+#: mission's scale (:data:`breve.inspection.keepout.BOUND_SLACK`), so a clearance this message
+#: proposes (rounded up to the millimetre) passes it.
+START_SLACK = 1e-6
+
+
+def start_clearance(spec, setup, robot, target) -> float:
+    """The robot's minimum distance [m] to the target's surface at the initial state (every keep-out
+    body, :meth:`breve.inspection.keepout.KeepOut.brute`); a SpecError when it is below
+    ``keep_out.distance`` with the keep-out logged (``keep_out.enabled``, by default as
+    ``inspection.enabled``), or below 0 (inside the target) in any case.
+
+    The message proposes the clearance at which the start is clear: a larger
+    ``guidance.orbit.clearance`` moves the start outward along its radius from the target centre
+    (the helix is centred there) with the same attitude and arm, so the robot is shifted rigidly
+    along that radius until the distance reaches the limit. Each shift is the missing distance,
+    which the distance (1-Lipschitz in the shift) cannot outgrow: the first clear shift is found,
+    not a later one.
+    """
+    import pinocchio as pin
+
+    from breve.inspection.keepout import KeepOut
+
+    keep_out = setup.keep_out or KeepOut(robot, target)
+    data = robot.create_data()
+
+    def nearest(shift: float):
+        q = setup.q0.copy()
+        q[:3] += shift * radial
+        pin.forwardKinematics(robot.model, data, q)
+        res = keep_out.brute(data)
+        return res.distance, keep_out.names[res.body]
+
+    com = pin.centerOfMass(robot.model, data, setup.q0)
+    radial = com / max(float(np.linalg.norm(com)), 1e-12)
+    d, body = nearest(0.0)
+    limit = spec.keep_out.distance if setup.keep_out is not None else 0.0
+    if d >= limit - START_SLACK:
+        return d
+    shift, d_shift = 0.0, d
+    for _ in range(100):
+        if d_shift >= limit - START_SLACK:
+            break
+        shift += limit - d_shift
+        d_shift = nearest(shift)[0]
+    clearance = spec.guidance.orbit.clearance
+    proposed = math.ceil(round((clearance + shift) * 1000.0, 6)) / 1000.0
+    where = (f"{-d:.3g} m inside the target (its {body} body at signed distance {d:.3g} m)" if d < 0 else
+             f"{d:.3g} m from the target's surface (its {body} body), inside keep_out.distance = {limit:g} m")
+    goal = f"keep_out.distance = {limit:g} m" if limit > 0 else "the surface"
+    raise SpecError(f"the robot starts {where}: raise guidance.orbit.clearance (now {clearance:g} m) to "
+                    f"{proposed:g} m or more, where the start clears {goal} (or lower guidance.camera.standoff, "
+                    f"now {spec.guidance.camera.standoff:g} m)", key="guidance.orbit.clearance")
 
 
 def preflight_warnings(spec, setup, robot) -> list[str]:
@@ -52,4 +162,26 @@ def preflight_warnings(spec, setup, robot) -> list[str]:
         out.append(f"the orbit needs about {t_orbit:.0f} s at the reference's speed profile but "
                    f"simulation.duration is {spec.simulation.duration:g} s: the sweep ends early and coverage is "
                    "judged on part of it")
+    out += unit_slip_warnings(spec)
+    return out
+
+
+def unit_slip_warnings(spec) -> list[str]:
+    """Values that read like a unit slip (see the module docstring), each naming its key."""
+    out: list[str] = []
+    dt = spec.controller.dt
+    if dt >= SLOW_DT:
+        out.append(f"controller.dt is {dt:g} s, a control period of {dt:g} seconds (the reference flies 0.03 s): "
+                   f"if that is milliseconds, write controller.dt={dt / 1000:g}")
+    if spec.inspection.enabled:
+        for axis in ("h", "v"):
+            fov = getattr(spec.inspection.camera, f"{axis}_fov_deg")
+            if fov < NARROW_FOV_DEG:
+                out.append(f"inspection.camera.{axis}_fov_deg is {fov:g} deg, a field of view of {fov:g} degrees: if "
+                           f"that is radians ({math.degrees(fov):.1f} deg), write "
+                           f"inspection.camera.{axis}_fov_deg={math.degrees(fov):.4g}")
+    tilt = spec.guidance.orbit.tilt
+    if abs(tilt) > 2 * math.pi:
+        out.append(f"guidance.orbit.tilt is {tilt:g} rad, more than a full turn: if that is degrees, write "
+                   f"guidance.orbit.tilt={math.radians(tilt):.4g}")
     return out

@@ -841,12 +841,29 @@ def load_spec(
             raise SpecError(f"spec file not found: {_short(source)}; a str is a path (to load "
                             "YAML text, use load_spec_text)", location="<path>")
         data, marks = _load_layers(path, [])
+        _refuse_campaign(data, str(path))
         _resolve_file_paths(data, path.parent)
     else:
         raise SpecError(f"cannot load a spec from {type(source).__name__}: pass a path, a mapping "
                         "or a MissionSpec (YAML text: load_spec_text)")
     _apply_overrides(data, marks, overrides)
     return _validate(data, marks)
+
+
+#: Top-level keys of a campaign spec (:class:`breve.campaign.spec.CampaignSpec`) that a mission
+#: spec does not have; ``base``, which every campaign names, marks a campaign file.
+CAMPAIGN_KEYS = ("base", "overrides", "grid", "zip", "seeds", "entropy", "description")
+
+
+def _refuse_campaign(data: dict, name: str) -> None:
+    """A campaign file given where a mission spec is expected: say so, instead of listing its keys
+    as unknown."""
+    if "base" not in data:
+        return
+    keys = ", ".join(f"'{k}'" for k in CAMPAIGN_KEYS if k in data)
+    raise SpecError(f"this is a campaign file (it has {keys}), not a mission spec: run it with "
+                    f"`breve campaign {name}`; `breve run` and `breve check` take a mission spec, such as "
+                    f"the campaign's base ({data['base']!r})", location=name)
 
 
 #: Keys whose value may be a file, and the shipped names that are not files.
@@ -884,6 +901,7 @@ def load_spec_text(text: str, name: str = "<string>", overrides: Iterable[str] |
     if not isinstance(text, str):
         raise SpecError(f"load_spec_text needs a str, got {type(text).__name__}", location=name)
     data, marks = parse_document(text, name)
+    _refuse_campaign(data, name)
     base = Path.cwd() if name.startswith("<") else Path(name).parent
     chain = [] if name.startswith("<") else [Path(name).resolve()]
     data, marks = _resolve_extends(data, marks, base, chain)
