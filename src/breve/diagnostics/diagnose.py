@@ -523,7 +523,8 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
         reason += (f" The run was interrupted by {stop.get('signal', 'a signal')}{at} (step {stop.get('step', '?')}): "
                    f"{reader.n_steps} published steps were diagnosed.")
     elif status == "failed":
-        reason += f" The run failed: {reader.n_steps} published steps were diagnosed."
+        failure = (reader.error or {}).get("message")
+        reason += f" The run failed{f' ({failure})' if failure else ''}: {reader.n_steps} published steps were diagnosed."
     if reader.corrupt_segments:   # the reader returned the intact prefix only
         reason += f" Corrupt segments: {reader.coverage_note}; the steps read were diagnosed."
     if default and mask.all() and t[-1] < spec.metrics.window_start:

@@ -12,11 +12,13 @@ class RunLogError(BreveError):
 
     Attributes:
         path: the run directory (or file inside it) at fault, if any.
+        detail: the message without the path.
     """
 
     def __init__(self, message: str, path: str | Path | None = None):
         super().__init__(f"{path}: {message}" if path is not None else message)
         self.path = None if path is None else str(path)
+        self.detail = message
 
 
 class RecordSchemaError(RunLogError):

@@ -27,6 +27,14 @@ A SIGKILL therefore loses at most the steps buffered since the last published se
 (fewer than ``segment_steps``) and the run reads as ``incomplete``. A run stopped on purpose by a
 signal (SIGINT, SIGTERM: see :func:`breve.run`) is closed with status ``interrupted`` and loses
 nothing: its manifest's ``interrupt`` record says which signal and at which step.
+
+A write that fails (disk full, I/O error) raises :class:`RunLogError` naming the file; the run is
+then closed with status ``failed`` and that error in the manifest (``close()`` does it whatever
+status it was asked for, then raises), keeping every segment published so far (the steps buffered
+since are lost; the error record says how many). So that the final manifest can still be written
+on a full disk, the writer holds ``.space-reserve.tmp`` (:data:`RESERVE_BYTES`, or twice the
+manifest if larger) from the start and deletes it just before the final manifest is written.
+If even that write fails, the error says so and the run reads as ``incomplete``.
 """
 
 from __future__ import annotations
@@ -58,6 +66,10 @@ RESERVED_KEYS = frozenset(
      "segments", "error", "interrupt"}
 )
 SEGMENT_DIR = "segments"
+#: Hidden file of disk space held for the final manifest (a temp name: readers ignore it).
+RESERVE_NAME = ".space-reserve.tmp"
+#: Its least size [bytes]; a mission's manifest is ~9 KB with 4 segments, ~+150 B per segment.
+RESERVE_BYTES = 64 * 1024
 
 # Value types accepted without conversion on the fast path, per stored dtype. ``bool`` is not an
 # ``int`` here (``type(True) is bool``), so a flag never lands silently in a numeric signal.
@@ -85,6 +97,13 @@ def _getter(names) -> Callable[[Mapping], tuple] | None:
 
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _chained(exc: RunLogError, more: str) -> RunLogError:
+    """``exc`` with ``more`` said after it, same path (one line for the command line)."""
+    out = RunLogError(f"{exc}; {more}")
+    out.path, out.detail = exc.path, f"{exc.detail}; {more}"
+    return out
 
 
 def segment_name(index: int) -> str:
@@ -147,6 +166,7 @@ class RunWriter:
         self._fill = 0           # steps buffered in the open segment
         self._published = 0      # steps in published segments
         self._closed = False
+        self._reserve_bytes = RESERVE_BYTES   # size of RESERVE_NAME, 0 once released
         self._open_directory(spec_bytes, manifest_bytes, spec_yaml)
 
     # ---- opening -------------------------------------------------------------------------------
@@ -175,6 +195,7 @@ class RunWriter:
             if spec_yaml is not None:
                 write_synced(stage / "spec.yaml", spec_yaml.encode())
             write_synced(stage / "manifest.json", manifest_bytes)
+            write_synced(stage / RESERVE_NAME, bytes(RESERVE_BYTES))
             fsync_dir(stage / SEGMENT_DIR)
             fsync_dir(stage)
             os.rename(stage, run_dir)   # replaces an empty run_dir; fails if it was filled meanwhile
@@ -405,11 +426,32 @@ class RunWriter:
         self._fill = 0
         self._write_manifest()
 
-    def _write_manifest(self) -> None:
+    def _write_manifest(self, final: bool = False) -> None:
+        """Publish the manifest. ``final``: release the space reserve first (the last write)."""
+        data = json_bytes(self._manifest)
+        if final:
+            self._release_reserve()
         try:
-            publish_bytes(self.run_dir / "manifest.json", json_bytes(self._manifest))
+            publish_bytes(self.run_dir / "manifest.json", data)
         except OSError as exc:
             raise RunLogError(f"cannot publish manifest.json: {exc}", self.run_dir) from exc
+        if not final and 2 * len(data) > self._reserve_bytes:   # once per doubling, never per step
+            self._grow_reserve(2 * len(data))
+
+    def _release_reserve(self) -> None:
+        if self._reserve_bytes:
+            (self.run_dir / RESERVE_NAME).unlink(missing_ok=True)
+            self._reserve_bytes = 0
+
+    def _grow_reserve(self, size: int) -> None:
+        """Best effort: a disk too full to grow the reserve keeps the one it has."""
+        try:
+            with open(self.run_dir / RESERVE_NAME, "r+b") as fh:
+                fh.seek(0, os.SEEK_END)
+                fh.write(bytes(size - fh.tell()))
+            self._reserve_bytes = size
+        except OSError:
+            pass
 
     # ---- closing -------------------------------------------------------------------------------
 
@@ -440,9 +482,15 @@ class RunWriter:
         if interrupt is not None:
             interrupt = dict(interrupt)
             self._strict_json(interrupt, "interrupt")
-        self._flush()
-        if summary_bytes is not None:
-            publish_bytes(self.run_dir / "summary.json", summary_bytes)
+        try:
+            self._flush()
+            if summary_bytes is not None:
+                try:
+                    publish_bytes(self.run_dir / "summary.json", summary_bytes)
+                except OSError as exc:
+                    raise RunLogError(f"cannot publish summary.json: {exc}", self.run_dir) from exc
+        except RunLogError as exc:   # a write failed: the run cannot close as `status`
+            self._close_failed(exc, status, error)
         self._manifest["status"] = status
         self._manifest["closed"] = _now()
         self._manifest["n_steps"] = self._published
@@ -452,8 +500,35 @@ class RunWriter:
             self._manifest["error"] = error
         if interrupt is not None:
             self._manifest["interrupt"] = interrupt
-        self._write_manifest()
-        self._closed = True
+        try:
+            self._write_manifest(final=True)
+        except RunLogError as exc:
+            raise RunLogError(f"manifest.json could not be updated ({exc.__cause__}): the run is not recorded as "
+                              f"{status} and reads as incomplete", self.run_dir) from exc
+        finally:
+            self._closed = True
+
+    def _close_failed(self, exc: RunLogError, status: str, error: dict | None) -> None:
+        """Close as ``failed`` after a write error while closing as ``status``, then raise: the
+        error given to :meth:`close` (a write error from :meth:`append`, reported by ``__exit__``)
+        or else this one is recorded, with the steps lost and the status intended."""
+        lost = self._fill
+        record = dict(error) if error is not None and status == "failed" else {
+            "type": type(exc).__name__, "message": str(exc), "step": self.n_steps}
+        record.update(published_steps=self._published, unpublished_steps=lost)
+        if status != "failed":
+            record["intended_status"] = status
+        self._fill = 0   # the buffered steps cannot be published: the manifest lists what is
+        self._manifest.update(status="failed", closed=_now(), n_steps=self._published, error=record)
+        try:
+            self._write_manifest(final=True)
+        except RunLogError as manifest_exc:
+            raise _chained(exc, f"manifest.json could not be updated either ({manifest_exc.__cause__}): the run "
+                                "is not recorded as failed and reads as incomplete") from exc
+        finally:
+            self._closed = True
+        raise _chained(exc, f"the run is closed as failed, {self._published} steps published and {lost} "
+                            "buffered steps lost") from exc
 
     def __enter__(self) -> RunWriter:
         return self
@@ -474,6 +549,10 @@ class RunWriter:
             status, error = "failed", {"type": exc_type.__name__, "message": str(exc), "step": self.n_steps}
         try:
             self.close(status, error=error, interrupt=interrupt)
+        except RunLogError as close_exc:
+            if isinstance(exc, RunLogError):   # a write error: one message says what became of the run
+                raise (close_exc if str(exc) in str(close_exc) else _chained(exc, close_exc.detail)) from exc
+            exc.add_note(f"closing the run log {self.run_dir} also failed: {close_exc}")
         except Exception as close_exc:  # keep the original exception; say the log may be incomplete
             exc.add_note(f"closing the run log {self.run_dir} also failed: {close_exc}")
         return False

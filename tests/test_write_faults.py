@@ -1,0 +1,100 @@
+"""Faults of the disk and of stored files, on real file systems: a run whose disk fills mid-run, a
+report or a recording written to a full disk (a small tmpfs, :mod:`_full_disk`), and the tools on
+a run with a corrupt segment."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import breve
+from _full_disk import fill, leftovers, small_tmpfs  # noqa: F401 - small_tmpfs is a fixture
+from breve.cli import main
+from breve.runlog import RunLogError, RunWriter, open_run
+from breve.runlog.writer import RESERVE_NAME
+
+SPECS = Path(__file__).resolve().parents[1] / "specs"
+SPEC = {"name": "synthetic"}
+
+
+def _mission(run_dir: Path, seconds: float = 30.0, segment_steps: int = 250, progress=None):
+    """The reference mission cut to ``seconds`` (1000 steps at 30 s, ~2.5 s of wall time)."""
+    return breve.run(SPECS / "inspection.yaml", out=run_dir, progress=progress,
+                     overrides=[f"simulation.duration={seconds}", "simulation.termination=duration",
+                                f"logging.segment_steps={segment_steps}", "metrics.window_start=5"])
+
+
+# ---- a disk that fills mid-run (item: the manifest stayed "running") ---------------------------
+
+def _append_until_full(run_dir: Path, steps_before: int, before_fill=None):
+    """Write 10-step segments; after ``steps_before`` steps (call ``before_fill`` and) fill the
+    disk, then append until the writer raises; returns that error."""
+    with pytest.raises(RunLogError) as err:
+        with RunWriter(run_dir, SPEC, {}, segment_steps=10) as w:
+            for k in range(10_000):
+                if k == steps_before:
+                    if before_fill is not None:
+                        before_fill()
+                    fill(run_dir.parent)
+                w.append({"x": float(k), "v": np.full(3, float(k))})
+    return err.value
+
+
+def test_a_run_whose_disk_fills_is_closed_failed_with_the_error(small_tmpfs):
+    disk = small_tmpfs("1m")
+    run_dir = disk / "run"
+    err = _append_until_full(run_dir, 25)
+    # Steps 20-29 fill the third segment, which cannot be published; the manifest still can.
+    assert str(err) == (f"{run_dir}: cannot publish segment seg_000002.parquet: [Errno 28] No space left on "
+                        "device; the run is closed as failed, 20 steps published and 10 buffered steps lost")
+    assert err.path == str(run_dir)
+    run = open_run(run_dir)
+    assert run.status == "failed"
+    assert run.error == {"type": "RunLogError", "step": 30, "published_steps": 20, "unpublished_steps": 10,
+                         "message": f"{run_dir}: cannot publish segment seg_000002.parquet: [Errno 28] No space "
+                                    "left on device"}
+    np.testing.assert_array_equal(run.signal("x"), np.arange(20.0))   # what was published is intact
+    run.verify()
+    assert leftovers(run_dir) == [] and not (run_dir / RESERVE_NAME).exists()
+
+
+def test_when_even_the_manifest_cannot_be_written_the_error_says_so(small_tmpfs):
+    """The reserve gone too (here deleted by hand before the disk is filled): the manifest cannot
+    be replaced, the message says the run reads as incomplete, and it does, its data intact."""
+    disk = small_tmpfs("1m")
+    run_dir = disk / "run"
+    err = _append_until_full(run_dir, 25, before_fill=lambda: (run_dir / RESERVE_NAME).unlink())
+    assert str(err) == (f"{run_dir}: cannot publish segment seg_000002.parquet: [Errno 28] No space left on "
+                        "device; manifest.json could not be updated either ([Errno 28] No space left on device): "
+                        "the run is not recorded as failed and reads as incomplete")
+    run = open_run(run_dir)
+    assert run.status == "incomplete" and run.error is None
+    np.testing.assert_array_equal(run.signal("x"), np.arange(20.0))
+    assert leftovers(run_dir) == []
+
+
+def test_a_mission_whose_disk_fills_reads_failed_in_the_tools(small_tmpfs, tmp_path, capsys):
+    """A real mission: the disk fills at t = 10 s (from the progress callback); the run raises a
+    one-line error, its manifest says failed with the error, and diagnose says so."""
+    disk = small_tmpfs("8m")
+    run_dir = disk / "run"
+    state = {"filled": False}
+
+    def fill_at_10s(_fraction, t):
+        if t >= 10.0 and not state["filled"]:
+            fill(disk)
+            state["filled"] = True
+
+    with pytest.raises(RunLogError, match=r"No space left on device; the run is closed as failed, 250 steps "
+                                          r"published and 250 buffered steps lost$"):
+        _mission(run_dir, progress=fill_at_10s)
+    run = open_run(run_dir)
+    assert run.status == "failed" and run.n_steps == 250 and "No space left" in run.error["message"]
+    assert leftovers(run_dir) == []
+    (disk / "filler.bin").unlink()
+    assert main(["diagnose", str(run_dir)]) == 0
+    out = " ".join(capsys.readouterr().out.split())   # rich wraps the verdict line
+    assert "The run failed (" in out and "No space left on device" in out and "250 published steps" in out
