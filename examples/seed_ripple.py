@@ -1,5 +1,7 @@
 """Scenario: the seed note's period-2 ripple, reproduced and diagnosed on the reference robot.
 
+The seed note is summarised in docs/seed_diagnosis.md.
+
 The legacy forward-Euler step at dt = 0.03 s puts the bus damping mode (mu = D_b / I_bus =
 128.7 1/s) past explicit Euler's limit dt* = 2 / mu_max = 0.0155 s: the bus rate rings at the
 Nyquist frequency in a limit cycle the reaction-wheel limit bounds. The causal test reruns the

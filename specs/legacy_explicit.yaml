@@ -2,10 +2,10 @@
 # seed's own plant (plant.model: reduced: the controller's discretised loop plays the robot).
 # specs/legacy_truth.yaml flies the same law on the multibody plant: it ripples there too.
 #
-# On our robot this reproduces the seed note's period-2 ripple of the bus rate: the bus damping
-# mode has mu = D_b / I_bus = 2 / 0.01554 = 128.7 1/s, so dt * mu_max = 3.86 > 2 (the seed:
-# 3.84), a growing period-2 that the reaction-wheel torque limit bounds into a sustained limit
-# cycle instead of a divergence.
+# On our robot this reproduces the period-2 ripple of the bus rate of the seed diagnosis
+# (docs/seed_diagnosis.md): the bus damping mode has mu = D_b / I_bus = 2 / 0.01554 = 128.7 1/s,
+# so dt * mu_max = 3.86 > 2 (the seed: 3.84), a growing period-2 that the reaction-wheel torque
+# limit bounds into a sustained limit cycle instead of a divergence.
 #
 # What was tuned, and why (only what the seed leaves free):
 # - controller.ee.gains.D_rot = 0.01 N m s (default 0.2) and K_rot = 0.1 N m: the light wrist

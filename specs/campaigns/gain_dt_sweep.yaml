@@ -9,7 +9,7 @@
 #   D = 4    7.72 / -0.81 / 12.8    5.15 / -0.59 / 7.6     2.57 / +0.48 / 1.5
 #
 # Every case past 2 loses pointing (1.5-12.8 deg against 0.001-0.003 deg below), and raising
-# the bus damping, the obvious lever, makes it worse (the seed note's remark). The ripple
+# the bus damping, the obvious lever, makes it worse (docs/seed_diagnosis.md). The ripple
 # verdict reads period-2 in exactly the five cases past the limit: where the signal's own
 # dominant lag-1 is ambiguous (-0.45, +0.48 at dt mu = 2.57) its per-step jumps alternate.
 #

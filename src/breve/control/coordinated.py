@@ -12,7 +12,7 @@ Reduced error coordinates (nb = 9 for n = 6, 10 for n = 7)::
 
 with the attitude Jacobians of :func:`breve.control.laws.attitude_error` (J_e acts on the camera
 rate in the camera frame; nu_e+'s angular part is world-aligned, hence ``R_e^T``). The law is the
-seed note's right-hand side
+seed diagnosis's right-hand side (docs/seed_diagnosis.md)
 
     M_breve e_dot = RHS = -C_breve e - D e - J_x^T K x_tilde + coupling + posture + FF   (2)
     FF = M_breve v_breve_dot_des,  coupling = -C_c v_c,  posture = 0 for n = 6 (eq. 3 for n = 7),

@@ -21,8 +21,9 @@ vector, so their lag-1 (-1: alternating) and RMS are comparable across runs. A s
 reads lag-1 near +1 and differenced white noise -0.5, so a ripple is *gone* when the projected
 lag-1 rises above -0.5 or the jump RMS falls more than 100x (a decaying ring of a stable law
 still alternates, at 1e-3 of the ripple's size), and *kept* when the lag-1 stays below -0.8 at
-more than a tenth of the original's jump. The per-step jump is partly dt-scaled (the seed note's
-point), so at a faster rate the lag-1 and the rerun's own verdict carry the weight.
+more than a tenth of the original's jump. The per-step jump is partly dt-scaled (a point of the
+seed diagnosis, docs/seed_diagnosis.md), so at a faster rate the lag-1 and the rerun's own verdict
+carry the weight.
 
 Reruns go to ``<out>/<experiment>/`` (default ``out``: ``<run_dir>-causal``) and stop just after
 the window; a finished rerun of the same resolved spec (same ``spec_sha256``) is reused, a stale

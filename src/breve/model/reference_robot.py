@@ -19,8 +19,8 @@ Sources of the numbers
 * Joint torque limits 56, 56, 28, 12, 12, 12 N m and speed limits 180 deg/s (joints 1-3) and
   360 deg/s (wrist) from the UR3 datasheet; position limits +-2 pi.
 * Bus: a 0.115 m cube of 7.05 kg, so that the total mass is 15.68 kg and the principal bus
-  inertia is m s^2 / 6 = 0.01554 kg m^2 (the value that reproduces the seed note's
-  ``dt * mu_max`` with bus gains K = D = 2).
+  inertia is m s^2 / 6 = 0.01554 kg m^2 (the value that reproduces the seed diagnosis's
+  ``dt * mu_max`` (docs/seed_diagnosis.md) with bus gains K = D = 2).
 * Mount: the arm base sits at the centre of the bus's +x face, arm base z along bus +x. The
   mission needs the camera on the line through the system CoM along bus z (the pointing axis),
   looking along bus z, at the 0.275 m standoff; with a top-face mount (arm base z along bus z)
