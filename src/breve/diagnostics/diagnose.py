@@ -1,5 +1,7 @@
 """The ripple doctor: the seed note's lines of evidence, and a verdict for a sampled-data world.
 
+The seed note is summarised in docs/seed_diagnosis.md; this module is docs/design.md section 5.
+
 Evidence, computed for any run directory from its own spec and logged states:
 
 1. Data: the SVD directions of the logged signal over a window (lag-1 per direction, the seed's

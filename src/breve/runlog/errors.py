@@ -26,7 +26,8 @@ class RecordSchemaError(RunLogError):
 
 
 class NonFiniteRecordError(RunLogError):
-    """A record holds a NaN or an infinity; nothing of that record was buffered (R8).
+    """A record holds a NaN or an infinity; nothing of that record was buffered (R8 of
+    docs/reliability.md).
 
     Attributes:
         field: name of the first non-finite signal.

@@ -1,4 +1,4 @@
-"""Crash-safe writer of a run directory (R8, R10, R11).
+"""Crash-safe writer of a run directory (R8, R10 and R11 of docs/reliability.md).
 
 Layout of a run directory::
 
