@@ -207,3 +207,64 @@ def test_a_control_period_of_seconds_that_leaves_a_few_commands_is_refused(tmp_p
     # a short test mission at the reference's period is not refused (three steps)
     code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q", "--set", "simulation.duration=0.09")
     assert code == 0, err
+
+
+# -- physically impossible inertias are refused by the loader -----------------------------------------
+
+ROBOTS = Path(__file__).resolve().parents[1] / "src" / "breve" / "model" / "robots"
+SHOULDER = '<inertia ixx="0.0047625" ixy="0" ixz="0" iyy="0.0047625" iyz="0" izz="0.002025"/>'
+
+
+def _ur3_with_shoulder(tmp_path, ixx: float, iyy: float, izz: float) -> Path:
+    text = (ROBOTS / "ur3_box.urdf").read_text(encoding="utf-8")
+    assert text.count(SHOULDER) == 1
+    path = tmp_path / "bad_inertia.urdf"
+    path.write_text(text.replace(SHOULDER, f'<inertia ixx="{ixx!r}" ixy="0" ixz="0" iyy="{iyy!r}" iyz="0" izz="{izz!r}"/>'),
+                    encoding="utf-8")
+    return path
+
+
+def test_a_urdf_inertia_breaking_the_triangle_inequality_is_refused(tmp_path, capsys):
+    from breve.errors import ModelError
+    from breve.model import load_robot
+
+    path = _ur3_with_shoulder(tmp_path, 0.001, 0.001, 0.01)   # izz 0.01 > ixx + iyy 0.002; SPD
+    with pytest.raises(ModelError) as info:
+        load_robot(str(path))
+    msg = str(info.value)
+    assert info.value.path == str(path) and msg.startswith(f"{path}: link 'shoulder_link'")
+    assert "triangle inequality" in msg and "the largest, 0.01, exceeds the sum of the other two, 0.002" in msg
+    for command in (["robot", str(path)], ["check", str(SPECS / "inspection.yaml"), "-q", "--set", f"robot.model={path}"]):
+        code, _, err = _cli(capsys, *command)
+        assert code == 2 and f"{path}: link 'shoulder_link'" in err and "triangle inequality" in err
+
+
+@pytest.mark.parametrize("izz, ok", [(0.002, True), (0.002 * (1 + 5e-5), True), (0.002 * (1 + 2e-4), False)])
+def test_the_triangle_inequality_allows_a_flat_body_and_round_off(tmp_path, izz, ok):
+    """A flat disc (izz = ixx + iyy) is a body; past it by the round-off of five significant digits
+    (TRIANGLE_RTOL = 1e-4 relative) it is still read as one, past that it is not."""
+    from breve.errors import ModelError
+    from breve.model import load_robot
+
+    path = _ur3_with_shoulder(tmp_path, 0.001, 0.001, izz)
+    if ok:
+        assert load_robot(str(path)).n_arm == 6
+    else:
+        with pytest.raises(ModelError, match="triangle inequality"):
+            load_robot(str(path))
+
+
+def test_an_mjcf_diaginertia_breaking_the_triangle_inequality_is_refused(tmp_path):
+    import re
+
+    from breve.errors import ModelError
+    from breve.model import load_robot
+
+    text = (ROBOTS / "ur3_box.xml").read_text(encoding="utf-8")
+    head, tail = text.split('<body name="shoulder_link"', 1)
+    tail = re.sub(r'(fullinertia|diaginertia)="[^"]*"', 'diaginertia="0.001 0.001 0.01"', tail, count=1)
+    path = tmp_path / "bad_inertia.xml"
+    path.write_text(head + '<body name="shoulder_link"' + tail, encoding="utf-8")
+    with pytest.raises(ModelError, match=r"body 'shoulder_link' has principal moments .* triangle inequality") as info:
+        load_robot(str(path))
+    assert info.value.path == str(path)

@@ -283,6 +283,13 @@ def _floats(text: str | None, key: str, path: Path, where: str) -> np.ndarray:
         raise ModelError(f"{where}: '{key}' is not a list of numbers: {text!r}", str(path)) from None
 
 
+#: Relative slack of the triangle inequality on principal moments (``I_1 + I_2 >= I_3``): the
+#: round-off of a tensor written to five significant digits (each moment within 5e-5 of its value,
+#: so the sum within 1e-4 of the largest at the bound). The shipped robots' closest link is 1.3 %
+#: inside it (ur5_box's wrist).
+TRIANGLE_RTOL = 1e-4
+
+
 def _check_inertia(mass: float, I: np.ndarray, path: Path, where: str) -> None:
     """Validate one declared inertial.
 
@@ -311,6 +318,17 @@ def _check_inertia(mass: float, I: np.ndarray, path: Path, where: str) -> None:
         raise ModelError(
             f"{where} has an inertia tensor that is not positive definite "
             f"(eigenvalues {np.array2string(eig, precision=4)} kg m^2)",
+            str(path),
+        )
+    # Each principal moment is an integral of m (r^2 - x_i^2): no mass distribution has one larger
+    # than the sum of the other two (equal: a flat body). Past that the file is wrong (a typo, a
+    # moment in other units), and the dynamics would be those of no physical body.
+    if eig[0] + eig[1] < eig[2] * (1.0 - TRIANGLE_RTOL):
+        raise ModelError(
+            f"{where} has principal moments of inertia {np.array2string(eig, precision=4)} kg m^2 that break "
+            f"the triangle inequality: the largest, {eig[2]:.4g}, exceeds the sum of the other two, "
+            f"{eig[0] + eig[1]:.4g}, which no body can (at most equal, for a flat one); check the link's "
+            "ixx, iyy, izz (and their units)",
             str(path),
         )
 
