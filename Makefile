@@ -5,12 +5,15 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 # `make demo` installs what a mission needs (the package alone); `make test` adds the test extras
-# (MuJoCo, example-robot-data, pytest, ...) to the same environment. Each stamp is redone when
-# pyproject.toml changes.
+# (MuJoCo, example-robot-data, pytest, ...) to the same environment. Both install the exact versions
+# of requirements/lock.txt (pip constraints: the package's ranges stay in pyproject.toml for users
+# who install it into their own environment), so a fresh machine next month resolves what the
+# baselines were measured on. Each stamp is redone when pyproject.toml or the lock changes.
+LOCK       := requirements/lock.txt
 RUN_STAMP  := $(VENV)/.installed-run
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: demo test test-all bench bench-convergence robot-files clean
+.PHONY: demo test test-all bench bench-convergence robot-files lock clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,13 +21,13 @@ $(VENV)/bin/python:
 
 # After an install the compiled kernels are built once (about a minute) and cached on disk, so that
 # no mission, test or Dask worker pays for it by surprise (see breve.kernels).
-$(RUN_STAMP): pyproject.toml | $(VENV)/bin/python
-	$(BIN)/python -m pip install --quiet -e .
+$(RUN_STAMP): pyproject.toml $(LOCK) | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -c $(LOCK) -e .
 	$(BIN)/python -m breve.kernels
 	@touch $(RUN_STAMP)
 
-$(TEST_STAMP): pyproject.toml | $(VENV)/bin/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+$(TEST_STAMP): pyproject.toml $(LOCK) | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -c $(LOCK) -e '.[test]'
 	$(BIN)/python -m breve.kernels
 	@touch $(TEST_STAMP) $(RUN_STAMP)
 
@@ -53,6 +56,12 @@ bench-convergence: $(TEST_STAMP)
 # Regenerate the shipped reference robot files (a test checks they match).
 robot-files: $(RUN_STAMP)
 	$(BIN)/python -m breve.model.reference_robot
+
+# Re-resolve the lock from pyproject.toml's ranges (today's newest versions for CPython 3.11 on this
+# platform) with uv; then `make test`, and re-pin what moves (tests/baselines/).
+lock: | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet uv
+	$(BIN)/python -m uv pip compile pyproject.toml --extra test --python-version 3.11 -o $(LOCK)
 
 clean:
 	rm -rf $(VENV) .pytest_cache build src/*.egg-info

@@ -349,27 +349,96 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
     within("1 - final coverage", 1 - card.row("coverage_final").value, 0.009, measured=2.7e-3)
 
 
-#: SHA-256 of the legacy spec's logged q and v over its first 20 s (666 steps), pinned on the
-#: commit before the truth plant, when the reduced plant was the only plant (x86-64, NumPy 2,
-#: Pinocchio 4.1). Bit-identity is promised on one platform and package set only
-#: (R11 of docs/reliability.md).
-LEGACY_BASELINE = {
-    "q": "a94084ccfb518175b86dc79836555dcb493c9e6ee330fe023dffcbc47571f101",
-    "v": "75ed58a7ee8851bc72eefc6a7ab1c54c6a6300b92b7c581a7e70b2c358ff5ed5",
-    "omega_b": "7f6720f0e5d57befc4322d650b2a205fda53aa04f8f823fb9bf3c4b7cce68683",
-    "coverage": "d63b5e91e2454a198c53a4a0eb0dcb1d6f7e165edc725c207d88cb59a1f0479c",
-}
+@pytest.fixture(scope="module")
+def legacy_20s(tmp_path_factory):
+    """The legacy spec's first 20 s (666 steps), flown twice: the pinned reference's run."""
+    from baselines import legacy_reference as ref
+
+    base = tmp_path_factory.mktemp("legacy20")
+    return ref.fly(base / "a"), ref.fly(base / "b")
 
 
-def test_reduced_plant_reproduces_the_seed_bit_for_bit(tmp_path):
-    """The seed system's plant did not move when the controller and the plant were split: the
-    legacy spec logs the same bits as before (its baseline, pinned before the change)."""
-    import hashlib
+def test_legacy_run_is_bit_identical_on_this_machine(legacy_20s):
+    """Determinism (R11), on the machine running the test: the same spec and seed twice, every
+    logged signal equal to the bit (a growing period-2 would amplify any nondeterminism)."""
+    a, b = legacy_20s
+    assert a.manifest["plant"]["model"] == "reduced" and a.n_steps == b.n_steps == 666
+    assert a.array_hashes() == b.array_hashes()
 
-    with pytest.warns(StabilityWarning):
-        res = breve.run(SPECS / "legacy_explicit.yaml", out=tmp_path / "legacy", overrides=short(20))
-    reader = open_run(res.run_dir)
-    assert reader.manifest["plant"]["model"] == "reduced" and reader.n_steps == 666
-    got = {name: hashlib.sha256(np.ascontiguousarray(reader.signal(name)).tobytes()).hexdigest()
-           for name in LEGACY_BASELINE}
-    assert got == LEGACY_BASELINE
+
+def test_legacy_run_agrees_with_its_pinned_reference(legacy_20s):
+    """The seed system's plant, against the reference pinned before the controller and the plant
+    were split, to tolerances that hold on any x86-64 machine (see tests/baselines/
+    legacy_reference.py for the measurement behind each)."""
+    from baselines import legacy_reference as ref
+
+    reader = legacy_20s[0]
+    pinned = ref.load()["reference"]
+    n = pinned["steps"]
+    for name in ("q", "v", "omega_b"):
+        within(f"{name} over the first {n} steps vs the pinned reference",
+               float(np.abs(reader.signal(name)[:n] - np.array(pinned[name])).max()), ref.SMOOTH_ATOL,
+               measured=5.0e-15)
+    got = ref.statistics(reader)
+    for key, atol in ref.STATISTIC_ATOL.items():
+        assert abs(got[key] - pinned["statistics"][key]) <= atol, \
+            f"{key}: {got[key]!r} here, {pinned['statistics'][key]!r} pinned (tolerance {atol})"
+    assert got["omega_b_lag1_10_20s"] < -0.3  # the ripple is there (measured -0.48)
+
+
+def test_legacy_run_reproduces_its_pinned_hashes_on_the_pinning_machine(legacy_20s):
+    """Bit-identity with a pinned run is a promise about one machine (its CPU features, NumPy's
+    SIMD targets, the BLAS kernels, Numba's target) and one set of numerical packages: checked
+    there, and elsewhere skipped naming what differs."""
+    from baselines import legacy_reference as ref
+    from breve.runlog.provenance import fingerprint_differences
+
+    reader = legacy_20s[0]
+    got = ref.signal_hashes(reader)
+    entries = ref.load()["pinned"]
+    if any(e["hashes"] == got for e in entries):
+        return
+    here = reader.manifest["provenance"]["machine"]
+    packages = {k: reader.manifest["provenance"]["packages"].get(k) for k in ref.NUMERIC_PACKAGES}
+    for e in entries:
+        if e["fingerprint"] == here and e["packages"] == packages:
+            differ = [k for k in got if got[k] != e["hashes"][k]]
+            pytest.fail(f"the legacy run's {', '.join(differ)} differ from the hashes pinned on this machine's "
+                        "fingerprint and packages: the simulation's numbers changed")
+    known = [e for e in entries if e["fingerprint"] is not None]
+    nearest = min(known, key=lambda e: len(fingerprint_differences(e["fingerprint"], here))
+                  + sum(e["packages"].get(k) != v for k, v in packages.items()))
+    what = fingerprint_differences(nearest["fingerprint"], here) + [
+        f"{k}: {nearest['packages'].get(k)} pinned, {v} here" for k, v in packages.items()
+        if nearest["packages"].get(k) != v]
+    pytest.skip("no hashes pinned for this machine; nearest pinned machine differs in "
+                + "; ".join(what) + " (pin them with tests/baselines/legacy_reference.py)")
+
+
+def test_every_run_records_the_resolved_versions_and_the_machine(legacy_20s):
+    """The manifest names the version of every numerical package and of the lock's others that
+    breve records, each equal to the installed distribution's, and the machine's fingerprint;
+    under `make test` (installed from requirements/lock.txt) they are the lock's versions."""
+    from importlib import metadata
+
+    from breve.runlog.provenance import RECORDED_PACKAGES
+
+    prov = legacy_20s[0].manifest["provenance"]
+    lock = {}
+    for line in (Path(__file__).resolve().parents[1] / "requirements" / "lock.txt").read_text().splitlines():
+        if "==" in line and not line.startswith("#"):
+            name, version = line.split("==")
+            lock[name.strip().lower()] = version.split(";")[0].strip()
+    assert set(prov["packages"]) == set(RECORDED_PACKAGES)
+    for dist in RECORDED_PACKAGES:
+        try:
+            installed = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            installed = None
+        assert prov["packages"][dist] == installed, dist
+        assert dist in lock, f"{dist} is recorded but not locked in requirements/lock.txt"
+    for dist in ("numpy", "scipy", "pin", "coal", "numba", "llvmlite"):
+        assert prov["packages"][dist] is not None, dist
+    machine = prov["machine"]
+    assert machine["numpy_simd"][0] == "X86_V2" or machine["machine"] != "x86_64"
+    assert machine["blas"] and all("openblas" in b or "unknown" in b or "mkl" in b for b in machine["blas"])

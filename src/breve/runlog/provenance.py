@@ -1,7 +1,15 @@
-"""Provenance of a run: package versions, platform and git revision (R11, STYLE habit 14)."""
+"""Provenance of a run: package versions, platform, the machine's floating-point fingerprint and
+git revision (R11, STYLE habit 14).
+
+Bit-identity of a run is a promise about one machine: NumPy, OpenBLAS and Numba pick their SIMD
+kernels from the CPU at run time, and a different kernel may round differently in the last bit
+(which an unstable run then amplifies). :func:`machine_fingerprint` names what picks them, so a
+baseline pinned on one machine can say why it differs on another.
+"""
 
 from __future__ import annotations
 
+import os
 import platform
 import subprocess
 import sys
@@ -16,6 +24,83 @@ def _version(*distributions: str) -> str | None:
         except metadata.PackageNotFoundError:
             continue
     return None
+
+
+#: The distributions whose versions every run records (``provenance()["packages"]``): breve's
+#: run-time requirements plus the libraries under them that compute (llvmlite under Numba) and the
+#: optional ones that change results (MuJoCo's plant, example-robot-data's robot descriptions).
+RECORDED_PACKAGES = ("pin", "coal", "numpy", "scipy", "numba", "llvmlite", "pyarrow", "trimesh", "embreex",
+                     "pydantic", "pyyaml", "typer", "rich", "matplotlib", "dask", "distributed", "viser",
+                     "threadpoolctl", "mujoco", "example-robot-data")
+
+#: Environment variables that change which SIMD kernels NumPy, OpenBLAS and Numba run.
+FINGERPRINT_ENVIRONMENT = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "NPY_DISABLE_CPU_FEATURES",
+                           "NPY_ENABLE_CPU_FEATURES", "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES",
+                           "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def package_versions() -> dict[str, str | None]:
+    """``{distribution: version or None if not installed}`` for :data:`RECORDED_PACKAGES`."""
+    return {dist: _version(dist) for dist in RECORDED_PACKAGES}
+
+
+def machine_fingerprint() -> dict:
+    """What decides this machine's floating-point results, beyond the package versions.
+
+    Returns:
+        ``{"machine": "x86_64", "numpy_simd": NumPy's dispatch targets this process runs (its
+        baseline plus the ones found, e.g. ``["X86_V2", "X86_V3"]``), "cpu_features": the CPU
+        features NumPy sees, sorted, "blas": [``"openblas 0.3.30 Haswell"`` per loaded BLAS, from
+        threadpoolctl], "numba_cpu": the CPU name Numba compiles for, "environment": the
+        :data:`FINGERPRINT_ENVIRONMENT` variables that are set}``. Two machines with the same
+        fingerprint and the same :func:`package_versions` run the same kernels.
+    """
+    import scipy.linalg  # noqa: F401  (loads SciPy's BLAS, so threadpoolctl lists it)
+    from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+
+    blas = []
+    try:
+        import threadpoolctl
+
+        for lib in threadpoolctl.threadpool_info():
+            if lib.get("user_api") == "blas":
+                blas.append(f"{lib.get('internal_api')} {lib.get('version')} {lib.get('architecture')}")
+    except ImportError:  # an environment without it: say so rather than guess
+        blas.append("unknown (threadpoolctl not installed)")
+    numba_cpu = os.environ.get("NUMBA_CPU_NAME")
+    if not numba_cpu:
+        try:
+            import llvmlite.binding as llvm
+
+            numba_cpu = llvm.get_host_cpu_name()
+        except ImportError:
+            numba_cpu = None
+    return {
+        "machine": platform.machine(),
+        "numpy_simd": [*__cpu_baseline__, *(t for t in __cpu_dispatch__ if __cpu_features__.get(t))],
+        "cpu_features": sorted(k for k, on in __cpu_features__.items() if on),
+        "blas": sorted(blas),
+        "numba_cpu": numba_cpu,
+        "environment": {k: os.environ[k] for k in FINGERPRINT_ENVIRONMENT if k in os.environ},
+    }
+
+
+def fingerprint_differences(pinned: dict, here: dict) -> list[str]:
+    """One line per fingerprint field that differs, e.g. ``"numpy_simd: pinned only ['X86_V4']"``
+    or ``"numba_cpu: 'skylake-avx512' pinned, 'znver3' here"``; empty when they agree. A field
+    missing on one side counts as different."""
+    out = []
+    for key in sorted(set(pinned) | set(here)):
+        a, b = pinned.get(key), here.get(key)
+        if a == b:
+            continue
+        if isinstance(a, list) and isinstance(b, list):
+            only = [f"pinned only {[x for x in a if x not in b]}" if any(x not in b for x in a) else "",
+                    f"here only {[x for x in b if x not in a]}" if any(x not in a for x in b) else ""]
+            out.append(f"{key}: " + ", ".join(o for o in only if o))
+        else:
+            out.append(f"{key}: {a!r} pinned, {b!r} here")
+    return out
 
 
 def _git(args: list[str], cwd: Path) -> str | None:
@@ -34,8 +119,9 @@ def provenance(cwd: Path | str | None = None) -> dict:
 
     Returns:
         ``{"python", "numpy", "pinocchio", "pyarrow", "breve": version strings (None if not
-        installed), "platform": platform string, "git_revision": HEAD sha or None outside a git
-        checkout (or without git), "git_dirty": True/False, None outside git}``.
+        installed), "packages": :func:`package_versions`, "machine": :func:`machine_fingerprint`,
+        "platform": platform string, "git_revision": HEAD sha or None outside a git checkout (or
+        without git), "git_dirty": True/False, None outside git}``.
     """
     import numpy
     import pyarrow
@@ -52,6 +138,8 @@ def provenance(cwd: Path | str | None = None) -> dict:
         "pinocchio": _version("pin", "pinocchio"),
         "pyarrow": pyarrow.__version__,
         "breve": breve.__version__,
+        "packages": package_versions(),
+        "machine": machine_fingerprint(),
         "platform": f"{platform.platform()} ({sys.implementation.name})",
         "git_revision": revision,
         "git_dirty": None if status is None else bool(status),
