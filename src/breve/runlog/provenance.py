@@ -1,5 +1,5 @@
 """Provenance of a run: package versions, platform, the machine's floating-point fingerprint and
-git revision (R11, STYLE habit 14).
+git revision (R11 of docs/reliability.md; docs/style.md habit 14).
 
 Bit-identity of a run is a promise about one machine: NumPy, OpenBLAS and Numba pick their SIMD
 kernels from the CPU at run time, and a different kernel may round differently in the last bit
