@@ -359,8 +359,9 @@ def legacy_20s(tmp_path_factory):
 
 
 def test_legacy_run_is_bit_identical_on_this_machine(legacy_20s):
-    """Determinism (R11), on the machine running the test: the same spec and seed twice, every
-    logged signal equal to the bit (a growing period-2 would amplify any nondeterminism)."""
+    """Determinism (R11 of docs/reliability.md), on the machine running the test: the same spec and
+    seed twice, every logged signal equal to the bit (a growing period-2 would amplify any
+    nondeterminism)."""
     a, b = legacy_20s
     assert a.manifest["plant"]["model"] == "reduced" and a.n_steps == b.n_steps == 666
     assert a.array_hashes() == b.array_hashes()
