@@ -55,9 +55,10 @@ def small_tmpfs(tmp_path):
         _unmount(mountpoint)
 
 
-def fill(disk: Path, name: str = "filler.bin") -> Path:
+def fill(disk: Path, name: str = "filler.bin", leave: int = 0) -> Path:
     """Write ``disk / name`` until the file system holding ``disk`` has no byte left (ENOSPC at
-    one byte); returns the filler's path (delete it to give the space back)."""
+    one byte), then give back ``leave`` bytes (the filler truncated by that much); returns the
+    filler's path (delete it to give all the space back)."""
     path = disk / name
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
     try:
@@ -73,6 +74,8 @@ def fill(disk: Path, name: str = "filler.bin") -> Path:
     finally:
         os.close(fd)
     assert os.statvfs(disk).f_bavail == 0, f"{disk} is not full after filling"
+    if leave:
+        os.truncate(path, path.stat().st_size - leave)
     return path
 
 

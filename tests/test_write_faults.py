@@ -98,3 +98,55 @@ def test_a_mission_whose_disk_fills_reads_failed_in_the_tools(small_tmpfs, tmp_p
     assert main(["diagnose", str(run_dir)]) == 0
     out = " ".join(capsys.readouterr().out.split())   # rich wraps the verdict line
     assert "The run failed (" in out and "No space left on device" in out and "250 published steps" in out
+
+
+# ---- report and recording on a full disk (item: tracebacks, temp files, empty figures/) --------
+
+@pytest.fixture(scope="module")
+def mission_run(tmp_path_factory):
+    """A 30 s reference mission (1000 steps in four 250-step segments of ~290 KB: 1.2 MB)."""
+    run = _mission(tmp_path_factory.mktemp("faults") / "run")
+    assert run.status == "complete"
+    return run.run_dir
+
+
+def _one_error_line(err: str) -> str:
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    return lines[0]
+
+
+# leave: bytes free when the report starts. 0: the first figure cannot be written; 200 KB: a few
+# of the eight figures (~490 KB in all, measured) are written before the disk is full.
+@pytest.mark.parametrize("leave", [0, 200_000])
+def test_report_on_a_full_disk_is_one_error_line_and_leaves_nothing(mission_run, small_tmpfs, capsys, leave):
+    disk = small_tmpfs("4m")
+    run = disk / "run"
+    shutil.copytree(mission_run, run)
+    fill(disk, leave=leave)
+    assert main(["report", str(run)]) == 2
+    captured = capsys.readouterr()
+    line = _one_error_line(captured.err)
+    assert line.startswith(f"error: {run / 'report'}: cannot write the report ([Errno 28] No space left on device)")
+    assert "free space on that disk or write the report elsewhere with --out DIR" in line
+    assert "Traceback" not in captured.err and "report:" not in captured.out
+    assert not (run / "report").exists() and leftovers(disk) == []
+    (disk / "filler.bin").unlink()   # with the space back the same command works
+    assert main(["report", str(run)]) == 0 and (run / "report" / "report.html").is_file()
+
+
+@pytest.mark.parametrize("out", [None, "new/folder/rec.html"])
+def test_recording_on_a_full_disk_is_one_error_line_and_leaves_nothing(mission_run, small_tmpfs, capsys, out):
+    """256 KiB left: the 1.27 MB recording (measured) is partly written before the disk is full."""
+    disk = small_tmpfs("4m")
+    run = disk / "run"
+    shutil.copytree(mission_run, run)
+    fill(disk, leave=256 * 1024)
+    target = run / "replay.html" if out is None else disk / out
+    args = ["view", str(run), "--record", "--no-progress"] + ([] if out is None else ["--out", str(target)])
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    line = _one_error_line(captured.err)
+    assert line == (f"error: {target}: cannot write the recording ([Errno 28] No space left on device); nothing "
+                    "of it was left behind: free space on that disk or write it elsewhere with --out FILE")
+    assert not target.exists() and not (disk / "new").exists() and leftovers(disk) == []

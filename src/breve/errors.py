@@ -37,6 +37,19 @@ class SpecError(BreveError):
         self.location = location
 
 
+class OutputWriteError(BreveError):
+    """An output (a report, a recording) cannot be written: disk full, no permission, ...; nothing
+    half-written is left behind. The message names the file or folder and says what to do.
+
+    Attributes:
+        path: the file or folder that could not be written.
+    """
+
+    def __init__(self, message: str, path: str | None = None):
+        super().__init__(f"{path}: {message}" if path else message)
+        self.path = None if path is None else str(path)
+
+
 class DivergenceError(BreveError):
     """A simulation state went non-finite or absurd; the run was stopped and recorded."""
 

@@ -21,7 +21,9 @@ headless browser can read back.
 Publication: every file is written under a hidden temp name and moved into place with
 ``os.replace``. The previous ``report.html`` and ``report.md`` are removed first and
 ``report.html`` is published last, so a crash part-way leaves no complete-looking report beside
-figures of a different run: ``report.html`` present means the whole report is.
+figures of a different run: ``report.html`` present means the whole report is. A write that
+fails (disk full) raises :class:`~breve.errors.OutputWriteError` naming the folder, after removing
+this attempt's files and the folders it created.
 
 A run that diverged, failed, was interrupted (a signal stopped it; its writer closed it) or is
 incomplete (its writer never closed it) still gets a report: a
@@ -43,7 +45,7 @@ import numpy as np
 
 from breve.diagnostics.diagnose import SIGNALS, Diagnosis, DiagnosisError, diagnose
 from breve.diagnostics.figures import FIGURES, FILE_NAMES, FigureUnavailable, atomic_write
-from breve.errors import BreveError
+from breve.errors import BreveError, OutputWriteError
 from breve.runlog import RunReader, open_run
 
 REPORT_DIR = "report"
@@ -464,6 +466,33 @@ def _render_html(c: _Content, embed: bool) -> str:
 
 # ---- entry point -------------------------------------------------------------------------------
 
+def _missing_folders(path: Path) -> list[Path]:
+    """``path`` and its ancestors that do not exist yet, deepest first: what ``mkdir(parents=True)``
+    would create."""
+    missing = []
+    while not path.exists() and path != path.parent:
+        missing.append(path)
+        path = path.parent
+    return missing
+
+
+def _undo_partial_report(out: Path, fig_dir: Path, before: set[str], created: list[Path], pages: bool) -> None:
+    """After a failed write: remove this attempt's files (the figures that were not there before;
+    with ``pages``, once the old pages were unpublished, ``report.md`` and ``report.html``: a
+    Markdown page alone would look like a whole report) and the folders it created, so that
+    nothing half-written is left behind."""
+    for name in FILE_NAMES.values():
+        if name not in before:
+            (fig_dir / name).unlink(missing_ok=True)
+    if pages:
+        for page in (out / HTML_NAME, out / MARKDOWN_NAME):
+            page.unlink(missing_ok=True)
+    for folder in created:   # deepest first; only if empty (rmdir refuses otherwise)
+        try:
+            folder.rmdir()
+        except OSError:
+            break
+
 def write_report(run_dir: str | Path, out_dir: str | Path | None = None,
                  window: tuple[float | None, float | None] = (None, None), signal: str = "v_breve",
                  embed: bool = True) -> ReportPaths:
@@ -483,6 +512,8 @@ def write_report(run_dir: str | Path, out_dir: str | Path | None = None,
     Raises:
         DiagnosisError: unknown ``signal``.
         RunLogError: ``run_dir`` is not a readable run directory.
+        OutputWriteError: the report cannot be written (disk full, no permission); this attempt's
+            files and the folders it created are removed first (see :func:`_undo_partial_report`).
     """
     if signal not in SIGNALS:
         raise DiagnosisError(f"--signal must be one of {', '.join(SIGNALS)}, got {signal!r}")
@@ -490,21 +521,32 @@ def write_report(run_dir: str | Path, out_dir: str | Path | None = None,
     reader = open_run(run_dir)
     out = Path(out_dir) if out_dir is not None else run_dir / REPORT_DIR
     fig_dir = out / FIGURE_DIR
-    fig_dir.mkdir(parents=True, exist_ok=True)
     html_path, md_path = out / HTML_NAME, out / MARKDOWN_NAME
-    # Unpublish the previous report first: from here until report.html is replaced, no
-    # complete-looking report sits beside figures that may already be this run's.
-    html_path.unlink(missing_ok=True)
-    md_path.unlink(missing_ok=True)
+    created = _missing_folders(fig_dir)
+    before = set(os.listdir(fig_dir)) if not created else set()
+    unpublished = False
+    try:
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        # Unpublish the previous report first: from here until report.html is replaced, no
+        # complete-looking report sits beside figures that may already be this run's.
+        html_path.unlink(missing_ok=True)
+        md_path.unlink(missing_ok=True)
+        unpublished = True
 
-    content = _gather(reader, run_dir, window, signal, fig_dir)
-    drawn = {p.name for _, p, _ in content.figures if p is not None}
-    for name in FILE_NAMES.values():   # stale figures of an earlier report
-        if name not in drawn:
-            (fig_dir / name).unlink(missing_ok=True)
+        content = _gather(reader, run_dir, window, signal, fig_dir)
+        drawn = {p.name for _, p, _ in content.figures if p is not None}
+        for name in FILE_NAMES.values():   # stale figures of an earlier report
+            if name not in drawn:
+                (fig_dir / name).unlink(missing_ok=True)
 
-    atomic_write(md_path, _render_markdown(content).encode("utf-8"))
-    atomic_write(html_path, _render_html(content, embed).encode("utf-8"))   # last: the report is complete
+        atomic_write(md_path, _render_markdown(content).encode("utf-8"))
+        atomic_write(html_path, _render_html(content, embed).encode("utf-8"))   # last: the report is complete
+    except BaseException as exc:
+        _undo_partial_report(out, fig_dir, before, created, unpublished)
+        if isinstance(exc, OSError):   # disk full, no permission: one line for the command line
+            raise OutputWriteError(f"cannot write the report ({exc}); nothing of it was left behind: free space "
+                                   "on that disk or write the report elsewhere with --out DIR", str(out)) from exc
+        raise
     return ReportPaths(
         html=html_path, markdown=md_path, figures=[p for _, p, _ in content.figures if p is not None],
         notes=tuple(content.notes), verdict=content.diagnosis.verdict if content.diagnosis else None,

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from breve.errors import OutputWriteError
+from breve.runlog._atomic import publish_bytes
 from breve.viewer.replay import Replay
 from breve.viewer.scene import ReplayScene
 
@@ -100,6 +102,10 @@ def write_recording(replay: Replay, path: str | Path | None = None, max_frames: 
 
     The recording's clock: the run's simulated time scaled so that the whole run plays in about
     :data:`RECORDING_SECONDS` (or in real time when it is shorter).
+
+    Raises:
+        OutputWriteError: the file cannot be written (disk full, no permission); no temp file or
+            folder created for it is left behind.
     """
     out = Path(path) if path is not None else replay.run_dir / RECORDING_NAME
     # The serializer belongs to a server; this one is bound to loopback and stopped at the end.
@@ -117,8 +123,27 @@ def write_recording(replay: Replay, path: str | Path | None = None, max_frames: 
     finally:
         with _quiet():
             server.stop()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(html, encoding="utf-8")
-    tmp.replace(out)   # a reader (breve report) never sees half a file
+    _publish(out, html.encode("utf-8"))
     return out
+
+
+def _publish(out: Path, data: bytes) -> None:
+    """Write ``out`` atomically (temp, fsync, replace: a reader such as ``breve report`` never
+    sees half a file). On failure nothing is left: no temp file, no folder created for it; raises
+    OutputWriteError naming the file and what to do."""
+    missing = []   # folders mkdir creates, deepest first
+    folder = out.parent
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        publish_bytes(out, data)   # removes its temp file if it fails
+    except OSError as exc:
+        for created in missing:
+            try:
+                created.rmdir()
+            except OSError:
+                break
+        raise OutputWriteError(f"cannot write the recording ({exc}); nothing of it was left behind: free space "
+                               "on that disk or write it elsewhere with --out FILE", str(out)) from exc
