@@ -150,3 +150,34 @@ def test_recording_on_a_full_disk_is_one_error_line_and_leaves_nothing(mission_r
     assert line == (f"error: {target}: cannot write the recording ([Errno 28] No space left on device); nothing "
                     "of it was left behind: free space on that disk or write it elsewhere with --out FILE")
     assert not target.exists() and not (disk / "new").exists() and leftovers(disk) == []
+
+
+# ---- a corrupt segment (item: the tools refused the whole run) --------------------------------
+
+def test_tools_read_the_intact_prefix_of_a_run_with_a_corrupt_segment(mission_run, tmp_path, capsys):
+    """seg_000002 (steps 500-749) truncated by one byte: diagnose and report use steps 0-499 and
+    say so; the reader never hands out the corrupt segment's values."""
+    run = tmp_path / "run"
+    shutil.copytree(mission_run, run)
+    seg = run / "segments" / "seg_000002.parquet"
+    seg.write_bytes(seg.read_bytes()[:-1])
+    note = ("steps 0-499 of 1000 read; segment seg_000002.parquet corrupt (sha256 mismatch, steps 500-749); "
+            "250 steps of intact segments after the first corrupt one are not read (signals have no gaps)")
+    intact = open_run(mission_run)
+    with pytest.warns(breve.runlog.CorruptSegmentWarning):
+        reader = open_run(run)
+        np.testing.assert_array_equal(reader.signal("q"), intact.signal("q")[:500])
+    assert reader.coverage_note == note
+
+    assert main(["diagnose", str(run)]) == 0
+    captured = capsys.readouterr()
+    assert f"warning: {run}: {note}" in captured.err   # the reader's warning, one line
+    out = " ".join(captured.out.split())   # rich wraps the verdict line
+    # The window ends at the last step read, 499 (t = 499 * 0.03 s), not at the run's end.
+    assert "14.97] s" in out and f"Corrupt segments: {note}; the steps read were diagnosed." in out
+
+    assert main(["report", str(run), "--out", str(tmp_path / "report")]) == 0
+    captured = capsys.readouterr()
+    assert f"note: corrupt segments: {note}; the figures and the diagnosis use the steps read" in captured.out
+    page = (tmp_path / "report" / "report.html").read_text()
+    assert "500 of 1000 read (1 corrupt segments)" in page and "seg_000002.parquet corrupt" in page
