@@ -221,3 +221,35 @@ def test_report_names_the_run_interrupted(interrupted, tmp_path):
     page, md = paths.html.read_text(), paths.markdown.read_text()
     assert 'data-run-status="interrupted"' in page and "Run INTERRUPTED" in md
     assert "(SIGTERM at t = " in md and "a signal (SIGINT or SIGTERM) stopped the run" in md
+
+
+_SIGINT_INSIDE_TRIMESH = r"""
+import importlib.abc, os, signal, sys
+
+class SigintOnImport(importlib.abc.MetaPathFinder):
+    # Ctrl-C at the instant trimesh imports its optional 'path' part, inside its own
+    # try/except BaseException: the KeyboardInterrupt Python raises there is swallowed.
+    def find_spec(self, name, path, target=None):
+        if name == "trimesh.path":
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, SigintOnImport())
+from breve.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_during_start_up_is_honoured_even_where_a_library_swallows_it(tmp_path):
+    """SIGINT while trimesh imports its optional parts (under ``except BaseException``, so the
+    KeyboardInterrupt is caught there: before the fix the run went on and completed with exit 0):
+    `breve run` exits 130 with one line, and no run directory appears."""
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-c", _SIGINT_INSIDE_TRIMESH, "run", str(SPECS / "inspection.yaml"),
+                           "--no-progress", *[a for o in short(3) for a in ("--set", o)], "--out", str(out)],
+                          capture_output=True, text=True, timeout=300, preexec_fn=_default_sigint)
+    assert proc.returncode == 130, proc.stderr
+    assert "interrupted by SIGINT" in proc.stderr and "Traceback" not in proc.stderr
+    assert not out.exists()
+    assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())  # no staging folder left either

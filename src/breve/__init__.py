@@ -7,6 +7,9 @@ from breve.errors import RunInterrupted  # noqa: E402  (light: no dependency of 
 
 def run(spec, out=None, overrides=None, progress=None):
     """Run one mission; see :func:`breve.api.run`."""
-    from breve.api import run as _run
+    from breve.sim.interrupt import StartupSigint
 
-    return _run(spec, out=out, overrides=overrides, progress=progress)
+    with StartupSigint():  # Ctrl-C during the imports and set-up is honoured (see there)
+        from breve.api import run as _run
+
+        return _run(spec, out=out, overrides=overrides, progress=progress)

@@ -20,7 +20,7 @@ from breve.kernels import announce_if_cold
 from breve.metrics import Scorecard, compute_scorecard
 from breve.model import load_robot
 from breve.runlog import RunWriter, provenance
-from breve.sim.interrupt import SignalStop
+from breve.sim.interrupt import SignalStop, raise_if_sigint_swallowed
 from breve.sim.loop import MissionOutcome, controller_record, plant_record, prepare, simulate
 from breve.sim.preflight import PreflightWarning, preflight
 from breve.spec import MissionSpec, dump_spec, load_spec, spec_hash
@@ -157,6 +157,7 @@ def run(
     gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}
     kept: dict[str, list] = {name: [] for name in gate_signals}
 
+    raise_if_sigint_swallowed()  # a Ctrl-C during start-up that a library caught: nothing written
     with RunWriter(run_dir, spec.model_dump(mode="json"), manifest, spec.logging.segment_steps,
                    spec_yaml=dump_spec(spec)) as writer:
 
