@@ -279,6 +279,31 @@ def test_resume_skips_published_cases(parallel, tmp_path, cluster):
         run_campaign(OMEGA, out, scheduler="synchronous", extra_overrides=[*SHORT[:2], "metrics.window_start=5"])
 
 
+def test_resume_reruns_a_published_case_whose_segment_is_corrupt(parallel, tmp_path, capsys):
+    """One finished case's segment truncated by a byte: resume checks every published case's
+    segments against its manifest, moves that case aside, runs it again to the same hashes and
+    says so; replay then works on it."""
+    out = tmp_path / "corrupt"
+    shutil.copytree(parallel.out_dir, out)
+    before = _hashes(out)
+    seg = sorted((out / "cases" / RIPPLE_CASE / "segments").glob("*.parquet"))[-1]
+    seg.write_bytes(seg.read_bytes()[:-1])
+    code = campaign_command(str(OMEGA), str(out), scheduler="synchronous", overrides=SHORT, show_progress=False,
+                            report=False)
+    printed = capsys.readouterr().out
+    assert code == 0 and "4/4 complete, 1 run (1 of them corrupt, run again), 3 resumed" in printed
+    aside = [p for p in (out / "cases").iterdir() if p.name.startswith(f".{RIPPLE_CASE}.corrupt-")]
+    assert len(aside) == 1 and (aside[0] / "segments" / seg.name).stat().st_size == seg.stat().st_size - 1
+    assert (f"note: {RIPPLE_CASE}: {seg.name} corrupt (sha256 mismatch, steps " in printed
+            and f"run again, the corrupt copy moved aside to {aside[0]} (delete it when done)" in printed)
+    assert _hashes(out) == before   # the rerun is bit-identical to the original, intact, case
+    results = pq.read_table(out / "results.parquet").to_pylist()
+    assert {r["case_id"]: r["resumed"] for r in results}[RIPPLE_CASE] is False
+    assert replay_command(str(out), RIPPLE_CASE, str(tmp_path / "replay")) == 0
+    again = run_campaign(OMEGA, out, scheduler="synchronous", extra_overrides=SHORT)   # now all intact
+    assert again.n_run == 0 and again.n_resumed == 4 and again.reruns == []
+
+
 def test_worker_killed_mid_case_is_retried_to_the_same_hashes(parallel, cluster, tmp_path):
     """R12 of docs/reliability.md: SIGKILL the worker running a dt 0.01 case (about 2 s of wall time
     each) 0.4 s into it."""

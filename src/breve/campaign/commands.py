@@ -77,7 +77,7 @@ def campaign_command(path: str, out: str, workers: int | None = None, scheduler:
     figures = campaign_report(result.out_dir) if report else []
     if as_json:
         print(json.dumps({"out_dir": str(result.out_dir), "n_cases": len(result.records), "n_run": result.n_run,
-                          "n_resumed": result.n_resumed, "wall_time_s": result.wall_time,
+                          "n_resumed": result.n_resumed, "reruns": result.reruns, "wall_time_s": result.wall_time,
                           "entropy": result.entropy, "results": str(result.paths["results"]),
                           "failures": [r["case_id"] for r in result.failures],
                           "figures": [str(p) for p in figures], "rows": result.rows()}, indent=2, default=str))
@@ -86,6 +86,8 @@ def campaign_command(path: str, out: str, workers: int | None = None, scheduler:
         console = Console() if sys.stdout.isatty() else Console(width=120)
         console.print(summary_table(result.rows(), result.spec.axis_keys, result.title, width=console.width))
         console.print(f"full table: {result.paths['csv']} (and .parquet); manifest: {result.paths['manifest']}")
+        for line in result.reruns:   # plain echo: rich would wrap the path
+            print(f"note: {line}")
         if figures:
             console.print(f"report: {figures[-1]}")
         if result.failures:

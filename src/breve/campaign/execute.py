@@ -9,8 +9,9 @@ Where the cases run
 2. ``scheduler=`` a ``distributed.Client`` (used as is), a cluster object, or a scheduler
    address (``tcp://head:8786``), else the ``DASK_SCHEDULER_ADDRESS`` environment variable: a
    ``Client`` joins that cluster, which is left running afterwards;
-3. otherwise an embedded ``LocalCluster(n_workers=workers or nproc, threads_per_worker=1,
-   processes=True)`` (see :func:`local_cluster`), closed at the end.
+3. otherwise an embedded ``LocalCluster(n_workers=workers, threads_per_worker=1,
+   processes=True)`` (see :func:`local_cluster`; ``workers`` >= 1, default one per available
+   CPU), closed at the end.
 
 Joining a cluster by hand (every worker must be able to import the *same* ``breve`` and see
 ``out_dir`` at the same path, e.g. on a shared file system; relative file paths inside mission
@@ -59,7 +60,10 @@ Resume
 ------
 Running the same campaign into the same ``out_dir`` skips every case whose ``cases/<id>`` exists
 with a final status and the same spec hash; a published case whose spec hash differs is an error
-(the folder holds another campaign). Cases that failed before are tried again.
+(the folder holds another campaign). Cases that failed before are tried again. Each skipped case's
+segments are checked against the sha256 in its manifest first: a case with a corrupt (truncated,
+altered, missing) segment is moved aside to ``cases/.<id>.corrupt-<session>`` (kept for
+inspection; delete it when done) and run again, and :attr:`CampaignResult.reruns` says so.
 """
 
 from __future__ import annotations
@@ -107,8 +111,8 @@ def _now() -> str:
 
 
 def local_cluster(workers: int | None = None, max_attempts: int = MAX_ATTEMPTS, **kw):
-    """The embedded cluster: ``LocalCluster(n_workers=workers or nproc, threads_per_worker=1,
-    processes=True)``, its scheduler allowing ``max_attempts - 1`` worker deaths per task, its
+    """The embedded cluster: ``LocalCluster(n_workers=workers, threads_per_worker=1,
+    processes=True)`` (``workers`` >= 1; None: one per available CPU), its scheduler allowing ``max_attempts - 1`` worker deaths per task, its
     workers without Dask's statistical profiler.
 
     One thread per worker process: the step loop is serial NumPy/Pinocchio, and separate processes
@@ -117,7 +121,7 @@ def local_cluster(workers: int | None = None, max_attempts: int = MAX_ATTEMPTS, 
     import dask
     from distributed import LocalCluster
 
-    n = workers or _available_cpus()
+    n = _available_cpus() if workers is None else _check_workers(workers)
     # No dashboard by default, and the scheduler's HTTP endpoint on a free port: the default
     # :8787 may be taken (by another cluster), which only warns and moves.
     kw.setdefault("dashboard_address", None)
@@ -131,6 +135,15 @@ def local_cluster(workers: int | None = None, max_attempts: int = MAX_ATTEMPTS, 
                 "distributed.worker.profile.enabled": False}
     with dask.config.set(settings):
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, **kw)
+
+
+def _check_workers(workers) -> int:
+    """``workers`` if it is a whole number >= 1; else a CampaignError (a cluster of no workers
+    waits forever, and 0 is no way to say "one per core": leave ``workers`` out for that)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise CampaignError(f"workers (--workers N) must be a whole number >= 1, got {workers!r}; leave it out "
+                            "for one worker per available core")
+    return workers
 
 
 def _available_cpus() -> int:
@@ -285,6 +298,8 @@ class CampaignResult:
         n_resumed: cases skipped because they were already published.
         wall_time: wall time of this session [s].
         entropy: the seed entropy.
+        reruns: one line per published case found corrupt on resume and run again (its id, the
+            corrupt segments, where the corrupt copy was moved).
     """
 
     out_dir: Path
@@ -297,6 +312,7 @@ class CampaignResult:
     entropy: int
     scheduler: str = ""
     paths: dict[str, Path] = field(default_factory=dict)
+    reruns: list[str] = field(default_factory=list)
 
     @property
     def failures(self) -> list[dict]:
@@ -326,7 +342,8 @@ class CampaignResult:
     @property
     def title(self) -> str:
         n_ok = sum(r["status"] == "complete" for r in self.records)
-        return (f"campaign {self.spec.name}: {n_ok}/{len(self.records)} complete, {self.n_run} run, "
+        rerun = f" ({len(self.reruns)} of them corrupt, run again)" if self.reruns else ""
+        return (f"campaign {self.spec.name}: {n_ok}/{len(self.records)} complete, {self.n_run} run{rerun}, "
                 f"{self.n_resumed} resumed, {self.wall_time:.1f} s")
 
 
@@ -346,15 +363,17 @@ def _clean_stale(cases_dir: Path, session: str | None = None) -> None:
             shutil.rmtree(p, ignore_errors=True)
 
 
-def _published(case: Case, cases_dir: Path) -> dict | None:
-    """The record of an already published case, None if it must run; raises on a hash mismatch."""
+def _published(case: Case, cases_dir: Path, session: str, reruns: list[str]) -> dict | None:
+    """The record of an already published case, None if it must run; raises on a spec hash
+    mismatch. A published case with a corrupt segment is moved aside (unpublished) and must run:
+    a message saying so is appended to ``reruns``."""
     from breve.runlog import RunLogError, open_run
 
     final = cases_dir / case.case_id
     if not final.exists():
         return None
     try:
-        reader = open_run(final)
+        reader = open_run(final, strict=True)
     except RunLogError as exc:
         raise CampaignError(f"{final} is not a readable run ({exc}); delete it to run the case again") from None
     if reader.status not in FINAL_STATUSES:
@@ -363,6 +382,15 @@ def _published(case: Case, cases_dir: Path) -> dict | None:
         raise CampaignError(
             f"{final} was run from another spec (sha256 {reader.manifest.get('spec_sha256')}, this campaign's "
             f"case has {case.spec_sha256}): out_dir holds a different campaign; choose a new out_dir")
+    corrupt = reader.corrupt_segments   # reads and hashes every segment
+    if corrupt:
+        aside = cases_dir / f".{case.case_id}.corrupt-{session}"
+        os.rename(final, aside)   # unpublished at once: a crash from here on reruns the case too
+        fsync_dir(cases_dir)
+        which = "; ".join(f"{c.name} corrupt ({c.reason}, steps {c.steps})" for c in corrupt)
+        reruns.append(f"{case.case_id}: {which}; run again, the corrupt copy moved aside to {aside} "
+                      "(delete it when done)")
+        return None
     path = final / "case.json"
     record = read_json(path) if path.is_file() else {
         **case_metrics(final), "case_id": case.case_id, "index": case.index, "values": case.values,
@@ -425,7 +453,8 @@ def run_campaign(
     Args:
         campaign: campaign file, mapping or :class:`CampaignSpec`.
         out_dir: campaign folder (created; an existing one is resumed).
-        workers: worker processes of the embedded cluster (default: the CPUs available).
+        workers: worker processes of the embedded cluster, >= 1 (default None: one per CPU
+            available to this process).
         scheduler: ``"synchronous"``, a scheduler address, a ``distributed.Client`` or a cluster
             object (``LocalCluster``, a dask-jobqueue cluster), or None (the
             ``DASK_SCHEDULER_ADDRESS`` variable, else the embedded cluster); see the module doc.
@@ -443,6 +472,8 @@ def run_campaign(
         CampaignError: ``out_dir`` holds another campaign or another driver is using it.
     """
     t_start = time.perf_counter()
+    if workers is not None:
+        _check_workers(workers)   # before anything is written
     spec = load_campaign(campaign)
     cases = plan_cases(spec, extra_overrides)
     out = Path(out_dir)
@@ -456,11 +487,12 @@ def run_campaign(
         _clean_stale(cases_dir)   # attempts of a driver that died; no driver owns them now
         records: dict[str, dict] = {}
         pending: list[Case] = []
+        reruns: list[str] = []
         for case in cases:
             if case.error:
                 records[case.case_id] = _spec_failure(case)
                 continue
-            done = _published(case, cases_dir)
+            done = _published(case, cases_dir, session, reruns)
             if done is not None:
                 records[case.case_id] = done
             else:
@@ -519,7 +551,7 @@ def run_campaign(
         ordered = [records[c.case_id] for c in cases]
         wall = time.perf_counter() - t_start
         result = CampaignResult(out, spec, cases, ordered, len(pending), n_resumed, wall,
-                                spec.resolved_entropy, scheduler_text)
+                                spec.resolved_entropy, scheduler_text, reruns=reruns)
         result.paths = _write_outputs(result, manifest, session)
     return result
 
