@@ -76,6 +76,25 @@ def test_when_even_the_manifest_cannot_be_written_the_error_says_so(small_tmpfs)
     assert leftovers(run_dir) == []
 
 
+def test_another_error_on_a_full_disk_keeps_both_errors(small_tmpfs):
+    """The block raises (ZeroDivisionError) while the disk is full: the open segment cannot be
+    published at close; the manifest says failed with that error and the write error."""
+    disk = small_tmpfs("1m")
+    run_dir = disk / "run"
+    with pytest.raises(ZeroDivisionError) as err:
+        with RunWriter(run_dir, SPEC, {}, segment_steps=10) as w:
+            for k in range(15):
+                w.append({"x": float(k)})
+            fill(disk)
+            1 / 0
+    assert "also failed" in err.value.__notes__[0] and "closed as failed" in err.value.__notes__[0]
+    run = open_run(run_dir)
+    assert run.status == "failed" and run.error["type"] == "ZeroDivisionError"
+    assert run.error["write_error"] == (f"{run_dir}: cannot publish segment seg_000001.parquet: [Errno 28] No "
+                                        "space left on device")
+    assert (run.error["published_steps"], run.error["unpublished_steps"], run.n_steps) == (10, 5, 10)
+
+
 def test_a_mission_whose_disk_fills_reads_failed_in_the_tools(small_tmpfs, tmp_path, capsys):
     """A real mission: the disk fills at t = 10 s (from the progress callback); the run raises a
     one-line error, its manifest says failed with the error, and diagnose says so."""

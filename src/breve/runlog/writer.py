@@ -516,6 +516,8 @@ class RunWriter:
         record = dict(error) if error is not None and status == "failed" else {
             "type": type(exc).__name__, "message": str(exc), "step": self.n_steps}
         record.update(published_steps=self._published, unpublished_steps=lost)
+        if record.get("message") != str(exc):   # another failure closed the run: keep both
+            record["write_error"] = str(exc)
         if status != "failed":
             record["intended_status"] = status
         self._fill = 0   # the buffered steps cannot be published: the manifest lists what is
