@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import math
+
 import importlib
 import json
 import re
@@ -556,13 +558,16 @@ def test_stability_map_over_configurations_and_along_the_run(runs, tmp_path, cap
     within("legacy dt* vs 2 / 128.7 [s]", abs(conf.critical_dt.min() - 2 / 128.7), 1e-4, measured=6.4e-7)
     # With the reference camera damping (D_rot 0.2 N m s) the light wrist dominates and dt* shrinks
     # with conditioning: well-conditioned configurations are the stiffest (measured 0.0018 s).
-    ref = sm.sample_configurations(load_spec(SPECS / "inspection.yaml"), n=60, seed=1)
+    ref = sm.sample_configurations(load_spec(SPECS / "inspection.yaml", ["controller.damping=explicit"]), n=60, seed=1)
     assert ref.critical_dt.min() < 0.2 * conf.critical_dt.min()
+    # the same gains under the shipped implicit law: no critical period on its own model
+    implicit = sm.sample_configurations(load_spec(SPECS / "inspection.yaml"), n=10, seed=1)
+    assert implicit.limit == math.inf and np.isinf(implicit.critical_dt).all()
     capsys.readouterr()  # drop anything printed so far (RELTOL_SCALE=0 prints residuals)
     assert main(["stability", str(runs["legacy"].run_dir), "--samples", "30", "--json", "--out", str(tmp_path)]) == 0
     out = json.loads(capsys.readouterr().out)
     run_set = next(s for s in out["sets"] if s["source"] == "run")
-    assert run_set["frac_above_2"] == 1.0 and abs(run_set["dt_mu_max_max"] - 3.86) < 0.01
+    assert run_set["frac_above_limit"] == 1.0 and abs(run_set["dt_mu_max_max"] - 3.86) < 0.01
     png = (tmp_path / "dt_mu_max.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 

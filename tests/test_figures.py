@@ -4,6 +4,8 @@ and the run drawn above the sampled configurations."""
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +116,7 @@ def test_stability_map_plain_log_ticks_and_the_run_on_top(legacy):
     rng = np.random.default_rng(3)
     s_min = 10.0 ** rng.uniform(-5, -1, 300)
     # Under a decade of dt mu (2.2-3.9, as the legacy map): matplotlib labelled this "3 x 10^0".
-    configs = StabilitySamples("configurations", s_min, rng.uniform(2.2, 3.9, 300) / 0.03, 0.03)
+    configs = StabilitySamples("configurations", s_min, rng.uniform(2.2, 3.9, 300) / 0.03, 0.03, "explicit", 2.0)
     run = from_run(legacy, 0.03)
     fig = stability_map_plot([configs, run])
     fig.canvas.draw()
@@ -143,19 +145,25 @@ def test_stability_map_says_past_two_is_stable_under_implicit_damping(legacy):
 
     run = from_run(legacy, 0.03)
     assert run.damping == "explicit" and run.explicit
-    implicit = dataclasses.replace(run, damping="implicit")
-    labels = {}
-    for name, samples in (("explicit", run), ("implicit", implicit)):
+    assert run.limit == 2.0   # the law's own limit (Integrator.stability_limit)
+    implicit = dataclasses.replace(run, damping="implicit", limit=math.inf)
+    # three explicit substeps: limit 6, which the legacy trace (peak 3.86) stays under
+    substeps = dataclasses.replace(run, damping="explicit_substeps", limit=6.0)
+    labels, lines = {}, {}
+    for name, samples in (("explicit", run), ("implicit", implicit), ("substeps", substeps)):
         ax = stability_map_plot([samples]).axes[1]
-        labels[name] = [c.get_label() for c in ax.collections]
+        labels[name] = [c.get_label() for c in ax.collections if c.get_paths()]   # shaded somewhere
+        lines[name] = [ln.get_label() for ln in ax.get_lines() if "limit" in ln.get_label()]
     assert labels["explicit"] == ["past the explicit limit"]
     assert labels["implicit"] == ["past 2: stable (implicit), damping lost"]
+    assert labels["substeps"] == [] and lines["substeps"] == ["explicit_substeps limit dt mu = 6"]
+    assert lines["implicit"] == []   # no limit drawn for a law that has none on its model
 
 
 def test_report_stability_figure_log_axis_only_when_wide_with_plain_ticks(legacy, tmp_path):
     from breve.diagnostics.figures import stability_plot
 
-    fig = stability_plot(legacy, implicit_damping=False)
+    fig = stability_plot(legacy)
     fig.canvas.draw()
     ax = fig.axes[0]
     assert ax.get_yscale() == "linear" and "100% of steps past the limit" in ax.get_title()

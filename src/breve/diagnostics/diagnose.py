@@ -21,18 +21,19 @@ Evidence, computed for any run directory from its own spec and logged states:
 
 Verdicts (``verdict.kind`` in the JSON, stable strings):
 
-- ``sampled-data instability``: a direction ripples while the law samples its damping
-  explicitly past its limit at the control rate (``dt mu_max > 2``, the map's dominant
-  eigenvalue real and below -1). Under a zero-order hold the sampled damping gives exactly
-  ``v+ = (1 - dt mu) v`` per mode on the true robot: this law at this rate ripples on hardware.
+- ``sampled-data instability``: a direction ripples while the law samples its damping past its
+  own stability limit at the control rate (``dt mu_max`` above ``Integrator.stability_limit``: 2
+  explicit, 2 N for N explicit substeps; the map's dominant eigenvalue real and below -1). Under a
+  zero-order hold the sampled damping gives exactly ``v+ = rho v`` per mode on the true robot
+  (``rho = 1 - dt mu`` explicit): this law at this rate ripples on hardware.
   The reason gives the remedies with numbers: the control period that is stable, the damping
   that is stable at this rate, and what the implicit law would effectively fly.
 - ``plant integration artefact``: a direction ripples while the law is stable at its rate: the
   controller is not the cause, the plant's integration is suspect (``--causal`` halves the plant
   step, which settles it); on the reduced plant, where the two steps are one, the reason names
   the experiment that separates them.
-- ``decaying ring``: the jumps alternate below the ripple's amplitude or persistence under an
-  explicit law with ``1 < dt mu_max < 2`` (multiplier ``1 - dt mu`` in (-1, 0)).
+- ``decaying ring``: the jumps alternate below the ripple's amplitude or persistence under a law
+  whose multiplier is in (-1, 0) (explicit: ``1 < dt mu_max < 2``, multiplier ``1 - dt mu``).
 - ``continuous-time oscillation``: the signal is rough at the step scale (dominant lag-1 < 0.5)
   without alternation: the closed loop's own motion or its inputs (noise channels).
 - ``no ripple``: smooth at the step scale.
@@ -115,11 +116,14 @@ class Remedies:
     """Numbers for a sampled-data instability (see :func:`remedies_for`).
 
     Attributes:
-        critical_dt: ``2 / mu_max`` [s]: explicit damping is stable at a shorter period.
+        critical_dt: the damping law's critical period for the fastest mode [s]
+            (``Integrator.critical_period``: ``2 / mu_max`` explicit, ``2 N / mu_max`` for N
+            explicit substeps): the law is stable on its model at a shorter period.
         control_dt: a round control period below it [s].
         gain, gain_now, gain_stable: the spec key of the fastest mode's damping gain, its value,
-            and the value below which the mode is stable at this period (``gain_now * 2 / (dt mu)``;
-            exact for a pure mode, approximate for a mixed one).
+            and the value below which the mode is stable at this period (``gain_now * limit /
+            (dt mu)`` with the law's stability limit; exact for a pure mode, approximate for a
+            mixed one).
         implicit_ratio, implicit_rate: what ``controller.damping: implicit`` flies in that mode:
             ``1 / (1 + dt mu)`` of its rate, i.e. ``mu / (1 + dt mu)`` [1/s].
     """
@@ -273,8 +277,7 @@ class Diagnosis:
                       + f" (share {d.share:.2f}, |cos| with the map's mode {a:.2f})")
         t.add_row("   ripple direction in Gamma's terms (sigma)", f"{self.gamma_direction['singular_value']:.4g}",
                   f"|cos| {self.gamma_direction['abs_cos']:.2f} with Gamma direction {self.gamma_direction['index']}")
-        t.add_row("2. theory: dt * mu_max", f"{th.dt_mu_max:.3f}",
-                  "> 2: explicit damping unstable" if th.dt_mu_max > 2 else ("> 1: explicit rings" if th.dt_mu_max > 1 else "< 1"))
+        t.add_row("2. theory: dt * mu_max", f"{th.dt_mu_max:.3f}", _law_reading(th, self.damping))
         ev = th.map_run.value
         t.add_row(f"   discrete map dominant eigenvalue ({self.integrator})", _fmt_complex(ev),
                   "real < -1: growing period-2" if th.map_run.is_real and ev.real < -1 else f"|.| = {abs(ev):.3f}")
@@ -291,7 +294,11 @@ class Diagnosis:
         t.add_row("4. per-step jump (mean / p99)", f"{self.jump.mean:.4g} / {self.jump.p99:.4g}", "")
         t.add_row("provenance: |s_min_G rebuilt - logged|", f"{self.provenance['max_abs_diff_s_min_G']:.1e}",
                   f"over {self.provenance['n_checked']} steps")
-        t.add_row("critical period dt* = 2 / mu_max", f"{th.critical_dt:.5f} s", f"at t = {th.t:.2f} s (mu_max {th.mu_max:.1f} 1/s)")
+        if math.isinf(th.stability_limit):
+            t.add_row("critical period dt*", "none", f"{self.damping} damping has no limit on its own model")
+        else:
+            t.add_row(f"critical period dt* = {th.stability_limit:g} / mu_max", f"{th.critical_dt:.5f} s",
+                      f"at t = {th.t:.2f} s (mu_max {th.mu_max:.1f} 1/s)")
         t.add_row("verdict", self.verdict, "")
         return t
 
@@ -303,12 +310,23 @@ class Diagnosis:
         return buf.getvalue()
 
 
+def _law_reading(th: StepTheory, damping: str) -> str:
+    """What ``dt * mu_max`` means under the run's own law (its limit, its ringing onset)."""
+    if th.past_limit:
+        return f"> {th.stability_limit:g}: {damping} damping unstable (multiplier {th.multiplier:+.2f})"
+    if math.isinf(th.stability_limit):
+        return f"{damping} damping: no limit on its model (multiplier {th.multiplier:+.3f})"
+    if th.dt_mu_max > th.ringing_limit:
+        return f"in ({th.ringing_limit:g}, {th.stability_limit:g}): {damping} damping rings"
+    return f"< {min(th.ringing_limit, th.stability_limit):g}: {damping} damping monotone"
+
+
 def remedies_for(th: StepTheory, dt: float, gain: str, gain_now: float | None) -> Remedies:
     """The numbers of :class:`Remedies` for the fastest mode of ``th`` at control period ``dt``."""
     from breve.diagnostics.causal import causal_step
 
     mu = th.mu_max
-    factor = 2.0 / (dt * mu) if mu > 0 else math.inf
+    factor = th.stability_limit / (dt * mu) if mu > 0 else math.inf
     return Remedies(
         critical_dt=th.critical_dt, control_dt=causal_step(th.critical_dt), gain=gain, gain_now=gain_now,
         gain_stable=None if gain_now is None else gain_now * factor,
@@ -331,8 +349,14 @@ def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory
         mode_name: the fastest damping mode's physical name; remedies: their numbers.
     """
     ev = th.map_run.value
-    unstable_law = explicit and th.dt_mu_max > 2.0 and th.map_run.is_real and ev.real < -1.0
-    ringing_law = explicit and 1.0 + 1e-9 < th.dt_mu_max <= 2.0  # 1.0000000000000002 does not ring
+    # The law's own facts (Integrator.stability_limit, ringing_limit, amplification): 2, 1 and
+    # 1 - dt mu for explicit damping, 2 N, N (odd N) and (1 - dt mu / N)^N for N substeps.
+    growing = th.past_limit and abs(ev) > 1.0
+    unstable_law = growing and th.map_run.is_real and ev.real < -1.0       # a growing period-2
+    monotone_growth = growing and not unstable_law                         # past the limit, not alternating
+    ringing_law = th.ringing_limit + 1e-9 < th.dt_mu_max <= th.stability_limit  # 1.0000000000000002 does not ring
+    limit = f"{th.stability_limit:g}"
+    rho = f"{th.multiplier:+.2f}"
     ripples = [d for d in directions if d.ripples]
     mode = f"the {mode_name} mode" if mode_name else "the fastest damping mode"
     rates = f"dt * mu_max = {th.dt_mu_max:.2f}"
@@ -342,9 +366,10 @@ def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory
         where = record.get("message", "no divergence record")
         if record.get("field") and not where.startswith(f"{record['field']}["):
             where = f"{record['field']}: {where}"  # a message that does not name its field
-        if unstable_law:
-            why = (f"The theory explains it: {mode} has {rates} > 2 under controller.damping: {law}, a "
-                   f"multiplier 1 - dt mu = {1 - th.dt_mu_max:+.2f} per period, a growing period-2 that "
+        if unstable_law or monotone_growth:
+            kind = "a growing period-2" if unstable_law else "a monotone growth (not period-2)"
+            why = (f"The theory explains it: {mode} has {rates} > {limit}, the limit of controller.damping: "
+                   f"{law}, a multiplier {rho} per period (map eigenvalue {_fmt_complex(ev)}), {kind} that "
                    f"no actuator limit held.{fix}")
         else:
             why = (f"The sampled damping does not explain it ({rates}"
@@ -362,9 +387,10 @@ def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory
                                 "alone cannot tell the law from the simulation: --causal reruns it on the "
                                 "multibody plant, where a sampled law that ripples here ripples too.")
             return "sampled-data instability", (
-                f"{seen}, and {mode} has {rates} > 2 under controller.damping: {law}: the discrete map's "
-                f"dominant eigenvalue {ev.real:+.2f} is real and below -1. Under a zero-order hold the "
-                f"sampled damping gives v+ = (1 - dt mu) v per mode on the true robot, so this law at "
+                f"{seen}, and {mode} has {rates} > {limit}, the limit of controller.damping: {law} "
+                f"(multiplier {rho} per period): the discrete map's dominant eigenvalue {ev.real:+.2f} is "
+                f"real and below -1. Under a zero-order hold the sampled damping gives v+ = rho v per mode "
+                f"on the true robot, so this law at "
                 f"this control rate ripples on hardware; only its continuous-time form is stable.{reduced_note}{fix}")
         if plant == "reduced":
             experiment = ("on the reduced plant the plant's step is the control step: rerun on the multibody "
@@ -381,11 +407,11 @@ def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory
         return "decaying ring", (
             f"jump direction {d.index} alternates (lag-1 {d.lag1:+.3f}) but at {d.amplitude:.2g} of the "
             f"signal's RMS and in {d.persistence:.0%} of the window, a ring, not a ripple: {mode} has "
-            f"{rates} in (1, 2) under controller.damping: {law}, a multiplier 1 - dt mu = {1 - th.dt_mu_max:+.2f} "
+            f"{rates} in ({th.ringing_limit:g}, {limit}) under controller.damping: {law}, a multiplier {rho} "
             "in (-1, 0) that decays every period.")
-    if unstable_law:
+    if unstable_law or monotone_growth:
         return "no ripple", (
-            f"the window shows no ripple (signal lag-1 {signal_lag1:+.2f}), though {mode} has {rates} > 2 "
+            f"the window shows no ripple (signal lag-1 {signal_lag1:+.2f}), though {mode} has {rates} > {limit} "
             f"under controller.damping: {law} (map eigenvalue {ev.real:+.2f}): the mode is not excited in this "
             "signal or window; try --signal v_breve or a later --window.")
     if signal_lag1 < SMOOTH_LAG1:
@@ -505,7 +531,7 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
             "over_configurations": over_cfg.as_dict(), "lever": lever}
     explicit = not law.implicit_damping
     remedies = (remedies_for(th, spec.controller.dt, fastest.gain_key, _gain_value(spec, fastest.gain_key))
-                if explicit and th.dt_mu_max > 2.0 else None)
+                if th.past_limit else None)  # the law's own limit (none for the implicit laws)
 
     logged = reader.signal("s_min_G")
     check = np.unique(np.linspace(0, len(t) - 1, min(provenance_steps, len(t))).astype(int))

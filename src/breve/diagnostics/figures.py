@@ -16,7 +16,7 @@ Figures (key: file name):
 - ``conditioning``: ``conditioning.png``: ``s_min_G`` (with the conditioning ramp's thresholds),
   ``s_min_J`` (with the reconstruction's Tikhonov onset) and the ramp ``gamma``, each on its own
   panel scaled to its own range;
-- ``stability``: ``stability_number.png``: ``dt * mu_max`` with the explicit limit 2 and the
+- ``stability``: ``stability_number.png``: ``dt * mu_max`` with the run's damping law's limit and the
   region above it shaded;
 - ``bus_rate``: ``bus_rate_window.png``: ``omega_b`` over the diagnosis window and a ~60-step zoom
   with the diagnosed signal projected on its dominant direction (the period-2 alternation);
@@ -26,6 +26,7 @@ Figures (key: file name):
 from __future__ import annotations
 
 import io
+import math
 import os
 import secrets
 from collections.abc import Callable
@@ -372,24 +373,44 @@ def conditioning_figure(reader, out_dir: Path) -> Path:
     return _save(conditioning_plot(reader), out_dir, "conditioning")
 
 
-def stability_plot(reader, implicit_damping: bool | None = None) -> Figure:
+def run_damping_law(reader):
+    """The damping law a run flew (``controller.damping`` of its own spec), or None if its spec
+    cannot be read as a mission spec (a log written by hand)."""
+    from breve.control.digital import damping_law
+    from breve.errors import BreveError
+    from breve.spec import load_spec
+
+    try:
+        return damping_law(load_spec(reader.spec).controller)
+    except (BreveError, TypeError, ValueError):
+        return None
+
+
+def stability_plot(reader, law=None) -> Figure:
     """The damping stability figure of a run, as a :class:`~matplotlib.figure.Figure` (not saved).
 
-    ``dt * mu_max`` [-] vs time [s], the explicit-damping limit 2 and the region above it
-    shaded. When the logged values span more than two decades (e.g. near a singularity) the y
-    axis is logarithmic with plain decimal ticks (:func:`plain_log_ticks`).
+    ``dt * mu_max`` [-] vs time [s] against the run's damping law's own stability limit
+    (``law``, default the run's: :func:`run_damping_law`), the region above it shaded: 2 for
+    explicit damping, 2 N for N explicit substeps; the implicit laws have none on their model
+    (nothing shaded, the title says so). When the logged values span more than two decades (e.g.
+    near a singularity) the y axis is logarithmic with plain decimal ticks (:func:`plain_log_ticks`).
     """
     s = _need(reader, "t", "dt_mu_max")
     t, x = s["t"], s["dt_mu_max"]
+    law = run_damping_law(reader) if law is None else law
+    limit = law.stability_limit if law is not None else math.inf
+    damping = (reader.spec.get("controller") or {}).get("damping", "the run's")
     fig = _new_figure()
     ax = fig.add_subplot()
     ax.plot(t, x, lw=1.0, color=_COLORS[0], label="dt * mu_max (logged each step)", zorder=3)
-    top = max(2.5, float(np.nanmax(x)) * 1.15)
+    top = max(2.5 if math.isinf(limit) else 1.25 * limit, float(np.nanmax(x)) * 1.15)
     pos = x[np.isfinite(x) & (x > 0)]
     wide = bool(pos.size) and float(pos.max()) / float(pos.min()) > 100
     bottom = min(1.0, float(pos.min()) / 2) if wide else 0.0
-    ax.axhspan(2.0, top, color="crimson", alpha=0.12, lw=0, label="dt * mu_max > 2: explicit damping unstable")
-    ax.axhline(2.0, color="crimson", lw=1.2, label="explicit limit dt * mu_max = 2")
+    if math.isfinite(limit):
+        ax.axhspan(limit, top, color="crimson", alpha=0.12, lw=0,
+                   label=f"dt * mu_max > {limit:g}: {damping} damping unstable")
+        ax.axhline(limit, color="crimson", lw=1.2, label=f"{damping} limit dt * mu_max = {limit:g}")
     if wide:
         ax.set_yscale("log")
     ax.set_ylim(bottom, top)
@@ -397,20 +418,21 @@ def stability_plot(reader, implicit_damping: bool | None = None) -> Figure:
         plain_log_ticks(ax.yaxis)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("dt * mu_max [-]")
-    note = ""
-    if implicit_damping is True:
-        note = "\n(damping implicit: the limit does not apply)"
-    elif implicit_damping is False and np.nanmax(x) > 2:
-        note = f"\n({np.mean(x > 2):.0%} of steps past the limit)"
+    if law is None:
+        note = "\n(damping law unknown: no limit drawn)"
+    elif math.isinf(limit):
+        note = f"\n({damping} damping: no stability limit on its model)"
+    else:
+        note = f"\n({np.mean(x > limit):.0%} of steps past the limit)" if np.nanmax(x) > limit else ""
     ax.set_title(f"damping stability number: {_run_label(reader)}{note}")
     ax.grid(True, alpha=0.3)
     _legend(ax, below=True)
     return fig
 
 
-def stability_figure(reader, out_dir: Path, implicit_damping: bool | None = None) -> Path:
+def stability_figure(reader, out_dir: Path, law=None) -> Path:
     """Write :func:`stability_plot` of the run to ``out_dir / stability_number.png``; returns the path."""
-    return _save(stability_plot(reader, implicit_damping), out_dir, "stability")
+    return _save(stability_plot(reader, law), out_dir, "stability")
 
 
 def actuator_figure(reader, out_dir: Path) -> Path:
@@ -554,4 +576,5 @@ __all__ = [
     "pose_errors_figure",
     "stability_figure",
     "stability_plot",
+    "run_damping_law",
 ]

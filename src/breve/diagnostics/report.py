@@ -69,8 +69,9 @@ CAPTIONS: dict[str, tuple[str, str]] = {
                      "of the arm Jacobian (s_min_J, with the reconstruction's Tikhonov onset), each scaled to its "
                      "own range, and the conditioning ramp gamma."),
     "stability": ("Damping stability number",
-                  "dt * mu_max logged each step; explicit damping is unstable above 2 (shaded). Under "
-                  "implicit damping (controller.damping: implicit) the limit does not apply."),
+                  "dt * mu_max logged each step, against the run's damping law's own stability limit "
+                  "(shaded above it: 2 for explicit damping, 2 N for N explicit substeps). The implicit laws "
+                  "have no limit on their own model (nothing shaded)."),
     "actuators": ("Actuator margin",
                   "Held reaction-wheel torque and thruster force per bus axis over the whole log, against "
                   "their limits: how close the mission comes to saturating its actuators (poles included)."),
@@ -163,16 +164,6 @@ def _scorecard(reader: RunReader) -> tuple[dict | None, str]:
     return card, f"computed from the {reader.n_steps} published steps (the run wrote no summary.json)"
 
 
-def _implicit_damping(reader: RunReader) -> bool | None:
-    try:
-        from breve.control.digital import damping_law
-        from breve.spec import load_spec
-
-        return bool(damping_law(load_spec(reader.spec).controller).implicit_damping)
-    except (BreveError, KeyError, TypeError, ValueError, AttributeError):
-        return None
-
-
 def _diagnosis_rows(d: Diagnosis) -> tuple[str, list[tuple[str, str, str]]]:
     """The rows of :meth:`Diagnosis.table` (so the report and ``breve diagnose`` always agree)."""
     table = d.table()
@@ -237,7 +228,7 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
                     raise FigureUnavailable("the run could not be diagnosed")
                 path = func(reader, fig_dir, diagnosis)
             elif key == "stability":
-                path = func(reader, fig_dir, _implicit_damping(reader))
+                path = func(reader, fig_dir)  # against the run's own damping law
             else:
                 path = func(reader, fig_dir)
             figures.append((key, path, ""))

@@ -1,4 +1,7 @@
-"""Where does a step cross explicit damping's limit? ``dt * mu_max`` over a mission and over the arm.
+"""Where does a step cross its damping law's limit? ``dt * mu_max`` over a mission and over the arm.
+
+The limit is the law's own (``Integrator.stability_limit``: 2 for explicit damping, 2 N for N
+explicit substeps, none for the implicit laws on their model).
 
 ``mu_max = max eig(M_breve^-1 D_breve)`` depends on the configuration (through M_breve) and on
 the gains after the conditioning ramp (through D_breve). Two views:
@@ -19,6 +22,7 @@ import numpy as np
 from scipy.linalg import eigh
 
 from breve.control import CoordinatedController, conditioning_ramp
+from breve.control.digital import damping_law
 from breve.dynamics import circumcentroidal
 from breve.model import load_robot
 
@@ -34,21 +38,24 @@ class StabilitySamples:
         s_min_G: (n,) smallest singular value of Gamma.
         mu_max: (n,) fastest damping rate [1/s].
         dt: the step judged [s].
+        damping: the spec's ``controller.damping``.
+        limit: that law's stability limit on ``dt * mu`` (``Integrator.stability_limit``; inf for
+            the implicit laws).
         t: (n,) time [s] for a run, None for sampled configurations.
-        damping: the run's ``controller.damping`` (None for sampled configurations).
     """
 
     source: str
     s_min_G: np.ndarray
     mu_max: np.ndarray
     dt: float
+    damping: str
+    limit: float
     t: np.ndarray | None = None
-    damping: str | None = None
 
     @property
     def explicit(self) -> bool:
-        """True when the run's damping law is explicit (for which dt mu = 2 is its stability limit)."""
-        return self.damping is None or self.damping.startswith("explicit")
+        """True when the law has a stability limit (it samples its damping explicitly)."""
+        return bool(np.isfinite(self.limit))
 
     @property
     def dt_mu_max(self) -> np.ndarray:
@@ -56,10 +63,12 @@ class StabilitySamples:
 
     @property
     def critical_dt(self) -> np.ndarray:
-        return 2.0 / self.mu_max
+        """The law's critical period per state [s] (``limit / mu_max``; inf without a limit)."""
+        with np.errstate(divide="ignore"):
+            return self.limit / self.mu_max
 
     def table(self) -> list[dict]:
-        """One row per s_min_G bin: count, median and max dt*mu_max, min dt*, fraction above 2."""
+        """One row per s_min_G bin: count, median and max dt*mu_max, min dt*, fraction above the law's limit."""
         rows = []
         for lo, hi in zip(S_MIN_BINS[:-1], S_MIN_BINS[1:]):
             m = (self.s_min_G >= lo) & (self.s_min_G < hi)
@@ -68,14 +77,15 @@ class StabilitySamples:
             x = self.dt_mu_max[m]
             rows.append({"s_min_G": f"[{lo:g}, {hi:g})", "n": int(m.sum()), "dt_mu_max_median": float(np.median(x)),
                          "dt_mu_max_max": float(x.max()), "critical_dt_min": float(self.critical_dt[m].min()),
-                         "frac_above_2": float((x > 2.0).mean())})
+                         "frac_above_limit": float((x > self.limit).mean())})
         return rows
 
     def summary(self) -> dict:
-        above = self.dt_mu_max > 2.0
-        out = {"source": self.source, "dt": self.dt, "n": int(len(self.mu_max)),
-               "dt_mu_max_max": float(self.dt_mu_max.max()), "critical_dt_min": float(self.critical_dt.min()),
-               "frac_above_2": float(above.mean()), "bins": self.table()}
+        above = self.dt_mu_max > self.limit
+        out = {"source": self.source, "dt": self.dt, "n": int(len(self.mu_max)), "damping": self.damping,
+               "stability_limit": self.limit, "dt_mu_max_max": float(self.dt_mu_max.max()),
+               "critical_dt_min": float(self.critical_dt.min()), "frac_above_limit": float(above.mean()),
+               "bins": self.table()}
         if self.t is not None and above.any():
             out["first_crossing_t"] = float(self.t[np.argmax(above)])
         return out
@@ -100,14 +110,18 @@ def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> Stab
         s_min[i] = dyn.s_min_G
         mu[i] = eigh(D, dyn.M_breve, eigvals_only=True)[-1] if not dyn.singular else np.inf
     keep = np.isfinite(mu)
-    return StabilitySamples("configurations", s_min[keep], mu[keep], spec.controller.dt)
+    return StabilitySamples("configurations", s_min[keep], mu[keep], spec.controller.dt,
+                            spec.controller.damping, damping_law(spec.controller).stability_limit)
 
 
 def from_run(reader, dt: float) -> StabilitySamples:
-    """The logged ``dt_mu_max`` of a run, as rates."""
-    damping = (reader.spec.get("controller") or {}).get("damping")
+    """The logged ``dt_mu_max`` of a run, as rates, judged against the run's own damping law."""
+    from breve.spec import load_spec
+
+    controller = load_spec(reader.spec).controller
     return StabilitySamples("run", np.asarray(reader.signal("s_min_G")), np.asarray(reader.signal("dt_mu_max")) / dt,
-                            dt, t=np.asarray(reader.signal("t")), damping=damping)
+                            dt, controller.damping, damping_law(controller).stability_limit,
+                            t=np.asarray(reader.signal("t")))
 
 
 #: Drawing order of the map: the sampled configurations under the limit line, the run on top.
@@ -120,8 +134,10 @@ def stability_map_plot(samples: list[StabilitySamples]):
 
     Left: ``dt * mu_max`` [-] against ``s_min_G`` [-] on log axes with plain decimal ticks,
     the sampled configurations as small grey dots and a run's states on top of them
-    (:data:`RUN_ZORDER` above :data:`CONFIGURATION_ZORDER`, orange crosses), the explicit limit
-    2 as a line. Right, for a run: ``dt * mu_max`` against time [s], the part past 2 shaded.
+    (:data:`RUN_ZORDER` above :data:`CONFIGURATION_ZORDER`, orange crosses), the law's limit as a
+    line (none for an implicit law). Right, for a run: ``dt * mu_max`` against time [s], the part
+    past the limit shaded red; under an implicit law, the part past 2 shaded grey (stable, but
+    the law flies less than a third of the specified damping rate there).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -140,12 +156,16 @@ def stability_map_plot(samples: list[StabilitySamples]):
         else:
             ax.scatter(s.s_min_G, s.dt_mu_max, s=22, color="tab:orange", alpha=0.9, marker="x", lw=1.0,
                        zorder=RUN_ZORDER, label=f"this run ({len(s.mu_max)} steps)")
-    ax.axhline(2.0, color="crimson", lw=1.2, zorder=CONFIGURATION_ZORDER + 1, label="explicit limit dt mu = 2")
+    limit = samples[0].limit
+    shown = limit if np.isfinite(limit) else 2.0   # the level the figure keeps in view
+    if np.isfinite(limit):
+        ax.axhline(limit, color="crimson", lw=1.2, zorder=CONFIGURATION_ZORDER + 1,
+                   label=f"{samples[0].damping} limit dt mu = {limit:g}")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.autoscale_view()
     y0, y1 = ax.get_ylim()
-    ax.set_ylim(min(y0, 1.8), max(y1, 2.2))   # the limit stays in view
+    ax.set_ylim(min(y0, 0.9 * shown), max(y1, 1.1 * shown))   # the limit stays in view
     plain_log_ticks(ax.xaxis)
     plain_log_ticks(ax.yaxis)
     ax.set_xlabel("s_min(Gamma) [-]")
@@ -156,10 +176,10 @@ def stability_map_plot(samples: list[StabilitySamples]):
     if run is not None:
         ax2 = axes[1]
         ax2.plot(run.t, run.dt_mu_max, lw=0.8, color="tab:orange", label="this run")
-        ax2.axhline(2.0, color="crimson", lw=1.2, label="explicit limit dt mu = 2")
         if run.explicit:
-            ax2.fill_between(run.t, 2.0, run.dt_mu_max, where=run.dt_mu_max > 2.0, color="crimson", alpha=0.2,
-                             label="past the explicit limit")
+            ax2.axhline(run.limit, color="crimson", lw=1.2, label=f"{run.damping} limit dt mu = {run.limit:g}")
+            ax2.fill_between(run.t, run.limit, run.dt_mu_max, where=run.dt_mu_max > run.limit, color="crimson",
+                             alpha=0.2, label=f"past the {run.damping} limit")
         else:  # stable there: the number says how much of the specified damping the law gives up
             ax2.fill_between(run.t, 2.0, run.dt_mu_max, where=run.dt_mu_max > 2.0, color="0.6", alpha=0.25,
                              label=f"past 2: stable ({run.damping}), damping lost")

@@ -2,7 +2,10 @@
 
 At a logged step ``k`` we rebuild ``M_breve(q_k)``, the damping ``D_breve`` the controller used
 (its gains after the conditioning ramp on the rebuilt ``s_min_G``), the damping rates
-``mu_i = eig(M_breve^-1 D_breve)``, the critical step ``dt* = 2 / mu_max``, and the linearised
+``mu_i = eig(M_breve^-1 D_breve)``, the run's damping law's own facts at the fastest rate (its
+stability limit, multiplier and critical period, from :class:`~breve.integrators.Integrator`:
+``dt* = 2 / mu_max`` for explicit damping, ``2 N / mu_max`` for N explicit substeps, none for the
+implicit laws), and the linearised
 discrete map of ``[x_tilde; e]`` (``Integrator.error_map``) for the run's integrator and, for
 comparison, for ``imex_euler``. The map's stiffness is ``K_lin = J_x^T K J_x`` with ``J_x`` at zero
 task error (``0.5 I`` on both attitude blocks): the linearisation about the reference.
@@ -17,7 +20,7 @@ from scipy.linalg import eigh
 
 from breve.control import CoordinatedController, conditioning_ramp
 from breve.dynamics import circumcentroidal
-from breve.integrators import get_integrator
+from breve.integrators import Integrator, get_integrator
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class StepTheory:
         map_run: dominant eigenpair of the run integrator's map.
         map_imex: the same for ``imex_euler``.
         M_breve, D_breve: (nb, nb) the rebuilt matrices.
+        law: the analysed damping law (an :class:`~breve.integrators.Integrator`), whose facts
+            ``stability_limit``, ``multiplier``, ``critical_dt`` and ``ringing_limit`` read.
     """
 
     step: int
@@ -73,6 +78,7 @@ class StepTheory:
     map_imex: MapEigen
     M_breve: np.ndarray
     D_breve: np.ndarray
+    law: Integrator
 
     @property
     def mu_max(self) -> float:
@@ -83,9 +89,30 @@ class StepTheory:
         return self.dt * self.mu_max
 
     @property
+    def stability_limit(self) -> float:
+        """The law's supremum of stable ``dt * mu`` (2 explicit, 2 N substeps, inf implicit)."""
+        return self.law.stability_limit
+
+    @property
+    def ringing_limit(self) -> float:
+        """The law's ``dt * mu`` past which the fastest mode alternates sign (1 explicit)."""
+        return self.law.ringing_limit
+
+    @property
+    def multiplier(self) -> float:
+        """The law's damping multiplier of the fastest mode per period (``1 - dt mu_max`` explicit)."""
+        return float(self.law.amplification(self.mu_max, self.dt))
+
+    @property
+    def past_limit(self) -> bool:
+        """The fastest mode is past the law's stability limit."""
+        return self.dt_mu_max > self.stability_limit
+
+    @property
     def critical_dt(self) -> float:
-        """dt* = 2 / mu_max [s]: explicit damping is stable iff dt < dt*."""
-        return 2.0 / self.mu_max if self.mu_max > 0 else float("inf")
+        """The law's critical period for the fastest mode [s] (``2 / mu_max`` explicit; inf for a
+        law without a limit): the law is stable on its model iff ``dt < critical_dt``."""
+        return self.law.critical_period(self.mu_max)
 
 
 def linear_stiffness(K_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
@@ -113,7 +140,7 @@ def theory_from_matrices(M: np.ndarray, D: np.ndarray, K_lin: np.ndarray, dt: fl
         step=step, t=t, s_min_G=s_min_G, gamma=gamma, mu=mu, dt=dt,
         map_run=dominant_eigen(stepper.error_map(M, D, K_lin, dt), nb),
         map_imex=dominant_eigen(imex.error_map(M, D, K_lin, dt), nb),
-        M_breve=M, D_breve=D,
+        M_breve=M, D_breve=D, law=stepper,
     )
 
 

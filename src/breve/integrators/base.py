@@ -201,6 +201,33 @@ class Integrator(ABC):
         this.
         """
 
+    #: Supremum of ``dt * mu`` with ``amplification >= 0``: past it the damping mode changes sign
+    #: every period (rings, and past ``stability_limit`` grows as a period-2). ``math.inf`` for a
+    #: law whose multiplier is never negative.
+    ringing_limit: ClassVar[float] = math.inf
+
+    def critical_period(self, mu: float) -> float:
+        """The control period [s] below which a damping mode of rate ``mu`` [1/s] is stable under
+        this law: ``stability_limit / mu`` (``math.inf`` for mu <= 0 or a law without a limit).
+        The law's own fact: every warning, check, figure, remedy and verdict reads it here."""
+        limit = self.stability_limit
+        return math.inf if not (mu > 0.0) or math.isinf(limit) else limit / mu
+
+    def regime(self, mu: float, dt: float) -> str:
+        """What the damping mode of rate ``mu`` [1/s] does per period of ``dt`` [s] under this law,
+        from its multiplier rho = ``amplification(mu, dt)``: ``"monotone decay"`` (0 <= rho < 1),
+        ``"ringing"`` (-1 < rho < 0: a decaying 2-cycle), ``"marginal"`` (|rho| = 1), ``"period-2
+        growth"`` (rho < -1) or ``"monotone growth"`` (rho > 1, e.g. an even number of
+        explicit substeps past their limit)."""
+        rho = float(self.amplification(mu, dt))
+        if abs(abs(rho) - 1.0) <= 1e-12:
+            return "marginal"
+        if rho < -1.0:
+            return "period-2 growth"
+        if rho > 1.0:
+            return "monotone growth"
+        return "ringing" if rho < 0.0 else "monotone decay"
+
     @abstractmethod
     def _linear_maps(self, M: np.ndarray, D: np.ndarray, S: np.ndarray | None, dt: float
                      ) -> tuple[np.ndarray, np.ndarray]:

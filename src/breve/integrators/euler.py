@@ -58,6 +58,8 @@ class ExplicitEuler(Integrator):
 
     kernel_code: ClassVar[int] = _kernel.EXPLICIT
 
+    ringing_limit: ClassVar[float] = 1.0
+
     def amplification(self, mu: float, dt: float) -> float:
         return 1.0 - dt * mu
 
@@ -183,6 +185,12 @@ class ExplicitEulerSubsteps(Integrator):
     @property
     def stability_limit(self) -> float:
         return 2.0 * self.substeps
+
+    @property
+    def ringing_limit(self) -> float:
+        # (1 - x / N)^N is negative past x = N only for odd N; an even N never alternates at the
+        # period, and past 2 N it grows monotonically (the substeps alternate inside the period).
+        return float(self.substeps) if self.substeps % 2 else math.inf
 
     def _linear_maps(self, M, D, S, dt):
         nb = M.shape[0]

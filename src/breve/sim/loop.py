@@ -48,7 +48,23 @@ from breve.sim.uncertainty import Uncertainty
 
 
 class StabilityWarning(UserWarning):
-    """dt * mu_max passed 2 under an explicit damping law: expect a period-2 ripple."""
+    """dt * mu_max passed the damping law's own stability limit (2 explicit, 2 N for N explicit
+    substeps; the implicit laws have none on their model): expect a ripple or a divergence."""
+
+
+def stability_warning_text(law, damping: str, mu_max: float, dt: float, t: float) -> str:
+    """The monitor's one warning: the fastest damping mode past ``law``'s own stability limit.
+
+    Args:
+        law: the run's damping law (an :class:`~breve.integrators.Integrator`).
+        damping: its ``controller.damping`` name; mu_max [1/s]; dt [s]; t [s] the step's time.
+    """
+    dt_mu = dt * mu_max
+    rho = float(law.amplification(mu_max, dt))
+    growth = "a period-2 ripple" if rho < -1.0 else "a monotone growth (not a period-2), unless the actuator limits hold it"
+    return (f"dt * mu_max = {dt_mu:.2f} > {law.stability_limit:g} at t = {t:.2f} s under controller.damping "
+            f"{damping!r}: the sampled damping is past its stability limit (multiplier {rho:+.3g} per period; "
+            f"stable below controller.dt = {law.critical_period(mu_max):.4g} s); expect {growth}")
 
 
 @dataclass
@@ -226,12 +242,9 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
             ctrl, held = decision.ctrl, decision.held
             red = ctrl.reduced
             dt_mu = dt * decision.mu_max
-            if dt_mu > 2.0 and not integrator.implicit_damping and not warned:
-                warnings.warn(
-                    f"dt * mu_max = {dt_mu:.2f} > 2 at t = {t:.2f} s under controller.damping "
-                    f"{spec.controller.damping!r}: the sampled damping is past its stability limit "
-                    f"(dt* = {2 * dt / dt_mu:.4f} s); expect a period-2 ripple", StabilityWarning, stacklevel=2,
-                )
+            if dt_mu > integrator.stability_limit and not warned:  # the law's own limit (2, 2 N, none)
+                warnings.warn(stability_warning_text(integrator, spec.controller.damping, decision.mu_max, dt, t),
+                              StabilityWarning, stacklevel=2)
                 warned = True
             step = plant.advance(q, v, dyn, decision, dt)
             if reduced_plant:  # the seed's plant applies its own limits (wheels only; arm flagged)

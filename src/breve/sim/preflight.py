@@ -3,9 +3,10 @@
 These are warnings, not errors: the spec is valid and will run, but its outcome is predictable
 from the spec and the initial state alone:
 
-* an explicit damping law with ``dt * mu`` past 2 in a mode at the initial state: that mode's
-  sampled damping multiplies its error by ``1 - dt mu < -1`` every period (a period-2 ripple that
-  only the actuator limits can bound; far past 2, a divergence);
+* a damping law with ``dt * mu`` past its own stability limit in a mode at the initial state
+  (``Integrator.stability_limit``: 2 explicit, 2 N for N explicit substeps, none for the implicit
+  laws): that mode's error is multiplied by the law's ``amplification`` (``1 - dt mu < -1``
+  explicit: a period-2 ripple that only the actuator limits can bound; far past, a divergence);
 * a mission that ends before the scoring window starts: no step is scored, the gated rows read
   n/a and the scorecard fails;
 * an orbit that cannot complete within ``simulation.duration`` at the reference's speed profile:
@@ -34,10 +35,11 @@ import numpy as np
 from breve.errors import SpecError
 
 
-#: Past this ``dt * mu`` an explicit mode grows so fast (|1 - dt mu| > 9 per period) that the
-#: actuator limits cannot hold it: the reference mission's gains with explicit damping (camera
-#: rotation at 33.5) diverge within 1.5 s.
-DIVERGENT_DT_MU = 10.0
+#: Past this modulus of the damping law's multiplier a mode grows so fast that the actuator
+#: limits cannot hold it: the reference mission's gains with explicit damping (camera rotation at
+#: dt mu = 33.5, multiplier -32.5) diverge within 1.5 s; the legacy spec's bus mode (-2.86) is
+#: held by the wheel torque limit. (Explicit: |1 - dt mu| > 9 is dt mu > 10.)
+DIVERGENT_MULTIPLIER = 9.0
 
 
 #: A control period of :data:`SLOW_DT` or more past this fraction of ``simulation.duration`` is
@@ -140,17 +142,20 @@ def preflight_warnings(spec, setup, robot) -> list[str]:
 
     out: list[str] = []
     c = spec.controller
-    if not setup.integrator.implicit_damping:
-        for m in mode_shapes(*initial_damping(setup, robot)):
-            dt_mu = c.dt * m.mu
-            if dt_mu <= 2.0:
-                break
-            fate = ("diverge within seconds" if dt_mu > DIVERGENT_DT_MU else
-                    "ripple at the control rate (a period-2 bounded only by the actuator limits)")
-            out.append(f"controller.damping {c.damping!r}: the {m.name} mode has dt * mu = {dt_mu:.2f} > 2 at the "
-                       f"initial state (multiplier {1 - dt_mu:+.2f} per period): expect it to {fate}; stable below "
-                       f"controller.dt = {2 / m.mu:.4g} s, with {m.gain_key} below {2 / dt_mu:.3g}x its value, or with "
-                       "controller.damping: implicit")
+    law = setup.integrator  # its own stability limit and multiplier (2 and 1 - dt mu when explicit)
+    for m in mode_shapes(*initial_damping(setup, robot)):  # fastest first
+        dt_mu = c.dt * m.mu
+        if dt_mu <= law.stability_limit:
+            break
+        rho = float(law.amplification(m.mu, c.dt))
+        fate = ("diverge within seconds" if abs(rho) > DIVERGENT_MULTIPLIER else
+                "ripple at the control rate (a period-2 bounded only by the actuator limits)" if rho < -1.0 else
+                "grow monotonically (not a period-2), unless the actuator limits hold it")
+        out.append(f"controller.damping {c.damping!r}: the {m.name} mode has dt * mu = {dt_mu:.2f} > "
+                   f"{law.stability_limit:g}, the law's limit, at the initial state (multiplier {rho:+.3g} per "
+                   f"period): expect it to {fate}; stable below controller.dt = {law.critical_period(m.mu):.4g} s, "
+                   f"with {m.gain_key} below {law.stability_limit / dt_mu:.3g}x its value, or with "
+                   "controller.damping: implicit")
     start = spec.metrics.window_start
     if spec.simulation.duration <= start:
         out.append(f"simulation.duration ({spec.simulation.duration:g} s) ends before metrics.window_start "
