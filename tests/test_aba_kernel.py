@@ -258,18 +258,25 @@ def _momentum(m, data, q, v):
 
 def test_free_floating_momentum_conserved():
     """Arm torques are internal: with no base wrench and no gravity the system's momentum holds;
-    RK4 keeps it to its truncation error."""
+    RK4 keeps it to its truncation error (fourth order: halving h divides the drift by ~16).
+    The held 0.05 N m torques spin ur5_box's wrist_3 (3.4e-4 kg m^2 about its axis) to 48 rad/s
+    in the second, which sets the drift."""
     robot = load_robot("ur5_box")
     m = robot.model
-    data, tree = m.createData(), _aba.tree_of(m)
-    rng = np.random.default_rng(17)
-    q, v, _ = mission_state(robot, rng)
-    tau = np.r_[np.zeros(6), rng.normal(scale=0.05, size=m.nv - 6)]
-    h0 = _momentum(m, data, q, v)
-    for _ in range(67):  # ~1 s at h = 0.015 s
-        q, v = _aba.rk4_step(*tree, q, v, tau, 0.015, False, NO_STOP, NO_STOP)
-    drift = np.max(np.abs(_momentum(m, data, q, v) - h0)) / np.max(np.abs(h0))
-    assert drift <= 1e-9  # measured 2.7e-11 (relative to max |h|)
+    drift = {}
+    for h, n in ((0.015, 67), (0.0075, 134)):  # ~1 s
+        data, tree = m.createData(), _aba.tree_of(m)
+        rng = np.random.default_rng(17)
+        q, v, _ = mission_state(robot, rng)
+        tau = np.r_[np.zeros(6), rng.normal(scale=0.05, size=m.nv - 6)]
+        h0 = _momentum(m, data, q, v)
+        for _ in range(n):
+            q, v = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
+        drift[h] = np.max(np.abs(_momentum(m, data, q, v) - h0)) / np.max(np.abs(h0))
+    # relative to max |h|; measured 1.2e-6 at h = 0.015 s (2.7e-11 when the file's 0.6 m wrist
+    # cylinders, 100 times the inertia, kept the wrists slow), 8.7e-8 at h / 2: ratio 13.5
+    assert drift[0.015] <= 1e-5
+    assert drift[0.015] / drift[0.0075] >= 8.0
 
 
 def test_rk4_order_four():

@@ -93,9 +93,50 @@ def _mount_on_bus(model: pin.Model, bus: BusBox) -> None:
     model.addFrame(pin.Frame("bus", 1, joint_frame, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
 
 
+#: Relative tolerance of "the file's moments are this cylinder's" (:class:`CylinderFix`): the
+#: xacro that wrote example-robot-data's UR files uses 0.0833333 for 1/12, 4.0e-7 relative.
+CYLINDER_FIX_RTOL = 1e-6
+
+
+def _cylinder_moments(mass: float, radius: float, length: float) -> np.ndarray:
+    """(3, 3) inertia [kg m^2] of a solid cylinder along z about its centre."""
+    t = mass * (3.0 * radius * radius + length * length) / 12.0
+    return np.diag([t, t, mass * radius * radius / 2.0])
+
+
+@dataclass(frozen=True)
+class CylinderFix:
+    """A link inertia a third-party file gets wrong, corrected when the named robot is loaded.
+
+    The file's inertial of the body of joint ``joint`` is a solid cylinder along its link's z
+    (centred on the joint origin) of radius ``file_radius`` and length ``length``; it is replaced
+    by the cylinder of the same mass, centre and length with radius ``radius``. Only a body whose
+    moments are the file's cylinder to :data:`CYLINDER_FIX_RTOL` is changed: a file corrected
+    upstream is left as it is.
+    """
+
+    joint: str
+    file_radius: float
+    radius: float
+    length: float
+
+    def apply(self, model: pin.Model) -> bool:
+        """Correct ``model`` in place; True if the body had the file's cylinder (and was corrected)."""
+        if not model.existJointName(self.joint):
+            return False
+        j = model.getJointId(self.joint)
+        Y = model.inertias[j]
+        wrong = _cylinder_moments(Y.mass, self.file_radius, self.length)
+        if np.linalg.norm(Y.lever) > 1e-12 or not np.allclose(Y.inertia, wrong, rtol=CYLINDER_FIX_RTOL, atol=0.0):
+            return False
+        model.inertias[j] = pin.Inertia(Y.mass, Y.lever.copy(), _cylinder_moments(Y.mass, self.radius, self.length))
+        return True
+
+
 @dataclass(frozen=True)
 class RobotSpec:
-    """How to build a named robot: its file, frames, optional bus and nominal arm angles."""
+    """How to build a named robot: its file, frames, optional bus and nominal arm angles, and
+    corrections of the file's inertias (:class:`CylinderFix`)."""
 
     path: Path
     bus_frame: str
@@ -104,6 +145,7 @@ class RobotSpec:
     nominal_arm: tuple[float, ...] | None = None
     bus: BusBox | None = None
     description: str = ""
+    inertia_fixes: tuple[CylinderFix, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,7 +233,8 @@ def _example_robot_data_dir() -> Path | None:
     return None
 
 
-def _from_erd(name: str, relpath: str, ee_frame: str, bus: BusBox, nominal: tuple[float, ...], text: str):
+def _from_erd(name: str, relpath: str, ee_frame: str, bus: BusBox, nominal: tuple[float, ...], text: str,
+              fixes: tuple[CylinderFix, ...] = ()):
     """Factory of an example-robot-data arm (``relpath`` under its ``robots`` folder) on a bus."""
 
     def make() -> RobotSpec:
@@ -209,13 +252,15 @@ def _from_erd(name: str, relpath: str, ee_frame: str, bus: BusBox, nominal: tupl
             nominal_arm=nominal,
             bus=bus,
             description=text,
+            inertia_fixes=fixes,
         )
 
     return make
 
 
-def _ur_from_erd(model: str, bus: BusBox, nominal: tuple[float, ...], text: str):
-    return _from_erd(f"{model}_box", f"ur_description/urdf/{model}_robot.urdf", "tool0", bus, nominal, text)
+def _ur_from_erd(model: str, bus: BusBox, nominal: tuple[float, ...], text: str,
+                 fixes: tuple[CylinderFix, ...] = ()):
+    return _from_erd(f"{model}_box", f"ur_description/urdf/{model}_robot.urdf", "tool0", bus, nominal, text, fixes)
 
 
 def _shipped(name: str):
@@ -236,6 +281,15 @@ def _shipped(name: str):
 
 
 _UR_NOMINAL = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
+#: example-robot-data's UR5 (ur_description's pre-2019 ur5.urdf.xacro) gives its three wrist links
+#: the inertia of a 0.6 m-radius, 0.12 m cylinder (ixx 0.1112, izz 0.2194 kg m^2 for 1.219 kg): a
+#: decimal slip for 0.06 m, the radius of every other UR5 link in the same file (its UR3 and UR10
+#: use 0.075 m throughout). Upstream's later files (after ros-industrial/universal_robot #426, "wrist
+#: dimensions of ur5 were completely off") give the 1.219 kg wrist_1/2 ixx 0.0025599, izz 0.0021942
+#: kg m^2: the 0.06 m cylinder's. A 1.2 m-wide wrist is 43 (ixx) to 100 (izz) times the rotational
+#: inertia and, to the keep-out monitor (which sizes a link from its inertia), a 0.6 m capsule
+#: around the camera: the reference mission's keep-out gate failed at 0.1286 m for it.
+_UR5_WRIST_FIX = tuple(CylinderFix(f"wrist_{k}_joint", file_radius=0.6, radius=0.06, length=0.12) for k in (1, 2, 3))
 #: xArm7 nominal arm: camera 0.275 m from the system CoM along bus z, the best-conditioned of 400
 #: IK starts inside the joint limits (s_min_J 0.159); the mission refines it for its own standoff.
 _XARM7_NOMINAL = (1.5635, -1.5002, 2.4648, 0.7226, -2.1181, 1.1495, -2.2415)
@@ -246,7 +300,9 @@ NAMED_ROBOTS = {
     "ur3_7_box": _shipped("ur3_7_box"),
     "ur5_box": _ur_from_erd(
         "ur5", BusBox(20.0, (0.3, 0.3, 0.3), mount="side"), _UR_NOMINAL,
-        "UR5 (example-robot-data) on the +x face of a 20 kg, 0.3 m cube bus",
+        "UR5 (example-robot-data; wrist inertias corrected to 0.06 m-radius cylinders) on the +x "
+        "face of a 20 kg, 0.3 m cube bus",
+        _UR5_WRIST_FIX,
     ),
     "xarm7_box": _from_erd(
         "xarm7_box", "xarm_description/urdf/xarm7.urdf", "link_eef",
@@ -547,6 +603,8 @@ def load_robot(
     if not path.is_file():
         raise ModelError(f"robot file not found: {path}")
     model = _build_pinocchio_model(path)
+    for fix in spec.inertia_fixes:
+        fix.apply(model)
 
     if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
         raise ModelError("the first joint is not a free flyer after loading", str(path))
