@@ -26,6 +26,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import breve
+from breve.console import one_line_warnings
 from breve.diagnostics import causal
 from breve.diagnostics.report import write_report
 from breve.spec import load_spec
@@ -55,7 +56,8 @@ def main() -> None:
     parser.add_argument("--report", action="store_true", help="write an HTML report of the legacy run")
     args = parser.parse_args()
     out = args.out or default_out_dir()
-    res = run(out, report=args.report)
+    with one_line_warnings():   # `warning: ...` lines, as breve run prints them
+        res = run(out, report=args.report)
     print(res.original.render())
     rows = res.rows()
     widths = [max(len(r[i]) for r in rows) for i in range(5)]

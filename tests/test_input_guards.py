@@ -268,3 +268,226 @@ def test_an_mjcf_diaginertia_breaking_the_triangle_inequality_is_refused(tmp_pat
     with pytest.raises(ModelError, match=r"body 'shoulder_link' has principal moments .* triangle inequality") as info:
         load_robot(str(path))
     assert info.value.path == str(path)
+
+
+# -- campaign --workers --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n", ["-3", "0"])
+def test_campaign_workers_below_one_exit_2_naming_the_option(tmp_path, n):
+    """-3 made a cluster of no workers that waited forever; 0 silently meant one per core."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "c"
+    proc = subprocess.run([sys.executable, "-m", "breve.cli", "campaign", str(SPECS / "campaigns" / "omega_ripple.yaml"),
+                           "--workers", n, "--out", str(out), "--no-progress"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert "Invalid value for '--workers'" in proc.stderr and "greater than or equal to 1" in proc.stderr
+    assert not out.exists()
+
+
+def _tiny_campaign(tmp_path) -> Path:
+    """One 1 s case on the reduced plant (so that code which does not refuse finishes quickly)."""
+    path = tmp_path / "tiny.yaml"
+    path.write_text(f"name: tiny\nbase: {SPECS / 'inspection.yaml'}\noverrides:\n  - simulation.duration=1\n"
+                    "  - simulation.termination=duration\n  - plant.model=reduced\n  - inspection.enabled=false\n"
+                    "grid:\n  controller.dt: [0.03]\n", encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("n", [0, 1.5, True])
+def test_run_campaign_refuses_workers_below_one_before_writing(tmp_path, n):
+    from breve.campaign import run_campaign
+    from breve.campaign._files import CampaignError
+
+    with pytest.raises(CampaignError, match=r"workers \(--workers N\) must be a whole number >= 1, got"):
+        run_campaign(_tiny_campaign(tmp_path), tmp_path / "c", workers=n)
+    assert not (tmp_path / "c").exists()
+
+
+def test_run_campaign_with_negative_workers_does_not_hang(tmp_path):
+    """In a subprocess: the unguarded code waits forever for a cluster of no workers."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom breve.campaign import run_campaign\nfrom breve.campaign._files import CampaignError\n"
+            "try:\n    run_campaign(sys.argv[1], sys.argv[2], workers=-3)\nexcept CampaignError as e:\n"
+            "    print(e)\n    sys.exit(2)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(_tiny_campaign(tmp_path)), str(tmp_path / "c")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "got -3" in proc.stdout, proc.stderr
+    assert not (tmp_path / "c").exists()
+
+
+# -- breve's warnings as one line from the campaign driver and the example ----------------------------
+
+
+def _ripple_campaign(tmp_path) -> Path:
+    """One 1 s case of the legacy explicit law (dt * mu_max = 3.86: a StabilityWarning at once)."""
+    path = tmp_path / "ripple.yaml"
+    path.write_text(f"name: ripple\nbase: {SPECS / 'legacy_explicit.yaml'}\noverrides:\n  - simulation.duration=1\n"
+                    "  - simulation.termination=duration\n  - inspection.enabled=false\n"
+                    "grid:\n  controller.dt: [0.03]\n", encoding="utf-8")
+    return path
+
+
+def _assert_one_line_warnings(stderr: str) -> None:
+    lines = stderr.splitlines()
+    assert any(x.startswith("warning: dt * mu_max = 3.86 > 2 at t = 0.00 s") for x in lines), stderr
+    assert "StabilityWarning" not in stderr and ".py:" not in stderr, stderr
+
+
+@pytest.mark.parametrize("scheduler", ["synchronous", "cluster"])
+def test_campaign_prints_breve_warnings_as_one_line(tmp_path, scheduler):
+    import subprocess
+    import sys
+
+    where = ["--scheduler", "synchronous"] if scheduler == "synchronous" else ["--workers", "1"]
+    proc = subprocess.run([sys.executable, "-m", "breve.cli", "campaign", str(_ripple_campaign(tmp_path)),
+                           "--out", str(tmp_path / "c"), "--no-progress", *where],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    _assert_one_line_warnings(proc.stderr)
+
+
+def test_run_case_prints_breve_warnings_as_one_line_outside_the_cli(tmp_path):
+    """The campaign driver as a library (no `breve` entry point installing the format)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom breve.campaign import run_campaign\n"
+            "r = run_campaign(sys.argv[1], sys.argv[2], scheduler='synchronous')\nsys.exit(0 if r.ok else 1)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(_ripple_campaign(tmp_path)), str(tmp_path / "c")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    _assert_one_line_warnings(proc.stderr)
+
+
+def test_one_line_warnings_leaves_other_warnings_and_restores_the_handler(capsys):
+    import warnings
+
+    from breve.console import one_line_warnings
+    from breve.sim.loop import StabilityWarning
+
+    seen = []
+
+    def before(message, category, *args, **kwargs):   # the handler in place before (Python's, pytest's)
+        seen.append((str(message), category))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = before
+        with one_line_warnings(), one_line_warnings():   # nested: one line, not two
+            warnings.warn("from breve", StabilityWarning)
+            warnings.warn("from elsewhere", UserWarning)
+        assert warnings.showwarning is before
+    assert capsys.readouterr().err == "warning: from breve\n"
+    assert seen == [("from elsewhere", UserWarning)]   # handed to the handler it found
+
+
+@pytest.mark.slow
+def test_the_seed_ripple_example_prints_breve_warnings_as_one_line(tmp_path):
+    """The example end to end (about 30 s of CPU: the legacy mission and the causal reruns)."""
+    import subprocess
+    import sys
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "seed_ripple.py"
+    proc = subprocess.run([sys.executable, str(example), "--out", str(tmp_path / "seed")],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert any(x.startswith("warning: dt * mu_max = 3.86 > 2") for x in lines), proc.stderr
+    assert "StabilityWarning" not in proc.stderr and ".py:" not in proc.stderr, proc.stderr
+
+
+# -- diagnose and report windows -----------------------------------------------------------------------
+
+#: dt 0.0051 s does not divide 20 s: the loop runs floor(20 / 0.0051) = 3921 periods, the last
+#: logged step starts at 3920 * 0.0051 = 19.992 s and ends at 19.9971 s, short of the duration.
+ODD_DT = ["controller.dt=0.0051", "simulation.duration=20", "simulation.termination=duration",
+          "plant.model=reduced", "inspection.enabled=false", "metrics.window_start=5"]
+
+
+@pytest.fixture(scope="module")
+def odd_run(tmp_path_factory):
+    import breve
+
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path_factory.mktemp("odd") / "run", overrides=ODD_DT)
+    assert res.status == "complete" and res.outcome.n_steps == 3921
+    return res.run_dir
+
+
+def test_a_window_may_end_at_the_runs_duration(odd_run, capsys):
+    import json
+
+    from breve.diagnostics import window_end
+    from breve.runlog import open_run
+
+    t = open_run(odd_run).signal("t")
+    assert abs(t[-1] - 19.992) < 1e-9 and window_end(t, 0.0051, 20.0) == 20.0
+    code, out, err = _cli(capsys, "diagnose", str(odd_run), "--window", "10:20", "--json")
+    assert code == 0, err
+    w = json.loads(out)["window"]
+    assert abs(w["t1"] - 19.992) < 1e-9 and w["n_steps"] == 3920 - 1961 + 1   # steps at 10.0011 .. 19.992 s
+    code, _, err = _cli(capsys, "diagnose", str(odd_run), "--window", "10:20.01")
+    assert code == 2 and "reaches outside the run" in err and "may end at t = 20 s at the latest" in err
+
+
+def test_a_window_past_the_last_step_of_a_run_ended_early_is_refused(odd_run, capsys):
+    """Only a run that reached its duration may be windowed up to it: with simulation.duration
+    past the run (the guard's or a signal's early end), the run ends at its last step's end."""
+    from breve.diagnostics import window_end
+    from breve.runlog import open_run
+
+    t = open_run(odd_run).signal("t")
+    assert abs(window_end(t, 0.0051, 900.0) - 19.9971) < 1e-9
+
+
+@pytest.mark.parametrize("window", ["5:3", "10:20.01", "100-150"])
+def test_report_refuses_the_windows_diagnose_refuses_with_the_same_message(odd_run, tmp_path, capsys, window):
+    code, _, diagnose_err = _cli(capsys, "diagnose", str(odd_run), "--window", window)
+    assert code == 2 and diagnose_err.startswith("error: --window")
+    out = tmp_path / "report"
+    code, stdout, err = _cli(capsys, "report", str(odd_run), "--window", window, "--out", str(out))
+    assert code == 2 and err == diagnose_err and stdout == ""
+    assert not out.exists()
+
+
+# -- diagnose: the cold-start line, a line per causal rerun --------------------------------------------
+
+
+def test_diagnose_says_when_it_compiles_the_kernels(odd_run, tmp_path):
+    """On an empty kernel cache (NUMBA_CACHE_DIR) the first stderr line is breve run's cold-start
+    line; the process is stopped once it is read (the compile itself takes a minute)."""
+    import os
+    import subprocess
+    import sys
+    import threading
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache")}
+    proc = subprocess.Popen([sys.executable, "-m", "breve.cli", "diagnose", str(odd_run)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    first: list[str] = []
+    reader = threading.Thread(target=lambda: first.append(proc.stderr.readline()), daemon=True)
+    reader.start()
+    reader.join(timeout=120)
+    proc.kill()
+    proc.wait()
+    assert first and first[0].startswith("breve: compiling ") and \
+        "kernels (first use after an install or an edit; about a minute, cached afterwards)" in first[0], first
+
+
+def test_diagnose_causal_prints_a_line_per_rerun_unless_no_progress(odd_run, capsys):
+    import re
+
+    window = ["--window", "10:20"]
+    code, out, err = _cli(capsys, "diagnose", str(odd_run), "--causal", "--no-progress", *window)
+    assert code == 0 and "conclusion:" in out
+    assert "causal rerun" not in err
+    code, out, err = _cli(capsys, "diagnose", str(odd_run), "--causal", *window)   # the rerun is reused
+    assert code == 0 and "(reused)" in out
+    lines = [x for x in err.splitlines() if x.startswith("causal rerun")]
+    # the reduced plant's implicit law: only the multibody rerun is run (the others are skipped)
+    assert lines[0] == "causal rerun 1/1: multibody" and re.fullmatch(r"causal reruns: 1 in \d+\.\d s", lines[1]), err

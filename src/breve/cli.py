@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -319,27 +318,27 @@ def run_cmd(
 
 
 def diagnose_command(run_dir: str, window: str | None = None, signal: str = "v_breve", as_json: bool = False,
-                     causal: bool = False) -> int:
-    """``breve diagnose``: print the seed's evidence table for a run (and the causal test)."""
+                     causal: bool = False, show_progress: bool = True) -> int:
+    """``breve diagnose``: print the seed's evidence table for a run (and the causal test).
+
+    On stderr: the kernels' cold-start line when this diagnosis has to compile them (as ``breve
+    run`` says it), and with ``causal`` one line as each rerun starts (unless ``show_progress`` is
+    False).
+    """
     from rich.console import Console
     from rich.table import Table
 
     from breve import diagnostics
+    from breve.kernels import announce_if_cold
 
     win = diagnostics.parse_window(window)
+    announce_if_cold()   # the diagnosis rebuilds the dynamics with the compiled kernels
     if causal:
+        progress = _rerun_lines() if show_progress else None
+        res = diagnostics.causal(run_dir, win, signal, progress=progress)
         if as_json:
-            res = diagnostics.causal(run_dir, win, signal)
             typer.echo(json.dumps({"diagnosis": res.original.to_json(), "causal": res.to_json()}, indent=2))
             return EXIT_OK
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-        columns = (TextColumn("[bold]causal rerun: {task.description}"), BarColumn(),
-                   TextColumn("{task.fields[count]}"), TimeElapsedColumn())
-        with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-            task = bar.add_task("diagnosing the run", total=None, count="")
-            res = diagnostics.causal(run_dir, win, signal, progress=lambda done, total, name: bar.update(
-                task, completed=done, total=total, description=name, count=f"{int(done)}/{total} reruns"))
         typer.echo(res.original.render())
         o = res.original
         t = Table(title=f"causal test: {o.signal} jumps projected on the original's jump direction "
@@ -359,6 +358,27 @@ def diagnose_command(run_dir: str, window: str | None = None, signal: str = "v_b
     return EXIT_OK
 
 
+def _rerun_lines():
+    """``progress(done, total, name)`` for :func:`breve.diagnostics.causal`: one stderr line as
+    each rerun starts (``causal rerun 2/4: implicit_damping``; its run's own progress is not
+    shown), then one with the reruns' wall time. Lines, not a live bar: they read the same in a
+    terminal, a pipe or a CI log."""
+    import time
+
+    started: set[int] = set()
+    t0 = time.perf_counter()
+
+    def progress(done: float, total: int, name: str) -> None:
+        k = int(done)
+        if name == "done":
+            typer.echo(f"causal reruns: {total} in {time.perf_counter() - t0:.1f} s", err=True)
+        elif done == k and k not in started:
+            started.add(k)
+            typer.echo(f"causal rerun {k + 1}/{total}: {name}", err=True)
+
+    return progress
+
+
 @app.command("diagnose", cls=_Command)
 def diagnose_cmd(
     run_dir: str = typer.Argument(..., help="A run directory written by `breve run`."),
@@ -370,9 +390,10 @@ def diagnose_cmd(
     causal: bool = typer.Option(False, "--causal", help="Also rerun the spec in the experiments that separate the "
                                 "causes (a faster rate, implicit damping, half the plant step, the multibody "
                                 "plant) and compare."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No line per causal rerun on stderr."),
 ) -> None:
     """Diagnose a run's ripple: the sampled law at its rate, the plant's integration, or none? (the seed's evidence)"""
-    code = diagnose_command(run_dir, window, signal, as_json, causal)
+    code = diagnose_command(run_dir, window, signal, as_json, causal, not no_progress)
     if code:
         raise typer.Exit(code)
 
@@ -424,20 +445,23 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
     console = Console()
     for s in sets:
         t = Table(title=f"dt * mu_max at dt = {s.dt:g} s over {s.source} (n = {len(s.mu_max)})")
-        for col in ("s_min_G", "n", "median dt*mu", "max dt*mu", "min dt* [s]", "frac > 2"):
+        past = f"frac > {s.limit:g}" if s.explicit else "frac past limit"
+        for col in ("s_min_G", "n", "median dt*mu", "max dt*mu", "min dt* [s]", past):
             t.add_column(col, justify="right")
         for row in s.table():
             t.add_row(row["s_min_G"], str(row["n"]), f"{row['dt_mu_max_median']:.3f}", f"{row['dt_mu_max_max']:.3f}",
-                      f"{row['critical_dt_min']:.5f}", f"{row['frac_above_2']:.2f}")
+                      f"{row['critical_dt_min']:.5f}", f"{row['frac_above_limit']:.2f}")
         console.print(t)
         summ = s.summary()
-        line = f"{s.source}: max dt*mu_max {summ['dt_mu_max_max']:.3f}, min dt* {summ['critical_dt_min']:.5f} s, " \
-               f"{100 * summ['frac_above_2']:.1f}% of states past the explicit limit"
-        if "first_crossing_t" in summ:
-            line += f", first crossing at t = {summ['first_crossing_t']:.2f} s"
-        if not s.explicit:
-            line += (f" (the run's {s.damping} damping is stable at any dt mu: past 2 it flies less than "
-                     "the specified damping, it does not ripple)")
+        if s.explicit:
+            line = (f"{s.source}: max dt*mu_max {summ['dt_mu_max_max']:.3f}, min dt* {summ['critical_dt_min']:.5f} s, "
+                    f"{100 * summ['frac_above_limit']:.1f}% of states past the {s.damping} limit {s.limit:g}")
+            if "first_crossing_t" in summ:
+                line += f", first crossing at t = {summ['first_crossing_t']:.2f} s"
+        else:
+            line = (f"{s.source}: max dt*mu_max {summ['dt_mu_max_max']:.3f}; {s.damping} damping has no stability "
+                    "limit on its model: past 2 it flies less than a third of the specified damping rate, it does "
+                    "not ripple (the true loop's stability is another matter)")
         typer.echo(line)
     typer.echo(f"figure: {fig}")
     return EXIT_OK
@@ -462,11 +486,19 @@ def stability_cmd(
 
 def report_command(run_dir: str, out: str | None = None, window: str | None = None, signal: str = "v_breve",
                    embed: bool = True) -> int:
-    """``breve report``: write a self-contained HTML (and Markdown) report of a run."""
+    """``breve report``: write a self-contained HTML (and Markdown) report of a run. A ``window``
+    that ``breve diagnose`` would refuse (reversed, outside the run, too short) is refused here
+    with the same message (:func:`breve.diagnostics.check_window`), exit 2, nothing written."""
     from breve import diagnostics
     from breve.diagnostics.report import write_report
 
-    paths = write_report(run_dir, out, diagnostics.parse_window(window), signal, embed=embed)
+    from breve.kernels import announce_if_cold
+
+    win = diagnostics.parse_window(window)
+    if win != (None, None):   # a window given is checked as breve diagnose checks it, before any output
+        diagnostics.check_window(run_dir, win)
+    announce_if_cold()   # the report's diagnosis rebuilds the dynamics with the compiled kernels
+    paths = write_report(run_dir, out, win, signal, embed=embed)
     typer.echo(f"report: {paths.html}")
     typer.echo(f"markdown: {paths.markdown}")
     typer.echo(f"figures: {len(paths.figures)} in {paths.html.parent / 'figures'}")
@@ -559,8 +591,9 @@ def campaign_cmd(
     campaign: str = typer.Argument(..., help="Campaign spec YAML (e.g. specs/campaigns/omega_ripple.yaml)."),
     out: str = typer.Option(None, "--out", metavar="DIR",
                             help="Campaign folder (default: runs/campaigns/<file stem>); reruns resume."),
-    workers: int = typer.Option(None, "--workers", metavar="N",
-                                help="Workers of the embedded LocalCluster (default: one per core)."),
+    workers: int = typer.Option(None, "--workers", metavar="N", min=1,
+                                help="Workers of the embedded LocalCluster, at least 1 (default, when the option "
+                                     "is left out: one per available core)."),
     scheduler: str = typer.Option(None, "--scheduler", metavar="ADDRESS",
                                   help="Dask scheduler address to join (or set DASK_SCHEDULER_ADDRESS); "
                                        "'synchronous' runs in this process (default: an embedded LocalCluster)."),
@@ -664,26 +697,19 @@ def _root(
     _help_without_command(ctx)
 
 
-_python_showwarning = warnings.showwarning
-
-
-def _user_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """breve's own warnings as one ``warning: ...`` line on stderr (no source line: the user
-    needs the message, not where in breve it was raised); others as Python prints them."""
-    if category.__module__.startswith("breve."):
-        typer.echo(f"warning: {message}", err=True)
-    else:
-        _python_showwarning(message, category, filename, lineno, file, line)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad input or usage, 130/143 interrupted by
     SIGINT/SIGTERM)."""
+    from breve.console import one_line_warnings
     from breve.errors import RunInterrupted
 
-    global _python_showwarning
-    _python_showwarning = warnings.showwarning
-    warnings.showwarning = _user_warning
+    # breve's own warnings as one `warning: ...` line on stderr (the message, not where in breve
+    # it was raised); others as Python prints them (breve.console).
+    with one_line_warnings():
+        return _main(argv, RunInterrupted)
+
+
+def _main(argv: list[str] | None, RunInterrupted) -> int:
     try:
         app(args=argv, prog_name="breve")
     except BreveError as exc:
@@ -701,8 +727,6 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(cause, KeyboardInterrupt):
                 typer.echo("interrupted by SIGINT", err=True)
         return code
-    finally:
-        warnings.showwarning = _python_showwarning
     return 0
 
 

@@ -223,6 +223,7 @@ def run_case(payload: Mapping[str, Any]) -> dict:
     retried); any other exception propagates so that the executor may retry it.
     """
     import breve
+    from breve.console import one_line_warnings
     from breve.runlog import open_run
 
     cases_dir = Path(payload["cases_dir"])
@@ -243,7 +244,8 @@ def run_case(payload: Mapping[str, Any]) -> dict:
     t0 = time.perf_counter()
     try:
         _check_same_resolution(payload, record["worker"])
-        result = breve.run(payload["spec"], out=attempt)
+        with one_line_warnings():   # `warning: ...` as breve run prints it, also in a worker process
+            result = breve.run(payload["spec"], out=attempt)
     except BreveError as exc:
         shutil.rmtree(attempt, ignore_errors=True)
         return {**record, "status": "failed", "attempts": _count_attempts(cases_dir, case_id, session) + 1,

@@ -1,7 +1,17 @@
 """Diagnostics: prove or refute a numerical ripple from a run directory (the seed's evidence)."""
 
 from breve.diagnostics.causal import CausalResult, Experiment, causal, causal_step
-from breve.diagnostics.diagnose import SIGNALS, VERDICTS, Diagnosis, DiagnosisError, classify, diagnose, parse_window
+from breve.diagnostics.diagnose import (
+    SIGNALS,
+    VERDICTS,
+    Diagnosis,
+    DiagnosisError,
+    check_window,
+    classify,
+    diagnose,
+    parse_window,
+    window_end,
+)
 from breve.diagnostics.signals import (
     DirectionEvidence,
     JumpDirection,
@@ -24,6 +34,7 @@ __all__ = [
     "CausalResult",
     "causal",
     "causal_step",
+    "check_window",
     "classify",
     "SIGNALS",
     "VERDICTS",
@@ -45,4 +56,5 @@ __all__ = [
     "parse_window",
     "theory_at",
     "theory_from_matrices",
+    "window_end",
 ]

@@ -317,10 +317,13 @@ def _rerun(spec_dict: dict, out: Path, overrides: list[str], progress: Callable[
             raise DiagnosisError(f"{out} exists, is not empty and is not a breve run: cannot rerun into it "
                                  "(remove it or pick another output folder)")
     from breve.sim.loop import StabilityWarning
+    from breve.sim.preflight import PreflightWarning
 
     with warnings.catch_warnings():
-        # The reruns that keep the explicit law past dt* warn by design; their diagnoses say it.
+        # The reruns that keep the explicit law past dt* warn by design (in the loop and, before
+        # it, in the preflight breve.run shares with breve check); their diagnoses say it.
         warnings.simplefilter("ignore", StabilityWarning)
+        warnings.simplefilter("ignore", PreflightWarning)
         result = breve.run(spec_dict, out=out, overrides=overrides, progress=progress)
     result.raise_if_interrupted()   # SIGTERM ends the causal test, as SIGINT does (breve.run raised)
     return out, False

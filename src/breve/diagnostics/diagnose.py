@@ -438,9 +438,42 @@ def _gain_value(spec, key: str) -> float | None:
     return float(node)
 
 
+def window_end(t: np.ndarray, dt: float, duration: float | None = None) -> float:
+    """The latest time [s] a window over logged times ``t`` may end at: the end of the last logged
+    step, ``t[-1] + dt``, or the mission's ``duration`` when the loop ran to it. The loop runs
+    ``floor(duration / dt)`` whole periods, so when ``dt`` does not divide the duration its last
+    step starts less than two periods before it (a 150 s run at dt 0.0051 s: last step at
+    149.991 s), and ``--window 100:150`` names the run's duration."""
+    end = float(t[-1]) + dt
+    if duration is not None and end < duration < float(t[-1]) + 2.0 * dt * (1.0 + 1e-9):
+        end = float(duration)
+    return end
+
+
+def check_window(run_dir: str | Path, window: tuple[float | None, float | None]) -> tuple[np.ndarray, bool]:
+    """The diagnosis window of a run directory as ``breve diagnose`` takes it: (mask over its logged
+    steps, whether it is the default window). The one check of a window (``breve diagnose``,
+    ``breve report`` before it writes anything).
+
+    Raises:
+        DiagnosisError: a window reversed, outside the run (past :func:`window_end`) or with fewer
+            than the steps a diagnosis needs (the message gives the run's time span).
+    """
+    reader = open_run(Path(run_dir))
+    return _run_window(reader, load_spec(reader.spec), window, Path(run_dir))
+
+
+def _run_window(reader, spec, window, run_dir: Path) -> tuple[np.ndarray, bool]:
+    # A diverged run is judged on whatever it logged before the guard stopped it.
+    minimum = 3 if reader.status == "diverged" else MIN_WINDOW_SAMPLES
+    return _window(reader.signal("t"), window, spec.metrics.window_start, run_dir, minimum,
+                   dt=spec.controller.dt, duration=spec.simulation.duration)
+
+
 def _window(t: np.ndarray, window: tuple[float | None, float | None], window_start: float, run_dir: Path,
-            minimum: int = MIN_WINDOW_SAMPLES):
-    """(mask, default?) of the window; DiagnosisError naming the run's span on a bad one."""
+            minimum: int = MIN_WINDOW_SAMPLES, dt: float | None = None, duration: float | None = None):
+    """(mask, default?) of the window; DiagnosisError naming the run's span on a bad one. ``dt``
+    (default: the logged step) and ``duration`` set where a window may end (:func:`window_end`)."""
     span = f"the run spans [{t[0]:.6g}, {t[-1]:.6g}] s ({len(t)} steps)" if len(t) else "the run logged no step"
     if len(t) < minimum:
         raise DiagnosisError(f"{run_dir}: only {len(t)} logged steps, fewer than the {minimum} a "
@@ -456,10 +489,13 @@ def _window(t: np.ndarray, window: tuple[float | None, float | None], window_sta
     t1 = float(t[-1]) if window[1] is None else float(window[1])
     if not t0 < t1:
         raise DiagnosisError(f"--window {t0:g}:{t1:g} is empty or reversed (T0 must be below T1); {span}")
-    # A window may end at the run's duration: the last logged step starts one period before it.
-    eps = float(np.median(np.diff(t))) * (1 + 1e-9)
-    if t0 < t[0] - eps or t1 > t[-1] + eps:
-        raise DiagnosisError(f"--window {t0:g}:{t1:g} reaches outside the run: {span}")
+    # A window may start one period before the first logged step and end at the run's duration.
+    period = float(np.median(np.diff(t))) if dt is None else float(dt)
+    eps = period * 1e-9
+    end = window_end(t, period, duration)
+    if t0 < t[0] - period - eps or t1 > end + eps:
+        raise DiagnosisError(f"--window {t0:g}:{t1:g} reaches outside the run: {span}, and a window may end "
+                             f"at t = {end:.6g} s at the latest (its duration)")
     mask = (t >= t0) & (t <= t1)
     if mask.sum() < minimum:
         raise DiagnosisError(f"--window {t0:g}:{t1:g} holds {int(mask.sum())} steps, fewer than the "
@@ -496,9 +532,8 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
                        camera_frame=spec.robot.camera_frame)
     t = reader.signal("t")
     status = reader.status
-    # A diverged run is judged on whatever it logged before the guard stopped it.
-    minimum = 3 if status == "diverged" else MIN_WINDOW_SAMPLES
-    mask, default = _window(t, window, spec.metrics.window_start, run_dir, minimum)
+    minimum = 3 if status == "diverged" else MIN_WINDOW_SAMPLES   # as _run_window takes it
+    mask, default = _run_window(reader, spec, window, run_dir)
     idx = np.flatnonzero(mask)
     X = reader.signal(signal)[mask]
     data = direction_evidence(X)
