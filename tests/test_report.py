@@ -226,3 +226,118 @@ def test_headless_browser_loads_every_figure(reports, tmp_path):
         assert png_size(shot) == (1200, 1600)
         pixels = imread(shot)[..., :3]
         assert shot.stat().st_size > 20_000 and float(np.std(pixels)) > 0.05   # not a blank page
+
+
+# ---- what a new user reads first: the damping law, the verdict, what each number is -------------
+
+@pytest.fixture(scope="module")
+def short_runs(tmp_path_factory):
+    """Two 20 s reference runs (~1 s each): the spec's implicit damping and ten-per-step explicit
+    substeps written as ``controller.damping_options.substeps=20``. Both end before
+    ``metrics.window_start`` (60 s), so their gated rows are n/a and their scorecards FAIL."""
+    base = tmp_path_factory.mktemp("short_runs")
+    out = {}
+    with pytest.warns(Warning):   # the preflight's "ends before metrics.window_start"
+        out["implicit"] = breve.run(SPECS / "inspection.yaml", out=base / "implicit", overrides=_short(20)).run_dir
+    with pytest.warns(Warning):
+        out["substeps"] = breve.run(SPECS / "inspection.yaml", out=base / "substeps", overrides=_short(
+            20, "controller.damping=explicit_substeps", "controller.damping_options.substeps=20")).run_dir
+    return out
+
+
+def _subtitle(md: str) -> str:
+    return next(line for line in md.splitlines() if line.startswith("**"))
+
+
+def test_header_names_the_damping_law_the_spec_wrote(short_runs, tmp_path):
+    from breve.diagnostics.figures import actuator_plot
+
+    for name, law, step in (("implicit", "implicit", "imex_euler"),
+                            ("substeps", "explicit_substeps (substeps 20)", "explicit_euler_substeps")):
+        paths = write_report(short_runs[name], out_dir=tmp_path / name, embed=False)
+        md, page = paths.markdown.read_text(), paths.html.read_text()
+        head = _subtitle(md)
+        assert f"controller.damping {law}," in head and step not in head, head
+        assert "integrator" not in head, head
+        subtitle = re.search(r'<p class="subtitle">([^<]*)</p>', page)[1]
+        assert html.escape(f"controller.damping {law},") in subtitle and step not in subtitle, subtitle
+        # the step's registered name stays, as a detail of the law's row
+        assert f"| controller.damping | {law}; reduced step {step} |" in md
+        # and the figures' titles name the law too
+        title = actuator_plot(open_run(short_runs[name])).axes[0].get_title()
+        assert f"damping {law.replace(' (substeps 20)', '')}" in title and step not in title, title
+
+
+def _screenshot(binary: str, page: Path, tmp_path: Path) -> np.ndarray:
+    from matplotlib.image import imread
+
+    shot = tmp_path / "shot.png"
+    _chromium_run(binary, tmp_path / "profile", "--hide-scrollbars", "--window-size=1200,900",
+                  f"--screenshot={shot}", page.resolve().as_uri())
+    return (imread(shot)[..., :3] * 255).round().astype(int)
+
+
+def _near(pixels: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
+    """How many pixels are within ``tol`` of ``rgb`` on every channel."""
+    return int(np.count_nonzero(np.all(np.abs(pixels - np.array(rgb)) <= tol, axis=-1)))
+
+
+GREEN, RED = (46, 125, 50), (198, 40, 40)   # the report's .s-complete and .v-fail badge colours
+
+
+def test_a_complete_run_whose_scorecard_fails_never_looks_green(short_runs, tmp_path):
+    run = short_runs["implicit"]
+    reader = open_run(run)
+    assert reader.status == "complete" and reader.summary["scorecard"]["passed"] is False
+    paths = write_report(run, out_dir=tmp_path / "report", embed=False)
+    md, page = paths.markdown.read_text(), paths.html.read_text()
+
+    badge = re.search(r'<span class="badge ([^"]*)">([^<]*)</span>', page)
+    assert badge[2] == "complete · FAIL" and "v-fail" in badge[1].split(), badge[0]
+    banner = re.search(r'<div class="banner[^"]*"[^>]*><strong>([^<]*)</strong>([^<]*)</div>', page)
+    assert banner and banner[1] == "Run COMPLETE · FAIL", page[:3000]
+    # the banner says which gates did not pass and why
+    assert "inspected area fraction at the end N/A (no step in the scoring window)" in html.unescape(banner[2])
+    # the Markdown says the same, in its bold subtitle and a quoted banner
+    assert _subtitle(md).startswith("**complete · FAIL,"), _subtitle(md)
+    assert "> **Run COMPLETE · FAIL**: the run finished and closed its log, but its scorecard fails" in md
+    assert "| status | complete · scorecard FAIL |" in md
+
+    binary = _chromium()
+    if binary is None:
+        if os.environ.get("CI"):
+            pytest.fail("Chromium is missing under CI=true; .ci/run installs it")
+        pytest.skip(CHROMIUM_SKIP)
+    # as drawn: the title line holds a red badge and no green at all (measured 0 green and 7951
+    # red pixels in the top 90 px; the green badge of before: 4981 green, 0 red)
+    top = _screenshot(binary, paths.html, tmp_path)[:90]
+    assert _near(top, GREEN) == 0 and _near(top, RED) > 500, (_near(top, GREEN), _near(top, RED))
+
+
+def test_wheel_torque_figure_is_per_axis_and_the_scorecard_row_is_the_norm(short_runs, tmp_path):
+    from breve.diagnostics.figures import actuator_plot
+
+    run = short_runs["implicit"]
+    reader = open_run(run)
+    fig = actuator_plot(reader)
+    title, ylabel = fig.axes[0].get_title(), fig.axes[0].get_ylabel()
+    match = re.search(r"wheel torque per-axis peak ([0-9.e+-]+) N m", title)
+    assert match, title
+    per_axis = float(match[1])
+    assert ylabel == "|wheel torque| per bus axis [N m]"
+    logged = np.abs(np.asarray(reader.signal("wheel_torque_B")))
+    assert per_axis == pytest.approx(logged.max(), rel=1e-3)   # the title's 3 significant digits
+
+    row = next(r for r in reader.summary["scorecard"]["rows"] if r["name"] == "wheel_torque_max")
+    assert "norm" in row["label"] and "norm over the 3 components at each step (not per axis)" in row["note"], row
+    norm = row["value"]
+    # measured 0.00620 (norm) against 0.00577 (per axis): the norm is at least the per-axis peak
+    # and at most sqrt(3) times it
+    assert per_axis <= norm <= np.sqrt(3) * logged.max() + 1e-12, (norm, per_axis)
+    assert norm == pytest.approx(np.linalg.norm(np.asarray(reader.signal("wheel_torque_B")), axis=1).max(), rel=1e-12)
+
+    # the report carries both labels: the scorecard row's note and the figure's caption
+    md = write_report(run, out_dir=tmp_path / "report", embed=False).markdown.read_text()
+    assert (f"| reaction-wheel torque held, max norm over the whole log | {norm:.4g} | N m |  | REPORT | "
+            "whole log; norm over the 3 components at each step (not per axis) |") in md, md
+    assert "The peaks in the title are per axis; the scorecard's wheel-torque row is the norm of the three axes" in md

@@ -185,9 +185,20 @@ def _legend(ax, handles=None, below: bool = False) -> None:
 
 
 def _run_label(reader) -> str:
+    """``inspection (damping implicit, dt 0.03 s)``: the damping law as the spec names it
+    (``controller.damping`` and its options); the manifest's step name only for a run that
+    recorded no ``controller``."""
     m = reader.manifest
     name = m.get("name") or reader.path.name
-    return f"{name} ({m.get('integrator', '?')}, dt {m.get('dt', '?')} s)"
+    rec = m.get("controller") if isinstance(m.get("controller"), dict) else {}
+    law = rec.get("damping") or _spec_get(reader, "controller", "damping")
+    options = _spec_get(reader, "controller", "damping_options", default={}) or {}
+    if law:
+        opts = ", ".join(f"{k} {v}" for k, v in sorted(options.items())) if isinstance(options, dict) else ""
+        what = f"damping {law}" + (f" ({opts})" if opts else "")
+    else:
+        what = str(m.get("integrator", "?"))
+    return f"{name} ({what}, dt {m.get('dt', '?')} s)"
 
 
 # ---- time-series figures -----------------------------------------------------------------------
@@ -435,9 +446,12 @@ def stability_figure(reader, out_dir: Path, law=None) -> Path:
     return _save(stability_plot(reader, law), out_dir, "stability")
 
 
-def actuator_figure(reader, out_dir: Path) -> Path:
+def actuator_plot(reader) -> Figure:
     """Held reaction-wheel torque and thruster force per bus axis vs time, against their limits
-    (``controller.base.torque_limit``, ``thrust_limit``), with the whole-log margin in the title."""
+    (``controller.base.torque_limit``, ``thrust_limit``, both per axis), with the whole-log
+    per-axis peak and margin in the title. The scorecard's ``wheel_torque_max`` is the peak of the
+    norm over the three axes instead (between 1 and sqrt(3) times the per-axis peak): the title
+    says "per-axis peak" so the two are not mistaken for one another."""
     s = _need(reader, "t", "wheel_torque_B", "thrust_B")
     t = s["t"]
     base = _spec_get(reader, "controller", "base", default={}) or {}
@@ -452,15 +466,21 @@ def actuator_figure(reader, out_dir: Path) -> Path:
         limit = base.get(key)
         peak = float(np.nanmax(x)) if x.size else float("nan")
         if isinstance(limit, (int, float)):
-            ax.axhline(limit, color="crimson", lw=1.2, label=f"limit {limit:g} {unit} (controller.base.{key})")
-            titles.append(f"{what} peak {peak:.3g} {unit} = {peak / limit:.2f} of its limit")
+            ax.axhline(limit, color="crimson", lw=1.2, label=f"limit {limit:g} {unit} per axis (controller.base.{key})")
+            titles.append(f"{what} per-axis peak {peak:.3g} {unit} = {peak / limit:.2f} of its limit")
         else:
-            titles.append(f"{what} peak {peak:.3g} {unit} (no limit)")
+            titles.append(f"{what} per-axis peak {peak:.3g} {unit} (no limit)")
         ax.set_ylabel(f"|{what}| per bus axis [{unit}]")
         ax.grid(True, alpha=0.3)
         _legend(ax)
     axes[-1].set_xlabel("time t [s]")
     axes[0].set_title(f"held actuator commands: {_run_label(reader)}\n" + "; ".join(titles))
+    return fig
+
+
+def actuator_figure(reader, out_dir: Path) -> Path:
+    """Write :func:`actuator_plot` of the run to ``out_dir / actuator_margin.png``; returns the path."""
+    fig = actuator_plot(reader)
     return _save(fig, out_dir, "actuators")
 
 
@@ -565,6 +585,7 @@ __all__ = [
     "FigureUnavailable",
     "ZOOM_STEPS",
     "actuator_figure",
+    "actuator_plot",
     "atomic_write",
     "bus_rate_figure",
     "conditioning_figure",

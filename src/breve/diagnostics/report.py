@@ -9,6 +9,12 @@ writes::
       report.md                the same content in Markdown, figures linked relatively
       figures/<name>.png       one PNG per figure (deterministic names, figures.FILE_NAMES)
 
+Header: the badge and the subtitle give the run's status and its scorecard's verdict
+(``complete · FAIL``; a failing scorecard's badge is red and a banner names the gated rows that did
+not pass, in both pages, so a failing run never looks green), and the damping law as the spec
+names it (``controller.damping implicit``, ``explicit_substeps (substeps 20)``), the registered
+step behind it (``imex_euler``) only as a detail of its row.
+
 HTML figures: with ``embed=True`` (the default) each ``<img>`` carries its PNG as a base64
 ``data:`` URI, so ``report.html`` alone is the whole report (it can be mailed or archived on its
 own); each image is also wrapped in a link to ``figures/<name>.png`` for the full-size file. With
@@ -74,7 +80,9 @@ CAPTIONS: dict[str, tuple[str, str]] = {
                   "have no limit on their own model (nothing shaded)."),
     "actuators": ("Actuator margin",
                   "Held reaction-wheel torque and thruster force per bus axis over the whole log, against "
-                  "their limits: how close the mission comes to saturating its actuators (poles included)."),
+                  "their limits (which are per axis): how close the mission comes to saturating its actuators "
+                  "(poles included). The peaks in the title are per axis; the scorecard's wheel-torque row is "
+                  "the norm of the three axes, so it reads between 1 and sqrt(3) times the per-axis peak."),
     "bus_rate": ("Bus rate over the diagnosis window",
                  "Bus rate omega_b [rad/s] over the diagnosis window, a zoom on its last steps, and the "
                  "diagnosed signal projected on its dominant SVD direction: a period-2 ripple "
@@ -122,6 +130,8 @@ class _Content:
     subtitle: str
     status: str
     status_text: str
+    gate_verdict: str | None   # the scorecard's "PASS" / "FAIL", None without a scorecard
+    verdict_text: str     # why it fails (the gated rows that did not pass), "" otherwise
     facts: list[tuple[str, str]]
     scorecard: dict | None
     scorecard_source: str
@@ -164,6 +174,46 @@ def _scorecard(reader: RunReader) -> tuple[dict | None, str]:
     return card, f"computed from the {reader.n_steps} published steps (the run wrote no summary.json)"
 
 
+def _damping_law(reader: RunReader) -> tuple[str, str]:
+    """(the damping law as the spec names it, the reduced step behind it).
+
+    The first is ``controller.damping`` with its resolved options (``explicit_substeps
+    (substeps 10)``; an option left to its default is shown with the default's value); the second
+    the registered step's name (``imex_euler``), a detail. A run written before the manifest
+    recorded ``controller`` falls back to its spec, then to the manifest's ``integrator``.
+    """
+    m = reader.manifest
+    rec = m.get("controller") if isinstance(m.get("controller"), dict) else {}
+    spec_ctrl = reader.spec.get("controller") if isinstance(reader.spec, dict) else None
+    spec_ctrl = spec_ctrl if isinstance(spec_ctrl, dict) else {}
+    step = str(rec.get("damping_integrator") or m.get("integrator") or "?")
+    law = rec.get("damping") or spec_ctrl.get("damping")
+    if not law:
+        return f"unknown (the run records only its step, {step})", step
+    options = spec_ctrl.get("damping_options") if isinstance(spec_ctrl.get("damping_options"), dict) else {}
+    try:   # the options the law ran with, defaults included (explicit_substeps: substeps 10)
+        from breve.control.digital import damping_law
+        from breve.spec import load_spec
+
+        options = dict(damping_law(load_spec(reader.spec).controller).options)
+    except (BreveError, ValueError, KeyError, TypeError):
+        pass
+    opts = ", ".join(f"{k} {_fmt(v)}" for k, v in sorted(options.items()))
+    return f"{law} ({opts})" if opts else str(law), step
+
+
+def _verdict(card: dict | None) -> tuple[str | None, str]:
+    """("PASS" / "FAIL" or None without a scorecard, the gated rows that did not pass)."""
+    if card is None:
+        return None, ""
+    if card.get("passed"):
+        return "PASS", ""
+    bad = [f"{r.get('label') or r.get('name', '?')} {str(r.get('status', '?')).upper()}"
+           + (f" ({r['note']})" if r.get("status") == "n/a" and r.get("note") else "")
+           for r in card.get("rows", []) if r.get("op") is not None and r.get("status") != "pass"]
+    return "FAIL", ("gated rows not passed: " + "; ".join(bad)) if bad else "the scorecard does not pass"
+
+
 def _diagnosis_rows(d: Diagnosis) -> tuple[str, list[tuple[str, str, str]]]:
     """The rows of :meth:`Diagnosis.table` (so the report and ``breve diagnose`` always agree)."""
     table = d.table()
@@ -193,15 +243,20 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
     t = np.asarray(reader.signal("t")) if "t" in reader.signals() else np.zeros(0)
     summary = reader.summary or {}
     name = str(m.get("name") or run_dir.name)
+    law, step = _damping_law(reader)
+    plant = m.get("plant") if isinstance(m.get("plant"), dict) else {}
     facts = [
         ("run directory", str(run_dir)),
         ("status", status),
-        ("integrator", str(m.get("integrator", "?"))),
+        ("controller.damping", f"{law}; reduced step {step}"),
         ("dt", f"{m['dt']:g} s" if isinstance(m.get("dt"), (int, float)) else "?"),
         ("steps", f"{reader.n_steps}" + (" (published so far)" if status == "incomplete" else "")
          + (f" of {reader.n_steps_listed} read ({len(reader.corrupt_segments)} corrupt segments)" if coverage else "")),
         ("simulated time", f"{t[0]:.2f} to {t[-1]:.2f} s" if t.size else "none"),
         ("robot", str(m.get("robot", "?"))),
+        *([("plant", ", ".join(str(x) for x in (plant.get("model"), plant.get("backend"), plant.get("integrator"))
+                                if x) + (f" at {plant['dt']:g} s" if isinstance(plant.get("dt"), (int, float)) else ""))]
+          if plant else []),
         ("seed", _fmt(m.get("seed"))),
         ("wall time", f"{summary['wall_time_s']:.2f} s" if isinstance(summary.get("wall_time_s"), (int, float))
          else "-"),
@@ -212,6 +267,8 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
     card, card_source = _scorecard(reader)
     if card is None or "computed" in card_source:
         notes.append(f"scorecard {card_source}")
+    verdict, verdict_text = _verdict(card)
+    facts[1] = ("status", f"{status} · scorecard {verdict}" if verdict else status)
 
     diagnosis, diag_title, diag_rows = None, "", []
     try:
@@ -241,14 +298,20 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
     provenance.append(("spec_sha256", str(m.get("spec_sha256", "-"))))
     provenance.append(("run-log format", f"{m.get('format', '?')} v{m.get('format_version', '?')}"))
     facts_d = dict(facts)
-    subtitle = (f"{status}, {facts_d['integrator']}, dt {facts_d['dt']}, {reader.n_steps} steps, "
-                f"t {facts_d['simulated time']}")
+    subtitle = (f"{_badge_text(status, verdict)}, controller.damping {law}, dt {facts_d['dt']}, "
+                f"{reader.n_steps} steps, t {facts_d['simulated time']}")
     return _Content(
-        title=f"breve run report: {name}", subtitle=subtitle, status=status, status_text=status_text, facts=facts,
+        title=f"breve run report: {name}", subtitle=subtitle, status=status, status_text=status_text,
+        gate_verdict=verdict, verdict_text=verdict_text, facts=facts,
         scorecard=card, scorecard_source=card_source, diagnosis=diagnosis, diagnosis_title=diag_title,
         diagnosis_rows=diag_rows, figures=figures, provenance=provenance, notes=notes,
         replay=(os.path.relpath(run_dir / REPLAY_NAME, fig_dir.parent) if (run_dir / REPLAY_NAME).is_file() else None),
     )
+
+
+def _badge_text(status: str, verdict: str | None) -> str:
+    """``complete · FAIL``: the run's status and its scorecard's verdict (the status alone without one)."""
+    return f"{status} · {verdict}" if verdict else status
 
 
 def _score_rows(card: dict) -> list[tuple[str, str, str, str, str, str]]:
@@ -299,7 +362,10 @@ def _md_table(header: tuple[str, ...], rows) -> list[str]:
 def _render_markdown(c: _Content) -> str:
     L = [f"# {_md(c.title)}", "", f"**{_md(c.subtitle)}**", ""]
     if c.status != "complete":
-        L += [f"> **Run {_md(c.status.upper())}**: {_md(c.status_text)}", ""]
+        L += [f"> **Run {_md(_badge_text(c.status.upper(), c.gate_verdict))}**: {_md(c.status_text)}", ""]
+    elif c.gate_verdict == "FAIL":
+        L += [f"> **Run {_md(_badge_text(c.status.upper(), c.gate_verdict))}**: {_md(c.status_text)}, but its "
+              f"scorecard fails: {_md(c.verdict_text)}.", ""]
     L += _md_table(("run", ""), c.facts) + [""]
     if c.replay:
         L += [f"[3D replay]({c.replay}) (`breve view --record`: opens in a browser without a server)", ""]
@@ -347,6 +413,7 @@ td.num { text-align: right; font-family: "DejaVu Sans Mono", monospace; }
 .badge { display: inline-block; padding: 0.1em 0.6em; border-radius: 0.8em; color: #fff; font-weight: bold; }
 .s-complete { background: #2e7d32; } .s-diverged, .s-failed { background: #c62828; }
 .s-incomplete, .s-interrupted { background: #ef6c00; }
+.badge.v-fail { background: #c62828; }
 .banner { border-left: 6px solid #c62828; background: #fdecea; padding: 0.6em 1em; margin: 1em 0; }
 .banner.s-incomplete-b { border-color: #ef6c00; background: #fff3e0; }
 tr.r-pass td.res { color: #2e7d32; font-weight: bold; } tr.r-fail td.res { color: #c62828; font-weight: bold; }
@@ -396,13 +463,18 @@ def _render_html(c: _Content, embed: bool) -> str:
     H = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
          '<meta name="viewport" content="width=device-width, initial-scale=1">',
          f"<title>{_e(c.title)}</title>", f"<style>{_CSS}</style>", "</head>",
-         f'<body data-status="{_e(c.status)}">',
-         f'<h1>{_e(c.title)} <span class="badge s-{_e(c.status)}">{_e(c.status)}</span></h1>',
+         f'<body data-status="{_e(c.status)}" data-scorecard="{_e(c.gate_verdict or "none")}">',
+         f'<h1>{_e(c.title)} <span class="badge s-{_e(c.status)}'
+         f'{" v-fail" if c.gate_verdict == "FAIL" else ""}">{_e(_badge_text(c.status, c.gate_verdict))}</span></h1>',
          f'<p class="subtitle">{_e(c.subtitle)}</p>']
     if c.status != "complete":
         extra = " s-incomplete-b" if c.status in ("incomplete", "interrupted") else ""
         H.append(f'<div class="banner{extra}" data-run-status="{_e(c.status)}"><strong>Run '
-                 f'{_e(c.status.upper())}</strong>: {_e(c.status_text)}</div>')
+                 f'{_e(_badge_text(c.status.upper(), c.gate_verdict))}</strong>: {_e(c.status_text)}</div>')
+    elif c.gate_verdict == "FAIL":
+        H.append(f'<div class="banner" data-run-status="{_e(c.status)}" data-scorecard="FAIL"><strong>Run '
+                 f'{_e(_badge_text(c.status.upper(), c.gate_verdict))}</strong>: {_e(c.status_text)}, but its scorecard '
+                 f'fails: {_e(c.verdict_text)}.</div>')
     H.append(_html_table(None, c.facts, cell_class=lambda i: "key" if i == 0 else "", table_class="facts"))
     if c.replay:
         H.append(f'<p id="replay"><a href="{_e(c.replay)}">3D replay</a> (<code>breve view --record</code>: '

@@ -19,7 +19,9 @@ step in the window); ``value`` is None for n/a rows and for windows holding non-
 (which fail a gated row). ``note`` is what the scorer has to say about the row (why it is n/a,
 its non-finite values, its own window); a row without one gets what its value means for this run
 when the caller knows (``notes=`` of :func:`compute_scorecard`: ``breve.run`` explains
-``dt_mu_max`` under the run's ``controller.damping``); else it is empty.
+``dt_mu_max`` under the run's ``controller.damping``); else it is empty. A row of a vector
+signal (reduced over its per-step norm) says so in its note (``norm over the 3
+components at each step (not per axis)``).
 """
 
 from __future__ import annotations
@@ -137,6 +139,12 @@ class Scorecard:
         return console.export_text()
 
 
+#: The note of a row reduced from a vector signal: its value is of the per-step Euclidean norm
+#: (:func:`~breve.metrics.reductions.per_step_scalar`), which a per-axis plot of the same signal
+#: does not show (the wheel torque's norm reads up to sqrt(3) times its per-axis peak).
+_NORM_NOTE = "norm over the {n} components at each step (not per axis)"
+
+
 def _accessor(signals):
     """(names, get, n_steps or None) for a mapping or a RunReader-like object."""
     if isinstance(signals, Mapping):
@@ -199,7 +207,11 @@ def compute_scorecard(signals, t: np.ndarray | None, gates: Iterable, window_sta
         row_mask, row_start = mask, start
         if gate.window_start is not None and t_arr is not None and start is not None:
             row_mask, row_start = window_mask(t_arr, gate.window_start), gate.window_start
-        rows.append(_score(gate, per_step_scalar(x)[row_mask], row_start))
+        row = _score(gate, per_step_scalar(x)[row_mask], row_start)
+        n_components = int(np.prod(x.shape[1:], dtype=np.int64)) if x.ndim > 1 else 1
+        if n_components > 1 and row.value is not None:   # say the value is a norm, not a per-axis value
+            row = replace(row, note="; ".join(filter(None, (row.note, _NORM_NOTE.format(n=n_components)))))
+        rows.append(row)
     if notes:
         rows = [replace(row, note=notes[row.signal]) if row.signal in notes and not row.note else row
                 for row in rows]
