@@ -435,7 +435,7 @@ def test_a_window_may_end_at_the_runs_duration(odd_run, capsys):
     assert code == 2 and "reaches outside the run" in err and "may end at t = 20 s at the latest" in err
 
 
-def test_a_window_past_the_last_step_of_a_run_ended_early_is_refused(odd_run, capsys):
+def test_a_run_that_ended_before_its_duration_may_be_windowed_to_its_last_steps_end(odd_run):
     """Only a run that reached its duration may be windowed up to it: with simulation.duration
     past the run (the guard's or a signal's early end), the run ends at its last step's end."""
     from breve.diagnostics import window_end
