@@ -9,6 +9,7 @@ import io
 import itertools
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -379,3 +380,45 @@ def test_browser_opens_the_recording_from_disk(replay, page, tmp_path):
     assert float(value) == pytest.approx(19.95, abs=1e-9)
     image = page.screenshot_when(lambda image: float(image.std()) > 0.02)
     assert float(image.std()) > 0.02   # drawn, not blank (measured 0.045)
+
+
+def test_recording_names_the_mission_time_beside_the_playback_bar(replay, page, tmp_path, monkeypatch):
+    """A run longer than its recording plays: viser's bar counts playback seconds, so the page
+    gives the mission time of the frame shown beside it and says which clock is which, and the
+    readout label the recording carries gives the same mission time."""
+    from breve.viewer import app
+    from breve.viewer.scene import ReplayScene
+
+    monkeypatch.setattr(app, "RECORDING_SECONDS", 5.0)   # the 19.95 s run in 5 s: 3.99 mission s per bar s
+    path = write_recording(replay, tmp_path / RECORDING_NAME, max_frames=50)
+    rate = 19.95 / 5.0
+    shown = app.recording_frames(replay, 50)   # indices into replay.frames
+    t_shown = replay.t[replay.frames[shown]]
+    page.call("Page.navigate", url=path.resolve().as_uri())
+    bar_max = page.wait_for("(s => s && s.getAttribute('aria-valuemax'))(document.querySelector('[role=slider]'))")
+    assert float(bar_max) == pytest.approx(5.0, abs=1e-9)   # the bar: playback seconds (the run is 19.95 s)
+    clock = "document.getElementById('breve-mission-clock')"
+    page.wait_for(f"(e => e && e.textContent)({clock})")
+    page.js("document.querySelector('svg.tabler-icon-player-pause-filled').closest('button').click()")
+
+    server = app._server("127.0.0.1", _free_port())
+    try:
+        scene = ReplayScene(server, replay, gui=False, readout_label=True, playback_rate=rate)
+        for typed in ("2.5", "4.9"):   # the bar's time field, as a user types into it
+            page.js("(i => { i.focus(); i.select(); })(document.querySelector('input[type=text]'))")
+            page.call("Input.insertText", text=typed)
+            text = page.wait_for(f"(e => e.textContent.includes('playback bar {typed[:3]} s') && e.textContent)({clock})")
+            match = re.fullmatch(r"mission t = ([0-9.]+) s · playback bar ([0-9.]+) s "
+                                 r"\(1 s of playback = 3\.99 s of mission\)", text)
+            assert match, text
+            assert page.js("document.querySelector('input[type=text]').value") == match[2] == typed[:3]
+            # the frame on show at that playback time: the last whose playback time has come
+            i = int(np.searchsorted((t_shown - t_shown[0]) / rate, float(typed), side="right")) - 1
+            assert float(match[1]) == pytest.approx(t_shown[i], abs=0.005), (text, t_shown[i])   # measured 9.78 s, 19.53 s
+            # the recording's readout label at that frame says the same mission time, and its bar time
+            scene.show(int(shown[i]))
+            label = scene.readout_label.text.splitlines()
+            assert label[0].startswith(f"mission t = {match[1]} s (step ")
+            assert label[1] == f"playback bar {t_shown[i] / rate:.1f} s (1 s of playback = 3.99 s of mission)"
+    finally:
+        server.stop()

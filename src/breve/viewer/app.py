@@ -6,7 +6,11 @@
 * :func:`write_recording`: the same scene played frame by frame into viser's scene serializer and
   saved as one self-contained HTML file (viser's client with the recording inlined): it opens from
   disk in a browser, no server, with viser's own play / pause / scrub bar. The GUI panel is not
-  part of a recording, so the readout is drawn into the scene as a label there.
+  part of a recording, so the readout is drawn into the scene as a label there. Viser's bar
+  counts playback seconds (a long run is played faster than real time), so the label gives
+  ``mission t`` and the frame's ``playback bar`` time, and a caption above the bar follows it
+  with the mission time of the frame on show (``mission t = 383.79 s · playback bar 35.2 s (1 s
+  of playback = 10.9 s of mission)``).
 """
 
 from __future__ import annotations
@@ -92,16 +96,22 @@ def recording_frames(replay: Replay, max_frames: int = RECORDING_FRAMES) -> np.n
     return np.unique(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int))
 
 
-def write_recording(replay: Replay, path: str | Path | None = None, max_frames: int = RECORDING_FRAMES) -> Path:
+def write_recording(replay: Replay, path: str | Path | None = None, max_frames: int = RECORDING_FRAMES,
+                    seconds: float | None = None) -> Path:
     """Write the replay as a standalone HTML recording; returns its path.
 
     Args:
         replay: what to record.
         path: output file (default ``RUN_DIR/replay.html``).
         max_frames: most frames in the recording (:func:`recording_frames`).
+        seconds: the whole run plays in about this long at viser's 1x [s] (real time when the
+            run is shorter); default :data:`RECORDING_SECONDS`.
 
-    The recording's clock: the run's simulated time scaled so that the whole run plays in about
-    :data:`RECORDING_SECONDS` (or in real time when it is shorter).
+    The recording's clock: the run's simulated time since its first frame, divided by ``rate =
+    max(1, duration / seconds)``. Viser's playback bar counts those playback seconds, so a long
+    run's bar reads less than its mission time; both clocks are therefore named on the page: the
+    readout label gives ``mission t`` and the frame's ``playback bar`` time with the rate, and a
+    caption above the bar (:data:`CLOCK_ID`) follows the bar with the mission time it stands for.
 
     Raises:
         OutputWriteError: the file cannot be written (disk full, no permission); no temp file or
@@ -111,10 +121,11 @@ def write_recording(replay: Replay, path: str | Path | None = None, max_frames: 
     # The serializer belongs to a server; this one is bound to loopback and stopped at the end.
     server = _server("127.0.0.1", DEFAULT_PORT + 100)
     try:
-        scene = ReplayScene(server, replay, gui=False, readout_label=True)
-        serializer = server.get_scene_serializer()   # the scene so far (frame 0), then what follows
         times = replay.t[replay.frames]
-        rate = max(1.0, float(times[-1] - times[0]) / RECORDING_SECONDS)   # simulated s per recording s
+        seconds = RECORDING_SECONDS if seconds is None else float(seconds)
+        rate = max(1.0, float(times[-1] - times[0]) / seconds)   # simulated s per recording s
+        scene = ReplayScene(server, replay, gui=False, readout_label=True, playback_rate=rate)
+        serializer = server.get_scene_serializer()   # the scene so far (frame 0), then what follows
         frames = recording_frames(replay, max_frames)
         for prev, frame in zip(frames[:-1], frames[1:], strict=True):
             serializer.insert_sleep(float(times[frame] - times[prev]) / rate)
@@ -123,8 +134,54 @@ def write_recording(replay: Replay, path: str | Path | None = None, max_frames: 
     finally:
         with _quiet():
             server.stop()
+    html = _with_mission_clock(html, [scene.playback_time(int(f)) for f in frames],
+                               [float(times[f]) for f in frames], rate)
     _publish(out, html.encode("utf-8"))
     return out
+
+
+#: The id of the caption a recording shows above viser's playback bar.
+CLOCK_ID = "breve-mission-clock"
+
+_CLOCK_SCRIPT = """
+(function () {
+  var P = %(playback)s, T = %(mission)s, rate = %(rate)s;
+  function text() {
+    var bar = document.querySelector('[role=slider]');
+    var p = bar ? parseFloat(bar.getAttribute('aria-valuenow')) : 0;   // viser's bar, to 0.01 s
+    if (!isFinite(p)) p = 0;
+    var lo = 0, hi = P.length - 1;   // the last frame shown at playback time p (p is rounded: +0.005)
+    while (lo < hi) { var mid = (lo + hi + 1) >> 1; if (P[mid] <= p + 0.005) lo = mid; else hi = mid - 1; }
+    return 'mission t = ' + T[lo].toFixed(2) + ' s \u00b7 playback bar ' + p.toFixed(1) + ' s (1 s of playback = '
+      + rate + ' s of mission)';
+  }
+  function update() {
+    var el = document.getElementById('%(id)s');
+    if (el) el.textContent = text();
+  }
+  // whenever the bar moves (playing, scrubbed, typed into), and every 0.2 s in case it is rebuilt
+  new MutationObserver(update).observe(document.body, {subtree: true, attributes: true,
+                                                       attributeFilter: ['aria-valuenow']});
+  window.setInterval(update, 200);
+  window.addEventListener('load', update);
+})();
+"""
+
+
+def _with_mission_clock(html: str, playback: list[float], mission: list[float], rate: float) -> str:
+    """``html`` with a caption above viser's playback bar naming both clocks: the mission time of
+    the frame shown and the bar's playback seconds (``mission t = 383.79 s · playback bar 35.2 s
+    (1 s of playback = 10.9 s of mission)``), kept in step with the bar by a small script."""
+    import json
+
+    script = _CLOCK_SCRIPT % {"playback": json.dumps([round(p, 9) for p in playback]),
+                              "mission": json.dumps(mission), "rate": json.dumps(float(f"{rate:.3g}")),
+                              "id": CLOCK_ID}
+    caption = (f'<div id="{CLOCK_ID}" style="position:fixed;left:0.6em;bottom:3.4em;z-index:1000;'
+               "font:12px/1.3 monospace;background:rgba(255,255,255,0.85);color:#222;padding:0.15em 0.5em;"
+               'border-radius:4px;pointer-events:none"></div>')
+    end = html.rindex("</body>")
+    return html[:end] + caption + f"<script>{script}</script>" + html[end:]
 
 
 def _publish(out: Path, data: bytes) -> None:

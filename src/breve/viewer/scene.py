@@ -37,6 +37,12 @@ FRUSTUM_MISS_DEPTH = 0.5
 SPEEDS = ("1", "5", "10", "30", "100")
 
 
+def playback_line(playback_s: float, rate: float) -> str:
+    """The readout's line on a recording's playback bar: ``playback bar 35.2 s (1 s of playback
+    = 10.9 s of mission)``."""
+    return f"playback bar {playback_s:.1f} s (1 s of playback = {rate:.3g} s of mission)"
+
+
 def _segments(points: np.ndarray) -> np.ndarray:
     """(N-1, 2, 3) consecutive segments of a (N, 3) polyline."""
     p = np.asarray(points, dtype=float)
@@ -55,6 +61,10 @@ class ReplayScene:
         replay: what to show.
         gui: add the side panel (play, pause, frame slider, speed, readout).
         readout_label: also draw the readout as a scene label (for the recording, which has no GUI).
+        playback_rate: in a recording, mission seconds per second of viser's playback bar (the
+            bar counts playback seconds from the first frame): the readout then also gives the
+            bar's time of each frame, so that the bar's seconds and the readout's mission time
+            are not read as one clock.
 
     Attributes:
         frame: index (into ``replay.frames``) of the frame shown.
@@ -62,9 +72,11 @@ class ReplayScene:
         speed: playback speed, simulated seconds per wall-clock second.
     """
 
-    def __init__(self, server, replay: Replay, gui: bool = True, readout_label: bool = False):
+    def __init__(self, server, replay: Replay, gui: bool = True, readout_label: bool = False,
+                 playback_rate: float | None = None):
         self.server = server
         self.replay = replay
+        self.playback_rate = playback_rate
         self.poser = RobotPoser(replay.robot)
         self.frame = -1
         self.playing = False
@@ -180,7 +192,9 @@ class ReplayScene:
         def at(name):
             return float(s[name][k]) if name in s else None
 
-        lines = [f"t = {r.t[k]:.2f} s (step {k + 1} of {r.n_steps}), run {r.status}"]
+        lines = [f"mission t = {r.t[k]:.2f} s (step {k + 1} of {r.n_steps}), run {r.status}"]
+        if self.playback_rate:
+            lines.append(playback_line(self.playback_time(frame), self.playback_rate))
         if r.error:
             lines.append(f"stopped: {r.error.get('message', r.error)}")
         pe = at("pe_err")
@@ -201,6 +215,12 @@ class ReplayScene:
         if "progress" in s:
             lines.append(f"orbit progress: {_fmt(100 * at('progress'), '.1f', ' %')}")
         return lines
+
+    def playback_time(self, frame: int) -> float:
+        """Where ``frame`` sits on a recording's playback bar [s]: its mission time since the
+        first frame over ``playback_rate``."""
+        r = self.replay
+        return float(r.t[r.frames[frame]] - r.t[r.frames[0]]) / float(self.playback_rate or 1.0)
 
     def show(self, frame: int) -> None:
         """Draw frame ``frame`` (index into ``replay.frames``; clipped to the valid range)."""
