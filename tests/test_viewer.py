@@ -407,14 +407,15 @@ def test_recording_names_the_mission_time_beside_the_playback_bar(replay, page, 
         for typed in ("2.5", "4.9"):   # the bar's time field, as a user types into it
             page.js("(i => { i.focus(); i.select(); })(document.querySelector('input[type=text]'))")
             page.call("Input.insertText", text=typed)
-            text = page.wait_for(f"(e => e.textContent.includes('playback bar {typed[:3]} s') && e.textContent)({clock})")
+            text = page.wait_for(f"(e => e.textContent.includes('playback bar {typed} s') && e.textContent)({clock})")
             match = re.fullmatch(r"mission t = ([0-9.]+) s · playback bar ([0-9.]+) s "
                                  r"\(1 s of playback = 3\.99 s of mission\)", text)
             assert match, text
-            assert page.js("document.querySelector('input[type=text]').value") == match[2] == typed[:3]
+            assert page.js("document.querySelector('input[type=text]').value") == match[2] == typed
             # the frame on show at that playback time: the last whose playback time has come
             i = int(np.searchsorted((t_shown - t_shown[0]) / rate, float(typed), side="right")) - 1
-            assert float(match[1]) == pytest.approx(t_shown[i], abs=0.005), (text, t_shown[i])   # measured 9.78 s, 19.53 s
+            # measured 9.78 s and 19.53 s; 0.005: the caption's two decimals
+            assert float(match[1]) == pytest.approx(t_shown[i], abs=0.005), (text, t_shown[i])
             # the recording's readout label at that frame says the same mission time, and its bar time
             scene.show(int(shown[i]))
             label = scene.readout_label.text.splitlines()

@@ -202,6 +202,12 @@ def _damping_law(reader: RunReader) -> tuple[str, str]:
     return f"{law} ({opts})" if opts else str(law), step
 
 
+def _plant_fact(plant: dict) -> str:
+    """``multibody, pinocchio, rk4 at 0.015 s``: the manifest's plant record (its own integrator)."""
+    parts = ", ".join(str(plant[k]) for k in ("model", "backend", "integrator") if plant.get(k))
+    return parts + (f" at {plant['dt']:g} s" if isinstance(plant.get("dt"), (int, float)) else "")
+
+
 def _verdict(card: dict | None) -> tuple[str | None, str]:
     """("PASS" / "FAIL" or None without a scorecard, the gated rows that did not pass)."""
     if card is None:
@@ -254,9 +260,7 @@ def _gather(reader: RunReader, run_dir: Path, window, signal: str, fig_dir: Path
          + (f" of {reader.n_steps_listed} read ({len(reader.corrupt_segments)} corrupt segments)" if coverage else "")),
         ("simulated time", f"{t[0]:.2f} to {t[-1]:.2f} s" if t.size else "none"),
         ("robot", str(m.get("robot", "?"))),
-        *([("plant", ", ".join(str(x) for x in (plant.get("model"), plant.get("backend"), plant.get("integrator"))
-                                if x) + (f" at {plant['dt']:g} s" if isinstance(plant.get("dt"), (int, float)) else ""))]
-          if plant else []),
+        *([("plant", _plant_fact(plant))] if plant else []),
         ("seed", _fmt(m.get("seed"))),
         ("wall time", f"{summary['wall_time_s']:.2f} s" if isinstance(summary.get("wall_time_s"), (int, float))
          else "-"),
@@ -473,8 +477,8 @@ def _render_html(c: _Content, embed: bool) -> str:
                  f'{_e(_badge_text(c.status.upper(), c.gate_verdict))}</strong>: {_e(c.status_text)}</div>')
     elif c.gate_verdict == "FAIL":
         H.append(f'<div class="banner" data-run-status="{_e(c.status)}" data-scorecard="FAIL"><strong>Run '
-                 f'{_e(_badge_text(c.status.upper(), c.gate_verdict))}</strong>: {_e(c.status_text)}, but its scorecard '
-                 f'fails: {_e(c.verdict_text)}.</div>')
+                 f'{_e(_badge_text(c.status.upper(), c.gate_verdict))}</strong>: {_e(c.status_text)}, '
+                 f'but its scorecard fails: {_e(c.verdict_text)}.</div>')
     H.append(_html_table(None, c.facts, cell_class=lambda i: "key" if i == 0 else "", table_class="facts"))
     if c.replay:
         H.append(f'<p id="replay"><a href="{_e(c.replay)}">3D replay</a> (<code>breve view --record</code>: '
