@@ -33,10 +33,11 @@ RECORDED_PACKAGES = ("pin", "coal", "numpy", "scipy", "numba", "llvmlite", "pyar
                      "pydantic", "pyyaml", "typer", "rich", "matplotlib", "dask", "distributed", "viser",
                      "threadpoolctl", "mujoco", "example-robot-data")
 
-#: Environment variables that change which SIMD kernels NumPy, OpenBLAS and Numba run.
+#: Environment variables that change which SIMD kernels NumPy, OpenBLAS and Numba run. Thread
+#: counts are left out: Dask's nanny sets OMP_NUM_THREADS=1 in the process that starts a cluster,
+#: and OpenBLAS splits no product of the sizes a mission computes (9 x 9 to 12 x 12).
 FINGERPRINT_ENVIRONMENT = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "NPY_DISABLE_CPU_FEATURES",
-                           "NPY_ENABLE_CPU_FEATURES", "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES",
-                           "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+                           "NPY_ENABLE_CPU_FEATURES", "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES")
 
 
 def package_versions() -> dict[str, str | None]:
