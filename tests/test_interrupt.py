@@ -250,6 +250,7 @@ def test_ctrl_c_during_start_up_is_honoured_even_where_a_library_swallows_it(tmp
                            "--no-progress", *[a for o in short(3) for a in ("--set", o)], "--out", str(out)],
                           capture_output=True, text=True, timeout=300, preexec_fn=_default_sigint)
     assert proc.returncode == 130, proc.stderr
-    assert "interrupted by SIGINT" in proc.stderr and "Traceback" not in proc.stderr
+    assert "interrupted by SIGINT during start-up, before the run directory opened: nothing written" in proc.stderr
+    assert "Traceback" not in proc.stderr
     assert not out.exists()
     assert not any(tmp_path.iterdir()), list(tmp_path.iterdir())  # no staging folder left either

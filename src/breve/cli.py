@@ -725,7 +725,7 @@ def _main(argv: list[str] | None, RunInterrupted) -> int:
                 typer.echo(str(cause), err=True)
                 return cause.exit_code
             if isinstance(cause, KeyboardInterrupt):
-                typer.echo("interrupted by SIGINT", err=True)
+                typer.echo(str(cause) or "interrupted by SIGINT", err=True)  # e.g. during start-up
         return code
     return 0
 
