@@ -6,7 +6,7 @@ The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.
 ``breve.inspection._raycast``, ``breve.inspection._keepout``, with LAPACK through
 :mod:`breve._lapack_jit`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
-compiles them (about a minute here); afterwards they load in a fraction of a second, in every
+compiles them (one to two minutes: 96.5 s on a 2-core AMD EPYC, 56.9 s on a faster core); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
 install (``python -m breve.kernels``), and ``breve run`` says so when it has to compile.
 """
@@ -147,7 +147,7 @@ def announce_if_cold(stream=None) -> None:
     cold = cold_kernels()
     if cold:
         print(f"breve: compiling {len(cold)} kernels (first use after an install or an edit; "
-              "about a minute, cached afterwards)", file=stream or sys.stderr, flush=True)
+              "one to two minutes, cached afterwards)", file=stream or sys.stderr, flush=True)
 
 
 if __name__ == "__main__":
