@@ -152,6 +152,7 @@ def run(
         "plant": plant_record(spec, setup.plant),
         "integrator": integrator.name,
         "robot": robot.name,
+        "target": target.record(),
         "spec_sha256": spec_hash(spec),
     }
     gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}

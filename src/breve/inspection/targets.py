@@ -25,7 +25,7 @@ and puts the aim on a surface the camera can actually see from ``p_i``.
 from __future__ import annotations
 
 import hashlib
-
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -100,6 +100,11 @@ class SphereTarget(_TriangleTables):
     def watertight(self) -> bool:
         return True
 
+    def record(self) -> dict:
+        """What a run's manifest says of the target (as :meth:`MeshTarget.record`)."""
+        return {"name": "sphere", "radius_m": self.radius, "triangles": self.n_triangles,
+                "total_area_m2": self.total_area, "bounding_radius_m": self.radius}
+
     def aim_points(self, points_W: np.ndarray, smooth_window: int | None = None) -> np.ndarray:
         """Surface points hit by rays cast from ``points_W`` (N, 3) toward the centre, (N, 3) [m].
 
@@ -164,15 +169,26 @@ def _concatenate_scene(scene: trimesh.Scene) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(verts), np.concatenate(faces)
 
 
-def read_mesh_file(path: str | Path) -> trimesh.Trimesh:
-    """Load and validate a mesh file (STL, OBJ, GLB/glTF, PLY, OFF); scenes are concatenated.
+#: Length units a mesh file may be in (``target.units``), as metres per unit.
+UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 
-    Duplicate vertices are merged (STL stores each triangle's corners separately) so that
-    watertightness can be judged; nothing else is changed.
+
+def read_mesh_file(path: str | Path, with_repairs: bool = False):
+    """Load, validate and repair a mesh file (STL, OBJ, GLB/glTF, PLY, OFF); a scene's
+    geometries are placed by their transforms and concatenated.
+
+    The repairs of :mod:`breve.inspection.repair` are applied (duplicate vertices merged,
+    degenerate and duplicate faces and unused vertices dropped) and counted.
+
+    Returns:
+        the ``trimesh.Trimesh`` in the file's units; with ``with_repairs`` the pair
+        ``(mesh, MeshRepairs)``.
 
     Raises:
         SpecError (key ``target.mesh``) naming the file: missing, unreadable, empty or invalid.
     """
+    from breve.inspection.repair import repair_mesh
+
     path = Path(path)
     source = str(path)
     if not path.is_file():
@@ -195,9 +211,18 @@ def read_mesh_file(path: str | Path) -> trimesh.Trimesh:
     else:
         raise _fail(source, f"holds a {type(loaded).__name__}, not a triangle mesh")
     V, F = validate_mesh_arrays(V, F, source)
+    V, F, repairs = repair_mesh(V, F)
+    V, F = validate_mesh_arrays(V, F, source)  # what is left after the repairs must be a surface
     mesh = trimesh.Trimesh(V, F, process=False)
-    mesh.merge_vertices()
-    return mesh
+    return (mesh, repairs) if with_repairs else mesh
+
+
+def mesh_scale(spec_scale: float | None, size: float | None, units: str, extent: float) -> float:
+    """Metres per file unit for a mesh of longest extent ``extent`` [file units]: ``size / extent``
+    with ``target.size`` [m], else ``UNITS_M[units] * scale`` (``target.scale`` default 1)."""
+    if size is not None:
+        return float(size) / extent
+    return UNITS_M[units] * (1.0 if spec_scale is None else float(spec_scale))
 
 
 class MeshTarget(_TriangleTables):
@@ -210,15 +235,26 @@ class MeshTarget(_TriangleTables):
         smooth_window: default moving-average window of :meth:`aim_points` [samples].
         backend: ray-casting backend, ``"auto"``, ``"embree"`` or ``"numpy"``.
 
+        scale: metres per unit of ``mesh`` (applied before the re-centring).
+        repairs: the :class:`~breve.inspection.repair.MeshRepairs` the file needed, if it came
+            from a file.
+
     Attributes:
-        mesh: the (possibly re-centred) mesh; offset_W: (3,) translation applied [m].
+        mesh: the (scaled, possibly re-centred) mesh [m]; offset_W: (3,) translation applied [m].
+        scale: metres per file unit applied; repairs: as given (None for a generated mesh).
         watertight: whether every edge is shared by exactly two faces (reported, not required).
     """
 
     def __init__(self, mesh: trimesh.Trimesh, name: str = "mesh", recentre: bool = False,
-                 smooth_window: int = DEFAULT_SMOOTH_WINDOW, backend: str = "auto"):
+                 smooth_window: int = DEFAULT_SMOOTH_WINDOW, backend: str = "auto", scale: float = 1.0,
+                 repairs=None):
         V, F = validate_mesh_arrays(mesh.vertices, mesh.faces, name)
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise SpecError(f"the target's scale must be finite and > 0, got {scale!r}", key="target.scale")
         offset = np.zeros(3)
+        if scale != 1.0:
+            V = V * scale
+            mesh = trimesh.Trimesh(V, F, process=False)
         if recentre:
             offset = -0.5 * (V.min(axis=0) + V.max(axis=0))
             mesh = trimesh.Trimesh(V + offset, F, process=False)
@@ -227,6 +263,8 @@ class MeshTarget(_TriangleTables):
         self.mesh = mesh
         self.name = name
         self.offset_W = offset
+        self.scale = float(scale)
+        self.repairs = repairs
         self.smooth_window = int(smooth_window)
         self.watertight = bool(mesh.is_watertight)
         self._backend = backend
@@ -234,9 +272,14 @@ class MeshTarget(_TriangleTables):
         self.n_reproject_misses = 0    # re-projection rays that missed in the last aim_points call
 
     @classmethod
-    def from_file(cls, path: str | Path, recentre: bool = False, **kwargs) -> MeshTarget:
-        """Load a target from an STL/OBJ/GLB file (see :func:`read_mesh_file`)."""
-        return cls(read_mesh_file(path), name=str(path), recentre=recentre, **kwargs)
+    def from_file(cls, path: str | Path, recentre: bool = False, scale: float | None = None,
+                  size: float | None = None, units: str = "m", **kwargs) -> MeshTarget:
+        """Load a target from a mesh file (see :func:`read_mesh_file`), repaired and scaled to
+        metres (:func:`mesh_scale`: ``size`` [m] longest extent, or ``units`` and ``scale``)."""
+        mesh, repairs = read_mesh_file(path, with_repairs=True)
+        extent = float(np.ptp(mesh.vertices, axis=0).max())
+        return cls(mesh, name=str(path), recentre=recentre, scale=mesh_scale(scale, size, units, extent),
+                   repairs=repairs, **kwargs)
 
     @cached_property
     def ray_caster(self):
@@ -254,6 +297,15 @@ class MeshTarget(_TriangleTables):
         """Largest vertex distance from the origin [m]."""
         return float(np.linalg.norm(self.mesh.vertices, axis=1).max())
 
+    def record(self) -> dict:
+        """What a run's manifest says of the target: its name, size and what was done to it."""
+        V = np.asarray(self.mesh.vertices)
+        return {"name": self.name, "triangles": self.n_triangles, "total_area_m2": self.total_area,
+                "bounding_radius_m": self.bounding_radius, "extent_m": np.ptp(V, axis=0).tolist(),
+                "scale_m_per_unit": self.scale, "offset_W_m": self.offset_W.tolist(),
+                "watertight": self.watertight,
+                "repairs": None if self.repairs is None else self.repairs.as_dict()}
+
     def closest_points(self, points_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(closest surface points (N, 3) [m], distances (N,) [m]) for points (N, 3)."""
         q, d, _ = closest_points(self.mesh.vertices, self.mesh.faces, points_W)
@@ -262,7 +314,7 @@ class MeshTarget(_TriangleTables):
     def _cast_or_closest(self, origins: np.ndarray, directions: np.ndarray, fallback: np.ndarray):
         tri, t = self.ray_caster.first_hit(origins, directions)
         unit = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-        miss = tri < 0
+        miss = (tri < 0) | ~np.isfinite(t)  # a hit without a finite distance (a plane-less face) is no aim
         out = origins + np.where(miss, 0.0, t)[:, None] * unit
         if miss.any():
             out[miss] = self.closest_points(fallback[miss])[0]
@@ -321,15 +373,24 @@ def load_target(spec) -> SphereTarget | MeshTarget:
     Args:
         spec: an object with ``mesh`` (str): ``"sphere"`` (analytic, radius ``spec.radius`` [m]),
             ``"satellite"`` (the reference satellite; ``radius`` is ignored) or a mesh file path
-            (relative paths resolve against the working directory); and optionally ``recentre``
-            (bool, file meshes only: move the bounding-box centre to the origin).
+            (relative paths resolve against the working directory); and optionally, for mesh
+            files only, ``recentre`` (bool: move the bounding-box centre to the origin), ``units``
+            (``m``, ``cm``, ``mm``, ``in``: the file's length unit), ``scale`` (a factor on top) or
+            ``size`` (the longest extent [m]; exclusive with ``scale``; ``units`` then only names
+            the file's unit).
 
     Raises:
         SpecError (key ``target.mesh``) for a missing, unreadable, empty or invalid mesh file.
     """
     name = spec.mesh
+    scale, size, units = getattr(spec, "scale", None), getattr(spec, "size", None), getattr(spec, "units", "m")
+    if name in ("sphere", "satellite") and (scale is not None or size is not None or units != "m"):
+        key = "target.scale" if scale is not None else ("target.size" if size is not None else "target.units")
+        what = "target.radius sets its size" if name == "sphere" else "it is built in metres at its own size"
+        raise SpecError(f"applies to mesh files only: the {name!r} target is not scaled ({what})", key=key)
     if name == "sphere":
         return SphereTarget(spec.radius)
     if name == "satellite":
         return SatelliteTarget()
-    return MeshTarget.from_file(name, recentre=bool(getattr(spec, "recentre", False)))
+    return MeshTarget.from_file(name, recentre=bool(getattr(spec, "recentre", False)), scale=scale, size=size,
+                                units=units)

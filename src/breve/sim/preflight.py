@@ -77,7 +77,9 @@ def preflight(spec, setup, robot, target) -> list[str]:
                         f"{MAX_DT_FRACTION:g} of simulation.duration, {MAX_DT_FRACTION * duration:g} s); "
                         f"controller.dt is in seconds: {dt:g} ms is controller.dt={dt / 1000:g}", key="controller.dt")
     start_clearance(spec, setup, robot, target)
-    return preflight_warnings(spec, setup, robot)
+    about_target = target_warnings(spec, target)
+    camera_band_reach(spec, setup, robot, target, hints=about_target)
+    return preflight_warnings(spec, setup, robot) + about_target
 
 
 #: Slack [m] of the start's keep-out test: coal's distance is good to ~2e-6 m at the reference
@@ -133,6 +135,72 @@ def start_clearance(spec, setup, robot, target) -> float:
     raise SpecError(f"the robot starts {where}: raise guidance.orbit.clearance (now {clearance:g} m) to "
                     f"{proposed:g} m or more, where the start clears {goal} (or lower guidance.camera.standoff, "
                     f"now {spec.guidance.camera.standoff:g} m)", key="guidance.orbit.clearance")
+
+
+#: Longest extents [m] outside which a mesh target reads like a unit or scale slip: the robots
+#: breve ships inspect spacecraft of a few metres (the reference satellite: 3.6 m) from a 3 m
+#: camera band; CAD and 3D-print exports are often in millimetres, centimetres, inches or
+#: arbitrary units (NASA's models: about 100 units across).
+PLAUSIBLE_EXTENT_M = (0.3, 30.0)
+#: A file mesh's bounding-box centre this far from the origin, as a fraction of its extent, gets a
+#: hint to use ``target.recentre`` (the helix is centred at the origin).
+OFF_CENTRE_FRACTION = 0.1
+
+
+def target_warnings(spec, target) -> list[str]:
+    """The likely unit or scale slip of a mesh file's target, and an off-centre mesh, one line each."""
+    out: list[str] = []
+    t = spec.target
+    if t.mesh in ("sphere", "satellite") or not hasattr(target, "scale"):
+        return out
+    V = np.asarray(target.mesh.vertices)
+    extent = float(np.ptp(V, axis=0).max())
+    lo, hi = PLAUSIBLE_EXTENT_M
+    if t.size is None and not lo <= extent <= hi:
+        raw = extent / target.scale  # in the file's own units
+        guesses = [f"target.units: {u} ({raw * m:.3g} m)" for u, m in (("mm", 1e-3), ("cm", 1e-2), ("in", 0.0254))
+                   if lo <= raw * m <= hi and u != t.units]
+        how = (f"if the file is not in {t.units}, set " + " or ".join(guesses) + "; " if guesses else "")
+        out.append(f"the target {t.mesh} is {extent:.4g} m across (its file reads {raw:.4g} units, taken as "
+                   f"{t.units}{'' if t.scale is None else f' times target.scale {t.scale:g}'}), where this "
+                   f"mission inspects a spacecraft of {lo:g}-{hi:g} m: {how}or give its size, e.g. target.size: 3.5")
+    centre = 0.5 * (V.min(axis=0) + V.max(axis=0))
+    if not t.recentre and np.linalg.norm(centre) > OFF_CENTRE_FRACTION * extent:
+        out.append(f"the target's bounding-box centre is {np.linalg.norm(centre):.3g} m from the origin "
+                   f"({np.linalg.norm(centre) / extent:.0%} of its {extent:.3g} m extent), where the orbit is "
+                   "centred: set target.recentre: true to centre it")
+    return out
+
+
+def camera_band_reach(spec, setup, robot, target, hints: list[str] = ()) -> float:
+    """The closest the camera can come to the surface it aims at along the planned path [m]:
+    the path's distance to its aim points minus how far the camera sits from the system CoM at
+    the start; a SpecError when even that is past the camera's far limit (the camera could see
+    nothing of the target from anywhere on its path: a 200 m box put the robot 74 m from the
+    surface with a 3 m camera). ``hints`` (:func:`target_warnings`' lines) are added to the message.
+
+    Raises:
+        SpecError (key ``target.mesh``) naming the distances and what to change.
+    """
+    import pinocchio as pin
+
+    g = setup.guidance
+    gap = np.linalg.norm(np.asarray(g.aim_table_W) - np.asarray(g.helix.points_W), axis=1)
+    data = robot.create_data()
+    pin.framesForwardKinematics(robot.model, data, setup.q0)
+    com = pin.centerOfMass(robot.model, data, setup.q0)
+    held = float(np.linalg.norm(data.oMf[robot.camera_frame_id].translation - com))
+    nearest = float(gap.min()) - held
+    far = spec.inspection.camera.far
+    if spec.inspection.enabled and nearest > far:
+        raise SpecError(f"the camera cannot reach the target's surface from its path: the aim points are "
+                        f"{gap.min():.3g} m from the orbit at best (median {np.median(gap):.3g} m) and the camera "
+                        f"sits {held:.3g} m from the CoM, so it is at least {nearest:.3g} m from the surface, past "
+                        f"inspection.camera.far = {far:g} m. The orbit's radius follows the target's bounding "
+                        f"radius ({target.bounding_radius:.3g} m): "
+                        "check the target's size and units (target.size, target.units)"
+                        + "".join(f". Also: {h}" for h in hints), key="target.mesh")
+    return nearest
 
 
 def preflight_warnings(spec, setup, robot) -> list[str]:

@@ -47,6 +47,18 @@ class TargetSpec(StrictModel):
     )
     radius: PositiveFloat = Field(1.0, description="radius of the 'sphere' target [m]")
     recentre: bool = Field(False, description="move a mesh's bounding-box centre to the origin")
+    units: Literal["m", "cm", "mm", "in"] = Field(
+        "m", description="length unit of a mesh file that says nothing of its own (STL, OBJ, PLY)")
+    scale: PositiveFloat | None = Field(None, description="factor on a mesh file's coordinates (after units)")
+    size: PositiveFloat | None = Field(
+        None, description="longest extent of a mesh file's target [m] (then units only name the file's unit); "
+        "exclusive with scale")
+
+    @model_validator(mode="after")
+    def _one_scale(self):
+        if self.size is not None and self.scale is not None:
+            raise ValueError("target.size sets the mesh's size on its own: give it without target.scale")
+        return self
 
 
 class CameraSpec(StrictModel):
