@@ -146,3 +146,42 @@ def test_the_reference_satellite_is_not_touched():
     pinned references do not move)."""
     t = load_target(load_spec(SPECS / "inspection.yaml").target)
     assert t.repairs is None and t.scale == 1.0 and t.n_triangles == 3308
+
+
+def test_breve_target_describes_a_nasa_model_in_its_units_and_at_its_flown_size(capsys):
+    """`breve target` as `breve robot`: the file's triangles and repairs, the size before and
+    after `target.size`, and the orbit the mission would fly around it."""
+    import json
+
+    from breve.cli import main
+
+    assert main(["target", str(TARGETS / "kepler_v009.stl"), "--json"]) == 0
+    raw = json.loads(capsys.readouterr().out)
+    assert raw["triangles_file"] == 9056 and raw["triangles"] == 9056 - 6 - 66
+    assert raw["repairs"]["duplicate_faces"] == 66 and raw["scale_m_per_unit"] == 1.0
+    assert abs(max(raw["extent_m"]) - 100.1) < 0.05 and any("target.size: 3.5" in w for w in raw["warnings"])
+    assert main(["target", str(TARGETS / "kepler_v009.stl"), "--set", "target.size=3.5",
+                 "--set", "target.recentre=true", "--json"]) == 0
+    flown = json.loads(capsys.readouterr().out)
+    assert abs(max(flown["extent_m"]) - 3.5) < 1e-12 and flown["warnings"] == [] and flown["problems"] == []
+    clearance = load_spec({}).guidance.orbit.clearance
+    assert abs(flown["orbit_radius_m"] - flown["bounding_radius_m"] - clearance) < 1e-12
+    # area scales with the square of the scale (the same triangles)
+    ratio = flown["scale_m_per_unit"] ** 2
+    assert abs(flown["total_area_m2"] / (raw["total_area_m2"] * ratio) - 1.0) < 1e-9
+    assert flown["camera_nearest_m"] < flown["camera_far_m"] and 0 < flown["orbit_time_s"] < raw["orbit_time_s"]
+    assert main(["target", str(TARGETS / "kepler_v009.stl"), "--set", "target.size=3.5"]) == 0
+    text = capsys.readouterr().out
+    assert "9056 triangles" in text and "dropped 6 degenerate and 66 duplicate faces" in text and "3.5 m" in text
+
+
+def test_breve_target_names_what_a_run_would_refuse(tmp_path, capsys):
+    import json
+
+    from breve.cli import main
+
+    path = _box(tmp_path, (200.0, 200.0, 200.0))
+    assert main(["target", str(path), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert len(d["problems"]) == 1 and "the camera cannot reach the target's surface" in d["problems"][0]
+    assert d["camera_nearest_m"] > d["camera_far_m"]

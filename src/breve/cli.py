@@ -169,6 +169,27 @@ def robot_cmd(
     typer.echo(robot_report(source, as_json))
 
 
+def target_report(mesh: str, overrides: list[str] | None = None, spec: str | None = None,
+                  as_json: bool = False) -> str:
+    """Text (or JSON) of :func:`breve.inspection.describe.describe_target`."""
+    from breve.inspection.describe import describe_target, target_text
+
+    d = describe_target(mesh, overrides, spec)
+    return json.dumps(d, indent=2) if as_json else target_text(d)
+
+
+@app.command("target", cls=_Command)
+def target_cmd(
+    mesh: str = typer.Argument(..., metavar="FILE", help="Mesh file (STL, OBJ, PLY, GLB/glTF), or satellite / sphere."),
+    overrides: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
+                                        help="Override a spec key, e.g. --set target.size=3.5 (repeatable)."),
+    spec: str = typer.Option(None, "--spec", metavar="SPEC", help="Mission spec to plan with (default: the defaults)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
+) -> None:
+    """Describe a target as a mission would fly it: size, repairs, area, orbit, keep-out, orbit time."""
+    typer.echo(target_report(mesh, overrides, spec, as_json))
+
+
 EXIT_OK, EXIT_GATES, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
 
 
@@ -478,7 +499,7 @@ def stability_cmd(
                                  "<logging.out_dir>/stability/<name> for a spec, i.e. runs/stability/<name>)."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
-    """Where does dt cross explicit damping's limit dt* = 2 / mu_max? (table and figure)"""
+    """Where does dt cross its damping law's limit (explicit: dt* = 2 / mu_max)? (table and figure)"""
     code = stability_command(source, samples, seed, out, as_json)
     if code:
         raise typer.Exit(code)

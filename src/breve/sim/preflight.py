@@ -203,6 +203,13 @@ def camera_band_reach(spec, setup, robot, target, hints: list[str] = ()) -> floa
     return nearest
 
 
+def orbit_time(spec, guidance) -> float:
+    """How long the planned orbit takes at the reference's speed profile [s] (the startup ramp
+    counted at half speed)."""
+    s, v = guidance.helix.s_table, guidance.v_table
+    return float(np.sum(np.diff(s) / v[:-1])) + 0.5 * spec.guidance.startup.ramp_time
+
+
 def preflight_warnings(spec, setup, robot) -> list[str]:
     """Warnings for a prepared mission (``breve.sim.loop.prepare``), each one line."""
     from breve.diagnostics.modes import mode_shapes
@@ -228,9 +235,7 @@ def preflight_warnings(spec, setup, robot) -> list[str]:
     if spec.simulation.duration <= start:
         out.append(f"simulation.duration ({spec.simulation.duration:g} s) ends before metrics.window_start "
                    f"({start:g} s): no step is scored, gated rows read n/a and the scorecard fails")
-    g = setup.guidance
-    s, v = g.helix.s_table, g.v_table
-    t_orbit = float(np.sum(np.diff(s) / v[:-1])) + 0.5 * spec.guidance.startup.ramp_time
+    t_orbit = orbit_time(spec, setup.guidance)
     if spec.simulation.termination == "orbit_complete" and spec.simulation.duration < t_orbit:
         out.append(f"the orbit needs about {t_orbit:.0f} s at the reference's speed profile but "
                    f"simulation.duration is {spec.simulation.duration:g} s: the sweep ends early and coverage is "
