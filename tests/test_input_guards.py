@@ -288,13 +288,19 @@ def test_campaign_workers_below_one_exit_2_naming_the_option(tmp_path, n):
     assert not out.exists()
 
 
+def _one_case_campaign(tmp_path, name: str, base: str, *overrides: str) -> Path:
+    """A campaign of one 1 s case of ``base`` (inspection off) at dt 0.03 s, with ``overrides``."""
+    path = tmp_path / f"{name}.yaml"
+    lines = "".join(f"  - {o}\n" for o in ("simulation.duration=1", "simulation.termination=duration", *overrides,
+                                            "inspection.enabled=false"))
+    path.write_text(f"name: {name}\nbase: {SPECS / base}\noverrides:\n{lines}grid:\n  controller.dt: [0.03]\n",
+                    encoding="utf-8")
+    return path
+
+
 def _tiny_campaign(tmp_path) -> Path:
     """One 1 s case on the reduced plant (so that code which does not refuse finishes quickly)."""
-    path = tmp_path / "tiny.yaml"
-    path.write_text(f"name: tiny\nbase: {SPECS / 'inspection.yaml'}\noverrides:\n  - simulation.duration=1\n"
-                    "  - simulation.termination=duration\n  - plant.model=reduced\n  - inspection.enabled=false\n"
-                    "grid:\n  controller.dt: [0.03]\n", encoding="utf-8")
-    return path
+    return _one_case_campaign(tmp_path, "tiny", "inspection.yaml", "plant.model=reduced")
 
 
 @pytest.mark.parametrize("n", [0, 1.5, True])
@@ -326,11 +332,7 @@ def test_run_campaign_with_negative_workers_does_not_hang(tmp_path):
 
 def _ripple_campaign(tmp_path) -> Path:
     """One 1 s case of the legacy explicit law (dt * mu_max = 3.86: a StabilityWarning at once)."""
-    path = tmp_path / "ripple.yaml"
-    path.write_text(f"name: ripple\nbase: {SPECS / 'legacy_explicit.yaml'}\noverrides:\n  - simulation.duration=1\n"
-                    "  - simulation.termination=duration\n  - inspection.enabled=false\n"
-                    "grid:\n  controller.dt: [0.03]\n", encoding="utf-8")
-    return path
+    return _one_case_campaign(tmp_path, "ripple", "legacy_explicit.yaml")
 
 
 def _assert_one_line_warnings(stderr: str) -> None:
