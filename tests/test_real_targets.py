@@ -207,3 +207,16 @@ def test_visible_area_is_what_an_outside_camera_can_see():
     sat = SatelliteTarget()
     s = visible_area(sat, view_radius=sat.bounding_radius + 1.0 - 0.275, far=3.0, n_views=100)
     assert 0.99 < s.fraction < 1.0   # measured 0.9983 at 100, 400 and 1600 viewpoints
+
+
+def test_scale_keys_dump_only_when_set_and_round_trip():
+    """A spec that does not scale its target dumps and hashes as before the keys existed (the
+    reference spec's pinned hash in tests/test_scan.py holds); set, they round-trip."""
+    from breve.spec import dump_spec, load_spec_text
+
+    plain = load_spec(SPECS / "inspection.yaml")
+    assert "units:" not in dump_spec(plain) and "scale:" not in dump_spec(plain) and "size:" not in dump_spec(plain)
+    for extra in (["target.units=mm", "target.scale=2"], ["target.size=3.5", "target.units=in"]):
+        spec = load_spec(SPECS / "inspection.yaml", [f"target.mesh={TARGETS / 'tdrs.stl'}", *extra])
+        text = dump_spec(spec)
+        assert load_spec_text(text) == spec and all(e.split("=")[0].split(".")[1] + ":" in text for e in extra)

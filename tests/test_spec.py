@@ -54,7 +54,7 @@ NON_DEFAULT = {
     "simulation": {"duration": 42.5, "termination": "duration", "seed": 123},
     "robot": {"model": "ur5_box", "bus_frame": "base_link", "ee_frame": "tool0", "camera_frame": "cam",
               "initial_arm": [0.5, -1.0, 1.0, -0.5, 0.25, 1e-3]},
-    "target": {"mesh": "meshes/asteroid.obj", "radius": 2.5, "recentre": True, "units": "mm", "scale": 2.0},
+    "target": {"mesh": "meshes/asteroid.obj", "radius": 2.5, "recentre": True},
     "inspection": {"enabled": False, "mark_every": 3,
                    "camera": {"h_fov_deg": 40.0, "v_fov_deg": 30.0, "n_rays_h": 32, "n_rays_v": 24,
                               "near": 0.1, "far": 2.0}},
@@ -132,7 +132,7 @@ def test_non_default_fixture_differs_everywhere():
     given = dict(leaves(MissionSpec.model_validate(NON_DEFAULT).model_dump(mode="json")))
     assert given.keys() == default.keys()
     same = [k for k in default if given[k] == default[k]]
-    assert same == ["target.size", "plant.model"]   # target.size is exclusive with target.scale
+    assert same == ["plant.model"]
     reduced = dict(leaves(MissionSpec.model_validate(NON_DEFAULT_REDUCED).model_dump(mode="json")))
     assert reduced["plant.model"] != default["plant.model"]
 

@@ -60,6 +60,17 @@ class TargetSpec(StrictModel):
             raise ValueError("target.size sets the mesh's size on its own: give it without target.scale")
         return self
 
+    @model_serializer(mode="wrap")
+    def _omit_scale_defaults(self, handler):
+        # units, scale and size are left out of the dump while at their defaults: a spec that does
+        # not scale its target dumps (and hashes) exactly as before the keys existed; loading the
+        # dump gives the defaults back.
+        data = handler(self)
+        for key, default in (("units", "m"), ("scale", None), ("size", None)):
+            if data.get(key, default) == default:
+                data.pop(key, None)
+        return data
+
 
 class CameraSpec(StrictModel):
     h_fov_deg: Annotated[float, Field(gt=0, lt=180, allow_inf_nan=False)] = Field(60.0, description="horizontal field of view [deg]")
