@@ -455,6 +455,14 @@ def test_report_refuses_the_windows_diagnose_refuses_with_the_same_message(odd_r
     code, stdout, err = _cli(capsys, "report", str(odd_run), "--window", window, "--out", str(out))
     assert code == 2 and err == diagnose_err and stdout == ""
     assert not out.exists()
+    # the library refuses it too (write_report, not only the command), before writing anything
+    from breve.diagnostics import DiagnosisError
+    from breve.diagnostics.diagnose import parse_window
+    from breve.diagnostics.report import write_report
+
+    with pytest.raises(DiagnosisError) as exc:
+        write_report(odd_run, out, window=parse_window(window))
+    assert f"error: {exc.value}" == diagnose_err.strip() and not out.exists()
 
 
 # -- diagnose: the cold-start line, a line per causal rerun --------------------------------------------

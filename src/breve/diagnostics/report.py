@@ -577,7 +577,8 @@ def write_report(run_dir: str | Path, out_dir: str | Path | None = None,
         :class:`ReportPaths`.
 
     Raises:
-        DiagnosisError: unknown ``signal``.
+        DiagnosisError: unknown ``signal``; a window ``breve diagnose`` refuses (reversed, outside
+            the run, too short), with its message, before anything is written.
         RunLogError: ``run_dir`` is not a readable run directory.
         OutputWriteError: the report cannot be written (disk full, no permission); this attempt's
             files and the folders it created are removed first (see :func:`_undo_partial_report`).
@@ -586,6 +587,10 @@ def write_report(run_dir: str | Path, out_dir: str | Path | None = None,
         raise DiagnosisError(f"--signal must be one of {', '.join(SIGNALS)}, got {signal!r}")
     run_dir = Path(run_dir)
     reader = open_run(run_dir)
+    if window != (None, None):  # the window breve diagnose would refuse is refused before writing
+        from breve.diagnostics.diagnose import check_window
+
+        check_window(run_dir, window)
     out = Path(out_dir) if out_dir is not None else run_dir / REPORT_DIR
     fig_dir = out / FIGURE_DIR
     html_path, md_path = out / HTML_NAME, out / MARKDOWN_NAME
