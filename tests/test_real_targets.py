@@ -187,28 +187,6 @@ def test_breve_target_names_what_a_run_would_refuse(tmp_path, capsys):
     assert d["camera_nearest_m"] > d["camera_far_m"]
 
 
-def test_visible_area_is_what_an_outside_camera_can_see():
-    """Closed forms: a 2 m cube with a 1 m cube inside it (internal structure exported with the
-    hull): the outer 24 m^2 are seen, the inner 6 m^2 never, 0.8 of the total to the bit; a
-    sphere is seen whole; the reference satellite (closed, convex parts) nearly whole."""
-    from breve.inspection import SatelliteTarget
-    from breve.inspection.targets import SphereTarget
-    from breve.inspection.visible import visible_area
-
-    outer, inner = trimesh.creation.box(extents=(2.0, 2.0, 2.0)), trimesh.creation.box(extents=(1.0, 1.0, 1.0))
-    nested = MeshTarget(trimesh.util.concatenate([outer, inner]), name="nested")
-    v = visible_area(nested, view_radius=2.5, far=3.0, n_views=100)
-    assert v.total_area == 30.0 and v.area == 24.0 and v.fraction == 0.8 and v.converged_to == 0.0
-    assert v.mask[:12].all() and not v.mask[12:].any()
-    # the depth band decides too: the cube's nearest face is 1.5 m from every viewpoint, past 0.5 m
-    assert visible_area(nested, view_radius=2.5, far=0.5, n_views=100).area == 0.0
-    sphere = visible_area(SphereTarget(1.0), view_radius=1.5, far=3.0, n_views=100)
-    assert sphere.fraction == 1.0
-    sat = SatelliteTarget()
-    s = visible_area(sat, view_radius=sat.bounding_radius + 1.0 - 0.275, far=3.0, n_views=100)
-    assert 0.99 < s.fraction < 1.0   # measured 0.9983 at 100, 400 and 1600 viewpoints
-
-
 def test_scale_keys_dump_only_when_set_and_round_trip():
     """A spec that does not scale its target dumps and hashes as before the keys existed (the
     reference spec's pinned hash in tests/test_scan.py holds); set, they round-trip."""

@@ -5,9 +5,8 @@ describes a robot).
 plans the mission around it with the spec's robot (the same ``prepare`` as ``breve run``) and
 reports its size, triangles, repairs, area, bounding radius, the orbit and keep-out it would fly,
 the orbit's time at the reference's speed profile and how close the camera can come to the
-surface, the visible area (:mod:`breve.inspection.visible`: what the camera's sphere could ever
-see), with the preflight's findings. Not yet here: the predicted coverage (a dynamics-free
-rollout of the planned camera poses).
+surface, with the preflight's findings. Not yet here: the visible area and the predicted
+coverage (a dynamics-free rollout of the planned camera poses).
 """
 
 from __future__ import annotations
@@ -17,7 +16,7 @@ import numpy as np
 from breve.errors import SpecError
 
 
-def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, n_views: int | None = None) -> dict:
+def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) -> dict:
     """The target ``mesh`` (a file path, ``satellite`` or ``sphere``) under the mission ``spec``
     (a spec file, mapping or None for the defaults) with ``overrides`` (``"key=value"``).
 
@@ -27,10 +26,7 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, n_
         ``total_area_m2``, ``watertight``, ``bounding_radius_m``, ``orbit_radius_m``,
         ``keep_out_distance_m``, ``path_length_m``, ``orbit_time_s``, ``camera_nearest_m`` (the
         closest the camera can come to the surface it aims at along the path), ``problems``
-        (refusals a run would raise), ``warnings`` (the preflight's lines about the target) and
-        ``visible`` (:meth:`~breve.inspection.visible.VisibleArea.as_dict` from ``n_views``
-        viewpoints, default :data:`~breve.inspection.visible.N_VIEWS`, on the sphere of the orbit
-        radius less the camera's offset from the CoM; None when the camera cannot reach).
+        (refusals a run would raise) and ``warnings`` (the preflight's lines about the target).
 
     Raises:
         SpecError, ModelError: a bad spec, robot or mesh file.
@@ -38,7 +34,6 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, n_
     from breve.model import load_robot
     from breve.inspection import load_target
     from breve.sim.loop import prepare
-    from breve.inspection.visible import N_VIEWS, visible_area
     from breve.sim.preflight import camera_band_reach, orbit_time, target_warnings
     from breve.spec import load_spec
 
@@ -75,14 +70,9 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, n_
     except SpecError as exc:
         problems.append(str(exc))
         nearest = None
-    gap = np.linalg.norm(np.asarray(g.aim_table_W) - np.asarray(g.helix.points_W), axis=1)
-    visible = None
     if nearest is None:  # the number the refusal decided on, for the table
+        gap = np.linalg.norm(np.asarray(g.aim_table_W) - np.asarray(g.helix.points_W), axis=1)
         nearest = float(gap.min())
-    else:
-        held = float(gap.min()) - nearest  # the camera's offset from the CoM at the start
-        visible = visible_area(target, float(g.helix.radius) - held, resolved.inspection.camera.far,
-                               N_VIEWS if n_views is None else n_views).as_dict()
     out.update({
         "orbit_radius_m": float(g.helix.radius),
         "keep_out_distance_m": resolved.keep_out.distance,
@@ -90,7 +80,6 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, n_
         "orbit_time_s": orbit_time(resolved, g),
         "camera_nearest_m": nearest,
         "camera_far_m": resolved.inspection.camera.far,
-        "visible": visible,
         "problems": problems,
         "warnings": about,
     })
@@ -114,11 +103,6 @@ def target_text(d: dict) -> str:
         f"  path {d['path_length_m']:.4g} m, about {d['orbit_time_s']:.0f} s at the reference's speed profile",
         f"  camera: at best {d['camera_nearest_m']:.3g} m from the surface it aims at (sees to {d['camera_far_m']:g} m)",
     ]
-    v = d.get("visible")
-    if v is not None:
-        lines.append(f"  visible from the camera's sphere (r {v['view_radius_m']:.3g} m, {v['n_views']} viewpoints): "
-                     f"{v['visible_fraction']:.1%} of the area, {v['visible_area_m2']:.4g} m^2 (changed "
-                     f"{v['converged_to']:.1%} from half the viewpoints)")
     lines += [f"  problem: {p}" for p in d["problems"]]
     lines += [f"  warning: {w}" for w in d["warnings"]]
     return "\n".join(lines)
