@@ -61,7 +61,8 @@ def stability_warning_text(law, damping: str, mu_max: float, dt: float, t: float
     """
     dt_mu = dt * mu_max
     rho = float(law.amplification(mu_max, dt))
-    growth = "a period-2 ripple" if rho < -1.0 else "a monotone growth (not a period-2), unless the actuator limits hold it"
+    growth = ("a period-2 ripple" if law.regime(mu_max, dt) == "period-2 growth" else
+              "a monotone growth (not a period-2), unless the actuator limits hold it")
     return (f"dt * mu_max = {dt_mu:.2f} > {law.stability_limit:g} at t = {t:.2f} s under controller.damping "
             f"{damping!r}: the sampled damping is past its stability limit (multiplier {rho:+.3g} per period; "
             f"stable below controller.dt = {law.critical_period(mu_max):.4g} s); expect {growth}")
@@ -218,6 +219,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     n_max = int(math.floor(sim.duration / dt + 1e-9))
     expected = min(n_max, int(guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
     warned = False
+    stability_limit = integrator.stability_limit  # the law's own limit (2, 2 N, none), read once
     report_every = max(1, int(round(1.0 / dt)))
     k = 0
     t = 0.0
@@ -242,7 +244,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
             ctrl, held = decision.ctrl, decision.held
             red = ctrl.reduced
             dt_mu = dt * decision.mu_max
-            if dt_mu > integrator.stability_limit and not warned:  # the law's own limit (2, 2 N, none)
+            if dt_mu > stability_limit and not warned:
                 warnings.warn(stability_warning_text(integrator, spec.controller.damping, decision.mu_max, dt, t),
                               StabilityWarning, stacklevel=2)
                 warned = True

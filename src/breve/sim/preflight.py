@@ -172,16 +172,11 @@ def target_warnings(spec, target) -> list[str]:
     return out
 
 
-def camera_band_reach(spec, setup, robot, target, hints: list[str] = ()) -> float:
-    """The closest the camera can come to the surface it aims at along the planned path [m]:
-    the path's distance to its aim points minus how far the camera sits from the system CoM at
-    the start; a SpecError when even that is past the camera's far limit (the camera could see
-    nothing of the target from anywhere on its path: a 200 m box put the robot 74 m from the
-    surface with a 3 m camera). ``hints`` (:func:`target_warnings`' lines) are added to the message.
-
-    Raises:
-        SpecError (key ``target.mesh``) naming the distances and what to change.
-    """
+def camera_nearest_approach(setup, robot) -> tuple[float, np.ndarray, float]:
+    """How close the camera can come to the surface it aims at along the planned path:
+    ``(nearest [m], gap (N,) [m], held [m])``, ``gap`` the path's distance to its aim points,
+    ``held`` how far the camera sits from the system CoM at the start, ``nearest = min(gap) -
+    held``."""
     import pinocchio as pin
 
     g = setup.guidance
@@ -190,7 +185,19 @@ def camera_band_reach(spec, setup, robot, target, hints: list[str] = ()) -> floa
     pin.framesForwardKinematics(robot.model, data, setup.q0)
     com = pin.centerOfMass(robot.model, data, setup.q0)
     held = float(np.linalg.norm(data.oMf[robot.camera_frame_id].translation - com))
-    nearest = float(gap.min()) - held
+    return float(gap.min()) - held, gap, held
+
+
+def camera_band_reach(spec, setup, robot, target, hints: list[str] = ()) -> float:
+    """:func:`camera_nearest_approach`'s nearest distance [m], and a SpecError when even that is
+    past the camera's far limit (the camera could see nothing of the target from anywhere on its
+    path: a 200 m box put the robot 74 m from the surface with a 3 m camera). ``hints``
+    (:func:`target_warnings`' lines) are added to the message.
+
+    Raises:
+        SpecError (key ``target.mesh``) naming the distances and what to change.
+    """
+    nearest, gap, held = camera_nearest_approach(setup, robot)
     far = spec.inspection.camera.far
     if spec.inspection.enabled and nearest > far:
         raise SpecError(f"the camera cannot reach the target's surface from its path: the aim points are "
@@ -224,7 +231,8 @@ def preflight_warnings(spec, setup, robot) -> list[str]:
             break
         rho = float(law.amplification(m.mu, c.dt))
         fate = ("diverge within seconds" if abs(rho) > DIVERGENT_MULTIPLIER else
-                "ripple at the control rate (a period-2 bounded only by the actuator limits)" if rho < -1.0 else
+                "ripple at the control rate (a period-2 bounded only by the actuator limits)"
+                if law.regime(m.mu, c.dt) == "period-2 growth" else
                 "grow monotonically (not a period-2), unless the actuator limits hold it")
         out.append(f"controller.damping {c.damping!r}: the {m.name} mode has dt * mu = {dt_mu:.2f} > "
                    f"{law.stability_limit:g}, the law's limit, at the initial state (multiplier {rho:+.3g} per "
