@@ -34,7 +34,7 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
     from breve.model import load_robot
     from breve.inspection import load_target
     from breve.sim.loop import prepare
-    from breve.sim.preflight import camera_band_reach, orbit_time, target_warnings
+    from breve.sim.preflight import camera_band_reach, camera_nearest_approach, orbit_time, target_warnings
     from breve.spec import load_spec
 
     resolved = load_spec({} if spec is None else spec, [f"target.mesh={mesh}", *(overrides or [])])
@@ -66,13 +66,10 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
     about = target_warnings(resolved, target)
     problems = []
     try:
-        nearest = camera_band_reach(resolved, setup, robot, target)
+        camera_band_reach(resolved, setup, robot, target)
     except SpecError as exc:
         problems.append(str(exc))
-        nearest = None
-    if nearest is None:  # the number the refusal decided on, for the table
-        gap = np.linalg.norm(np.asarray(g.aim_table_W) - np.asarray(g.helix.points_W), axis=1)
-        nearest = float(gap.min())
+    nearest = camera_nearest_approach(setup, robot)[0]  # the number the check decides on
     out.update({
         "orbit_radius_m": float(g.helix.radius),
         "keep_out_distance_m": resolved.keep_out.distance,
