@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import quad
 from tolerance import within
 
-from breve.guidance import Helix, MissionGuidance, RotationField, aim_frames, inward_frames, smoothstep
+from breve.guidance import Helix, MissionGuidance, RotationField, inward_frames, smoothstep
 from breve.inspection.targets import SphereTarget
 from breve.spec import MissionSpec
 
@@ -222,47 +222,6 @@ def test_inward_frames_are_parallel_transported(which, helix, tilted):
 
 def _random_rotations(rng, n, scale=2.0):
     return np.array([pin.exp3(scale * rng.standard_normal(3)) for _ in range(n)])
-
-
-def test_aim_frames_turn_bus_z_onto_the_axis():
-    rng = np.random.default_rng(6)
-    n = 400
-    B = _random_rotations(rng, n)
-    a = rng.standard_normal((n, 3))
-    a /= np.linalg.norm(a, axis=1, keepdims=True)
-    # keep clear of the antiparallel case (tested on its own below)
-    keep = np.einsum("ij,ij->i", B[:, :, 2], a) > -0.999
-    B, a = B[keep], a[keep]
-    C = aim_frames(B, a)
-    z_err = np.abs(C[:, :, 2] - a).max()
-    orth = np.abs(np.einsum("nji,njk->nik", C, C) - np.eye(3)).max()
-    det = np.abs(np.linalg.det(C) - 1.0).max()
-    # smallest turn: angle = angle(z_b, a), axis along z_b x a
-    worst_angle, worst_axis = 0.0, 0.0
-    for Bi, Ci, ai in zip(B, C, a):
-        w = pin.log3(Ci @ Bi.T)  # world-frame turn
-        zb = Bi[:, 2]
-        angle = math.atan2(np.linalg.norm(np.cross(zb, ai)), zb @ ai)
-        worst_angle = max(worst_angle, abs(np.linalg.norm(w) - angle))
-        k = np.cross(zb, ai)
-        worst_axis = max(worst_axis, np.linalg.norm(np.cross(w / np.linalg.norm(w), k / np.linalg.norm(k))))
-    within("aim z - axis", z_err, 1e-14, measured=7.8e-16)
-    within("aim frames R^T R - I", orth, 1e-13, measured=1.6e-15)
-    within("aim frames det - 1", det, 1e-13, measured=1.7e-15)
-    within("aim turn angle - angle(z_b, a)", worst_angle, 1e-12, measured=1.4e-14)
-    within("aim turn axis x (z_b x a)", worst_axis, 1e-13, measured=2.0e-15)
-
-    # identity where the axis is bus z
-    same = aim_frames(B[:20], B[:20, :, 2].copy())
-    np.testing.assert_array_equal(same, B[:20])
-
-
-def test_aim_frames_antiparallel_axis():
-    rng = np.random.default_rng(7)
-    B = _random_rotations(rng, 5)
-    a = -B[:, :, 2]
-    C = aim_frames(B, a)
-    within("aim z - axis (antiparallel)", np.abs(C[:, :, 2] - a).max(), 1e-14, measured=3.3e-16)
 
 
 # ------------------------------------------------------------------------------- RotationField
@@ -561,3 +520,39 @@ def test_path_tables_are_reused_per_target_and_orbit_and_read_only():
     assert (MissionGuidance(load_target(sphere.target), sphere.guidance, samples=2001).helix
             is not MissionGuidance(load_target(sphere.target.model_copy(update={"radius": 0.8})), sphere.guidance,
                                    samples=2001).helix)
+
+
+def test_camera_reference_across_a_gap_between_two_panels_stays_continuous_and_in_reach():
+    """Two parallel panels 1 m apart with nothing between them: rays from the path toward the
+    centre hit a panel or pass between them and miss. The camera reference must not jump
+    there (the mechanism of the bus flips on real models: an axis bent toward the nearest
+    surface jumped between panels within one table sample, at up to 82 rad/m of path), and the
+    arm must not be asked for a pose it cannot hold: the camera sits at the standoff on the bus
+    reference's inward axis everywhere, its rate is the bus reference's, at most 1/R per metre."""
+    import trimesh
+
+    from breve.inspection.targets import MeshTarget
+
+    panels = trimesh.util.concatenate([trimesh.creation.box(extents=(1.2, 0.04, 1.2)).apply_translation(
+        [0.0, y, 0.0]) for y in (-0.5, 0.5)])
+    target = MeshTarget(panels, name="two panels")
+    spec = _spec()
+    g = MissionGuidance(target, spec)
+    # the path crosses the gap and the panels (measured: 13761 misses of 20001 rays)
+    assert 100 < target.n_aim_misses < len(g.aim_table_W) - 100
+    R, r_cam = g.helix.radius, spec.camera.standoff
+    s = np.linspace(0.0, g.length, 40001)
+    refs = [g.reference_at(0.0, si, 0.1, 0.0) for si in s]
+    p_ed = np.array([r.p_ed_W for r in refs])
+    worst_pose, worst_rate = 0.0, 0.0
+    for r in refs:
+        worst_pose = max(worst_pose, np.abs(r.R_W_bd.T @ (r.p_ed_W - r.p_cd_W) - [0.0, 0.0, r_cam]).max(),
+                         np.abs(r.R_W_bd.T @ r.R_W_ed - np.eye(3)).max())
+        worst_rate = max(worst_rate, np.linalg.norm(r.omega_ed_W) / 0.1 * R)
+    step = np.linalg.norm(np.diff(p_ed, axis=0), axis=1) / np.diff(s)
+    within("camera pose in the bus reference frame - (r_cam e_z, I)", worst_pose, 1e-14, measured=8.9e-16)
+    # the inward axis turns at exactly 1/R per metre on the sphere; SLERP between nodes keeps it
+    within("camera reference rate * R per unit path speed - 1", abs(worst_rate - 1.0), 1e-6, measured=5.2e-8)
+    # the camera moves on a sphere of radius R - r_cam: (1 - r_cam / R) per metre of path
+    within("camera path step / path step - (1 - r_cam / R)", np.abs(step - (1.0 - r_cam / R)).max(), 1e-4,
+           measured=3.7e-6)

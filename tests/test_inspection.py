@@ -36,7 +36,6 @@ from breve.inspection import (
     load_target,
     make_ray_caster,
     make_reference_satellite,
-    moving_average,
 )
 from breve.inspection import raycast
 from breve.inspection import satellite as sat
@@ -462,46 +461,33 @@ def _helix(radius: float, n: int = 4001, turns: float = 3.0) -> np.ndarray:
     return radius * np.stack([np.sin(polar) * np.cos(az), np.sin(polar) * np.sin(az), np.cos(polar)], 1)
 
 
-def test_aim_points_on_surface_and_inside_path(satellite):
+def test_aim_points_lie_on_the_inward_axis_and_on_the_surface(satellite):
     pts = _helix(satellite.bounding_radius + 1.0)
-    for w in (1, 151):
-        aims = satellite.aim_points(pts, smooth_window=w)
-        assert aims.shape == pts.shape
-        assert satellite.n_aim_misses == 0
-        sub = aims[::20]
-        _, dist = satellite.closest_points(sub)
-        within(f"aim point distance to the surface (window {w})", dist.max(), 1.5e-14, 1.4e-15)
-        assert np.all(np.linalg.norm(aims, axis=1) < np.linalg.norm(pts, axis=1))
-    raw = satellite.aim_points(pts, smooth_window=1)
-    radial = np.linalg.norm(np.cross(raw, pts), axis=1) / np.linalg.norm(pts, axis=1)
-    within("raw aims lie on the ray toward the origin", radial.max(), 3e-15, 2.8e-16)
-    # Smoothing bends the line of sight only slightly away from radial.
-    axis = aims - pts
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    dev = np.degrees(np.arccos(np.clip(-np.einsum("ij,ij->i", axis, pts) / np.linalg.norm(pts, axis=1), -1, 1)))
-    assert 0.0 < dev.max() < 5.0
+    aims = satellite.aim_points(pts)
+    assert aims.shape == pts.shape
+    assert satellite.n_aim_misses == 0
+    _, dist = satellite.closest_points(aims[::20])
+    within("aim point distance to the surface", dist.max(), 1.5e-14, 1.4e-15)
+    radial = np.linalg.norm(np.cross(aims, pts), axis=1) / np.linalg.norm(pts, axis=1)
+    within("aims lie on the ray toward the origin", radial.max(), 3e-15, 2.8e-16)
+    assert np.all(np.linalg.norm(aims, axis=1) < np.linalg.norm(pts, axis=1))
 
 
-def test_aim_points_fall_back_to_closest_point_on_a_miss():
+def test_aim_points_on_a_miss_stay_on_the_axis_at_the_nearest_surface_distance():
     ball = trimesh.creation.icosphere(subdivisions=3, radius=0.2).apply_translation([1.0, 0.0, 0.0])
     target = MeshTarget(ball, name="offset ball")
     p = np.array([[0.0, 0.0, 2.0], [0.0, 0.5, 2.0]])      # rays toward the origin miss the ball
-    aims = target.aim_points(p, smooth_window=1)
+    aims = target.aim_points(p)
     assert target.n_aim_misses == 2
-    closest, _ = target.closest_points(p)
-    assert np.array_equal(aims, closest)
-    c = np.array([1.0, 0.0, 0.0])
-    on_sphere = c + 0.2 * (p - c) / np.linalg.norm(p - c, axis=1, keepdims=True)
-    within("closest point vs the ideal sphere's", np.abs(aims - on_sphere).max(), 0.1, 1.0e-2)
-
-
-def test_moving_average_keeps_lines_and_ends():
-    x = np.stack([np.arange(50.0), 3.0 * np.arange(50.0) - 7.0], 1)
-    within("moving average of a line", np.abs(moving_average(x, 9) - x).max(), 1e-12, 0.0)
-    y = np.zeros(21)
-    y[10] = 21.0
-    m = moving_average(y, 7)
-    assert m[0] == 0.0 and np.count_nonzero(m) == 7 and m[10] == 3.0
+    _, nearest = target.closest_points(p)
+    inward = -p / np.linalg.norm(p, axis=1, keepdims=True)
+    off_axis = np.linalg.norm(np.cross(aims - p, inward), axis=1)
+    within("miss aims on the inward axis", off_axis.max(), 1e-15, 0.0)
+    within("miss aim distance - nearest surface distance",
+           np.abs(np.linalg.norm(aims - p, axis=1) - nearest).max(), 1e-15, 0.0)
+    # The nearest distance against the ideal sphere's (|p - c| - 0.2): the icosphere's facets.
+    ideal = np.linalg.norm(p - [1.0, 0.0, 0.0], axis=1) - 0.2
+    within("nearest distance vs the ideal sphere's", np.abs(nearest - ideal).max(), 5e-3, 8.7e-4)
 
 
 # ---------------------------------------------------------------------------------------------

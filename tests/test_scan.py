@@ -32,7 +32,7 @@ INSPECTION_HASH = "61b5a2a8dc5ed5bc3acac46950dca653d095cef983345013c6afd40f5d07e
 
 #: Time [s] at which the inward aim's coverage first reaches 0.99 on specs/inspection.yaml,
 #: measured (examples/scan_vs_inward.py; tests/scenarios/test_scan_vs_inward.py measures it again).
-INWARD_T99 = 426.0
+INWARD_T99 = 422.4
 
 
 def _camera(spec) -> PinholeCamera:
@@ -280,7 +280,7 @@ def test_scan_mission_covers_in_three_quarters_of_the_inward_time(tmp_path, ur3)
     assert res.status == "complete" and res.scorecard.passed
     t99 = _t99(reader)
     assert t99 is not None
-    within("scan t99 / inward t99 (goal 0.75)", t99 / INWARD_T99, 0.75, measured=283.8 / 426.0)
+    within("scan t99 / inward t99 (goal 0.75)", t99 / INWARD_T99, 0.75, measured=283.8 / 422.4)
     q = reader.signal("q")[:, 7:]
     assert np.all(q >= ur3.lower_limit) and np.all(q <= ur3.upper_limit)
     excursion = np.degrees(q.max(axis=0) - q.min(axis=0))

@@ -1,6 +1,6 @@
 """Guidance: the helix orbit, the bus attitude field, the camera aim path and feed-forward."""
 
-from breve.guidance.frames import RotationField, aim_frames, inward_frames
+from breve.guidance.frames import RotationField, inward_frames
 from breve.guidance.helix import Helix, HelixPoint
 from breve.guidance.mission import MissionGuidance, Reference, smoothstep
 
@@ -10,7 +10,6 @@ __all__ = [
     "MissionGuidance",
     "Reference",
     "RotationField",
-    "aim_frames",
     "inward_frames",
     "smoothstep",
 ]

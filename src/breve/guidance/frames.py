@@ -1,5 +1,5 @@
-"""Reference frame fields along the path: bus attitude (inward z, parallel-transported x) and
-the camera frame (optical axis at the aim point), tabulated and interpolated on SO(3).
+"""Reference frame fields along the path: the bus attitude (inward z, parallel-transported x),
+which is also the inward aim's camera frame, tabulated and interpolated on SO(3).
 
 A field is a table of rotations ``R_i`` at arc lengths ``s_i``. Between samples it follows the
 geodesic ``R(s) = R_i exp(alpha w_i)``, ``w_i = log(R_i^T R_(i+1))``, ``alpha = (s - s_i)/(s_(i+1) - s_i)``
@@ -75,34 +75,3 @@ def inward_frames(points_W: np.ndarray, tangent0_W: np.ndarray) -> np.ndarray:
     out[:, :, 1] = np.cross(z, x)
     out[:, :, 2] = z
     return out
-
-
-def aim_frames(bus_frames: np.ndarray, axis_W: np.ndarray) -> np.ndarray:
-    """Camera frames: the bus frame turned by the smallest rotation taking its z to ``axis_W``.
-
-    Args:
-        bus_frames: (N, 3, 3) bus attitude field.
-        axis_W: (N, 3) unit optical-axis directions (from the CoM to the aim point).
-
-    Returns:
-        (N, 3, 3) camera frames (Rodrigues' formula, vectorized; identity turn where aligned).
-    """
-    z = bus_frames[:, :, 2]
-    a = np.asarray(axis_W, dtype=float)
-    k = np.cross(z, a)
-    s = np.linalg.norm(k, axis=1)
-    c = np.clip(np.einsum("ij,ij->i", z, a), -1.0, 1.0)
-    turn = s > 1e-12
-    k[turn] /= s[turn, None]
-    K = np.zeros((len(z), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    R = np.eye(3) + s[:, None, None] * K + (1.0 - c)[:, None, None] * (K @ K)
-    R[~turn] = np.eye(3)
-    # Exactly opposite (z x a = 0, z . a < 0): any half turn about an axis normal to z will do;
-    # take the bus x axis.
-    flip = ~turn & (c < 0)
-    if flip.any():
-        x = bus_frames[flip, :, 0]
-        R[flip] = 2.0 * x[:, :, None] * x[:, None, :] - np.eye(3)
-    return R @ bus_frames

@@ -25,14 +25,16 @@ ending at rest:
 the reference reaches the end in finite time. Its along-path term enters the feed-forward:
 ``s_ddot = v'(s) s_dot^2 / v + v ramp' f``.
 
-Camera reference. The aim point is where a ray cast from the path toward the target centre hits
-the target; the optical axis points from the CoM reference to it, and the camera sits at the
-standoff along that axis: ``p_ed - p_cd = r_cam z_ed``. With the camera frame field
-``R_ed(s)`` the analytic twist feed-forward is
+Camera reference. The optical axis is the bus reference's inward axis ``z_bd`` and the camera
+sits at the standoff along it, ``p_ed - p_cd = r_cam z_ed``, ``R_ed = R_bd``; the aim point is
+where that axis meets the target (:meth:`~breve.inspection.MeshTarget.aim_points`), which names
+what the camera looks at and never turns it: on real models an axis bent toward the surface
+jumped at gaps and thin panels and flipped the bus. With the bus frame field ``R_bd(s)`` the
+analytic twist feed-forward is
 
-    nu_e+_des = [r_cam omega_ed_W x z_ed ;  omega_ed_W],  omega_ed_W = R_ed w_e(s) s_dot        (2)
+    nu_e+_des = [r_cam omega_ed_W x z_ed ;  omega_ed_W],  omega_ed_W = R_bd w_b(s) s_dot        (2)
 
-where ``w_e`` is the field's rate per unit arc length (see :mod:`breve.guidance.frames`).
+where ``w_b`` is the field's rate per unit arc length (see :mod:`breve.guidance.frames`).
 
 That is ``guidance.camera.aim: inward`` (the default). With ``aim: scan`` the bus reference is the
 same and the camera axis is swung off the bus's inward axis, within a cone, toward the surface not
@@ -49,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from breve.guidance import _kernel
-from breve.guidance.frames import RotationField, aim_frames, inward_frames
+from breve.guidance.frames import RotationField, inward_frames
 from breve.guidance.helix import Helix
 from breve.guidance.scan import AimSlew, ScanPlanner, swing_rate, swing_rotation
 
@@ -119,13 +121,12 @@ def path_tables(target, orbit, samples: int) -> tuple:
     pts = helix.points_W
     bus_field = RotationField(helix.s_table, inward_frames(pts, helix.at(0.0).t_W))
     aim_table_W = target.aim_points(pts)
-    axis = aim_table_W - pts
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    cam_field = RotationField(helix.s_table, aim_frames(bus_field.R, axis))
+    # The camera looks along the bus's inward axis: its frame field is the bus's (the aim points
+    # lie on that axis; they name what it looks at and how far, never turn it).
+    cam_field = bus_field
     v_table = speed_profile(helix.s_table, helix.curvature_table(), orbit.cruise_speed, orbit.max_acceleration)
     for a in (helix.u_table, helix.s_table, helix.du_ds, helix.points_W, helix._R_scaled, helix.R_tilt,
-              bus_field.s, bus_field.R, bus_field.w, bus_field.ds, cam_field.s, cam_field.R, cam_field.w,
-              cam_field.ds, aim_table_W, v_table):
+              bus_field.s, bus_field.R, bus_field.w, bus_field.ds, aim_table_W, v_table):
         a.flags.writeable = False
     tables = (helix, bus_field, cam_field, aim_table_W, v_table)
     if key is not None:

@@ -25,7 +25,6 @@ from breve.inspection.targets import (
     SatelliteTarget,
     SphereTarget,
     load_target,
-    moving_average,
     read_mesh_file,
     validate_mesh_arrays,
 )
@@ -43,7 +42,6 @@ __all__ = [
     "load_target",
     "make_ray_caster",
     "make_reference_satellite",
-    "moving_average",
     "read_mesh_file",
     "validate_mesh_arrays",
 ]

@@ -9,17 +9,20 @@ Every target is centred at the world origin (the orbit's centre) and offers
   [m^2], ``triangle_centroids`` (T, 3) [m], ``total_area`` [m^2], ``n_triangles``, and
   ``ray_caster`` (see :mod:`breve.inspection.raycast`).
 
-Aim points on a mesh (:meth:`MeshTarget.aim_points`):
+Aim points on a mesh (:meth:`MeshTarget.aim_points`): from each path point ``p_i`` cast a ray
+toward the origin, along the bus's inward axis, which is the inward aim's optical axis; the aim is
+its first hit. Where the ray misses (it passes through a gap between panels, or the target's
+centre is empty) the aim is the point on the ray at the distance of the surface point closest to
+``p_i``: on the axis, so the camera's attitude never depends on it, and as far away as the
+nearest surface, so the distance it reports is still the camera's nearest approach.
 
-1. from each path point ``p_i`` cast a ray toward the origin; its first hit is ``x_i`` (a miss falls
-   back to the surface point closest to ``p_i``);
-2. smooth ``x_i`` along the path with a centred moving average of ``smooth_window`` samples (the
-   window shrinks symmetrically near the ends, so the end points are kept);
-3. re-project each smoothed point ``m_i`` onto the surface along the line of sight from ``p_i``:
-   the first hit of the ray ``p_i -> m_i`` (falling back to the surface point closest to ``m_i``).
-
-Step 3 keeps the smoothed *direction* ``p_i -> aim_i`` (the camera's optical axis in guidance)
-and puts the aim on a surface the camera can actually see from ``p_i``.
+Choice: the aim never bends the optical axis. Earlier versions moved the camera toward the
+surface point nearest ``p_i`` where the ray missed, and smoothed hit points along the path; on
+real models (the TDRS, Juno) a miss region's fallback points jump from one part to another
+between neighbouring path samples, so the camera reference turned by up to 38 deg within one
+sample (82 rad/m of path), the desired twist stepped, the coordinated controller's bus wrench
+saturated the wheels and the bus flipped. Looking elsewhere than inward is the scan aim's job
+(:mod:`breve.guidance.scan`), whose swing is rate- and cone-limited.
 """
 
 from __future__ import annotations
@@ -39,7 +42,6 @@ from breve.inspection.satellite import make_reference_satellite
 
 MESH_KEY = "target.mesh"
 SPHERE_SUBDIVISIONS = 4          # icosphere of 5120 triangles for coverage on the sphere
-DEFAULT_SMOOTH_WINDOW = 151      # samples; ~0.35 m of a 20001-sample reference helix
 MESH_SUFFIXES = (".stl", ".obj", ".glb", ".gltf", ".ply", ".off")
 
 
@@ -105,12 +107,8 @@ class SphereTarget(_TriangleTables):
         return {"name": "sphere", "radius_m": self.radius, "triangles": self.n_triangles,
                 "total_area_m2": self.total_area, "bounding_radius_m": self.radius}
 
-    def aim_points(self, points_W: np.ndarray, smooth_window: int | None = None) -> np.ndarray:
-        """Surface points hit by rays cast from ``points_W`` (N, 3) toward the centre, (N, 3) [m].
-
-        ``smooth_window`` is accepted for interface compatibility and unused: radial hits on a
-        sphere are already smooth.
-        """
+    def aim_points(self, points_W: np.ndarray) -> np.ndarray:
+        """Surface points hit by rays cast from ``points_W`` (N, 3) toward the centre, (N, 3) [m]."""
         p = np.asarray(points_W, dtype=float)
         return self.radius * p / np.linalg.norm(p, axis=-1, keepdims=True)
 
@@ -232,7 +230,6 @@ class MeshTarget(_TriangleTables):
         mesh: a ``trimesh.Trimesh`` (validated; not modified: a re-centred copy is made if asked).
         name: label for messages and logs (a file name, ``"satellite"``).
         recentre: translate the mesh so that its bounding-box centre is the origin.
-        smooth_window: default moving-average window of :meth:`aim_points` [samples].
         backend: ray-casting backend, ``"auto"``, ``"embree"`` or ``"numpy"``.
 
         scale: metres per unit of ``mesh`` (applied before the re-centring).
@@ -246,8 +243,7 @@ class MeshTarget(_TriangleTables):
     """
 
     def __init__(self, mesh: trimesh.Trimesh, name: str = "mesh", recentre: bool = False,
-                 smooth_window: int = DEFAULT_SMOOTH_WINDOW, backend: str = "auto", scale: float = 1.0,
-                 repairs=None):
+                 backend: str = "auto", scale: float = 1.0, repairs=None):
         V, F = validate_mesh_arrays(mesh.vertices, mesh.faces, name)
         if not (math.isfinite(scale) and scale > 0.0):
             raise SpecError(f"the target's scale must be finite and > 0, got {scale!r}", key="target.scale")
@@ -258,18 +254,14 @@ class MeshTarget(_TriangleTables):
         if recentre:
             offset = -0.5 * (V.min(axis=0) + V.max(axis=0))
             mesh = trimesh.Trimesh(V + offset, F, process=False)
-        if int(smooth_window) < 1:
-            raise ValueError(f"smooth_window must be >= 1 sample, got {smooth_window}")
         self.mesh = mesh
         self.name = name
         self.offset_W = offset
         self.scale = float(scale)
         self.repairs = repairs
-        self.smooth_window = int(smooth_window)
         self.watertight = bool(mesh.is_watertight)
         self._backend = backend
         self.n_aim_misses = 0          # rays toward the origin that missed in the last aim_points call
-        self.n_reproject_misses = 0    # re-projection rays that missed in the last aim_points call
 
     @classmethod
     def from_file(cls, path: str | Path, recentre: bool = False, scale: float | None = None,
@@ -287,10 +279,10 @@ class MeshTarget(_TriangleTables):
 
     def fingerprint(self) -> tuple:
         """What guidance's path tables depend on (:func:`breve.guidance.mission.path_tables`):
-        the mesh's vertices and faces, the aim smoothing and the ray-casting backend."""
+        the mesh's vertices and faces and the ray-casting backend."""
         h = hashlib.sha256(np.ascontiguousarray(self.mesh.vertices, dtype=float).tobytes())
         h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
-        return ("mesh", h.hexdigest(), self.smooth_window, self._backend)
+        return ("mesh", h.hexdigest(), self._backend)
 
     @cached_property
     def bounding_radius(self) -> float:
@@ -311,60 +303,30 @@ class MeshTarget(_TriangleTables):
         q, d, _ = closest_points(self.mesh.vertices, self.mesh.faces, points_W)
         return q, d
 
-    def _cast_or_closest(self, origins: np.ndarray, directions: np.ndarray, fallback: np.ndarray):
-        tri, t = self.ray_caster.first_hit(origins, directions)
-        unit = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-        miss = (tri < 0) | ~np.isfinite(t)  # a hit without a finite distance (a plane-less face) is no aim
-        out = origins + np.where(miss, 0.0, t)[:, None] * unit
-        if miss.any():
-            out[miss] = self.closest_points(fallback[miss])[0]
-        return out, int(miss.sum())
-
-    def aim_points(self, points_W: np.ndarray, smooth_window: int | None = None) -> np.ndarray:
-        """Camera aim points on the surface for path points ``points_W`` (N, 3), (N, 3) [m].
-
-        See the module docstring for the three steps. ``smooth_window`` [samples] overrides the
-        target's default; 1 disables smoothing (raw first hits toward the origin).
-        """
+    def aim_points(self, points_W: np.ndarray) -> np.ndarray:
+        """Camera aim points for path points ``points_W`` (N, 3), (N, 3) [m]: the first hit of the
+        ray from each point toward the origin, or, where it misses, the point on that ray at the
+        distance of the surface point closest to the path point (see the module docstring).
+        ``n_aim_misses`` counts the misses of the last call."""
         p = np.asarray(points_W, dtype=float).reshape(-1, 3)
         r = np.linalg.norm(p, axis=1)
         if not np.all(r > 0):
             raise ValueError("aim_points: a path point is at the target centre (no direction toward it)")
-        w = self.smooth_window if smooth_window is None else int(smooth_window)
-        if w < 1:
-            raise ValueError(f"smooth_window must be >= 1 sample, got {w}")
-        hits, self.n_aim_misses = self._cast_or_closest(p, -p, p)
-        if w == 1 or len(p) < 3:
-            return hits
-        m = moving_average(hits, w)
-        sight = m - p
-        degenerate = np.linalg.norm(sight, axis=1) <= 1e-12
-        sight[degenerate] = -p[degenerate]
-        aims, self.n_reproject_misses = self._cast_or_closest(p, sight, m)
-        return aims
-
-
-def moving_average(x: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average along axis 0 of ``x`` (N, ...).
-
-    Sample i averages ``x[i-h_i : i+h_i+1]`` with ``h_i = min((window - 1) // 2, i, N - 1 - i)``:
-    the window stays centred and shrinks near the ends (the ends are kept exactly).
-    """
-    x = np.asarray(x, dtype=float)
-    n = len(x)
-    h = np.minimum(np.minimum((int(window) - 1) // 2, np.arange(n)), np.arange(n)[::-1])
-    c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
-    i = np.arange(n)
-    count = (2 * h + 1).reshape((-1,) + (1,) * (x.ndim - 1))
-    return (c[i + h + 1] - c[i - h]) / count
+        inward = -p / r[:, None]
+        tri, t = self.ray_caster.first_hit(p, inward)
+        miss = (tri < 0) | ~np.isfinite(t)  # a hit without a finite distance (a plane-less face) is no aim
+        depth = np.where(miss, 0.0, t)
+        if miss.any():
+            depth[miss] = self.closest_points(p[miss])[1]
+        self.n_aim_misses = int(miss.sum())
+        return p + depth[:, None] * inward
 
 
 class SatelliteTarget(MeshTarget):
     """The procedural reference satellite (:func:`make_reference_satellite`), bus at the origin."""
 
-    def __init__(self, smooth_window: int = DEFAULT_SMOOTH_WINDOW, backend: str = "auto"):
-        super().__init__(make_reference_satellite(), name="satellite", smooth_window=smooth_window,
-                         backend=backend)
+    def __init__(self, backend: str = "auto"):
+        super().__init__(make_reference_satellite(), name="satellite", backend=backend)
 
 
 def load_target(spec) -> SphereTarget | MeshTarget:
