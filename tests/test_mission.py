@@ -231,7 +231,7 @@ def test_uncertainty_off_draws_nothing_and_camera_noise_touches_only_coverage(tm
          for k, o in runs_.items()}
     assert h["zero"] == h["default"]
     changed = {k for k in h["camera"] if h["camera"][k] != h["default"][k]}
-    assert changed == {"coverage", "coverage_twice"}, changed
+    assert changed == {"coverage", "coverage_twice", "coverage_visible"}, changed
     assert h["state"]["q"] != h["default"]["q"]
 
 
@@ -346,7 +346,22 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
            measured=1.14e-2)
     wheel = np.abs(reader.signal("wheel_torque_B")).max()
     within("max |wheel torque| per axis / limit 0.05 N m", wheel / 0.05, 0.5, measured=0.24)
-    within("1 - final coverage", 1 - card.row("coverage_final").value, 0.009, measured=2.7e-3)
+    within("1 - final coverage of the visible area", 1 - card.row("coverage_final").value, 0.009, measured=1.2e-3)
+    within("1 - final coverage of the total area", 1 - card.row("coverage_total_final").value, 0.009,
+           measured=2.8e-3)
+    # The dynamics-free prediction (breve check, breve target) against what flew: the camera
+    # tracks its reference to 0.47 mm, so the plan's poses see what the flown ones saw.
+    from breve.inspection import load_target
+    from breve.inspection.predict import predict_coverage
+    from breve.spec import load_spec
+
+    spec = load_spec(SPECS / "inspection.yaml")
+    pred = predict_coverage(spec, load_target(spec.target))
+    t, seen = reader.signal("t"), reader.signal("coverage_visible")
+    t_gate = float(t[np.argmax(seen > 0.99)])
+    within("predicted - flown final coverage of the visible area", abs(pred.coverage_visible - seen[-1]), 2e-3,
+           measured=1.0e-5)
+    within("predicted - flown time to the 0.99 gate [s]", abs(pred.t_gate - t_gate), 15.0, measured=2.7)
 
 
 @pytest.fixture(scope="module")

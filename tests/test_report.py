@@ -297,7 +297,7 @@ def test_a_complete_run_whose_scorecard_fails_never_looks_green(short_runs, tmp_
     banner = re.search(r'<div class="banner[^"]*"[^>]*><strong>([^<]*)</strong>([^<]*)</div>', page)
     assert banner and banner[1] == "Run COMPLETE · FAIL", page[:3000]
     # the banner says which gates did not pass and why
-    assert "inspected area fraction at the end N/A (no step in the scoring window)" in html.unescape(banner[2])
+    assert "inspected fraction of the visible area at the end N/A (no step in the scoring window)" in html.unescape(banner[2])
     # the Markdown says the same, in its bold subtitle and a quoted banner
     assert _subtitle(md).startswith("**complete · FAIL,"), _subtitle(md)
     assert "> **Run COMPLETE · FAIL**: the run finished and closed its log, but its scorecard fails" in md

@@ -85,7 +85,8 @@ def test_scene_poses_are_the_forward_kinematics_of_the_logged_q(replay, viewer):
     scene, robot = viewer.scene, replay.robot
     names = [b.name for b in robot_bodies(robot)]
     assert len(scene.body_nodes) == len(names) == 14   # bus, 2 capsules per UR3 link, camera
-    assert {n.name for n in scene.target_nodes.values()} == {"/target/unseen", "/target/once", "/target/twice"}
+    assert {n.name for n in scene.target_nodes.values()} == {"/target/unseen", "/target/once", "/target/twice",
+                                                            "/target/hidden"}
     positions = {}
     for frame in (100, 600):
         scene.show(frame)
@@ -125,11 +126,27 @@ def test_face_coverage_recompute_matches_the_logged_fraction(replay):
     np.testing.assert_array_equal(again.second_step, faces.second_step)
 
 
+def test_what_no_camera_on_the_band_can_see_is_greyed_out(replay, viewer):
+    """The satellite's 44 triangles no camera on the band sees (where the booms enter the bus and
+    the panels) are drawn in the pale grey node, the other unseen ones in the unseen grey."""
+    faces = replay.faces
+    assert int(faces.hidden.sum()) == 44                          # measured 44 of 3308
+    viewer.scene.show(665)
+    k = int(replay.frames[665])
+    unseen = faces.state(k) == 0
+    nodes = viewer.scene.target_nodes
+    assert nodes["hidden"].visible and len(nodes["hidden"].faces) == int((unseen & faces.hidden).sum())
+    assert len(nodes["unseen"].faces) == int((unseen & ~faces.hidden).sum())
+    hidden = {tuple(f) for f in np.asarray(nodes["hidden"].faces)}
+    assert hidden == {tuple(f) for f in viewer.scene._F[unseen & faces.hidden]}
+
+
 def test_readout_gives_the_logged_numbers(replay, viewer):
     viewer.scene.show(665)
     text = "\n".join(viewer.scene.readout_lines(665))
     assert "t = 19.95 s (step 666 of 666), run complete" in text
     assert f"coverage once / twice (logged): {100 * replay.signals['coverage'][-1]:.1f}" in text
+    assert f"coverage of the visible area (logged, gated): {100 * replay.signals['coverage_visible'][-1]:.1f} %" in text
     assert f"keep-out distance: {replay.signals['keep_out_distance'][-1]:.3f} m" in text
     assert viewer.scene.keep_out_line.visible
 

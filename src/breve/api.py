@@ -15,6 +15,7 @@ import numpy as np
 
 from breve.control.digital import dt_mu_max_note
 from breve.errors import RunInterrupted, SpecError
+from breve.guidance.plan import plan_orbit
 from breve.inspection import load_target
 from breve.kernels import announce_if_cold
 from breve.metrics import Scorecard, compute_scorecard
@@ -135,10 +136,14 @@ def run(
         raise SpecError(f"needs {robot.n_arm} joint angles, got {len(spec.robot.initial_arm)}", key="robot.initial_arm")
     target = load_target(spec.target)
     announce_if_cold()  # the compiled kernels' first use after an install says so (stderr)
+    spec, plan = plan_orbit(spec, target)  # revolutions: auto -> the turns the prediction needs
     setup = prepare(spec, robot, target)  # unknown integrator, unreachable camera pose, ...
     # breve check's checks: a robot starting inside the keep-out raises; the warnings it would
     # print are warned here (PreflightWarning; `breve run` prints them as `warning: ...` lines).
-    for text in preflight(spec, setup, robot, target):
+    found = preflight(spec, setup, robot, target)
+    if plan is not None and not plan.passes:
+        found.append(plan.line())  # no count passes: say so, and what to change (the manifest has the plan)
+    for text in found:
         warnings.warn(text, PreflightWarning, stacklevel=3)  # the caller of breve.run
     integrator = setup.integrator
 
@@ -153,6 +158,9 @@ def run(
         "integrator": integrator.name,
         "robot": robot.name,
         "target": target.record(),
+        "plan": None if plan is None else plan.record(),
+        "visibility": None if setup.coverage is None or setup.coverage.visibility is None
+        else setup.coverage.visibility.record(),
         "spec_sha256": spec_hash(spec),
     }
     gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}

@@ -281,7 +281,8 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     """``breve check``: validate a spec completely (robot, target, damping law, plant, initial pose)
     without running it, print the resolved spec as YAML, and warn (exit 0) where the outcome is
     predictable: explicit damping past ``dt mu = 2``, no scored step, an orbit longer than the
-    duration, a likely unit slip (:mod:`breve.sim.preflight`). A robot that starts inside the
+    duration, a likely unit slip (:mod:`breve.sim.preflight`); and print the coverage the plan
+    predicts (:mod:`breve.inspection.predict`). A robot that starts inside the
     keep-out distance is an error (exit 2), as in ``breve run``, which warns the same lines."""
     from breve.inspection import load_target
     from breve.model import load_robot
@@ -292,14 +293,26 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     robot = load_robot(resolved.robot.model, bus_frame=resolved.robot.bus_frame,
                        ee_frame=resolved.robot.ee_frame, camera_frame=resolved.robot.camera_frame)
     target = load_target(resolved.target)
+    from breve.guidance.plan import plan_orbit
+
+    resolved, plan = plan_orbit(resolved, target)  # revolutions: auto -> the planned turns
     setup = prepare(resolved, robot, target)
     from breve.sim.preflight import preflight
 
     found = preflight(resolved, setup, robot, target)  # raises what breve run would refuse
+    if plan is not None and not plan.passes:
+        found.append(plan.line())
     if not quiet:
         typer.echo(dump_spec(resolved), nl=False)
     for text in found:  # valid, but predictably bad (breve run warns the same lines)
         typer.echo(f"warning: {text}", err=True)
+    if plan is not None and plan.passes:
+        typer.echo(f"# {plan.line()}", err=True)
+    if resolved.inspection.enabled:
+        from breve.inspection.predict import predict_coverage
+
+        pred = plan.prediction if plan is not None else predict_coverage(resolved, target)
+        typer.echo(f"# {pred.line()}", err=True)
     typer.echo(f"# ok: {resolved.name}, robot {robot.name} (n = {robot.n_arm}), controller {resolved.controller.damping} damping at "
         f"{resolved.controller.dt:g} s, plant {setup.plant.name}"
         f"{' ' + setup.plant.backend if setup.plant.backend else ''}, "

@@ -7,7 +7,13 @@ counters,
 
     coverage = sum_{h_i >= 1} A_i / sum_i A_i,     coverage_twice = sum_{h_i >= 2} A_i / sum_i A_i   (1)
 
-(eq. 7.1 of the original system). A triangle counts whole once any ray hits it, so coverage is
+(eq. 7.1 of the original system). Against the visible area (:mod:`breve.inspection.visibility`:
+``V_i`` the part of triangle ``i`` a camera in the mission's standoff band can see),
+
+    coverage_visible = sum_{h_i >= 1} V_i / sum_i V_i                                        (2)
+
+the gated figure: a real model's hidden surfaces (the insides of boxes, panels' backs mounted
+flush) are in the total area but no camera can see them. A triangle counts whole once any ray hits it, so coverage is
 an area measure only to within the triangle size along the edge of the seen region; the ray
 pitch on the surface should be below half the triangle size so that no triangle inside the
 footprint is skipped. Deterministic: no randomness, order-independent sums.
@@ -24,16 +30,21 @@ class CoverageMap:
     Args:
         target: anything with ``ray_caster``, ``triangle_areas`` and ``total_area`` (a
             ``MeshTarget``, ``SatelliteTarget`` or ``SphereTarget``).
+        visibility: the target's :class:`~breve.inspection.visibility.Visibility` for
+            :attr:`coverage_visible`; None counts every triangle wholly visible.
 
     Attributes:
         n_marks: markings so far.
         last_rays_counted: rays of the last marking whose hit counted (in the band).
     """
 
-    def __init__(self, target):
+    def __init__(self, target, visibility=None):
         self.target = target
+        self.visibility = visibility
         self._areas = np.asarray(target.triangle_areas, dtype=float)
         self._total = float(target.total_area)
+        self._visible = self._areas if visibility is None else np.asarray(visibility.weights, dtype=float)
+        self._visible_total = float(self._visible.sum())
         self._counts = np.zeros(len(self._areas), dtype=np.int64)
         self._seen = np.zeros(len(self._areas), dtype=bool)  # mark_triangles' scratch mask
         self.n_marks = 0
@@ -42,6 +53,7 @@ class CoverageMap:
         # changed the set they sum over.
         self._once: float | None = None
         self._twice: float | None = None
+        self._once_visible: float | None = None
 
     def mark(self, camera, R_W_cam: np.ndarray, p_W: np.ndarray) -> int:
         """Cast ``camera`` from the pose ``(R_W_cam (3, 3), p_W (3,) [m])``; count what it sees.
@@ -67,7 +79,7 @@ class CoverageMap:
         # index order: the same float as ever). On the reference mission 56 % of the markings
         # see nothing new and 44 % change neither set.
         if new:
-            self._once = None
+            self._once = self._once_visible = None
         if again:
             self._twice = None
         self.n_marks += 1
@@ -91,6 +103,15 @@ class CoverageMap:
         return self._once
 
     @property
+    def coverage_visible(self) -> float:
+        """Visible area seen at least once / visible area, eq. (2), in [0, 1] (0 when nothing
+        is visible)."""
+        if self._once_visible is None:
+            seen = float(self._visible[self._counts >= 1].sum())
+            self._once_visible = seen / self._visible_total if self._visible_total > 0.0 else 0.0
+        return self._once_visible
+
+    @property
     def coverage_twice(self) -> float:
         """Area seen in at least two markings / total area, in [0, 1]."""
         if self._twice is None:
@@ -110,6 +131,6 @@ class CoverageMap:
     def reset(self) -> None:
         """Forget every marking."""
         self._counts[:] = 0
-        self._once = self._twice = None
+        self._once = self._twice = self._once_visible = None
         self.n_marks = 0
         self.last_rays_counted = 0

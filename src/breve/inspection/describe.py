@@ -5,8 +5,9 @@ describes a robot).
 plans the mission around it with the spec's robot (the same ``prepare`` as ``breve run``) and
 reports its size, triangles, repairs, area, bounding radius, the orbit and keep-out it would fly,
 the orbit's time at the reference's speed profile and how close the camera can come to the
-surface, with the preflight's findings. Not yet here: the visible area and the predicted
-coverage (a dynamics-free rollout of the planned camera poses).
+surface, its visible area (:mod:`breve.inspection.visibility`) and the coverage the plan predicts (a
+dynamics-free rollout of the planned camera poses, :mod:`breve.inspection.predict`), with the
+preflight's findings.
 """
 
 from __future__ import annotations
@@ -25,7 +26,10 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
         summary), ``extent_file_units``, ``scale_m_per_unit``, ``extent_m`` (3,), ``offset_W_m``,
         ``total_area_m2``, ``watertight``, ``bounding_radius_m``, ``orbit_radius_m``,
         ``keep_out_distance_m``, ``path_length_m``, ``orbit_time_s``, ``camera_nearest_m`` (the
-        closest the camera can come to the surface it aims at along the path), ``problems``
+        closest the camera can come to the surface it aims at along the path), ``visibility``
+        (the visible area's record, None with inspection off), ``predicted`` (the rollout's
+        :class:`~breve.inspection.predict.CoveragePrediction` as a dict, None with inspection off
+        or a refused target), ``problems``
         (refusals a run would raise) and ``warnings`` (the preflight's lines about the target).
 
     Raises:
@@ -33,6 +37,8 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
     """
     from breve.model import load_robot
     from breve.inspection import load_target
+    from breve.guidance.plan import plan_orbit
+    from breve.inspection.predict import predict_coverage
     from breve.sim.loop import prepare
     from breve.sim.preflight import camera_band_reach, camera_nearest_approach, orbit_time, target_warnings
     from breve.spec import load_spec
@@ -41,6 +47,7 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
     robot = load_robot(resolved.robot.model, bus_frame=resolved.robot.bus_frame, ee_frame=resolved.robot.ee_frame,
                        camera_frame=resolved.robot.camera_frame)
     target = load_target(resolved.target)
+    resolved, plan = plan_orbit(resolved, target)  # revolutions: auto -> the planned turns
     setup = prepare(resolved, robot, target)
     record = target.record()
     V = np.asarray(target.mesh.vertices)
@@ -72,11 +79,16 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
     nearest = camera_nearest_approach(setup, robot)[0]  # the number the check decides on
     out.update({
         "orbit_radius_m": float(g.helix.radius),
+        "revolutions": float(resolved.guidance.orbit.revolutions),
+        "plan": None if plan is None else plan.record(),
         "keep_out_distance_m": resolved.keep_out.distance,
         "path_length_m": g.helix.length,
         "orbit_time_s": orbit_time(resolved, g),
         "camera_nearest_m": nearest,
         "camera_far_m": resolved.inspection.camera.far,
+        "visibility": None if setup.coverage is None else setup.coverage.visibility.record(),
+        "predicted": None if setup.coverage is None or problems else
+        (plan.prediction if plan is not None else predict_coverage(resolved, target)).as_dict(),
         "problems": problems,
         "warnings": about,
     })
@@ -95,11 +107,20 @@ def target_text(d: dict) -> str:
     lines += [
         f"  size: {ext} m, {d['triangles']} triangles, area {d['total_area_m2']:.4g} m^2, "
         f"{'watertight' if d['watertight'] else 'not watertight'}",
-        f"  bounding radius {d['bounding_radius_m']:.4g} m; orbit radius {d['orbit_radius_m']:.4g} m; "
-        f"keep-out {d['keep_out_distance_m']:g} m",
+        f"  bounding radius {d['bounding_radius_m']:.4g} m; orbit radius {d['orbit_radius_m']:.4g} m, "
+        f"{d['revolutions']:g} turns{' (planned)' if d.get('plan') else ''}; keep-out {d['keep_out_distance_m']:g} m",
         f"  path {d['path_length_m']:.4g} m, about {d['orbit_time_s']:.0f} s at the reference's speed profile",
         f"  camera: at best {d['camera_nearest_m']:.3g} m from the surface it aims at (sees to {d['camera_far_m']:g} m)",
     ]
+    vis = d.get("visibility")
+    if vis is not None:
+        lines.append(f"  visible: {vis['visible_area_m2']:.4g} m^2, {vis['visible_fraction']:.4f} of the area "
+                     f"({vis['triangles_never_visible']} triangles never), from the camera's band of radius "
+                     f"{vis['band_radius_m']:.3g} m; coverage is gated against it")
+    if d.get("predicted") is not None:
+        from breve.inspection.predict import prediction_text
+
+        lines.append(f"  {prediction_text(d['predicted'])}")
     lines += [f"  problem: {p}" for p in d["problems"]]
     lines += [f"  warning: {w}" for w in d["warnings"]]
     return "\n".join(lines)

@@ -40,6 +40,7 @@ from breve.errors import DivergenceError, SpecError
 from breve.guidance import MissionGuidance
 from breve.inspection import CoverageMap, PinholeCamera
 from breve.inspection.keepout import KeepOut
+from breve.inspection.visibility import mission_visibility
 from breve.sim.initial import initial_state
 from breve.sim._guard import ABSURD, within
 from breve.sim.plants import make_plant
@@ -169,7 +170,7 @@ def prepare(spec, robot, target) -> MissionSetup:
     if spec.inspection.enabled:
         cam = spec.inspection.camera
         camera = PinholeCamera(cam.h_fov_deg, cam.v_fov_deg, cam.n_rays_h, cam.n_rays_v, cam.near, cam.far)
-        coverage = CoverageMap(target)
+        coverage = CoverageMap(target, mission_visibility(target, spec))
     if spec.guidance.camera.aim == "scan":  # the schema makes the scan aim require inspection.enabled
         guidance.attach_coverage(coverage, camera, target)
     keep_out_on = spec.inspection.enabled if spec.keep_out.enabled is None else spec.keep_out.enabled
@@ -272,7 +273,8 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 if k % insp.mark_every == 0:
                     R_cam, p_cam = noise.camera_pose(dyn.oMcam.rotation, dyn.oMcam.translation)
                     coverage.mark(camera, R_cam, p_cam)
-                inspection_record = {"coverage": coverage.coverage, "coverage_twice": coverage.coverage_twice}
+                inspection_record = {"coverage": coverage.coverage, "coverage_twice": coverage.coverage_twice,
+                                     "coverage_visible": coverage.coverage_visible}
             if sink is not None:
                 p_e = dyn.oMcam.translation
                 sink({

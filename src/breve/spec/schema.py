@@ -125,7 +125,9 @@ class UncertaintySpec(StrictModel):
 
 class OrbitSpec(StrictModel):
     clearance: PositiveFloat = Field(1.0, description="orbit radius minus target bounding radius [m]")
-    revolutions: PositiveFloat = Field(5.0, description="helix turns about the polar axis, pole to pole")
+    revolutions: PositiveFloat | Literal["auto"] = Field(
+        5.0, description="helix turns about the polar axis, pole to pole; 'auto': the fewest whole turns "
+        "(3-12) whose planned camera poses are predicted to pass the coverage gate (breve.guidance.plan)")
     tilt: FiniteFloat = Field(0.0, description="tilt of the helix polar axis about world x [rad]")
     cruise_speed: PositiveFloat = Field(0.1, description="CoM speed along the helix [m/s]")
     max_acceleration: PositiveFloat | None = Field(
@@ -425,8 +427,12 @@ def _default_gates() -> list[GateSpec]:
     return [
         GateSpec(name="camera_position_error_p99", signal="pe_err", reduction="p99", op="<", limit=0.2,
                  unit="m", label="camera position error, 99th percentile"),
-        GateSpec(name="coverage_final", signal="coverage", reduction="final", op=">", limit=0.99,
-                 unit="", label="inspected area fraction at the end"),
+        # Against the visible area (breve.inspection.visibility): a real model's hidden surfaces
+        # count in the total, which no camera can reach; the total's fraction is reported below.
+        GateSpec(name="coverage_final", signal="coverage_visible", reduction="final", op=">", limit=0.99,
+                 unit="", label="inspected fraction of the visible area at the end"),
+        GateSpec(name="coverage_total_final", signal="coverage", reduction="final", unit="",
+                 label="inspected fraction of the total area at the end"),
         GateSpec(name="camera_position_error_max", signal="pe_err", reduction="max", op="<", limit=0.2,
                  unit="m", label="camera position error, max over the whole log", window_start=0.0),
         GateSpec(name="bus_pointing_error_p99", signal="z_b_err_deg", reduction="p99", unit="deg",

@@ -38,12 +38,15 @@ class FaceCoverage:
         second_step: (T,) int64 step index of the second such marking (:data:`NEVER`).
         areas: (T,) triangle areas [m^2].
         mark_steps: (M,) the step indices that were marked.
+        hidden: (T,) bool, the triangles no camera on the mission's band can see
+            (:mod:`breve.inspection.visibility`; none of their sample points visible).
     """
 
     first_step: np.ndarray
     second_step: np.ndarray
     areas: np.ndarray
     mark_steps: np.ndarray
+    hidden: np.ndarray
 
     def state(self, step: int) -> np.ndarray:
         """(T,) int8 per triangle at the end of step ``step``: 0 unseen, 1 seen once, 2 seen twice
@@ -78,8 +81,11 @@ def recompute_face_coverage(robot, target, spec, q: np.ndarray,
     Returns:
         the :class:`FaceCoverage` of the N steps.
     """
+    from breve.inspection.visibility import mission_visibility
+
     camera = camera_from_spec(spec)
-    cover = CoverageMap(target)
+    visibility = mission_visibility(target, spec)
+    cover = CoverageMap(target, visibility)
     n_tri = len(np.asarray(target.triangle_areas))
     first = np.full(n_tri, NEVER, dtype=np.int64)
     second = np.full(n_tri, NEVER, dtype=np.int64)
@@ -97,4 +103,5 @@ def recompute_face_coverage(robot, target, spec, q: np.ndarray,
         second[(before <= 1) & (counts >= 2)] = k
         if progress is not None and (i % report == 0 or i == len(steps) - 1):
             progress(i + 1, len(steps))
-    return FaceCoverage(first, second, np.asarray(target.triangle_areas, dtype=float), steps)
+    return FaceCoverage(first, second, np.asarray(target.triangle_areas, dtype=float), steps,
+                        np.asarray(visibility.fraction_visible) == 0.0)

@@ -31,7 +31,7 @@ HELIX_POINTS = 4000
 #: Logged signals the replay uses; those marked optional may be missing (keep-out off, ...).
 REQUIRED = ("t", "q")
 OPTIONAL = ("p_c", "p_cd", "p_e", "p_ed", "pe_err", "pc_err", "z_b_err_deg", "z_e_err_deg", "coverage",
-            "coverage_twice", "keep_out_distance", "keep_out_body", "progress")
+            "coverage_twice", "coverage_visible", "keep_out_distance", "keep_out_body", "progress")
 
 
 def frame_steps(n_steps: int, max_frames: int = MAX_FRAMES) -> np.ndarray:

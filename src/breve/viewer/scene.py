@@ -3,7 +3,8 @@
 Scene tree (names are stable; the tests and the recording rely on them):
 
 * ``/target/unseen``, ``/target/once``, ``/target/twice``: the target mesh split by per-triangle
-  coverage at the shown step (grey, amber, green); a run without inspection has ``/target/mesh``;
+  coverage at the shown step (grey, amber, green; pale grey ``/target/hidden`` for what no camera
+  on the mission's band can see and the run has not seen); a run without inspection has ``/target/mesh``;
 * ``/robot/<body>``: the bus box, the link capsules and the camera sphere
   (:mod:`breve.viewer.bodies`), placed by forward kinematics of the logged ``q``;
 * ``/camera``: the camera frame (OpenCV axes) with ``/camera/frustum``, the field of view drawn
@@ -29,6 +30,9 @@ from breve.viewer.bodies import ClosestPoints, RobotPoser, wxyz
 from breve.viewer.replay import Replay
 
 GREY, AMBER, GREEN = (105, 105, 115), (240, 170, 30), (40, 170, 70)
+#: Triangles no camera on the mission's band can see (breve.inspection.visibility): greyed out,
+#: paler than the unseen grey, so what is left to inspect stands out.
+HIDDEN_GREY = (200, 200, 205)
 BUS_COLOUR, LINK_COLOUR, CAMERA_COLOUR = (70, 110, 200), (200, 200, 210), (30, 30, 30)
 HELIX_COLOUR, COM_COLOUR, REF_COLOUR, KEEP_OUT_COLOUR = (120, 170, 230), (230, 110, 40), (40, 160, 230), (220, 40, 40)
 #: Depth the frustum is drawn to when the optical axis misses the target [m].
@@ -106,7 +110,8 @@ class ReplayScene:
         else:
             self.target_nodes = {name: scene.add_mesh_simple(f"/target/{name}", self._V, self._F[:1], color=c,
                                                              side="double", visible=False)
-                                 for name, c in (("unseen", GREY), ("once", AMBER), ("twice", GREEN))}
+                                 for name, c in (("unseen", GREY), ("once", AMBER), ("twice", GREEN),
+                                                 ("hidden", HIDDEN_GREY))}
         self.body_nodes = []
         for m in self.poser.meshes:
             colour = BUS_COLOUR if m.name == "bus" else CAMERA_COLOUR if m.name == "camera" else LINK_COLOUR
@@ -205,6 +210,8 @@ class ReplayScene:
         if "coverage" in s:
             lines.append(f"coverage once / twice (logged): {_fmt(100 * at('coverage'), '.1f')} / "
                          f"{_fmt(100 * at('coverage_twice'), '.1f', ' %')}")
+        if "coverage_visible" in s:
+            lines.append(f"coverage of the visible area (logged, gated): {_fmt(100 * at('coverage_visible'), '.1f', ' %')}")
         if r.faces is not None:
             once, twice = r.faces.coverage(k)
             lines.append(f"coverage once / twice (per face, recomputed): {100 * once:.1f} / {100 * twice:.1f} %")
@@ -265,9 +272,10 @@ class ReplayScene:
         if faces is None:
             return
         state = faces.state(k)
+        state[faces.hidden & (state == 0)] = 3  # hidden and (so far) unseen: greyed out
         if self._face_state is not None and np.array_equal(state, self._face_state):
             return
-        for value, name in enumerate(("unseen", "once", "twice")):
+        for value, name in enumerate(("unseen", "once", "twice", "hidden")):
             node = self.target_nodes[name]
             sel = self._F[state == value]
             if len(sel):
