@@ -360,8 +360,8 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
     t, seen = reader.signal("t"), reader.signal("coverage_visible")
     t_gate = float(t[np.argmax(seen > 0.99)])
     within("predicted - flown final coverage of the visible area", abs(pred.coverage_visible - seen[-1]), 2e-3,
-           measured=1.0e-5)
-    within("predicted - flown time to the 0.99 gate [s]", abs(pred.t_gate - t_gate), 15.0, measured=2.7)
+           measured=3.1e-5)
+    within("predicted - flown time to the 0.99 gate [s]", abs(pred.t_gate - t_gate), 15.0, measured=3.0)
 
 
 @pytest.fixture(scope="module")

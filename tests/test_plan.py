@@ -21,13 +21,14 @@ def test_a_spec_that_gives_its_turns_is_flown_as_given():
 
 
 def test_auto_turns_on_the_reference_satellite_are_the_fewest_predicted_to_pass():
-    """The reference satellite: 3 turns leave the bus's underside and the gaps between the turns
-    unseen, the plan's count passes with the margin, the one below it does not."""
+    """The reference satellite: 3 and 4 turns leave gaps between the turns unseen (predicted
+    0.9807 and 0.9817 of the visible area), 5 (the reference spec's own) pass with the margin
+    (0.9988); the count below the plan's does not."""
     spec = load_spec(SPECS / "inspection.yaml", ["guidance.orbit.revolutions=auto"])
     target = load_target(spec.target)
     flown, plan = plan_orbit(spec, target)
     n = plan.revolutions
-    assert plan.passes and flown.guidance.orbit.revolutions == n and n > MIN_TURNS   # measured 4
+    assert plan.passes and flown.guidance.orbit.revolutions == n and n > MIN_TURNS   # measured 5
     assert [t[0] for t in plan.tried] == list(range(MIN_TURNS, int(n) + 1))
     chosen = predict_coverage(planned(spec, n), target)
     below = predict_coverage(planned(spec, n - 1), target)
