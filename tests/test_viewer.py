@@ -4,6 +4,7 @@ timeline from the page moves the robot."""
 
 from __future__ import annotations
 
+import dataclasses
 import base64
 import io
 import itertools
@@ -440,3 +441,23 @@ def test_recording_names_the_mission_time_beside_the_playback_bar(replay, page, 
             assert label[1] == f"playback bar {t_shown[i] / rate:.1f} s (1 s of playback = 3.99 s of mission)"
     finally:
         server.stop()
+
+
+def test_coverage_still_colours_the_target_as_the_viewer_does(replay, tmp_path):
+    """After 20 s the satellite is 11.6 % seen: the picture holds the viewer's unseen grey and its
+    amber/green (each shaded, so compared by hue, not value), and nothing else but the white
+    background."""
+    from matplotlib.image import imread
+
+    from breve.viewer.still import coverage_still
+
+    path = coverage_still(replay, tmp_path / "still.png")
+    image = imread(path)[..., :3]
+    drawn = image[image.min(axis=2) < 0.97]                     # not the white background
+    grey = np.ptp(drawn, axis=1) < 0.06                          # R = G = B within shading's rounding
+    amber = (drawn[:, 0] - drawn[:, 2] > 0.3) & (drawn[:, 0] > drawn[:, 1])
+    green = (drawn[:, 1] - drawn[:, 0] > 0.2) & (drawn[:, 1] > drawn[:, 2])
+    # measured: grey 0.834, amber 0.004, green 0.149 of the drawn pixels
+    assert grey.mean() > 0.5 and (amber | green).mean() > 0.05, (grey.mean(), amber.mean(), green.mean())
+    with pytest.raises(ValueError, match="no inspection"):
+        coverage_still(dataclasses.replace(replay, faces=None), tmp_path / "none.png")

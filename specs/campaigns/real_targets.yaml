@@ -9,7 +9,7 @@
 #   breve campaign specs/campaigns/real_targets.yaml --out runs/real_targets
 #
 # The README's table ("Real targets") gives each case's gates, the planned turns and the
-# predicted against the flown time to the coverage gate; tests/scenarios/test_real_targets.py
+# predicted against the flown time to the coverage gate; tests/scenarios/test_real_target_campaign.py
 # flies it.
 name: real_targets
 description: >

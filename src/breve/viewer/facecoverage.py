@@ -53,6 +53,14 @@ class FaceCoverage:
         or more (the marking of step ``step`` itself included, as the logged fraction is)."""
         return (self.first_step <= step).astype(np.int8) + (self.second_step <= step).astype(np.int8)
 
+    def shown_state(self, step: int) -> np.ndarray:
+        """(T,) int8 as the viewer colours the triangles at the end of step ``step``: 0 unseen, 1
+        seen once, 2 seen twice or more, 3 unseen and no camera on the mission's band can see it
+        (:attr:`hidden`)."""
+        state = self.state(step)
+        state[self.hidden & (state == 0)] = 3
+        return state
+
     def coverage(self, step: int) -> tuple[float, float]:
         """(seen once, seen twice) area fractions in [0, 1] at the end of step ``step``, eq. (1) of
         :mod:`breve.inspection.coverage`."""

@@ -33,6 +33,9 @@ GREY, AMBER, GREEN = (105, 105, 115), (240, 170, 30), (40, 170, 70)
 #: Triangles no camera on the mission's band can see (breve.inspection.visibility): greyed out,
 #: paler than the unseen grey, so what is left to inspect stands out.
 HIDDEN_GREY = (200, 200, 205)
+#: The target's nodes, in the order of FaceCoverage.shown_state's values, and their colours.
+SHOWN_STATES = ("unseen", "once", "twice", "hidden")
+STATE_COLOURS = (GREY, AMBER, GREEN, HIDDEN_GREY)
 BUS_COLOUR, LINK_COLOUR, CAMERA_COLOUR = (70, 110, 200), (200, 200, 210), (30, 30, 30)
 HELIX_COLOUR, COM_COLOUR, REF_COLOUR, KEEP_OUT_COLOUR = (120, 170, 230), (230, 110, 40), (40, 160, 230), (220, 40, 40)
 #: Depth the frustum is drawn to when the optical axis misses the target [m].
@@ -110,8 +113,7 @@ class ReplayScene:
         else:
             self.target_nodes = {name: scene.add_mesh_simple(f"/target/{name}", self._V, self._F[:1], color=c,
                                                              side="double", visible=False)
-                                 for name, c in (("unseen", GREY), ("once", AMBER), ("twice", GREEN),
-                                                 ("hidden", HIDDEN_GREY))}
+                                 for name, c in zip(SHOWN_STATES, STATE_COLOURS, strict=True)}
         self.body_nodes = []
         for m in self.poser.meshes:
             colour = BUS_COLOUR if m.name == "bus" else CAMERA_COLOUR if m.name == "camera" else LINK_COLOUR
@@ -271,11 +273,10 @@ class ReplayScene:
         faces = self.replay.faces
         if faces is None:
             return
-        state = faces.state(k)
-        state[faces.hidden & (state == 0)] = 3  # hidden and (so far) unseen: greyed out
+        state = faces.shown_state(k)
         if self._face_state is not None and np.array_equal(state, self._face_state):
             return
-        for value, name in enumerate(("unseen", "once", "twice", "hidden")):
+        for value, name in enumerate(SHOWN_STATES):
             node = self.target_nodes[name]
             sel = self._F[state == value]
             if len(sel):

@@ -1,0 +1,60 @@
+"""Acceptance on real targets: ``specs/campaigns/real_targets.yaml`` on a real Dask LocalCluster.
+
+The three NASA models and the user-made box with a cylinder, at 3.5 m, inward and scan aim,
+turns planned from the target. The README's "Real targets" table is this campaign's; each
+number it quotes is asserted here. About 10 minutes on 2 cores (the planner's rollouts and
+eight missions of 435-1200 s).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from breve.campaign.execute import run_campaign
+from breve.campaign.results import read_results
+from breve.runlog import open_run
+
+ROOT = Path(__file__).resolve().parents[2]
+CAMPAIGN = ROOT / "specs" / "campaigns" / "real_targets.yaml"
+
+#: (mesh, aim) whose planned orbit is predicted not to reach the gate: much of these models'
+#: visible area is seen from the band only obliquely, past the inward camera's half-height
+#: (measured 0.9893 Kepler, 0.9871 Juno; the scan aim passes both; README, "Real targets").
+SHORT = {("kepler_v009.stl", "inward"), ("Juno.stl", "inward")}
+
+
+@pytest.mark.slow
+def test_real_targets_fly_to_their_gates(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)          # the campaign's mesh paths are relative to the repository
+    run_campaign(CAMPAIGN, tmp_path / "camp", workers=2)
+    check_campaign(tmp_path / "camp")
+
+
+def check_campaign(camp: Path) -> list[dict]:
+    """The acceptance's assertions on a finished ``real_targets`` campaign folder; its rows."""
+    rows = read_results(camp)
+    assert len(rows) == 8 and all(r["status"] == "complete" for r in rows)
+    for row in rows:
+        mesh, aim = Path(row["target.mesh"]).name, row["guidance.camera.aim"]
+        reader = open_run(camp / "cases" / row["case_id"])
+        plan = reader.manifest["plan"]
+        label = f"{mesh} {aim}"
+        # tracking, pointing, keep-out, conditioning: every case (measured: camera position max
+        # 0.45-0.61 mm, bus pointing max 0.0099-0.0127 deg, keep-out min 0.686-0.805 m, s_min_J min
+        # 0.088-0.100)
+        assert row["camera_position_error_max"] < 0.010, label
+        assert row["bus_pointing_error_max"] < 1.0, label
+        assert row["keep_out_min"] > 0.3, label
+        assert np.asarray(reader.signal("s_min_J")).min() > 0.025, label   # the null basis' freeze floor
+        if (mesh, aim) in SHORT:
+            assert not plan["passes"] and 0.985 <= row["coverage_final"] < 0.99, (label, row["coverage_final"])
+            continue
+        assert plan["passes"] and row["coverage_final"] >= 0.99, (label, row["coverage_final"])
+        # the flown time to the gate beside the plan's prediction (measured at most 4.5 s apart)
+        t, seen = np.asarray(reader.signal("t")), np.asarray(reader.signal("coverage_visible"))
+        predicted = next(x["t_gate_s"] for x in plan["tried"] if x["revolutions"] == plan["revolutions"])
+        assert abs(float(t[np.argmax(seen > 0.99)]) - predicted) < 10.0, label
+    return rows
