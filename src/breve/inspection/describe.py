@@ -116,7 +116,9 @@ def target_text(d: dict) -> str:
     if vis is not None:
         lines.append(f"  visible: {vis['visible_area_m2']:.4g} m^2, {vis['visible_fraction']:.4f} of the area "
                      f"({vis['triangles_never_visible']} triangles never), from the camera's band of radius "
-                     f"{vis['band_radius_m']:.3g} m; coverage is gated against it")
+                     f"{vis['band_radius_m']:.3g} m; coverage is gated against it"
+                     + ("; no camera on the band sees any of it: check the target's size and units"
+                        if vis["visible_area_m2"] == 0.0 else ""))
     if d.get("predicted") is not None:
         from breve.inspection.predict import prediction_text
 

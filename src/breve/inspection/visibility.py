@@ -28,8 +28,10 @@ reference band of radius 2.56 m) and :data:`DEFAULT_SPACING` = 0.1 m. The visibl
 250 against 1000 viewpoints (``tests/test_visibility.py``): reference satellite 0.9981 / 0.9981,
 TDRS 0.8428 / 0.8428, Kepler 0.4751 / 0.4769, Juno 0.8860 / 0.8882 (all at 3.5 m); at 0.2 m
 spacing the same to 0.005. The cost is the samples never seen, each cast at from every
-viewpoint in range: 0.1 s for the satellite, 2-4 s for the NASA models, once per target and
-process (:func:`mission_visibility`).
+viewpoint in range (samples farther than ``far`` from the band are never cast at): 0.5 s for the
+satellite, 2-5 s for the NASA models, once per target and process (:func:`mission_visibility`,
+which widens the spacing past :data:`MAX_SAMPLES` samples: a model loaded 30 times too large
+costs seconds, not minutes, and is seen from nowhere on the band, which ``breve target`` says).
 
 Coverage counts a triangle whole once any camera ray hits it, so it is scored as the visible
 area of the triangles seen over the visible area, which stays in [0, 1].
@@ -44,8 +46,10 @@ import numpy as np
 
 #: Viewpoints on the band sphere (see the module docstring for the convergence it was chosen from).
 DEFAULT_VIEWS = 250
-#: Sample spacing on the surface [m] (triangles get at least four samples whatever their size).
+#: Sample spacing on the surface [m] (triangles get at least four samples whatever their size),
+#: widened on a target so large that it would need more than :data:`MAX_SAMPLES` samples.
 DEFAULT_SPACING = 0.1
+MAX_SAMPLES = 400_000
 #: A surface point is visible when it is seen from this fraction of the band's viewpoints.
 MIN_BAND_FRACTION = 0.01
 #: Most sub-triangles along an edge in :func:`triangle_samples` (so at most 4096 samples a triangle).
@@ -179,8 +183,13 @@ def visible_triangles(target, band_radius: float, near: float, far: float, spaci
     need = max(1, math.ceil(min_band_fraction * n_views - 1e-9))
     sightings = np.zeros(len(samples), dtype=np.int64)
     caster = target.ray_caster
-    pending = np.arange(len(samples))
+    # A sample farther than ``far`` from the band sphere is seen from nowhere on it (on a target
+    # far larger than the camera's range, most of them): never cast at.
+    radius = np.sqrt(np.einsum("ij,ij->i", samples, samples))
+    pending = np.flatnonzero(np.abs(band_radius - radius) <= far)
     for view in fibonacci_sphere(int(n_views), float(band_radius)):
+        if len(pending) == 0:
+            break
         # The lattice winds pole to pole, so consecutive viewpoints see different sides: most
         # samples reach their count early, and later viewpoints cast only at the rest.
         d = samples[pending] - view
@@ -193,8 +202,6 @@ def visible_triangles(target, band_radius: float, near: float, far: float, spaci
             clear = (hit_tri >= 0) & ((hit_tri == owner[idx]) | (t >= dist[keep] - tol))
             sightings[idx[clear]] += 1
             pending = pending[sightings[pending] < need]
-        if len(pending) == 0:
-            break
     seen = sightings >= need
     per_tri = np.bincount(owner, minlength=n_tri).astype(float)
     frac = np.bincount(owner[seen], minlength=n_tri) / per_tri
@@ -221,7 +228,8 @@ def mission_visibility(target, spec) -> Visibility:
     key = None if fingerprint is None else (fingerprint(), band, c.near, c.far)
     if key in _CACHE:
         return _CACHE[key]
-    vis = visible_triangles(target, band, c.near, c.far)
+    spacing = max(DEFAULT_SPACING, math.sqrt(float(target.total_area) / MAX_SAMPLES))
+    vis = visible_triangles(target, band, c.near, c.far, spacing)
     vis.fraction_visible.flags.writeable = False
     vis.areas.flags.writeable = False
     if key is not None:
