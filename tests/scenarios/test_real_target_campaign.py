@@ -8,6 +8,7 @@ eight missions of 435-1200 s).
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,15 @@ SHORT = {("kepler_v009.stl", "inward"), ("Juno.stl", "inward")}
 def test_real_targets_fly_to_their_gates(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)          # the campaign's mesh paths are relative to the repository
     run_campaign(CAMPAIGN, tmp_path / "camp", workers=2)
-    check_campaign(tmp_path / "camp")
+    rows = check_campaign(tmp_path / "camp")
+    # the README's pictures: examples/real_target_pictures.py on the same folder
+    spec = importlib.util.spec_from_file_location("real_target_pictures", ROOT / "examples" / "real_target_pictures.py")
+    pictures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pictures)
+    assert pictures.main([str(tmp_path / "camp"), "--out", str(tmp_path / "pictures")]) == 0
+    written = sorted(p.name for p in (tmp_path / "pictures").glob("*.png"))
+    assert len(written) == len(rows) and "Juno_scan.png" in written
+    assert all((tmp_path / "pictures" / name).stat().st_size > 10_000 for name in written)
 
 
 def check_campaign(camp: Path) -> list[dict]:
