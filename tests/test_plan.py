@@ -49,3 +49,21 @@ def test_auto_turns_need_a_camera_and_bad_values_name_the_key():
     with pytest.raises(SpecError) as err:
         load_spec(SPECS / "inspection.yaml", ["guidance.orbit.revolutions=often"])
     assert "guidance.orbit.revolutions" in str(err.value)
+
+
+def test_check_prints_the_plan_and_warns_when_no_count_passes(capsys):
+    """`breve check` on the user-made box and cylinder (3.5 m): the scan aim's plan is 3 turns
+    (predicted 1.0000 of the visible area by 262 s); with 200 s for the mission no count passes,
+    and the warning names what to change."""
+    from breve.cli import check_command
+
+    base = ["target.mesh=" + str(SPECS / "targets" / "box_cylinder.stl"), "target.size=3.5", "target.recentre=true",
+            "guidance.orbit.revolutions=auto", "guidance.camera.aim=scan"]
+    assert check_command(str(SPECS / "inspection.yaml"), base, quiet=True) == 0
+    err = capsys.readouterr().err
+    assert "# planned orbit: 3 turns, predicted to cover 1.0000 of the visible area" in err, err
+    assert check_command(str(SPECS / "inspection.yaml"), base + ["simulation.duration=200"], quiet=True) == 0
+    err = capsys.readouterr().err
+    assert "warning: planned orbit: no helix of 3-12 turns is predicted to pass" in err, err
+    # the aim is already scan: only the duration and the speed are left to change
+    assert "try a longer simulation.duration or a faster guidance.orbit.cruise_speed" in err, err

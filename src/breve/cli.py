@@ -258,6 +258,13 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
         note = _damping_note(result.run_dir)
         if note:
             err.print(f"[yellow]note:[/yellow] {note}", highlight=False)
+        from breve.runlog import open_run
+
+        plan = open_run(result.run_dir).manifest.get("plan")
+        if plan:
+            from breve.guidance.plan import plan_text
+
+            err.print(f"[yellow]note:[/yellow] {plan_text(plan)}", highlight=False)
     if result.status == "diverged":
         err.print(f"[red]diverged:[/red] {result.outcome.divergence.as_dict()['message']}")
         return EXIT_DIVERGED

@@ -38,7 +38,7 @@ class OrbitPlan:
         passes: whether their prediction passes the gate with the margin.
         tried: ``(turns, predicted coverage of the visible area, time it passes the gate [s] or
             None)`` for every count tried, in order.
-        gate: the coverage gate's limit.
+        gate: the coverage gate's limit; aim: ``guidance.camera.aim``.
         prediction: the chosen count's :class:`~breve.inspection.predict.CoveragePrediction`.
     """
 
@@ -46,24 +46,34 @@ class OrbitPlan:
     passes: bool
     gate: float
     prediction: object
+    aim: str = "inward"
     tried: list[tuple[float, float, float | None]] = field(default_factory=list)
 
     def record(self) -> dict:
         """What a run's manifest says of the plan."""
         return {"asked": {"guidance.orbit.revolutions": "auto"}, "revolutions": self.revolutions,
-                "passes": self.passes, "gate": self.gate, "margin": MARGIN,
+                "passes": self.passes, "gate": self.gate, "margin": MARGIN, "aim": self.aim,
                 "tried": [{"revolutions": n, "coverage_visible": c, "t_gate_s": t} for n, c, t in self.tried]}
 
     def line(self) -> str:
         """One line for ``breve check`` / ``breve run``."""
-        best = max(self.tried, key=lambda r: r[1])
-        if self.passes:
-            n, c, t = next(r for r in self.tried if r[0] == self.revolutions)
-            return (f"planned orbit: {self.revolutions:g} turns, predicted to cover {c:.4f} of the visible area "
-                    f"(gate {self.gate:g}) by {t:.0f} s; tried {', '.join(f'{r[0]:g}' for r in self.tried)}")
-        return (f"planned orbit: no helix of {MIN_TURNS}-{MAX_TURNS} turns is predicted to pass the coverage gate "
-                f"{self.gate:g} within simulation.duration; flying {best[0]:g} turns, predicted {best[1]:.4f} of the "
-                "visible area: try guidance.camera.aim: scan, a longer duration or a faster cruise_speed")
+        return plan_text(self.record())
+
+
+def plan_text(record: dict) -> str:
+    """The line of an :meth:`OrbitPlan.record` (a run manifest's ``plan``)."""
+    tried = record["tried"]
+    if record["passes"]:
+        chosen = next(r for r in tried if r["revolutions"] == record["revolutions"])
+        return (f"planned orbit: {record['revolutions']:g} turns, predicted to cover {chosen['coverage_visible']:.4f} "
+                f"of the visible area (gate {record['gate']:g}) by {chosen['t_gate_s']:.0f} s; tried "
+                + ", ".join(f"{r['revolutions']:g}" for r in tried))
+    best = max(tried, key=lambda r: r["coverage_visible"])
+    return (f"planned orbit: no helix of {MIN_TURNS}-{MAX_TURNS} turns is predicted to pass the coverage gate "
+            f"{record['gate']:g} within simulation.duration; flying {best['revolutions']:g} turns, predicted "
+            f"{best['coverage_visible']:.4f} of the visible area: try "
+            + ("guidance.camera.aim: scan, " if record.get("aim", "inward") == "inward" else "")
+            + "a longer simulation.duration or a faster guidance.orbit.cruise_speed")
 
 
 def planned(spec, revolutions: float):
@@ -94,8 +104,9 @@ def plan_orbit(spec, target):
         pred = predictions[n] = predict_coverage(planned(spec, n), target)
         tried.append((float(n), pred.coverage_visible, pred.t_gate))
         if pred.t_gate is not None and pred.coverage_visible >= gate + MARGIN:
-            return planned(spec, n), OrbitPlan(float(n), True, gate, pred, tried)
+            return planned(spec, n), OrbitPlan(float(n), True, gate, pred, spec.guidance.camera.aim, tried)
         if pred.t_end >= spec.simulation.duration and pred.coverage_visible < max(c for _, c, _ in tried):
             break  # the path no longer ends within the duration and sees less: more turns will not help
     best = max(tried, key=lambda r: r[1])
-    return planned(spec, best[0]), OrbitPlan(best[0], False, gate, predictions[int(best[0])], tried)
+    return planned(spec, best[0]), OrbitPlan(best[0], False, gate, predictions[int(best[0])],
+                                             spec.guidance.camera.aim, tried)
