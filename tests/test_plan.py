@@ -3,6 +3,8 @@ prediction it rests on."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from conftest import SPECS
 from tolerance import within
@@ -38,7 +40,8 @@ def test_auto_turns_on_the_reference_satellite_are_the_fewest_predicted_to_pass(
            0.0, 0.0)
     record = plan.record()
     assert record["asked"] == {"guidance.orbit.revolutions": "auto"} and record["revolutions"] == n
-    assert f"{n:g} turns" in plan.line()
+    assert f"{n:g} turns about the axis tilted 0 deg" in plan.line()
+    assert all(t[1] == 0.0 for t in plan.tried)   # the tilt was given (0): only the turns were planned
 
 
 def test_auto_turns_need_a_camera_and_bad_values_name_the_key():
@@ -61,9 +64,24 @@ def test_check_prints_the_plan_and_warns_when_no_count_passes(capsys):
             "guidance.orbit.revolutions=auto", "guidance.camera.aim=scan"]
     assert check_command(str(SPECS / "inspection.yaml"), base, quiet=True) == 0
     err = capsys.readouterr().err
-    assert "# planned orbit: 3 turns, predicted to cover 1.0000 of the visible area" in err, err
+    assert "# planned orbit: 3 turns about the axis tilted 0 deg, predicted to cover 1.0000 of the visible area" \
+        in err, err
     assert check_command(str(SPECS / "inspection.yaml"), base + ["simulation.duration=200"], quiet=True) == 0
     err = capsys.readouterr().err
-    assert "warning: planned orbit: no helix of 3-12 turns is predicted to pass" in err, err
+    assert "warning: planned orbit: no orbit tried (3/0, 4/0, " in err and "is predicted to pass" in err, err
     # the aim is already scan: only the duration and the speed are left to change
     assert "try a longer simulation.duration or a faster guidance.orbit.cruise_speed" in err, err
+
+
+def test_auto_tilt_tries_the_second_axis_when_the_first_falls_short():
+    """The Kepler model (3.5 m) with the inward aim and 7 turns: about z it is predicted to fall
+    short (0.9830 of the visible area), about the axis tilted 90 deg to pass (0.9937 by 679 s)."""
+    spec = load_spec(SPECS / "inspection.yaml", [
+        "target.mesh=" + str(SPECS / "targets" / "kepler_v009.stl"), "target.size=3.5", "target.recentre=true",
+        "guidance.orbit.revolutions=7", "guidance.orbit.tilt=auto"])
+    flown, plan = plan_orbit(spec, load_target(spec.target))
+    assert [(t[0], t[1]) for t in plan.tried] == [(7.0, 0.0), (7.0, math.pi / 2)]
+    assert plan.passes and flown.guidance.orbit.tilt == math.pi / 2 and flown.guidance.orbit.revolutions == 7.0
+    within("predicted coverage about z, 7 turns - 0.9830", abs(plan.tried[0][2] - 0.9830), 5e-4, 4.4e-5)
+    within("predicted coverage about the tilted axis - 0.9937", abs(plan.tried[1][2] - 0.9937), 5e-4, 4.1e-5)
+    assert plan.record()["asked"] == {"guidance.orbit.tilt": "auto"}

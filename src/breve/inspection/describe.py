@@ -80,6 +80,7 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
     out.update({
         "orbit_radius_m": float(g.helix.radius),
         "revolutions": float(resolved.guidance.orbit.revolutions),
+        "tilt_rad": float(resolved.guidance.orbit.tilt),
         "plan": None if plan is None else plan.record(),
         "keep_out_distance_m": resolved.keep_out.distance,
         "path_length_m": g.helix.length,

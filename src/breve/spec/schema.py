@@ -128,7 +128,9 @@ class OrbitSpec(StrictModel):
     revolutions: PositiveFloat | Literal["auto"] = Field(
         5.0, description="helix turns about the polar axis, pole to pole; 'auto': the fewest whole turns "
         "(3-12) whose planned camera poses are predicted to pass the coverage gate (breve.guidance.plan)")
-    tilt: FiniteFloat = Field(0.0, description="tilt of the helix polar axis about world x [rad]")
+    tilt: FiniteFloat | Literal["auto"] = Field(
+        0.0, description="tilt of the helix polar axis about world x [rad]; 'auto': the tilt (0 or pi/2) whose "
+        "planned camera poses are predicted to pass the coverage gate first (breve.guidance.plan)")
     cruise_speed: PositiveFloat = Field(0.1, description="CoM speed along the helix [m/s]")
     max_acceleration: PositiveFloat | None = Field(
         0.005,
