@@ -21,10 +21,10 @@ from breve.runlog import open_run
 ROOT = Path(__file__).resolve().parents[2]
 CAMPAIGN = ROOT / "specs" / "campaigns" / "real_targets.yaml"
 
-#: (mesh, aim) whose planned orbit is predicted not to reach the gate: much of these models'
-#: visible area is seen from the band only obliquely, past the inward camera's half-height
-#: (measured 0.9893 Kepler, 0.9871 Juno; the scan aim passes both; README, "Real targets").
-SHORT = {("kepler_v009.stl", "inward"), ("Juno.stl", "inward")}
+#: (mesh, aim) whose planned orbit is predicted not to reach the gate: part of the model's visible
+#: area is seen from the band only obliquely, past the inward camera's half-height (measured
+#: 0.9871; the scan aim passes; README, "Real targets").
+SHORT = {("Juno.stl", "inward")}
 
 
 @pytest.mark.slow
@@ -52,7 +52,7 @@ def check_campaign(camp: Path) -> list[dict]:
         plan = reader.manifest["plan"]
         label = f"{mesh} {aim}"
         # tracking, pointing, keep-out, conditioning: every case (measured: camera position max
-        # 0.45-0.61 mm, bus pointing max 0.0099-0.0127 deg, keep-out min 0.686-0.805 m, s_min_J min
+        # 0.45-0.61 mm, bus pointing max 0.0099-0.0127 deg, keep-out min 0.685-0.805 m, s_min_J min
         # 0.088-0.100)
         assert row["camera_position_error_max"] < 0.010, label
         assert row["bus_pointing_error_max"] < 1.0, label
@@ -62,8 +62,12 @@ def check_campaign(camp: Path) -> list[dict]:
             assert not plan["passes"] and 0.985 <= row["coverage_final"] < 0.99, (label, row["coverage_final"])
             continue
         assert plan["passes"] and row["coverage_final"] >= 0.99, (label, row["coverage_final"])
-        # the flown time to the gate beside the plan's prediction (measured at most 4.5 s apart)
+        if (mesh, aim) == ("kepler_v009.stl", "inward"):   # passes about the tilted axis only
+            assert plan["tilt"] == pytest.approx(np.pi / 2) and plan["revolutions"] == 7.0
+            assert all(x["t_gate_s"] is None for x in plan["tried"] if x["tilt"] == 0.0)
+        # the flown time to the gate beside the plan's prediction (measured at most 5 s apart)
         t, seen = np.asarray(reader.signal("t")), np.asarray(reader.signal("coverage_visible"))
-        predicted = next(x["t_gate_s"] for x in plan["tried"] if x["revolutions"] == plan["revolutions"])
+        predicted = next(x["t_gate_s"] for x in plan["tried"]
+                         if (x["revolutions"], x["tilt"]) == (plan["revolutions"], plan["tilt"]))
         assert abs(float(t[np.argmax(seen > 0.99)]) - predicted) < 10.0, label
     return rows
