@@ -3,7 +3,7 @@
 # helix 1 m outside it, bus pointing inward, camera 0.275 m from the system CoM looking at the
 # surface. The digital controller runs at 33 Hz (controller.dt 0.03 s) with implicit damping and
 # holds its actuator commands over each period; the robot is the multibody plant (Pinocchio ABA,
-# Lie-group RK4). Gates: camera position error p99 < 0.2 m, coverage > 0.99.
+# Lie-group RK4). Gates: camera position error p99 < 0.2 m, coverage of the visible area > 0.99.
 name: inspection
 simulation:
   duration: 1200.0
