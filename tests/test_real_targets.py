@@ -135,6 +135,8 @@ def test_nasa_units_and_an_off_centre_mesh_are_warned(tmp_path, capsys):
     assert check_command(str(SPECS / "inspection.yaml"), [f"target.mesh={TARGETS / 'tdrs.stl'}"], quiet=True) == 0
     err = capsys.readouterr().err
     assert "is 105.6 m across" in err and "target.units: cm (1.06 m)" in err and "target.size: 3.5" in err
+    # on a 54 m band with a 3 m camera nothing is visible: the coverage gate cannot pass, and check says so
+    assert "no camera on the mission's band (the sphere of radius 53.9 m" in err and "cannot pass" in err
     path = _box(tmp_path, (3.5, 1.0, 1.0), offset=(5.0, 0.0, 0.0))
     assert check_command(str(SPECS / "inspection.yaml"), [f"target.mesh={path}"], quiet=True) == 0
     err = capsys.readouterr().err
@@ -170,6 +172,11 @@ def test_breve_target_describes_a_nasa_model_in_its_units_and_at_its_flown_size(
     ratio = flown["scale_m_per_unit"] ** 2
     assert abs(flown["total_area_m2"] / (raw["total_area_m2"] * ratio) - 1.0) < 1e-9
     assert flown["camera_nearest_m"] < flown["camera_far_m"] and 0 < flown["orbit_time_s"] < raw["orbit_time_s"]
+    # the visible area (tests/test_visibility.py converges it): none of the 100 m model from its band,
+    # 0.4751 of the 3.5 m one; the plan's prediction beside it (measured 0.9882 of the visible area)
+    assert raw["visibility"]["visible_area_m2"] == 0.0
+    assert abs(flown["visibility"]["visible_fraction"] - 0.4751) < 5e-4
+    assert abs(flown["predicted"]["coverage_visible"] - 0.9882) < 5e-4 and flown["predicted"]["t_gate_s"] is None
     assert main(["target", str(TARGETS / "kepler_v009.stl"), "--set", "target.size=3.5"]) == 0
     text = capsys.readouterr().out
     assert "9056 triangles" in text and "dropped 6 degenerate and 66 duplicate faces" in text and "3.5 m" in text

@@ -79,7 +79,20 @@ def preflight(spec, setup, robot, target) -> list[str]:
     start_clearance(spec, setup, robot, target)
     about_target = target_warnings(spec, target)
     camera_band_reach(spec, setup, robot, target, hints=about_target)
-    return preflight_warnings(spec, setup, robot) + about_target
+    return preflight_warnings(spec, setup, robot) + about_target + visibility_warnings(spec, setup)
+
+
+def visibility_warnings(spec, setup) -> list[str]:
+    """A line when no camera on the mission's band sees any of the target
+    (:mod:`breve.inspection.visibility`): the coverage gate, read against the visible area, then
+    cannot pass, whatever the mission does."""
+    vis = None if setup.coverage is None else setup.coverage.visibility
+    if vis is None or vis.visible_area > 0.0:
+        return []
+    return [f"no camera on the mission's band (the sphere of radius {vis.band_radius:.3g} m its camera flies on) "
+            f"sees any of the target within inspection.camera's depth band ({vis.near:g}-{vis.far:g} m): the "
+            "coverage gate cannot pass; check the target's size and units (target.size, target.units) and "
+            "guidance.orbit.clearance"]
 
 
 #: Slack [m] of the start's keep-out test: coal's distance is good to ~2e-6 m at the reference
