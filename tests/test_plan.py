@@ -66,6 +66,9 @@ def test_check_prints_the_plan_and_warns_when_no_count_passes(capsys):
     err = capsys.readouterr().err
     assert "# planned orbit: 3 turns about the axis tilted 0 deg, predicted to cover 1.0000 of the visible area" \
         in err, err
+    # a line per candidate as its rollout ends (a hard target's plan takes a minute)
+    assert "# planning the orbit: 3 turns about the axis tilted 0 deg: predicted 1.0000 of the visible area, " \
+        "passes at 262 s" in err, err
     assert check_command(str(SPECS / "inspection.yaml"), base + ["simulation.duration=200"], quiet=True) == 0
     err = capsys.readouterr().err
     assert "warning: planned orbit: no orbit tried (3/0, 4/0, " in err and "is predicted to pass" in err, err

@@ -87,6 +87,7 @@ def run(
     out: str | Path | None = None,
     overrides: Iterable[str] | None = None,
     progress: Callable[[float, float], None] | None = None,
+    planning: Callable[[str], None] | None = None,
 ) -> RunResult:
     """Run one mission and write its run directory.
 
@@ -103,6 +104,8 @@ def run(
             ``<logging.out_dir>/<name>-<UTC time>``.
         overrides: ``"dotted.key=value"`` strings applied over the spec.
         progress: called as ``progress(fraction_done, t)`` during the loop.
+        planning: called with a line per candidate orbit the plan tries
+            (``guidance.orbit.revolutions`` or ``tilt`` ``auto``, :mod:`breve.guidance.plan`).
 
     Signals: while the loop runs (in the main thread), SIGINT and SIGTERM stop it at the end of the
     current step instead of killing it; every step run is published, the manifest is closed with
@@ -136,7 +139,7 @@ def run(
         raise SpecError(f"needs {robot.n_arm} joint angles, got {len(spec.robot.initial_arm)}", key="robot.initial_arm")
     target = load_target(spec.target)
     announce_if_cold()  # the compiled kernels' first use after an install says so (stderr)
-    spec, plan = plan_orbit(spec, target)  # revolutions: auto -> the turns the prediction needs
+    spec, plan = plan_orbit(spec, target, planning)  # auto -> the orbit the prediction needs
     setup = prepare(spec, robot, target)  # unknown integrator, unreachable camera pose, ...
     # breve check's checks: a robot starting inside the keep-out raises; the warnings it would
     # print are warned here (PreflightWarning; `breve run` prints them as `warning: ...` lines).

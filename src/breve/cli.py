@@ -174,7 +174,7 @@ def target_report(mesh: str, overrides: list[str] | None = None, spec: str | Non
     """Text (or JSON) of :func:`breve.inspection.describe.describe_target`."""
     from breve.inspection.describe import describe_target, target_text
 
-    d = describe_target(mesh, overrides, spec)
+    d = describe_target(mesh, overrides, spec, report=lambda line: typer.echo(line, err=True))
     return json.dumps(d, indent=2) if as_json else target_text(d)
 
 
@@ -226,7 +226,8 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
                 bar.update(task, completed=f, t=t)
 
             try:
-                result = breve.run(spec, out=out, overrides=overrides, progress=tick)
+                result = breve.run(spec, out=out, overrides=overrides, progress=tick,
+                                   planning=lambda line: err.print(line, highlight=False))
                 if task is not None:
                     bar.update(task, completed=1.0)
             finally:
@@ -302,7 +303,7 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     target = load_target(resolved.target)
     from breve.guidance.plan import plan_orbit
 
-    resolved, plan = plan_orbit(resolved, target)  # revolutions: auto -> the planned turns
+    resolved, plan = plan_orbit(resolved, target, lambda line: typer.echo(f"# {line}", err=True))
     setup = prepare(resolved, robot, target)
     from breve.sim.preflight import preflight
 

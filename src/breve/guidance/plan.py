@@ -26,6 +26,7 @@ Cost: one rollout per candidate tried, about 1-3 s each (the count's path length
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 #: Turns tried, fewest first.
@@ -104,9 +105,10 @@ def planned(spec, revolutions: float, tilt: float | None = None):
     return spec.model_copy(update={"guidance": guidance})
 
 
-def plan_orbit(spec, target):
+def plan_orbit(spec, target, report: Callable[[str], None] | None = None):
     """``(spec to fly, OrbitPlan or None)``: ``spec`` unchanged (and None) unless its
-    ``guidance.orbit.revolutions`` or ``tilt`` is ``auto`` (module docstring).
+    ``guidance.orbit.revolutions`` or ``tilt`` is ``auto`` (module docstring). ``report`` is
+    called with a line per candidate as its rollout ends (a hard target takes a minute).
 
     Raises:
         SpecError (key ``guidance.orbit.revolutions`` or ``tilt``) with inspection disabled:
@@ -132,6 +134,10 @@ def plan_orbit(spec, target):
         for tilt in tilts:
             pred = predictions[(float(n), tilt)] = predict_coverage(planned(spec, n, tilt), target)
             tried.append((float(n), tilt, pred.coverage_visible, pred.t_gate))
+            if report is not None:
+                when = "never passes" if pred.t_gate is None else f"passes at {pred.t_gate:.0f} s"
+                report(f"planning the orbit: {_orbit_text(float(n), tilt)}: predicted "
+                       f"{pred.coverage_visible:.4f} of the visible area, {when}")
             if pred.t_gate is not None and pred.coverage_visible >= gate + MARGIN:
                 return (planned(spec, n, tilt),
                         OrbitPlan(float(n), tilt, True, gate, aim, asked, pred, tried))

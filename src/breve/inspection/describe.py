@@ -17,9 +17,10 @@ import numpy as np
 from breve.errors import SpecError
 
 
-def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) -> dict:
+def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, report=None) -> dict:
     """The target ``mesh`` (a file path, ``satellite`` or ``sphere``) under the mission ``spec``
-    (a spec file, mapping or None for the defaults) with ``overrides`` (``"key=value"``).
+    (a spec file, mapping or None for the defaults) with ``overrides`` (``"key=value"``);
+    ``report`` gets the orbit plan's line per candidate (:func:`breve.guidance.plan.plan_orbit`).
 
     Returns:
         a JSON-ready dict: ``file``, ``triangles_file``/``triangles``, ``repairs`` (counts and a
@@ -47,7 +48,7 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None) ->
     robot = load_robot(resolved.robot.model, bus_frame=resolved.robot.bus_frame, ee_frame=resolved.robot.ee_frame,
                        camera_frame=resolved.robot.camera_frame)
     target = load_target(resolved.target)
-    resolved, plan = plan_orbit(resolved, target)  # revolutions: auto -> the planned turns
+    resolved, plan = plan_orbit(resolved, target, report)  # auto -> the planned orbit
     setup = prepare(resolved, robot, target)
     record = target.record()
     V = np.asarray(target.mesh.vertices)
