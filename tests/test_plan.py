@@ -88,3 +88,20 @@ def test_auto_tilt_tries_the_second_axis_when_the_first_falls_short():
     within("predicted coverage about z, 7 turns - 0.9830", abs(plan.tried[0][2] - 0.9830), 5e-4, 4.4e-5)
     within("predicted coverage about the tilted axis - 0.9937", abs(plan.tried[1][2] - 0.9937), 5e-4, 4.1e-5)
     assert plan.record()["asked"] == {"guidance.orbit.tilt": "auto"}
+
+
+def test_breve_run_reports_the_plan_as_it_goes_and_notes_it(tmp_path, capsys):
+    """`breve run` with `auto` on a 30 s mission: a line per candidate on stderr before the loop
+    (the rollouts end at the duration: no count passes, each sees 0.2355 or less of the visible
+    area), the warning, and the plan in the run's manifest."""
+    from breve.cli import run_command
+    from breve.runlog import open_run
+
+    overrides = ["target.mesh=" + str(SPECS / "targets" / "box_cylinder.stl"), "target.size=3.5",
+                 "target.recentre=true", "guidance.orbit.revolutions=auto", "simulation.duration=30"]
+    run_command(str(SPECS / "inspection.yaml"), overrides, str(tmp_path / "run"), False, False, True)
+    err = capsys.readouterr().err
+    assert "planning the orbit: 3 turns about the axis tilted 0 deg: predicted 0.2355" in err, err
+    assert "no orbit tried (3/0, 4/0, 5/0, 6/0, turns/tilt deg)" in " ".join(err.split()), err
+    plan = open_run(tmp_path / "run").manifest["plan"]
+    assert not plan["passes"] and [x["revolutions"] for x in plan["tried"]] == [3.0, 4.0, 5.0, 6.0]
