@@ -384,7 +384,7 @@ def test_camera_twist_feed_forward_matches_fd(fine_refs):
     dt, refs = fine_refs
     g = _guidance()
     T = g.spec.startup.ramp_time
-    s_nodes = g.cam_field.s
+    s_nodes = g.bus_field.s
     worst_lin, worst_ang, worst_central, n_inside = 0.0, 0.0, 0.0, 0
     for i in range(1, len(refs) - 1):
         rm, r, rp = refs[i - 1], refs[i], refs[i + 1]
@@ -393,7 +393,7 @@ def test_camera_twist_feed_forward_matches_fd(fine_refs):
         nu = r.nu_e_plus_des
         om_c = pin.log3(rp.R_W_ed @ rm.R_W_ed.T) / (2 * dt)
         worst_central = max(worst_central, np.linalg.norm(om_c - nu[3:]) / np.linalg.norm(nu[3:]))
-        seg = g.cam_field.segment(r.s)
+        seg = g.bus_field.segment(r.s)
         if rm.s < s_nodes[seg] or rp.s > s_nodes[seg + 1]:  # the window leaves the interval
             continue
         n_inside += 1

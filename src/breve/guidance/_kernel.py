@@ -129,12 +129,13 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w, cam_R, cam_w, ds_tab):
-    """The reference at arc length ``s`` whose helix point ``(p, t, p_ss)`` is known."""
-    i = segment(s_tab, s)  # both fields share the helix's arc-length table
+def _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w, ds_tab):
+    """The reference at arc length ``s`` whose helix point ``(p, t, p_ss)`` is known. The camera
+    frame is the bus frame (the inward aim, :mod:`breve.guidance.mission`): one field evaluation."""
+    i = segment(s_tab, s)  # the field shares the helix's arc-length table
     R_bd, w_b = field_at(s, i, s_tab, bus_R, bus_w, ds_tab)
-    R_ed, w_e = field_at(s, i, s_tab, cam_R, cam_w, ds_tab)
-    omega_ed_W = np.dot(R_ed, w_e * s_dot)
+    R_ed = R_bd.copy()
+    omega_ed_W = np.dot(R_ed, w_b * s_dot)
     z_ed = R_ed[:, 2].copy()
     p_ed = p + r_cam * z_ed
     nu = np.empty(6)
@@ -145,7 +146,7 @@ def _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w
 
 @njit(cache=True)
 def reference(s: float, s_dot: float, s_ddot: float, r_cam: float, s_tab, u_tab, du_tab, R_scaled,
-              revolutions: float, length: float, bus_R, bus_w, cam_R, cam_w, ds_tab):
+              revolutions: float, length: float, bus_R, bus_w, ds_tab):
     """The reference at arc length ``s`` moving at ``s_dot``, ``s_ddot`` (see
     :meth:`breve.guidance.mission.MissionGuidance.reference_at`).
 
@@ -154,7 +155,7 @@ def reference(s: float, s_dot: float, s_ddot: float, r_cam: float, s_tab, u_tab,
         segment and the (3,) / (3, 3) / (6,) terms of :class:`~breve.guidance.mission.Reference`.
     """
     p, t, p_ss = helix_point(s, s_tab, u_tab, du_tab, R_scaled, revolutions, length)
-    return _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w, cam_R, cam_w, ds_tab)
+    return _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w, ds_tab)
 
 
 @njit(cache=True)
@@ -183,11 +184,10 @@ def _progress_at_point(t, p_c_W, s_d, p, tW, ramp_time, lookahead, length, s_tab
 
 @njit(cache=True)
 def update(t: float, p_c_W: np.ndarray, s_d: float, ramp_time: float, lookahead: float, r_cam: float,
-           s_tab, u_tab, du_tab, R_scaled, revolutions: float, length: float, v_tab, bus_R, bus_w, cam_R,
-           cam_w, ds_tab):
+           s_tab, u_tab, du_tab, R_scaled, revolutions: float, length: float, v_tab, bus_R, bus_w, ds_tab):
     """One step of the guidance: the progress law at ``s_d`` and the reference there, from one
     helix evaluation. Returns ``(s_dot, s_ddot, reference)`` (``reference`` as :func:`reference`)."""
     p, tW, p_ss = helix_point(s_d, s_tab, u_tab, du_tab, R_scaled, revolutions, length)
     s_dot, s_ddot = _progress_at_point(t, p_c_W, s_d, p, tW, ramp_time, lookahead, length, s_tab, v_tab)
-    ref = _reference_at_point(s_d, s_dot, s_ddot, r_cam, p, tW, p_ss, s_tab, bus_R, bus_w, cam_R, cam_w, ds_tab)
+    ref = _reference_at_point(s_d, s_dot, s_ddot, r_cam, p, tW, p_ss, s_tab, bus_R, bus_w, ds_tab)
     return s_dot, s_ddot, ref

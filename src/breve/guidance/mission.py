@@ -108,9 +108,9 @@ _PATHS_KEPT = 4
 
 
 def path_tables(target, orbit, samples: int) -> tuple:
-    """``(helix, bus_field, cam_field, aim_table_W, v_table)`` of a mission: the helix of
-    ``orbit`` around ``target``, the bus and camera frame fields along it, the aim points on the
-    target and the speed profile. Built once per ``(target.fingerprint(), orbit, samples)`` in a
+    """``(helix, bus_field, aim_table_W, v_table)`` of a mission: the helix of ``orbit`` around
+    ``target``, the bus frame field along it (the inward aim's camera frame too), the aim points on
+    the target and the speed profile. Built once per ``(target.fingerprint(), orbit, samples)`` in a
     process (targets without ``fingerprint`` are never reused); the arrays are read-only.
     """
     fingerprint = getattr(target, "fingerprint", None)
@@ -120,15 +120,14 @@ def path_tables(target, orbit, samples: int) -> tuple:
     helix = Helix(target.bounding_radius + orbit.clearance, orbit.revolutions, orbit.tilt, samples)
     pts = helix.points_W
     bus_field = RotationField(helix.s_table, inward_frames(pts, helix.at(0.0).t_W))
+    # The camera looks along the bus's inward axis, so its frame field is the bus's; the aim
+    # points lie on that axis: they name what it looks at and how far, never turn it.
     aim_table_W = target.aim_points(pts)
-    # The camera looks along the bus's inward axis: its frame field is the bus's (the aim points
-    # lie on that axis; they name what it looks at and how far, never turn it).
-    cam_field = bus_field
     v_table = speed_profile(helix.s_table, helix.curvature_table(), orbit.cruise_speed, orbit.max_acceleration)
     for a in (helix.u_table, helix.s_table, helix.du_ds, helix.points_W, helix._R_scaled, helix.R_tilt,
               bus_field.s, bus_field.R, bus_field.w, bus_field.ds, aim_table_W, v_table):
         a.flags.writeable = False
-    tables = (helix, bus_field, cam_field, aim_table_W, v_table)
+    tables = (helix, bus_field, aim_table_W, v_table)
     if key is not None:
         if len(_PATHS) >= _PATHS_KEPT:
             del _PATHS[next(iter(_PATHS))]  # the oldest
@@ -147,7 +146,7 @@ class MissionGuidance:
 
     def __init__(self, target, spec, samples: int = 20001):
         self.spec = spec
-        self.helix, self.bus_field, self.cam_field, self.aim_table_W, self.v_table = path_tables(
+        self.helix, self.bus_field, self.aim_table_W, self.v_table = path_tables(
             target, spec.orbit, samples)
         self.r_cam = spec.camera.standoff
         self.s_d = 0.0
@@ -203,11 +202,11 @@ class MissionGuidance:
             p_c_W: (3,) achieved CoM position [m].
             dt: control step [s].
         """
-        h, bf, cf = self.helix, self.bus_field, self.cam_field
+        h, bf = self.helix, self.bus_field
         s_dot, s_ddot, terms = _kernel.update(
             float(t), np.asarray(p_c_W, dtype=float), self.s_d, self.spec.startup.ramp_time, self.spec.lookahead,
             self.r_cam, h.s_table, h.u_table, h.du_ds, h._R_scaled, h.revolutions, h.length, self.v_table,
-            bf.R, bf.w, cf.R, cf.w, bf.ds)
+            bf.R, bf.w, bf.ds)
         ref = self._reference(t, self.s_d, s_dot, terms)
         if self.slew is not None:
             ref = self._scan_step(ref, s_dot, dt)
@@ -253,9 +252,9 @@ class MissionGuidance:
     def reference_at(self, t: float, s: float, s_dot: float, s_ddot: float) -> Reference:
         """The reference at arc length ``s`` [m] moving at ``s_dot`` [m/s], ``s_ddot`` [m/s^2]
         (pure: does not advance the progress law; compiled: :func:`breve.guidance._kernel.reference`)."""
-        h, bf, cf = self.helix, self.bus_field, self.cam_field
+        h, bf = self.helix, self.bus_field
         terms = _kernel.reference(float(s), float(s_dot), float(s_ddot), self.r_cam, h.s_table, h.u_table, h.du_ds,
-                                  h._R_scaled, h.revolutions, h.length, bf.R, bf.w, cf.R, cf.w, bf.ds)
+                                  h._R_scaled, h.revolutions, h.length, bf.R, bf.w, bf.ds)
         return self._reference(t, s, s_dot, terms)
 
     def _reference(self, t: float, s: float, s_dot: float, terms: tuple) -> Reference:
