@@ -67,13 +67,13 @@ def replan_cost(n: int = 50) -> tuple[float, int]:
     """(median wall time of one re-plan [ms], rays per re-plan) on the scan spec's geometry,
     the coverage half seen (the planner's work does not depend on what is seen)."""
     from breve.guidance import MissionGuidance
-    from breve.inspection import CoverageMap, PinholeCamera, load_target
+    from breve.inspection import CoverageMap, load_target
+    from breve.inspection.camera import camera_from_spec
 
     spec = load_spec(SPECS / "inspection_scan.yaml")
     target = load_target(spec.target)
     g = MissionGuidance(target, spec.guidance)
-    c = spec.inspection.camera
-    camera = PinholeCamera(c.h_fov_deg, c.v_fov_deg, c.n_rays_h, c.n_rays_v, c.near, c.far)
+    camera = camera_from_spec(spec)
     cover = CoverageMap(target)
     cover.mark_triangles(np.arange(0, len(target.triangle_areas), 2))
     g.attach_coverage(cover, camera, target)

@@ -21,6 +21,7 @@ from breve.errors import SpecError
 from breve.guidance import MissionGuidance
 from breve.guidance.scan import AimSlew, ScanPlanner, candidate_swings, swing_rate, swing_rotation
 from breve.inspection import CoverageMap, PinholeCamera, SphereTarget, load_target
+from breve.inspection.camera import camera_from_spec
 from breve.runlog import open_run
 from breve.spec import dump_spec, load_spec, spec_hash
 
@@ -37,9 +38,7 @@ INSPECTION_HASH = "7cf8ac720c1cd9ee8263f6973c28533c5b2adb94a64e528d0d783417379a1
 INWARD_T99 = 422.4
 
 
-def _camera(spec) -> PinholeCamera:
-    c = spec.inspection.camera
-    return PinholeCamera(c.h_fov_deg, c.v_fov_deg, c.n_rays_h, c.n_rays_v, c.near, c.far)
+_camera = camera_from_spec
 
 
 def fly(spec, n_steps: int):

@@ -105,3 +105,10 @@ class PinholeCamera:
         tri, t = target.ray_caster.first_hit(origin, d)
         tri = np.where((t >= self.near) & (t <= self.far), tri, -1)
         return tri, t
+
+
+def camera_from_spec(spec) -> PinholeCamera:
+    """The mission's camera: the spec's ``inspection.camera`` block (fields of view [deg], ray
+    grid, depth band [m])."""
+    c = spec.inspection.camera
+    return PinholeCamera(c.h_fov_deg, c.v_fov_deg, c.n_rays_h, c.n_rays_v, c.near, c.far)

@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from breve.guidance import MissionGuidance
-from breve.inspection.camera import PinholeCamera
+from breve.inspection.camera import camera_from_spec
 from breve.inspection.coverage import CoverageMap
 from breve.inspection.visibility import mission_visibility
 
@@ -83,8 +83,7 @@ def predict_coverage(spec, target) -> CoveragePrediction:
     """
     if not spec.inspection.enabled:
         raise ValueError("predict_coverage: inspection.enabled is false: no camera, no coverage to predict")
-    c = spec.inspection.camera
-    camera = PinholeCamera(c.h_fov_deg, c.v_fov_deg, c.n_rays_h, c.n_rays_v, c.near, c.far)
+    camera = camera_from_spec(spec)
     cover = CoverageMap(target, mission_visibility(target, spec))
     guidance = MissionGuidance(target, spec.guidance)
     if spec.guidance.camera.aim == "scan":

@@ -39,6 +39,7 @@ from breve.dynamics import circumcentroidal
 from breve.errors import DivergenceError, SpecError
 from breve.guidance import MissionGuidance
 from breve.inspection import CoverageMap, PinholeCamera
+from breve.inspection.camera import camera_from_spec
 from breve.inspection.keepout import KeepOut
 from breve.inspection.visibility import mission_visibility
 from breve.sim.initial import initial_state
@@ -168,8 +169,7 @@ def prepare(spec, robot, target) -> MissionSetup:
     noise = Uncertainty(spec.uncertainty, np.random.default_rng(spec.simulation.seed))
     camera = coverage = None
     if spec.inspection.enabled:
-        cam = spec.inspection.camera
-        camera = PinholeCamera(cam.h_fov_deg, cam.v_fov_deg, cam.n_rays_h, cam.n_rays_v, cam.near, cam.far)
+        camera = camera_from_spec(spec)
         coverage = CoverageMap(target, mission_visibility(target, spec))
     if spec.guidance.camera.aim == "scan":  # the schema makes the scan aim require inspection.enabled
         guidance.attach_coverage(coverage, camera, target)

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from breve.inspection import CoverageMap, PinholeCamera
+from breve.inspection import CoverageMap
+from breve.inspection.camera import camera_from_spec
 
 #: ``first_step`` / ``second_step`` of a triangle never seen (once / twice).
 NEVER = np.iinfo(np.int64).max
@@ -67,12 +68,6 @@ class FaceCoverage:
         total = float(self.areas.sum())
         return (float(self.areas[self.first_step <= step].sum() / total),
                 float(self.areas[self.second_step <= step].sum() / total))
-
-
-def camera_from_spec(spec) -> PinholeCamera:
-    """The mission's camera (the spec's ``inspection.camera`` block)."""
-    c = spec.inspection.camera
-    return PinholeCamera(c.h_fov_deg, c.v_fov_deg, c.n_rays_h, c.n_rays_v, c.near, c.far)
 
 
 def recompute_face_coverage(robot, target, spec, q: np.ndarray,
