@@ -13,10 +13,10 @@ counters,
     coverage_visible = sum_{h_i >= 1} V_i / sum_i V_i                                        (2)
 
 the gated figure: a real model's hidden surfaces (the insides of boxes, panels' backs mounted
-flush) are in the total area but no camera can see them. A triangle counts whole once any ray hits it, so coverage is
-an area measure only to within the triangle size along the edge of the seen region; the ray
-pitch on the surface should be below half the triangle size so that no triangle inside the
-footprint is skipped. Deterministic: no randomness, order-independent sums.
+flush) are in the total area but no camera can see them. A triangle counts whole once any ray
+hits it, so coverage is an area measure only to within the triangle size along the edge of the
+seen region; the ray pitch on the surface should be below half the triangle size so that no
+triangle inside the footprint is skipped. Deterministic: no randomness, order-independent sums.
 """
 
 from __future__ import annotations
