@@ -11,7 +11,8 @@ call after a warm-up; the median is robust to the noise of a shared machine. Rep
 * ``cast``: the ray cast alone (``PinholeCamera.cast``) from the same pose, and Embree's own call
   (``intersects_first``) inside it;
 * ``mission_pose``: ``mark`` from a desired camera pose of the reference helix around the satellite
-  (about 2 m from the bus: the clearance is measured from the panel tips);
+  (about 2 m from the bus: the clearance is measured from the panel tips), and the share of it
+  the centroid sightings take (``mark`` against the grid's rays alone, :func:`grid_mark`);
 * ``batched``: the Embree scene on the rays of ``k`` consecutive mission markings in one call
   against ``k`` calls of one marking each, per marking (k = 1, 2, 5, 10), interleaved: what
   batching several camera poses per Embree call would save (Embree's cost is per ray);
@@ -23,6 +24,7 @@ call after a warm-up; the median is robust to the noise of a shared machine. Rep
   machine's load falls on both alike: from both poses, and over a ``sequence`` of consecutive
   mission markings (desired camera poses 0.03 m apart along the helix, each marking followed by
   the coverage reads the mission loop does); the results of the two are checked bit for bit first.
+  Both count the grid's rays only (the centroid sightings came later and are timed on their own).
 """
 
 from __future__ import annotations
@@ -142,6 +144,11 @@ def interleaved_median_ns(fns: dict, repeats: int, warmup: int = 200) -> dict:
     return {name: float(statistics.median(s)) for name, s in samples.items()}
 
 
+def grid_mark(cover: CoverageMap, camera, R, p) -> int:
+    """A marking of the grid's rays alone (``mark`` without the centroid sightings)."""
+    return cover.mark_triangles(camera.cast(cover.target, R, p)[0])
+
+
 def check_same_as_legacy(target, camera, poses) -> None:
     """Today's cast and marking give the legacy path's triangles, distances, counters and
     coverage, bit for bit, over ``poses`` marked in turn."""
@@ -151,7 +158,7 @@ def check_same_as_legacy(target, camera, poses) -> None:
         origin, d = camera.rays_W(R, p)
         (tri, t), (tri_l, t_l) = caster.first_hit(origin, d), legacy_first_hit(caster, origin, d)
         assert np.array_equal(tri, tri_l) and np.array_equal(t.view(np.int64), t_l.view(np.int64))
-        assert cover.mark(camera, R, p) == legacy.mark(camera, R, p)
+        assert grid_mark(cover, camera, R, p) == legacy.mark(camera, R, p)
         assert np.array_equal(cover.counts, legacy.counts)
         assert (cover.coverage, cover.coverage_twice) == legacy.fractions()
 
@@ -168,7 +175,7 @@ def sequence_median_ns(cover: CoverageMap, legacy: LegacyCoverage, camera, poses
             legacy.mark(camera, R, p)
             legacy.fractions()
             t1 = time.perf_counter_ns()
-            cover.mark(camera, R, p)
+            grid_mark(cover, camera, R, p)
             cover.coverage, cover.coverage_twice
             t2 = time.perf_counter_ns()
             samples["legacy"].append(t1 - t0)
@@ -229,15 +236,17 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
     R_m, p_m = mission_pose(target)
     t_mission = median_ns(lambda: cover.mark(cam, R_m, p_m), repeats)
     counted_mission = cover.last_rays_counted
+    t_grid_mission = median_ns(lambda: grid_mark(cover, cam, R_m, p_m), repeats)
+    counted_grid = cover.last_rays_counted
 
     sequence = mission_sequence(target)
     check_same_as_legacy(target, cam, [(R, p), (R_m, p_m)] + sequence)
     legacy = LegacyCoverage(target)
     vs = interleaved_median_ns({
         "typical_legacy": lambda: legacy.mark(cam, R, p),
-        "typical": lambda: cover.mark(cam, R, p),
+        "typical": lambda: grid_mark(cover, cam, R, p),
         "mission_legacy": lambda: legacy.mark(cam, R_m, p_m),
-        "mission": lambda: cover.mark(cam, R_m, p_m),
+        "mission": lambda: grid_mark(cover, cam, R_m, p_m),
     }, repeats)
     rounds = max(1, repeats // len(sequence))
     seq = sequence_median_ns(cover, legacy, cam, sequence, rounds)
@@ -265,7 +274,9 @@ def run(repeats: int = 2000, fallback_repeats: int = 20) -> dict:
                          "embree_call_us": round(t_embree / 1e3, 1), "embree_rays_per_s": rate(t_embree),
                          "embree_scene_us": round(t_scene / 1e3, 1), "embree_scene_rays_per_s": rate(t_scene)},
         "mission_pose": {"camera_to_origin_m": round(float(np.linalg.norm(p_m)), 3), "rays_counted": counted_mission,
-                         "mark_us": round(t_mission / 1e3, 1), "mark_rays_per_s": rate(t_mission)},
+                         "mark_us": round(t_mission / 1e3, 1), "mark_rays_per_s": rate(t_mission),
+                         "grid_only_us": round(t_grid_mission / 1e3, 1), "grid_rays_counted": counted_grid,
+                         "sightings_share": round(1.0 - t_grid_mission / t_mission, 3)},
         "vs_trimesh_path": {pose: {"legacy_mark_us": round(vs[f"{pose}_legacy"] / 1e3, 1),
                                    "mark_us": round(vs[pose] / 1e3, 1),
                                    "speedup": round(vs[f"{pose}_legacy"] / vs[pose], 2)}
@@ -300,8 +311,11 @@ def main() -> None:
           "(float32 rays ready: the floor)")
     print(f"  mark, mission pose   {mp['mark_us']:8.1f} us  {mp['mark_rays_per_s'] / 1e6:6.2f} M rays/s "
           f"({mp['rays_counted']} rays counted)")
+    print(f"  grid's rays alone    {mp['grid_only_us']:8.1f} us  ({mp['grid_rays_counted']} rays counted; the centroid "
+          f"sightings take {100 * mp['sightings_share']:.0f} % of the marking)")
     sq = r["sequence"]
-    print("  before -> today (interleaved in this process; same triangles, distances, coverage bit for bit):")
+    print("  before -> today, the grid's rays (interleaved in this process; same triangles, distances, coverage "
+          "bit for bit):")
     labels = {"typical": "mark at 0.7 m", "mission": "mark, mission pose",
               "sequence": f"mission marking + coverage reads ({sq['markings']} poses {sq['spacing_m']} m apart, "
                           f"x{sq['rounds']})"}

@@ -136,7 +136,8 @@ def main() -> None:
     base = rows[0]["t99"]
     for r in rows:
         frac = f"{r['t99'] / base:.3f}" if r["t99"] and base else "-"
-        print(f"{r['label']:<16} t99 {r['t99'] if r['t99'] is not None else 'never':>6} s  fraction {frac:>5}  "
+        t99 = "never" if r["t99"] is None else f"{r['t99']:.1f}"
+        print(f"{r['label']:<16} t99 {t99:>6} s  fraction {frac:>5}  "
               f"final {r['final']:.4f} (end {r['t_end']:.0f} s)  gates {'PASS' if r['passed'] else 'FAIL'}")
         print(f"{'':<16} joint excursion [deg] {np.array2string(r['excursion_deg'], precision=1)}  "
               f"keep-out min {r['keep_out_min']:.3f} m  camera pos err max {r['pe_err_max']:.2e} m  "

@@ -197,6 +197,62 @@ def test_occluder_over_half_the_view_halves_what_is_seen():
     assert seen_x.max() < 0.0                          # only the unoccluded side
 
 
+def test_a_pose_sees_triangles_smaller_than_the_ray_pitch():
+    """A 1 m square of 5 mm cells under a grid of 50 mm pitch: the grid's rays alone hit one
+    triangle each (0.5 % of the footprint); with the centroid sightings the pose sees the whole
+    footprint, exactly, for any grid, and a plate over x > 0 hides exactly its half."""
+    fine = grid_square(1.0, 200)
+    n_sq = len(fine[1])
+    open_scene = mesh_target(fine)
+    blocked = mesh_target(fine, grid_square(1.0, 1, z=0.5, x0=0.0, y0=-0.5))
+    p = np.array([0.0, 0.0, 1.0])
+    seen_sets = []
+    for n_h, n_v in ((4, 3), (16, 12), (64, 48)):
+        cam = camera_for_footprint(1.0, 0.8, 0.6, n_h, n_v)
+        grid = CoverageMap(open_scene)
+        grid.mark_triangles(cam.cast(open_scene, R_DOWN, p)[0])
+        assert grid.unique_triangles <= cam.n_rays
+        cover = CoverageMap(open_scene)
+        cover.mark(cam, R_DOWN, p)
+        # the footprint's edges lie on cell edges: every centroid is strictly in or out
+        within(f"footprint seen at {n_h} x {n_v} rays", abs(cover.seen_area - 0.48) / 0.48, 1e-13, 0.0)
+        seen_sets.append(cover.counts > 0)
+        half = CoverageMap(blocked)
+        half.mark(cam, R_DOWN, p)
+        within(f"occluded half at {n_h} x {n_v} rays", abs(seen_area(half, slice(0, n_sq)) / 0.24 - 1), 1e-13, 0.0)
+        assert blocked.triangle_centroids[:n_sq][half.counts[:n_sq] > 0, 0].max() < 0.0
+    assert all(np.array_equal(seen_sets[0], s) for s in seen_sets[1:])
+    cam = camera_for_footprint(1.0, 0.8, 0.6, 16, 12)
+    grid = CoverageMap(open_scene)
+    grid.mark_triangles(cam.cast(open_scene, R_DOWN, p)[0])
+    within("the grid's rays alone: footprint fraction seen", grid.seen_area / 0.48, 6e-3, 5.0e-3)
+    # out of the depth band nothing is seen, centroids included
+    far_cam = camera_for_footprint(1.0, 0.8, 0.6, 16, 12, far=0.9)
+    none = CoverageMap(open_scene)
+    none.mark(far_cam, R_DOWN, p)
+    assert none.unique_triangles == 0
+
+
+def test_skipping_the_sightings_of_triangles_seen_twice_changes_no_sum(satellite):
+    """``CoverageMap.mark`` casts no centroid sightings at triangles already seen twice: over 40
+    markings the sets seen once and twice, both coverages and the visible one are those of marking
+    every sighting, and the sightings still made fall as the surface fills in."""
+    cam = PinholeCamera()
+    poses = satellite_poses(satellite, 20, standoff=0.7, seed=5)
+    poses = poses + poses[::-1]  # the second half sees again what the first saw
+    fast, full = CoverageMap(satellite), CoverageMap(satellite)
+    cast = []
+    for R, p in poses:
+        fast.mark(cam, R, p)
+        seen = cam.seen_triangles(satellite, R, p)
+        full.mark_triangles(seen)
+        cast.append(len(cam.seen_triangles(satellite, R, p, skip=fast.counts >= 2)) - cam.n_rays)  # sightings still made
+        assert np.array_equal(fast.counts >= 1, full.counts >= 1) and np.array_equal(fast.counts >= 2, full.counts >= 2)
+        assert (fast.coverage, fast.coverage_twice) == (full.coverage, full.coverage_twice)
+    assert np.all(fast.counts <= full.counts) and np.any(fast.counts < full.counts)
+    assert sum(cast[20:]) < sum(cast[:20])
+
+
 def test_near_far_band(square):
     cam_kw = dict(h_fov_deg=43.6, v_fov_deg=33.4, n_rays_h=80, n_rays_v=60)
     p = np.array([0.0, 0.0, 1.0])
@@ -289,21 +345,25 @@ def test_sphere_target_supports_coverage():
     assert target.n_triangles == 5120 and target.bounding_radius == 1.0
     within("icosphere area", abs(target.total_area / (4 * math.pi) - 1), 1.2e-2, 1.2e-3)
     # Seen from 3 m, the visible part of a convex mesh is its front-facing triangles; their area
-    # tends to the cap 2 pi r^2 (1 - r/D) = a third of the sphere. Finer ray grids miss fewer of the
-    # foreshortened triangles at the limb, and nothing behind the limb is ever seen.
+    # tends to the cap 2 pi r^2 (1 - r/D) = a third of the sphere. The grid's rays alone miss
+    # foreshortened triangles at the limb, fewer the finer the grid; with the centroid sightings
+    # a pose sees exactly the front-facing triangles, whatever its grid, and nothing behind the limb.
     eye = np.array([0.0, 0.0, 3.0])
     front = np.einsum("ij,ij->i", target.mesh.face_normals, eye - target.triangle_centroids) > 0
     front_area = target.triangle_areas[front].sum() / target.total_area
     within("front-facing area vs the visible cap", abs(front_area - 1 / 3), 2.5e-2, 2.4e-3)
     missed = []
-    for n in (128, 256, 512):
+    for n in (8, 128, 512):
+        cam = PinholeCamera(60.0, 45.0, n, 3 * n // 4, near=0.0, far=10.0)
+        grid = CoverageMap(target)
+        grid.mark_triangles(cam.cast(target, R_DOWN, eye)[0])
+        assert not np.any((grid.counts > 0) & ~front)
+        missed.append(front_area - grid.coverage)
         cover = CoverageMap(target)
-        cover.mark(PinholeCamera(60.0, 45.0, n, 3 * n // 4, near=0.0, far=10.0), R_DOWN, eye)
-        seen = cover.counts > 0
-        assert not np.any(seen & ~front)
-        missed.append(front_area - cover.coverage)
+        cover.mark(cam, R_DOWN, eye)
+        assert np.array_equal(cover.counts > 0, front), n
     assert missed[0] > missed[1] > missed[2] > 0
-    within("limb area missed by 512 x 384 rays", missed[-1], 6e-2, 6.1e-3)
+    within("limb area the 512 x 384 grid alone misses", missed[-1], 6e-2, 6.1e-3)
     # Guidance still gets the exact analytic aim points.
     p = np.array([[0.0, 0.0, 2.0], [3.0, 4.0, 0.0]])
     assert np.allclose(target.aim_points(p), [[0, 0, 1], [0.6, 0.8, 0]], atol=1e-15)
@@ -391,7 +451,8 @@ def test_embree_scene_call_is_bit_identical_to_trimesh(satellite):
         band = np.where((t_ref >= cam.near) & (t_ref <= cam.far), tri_ref, -1)
         seen = np.zeros(satellite.n_triangles, dtype=bool)
         seen[band[band >= 0]] = True
-        assert cover.mark(cam, R, p) == int(np.count_nonzero(seen & (counts == 0)))
+        # the grid's rays alone (the centroid sightings are tested on their own)
+        assert cover.mark_triangles(cam.cast(satellite, R, p)[0]) == int(np.count_nonzero(seen & (counts == 0)))
         counts[seen] += 1
         assert np.array_equal(cover.counts, counts)
         assert cover.last_rays_counted == int(np.count_nonzero(band >= 0))

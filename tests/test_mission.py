@@ -345,12 +345,13 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
     within("bus pointing error max, whole log [deg]", card.row("bus_pointing_error_max").value, 0.1,
            measured=1.14e-2)
     wheel = np.abs(reader.signal("wheel_torque_B")).max()
-    within("max |wheel torque| per axis / limit 0.05 N m", wheel / 0.05, 0.5, measured=0.24)
-    within("1 - final coverage of the visible area", 1 - card.row("coverage_final").value, 0.009, measured=1.2e-3)
+    within("max |wheel torque| per axis / limit 0.05 N m", wheel / 0.05, 0.5, measured=0.16)
+    within("1 - final coverage of the visible area", 1 - card.row("coverage_final").value, 0.009, measured=8.3e-5)
     within("1 - final coverage of the total area", 1 - card.row("coverage_total_final").value, 0.009,
-           measured=2.8e-3)
+           measured=1.7e-3)
     # The dynamics-free prediction (breve check, breve target) against what flew: the camera
-    # tracks its reference to 0.47 mm, so the plan's poses see what the flown ones saw.
+    # tracks its reference to 0.47 mm, so the plan's poses see what the flown ones saw (the same
+    # triangles: the centroid sightings do not hang on where a ray of the grid falls).
     from breve.inspection import load_target
     from breve.inspection.predict import predict_coverage
     from breve.spec import load_spec
@@ -360,8 +361,19 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
     t, seen = reader.signal("t"), reader.signal("coverage_visible")
     t_gate = float(t[np.argmax(seen > 0.99)])
     within("predicted - flown final coverage of the visible area", abs(pred.coverage_visible - seen[-1]), 2e-3,
-           measured=3.1e-5)
-    within("predicted - flown time to the 0.99 gate [s]", abs(pred.t_gate - t_gate), 15.0, measured=3.0)
+           measured=0.0)
+    within("predicted - flown time to the 0.99 gate [s]", abs(pred.t_gate - t_gate), 15.0, measured=0.0)
+    # The keep-out the path promises before the flight (breve target, preflight) is a lower bound
+    # of the flown minimum, and a close one (the camera, the farthest body, keeps its standoff).
+    from breve.model import load_robot
+    from breve.sim.loop import prepare
+    from breve.sim.preflight import path_keep_out
+
+    robot = load_robot(spec.robot.model)
+    keep = path_keep_out(prepare(spec, robot, load_target(spec.target)), robot, load_target(spec.target))
+    flown = card.row("keep_out_min").value
+    assert keep.bound <= flown and keep.body == "camera"
+    within("flown keep-out min - the path's bound [m]", flown - keep.bound, 0.05, measured=0.023)
 
 
 @pytest.fixture(scope="module")

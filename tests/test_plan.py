@@ -78,30 +78,36 @@ def test_check_prints_the_plan_and_warns_when_no_count_passes(capsys):
 
 def test_auto_tilt_tries_the_second_axis_when_the_first_falls_short():
     """The Kepler model (3.5 m) with the inward aim and 7 turns: about z it is predicted to fall
-    short (0.9830 of the visible area), about the axis tilted 90 deg to pass (0.9937 by 679 s)."""
+    short (0.9843 of the visible area), about the axis tilted 90 deg to pass (0.9957 by 677 s)."""
     spec = load_spec(SPECS / "inspection.yaml", [
         "target.mesh=" + str(SPECS / "targets" / "kepler_v009.stl"), "target.size=3.5", "target.recentre=true",
         "guidance.orbit.revolutions=7", "guidance.orbit.tilt=auto"])
     flown, plan = plan_orbit(spec, load_target(spec.target))
     assert [(t[0], t[1]) for t in plan.tried] == [(7.0, 0.0), (7.0, math.pi / 2)]
     assert plan.passes and flown.guidance.orbit.tilt == math.pi / 2 and flown.guidance.orbit.revolutions == 7.0
-    within("predicted coverage about z, 7 turns - 0.9830", abs(plan.tried[0][2] - 0.9830), 5e-4, 4.4e-5)
-    within("predicted coverage about the tilted axis - 0.9937", abs(plan.tried[1][2] - 0.9937), 5e-4, 4.1e-5)
+    within("predicted coverage about z, 7 turns - 0.9843", abs(plan.tried[0][2] - 0.9843), 5e-4, 2.2e-5)
+    within("predicted coverage about the tilted axis - 0.9957", abs(plan.tried[1][2] - 0.9957), 5e-4, 2.2e-5)
     assert plan.record()["asked"] == {"guidance.orbit.tilt": "auto"}
 
 
 def test_breve_run_reports_the_plan_as_it_goes_and_notes_it(tmp_path, capsys):
     """`breve run` with `auto` on a 30 s mission: a line per candidate on stderr before the loop
-    (the rollouts end at the duration: no count passes, each sees 0.2355 or less of the visible
-    area), the warning, and the plan in the run's manifest."""
+    (the rollouts end at the duration: no count passes, each sees 0.2381 or less of the visible
+    area, and 5 turns less than 4: more will not help), the warning, and the plan in the run's
+    manifest."""
     from breve.cli import run_command
     from breve.runlog import open_run
 
     overrides = ["target.mesh=" + str(SPECS / "targets" / "box_cylinder.stl"), "target.size=3.5",
                  "target.recentre=true", "guidance.orbit.revolutions=auto", "simulation.duration=30"]
     run_command(str(SPECS / "inspection.yaml"), overrides, str(tmp_path / "run"), False, False, True)
-    err = capsys.readouterr().err
-    assert "planning the orbit: 3 turns about the axis tilted 0 deg: predicted 0.2355" in err, err
-    assert "no orbit tried (3/0, 4/0, 5/0, 6/0, turns/tilt deg)" in " ".join(err.split()), err
+    err = " ".join(capsys.readouterr().err.split())
     plan = open_run(tmp_path / "run").manifest["plan"]
-    assert not plan["passes"] and [x["revolutions"] for x in plan["tried"]] == [3.0, 4.0, 5.0, 6.0]
+    assert not plan["passes"] and [x["revolutions"] for x in plan["tried"]] == [3.0, 4.0, 5.0]
+    assert "no orbit tried (3/0, 4/0, 5/0, turns/tilt deg)" in err, err
+    for x in plan["tried"]:  # a line per candidate, its number as the manifest holds it
+        assert (f"planning the orbit: {x['revolutions']:g} turns about the axis tilted 0 deg: predicted "
+                f"{x['coverage_visible']:.4f} of the visible area, never passes") in err, err
+    covered = [x["coverage_visible"] for x in plan["tried"]]
+    within("3 turns' prediction at 30 s - 0.2381", abs(covered[0] - 0.2381), 5e-4, 2.8e-5)
+    assert covered[2] < covered[1]

@@ -173,10 +173,12 @@ def test_breve_target_describes_a_nasa_model_in_its_units_and_at_its_flown_size(
     assert abs(flown["total_area_m2"] / (raw["total_area_m2"] * ratio) - 1.0) < 1e-9
     assert flown["camera_nearest_m"] < flown["camera_far_m"] and 0 < flown["orbit_time_s"] < raw["orbit_time_s"]
     # the visible area (tests/test_visibility.py converges it): none of the 100 m model from its band,
-    # 0.4751 of the 3.5 m one; the plan's prediction beside it (measured 0.9882 of the visible area)
+    # 0.4751 of the 3.5 m one; the plan's prediction beside it (measured 0.9904 of the visible area,
+    # passing the gate before the orbit's end)
     assert raw["visibility"]["visible_area_m2"] == 0.0
     assert abs(flown["visibility"]["visible_fraction"] - 0.4751) < 5e-4
-    assert abs(flown["predicted"]["coverage_visible"] - 0.9882) < 5e-4 and flown["predicted"]["t_gate_s"] is None
+    assert abs(flown["predicted"]["coverage_visible"] - 0.9904) < 5e-4
+    assert 0 < flown["predicted"]["t_gate_s"] <= flown["predicted"]["t_end_s"]
     assert main(["target", str(TARGETS / "kepler_v009.stl"), "--set", "target.size=3.5"]) == 0
     text = capsys.readouterr().out
     assert "9056 triangles" in text and "dropped 6 degenerate and 66 duplicate faces" in text and "3.5 m" in text

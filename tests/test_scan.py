@@ -35,7 +35,7 @@ INSPECTION_HASH = "7cf8ac720c1cd9ee8263f6973c28533c5b2adb94a64e528d0d783417379a1
 
 #: Time [s] at which the inward aim's coverage first reaches 0.99 on specs/inspection.yaml,
 #: measured (examples/scan_vs_inward.py; tests/scenarios/test_scan_vs_inward.py measures it again).
-INWARD_T99 = 422.4
+INWARD_T99 = 387.3
 
 
 _camera = camera_from_spec
@@ -274,14 +274,14 @@ def _t99(reader) -> float | None:
 
 def test_scan_mission_covers_in_three_quarters_of_the_inward_time(tmp_path, ur3):
     """specs/inspection_scan.yaml: the scan aim on the 3-turn helix reaches coverage 0.99 in
-    0.67 of the inward aim's time on the reference 5-turn helix, every default gate passing, the
+    0.62 of the inward aim's time on the reference 5-turn helix, every default gate passing, the
     arm inside its joint limits and well clear of singular."""
     res = breve.run(SCAN, out=tmp_path / "scan")
     reader = open_run(res.run_dir)
     assert res.status == "complete" and res.scorecard.passed
     t99 = _t99(reader)
     assert t99 is not None
-    within("scan t99 / inward t99 (goal 0.75)", t99 / INWARD_T99, 0.75, measured=283.8 / 422.4)
+    within("scan t99 / inward t99 (goal 0.75)", t99 / INWARD_T99, 0.75, measured=240.3 / 387.3)
     q = reader.signal("q")[:, 7:]
     assert np.all(q >= ur3.lower_limit) and np.all(q <= ur3.upper_limit)
     excursion = np.degrees(q.max(axis=0) - q.min(axis=0))

@@ -14,6 +14,20 @@ camera at distance ``L`` the rays sample the footprint ``2 L tan(h_fov/2) x 2 L 
 a regular grid of pitch ``2 L tan(fov/2) / n``, half a pitch in from its edges. The first surface
 hit along each ray counts only if its distance along the ray is within ``[near, far]``; a surface
 nearer than ``near`` still occludes what is behind it (it is opaque, only out of focus).
+
+What a pose *sees* (:meth:`PinholeCamera.seen_triangles`, what coverage counts) is the triangles
+the grid's rays hit, and every triangle whose centroid is in view: inside the frustum of eq. (1)'s
+fields of view, at a distance in ``[near, far]``, unoccluded (:func:`~breve.inspection.raycast.in_sight`).
+The grid alone skips triangles smaller than its pitch on the surface (at 2 m the reference grid's
+pitch is 36 mm). On the Juno model at 3.5 m, 3 % of whose visible area lies on triangles under
+20 mm across, the planned poses of an 8-turn helix left unseen 56 % of the visible area on its
+triangles under 5 mm and 5.5 % of that on triangles of 20-40 mm; the inward aim's coverage
+stalled at 0.985-0.987 for any number of turns and either tilt (0.9978 with the sightings). The
+centroid sightings make what a pose sees independent of the grid's pitch
+(``tests/test_inspection.py``). Each costs a ray, and most of the centroids in view that no ray
+hit are occluded: from the reference mission's pose a fresh marking casts 2212 of them, twice the
+grid's cost; coverage casts only at triangles seen fewer than twice (what its sums need), so as
+the surface fills in the cost falls back toward the grid's.
 """
 
 from __future__ import annotations
@@ -23,6 +37,8 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+
+from breve.inspection.raycast import in_sight
 
 
 @dataclass(frozen=True)
@@ -105,6 +121,47 @@ class PinholeCamera:
         tri, t = target.ray_caster.first_hit(origin, d)
         tri = np.where((t >= self.near) & (t <= self.far), tri, -1)
         return tri, t
+
+    def seen_triangles(self, target, R_W_cam: np.ndarray, p_W: np.ndarray,
+                       skip: np.ndarray | None = None) -> np.ndarray:
+        """Indices of the triangles the pose ``(R_W_cam (3, 3), p_W (3,) [m])`` sees (module
+        docstring): the grid's per-ray hits of :meth:`cast` (``-1`` where a ray counted nothing),
+        then the triangles no ray hit whose centroid is in view. A triangle may appear more than
+        once (several rays); :meth:`~breve.inspection.CoverageMap.mark_triangles` counts it once.
+
+        Args:
+            target: anything with ``ray_caster``, ``triangle_centroids`` (T, 3) [m] and
+                ``sight_tolerance`` [m] (a ``MeshTarget``, ``SatelliteTarget`` or ``SphereTarget``).
+            skip: (T,) bool, triangles whose centroid is not to be cast at (a caller that needs
+                no more of them: :meth:`~breve.inspection.CoverageMap.mark`); None casts at all.
+
+        Returns:
+            (n_rays + K,) int64 triangle indices, ``-1`` for the grid's rays that counted nothing.
+        """
+        tri, _ = self.cast(target, R_W_cam, p_W)
+        R = np.asarray(R_W_cam, dtype=float).reshape(3, 3)
+        p = np.asarray(p_W, dtype=float).reshape(3)
+        centroids = target.triangle_centroids
+        d_W = centroids - p
+        d_C = d_W @ R  # rows R^T d: the centroids in the camera frame
+        z = d_C[:, 2]
+        dist = np.sqrt(np.einsum("ij,ij->i", d_W, d_W))
+        in_view = ((z > 0.0) & (np.abs(d_C[:, 0]) <= self._tan_half_h * z) & (np.abs(d_C[:, 1]) <= self._tan_half_v * z)
+                   & (dist >= self.near) & (dist <= self.far))
+        in_view[tri[tri >= 0]] = False  # a ray already saw these
+        if skip is not None:
+            in_view &= ~skip
+        cand = np.flatnonzero(in_view)
+        seen = cand[in_sight(target.ray_caster, p, centroids[cand], cand, dist[cand], target.sight_tolerance)]
+        return np.concatenate([tri, seen])
+
+    @cached_property
+    def _tan_half_h(self) -> float:
+        return math.tan(math.radians(self.h_fov_deg) / 2)
+
+    @cached_property
+    def _tan_half_v(self) -> float:
+        return math.tan(math.radians(self.v_fov_deg) / 2)
 
 
 def camera_from_spec(spec) -> PinholeCamera:

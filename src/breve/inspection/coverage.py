@@ -1,9 +1,10 @@
 """Surface coverage: which triangles of the target the camera has seen, weighted by area.
 
 A marking casts the camera's ray grid from one pose; every triangle hit by at least one ray
-(first hit, inside the depth band) is *seen in that marking*, and its counter goes up by one --
-once per marking, however many rays hit it. Then, with ``A_i`` the triangle areas and ``h_i`` the
-counters,
+(first hit, inside the depth band), and every triangle whose centroid is in view (in the frustum
+and the depth band, unoccluded: :meth:`~breve.inspection.PinholeCamera.seen_triangles`) is *seen
+in that marking*, and its counter goes up by one -- once per marking, however many rays hit it.
+Then, with ``A_i`` the triangle areas and ``h_i`` the counters,
 
     coverage = sum_{h_i >= 1} A_i / sum_i A_i,     coverage_twice = sum_{h_i >= 2} A_i / sum_i A_i   (1)
 
@@ -13,10 +14,11 @@ counters,
     coverage_visible = sum_{h_i >= 1} V_i / sum_i V_i                                        (2)
 
 the gated figure: a real model's hidden surfaces (the insides of boxes, panels' backs mounted
-flush) are in the total area but no camera can see them. A triangle counts whole once any ray
-hits it, so coverage is an area measure only to within the triangle size along the edge of the
-seen region; the ray pitch on the surface should be below half the triangle size so that no
-triangle inside the footprint is skipped. Deterministic: no randomness, order-independent sums.
+flush) are in the total area but no camera can see them. A triangle counts whole once it is
+seen, so coverage is an area measure only to within the triangle size along the edge of the seen
+region. The centroid sightings keep a triangle smaller than the grid's pitch on the surface from
+being skipped inside the footprint (on real models most triangles are; see
+:mod:`breve.inspection.camera`). Deterministic: no randomness, order-independent sums.
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ class CoverageMap:
 
     Attributes:
         n_marks: markings so far.
-        last_rays_counted: rays of the last marking whose hit counted (in the band).
+        last_rays_counted: rays of the last marking whose hit counted: the grid's rays in the
+            depth band and the centroid sightings.
     """
 
     def __init__(self, target, visibility=None):
@@ -56,13 +59,15 @@ class CoverageMap:
         self._once_visible: float | None = None
 
     def mark(self, camera, R_W_cam: np.ndarray, p_W: np.ndarray) -> int:
-        """Cast ``camera`` from the pose ``(R_W_cam (3, 3), p_W (3,) [m])``; count what it sees.
+        """Count what ``camera`` sees from the pose ``(R_W_cam (3, 3), p_W (3,) [m])`` (its
+        :meth:`~breve.inspection.PinholeCamera.seen_triangles`).
 
         Returns:
             the number of triangles seen for the first time in this marking.
         """
-        tri, _ = camera.cast(self.target, R_W_cam, p_W)
-        return self.mark_triangles(tri)
+        # Centroid sightings only where they can change a sum of eq. (1)/(2), or what the scan
+        # aim and the viewer read (seen never, once, twice or more): a triangle seen twice needs none.
+        return self.mark_triangles(camera.seen_triangles(self.target, R_W_cam, p_W, skip=self._counts >= 2))
 
     def mark_triangles(self, tri: np.ndarray) -> int:
         """Count one marking from its per-ray triangle indices (``-1`` = nothing counted)."""
@@ -88,7 +93,9 @@ class CoverageMap:
 
     @property
     def counts(self) -> np.ndarray:
-        """(T,) markings in which each triangle was seen (a read-only view)."""
+        """(T,) markings in which each triangle was seen (a read-only view). Past 2 a triangle's
+        count goes on only with the grid's rays: :meth:`mark` casts no centroid sightings at a
+        triangle already seen twice, as nothing that reads the counts tells 2 from more."""
         view = self._counts.view()
         view.setflags(write=False)
         return view

@@ -26,7 +26,8 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, re
         a JSON-ready dict: ``file``, ``triangles_file``/``triangles``, ``repairs`` (counts and a
         summary), ``extent_file_units``, ``scale_m_per_unit``, ``extent_m`` (3,), ``offset_W_m``,
         ``total_area_m2``, ``watertight``, ``bounding_radius_m``, ``orbit_radius_m``,
-        ``keep_out_distance_m``, ``path_length_m``, ``orbit_time_s``, ``camera_nearest_m`` (the
+        ``keep_out_distance_m``, ``keep_out_path`` (the keep-out the path promises,
+        :func:`breve.sim.preflight.path_keep_out`, as a dict), ``path_length_m``, ``orbit_time_s``, ``camera_nearest_m`` (the
         closest the camera can come to the surface it aims at along the path), ``visibility``
         (the visible area's record, None with inspection off), ``predicted`` (the rollout's
         :class:`~breve.inspection.predict.CoveragePrediction` as a dict, None with inspection off
@@ -41,7 +42,8 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, re
     from breve.guidance.plan import plan_orbit
     from breve.inspection.predict import predict_coverage
     from breve.sim.loop import prepare
-    from breve.sim.preflight import camera_band_reach, camera_nearest_approach, orbit_time, target_warnings
+    from breve.sim.preflight import (camera_band_reach, camera_nearest_approach, orbit_time, path_keep_out,
+                                     path_keep_out_warnings, target_warnings)
     from breve.spec import load_spec
 
     resolved = load_spec({} if spec is None else spec, [f"target.mesh={mesh}", *(overrides or [])])
@@ -78,12 +80,15 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, re
     except SpecError as exc:
         problems.append(str(exc))
     nearest = camera_nearest_approach(setup, robot)[0]  # the number the check decides on
+    keep = path_keep_out(setup, robot, target)
+    about = about + path_keep_out_warnings(resolved, keep)
     out.update({
         "orbit_radius_m": float(g.helix.radius),
         "revolutions": float(resolved.guidance.orbit.revolutions),
         "tilt_rad": float(resolved.guidance.orbit.tilt),
         "plan": None if plan is None else plan.record(),
         "keep_out_distance_m": resolved.keep_out.distance,
+        "keep_out_path": keep.as_dict(),
         "path_length_m": g.helix.length,
         "orbit_time_s": orbit_time(resolved, g),
         "camera_nearest_m": nearest,
@@ -110,7 +115,10 @@ def target_text(d: dict) -> str:
         f"  size: {ext} m, {d['triangles']} triangles, area {d['total_area_m2']:.4g} m^2, "
         f"{'watertight' if d['watertight'] else 'not watertight'}",
         f"  bounding radius {d['bounding_radius_m']:.4g} m; orbit radius {d['orbit_radius_m']:.4g} m, "
-        f"{d['revolutions']:g} turns{' (planned)' if d.get('plan') else ''}; keep-out {d['keep_out_distance_m']:g} m",
+        f"{d['revolutions']:g} turns{' (planned)' if d.get('plan') else ''}",
+        f"  keep-out {d['keep_out_distance_m']:g} m; the path keeps the robot at least "
+        f"{d['keep_out_path']['bound_m']:.3g} m from the target (it reaches {d['keep_out_path']['robot_reach_m']:.3g} m "
+        f"from its CoM, its {d['keep_out_path']['reach_body']} body)",
         f"  path {d['path_length_m']:.4g} m, about {d['orbit_time_s']:.0f} s at the reference's speed profile",
         f"  camera: at best {d['camera_nearest_m']:.3g} m from the surface it aims at (sees to {d['camera_far_m']:g} m)",
     ]

@@ -229,6 +229,35 @@ def robot_bodies(robot) -> list[RobotBody]:
     return bodies
 
 
+def robot_reach(robot, q: np.ndarray) -> tuple[float, str]:
+    """How far the robot's keep-out bodies (:func:`robot_bodies`) reach from its system CoM at the
+    configuration ``q`` (nq,): ``(reach [m], the farthest body's name)``. Every point of the robot
+    lies within ``reach`` of the CoM, so a CoM ``d`` from the target keeps the robot ``d - reach``
+    from it (:func:`ball_distances`)."""
+    data = robot.create_data()
+    com = pin.centerOfMass(robot.model, data, q)  # also places data.oMi
+    best, name = 0.0, ""
+    for body in robot_bodies(robot):
+        M = data.oMi[body.joint] * body.primitive.pose
+        V = body.primitive.vertices() @ M.rotation.T + M.translation
+        r = float(np.max(np.linalg.norm(V - com, axis=1))) + body.primitive.radius
+        if r > best:
+            best, name = r, body.name
+    return best, name
+
+
+def ball_distances(target, centres_W: np.ndarray, radius: float) -> np.ndarray:
+    """(N,) signed distance [m] from the target to a ball of ``radius`` [m] at each of
+    ``centres_W`` (N, 3): the surface's distance from each centre minus the radius, by coal
+    (negative where the ball crosses the surface). ``target``: a mesh target, its mesh, or a
+    :class:`KeepOut`'s target."""
+    tgt = _as_target(target)
+    shape = coal.Sphere(float(radius))
+    compute = coal.ComputeDistance(shape, tgt.bvh)
+    R = np.eye(3)
+    return np.array([tgt.distance(compute, pin.SE3(R, np.asarray(c, dtype=float))) for c in centres_W])
+
+
 @dataclass
 class KeepOutResult:
     distance: float  # [m], min over bodies

@@ -317,6 +317,32 @@ def make_ray_caster(mesh, backend: str = "auto"):
     return NumpyRayCaster(mesh)  # pragma: no cover
 
 
+#: A first hit within this fraction of the target's extent short of a point counts as the point
+#: itself in :func:`in_sight` (Embree finds the triangle in single precision; its distance is
+#: recomputed in double on the hit triangle's plane).
+HIT_TOLERANCE = 1e-6
+
+
+def in_sight(caster, origin: np.ndarray, points: np.ndarray, owners: np.ndarray, dist: np.ndarray,
+             tol: float) -> np.ndarray:
+    """(P,) bool: which surface points an eye at ``origin`` sees unoccluded.
+
+    The ray from ``origin`` (3,) [m] toward each of ``points`` (P, 3) [m], at distances ``dist``
+    (P,) [m], lying on the triangles ``owners`` (P,), sees its point when its first hit is the
+    point's own triangle, or lies no more than ``tol`` [m] short of the point (a coplanar
+    neighbour, an edge shared in single precision). A miss (a ray grazing the point's own
+    triangle) proves nothing either way and counts as not seen. Used by the visible area
+    (:mod:`breve.inspection.visibility`) and by the camera's centroid sightings
+    (:meth:`breve.inspection.PinholeCamera.seen_triangles`): one definition of "seen".
+    """
+    points = np.asarray(points, dtype=float)
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    origin = np.asarray(origin, dtype=float).reshape(3)
+    hit_tri, t = caster.first_hit(origin, points - origin)  # one shared origin: transformed once
+    return (hit_tri >= 0) & ((hit_tri == owners) | (t >= dist - tol))
+
+
 def closest_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray):
     """Closest point on a triangle mesh to each query point (brute force over triangles).
 

@@ -37,7 +37,7 @@ import numpy as np
 import trimesh
 
 from breve.errors import SpecError
-from breve.inspection.raycast import closest_points, make_ray_caster
+from breve.inspection.raycast import HIT_TOLERANCE, closest_points, make_ray_caster
 from breve.inspection.satellite import make_reference_satellite
 
 MESH_KEY = "target.mesh"
@@ -63,6 +63,13 @@ class _TriangleTables:
     def total_area(self) -> float:
         """Surface area [m^2]."""
         return float(self.triangle_areas.sum())
+
+    @cached_property
+    def sight_tolerance(self) -> float:
+        """How far short of a surface point a first hit may land and still be that point [m]
+        (:data:`~breve.inspection.raycast.HIT_TOLERANCE` of the longest extent; see
+        :func:`~breve.inspection.raycast.in_sight`)."""
+        return HIT_TOLERANCE * float(np.ptp(self.mesh.triangles.reshape(-1, 3), axis=0).max())
 
     @property
     def n_triangles(self) -> int:

@@ -11,7 +11,7 @@ camera's standoff (:func:`camera_band_radius`; the camera sits ``standoff`` insi
 helix, toward the target). Each triangle is sampled at points about ``spacing`` apart
 (:func:`triangle_samples`); a sample point is *visible* when it is seen -- the segment from a
 viewpoint to it is unoccluded (its first hit is the point itself, to within
-:data:`HIT_TOLERANCE`) and its length lies in the camera's depth band ``[near, far]`` -- from
+:data:`~breve.inspection.raycast.HIT_TOLERANCE`) and its length lies in the camera's depth band ``[near, far]`` -- from
 at least :data:`MIN_BAND_FRACTION` (1 %) of the viewpoints, a Fibonacci lattice of ``n_views``
 points on the band (:func:`fibonacci_sphere`). A triangle's visible area is its area times the
 fraction of its samples that are visible. Directions are not limited to a field of view: the bus
@@ -33,8 +33,9 @@ satellite, 2-5 s for the NASA models, once per target and process (:func:`missio
 which widens the spacing past :data:`MAX_SAMPLES` samples: a model loaded 30 times too large
 costs seconds, not minutes, and is seen from nowhere on the band, which ``breve target`` says).
 
-Coverage counts a triangle whole once any camera ray hits it, so it is scored as the visible
-area of the triangles seen over the visible area, which stays in [0, 1].
+Coverage counts a triangle whole once the camera sees it (a ray of its grid hits it or its
+centroid is in view, :meth:`~breve.inspection.PinholeCamera.seen_triangles`), so it is scored as
+the visible area of the triangles seen over the visible area, which stays in [0, 1].
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from breve.inspection.raycast import in_sight
 
 #: Viewpoints on the band sphere (see the module docstring for the convergence it was chosen from).
 DEFAULT_VIEWS = 250
@@ -54,10 +57,6 @@ MAX_SAMPLES = 400_000
 MIN_BAND_FRACTION = 0.01
 #: Most sub-triangles along an edge in :func:`triangle_samples` (so at most 4096 samples a triangle).
 MAX_SPLIT = 64
-#: A first hit within this fraction of the target's extent short of the sample point counts as
-#: the sample point itself (Embree finds the triangle in single precision; its distance is
-#: recomputed in double on the hit triangle's plane, see :mod:`breve.inspection.raycast`).
-HIT_TOLERANCE = 1e-6
 #: Rays cast in one call at most (about 50 MB of origins and directions).
 _RAYS_PER_CALL = 1 << 20
 
@@ -167,8 +166,8 @@ def visible_triangles(target, band_radius: float, near: float, far: float, spaci
     one) (module docstring).
 
     Args:
-        target: anything with ``mesh`` (``trimesh.Trimesh``), ``ray_caster`` and
-            ``triangle_areas``.
+        target: anything with ``mesh`` (``trimesh.Trimesh``), ``ray_caster``, ``triangle_areas``
+            and ``sight_tolerance`` (a ``MeshTarget``, ``SatelliteTarget`` or ``SphereTarget``).
     """
     if not (band_radius > 0.0 and math.isfinite(band_radius)):
         raise ValueError(f"visible_triangles: the band radius must be finite and > 0, got {band_radius!r}")
@@ -179,7 +178,7 @@ def visible_triangles(target, band_radius: float, near: float, far: float, spaci
     tri = np.asarray(target.mesh.triangles, dtype=float)
     n_tri = len(tri)
     samples, owner = triangle_samples(tri, spacing)
-    tol = HIT_TOLERANCE * float(np.ptp(tri.reshape(-1, 3), axis=0).max())
+    tol = target.sight_tolerance
     need = max(1, math.ceil(min_band_fraction * n_views - 1e-9))
     sightings = np.zeros(len(samples), dtype=np.int64)
     caster = target.ray_caster
@@ -196,11 +195,8 @@ def visible_triangles(target, band_radius: float, near: float, far: float, spaci
         dist = np.sqrt(np.einsum("ij,ij->i", d, d))
         keep = (dist >= near) & (dist <= far)
         if keep.any():
-            hit_tri, t = caster.first_hit(np.broadcast_to(view, (int(keep.sum()), 3)), d[keep])
             idx = pending[keep]
-            # a miss (grazing the sample's own triangle) proves nothing either way
-            clear = (hit_tri >= 0) & ((hit_tri == owner[idx]) | (t >= dist[keep] - tol))
-            sightings[idx[clear]] += 1
+            sightings[idx[in_sight(caster, view, samples[idx], owner[idx], dist[keep], tol)]] += 1
             pending = pending[sightings[pending] < need]
     seen = sightings >= need
     per_tri = np.bincount(owner, minlength=n_tri).astype(float)

@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import math
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from breve.errors import SpecError
@@ -79,7 +81,74 @@ def preflight(spec, setup, robot, target) -> list[str]:
     start_clearance(spec, setup, robot, target)
     about_target = target_warnings(spec, target)
     camera_band_reach(spec, setup, robot, target, hints=about_target)
-    return preflight_warnings(spec, setup, robot) + about_target + visibility_warnings(spec, setup)
+    keep = path_keep_out(setup, robot, target) if setup.keep_out is not None else None
+    return (preflight_warnings(spec, setup, robot) + about_target + visibility_warnings(spec, setup)
+            + path_keep_out_warnings(spec, keep))
+
+
+#: Every how many samples of the path table (20001 on a mission) the path keep-out bound is taken.
+PATH_KEEP_OUT_STRIDE = 10
+
+
+@dataclass(frozen=True)
+class PathKeepOut:
+    """The keep-out the planned path can promise before it flies (:func:`path_keep_out`).
+
+    Attributes:
+        bound: lower bound [m] of the robot's distance to the target along the path, with the CoM
+            on the path and the arm as at the start.
+        at: where it is least, as a fraction of the path length.
+        reach: how far the robot's keep-out bodies reach from its system CoM at the start [m];
+            body: the farthest one.
+    """
+
+    bound: float
+    at: float
+    reach: float
+    body: str
+
+    def as_dict(self) -> dict:
+        return {"bound_m": self.bound, "at_fraction": self.at, "robot_reach_m": self.reach, "reach_body": self.body}
+
+
+def path_keep_out(setup, robot, target) -> PathKeepOut:
+    """A lower bound of the keep-out distance the mission will fly, from the target's geometry and
+    the robot's reach: every point of the robot is within ``reach`` of its system CoM
+    (:func:`breve.inspection.keepout.robot_reach`, at the start configuration), so with the CoM
+    at a path point ``p`` the robot is at least ``d(p) - reach`` from the target, ``d`` the
+    surface's distance (:func:`breve.inspection.keepout.ball_distances`). Taken at every
+    :data:`PATH_KEEP_OUT_STRIDE`-th path sample, less half the samples' spacing (the most the
+    distance can fall between two of them). Measured: 0.666 m against the 0.689 m flown on the
+    reference mission, 0.544 against 0.669 m with the UR5 (``ur5_box``), 0.667 against 0.686 m on
+    the Juno model at 3.5 m. It does not know how the arm moves in flight or how far the CoM lags
+    its path (camera position error max 0.47 mm on the reference mission)."""
+    from breve.inspection.keepout import ball_distances, robot_reach
+
+    g = setup.guidance
+    reach, body = robot_reach(robot, setup.q0)
+    pts = np.asarray(g.helix.points_W)[::PATH_KEEP_OUT_STRIDE]
+    s = np.asarray(g.helix.s_table)[::PATH_KEEP_OUT_STRIDE]
+    target_bvh = setup.keep_out._tgt if setup.keep_out is not None else target
+    d = ball_distances(target_bvh, pts, reach)
+    i = int(np.argmin(d))
+    half_gap = 0.5 * float(np.max(np.diff(s))) if len(s) > 1 else 0.0
+    return PathKeepOut(float(d[i]) - half_gap, float(s[i] / g.length), reach, body)
+
+
+def path_keep_out_warnings(spec, k: PathKeepOut | None) -> list[str]:
+    """A line when :func:`path_keep_out`'s bound ``k`` is under ``keep_out.distance`` (None: the
+    keep-out is not logged): the orbit passes too near some part of the target for the robot's
+    reach."""
+    if k is None:
+        return []
+    limit, clearance = spec.keep_out.distance, spec.guidance.orbit.clearance
+    if k.bound >= limit:
+        return []
+    proposed = math.ceil(round((clearance + limit - k.bound) * 100.0, 6)) / 100.0
+    return [f"the planned path passes {k.bound + k.reach:.3g} m from the target's surface at {100 * k.at:.0f} % of "
+            f"its length and the robot reaches {k.reach:.3g} m from its CoM (its {k.body} body): it may come "
+            f"{k.bound:.3g} m from the target, inside keep_out.distance = {limit:g} m; raise "
+            f"guidance.orbit.clearance (now {clearance:g} m) to about {proposed:g} m"]
 
 
 def visibility_warnings(spec, setup) -> list[str]:
