@@ -222,3 +222,57 @@ def test_pruned_cost_on_mission_states(reference):
     # former q-based bound made 3.10 full calls on this walk (the reference mission: 3.20 and
     # 1.56 against 3.11 full, bench/keepout_cost.py)
     assert calls < 3.0 * (n - 1) and full < 2.2 * (n - 1)
+
+
+def test_ball_distances_are_the_surface_distance_less_the_radius(reference):
+    """coal's ball-to-mesh distance against the brute-force closest point on the mesh
+    (:func:`breve.inspection.raycast.closest_points`, Ericson's Voronoi-region test), at path
+    points of the reference orbit."""
+    from breve.inspection.keepout import ball_distances
+    from breve.inspection.raycast import closest_points
+
+    spec, robot, target, setup = reference
+    pts = np.asarray(setup.guidance.helix.points_W)[::1000]
+    _, surface, _ = closest_points(target.mesh.vertices, target.mesh.faces, pts)
+    for radius in (0.0, 0.315, 0.8):
+        d = ball_distances(target, pts, radius)
+        within(f"ball of {radius} m: coal - (closest point - radius) [m]", np.abs(d - (surface - radius)).max(),
+               1e-9, 4.5e-16)
+
+
+def test_robot_reach_bounds_every_body_from_the_com(reference):
+    """Every keep-out body's points lie within the reach of the system CoM (checked on each
+    primitive's own points: box corners, capsule ends plus radius, the camera sphere), and the
+    farthest is the camera at the standoff: 0.275 + 0.04 m."""
+    from breve.inspection.keepout import CAMERA_RADIUS, robot_reach
+
+    spec, robot, target, setup = reference
+    reach, body = robot_reach(robot, setup.q0)
+    data = robot.create_data()
+    com = pin.centerOfMass(robot.model, data, setup.q0)
+    far = []
+    for prim in setup.keep_out.world_primitives(data):
+        V = prim.vertices() @ prim.pose.rotation.T + prim.pose.translation
+        far.append(float(np.max(np.linalg.norm(V - com, axis=1))) + prim.radius)
+    assert max(far) <= reach + 1e-12 and body == "camera"
+    within("reach - (standoff + camera radius) [m]", abs(reach - (spec.guidance.camera.standoff + CAMERA_RADIUS)),
+           1e-9, 4e-14)
+
+
+def test_a_path_too_near_the_target_for_the_robot_is_warned(reference):
+    """At clearance 0.5 m the reference path passes 0.49 m from the satellite with a robot that
+    reaches 0.315 m: the path keep-out bound (0.171 m) is under the 0.3 m limit, and the warning
+    names both numbers and a clearance that clears it; at the default 1.0 m there is none."""
+    from breve.sim.preflight import path_keep_out, path_keep_out_warnings
+
+    spec, robot, target, setup = reference
+    keep = path_keep_out(setup, robot, target)
+    assert path_keep_out_warnings(spec, keep) == [] and keep.bound > spec.keep_out.distance
+    near = load_spec(SPECS / "inspection.yaml", ["guidance.orbit.clearance=0.5"])
+    low = path_keep_out(prepare(near, robot, target), robot, target)
+    within("bound at 0.5 m vs at 1.0 m, less 0.5 m [m]", abs((keep.bound - low.bound) - 0.5), 0.02, 5.6e-3)
+    (line,) = path_keep_out_warnings(near, low)
+    assert f"{low.bound:.3g} m from the target" in line and "guidance.orbit.clearance (now 0.5 m) to 0.65 m or more" in line
+    # the proposed clearance clears it (measured 0.3194 m)
+    fixed = load_spec(SPECS / "inspection.yaml", ["guidance.orbit.clearance=0.65"])
+    assert path_keep_out(prepare(fixed, robot, target), robot, target).bound >= spec.keep_out.distance

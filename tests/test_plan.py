@@ -34,8 +34,8 @@ def test_auto_turns_on_the_reference_satellite_are_the_fewest_predicted_to_pass(
     assert [t[0] for t in plan.tried] == list(range(MIN_TURNS, int(n) + 1))
     chosen = predict_coverage(planned(spec, n), target)
     below = predict_coverage(planned(spec, n - 1), target)
-    assert chosen.coverage_visible >= plan.gate + MARGIN and chosen.t_gate is not None
-    assert below.t_gate is None or below.coverage_visible < plan.gate + MARGIN
+    assert chosen.coverage_visible >= plan.gate + MARGIN[plan.aim] and chosen.t_gate is not None
+    assert below.t_gate is None or below.coverage_visible < plan.gate + MARGIN[plan.aim]
     within("plan's prediction - a fresh one", abs(plan.prediction.coverage_visible - chosen.coverage_visible),
            0.0, 0.0)
     record = plan.record()

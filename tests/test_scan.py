@@ -285,9 +285,9 @@ def test_scan_mission_covers_in_three_quarters_of_the_inward_time(tmp_path, ur3)
     q = reader.signal("q")[:, 7:]
     assert np.all(q >= ur3.lower_limit) and np.all(q <= ur3.upper_limit)
     excursion = np.degrees(q.max(axis=0) - q.min(axis=0))
-    assert excursion[:4].min() > 10.0  # the arm moves: 47, 36, 35, 16, 0.1, 23 deg measured
+    assert excursion[:4].min() > 10.0  # the arm moves: 50, 32, 33, 14, 0.1, 20 deg measured
     card = res.scorecard
-    within("0.3 m / keep-out min (gate: < 1)", 0.3 / card.row("keep_out_min").value, 1.0, measured=0.3 / 0.697)
+    within("0.3 m / keep-out min (gate: < 1)", 0.3 / card.row("keep_out_min").value, 1.0, measured=0.3 / 0.699)
     within("camera position error max, whole log [m]", card.row("camera_position_error_max").value, 0.01,
            measured=5.4e-4)
     within("bus pointing error max, whole log [deg]", card.row("bus_pointing_error_max").value, 0.1,

@@ -2,8 +2,8 @@
 
 The three NASA models and the user-made box with a cylinder, at 3.5 m, inward and scan aim,
 turns planned from the target. The README's "Real targets" table is this campaign's; each
-number it quotes is asserted here. About 10 minutes on 2 cores (the planner's rollouts and
-eight missions of 435-1200 s).
+number it quotes is asserted here. About 5 minutes on 2 cores (the planner's rollouts, eight
+missions of 409-795 s and the pictures).
 """
 
 from __future__ import annotations
@@ -20,12 +20,6 @@ from breve.runlog import open_run
 
 ROOT = Path(__file__).resolve().parents[2]
 CAMPAIGN = ROOT / "specs" / "campaigns" / "real_targets.yaml"
-
-#: (mesh, aim) whose planned orbit is predicted not to reach the gate: part of the model's visible
-#: area is seen from the band only obliquely, past the inward camera's half-height (measured
-#: 0.9871; the scan aim passes; README, "Real targets").
-SHORT = {("Juno.stl", "inward")}
-
 
 @pytest.mark.slow
 def test_real_targets_fly_to_their_gates(tmp_path, monkeypatch):
@@ -52,20 +46,17 @@ def check_campaign(camp: Path) -> list[dict]:
         plan = reader.manifest["plan"]
         label = f"{mesh} {aim}"
         # tracking, pointing, keep-out, conditioning: every case (measured: camera position max
-        # 0.45-0.61 mm, bus pointing max 0.0099-0.0127 deg, keep-out min 0.685-0.805 m, s_min_J min
-        # 0.088-0.100)
+        # 0.43-0.55 mm, bus pointing max 0.0104-0.0128 deg, keep-out min 0.685-0.811 m, s_min_J min
+        # 0.089-0.100)
         assert row["camera_position_error_max"] < 0.010, label
         assert row["bus_pointing_error_max"] < 1.0, label
         assert row["keep_out_min"] > 0.3, label
         assert np.asarray(reader.signal("s_min_J")).min() > 0.025, label   # the null basis' freeze floor
-        if (mesh, aim) in SHORT:
-            assert not plan["passes"] and 0.985 <= row["coverage_final"] < 0.99, (label, row["coverage_final"])
-            continue
         assert plan["passes"] and row["coverage_final"] >= 0.99, (label, row["coverage_final"])
         if (mesh, aim) == ("kepler_v009.stl", "inward"):   # passes about the tilted axis only
-            assert plan["tilt"] == pytest.approx(np.pi / 2) and plan["revolutions"] == 7.0
-            assert all(x["t_gate_s"] is None for x in plan["tried"] if x["tilt"] == 0.0)
-        # the flown time to the gate beside the plan's prediction (measured at most 5 s apart)
+            assert plan["tilt"] == pytest.approx(np.pi / 2) and plan["revolutions"] == 6.0
+            assert all(x["coverage_visible"] < plan["gate"] + plan["margin"] for x in plan["tried"] if x["tilt"] == 0.0)
+        # the flown time to the gate beside the plan's prediction (measured at most 1 s apart)
         t, seen = np.asarray(reader.signal("t")), np.asarray(reader.signal("coverage_visible"))
         predicted = next(x["t_gate_s"] for x in plan["tried"]
                          if (x["revolutions"], x["tilt"]) == (plan["revolutions"], plan["tilt"]))

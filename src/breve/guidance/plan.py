@@ -6,12 +6,13 @@ what can be seen.
 :data:`TILTS` (the target's z axis, then its y axis), whose planned camera poses are predicted to
 pass the coverage gate
 (:func:`breve.inspection.predict.predict_coverage`: the dynamics-free rollout of the mission's
-own guidance and camera, against the visible area) with :data:`MARGIN` to spare, within
+own guidance and camera, against the visible area) with :data:`MARGIN` to spare (0.002 for the
+inward aim, 0.005 for the scan aim), within
 ``simulation.duration``. More turns put the helix's passes closer together, so their camera
 footprints overlap more, but make the path longer; the rollout decides, so the choice accounts
 for the target's own shape (what is seen only from some latitudes, from oblique directions,
 through gaps) rather than a footprint formula that knows none of it: on the Kepler model the
-inward aim passes with 7 turns about the y axis and with no count about z. Candidates are tried
+inward aim passes with 6 turns about the tilted axis and with no count of 3-6 about z. Candidates are tried
 in order of turns, each count with every tilt asked for, the first tilt first. When none passes,
 the plan keeps the one predicted to see most and says so (``OrbitPlan.passes`` False; ``breve
 check`` and ``breve run`` warn).
@@ -34,9 +35,13 @@ MIN_TURNS, MAX_TURNS = 3, 12
 #: Tilts of the helix's polar axis about world x tried for ``tilt: auto`` [rad]: the polar axis
 #: along z, then along -y.
 TILTS = (0.0, math.pi / 2)
-#: The prediction must pass the gate by this much (the flown coverage of the visible area has
-#: come within 1e-3 of the prediction on the reference satellite and the NASA models).
-MARGIN = 0.002
+#: The prediction must pass the gate by this much, per ``guidance.camera.aim``. The inward aim's
+#: poses do not depend on what was seen, and its flown coverage of the visible area has matched
+#: the prediction to 1e-4 (to the bit on the reference satellite, the TDRS, Juno and box models).
+#: The scan aim re-plans from the coverage map, which the flown camera's sub-millimetre tracking
+#: error makes differ from the predicted one, and the re-plans then part: flown against predicted
+#: on the real-target campaign -3.1e-3 (Kepler, 3 turns about z) to +1e-4.
+MARGIN = {"inward": 0.002, "scan": 0.005}
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,7 @@ class OrbitPlan:
     def record(self) -> dict:
         """What a run's manifest says of the plan."""
         return {"asked": {f"guidance.orbit.{k}": "auto" for k in self.asked}, "revolutions": self.revolutions,
-                "tilt": self.tilt, "passes": self.passes, "gate": self.gate, "margin": MARGIN, "aim": self.aim,
+                "tilt": self.tilt, "passes": self.passes, "gate": self.gate, "margin": MARGIN[self.aim], "aim": self.aim,
                 "tried": [{"revolutions": n, "tilt": a, "coverage_visible": c, "t_gate_s": t}
                           for n, a, c, t in self.tried]}
 
@@ -138,7 +143,7 @@ def plan_orbit(spec, target, report: Callable[[str], None] | None = None):
                 when = "never passes" if pred.t_gate is None else f"passes at {pred.t_gate:.0f} s"
                 report(f"planning the orbit: {_orbit_text(float(n), tilt)}: predicted "
                        f"{pred.coverage_visible:.4f} of the visible area, {when}")
-            if pred.t_gate is not None and pred.coverage_visible >= gate + MARGIN:
+            if pred.t_gate is not None and pred.coverage_visible >= gate + MARGIN[aim]:
                 return (planned(spec, n, tilt),
                         OrbitPlan(float(n), tilt, True, gate, aim, asked, pred, tried))
             ran_out &= pred.t_end >= spec.simulation.duration and pred.coverage_visible < best_before

@@ -144,11 +144,13 @@ def path_keep_out_warnings(spec, k: PathKeepOut | None) -> list[str]:
     limit, clearance = spec.keep_out.distance, spec.guidance.orbit.clearance
     if k.bound >= limit:
         return []
-    proposed = math.ceil(round((clearance + limit - k.bound) * 100.0, 6)) / 100.0
+    # the bound grows a little slower than the clearance (0.988 m per m on the reference orbit):
+    # the shortfall with 10 % to spare, rounded up to the centimetre
+    proposed = math.ceil(round((clearance + 1.1 * (limit - k.bound)) * 100.0, 6)) / 100.0
     return [f"the planned path passes {k.bound + k.reach:.3g} m from the target's surface at {100 * k.at:.0f} % of "
             f"its length and the robot reaches {k.reach:.3g} m from its CoM (its {k.body} body): it may come "
             f"{k.bound:.3g} m from the target, inside keep_out.distance = {limit:g} m; raise "
-            f"guidance.orbit.clearance (now {clearance:g} m) to about {proposed:g} m"]
+            f"guidance.orbit.clearance (now {clearance:g} m) to {proposed:g} m or more"]
 
 
 def visibility_warnings(spec, setup) -> list[str]:
