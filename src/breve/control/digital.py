@@ -166,6 +166,25 @@ class DigitalController:
         self._period_setup(robot)
 
     @property
+    def held_next(self) -> ActuatorCommand:
+        """The command waiting to be held next period under ``delay`` 1 (zero before the first)."""
+        return self._pending
+
+    @held_next.setter
+    def held_next(self, command: ActuatorCommand) -> None:
+        self._pending = command
+
+    def snapshot(self) -> tuple:
+        """What the controller carries from one period to the next (the law's state and the
+        delayed command), to :meth:`restore` later."""
+        return self.law.snapshot(), self._pending
+
+    def restore(self, snapshot: tuple) -> None:
+        """Put back what :meth:`snapshot` took."""
+        law_state, self._pending = snapshot
+        self.law.restore(law_state)
+
+    @property
     def joint_limit(self) -> np.ndarray:
         """(n,) joint torque limits [N m] (the robot's datasheet; settable)."""
         return self._drive_tab[:self._drive_tab.shape[0] // 2]

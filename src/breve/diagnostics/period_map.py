@@ -1,0 +1,191 @@
+"""The closed-loop period map, measured on the code that flies.
+
+One control period of a mission maps the loop's state at its start to the state at the start of
+the next: the digital controller's period (:meth:`breve.control.DigitalController.decide`, with
+what it carries from period to period) and the plant's advance over the command it holds
+(``plant.advance``), with the guidance reference frozen at one instant. The state is
+
+    x = (q, v, v_des_prev, integral, held)                                               (1)
+
+``q`` (nq,) the configuration (a point of the robot's Lie group; perturbed in its tangent space,
+nv coordinates, by ``pin.integrate`` and read back by ``pin.difference``), ``v`` (nv,) the
+velocity, ``v_des_prev`` (nb,) the law's last desired reduced velocity (its feed-forward
+differentiates it), ``integral`` (3,) the camera position integral (only when
+``controller.ee.integral.enabled``), ``held`` (nv,) the command waiting under a one-period
+``controller.delay`` (only then). The Jacobian
+
+    A = d x_(k+1) / d x_k                                                                  (2)
+
+is taken by central finite differences of the real period (every evaluation restarts from the
+same carried state: the map is a pure function of ``x``), and its eigenvalues are the loop's
+multipliers: the loop is stable near that state when its spectral radius is below 1. On the law's
+own linear model the closed forms hold (``tests/test_period_map.py``): with the stiffness off,
+the velocity modes give ``1 - dt mu`` (explicit), ``1 / (1 + dt mu)`` (implicit),
+``(1 - dt mu / 2)^2`` (two explicit substeps) and, under a one-period delay, the roots of
+``z^2 - z + dt mu``; the positions, which nothing pulls back, stay at 1.
+
+Step size. A perturbation ``h`` [rad, m, m/s, ...] per coordinate, the same for all (the
+coordinates are of order one on the robots breve ships): the truncation error of a central
+difference is ``O(h^2)`` and the rounding error ``O(eps / h)``; at :data:`STEP` = 1e-6 the map of
+the reference mission changes by 3e-10 of its largest entry when ``h`` is halved, and the closed
+forms above hold to 7e-11 (``tests/test_period_map.py``). Cost: ``2 dim(x)`` control periods
+(66 for the 6-joint arm without a delay, 33 coordinates: 0.12 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from breve.dynamics import circumcentroidal
+
+#: Central-difference step (module docstring).
+STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class LoopState:
+    """The loop's state at the start of a period, eq. (1) (``integral``/``held`` None when absent)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    v_des_prev: np.ndarray
+    integral: np.ndarray | None
+    held: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class PeriodMapResult:
+    """The period map at one state.
+
+    Attributes:
+        A: (d, d) Jacobian of eq. (2), in the coordinates of :attr:`blocks`.
+        blocks: ``(name, slice)`` of each part of the state in ``A``'s rows and columns.
+        eigenvalues: (d,) complex, largest modulus first; eigenvectors: (d, d) their columns.
+        radius: the spectral radius, ``max |eigenvalues|``.
+        dt: the control period [s]; step: the finite-difference step used.
+        outside_limits: arm joints (0-based) at or past a position limit at the state: there the
+            plant's joint stops act and the map is not smooth (a perturbation that crosses a stop
+            reads as an enormous multiplier), so its eigenvalues say nothing of the loop.
+    """
+
+    A: np.ndarray
+    blocks: tuple[tuple[str, slice], ...]
+    eigenvalues: np.ndarray
+    eigenvectors: np.ndarray
+    radius: float
+    dt: float
+    step: float
+    outside_limits: tuple[int, ...] = ()
+
+    def block(self, name: str) -> slice:
+        return dict(self.blocks)[name]
+
+    def velocity_share(self, i: int) -> float:
+        """Fraction of eigenvector ``i``'s norm in the velocity block (a mode of the rates, not of
+        the positions)."""
+        vec = self.eigenvectors[:, i]
+        return float(np.linalg.norm(vec[self.block("v")]) / max(np.linalg.norm(vec), 1e-300))
+
+
+class PeriodMap:
+    """The period map of a prepared mission (``breve.sim.loop.prepare``) at a frozen reference.
+
+    Args:
+        setup: the mission's ``MissionSetup`` (its controller and plant are the ones evaluated;
+            the controller's carried state is restored after each evaluation).
+        robot: the mission's robot.
+        ref: the guidance :class:`~breve.guidance.mission.Reference` held for every evaluation.
+        freeze_floor: as the loop's ``controller.arm.null_space.freeze_floor``.
+    """
+
+    def __init__(self, setup, robot, ref, freeze_floor: float = 0.0):
+        self.setup, self.robot, self.ref = setup, robot, ref
+        self.controller, self.plant = setup.controller, setup.plant
+        self.dt = self.controller.dt
+        self.data = robot.create_data()
+        self.freeze_floor = freeze_floor
+        spec = self.controller.spec
+        self.has_integral = bool(spec.ee.integral.enabled)
+        self.has_delay = bool(self.controller.delay)
+
+    def state(self, q: np.ndarray, v: np.ndarray) -> LoopState:
+        """The loop's state at ``(q, v)`` with the controller's carried state as it is now."""
+        law = self.controller.law
+        prev, has_prev, integral = law.carried()
+        return LoopState(np.asarray(q, dtype=float).copy(), np.asarray(v, dtype=float).copy(),
+                         np.asarray(prev, dtype=float).copy(),
+                         np.asarray(integral, dtype=float).copy() if self.has_integral else None,
+                         np.asarray(self.controller.held_next.tau, dtype=float).copy() if self.has_delay else None)
+
+    def step(self, x: LoopState) -> LoopState:
+        """One control period from ``x`` (eq. 1): the state at the start of the next."""
+        controller, law = self.controller, self.controller.law
+        saved = controller.snapshot()
+        try:
+            law.carry(x.v_des_prev.copy(), x.integral.copy() if x.integral is not None else law.carried()[2].copy())
+            if x.held is not None:
+                controller.held_next = dataclasses.replace(controller.held_next, tau=x.held.copy())
+            dyn = circumcentroidal(self.robot, x.q, x.v, self.data, None, self.freeze_floor)
+            decision = controller.decide(dyn, self.ref, dyn.com, dyn.v_c)
+            nxt = self.plant.advance(x.q, x.v, dyn, decision, self.dt)
+            prev, _, integral = law.carried()
+            return LoopState(np.asarray(nxt.q, dtype=float), np.asarray(nxt.v, dtype=float),
+                             np.asarray(prev, dtype=float).copy(),
+                             np.asarray(integral, dtype=float).copy() if x.integral is not None else None,
+                             np.asarray(controller.held_next.tau, dtype=float).copy() if x.held is not None else None)
+        finally:
+            controller.restore(saved)
+
+    def _blocks(self, x: LoopState) -> tuple[tuple[str, slice], ...]:
+        nv = self.robot.nv
+        sizes = [("q", nv), ("v", nv), ("v_des_prev", len(x.v_des_prev))]
+        if x.integral is not None:
+            sizes.append(("integral", 3))
+        if x.held is not None:
+            sizes.append(("held", nv))
+        out, start = [], 0
+        for name, n in sizes:
+            out.append((name, slice(start, start + n)))
+            start += n
+        return tuple(out)
+
+    def _displaced(self, x: LoopState, blocks, j: int, h: float) -> LoopState:
+        name, sl = next((n, s) for n, s in blocks if s.start <= j < s.stop)
+        i = j - sl.start
+        if name == "q":
+            dq = np.zeros(self.robot.nv)
+            dq[i] = h
+            return dataclasses.replace(x, q=pin.integrate(self.robot.model, x.q, dq))
+        arr = getattr(x, name).copy()
+        arr[i] += h
+        return dataclasses.replace(x, **{name: arr})
+
+    def _coordinates(self, y: LoopState, base: LoopState) -> np.ndarray:
+        """``y`` relative to ``base`` as one vector in the map's coordinates (q by ``pin.difference``)."""
+        parts = [pin.difference(self.robot.model, base.q, y.q), y.v - base.v, y.v_des_prev - base.v_des_prev]
+        if y.integral is not None:
+            parts.append(y.integral - base.integral)
+        if y.held is not None:
+            parts.append(y.held - base.held)
+        return np.concatenate(parts)
+
+    def at(self, x: LoopState, step: float = STEP) -> PeriodMapResult:
+        """The Jacobian of eq. (2) at ``x`` by central differences of :meth:`step`."""
+        blocks = self._blocks(x)
+        d = blocks[-1][1].stop
+        base = self.step(x)
+        A = np.empty((d, d))
+        for j in range(d):
+            plus = self._coordinates(self.step(self._displaced(x, blocks, j, step)), base)
+            minus = self._coordinates(self.step(self._displaced(x, blocks, j, -step)), base)
+            A[:, j] = (plus - minus) / (2.0 * step)
+        w, V = np.linalg.eig(A)
+        order = np.argsort(-np.abs(w), kind="stable")
+        w, V = w[order], V[:, order]
+        arm = x.q[7:]
+        outside = tuple(int(i) for i in np.flatnonzero((arm <= self.robot.lower_limit) | (arm >= self.robot.upper_limit)))
+        return PeriodMapResult(A, blocks, w, V, float(np.abs(w).max()), self.dt, step, outside)

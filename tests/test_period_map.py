@@ -1,0 +1,128 @@
+"""The closed-loop period map (breve.diagnostics.period_map) against closed forms.
+
+With every stiffness off and the robot at rest on a frozen reference at rest, the true loop (the
+digital controller's period, the multibody plant's advance over the held command) is linear in
+the rates: each mode of M_breve^-1 D_breve (rates mu) is multiplied per period by the damping
+law's own multiplier, the CoM channel's rate by 1 - dt D_c / m, and the positions, which nothing
+pulls back, by 1. The map is taken by finite differences of the real period, so these are
+measurements of the flown code, not of the law's model: they hold because, at rest, the held
+command's effect over a period on the true dynamics is the law's prediction to first order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from breve.diagnostics.period_map import STEP, PeriodMap
+from breve.inspection import load_target
+from breve.model import load_robot
+from breve.sim.loop import initial_damping, prepare
+from breve.spec import load_spec
+from conftest import SPECS
+from tolerance import within
+
+#: Stiffness off, actuators unlimited, no coverage (the map does not need it).
+DAMPING_ONLY = ["inspection.enabled=false", "controller.com.K=0", "controller.base.gains.K=0",
+                "controller.ee.gains.K_pos=0", "controller.ee.gains.K_rot=0",
+                "controller.base.torque_limit=null", "controller.base.thrust_limit=null"]
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot("ur3_box")
+
+
+def _period_map(robot, overrides):
+    spec = load_spec(SPECS / "inspection.yaml", overrides)
+    setup = prepare(spec, robot, load_target(spec.target))
+    pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
+    M, D = initial_damping(setup, robot)
+    mu = np.sort(np.real(np.linalg.eigvals(np.linalg.solve(M, D))))
+    return spec, setup, pm, mu
+
+
+def _closed_form(spec, robot, velocity_multipliers, nb: int) -> np.ndarray:
+    """Every eigenvalue the map must have: the rates' multipliers, the CoM channel's (3), the
+    positions' 1 (nv) and the last desired velocity's 0 (nb: nothing reads it without stiffness)."""
+    dt = spec.controller.dt
+    com = 1.0 - dt * spec.controller.com.D / robot.mass
+    return np.concatenate([np.asarray(velocity_multipliers, dtype=complex), np.full(3, com), np.ones(robot.nv),
+                           np.zeros(nb)]).astype(complex)
+
+
+def _matched_gap(measured: np.ndarray, expected: np.ndarray) -> float:
+    """Largest |measured - expected| after pairing the two multisets greedily, nearest first
+    (relative to 1 + |expected|)."""
+    left = list(expected)
+    worst = 0.0
+    for z in sorted(measured, key=lambda c: -abs(c)):
+        j = int(np.argmin([abs(z - e) for e in left]))
+        worst = max(worst, abs(z - left[j]) / (1.0 + abs(left[j])))
+        left.pop(j)
+    return worst
+
+
+@pytest.mark.parametrize("damping, dt, multiplier, measured", [
+    ("explicit", 0.003, lambda x: 1.0 - x, (7.0e-11, 9.5e-16)),                 # dt mu up to 3.35: one mode at -2.35
+    ("implicit", 0.03, lambda x: 1.0 / (1.0 + x), (7.0e-11, 1.4e-10)),          # dt mu up to 33.5
+    ("explicit_substeps", 0.03, lambda x: (1.0 - x / 2.0) ** 2, (7.0e-11, 8.0e-16)),  # two substeps: 247.8 at 33.5
+])
+def test_damping_only_loop_multiplies_each_rate_mode_by_the_law_multiplier(robot, damping, dt, multiplier, measured):
+    extra = ["controller.damping_options.substeps=2"] if damping == "explicit_substeps" else []
+    spec, setup, pm, mu = _period_map(robot, DAMPING_ONLY + [f"controller.damping={damping}", f"controller.dt={dt}"]
+                                      + extra)
+    res = pm.at(pm.state(setup.q0, setup.v0))
+    nb = len(mu)
+    expected = _closed_form(spec, robot, multiplier(dt * mu), nb)
+    assert res.A.shape == (2 * robot.nv + nb,) * 2
+    within(f"{damping}: period map eigenvalues vs closed form", _matched_gap(res.eigenvalues, expected), 1e-8,
+           measured[0])
+    within(f"{damping}: spectral radius vs closed form", abs(res.radius - np.abs(expected).max()) / res.radius, 1e-8,
+           measured[1])
+
+
+def test_a_one_period_delay_gives_the_roots_of_z2_minus_z_plus_dt_mu(robot):
+    """Explicit damping held one period late: v_(k+1) = v_k - dt mu v_(k-1), so each rate mode
+    gives both roots of z^2 - z + dt mu (complex past dt mu = 1/4: the fastest mode at 0.335 gives
+    0.5 +- 0.291i); the held command is a state of the map (nv more coordinates)."""
+    spec, setup, pm, mu = _period_map(robot, DAMPING_ONLY + ["controller.damping=explicit", "controller.delay=1",
+                                                             "controller.dt=0.0003"])
+    res = pm.at(pm.state(setup.q0, setup.v0))
+    roots = np.concatenate([np.roots([1.0, -1.0, x]) for x in spec.controller.dt * mu])
+    nb = len(mu)
+    # the CoM channel is delayed too: its own quadratic
+    dt_mu_c = spec.controller.dt * spec.controller.com.D / robot.mass
+    com = np.tile(np.roots([1.0, -1.0, dt_mu_c]), 3)
+    expected = np.concatenate([roots, com, np.ones(robot.nv), np.zeros(nb)]).astype(complex)
+    # the held command's other coordinates (the arm's and the bus's beyond the modes) carry nothing
+    expected = np.concatenate([expected, np.zeros(len(res.eigenvalues) - len(expected))])
+    assert res.A.shape == (3 * robot.nv + nb,) * 2
+    within("delay: eigenvalues vs the roots of z^2 - z + dt mu", _matched_gap(res.eigenvalues, expected), 1e-8, 7.0e-11)
+    for z in np.roots([1.0, -1.0, spec.controller.dt * mu[-1]]):  # the fastest mode's complex pair
+        assert abs(z.imag) > 0.2 and np.abs(res.eigenvalues - z).min() < 1e-6
+
+
+def test_the_step_is_converged(robot):
+    """Halving the finite-difference step changes the map of the reference mission's own
+    controller (stiffness on, implicit damping, limits on) by 3e-10 of its largest entry."""
+    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false"])
+    setup = prepare(spec, robot, load_target(spec.target))
+    pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
+    x = pm.state(setup.q0, setup.v0)
+    a, b = pm.at(x, STEP), pm.at(x, STEP / 2)
+    within("map at h vs h/2, relative to its largest entry", np.abs(a.A - b.A).max() / np.abs(a.A).max(), 1e-8, 3.0e-10)
+    assert a.radius < 1.0 and b.radius < 1.0
+
+
+def test_a_state_on_a_joint_stop_is_flagged(robot):
+    """Past a joint's limit the plant's stop acts and a perturbation that crosses it reads as an
+    enormous multiplier: the result names the joint instead of passing the number off as the
+    loop's (the reference arm's start is inside every limit)."""
+    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false"])
+    setup = prepare(spec, robot, load_target(spec.target))
+    pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
+    assert pm.at(pm.state(setup.q0, setup.v0)).outside_limits == ()
+    q = setup.q0.copy()
+    q[7 + 5] = robot.upper_limit[5]  # the last wrist joint (the camera's roll) on its upper stop
+    assert pm.at(pm.state(q, setup.v0)).outside_limits == (5,)
