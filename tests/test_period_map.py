@@ -126,3 +126,41 @@ def test_a_state_on_a_joint_stop_is_flagged(robot):
     q = setup.q0.copy()
     q[7 + 5] = robot.upper_limit[5]  # the last wrist joint (the camera's roll) on its upper stop
     assert pm.at(pm.state(q, setup.v0)).outside_limits == (5,)
+
+
+def test_the_com_channel_is_its_zero_order_hold_closed_form(robot):
+    """The reference mission's own gains at the start: the slowest, largest multipliers are the
+    CoM channel's (K = 0.5 N/m, D = 2 N s/m on the 15.68 kg robot), whose force is computed at the
+    period's start and held while m a = f moves the CoM exactly (no internal motion moves it):
+    the zero-order hold of m x'' = -K x - D x', eigenvalues of
+    [[1 - dt^2 K / 2m, dt - dt^2 D / 2m], [-dt K / m, 1 - dt D / m]], three times."""
+    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false"])
+    setup = prepare(spec, robot, load_target(spec.target))
+    from breve.diagnostics.period_map import start_period_map
+
+    res = start_period_map(spec, setup, robot)
+    dt, m, K, D = spec.controller.dt, robot.mass, spec.controller.com.K, spec.controller.com.D
+    zoh = np.linalg.eigvals(np.array([[1 - dt * dt * K / (2 * m), dt - dt * dt * D / (2 * m)],
+                                      [-dt * K / m, 1 - dt * D / m]]))
+    com = [z for i, z in enumerate(res.eigenvalues) if res.tasks(i).get("CoM", 0.0) > 0.999]
+    assert len(com) == 6
+    within("CoM multipliers vs the zero-order hold", _matched_gap(np.array(com), np.tile(zoh, 3)), 1e-8, 5.7e-11)
+    within("spectral radius vs the CoM's", abs(res.radius - np.abs(zoh).max()), 1e-8, 1.1e-10)
+    assert res.task(0) == "CoM" and res.radius < 1.0
+
+
+def test_breve_check_names_the_unstable_mode_of_the_seed_law_on_the_true_robot(capsys):
+    """specs/legacy_truth.yaml (the seed's explicit law on the multibody plant at 33 Hz): the period
+    map's largest multiplier is the bus attitude's, near the law's own 1 - dt mu = -2.86, and check
+    warns that the loop as flown is unstable; the reference mission's check says it is stable."""
+    from breve.cli import check_command
+
+    assert check_command(str(SPECS / "legacy_truth.yaml"), None, quiet=True) == 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "warning: closed-loop period map at the start" in err and "UNSTABLE" in err, err
+    radius = float(err.split("closed-loop period map at the start")[1].split("spectral radius ")[1].split(",")[0])
+    within("legacy on the true robot: radius - |1 - 3.86|", abs(radius - 2.86), 0.02, 8.2e-3)
+    assert "(bus attitude 100 %)" in err
+    assert check_command(str(SPECS / "inspection.yaml"), ["inspection.enabled=false"], quiet=True) == 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "the loop is stable near the start" in err and "(CoM 100 %)" in err, err

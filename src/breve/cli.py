@@ -289,8 +289,10 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     """``breve check``: validate a spec completely (robot, target, damping law, plant, initial pose)
     without running it, print the resolved spec as YAML, and warn (exit 0) where the outcome is
     predictable: explicit damping past ``dt mu = 2``, no scored step, an orbit longer than the
-    duration, a likely unit slip (:mod:`breve.sim.preflight`); and print the coverage the plan
-    predicts (:mod:`breve.inspection.predict`). A robot that starts inside the
+    duration, a likely unit slip (:mod:`breve.sim.preflight`), a loop whose closed-loop period map
+    at the start has a multiplier outside the unit circle (:mod:`breve.diagnostics.period_map`);
+    and print the coverage the plan predicts (:mod:`breve.inspection.predict`) and the period
+    map's spectral radius. A robot that starts inside the
     keep-out distance is an error (exit 2), as in ``breve run``, which warns the same lines."""
     from breve.inspection import load_target
     from breve.model import load_robot
@@ -310,12 +312,20 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     found = preflight(resolved, setup, robot, target)  # raises what breve run would refuse
     if plan is not None and not plan.passes:
         found.append(plan.line())
+    from breve.diagnostics.period_map import period_map_line, start_period_map
+
+    pmap = start_period_map(resolved, setup, robot)  # the true loop's multipliers at the start
+    pmap_unstable = pmap is not None and pmap.radius >= 1.0 and not pmap.outside_limits
+    if pmap_unstable:
+        found.append(period_map_line(pmap))
     if not quiet:
         typer.echo(dump_spec(resolved), nl=False)
     for text in found:  # valid, but predictably bad (breve run warns the same lines)
         typer.echo(f"warning: {text}", err=True)
     if plan is not None and plan.passes:
         typer.echo(f"# {plan.line()}", err=True)
+    if pmap is not None and not pmap_unstable:
+        typer.echo(f"# {period_map_line(pmap)}", err=True)
     if resolved.inspection.enabled:
         from breve.inspection.predict import predict_coverage
 

@@ -44,6 +44,8 @@ from breve.dynamics import circumcentroidal
 
 #: Central-difference step (module docstring).
 STEP = 1e-6
+#: The circumcentroidal tasks: rows of ``y = Gamma v`` (the null space's rows follow, n = 7).
+TASKS = {"CoM": (0, 3), "bus attitude": (3, 6), "camera position": (6, 9), "camera rotation": (9, 12)}
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,8 @@ class PeriodMapResult:
         outside_limits: arm joints (0-based) at or past a position limit at the state: there the
             plant's joint stops act and the map is not smooth (a perturbation that crosses a stop
             reads as an enormous multiplier), so its eigenvalues say nothing of the loop.
+        Gamma: (nv, nv) the circumcentroidal map ``y = Gamma v`` at the state (``y`` = [v_c_W,
+            omega_B, nu_e+, null]), which :meth:`tasks` reads eigenvectors through.
     """
 
     A: np.ndarray
@@ -80,9 +84,33 @@ class PeriodMapResult:
     dt: float
     step: float
     outside_limits: tuple[int, ...] = ()
+    Gamma: np.ndarray | None = None
 
     def block(self, name: str) -> slice:
         return dict(self.blocks)[name]
+
+    def tasks(self, i: int) -> dict[str, float]:
+        """Eigenvector ``i``'s share in each circumcentroidal task (fractions summing to 1): its
+        configuration and velocity parts mapped by ``Gamma`` (a tangent displacement is a velocity
+        times a time) onto the CoM, the bus attitude, the camera position, the camera rotation and,
+        for a redundant arm, the null space. A mode of the last desired velocity or the held command
+        alone (no configuration or velocity part) has no task: an empty dict."""
+        vec = self.eigenvectors[:, i]
+        energy = np.zeros(self.Gamma.shape[0])
+        for name in ("q", "v"):
+            energy += np.abs(self.Gamma @ vec[self.block(name)]) ** 2
+        total = float(energy.sum())
+        if total <= 1e-24 * max(float(np.linalg.norm(vec)) ** 2, 1e-300):
+            return {}
+        out = {name: float(energy[a:b].sum()) / total for name, (a, b) in TASKS.items() if a < len(energy)}
+        if len(energy) > 12:
+            out["null space"] = float(energy[12:].sum()) / total
+        return out
+
+    def task(self, i: int) -> str:
+        """The task holding most of eigenvector ``i`` (``"-"`` when it has none)."""
+        shares = self.tasks(i)
+        return max(shares, key=shares.get) if shares else "-"
 
     def velocity_share(self, i: int) -> float:
         """Fraction of eigenvector ``i``'s norm in the velocity block (a mode of the rates, not of
@@ -188,4 +216,33 @@ class PeriodMap:
         w, V = w[order], V[:, order]
         arm = x.q[7:]
         outside = tuple(int(i) for i in np.flatnonzero((arm <= self.robot.lower_limit) | (arm >= self.robot.upper_limit)))
-        return PeriodMapResult(A, blocks, w, V, float(np.abs(w).max()), self.dt, step, outside)
+        Gamma = circumcentroidal(self.robot, x.q, x.v, self.data, None, self.freeze_floor).Gamma
+        return PeriodMapResult(A, blocks, w, V, float(np.abs(w).max()), self.dt, step, outside, np.array(Gamma))
+
+
+def start_period_map(spec, setup, robot) -> PeriodMapResult | None:
+    """The period map at the mission's initial state (the robot at rest on the reference's start,
+    the reference frozen there; what ``breve check`` prints), None on the reduced plant, whose
+    advance carries a state of its own (its held rates) that the map does not perturb."""
+    if setup.plant.name == "reduced":
+        return None
+    pm = PeriodMap(setup, robot, setup.guidance.start(), spec.controller.arm.null_space.freeze_floor)
+    return pm.at(pm.state(setup.q0, setup.v0))
+
+
+def period_map_line(res: PeriodMapResult) -> str:
+    """One line on a :class:`PeriodMapResult` (``breve check``)."""
+    z = res.eigenvalues[0]
+    shares = res.tasks(0)
+    where = (f"{res.task(0)} {100 * shares[res.task(0)]:.0f} %" if shares else "the controller's carried state")
+    text = (f"closed-loop period map at the start (the flown period by finite differences, reference frozen): "
+            f"spectral radius {res.radius:.5g}, largest multiplier {_complex(z)} ({where})")
+    if res.outside_limits:
+        return text + (f"; arm joints {', '.join(str(i + 1) for i in res.outside_limits)} start at or past their "
+                       "limits, where the joint stops make the map meaningless")
+    return text + ("; the loop is stable near the start" if res.radius < 1.0 else
+                   "; the loop as flown is UNSTABLE from the start")
+
+
+def _complex(z: complex) -> str:
+    return f"{z.real:.5g}" if abs(z.imag) < 1e-12 * max(1.0, abs(z)) else f"{z.real:.4g}{z.imag:+.4g}i"
