@@ -215,8 +215,13 @@ def test_dt_mu_max_row_says_what_it_means_under_the_runs_damping(tiny_runs):
     for row, result in ((implicit, tiny_runs["inspection"]), (explicit, tiny_runs["legacy_explicit"])):
         assert row.label == "peak dt * mu_max" and row.op is None and row.status == "report"
         assert row.value == float(open_run(result.run_dir).signal("dt_mu_max").max())  # the value is as before
-    assert implicit.note.startswith("implicit damping: stable at any value; above 1 the fastest mode")
+    assert implicit.note.startswith("implicit damping: stable at any value for the law's own model; above 1 the "
+                                    "fastest mode")
     assert explicit.note.startswith("explicit damping: stable below 2")
+    # ... and what the loop as flown measured (the multibody plant's period map at the start; the
+    # legacy spec flies the reduced plant, which has none)
+    assert implicit.note.endswith("the loop as flown, its period map at the start: radius 0.9981 (CoM): stable")
+    assert "period map" not in explicit.note
     assert "explicit" not in implicit.note and "explicit" not in implicit.label
     assert implicit.note in _collapse(tiny_runs["inspection"].scorecard.render())
     # Only the dt * mu_max rows get the law's note.

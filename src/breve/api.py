@@ -14,12 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from breve.control.digital import dt_mu_max_note
+from breve.diagnostics.period_map import start_period_map_record
 from breve.errors import RunInterrupted, SpecError
 from breve.guidance.plan import plan_orbit
 from breve.inspection import load_target
 from breve.kernels import announce_if_cold
 from breve.metrics import Scorecard, compute_scorecard
-from breve.model import load_robot
+from breve.model import load_robot, robot_from_spec
 from breve.runlog import RunWriter, provenance
 from breve.sim.interrupt import SignalStop, raise_if_sigint_swallowed
 from breve.sim.loop import MissionOutcome, controller_record, plant_record, prepare, simulate
@@ -129,12 +130,7 @@ def run(
         RunInterrupted: SIGINT stopped the loop (the run directory is closed, see above).
     """
     spec = load_spec(spec, overrides)
-    robot = load_robot(
-        spec.robot.model,
-        bus_frame=spec.robot.bus_frame,
-        ee_frame=spec.robot.ee_frame,
-        camera_frame=spec.robot.camera_frame,
-    )
+    robot = robot_from_spec(spec.robot)
     if spec.robot.initial_arm is not None and len(spec.robot.initial_arm) != robot.n_arm:
         raise SpecError(f"needs {robot.n_arm} joint angles, got {len(spec.robot.initial_arm)}", key="robot.initial_arm")
     target = load_target(spec.target)
@@ -187,8 +183,11 @@ def run(
         wall = time.perf_counter() - t0
         signals = {name: np.asarray(v) for name, v in kept.items() if v}
         t = signals.pop("t", np.zeros(0))
+        # The true loop's multipliers at the start (about 0.1 s), taken once the loop is over so
+        # that nothing of it can touch the run; breve check gives the same number before a run.
+        pmap_record = None if outcome.status == "interrupted" else start_period_map_record(spec, setup, robot)
         scorecard = compute_scorecard(signals, t, spec.metrics.gates, spec.metrics.window_start,
-                                      notes={"dt_mu_max": dt_mu_max_note(spec.controller)})
+                                      notes={"dt_mu_max": dt_mu_max_note(spec.controller, pmap_record)})
         summary = {
             "status": outcome.status,
             "n_steps": outcome.n_steps,
@@ -196,6 +195,7 @@ def run(
             "wall_time_s": wall,
             "steps_per_s": outcome.n_steps / wall if wall > 0 else None,
             "stability_warned": outcome.stability_warned,
+            "period_map": pmap_record,
             "scorecard": scorecard.to_json(),
         }
         error = outcome.divergence.as_dict() if outcome.divergence else None

@@ -117,11 +117,13 @@ def nominal_conditioning(robot) -> Conditioning:
     return Conditioning(d.s_min_G, d.s_min_J, float(s[0] / s[-1]), np.linalg.eigvalsh(d.M_breve))
 
 
-def robot_report(source: str = "ur3_box", as_json: bool = False) -> str:
-    """Text (or JSON) summary of a robot and the conditioning of its nominal configuration."""
-    from breve.model import load_robot
+def robot_report(source: str = "ur3_box", as_json: bool = False, overrides: list[str] | None = None) -> str:
+    """Text (or JSON) summary of a robot and the conditioning of its nominal configuration;
+    ``overrides`` set ``robot.*`` keys (``robot.lock_joints``, the frames) as in a mission spec."""
+    from breve.model import robot_from_spec
+    from breve.spec import load_spec
 
-    robot = load_robot(source)
+    robot = robot_from_spec(load_spec({}, [f"robot.model={source}", *(overrides or [])]).robot)
     cond = nominal_conditioning(robot)
     if as_json:
         return json.dumps(
@@ -164,9 +166,12 @@ def robot_cmd(
     source: str = typer.Argument("ur3_box", metavar="NAME|PATH",
                                  help="Shipped robot name (ur3_box, ur3_7_box, ur5_box, ur10_box, xarm7_box) or URDF/MJCF path."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
+    overrides: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
+                                        help="Set a robot key, e.g. --set 'robot.lock_joints={jointGripper: 0}' "
+                                             "(repeatable)."),
 ) -> None:
     """Load a robot, print its summary and the conditioning of its nominal configuration."""
-    typer.echo(robot_report(source, as_json))
+    typer.echo(robot_report(source, as_json, overrides))
 
 
 def target_report(mesh: str, overrides: list[str] | None = None, spec: str | None = None,
@@ -261,11 +266,17 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
             err.print(f"[yellow]note:[/yellow] {note}", highlight=False)
         from breve.runlog import open_run
 
-        plan = open_run(result.run_dir).manifest.get("plan")
+        reader = open_run(result.run_dir)
+        plan = reader.manifest.get("plan")
         if plan:
             from breve.guidance.plan import plan_text
 
             err.print(f"[yellow]note:[/yellow] {plan_text(plan)}", highlight=False)
+        pmap = (reader.summary or {}).get("period_map")
+        if pmap:
+            from breve.diagnostics.period_map import period_map_record_text
+
+            err.print(f"[yellow]note:[/yellow] {period_map_record_text(pmap)}", highlight=False)
     if result.status == "diverged":
         err.print(f"[red]diverged:[/red] {result.outcome.divergence.as_dict()['message']}")
         return EXIT_DIVERGED
@@ -295,13 +306,12 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     map's spectral radius. A robot that starts inside the
     keep-out distance is an error (exit 2), as in ``breve run``, which warns the same lines."""
     from breve.inspection import load_target
-    from breve.model import load_robot
+    from breve.model import robot_from_spec
     from breve.sim.loop import prepare
     from breve.spec import dump_spec, load_spec, spec_hash
 
     resolved = load_spec(spec, overrides)
-    robot = load_robot(resolved.robot.model, bus_frame=resolved.robot.bus_frame,
-                       ee_frame=resolved.robot.ee_frame, camera_frame=resolved.robot.camera_frame)
+    robot = robot_from_spec(resolved.robot)
     target = load_target(resolved.target)
     from breve.guidance.plan import plan_orbit
 

@@ -367,21 +367,33 @@ def effective_damping(damping: Integrator, M: np.ndarray, D: np.ndarray, dt: flo
     return modes
 
 
-def dt_mu_max_note(controller_spec) -> str:
+def dt_mu_max_note(controller_spec, period_map: dict | None = None) -> str:
     """What the logged ``dt * mu_max`` means under the run's ``controller.damping`` (the note of the
-    scorecard's ``dt_mu_max`` rows): the stability limit of that law, and where it stops flying the
-    specified damping.
+    scorecard's ``dt_mu_max`` rows): the stability limit of that law for its own model, where it
+    stops flying the specified damping, and, given the run's ``period_map`` record
+    (:meth:`breve.diagnostics.period_map.PeriodMapResult.record`), what the loop as flown measured.
 
     Args:
         controller_spec: the spec's ``controller`` (``damping``, ``damping_options``).
+        period_map: the run summary's ``period_map``, or None.
     """
+    note = _law_note(controller_spec)
+    if not period_map:
+        return note
+    r = period_map["radius"]
+    flown = ("at or past a joint stop, not measured" if period_map.get("outside_limits") else
+             f"radius {r:.4g} ({period_map.get('task', '-')}): {'stable' if r < 1.0 else 'UNSTABLE'}")
+    return f"{note}; the loop as flown, its period map at the start: {flown}"
+
+
+def _law_note(controller_spec) -> str:
     law = damping_law(controller_spec)
     damping = controller_spec.damping
     limit = law.stability_limit
     if limit == float("inf"):
         # rho = 1 / (1 + dt mu): the mode decays at mu / (1 + dt mu), under half of mu past 1.
-        return (f"{damping} damping: stable at any value; above 1 the fastest mode gets less than "
-                "half its specified damping rate")
+        return (f"{damping} damping: stable at any value for the law's own model; above 1 the fastest mode "
+                "gets less than half its specified damping rate")
     n = getattr(law, "substeps", 1)
     if n > 1:   # rho = (1 - dt mu / n)^n
         return f"{damping} damping in {n} substeps: stable below {limit:g}"

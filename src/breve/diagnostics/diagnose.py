@@ -91,7 +91,7 @@ from breve.diagnostics.signals import (
 from breve.diagnostics.theory import StepTheory, theory_at
 from breve.dynamics import circumcentroidal
 from breve.errors import BreveError
-from breve.model import load_robot
+from breve.model import robot_from_spec
 from breve.runlog import open_run
 from breve.spec import load_spec
 
@@ -528,8 +528,7 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
     run_dir = Path(run_dir)
     reader = open_run(run_dir)
     spec = load_spec(reader.spec)
-    robot = load_robot(spec.robot.model, bus_frame=spec.robot.bus_frame, ee_frame=spec.robot.ee_frame,
-                       camera_frame=spec.robot.camera_frame)
+    robot = robot_from_spec(spec.robot)
     t = reader.signal("t")
     status = reader.status
     minimum = 3 if status == "diverged" else MIN_WINDOW_SAMPLES   # as _run_window takes it

@@ -112,6 +112,13 @@ class PeriodMapResult:
         shares = self.tasks(i)
         return max(shares, key=shares.get) if shares else "-"
 
+    def record(self) -> dict:
+        """What a run's manifest says of it (``period_map``)."""
+        z = self.eigenvalues[0]
+        return {"at": "start", "radius": self.radius, "largest": [float(z.real), float(z.imag)],
+                "task": self.task(0), "task_shares": self.tasks(0), "outside_limits": list(self.outside_limits),
+                "dt": self.dt, "step": self.step, "dimension": int(self.A.shape[0])}
+
     def velocity_share(self, i: int) -> float:
         """Fraction of eigenvector ``i``'s norm in the velocity block (a mode of the rates, not of
         the positions)."""
@@ -221,26 +228,49 @@ class PeriodMap:
 
 
 def start_period_map(spec, setup, robot) -> PeriodMapResult | None:
-    """The period map at the mission's initial state (the robot at rest on the reference's start,
-    the reference frozen there; what ``breve check`` prints), None on the reduced plant, whose
-    advance carries a state of its own (its held rates) that the map does not perturb."""
+    """The period map at the mission's initial state: the robot at rest on the reference's start,
+    the reference frozen there, nothing carried yet (no previous desired velocity, a zero integral
+    and held command), whatever the controller holds now (so it may be taken after a run). None on
+    the reduced plant, whose advance carries a state of its own (its held rates) that the map does
+    not perturb."""
     if setup.plant.name == "reduced":
         return None
     pm = PeriodMap(setup, robot, setup.guidance.start(), spec.controller.arm.null_space.freeze_floor)
-    return pm.at(pm.state(setup.q0, setup.v0))
+    nb = 9 + pm.controller.law.n_null
+    x = LoopState(np.array(setup.q0, dtype=float), np.array(setup.v0, dtype=float), np.zeros(nb),
+                  np.zeros(3) if pm.has_integral else None, np.zeros(robot.nv) if pm.has_delay else None)
+    return pm.at(x)
+
+
+def start_period_map_record(spec, setup, robot) -> dict | None:
+    """:func:`start_period_map`'s record for a run's summary, or None where there is no map or it
+    cannot be taken (a state whose matrices fail, a plant that refuses a perturbed command): a
+    diagnostic never fails the run it describes."""
+    from breve.errors import BreveError
+
+    try:
+        res = start_period_map(spec, setup, robot)
+    except (BreveError, np.linalg.LinAlgError, ArithmeticError, ValueError):
+        return None
+    return None if res is None else res.record()
 
 
 def period_map_line(res: PeriodMapResult) -> str:
-    """One line on a :class:`PeriodMapResult` (``breve check``)."""
-    z = res.eigenvalues[0]
-    shares = res.tasks(0)
-    where = (f"{res.task(0)} {100 * shares[res.task(0)]:.0f} %" if shares else "the controller's carried state")
+    """One line on a :class:`PeriodMapResult` (``breve check``, ``breve run``)."""
+    return period_map_record_text(res.record())
+
+
+def period_map_record_text(record: dict) -> str:
+    """The line of a :meth:`PeriodMapResult.record` (a run manifest's ``period_map``)."""
+    z = complex(*record["largest"])
+    shares, task = record["task_shares"], record["task"]
+    where = f"{task} {100 * shares[task]:.0f} %" if shares else "the controller's carried state"
     text = (f"closed-loop period map at the start (the flown period by finite differences, reference frozen): "
-            f"spectral radius {res.radius:.5g}, largest multiplier {_complex(z)} ({where})")
-    if res.outside_limits:
-        return text + (f"; arm joints {', '.join(str(i + 1) for i in res.outside_limits)} start at or past their "
-                       "limits, where the joint stops make the map meaningless")
-    return text + ("; the loop is stable near the start" if res.radius < 1.0 else
+            f"spectral radius {record['radius']:.5g}, largest multiplier {_complex(z)} ({where})")
+    if record["outside_limits"]:
+        return text + (f"; arm joints {', '.join(str(i + 1) for i in record['outside_limits'])} start at or past "
+                       "their limits, where the joint stops make the map meaningless")
+    return text + ("; the loop is stable near the start" if record["radius"] < 1.0 else
                    "; the loop as flown is UNSTABLE from the start")
 
 

@@ -168,7 +168,8 @@ def _scorecard(reader: RunReader) -> tuple[dict | None, str]:
 
         spec = load_spec(reader.spec)
         card = compute_scorecard(reader, None, spec.metrics.gates, spec.metrics.window_start,
-                                 notes={"dt_mu_max": dt_mu_max_note(spec.controller)}).to_json()
+                                 notes={"dt_mu_max": dt_mu_max_note(spec.controller,
+                                                                    summary.get("period_map"))}).to_json()
     except (BreveError, ValueError, KeyError, TypeError) as exc:
         return None, f"unavailable: the run wrote no summary.json and the scorecard cannot be computed ({exc})"
     return card, f"computed from the {reader.n_steps} published steps (the run wrote no summary.json)"

@@ -24,7 +24,7 @@ from scipy.linalg import eigh
 from breve.control import CoordinatedController, conditioning_ramp
 from breve.control.digital import damping_law
 from breve.dynamics import circumcentroidal
-from breve.model import load_robot
+from breve.model import robot_from_spec
 
 S_MIN_BINS = (0.0, 0.01, 0.025, 0.05, 0.1, 0.2, np.inf)
 
@@ -93,8 +93,7 @@ class StabilitySamples:
 
 def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> StabilitySamples:
     """mu_max over ``n`` random arm configurations with the spec's gains (after the ramp)."""
-    robot = robot or load_robot(spec.robot.model, bus_frame=spec.robot.bus_frame, ee_frame=spec.robot.ee_frame,
-                                camera_frame=spec.robot.camera_frame)
+    robot = robot or robot_from_spec(spec.robot)
     rng = np.random.default_rng(seed)
     ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
     c = spec.controller.conditioning

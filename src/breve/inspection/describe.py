@@ -37,7 +37,7 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, re
     Raises:
         SpecError, ModelError: a bad spec, robot or mesh file.
     """
-    from breve.model import load_robot
+    from breve.model import robot_from_spec
     from breve.inspection import load_target
     from breve.guidance.plan import plan_orbit
     from breve.inspection.predict import predict_coverage
@@ -47,8 +47,7 @@ def describe_target(mesh: str, overrides: list[str] | None = None, spec=None, re
     from breve.spec import load_spec
 
     resolved = load_spec({} if spec is None else spec, [f"target.mesh={mesh}", *(overrides or [])])
-    robot = load_robot(resolved.robot.model, bus_frame=resolved.robot.bus_frame, ee_frame=resolved.robot.ee_frame,
-                       camera_frame=resolved.robot.camera_frame)
+    robot = robot_from_spec(resolved.robot)
     target = load_target(resolved.target)
     resolved, plan = plan_orbit(resolved, target, report)  # auto -> the planned orbit
     setup = prepare(resolved, robot, target)

@@ -20,6 +20,7 @@ import math
 import site
 import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -552,6 +553,38 @@ def _resolve_frame(model: pin.Model, name: str, role: str, path: Path) -> int:
     return model.getFrameId(name)
 
 
+def _locked(model: pin.Model, lock: Mapping[str, float | None], path: Path) -> pin.Model:
+    """``model`` with the joints named in ``lock`` made rigid at their values (see
+    :func:`load_robot`)."""
+    names = list(model.names)
+    unknown = [n for n in lock if n not in names]
+    if unknown:
+        arm = ", ".join(names[2:])
+        raise ModelError(f"robot.lock_joints names joints the description does not have: {', '.join(unknown)} "
+                         f"(its joints: {arm})", str(path))
+    if "root_joint" in lock or any(names.index(n) == 1 for n in lock):
+        raise ModelError("robot.lock_joints cannot lock the free-flyer root", str(path))
+    q_ref = pin.neutral(model)
+    ids = []
+    for name, value in lock.items():
+        jid = names.index(name)
+        j = model.joints[jid]
+        if j.nq != 1 and value is not None:
+            raise ModelError(f"robot.lock_joints.{name}: a {j.shortname()} joint takes no single value; give null "
+                             "to lock it at its neutral configuration", str(path))
+        if value is not None:
+            q_ref[j.idx_q] = float(value)
+        ids.append(jid)
+    return pin.buildReducedModel(model, sorted(ids), q_ref)
+
+
+def robot_from_spec(robot_spec, **kwargs) -> RobotModel:
+    """The robot of a mission spec's ``robot`` block (model, frames, locked joints): what every
+    command loads. ``kwargs`` go to :func:`load_robot`."""
+    return load_robot(robot_spec.model, bus_frame=robot_spec.bus_frame, ee_frame=robot_spec.ee_frame,
+                      camera_frame=robot_spec.camera_frame, lock_joints=robot_spec.lock_joints, **kwargs)
+
+
 def load_robot(
     source: str | Path,
     *,
@@ -560,6 +593,7 @@ def load_robot(
     camera_frame: str | None = None,
     bus: BusBox | None = None,
     nominal_arm: np.ndarray | None = None,
+    lock_joints: Mapping[str, float | None] | None = None,
 ) -> RobotModel:
     """Load a free-flying robot.
 
@@ -572,6 +606,10 @@ def load_robot(
             a file to the root body frame (bus) and the last frame of the model (ee, camera).
         bus: a box bus to add to the root body (for fixed-base arm descriptions).
         nominal_arm: (n,) nominal joint angles [rad]; default the named robot's, else zeros.
+        lock_joints: joints of the description to make rigid, by name, each at the value given
+            [rad or m] (None: the joint's neutral value, 0 for a revolute or prismatic joint):
+            a gripper's fingers, a jaw, an arm's spare joint. Their bodies stay, welded to
+            their parents (``pinocchio.buildReducedModel``: the total mass and inertia are kept).
 
     Raises:
         ModelError: missing or malformed file, invalid inertia, unknown frame, bad root joint,
@@ -605,6 +643,8 @@ def load_robot(
     model = _build_pinocchio_model(path)
     for fix in spec.inertia_fixes:
         fix.apply(model)
+    if lock_joints:
+        model = _locked(model, lock_joints, path)
 
     if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
         raise ModelError("the first joint is not a free flyer after loading", str(path))
@@ -618,10 +658,13 @@ def load_robot(
             )
     n_arm = model.nv - 6
     if n_arm not in SUPPORTED_ARM_DOF:
+        joints = ", ".join(model.names[j] for j in range(2, model.njoints))
         raise ModelError(
-            f"the arm has n = {n_arm} joints; breve supports n = {SUPPORTED_ARM_DOF} today "
+            f"the arm has n = {n_arm} joints ({joints}); breve supports n = {SUPPORTED_ARM_DOF} today "
             "(6: Gamma square as it is; 7: one null-space row; more needs a multi-dimensional "
-            "null-space basis, not built yet)",
+            "null-space basis, not built yet)"
+            + (": lock the ones that are not the arm's (a gripper's fingers, a jaw) with robot.lock_joints, "
+               "e.g. robot.lock_joints={" + f"{model.names[model.njoints - 1]}: 0" + "}" if n_arm > 7 else ""),
             str(path),
         )
 

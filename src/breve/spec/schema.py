@@ -38,6 +38,19 @@ class RobotSpec(StrictModel):
     ee_frame: str | None = None
     camera_frame: str | None = None
     initial_arm: list[FiniteFloat] | None = Field(None, description="initial joint angles [rad]; default nominal")
+    lock_joints: dict[str, FiniteFloat | None] | None = Field(
+        None, description="joints of the description to make rigid, name: value [rad or m] (null: the joint's "
+        "neutral, 0): a gripper's fingers, a jaw; their bodies stay, welded to their parents"
+    )
+
+    @model_serializer(mode="wrap")
+    def _omit_unlocked(self, handler):
+        # Left out of the dump while unset: a spec that locks nothing dumps and hashes as before
+        # the key existed.
+        data = handler(self)
+        if self.lock_joints is None:
+            data.pop("lock_joints", None)
+        return data
 
 
 class TargetSpec(StrictModel):

@@ -104,7 +104,7 @@ class Replay:
 def _spec_robot_target(reader):
     """Rebuild the run's spec, robot and target; errors name the run directory."""
     from breve.inspection import load_target
-    from breve.model import load_robot
+    from breve.model import robot_from_spec
     from breve.spec import load_spec
 
     try:
@@ -112,8 +112,7 @@ def _spec_robot_target(reader):
     except BreveError as exc:
         raise RunLogError(f"spec.json no longer loads as a mission spec ({exc})", reader.path) from None
     try:
-        robot = load_robot(spec.robot.model, bus_frame=spec.robot.bus_frame, ee_frame=spec.robot.ee_frame,
-                           camera_frame=spec.robot.camera_frame)
+        robot = robot_from_spec(spec.robot)
         target = load_target(spec.target)
     except BreveError as exc:
         raise RunLogError(f"cannot rebuild the run's robot or target from spec.json: {exc}", reader.path) from None

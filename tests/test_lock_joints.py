@@ -1,0 +1,88 @@
+"""Arms as their descriptions ship: joints locked by name (``robot.lock_joints``).
+
+example-robot-data's Panda carries two finger joints (n = 9) and the Unitree Z1 its gripper jaw
+(n = 7, the jaw counted as an arm joint). Locked, their bodies stay welded to their parents: the
+robot's mass, centre of mass and composite spatial inertia are the full description's at the
+locked values, checked against the description loaded by Pinocchio itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from breve.errors import ModelError
+from breve.model import load_robot, robot_from_spec
+from breve.model.loader import _example_robot_data_dir
+from breve.spec import dump_spec, load_spec
+from tolerance import within
+
+ERD = _example_robot_data_dir()
+pytestmark = pytest.mark.skipif(ERD is None, reason="example-robot-data is not installed")
+FINGERS = {"panda_finger_joint1": 0.02, "panda_finger_joint2": None}
+
+
+def _panda():
+    return ERD / "panda_description" / "urdf" / "panda.urdf"
+
+
+def _z1():
+    return ERD / "z1_description" / "urdf" / "z1.urdf"
+
+
+def test_an_arm_with_a_gripper_is_refused_with_the_key_that_locks_it():
+    with pytest.raises(ModelError) as err:
+        load_robot(_panda())
+    msg = str(err.value)
+    assert "n = 9 joints" in msg and "panda_finger_joint1" in msg and "robot.lock_joints" in msg
+
+
+def test_locked_fingers_keep_the_robot_mass_com_and_inertia():
+    robot = load_robot(_panda(), lock_joints=FINGERS)
+    assert robot.n_arm == 7 and robot.arm_joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
+    # the description as Pinocchio loads it, free-flying, at the same arm angles and the locked values
+    full = pin.buildModelFromUrdf(str(_panda()), pin.JointModelFreeFlyer())
+    theta = np.array([0.1, -0.4, 0.2, -1.9, 0.3, 1.5, 0.7])
+    q_full = pin.neutral(full)
+    for i, name in enumerate(robot.arm_joint_names):
+        q_full[full.joints[full.getJointId(name)].idx_q] = theta[i]
+    q_full[full.joints[full.getJointId("panda_finger_joint1")].idx_q] = 0.02
+    q = robot.q_nominal.copy()
+    q[7:] = theta
+    q[:7] = q_full[:7]
+    within("total mass, locked vs full [kg]", abs(robot.mass - sum(Y.mass for Y in full.inertias)), 1e-12, 0.0)
+    c_full = pin.centerOfMass(full, full.createData(), q_full)
+    c = pin.centerOfMass(robot.model, robot.create_data(), q)
+    within("CoM, locked vs full [m]", np.abs(c - c_full).max(), 1e-12, 0.0)
+    # the composite spatial inertia of the whole robot about the free-flyer (mass matrix's base block)
+    M_full = pin.crba(full, full.createData(), q_full)[:6, :6]
+    M = pin.crba(robot.model, robot.create_data(), q)[:6, :6]
+    within("base block of M, locked vs full (relative)", np.abs(M - M_full).max() / np.abs(M_full).max(), 1e-12,
+           6.4e-18)
+
+
+def test_the_z1_jaw_locked_leaves_a_six_joint_arm():
+    with pytest.raises(ModelError):
+        load_robot(_z1(), lock_joints={"jointgripper": 0.0})  # names are exact: the message lists them
+    robot = load_robot(_z1(), lock_joints={"jointGripper": None})
+    assert robot.n_arm == 6 and "jointGripper" not in robot.arm_joint_names
+
+
+def test_the_spec_key_loads_through_every_command_and_stays_out_of_a_spec_that_does_not_use_it():
+    spec = load_spec({}, [f"robot.model={_panda()}", "robot.lock_joints={panda_finger_joint1: 0.02, "
+                                                     "panda_finger_joint2: null}"])
+    assert spec.robot.lock_joints == FINGERS
+    assert robot_from_spec(spec.robot).n_arm == 7
+    assert "lock_joints" in dump_spec(spec) and "lock_joints" not in dump_spec(load_spec({}))
+
+
+def test_breve_robot_takes_the_key(capsys):
+    from breve.cli import main
+
+    assert main(["robot", str(_panda()), "--set", "robot.lock_joints={panda_finger_joint1: 0, "
+                 "panda_finger_joint2: 0}", "--json"]) == 0
+    import json
+
+    out = json.loads(capsys.readouterr().out)
+    assert out["nv"] == 6 + 7 and [j["name"] for j in out["joints"]] == [f"panda_joint{i}" for i in range(1, 8)]
