@@ -86,3 +86,36 @@ def test_breve_robot_takes_the_key(capsys):
 
     out = json.loads(capsys.readouterr().out)
     assert out["nv"] == 6 + 7 and [j["name"] for j in out["joints"]] == [f"panda_joint{i}" for i in range(1, 8)]
+
+
+def _kinova():
+    return ERD / "kinova_description" / "robots" / "kinova.urdf"
+
+
+def test_continuous_joints_load_as_revolute_joints_without_a_range():
+    """Kinova's Jaco (j2s6s200): joints 1, 4 and 6 are URDF continuous joints, which Pinocchio
+    models with two coordinates (cos, sin). They load as one-angle revolute joints with an
+    infinite range (URDF ignores a continuous joint's lower/upper); the kinematics is Pinocchio's
+    own continuous model's, at the same angles, to round-off."""
+    robot = load_robot(_kinova())
+    assert robot.n_arm == 6
+    continuous = [0, 3, 5]
+    assert np.all(np.isinf(robot.lower_limit[continuous])) and np.all(np.isinf(robot.upper_limit[continuous]))
+    assert np.all(np.isfinite(robot.lower_limit[[1, 2, 4]]))
+    ref = pin.buildModelFromUrdf(str(_kinova()), pin.JointModelFreeFlyer())
+    theta = np.array([2.9, 1.9, 2.4, -2.2, 1.1, 3.6])  # 3.6 rad: past pi on a continuous joint
+    q = robot.q_nominal.copy()
+    q[7:] = theta
+    q_ref = pin.neutral(ref)
+    for i, name in enumerate(robot.arm_joint_names):
+        j = ref.joints[ref.getJointId(name)]
+        if j.nq == 2:
+            q_ref[j.idx_q:j.idx_q + 2] = np.cos(theta[i]), np.sin(theta[i])
+        else:
+            q_ref[j.idx_q] = theta[i]
+    data, data_ref = robot.create_data(), ref.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    pin.framesForwardKinematics(ref, data_ref, q_ref)
+    fid = ref.getFrameId(robot.ee_frame)
+    within("end-effector pose, revolute vs Pinocchio's continuous model",
+           np.abs(data.oMf[robot.ee_frame_id].homogeneous - data_ref.oMf[fid].homogeneous).max(), 1e-12, 0.0)

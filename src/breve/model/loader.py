@@ -515,7 +515,11 @@ def _build_pinocchio_model(path: Path) -> pin.Model:
     try:
         if suffix == ".urdf":
             floating = _validate_urdf(root, path)
-            return pin.buildModelFromUrdf(str(path)) if floating else pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+            continuous = [j for j in root.iter("joint") if j.get("type") == "continuous"]
+            if not continuous:
+                return (pin.buildModelFromUrdf(str(path)) if floating
+                        else pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer()))
+            return _with_unbounded_revolutes(root, continuous, floating)
         free = _validate_mjcf(root, path)
         if free:
             model = pin.buildModelFromMJCF(str(path))
@@ -527,6 +531,29 @@ def _build_pinocchio_model(path: Path) -> pin.Model:
         raise
     except Exception as exc:  # Pinocchio raises RuntimeError/ValueError with C++ messages
         raise ModelError(f"Pinocchio could not build the model: {exc}", str(path)) from None
+
+
+def _with_unbounded_revolutes(root: ET.Element, continuous: list, floating: bool) -> pin.Model:
+    """The URDF ``root`` built with its ``continuous`` joints as revolute joints without a position
+    range (one angle each, where Pinocchio would give a continuous joint two coordinates,
+    ``cos`` and ``sin``; breve's arms take one coordinate per joint). URDF ignores a continuous
+    joint's ``lower``/``upper``: the range is made infinite; its effort and velocity limits are kept."""
+    names = []
+    for joint in continuous:
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
+        limit.set("lower", "-1")  # placeholders the parser needs; replaced by +-inf below
+        limit.set("upper", "1")
+        names.append(joint.get("name"))
+    xml = ET.tostring(root, encoding="unicode")
+    model = pin.buildModelFromXML(xml) if floating else pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
+    for name in names:
+        i = model.joints[model.getJointId(name)].idx_q
+        model.lowerPositionLimit[i] = -np.inf
+        model.upperPositionLimit[i] = np.inf
+    return model
 
 
 def _shipped_name(path: Path) -> str | None:
@@ -653,7 +680,8 @@ def load_robot(
         if j.nq != 1 or j.nv != 1:
             raise ModelError(
                 f"joint '{model.names[jid]}' is a {j.shortname()} (nq={j.nq}, nv={j.nv}); breve arms use "
-                "1-DoF revolute or prismatic joints (make continuous joints revolute with limits)",
+                "1-DoF revolute or prismatic joints (URDF continuous joints load as revolute joints without a "
+                "range; lock others with robot.lock_joints)",
                 str(path),
             )
     n_arm = model.nv - 6

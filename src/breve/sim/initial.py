@@ -31,9 +31,20 @@ def _newton(robot, q, ref, r_cam, data, tol, max_iter) -> float:
     return err
 
 
-def _wrapped(theta: np.ndarray) -> np.ndarray:
-    """Joint angles wrapped into (-pi, pi] (the same poses for revolute joints)."""
-    return np.mod(theta + np.pi, 2 * np.pi) - np.pi
+def _wrapped(robot, theta: np.ndarray) -> np.ndarray:
+    """The arm angles as the start takes them: each revolute joint's angle wrapped into (-pi, pi]
+    (the same pose), or, where that lies outside the joint's range and a turn more or less lies
+    inside it, that one (a range such as [0.82, 5.46] rad); prismatic joints as they are."""
+    out = np.array(theta, dtype=float)
+    lo, hi = robot.lower_limit, robot.upper_limit
+    for i, j in enumerate(range(2, robot.model.njoints)):
+        if "Prismatic" in robot.model.joints[j].shortname():
+            continue
+        a = float(np.mod(out[i] + np.pi, 2 * np.pi) - np.pi)
+        if not lo[i] <= a <= hi[i]:
+            a = next((b for b in (a + 2 * np.pi, a - 2 * np.pi) if lo[i] <= b <= hi[i]), a)
+        out[i] = a
+    return out
 
 
 def _outside(robot, theta: np.ndarray) -> np.ndarray:
@@ -73,19 +84,19 @@ def initial_state(robot, ref, r_cam: float, theta_guess: np.ndarray | None = Non
     v = np.zeros(robot.nv)
     data = robot.create_data()
     err = _newton(robot, q, ref, r_cam, data, tol, max_iter)
-    if not (err < 1e-9 and len(_outside(robot, _wrapped(q[7:]))) == 0):
+    if not (err < 1e-9 and len(_outside(robot, _wrapped(robot, q[7:]))) == 0):
         rng = np.random.default_rng(0)  # a fixed seed: the same spec always starts the same way
         lo = np.maximum(robot.lower_limit, -np.pi)
         hi = np.minimum(robot.upper_limit, np.pi)
         best = None
         # the reached pose nearest to the ranges (the sum of the angles' excursions past them), for the message
-        nearest = (_excursion(robot, _wrapped(q[7:])), _wrapped(q[7:])) if err < 1e-9 else None
+        nearest = (_excursion(robot, _wrapped(robot, q[7:])), _wrapped(robot, q[7:])) if err < 1e-9 else None
         for _ in range(restarts):
             trial = q.copy()
             trial[7:] = rng.uniform(lo, hi)
             e = _newton(robot, trial, ref, r_cam, data, tol, max_iter)
             if e < 1e-9:
-                theta = _wrapped(trial[7:])
+                theta = _wrapped(robot, trial[7:])
                 if len(_outside(robot, theta)) == 0:
                     s = circumcentroidal(robot, trial, v, data).s_min_J
                     if best is None or s > best[0]:
@@ -112,7 +123,7 @@ def initial_state(robot, ref, r_cam: float, theta_guess: np.ndarray | None = Non
                 key="guidance.camera.standoff",
             )
         q = best[1]
-    q[7:] = _wrapped(q[7:])
+    q[7:] = _wrapped(robot, q[7:])
     dyn = circumcentroidal(robot, q, v, data)
     q[:3] += ref.p_cd_W - dyn.com
     return q, v
