@@ -119,3 +119,23 @@ def test_continuous_joints_load_as_revolute_joints_without_a_range():
     fid = ref.getFrameId(robot.ee_frame)
     within("end-effector pose, revolute vs Pinocchio's continuous model",
            np.abs(data.oMf[robot.ee_frame_id].homogeneous - data_ref.oMf[fid].homogeneous).max(), 1e-12, 0.0)
+
+
+def test_a_bus_from_the_spec_carries_a_bare_arm():
+    """``robot.bus``: the Z1 (jaw locked) on a 12 kg, 0.25 m box, arm on its +x face: the bus
+    adds exactly its mass and its box inertia about its centre, the bus frame is the box's
+    centre; a shipped robot that carries its own bus refuses a second one."""
+    bare = load_robot(_z1(), lock_joints={"jointGripper": None})
+    spec = load_spec({}, [f"robot.model={_z1()}", "robot.lock_joints={jointGripper: null}",
+                          "robot.bus={mass: 12.0, size: [0.25, 0.25, 0.25], mount: side}"])
+    robot = robot_from_spec(spec.robot)
+    within("mass with the bus - without - 12 kg", abs(robot.mass - bare.mass - 12.0), 1e-12, 0.0)
+    assert robot.bus_frame == "bus" and robot.n_arm == 6
+    data = robot.create_data()
+    pin.framesForwardKinematics(robot.model, data, robot.q_nominal)
+    assert np.allclose(data.oMf[robot.bus_frame_id].translation, 0.0, atol=1e-15)
+    again = load_spec(__import__("yaml").safe_load(dump_spec(spec)))  # the dump round-trips the bus
+    assert again.robot.bus == spec.robot.bus and again.robot.bus.mount == "side"
+    assert load_spec({}).robot.bus is None and "mount" not in dump_spec(load_spec({}))
+    with pytest.raises(ModelError, match="carries its bus"):
+        robot_from_spec(load_spec({}, ["robot.bus={mass: 12.0, size: [0.25, 0.25, 0.25]}"]).robot)

@@ -606,10 +606,12 @@ def _locked(model: pin.Model, lock: Mapping[str, float | None], path: Path) -> p
 
 
 def robot_from_spec(robot_spec, **kwargs) -> RobotModel:
-    """The robot of a mission spec's ``robot`` block (model, frames, locked joints): what every
-    command loads. ``kwargs`` go to :func:`load_robot`."""
+    """The robot of a mission spec's ``robot`` block (model, frames, locked joints, bus): what
+    every command loads. ``kwargs`` go to :func:`load_robot`."""
+    b = getattr(robot_spec, "bus", None)
+    bus = None if b is None else BusBox(float(b.mass), tuple(float(x) for x in b.size), b.mount)
     return load_robot(robot_spec.model, bus_frame=robot_spec.bus_frame, ee_frame=robot_spec.ee_frame,
-                      camera_frame=robot_spec.camera_frame, lock_joints=robot_spec.lock_joints, **kwargs)
+                      camera_frame=robot_spec.camera_frame, lock_joints=robot_spec.lock_joints, bus=bus, **kwargs)
 
 
 def load_robot(
@@ -697,6 +699,9 @@ def load_robot(
         )
 
     model.gravity.linear = np.zeros(3)
+    if bus is not None and spec.bus is None and _shipped_name(path) is not None:
+        raise ModelError(f"{name} carries its bus in its own description; a bus (robot.bus) is for a fixed-base "
+                         "arm description", str(path))
     bus = bus if bus is not None else spec.bus
     bus_frame = bus_frame or spec.bus_frame
     if bus is not None:

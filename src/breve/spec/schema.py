@@ -32,6 +32,17 @@ class SimulationSpec(StrictModel):
     seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the run's numpy Generator")
 
 
+class BusSpec(StrictModel):
+    """A box bus for a fixed-base arm description (``breve.model.BusBox``)."""
+
+    mass: PositiveFloat = Field(..., description="bus mass [kg]")
+    size: Annotated[list[PositiveFloat], Field(min_length=3, max_length=3)] = Field(
+        ..., description="edge lengths along bus x, y, z [m]")
+    mount: Literal["top", "side"] = Field(
+        "side", description="the face the arm is mounted on: 'top' (+z, arm base z along bus z) or 'side' (+x, "
+        "arm base z along bus x, as the shipped robots: the pointing axis, bus z, across the arm's base axis)")
+
+
 class RobotSpec(StrictModel):
     model: str = Field("ur3_box", description="shipped robot name or URDF/MJCF path")
     bus_frame: str | None = None
@@ -43,13 +54,19 @@ class RobotSpec(StrictModel):
         "neutral, 0): a gripper's fingers, a jaw; their bodies stay, welded to their parents"
     )
 
+    bus: BusSpec | None = Field(
+        None, description="a box bus to carry a fixed-base arm description (mass, size, mount face); null = the "
+        "shipped robot's bus, or a file's root body as the bus"
+    )
+
     @model_serializer(mode="wrap")
-    def _omit_unlocked(self, handler):
-        # Left out of the dump while unset: a spec that locks nothing dumps and hashes as before
-        # the key existed.
+    def _omit_unset(self, handler):
+        # Left out of the dump while unset: a spec that uses neither dumps and hashes as before
+        # the keys existed.
         data = handler(self)
-        if self.lock_joints is None:
-            data.pop("lock_joints", None)
+        for key in ("lock_joints", "bus"):
+            if getattr(self, key) is None:
+                data.pop(key, None)
         return data
 
 
