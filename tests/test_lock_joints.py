@@ -139,3 +139,22 @@ def test_a_bus_from_the_spec_carries_a_bare_arm():
     assert load_spec({}).robot.bus is None and "mount" not in dump_spec(load_spec({}))
     with pytest.raises(ModelError, match="carries its bus"):
         robot_from_spec(load_spec({}, ["robot.bus={mass: 12.0, size: [0.25, 0.25, 0.25]}"]).robot)
+
+
+@pytest.mark.parametrize("axis, column, sign", [("+x", 0, 1.0), ("-x", 0, -1.0), ("+y", 1, 1.0), ("-y", 1, -1.0),
+                                                ("-z", 2, -1.0)])
+def test_the_camera_looks_along_the_axis_the_spec_names(axis, column, sign):
+    """``robot.camera_axis``: the camera frame becomes ``<frame>_optical`` at the same point, its +z
+    the named axis of the frame (a gripper that points along its x, as the Z1's)."""
+    plain = load_robot(_z1(), lock_joints={"jointGripper": None})
+    turned = load_robot(_z1(), lock_joints={"jointGripper": None}, camera_axis=axis)
+    assert turned.camera_frame == f"{plain.camera_frame}_optical"
+    q = plain.q_nominal.copy()
+    q[7:] = [0.3, 1.1, -0.8, 0.4, -0.2, 0.9]
+    a, b = plain.create_data(), turned.create_data()
+    pin.framesForwardKinematics(plain.model, a, q)
+    pin.framesForwardKinematics(turned.model, b, q)
+    M, N = a.oMf[plain.camera_frame_id], b.oMf[turned.camera_frame_id]
+    within(f"{axis}: optical z - the frame's axis", np.abs(N.rotation[:, 2] - sign * M.rotation[:, column]).max(),
+           1e-15, 0.0)
+    assert np.array_equal(N.translation, M.translation) and abs(np.linalg.det(N.rotation) - 1.0) < 1e-15

@@ -605,13 +605,36 @@ def _locked(model: pin.Model, lock: Mapping[str, float | None], path: Path) -> p
     return pin.buildReducedModel(model, sorted(ids), q_ref)
 
 
+#: Rotation (columns: the new frame's axes in the old one's) whose +z is the named axis.
+CAMERA_AXES = {
+    "+z": np.eye(3),
+    "-z": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
+    "+x": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+    "-x": np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+    "+y": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]),
+    "-y": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]]),
+}
+
+
+def _optical_frame(model: pin.Model, frame_id: int, axis: str, path: Path) -> str:
+    """Add ``<frame>_optical`` at the frame ``frame_id``, its +z along ``axis`` of that frame; its name."""
+    if axis not in CAMERA_AXES:
+        raise ModelError(f"robot.camera_axis must be one of {', '.join(CAMERA_AXES)}, got {axis!r}", str(path))
+    f = model.frames[frame_id]
+    name = f"{f.name}_optical"
+    placement = f.placement * pin.SE3(CAMERA_AXES[axis], np.zeros(3))
+    model.addFrame(pin.Frame(name, f.parentJoint, frame_id, placement, pin.FrameType.OP_FRAME))
+    return name
+
+
 def robot_from_spec(robot_spec, **kwargs) -> RobotModel:
     """The robot of a mission spec's ``robot`` block (model, frames, locked joints, bus): what
     every command loads. ``kwargs`` go to :func:`load_robot`."""
     b = getattr(robot_spec, "bus", None)
     bus = None if b is None else BusBox(float(b.mass), tuple(float(x) for x in b.size), b.mount)
     return load_robot(robot_spec.model, bus_frame=robot_spec.bus_frame, ee_frame=robot_spec.ee_frame,
-                      camera_frame=robot_spec.camera_frame, lock_joints=robot_spec.lock_joints, bus=bus, **kwargs)
+                      camera_frame=robot_spec.camera_frame, lock_joints=robot_spec.lock_joints, bus=bus,
+                      camera_axis=robot_spec.camera_axis, **kwargs)
 
 
 def load_robot(
@@ -623,6 +646,7 @@ def load_robot(
     bus: BusBox | None = None,
     nominal_arm: np.ndarray | None = None,
     lock_joints: Mapping[str, float | None] | None = None,
+    camera_axis: str | None = None,
 ) -> RobotModel:
     """Load a free-flying robot.
 
@@ -639,6 +663,9 @@ def load_robot(
             [rad or m] (None: the joint's neutral value, 0 for a revolute or prismatic joint):
             a gripper's fingers, a jaw, an arm's spare joint. Their bodies stay, welded to
             their parents (``pinocchio.buildReducedModel``: the total mass and inertia are kept).
+        camera_axis: the camera frame's axis the camera looks along (``"+z"``, the default and
+            the optical convention, ``"-z"``, ``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``): a frame
+            ``<camera frame>_optical`` is added whose +z is that axis, and it is the camera.
 
     Raises:
         ModelError: missing or malformed file, invalid inertia, unknown frame, bad root joint,
@@ -714,6 +741,8 @@ def load_robot(
     last = model.frames[len(model.frames) - 1].name
     ee_frame = ee_frame or spec.ee_frame or last
     camera_frame = camera_frame or spec.camera_frame or ee_frame
+    if camera_axis not in (None, "+z"):
+        camera_frame = _optical_frame(model, _resolve_frame(model, camera_frame, "camera", path), camera_axis, path)
 
     ids = {role: _resolve_frame(model, fname, role, path) for role, fname in
            (("bus", bus_frame), ("end-effector", ee_frame), ("camera", camera_frame))}

@@ -54,6 +54,9 @@ class RobotSpec(StrictModel):
         "neutral, 0): a gripper's fingers, a jaw; their bodies stay, welded to their parents"
     )
 
+    camera_axis: Literal["+z", "-z", "+x", "-x", "+y", "-y"] | None = Field(
+        None, description="the axis of camera_frame the camera looks along; null = +z (the optical convention)"
+    )
     bus: BusSpec | None = Field(
         None, description="a box bus to carry a fixed-base arm description (mass, size, mount face); null = the "
         "shipped robot's bus, or a file's root body as the bus"
@@ -64,7 +67,7 @@ class RobotSpec(StrictModel):
         # Left out of the dump while unset: a spec that uses neither dumps and hashes as before
         # the keys existed.
         data = handler(self)
-        for key in ("lock_joints", "bus"):
+        for key in ("lock_joints", "bus", "camera_axis"):
             if getattr(self, key) is None:
                 data.pop(key, None)
         return data
