@@ -255,11 +255,17 @@ def test_massless_moving_tip_gives_singular_mass_matrix(tmp_path):
     _load_error(path, r"the mass matrix is not positive definite at the nominal configuration", path)
 
 
-def test_continuous_joint(tmp_path):
+def test_continuous_joint_loads_as_a_revolute_joint_without_a_range(tmp_path):
+    """URDF ignores a continuous joint's lower/upper: one angle, an infinite range, the file's
+    effort and velocity limits kept, the other joints as they were."""
     text = _sub_once(urdf_text(), r'<joint name="wrist_3_joint" type="revolute">',
                      '<joint name="wrist_3_joint" type="continuous">')
     path = _write(tmp_path, "ur3_box.urdf", text)
-    _load_error(path, r"joint 'wrist_3_joint' is a \w+ \(nq=2, nv=1\); breve arms use 1-DoF revolute", path)
+    robot, plain = load_robot(path), load_robot("ur3_box")
+    assert robot.nq == plain.nq and robot.n_arm == 6
+    assert np.isinf(robot.lower_limit[5]) and np.isinf(robot.upper_limit[5])
+    assert np.array_equal(robot.lower_limit[:5], plain.lower_limit[:5])
+    assert robot.effort_limit[5] == plain.effort_limit[5] and robot.velocity_limit[5] == plain.velocity_limit[5]
 
 
 def test_hand_written_six_joint_chain_loads(tmp_path):
@@ -270,12 +276,13 @@ def test_hand_written_six_joint_chain_loads(tmp_path):
 
 def test_eight_joint_arm_is_unsupported(tmp_path):
     path = _write(tmp_path, "chain8.urdf", _chain_urdf(8))
-    _load_error(path, r"the arm has n = 8 joints; breve supports n = \(6, 7\) today", path)
+    _load_error(path, r"the arm has n = 8 joints \(j1, j2, .*, j8\); breve supports n = \(6, 7\) today.*"
+                      r"robot\.lock_joints", path)
 
 
 def test_five_joint_arm_is_unsupported(tmp_path):
     path = _write(tmp_path, "chain5.urdf", _chain_urdf(5))
-    _load_error(path, r"the arm has n = 5 joints; breve supports n = \(6, 7\) today", path)
+    _load_error(path, r"the arm has n = 5 joints \(j1, j2, j3, j4, j5\); breve supports n = \(6, 7\) today", path)
 
 
 # --------------------------------------------------------------------------- positive controls

@@ -164,3 +164,26 @@ def test_breve_check_names_the_unstable_mode_of_the_seed_law_on_the_true_robot(c
     assert check_command(str(SPECS / "inspection.yaml"), ["inspection.enabled=false"], quiet=True) == 0
     err = " ".join(capsys.readouterr().err.split())
     assert "the loop is stable near the start" in err and "(CoM 100 %)" in err, err
+
+
+def test_along_the_path_the_com_channel_leads_everywhere_and_the_seed_law_is_unstable_everywhere(robot):
+    """``path_period_maps`` with the robot on its moving reference at 24 points: on the reference
+    mission every point's radius is the CoM channel's zero-order hold (the CoM's dynamics do not
+    depend on the configuration; every other mode is inside it), to 1.1e-6: the thrust is held in
+    the bus frame, which turns with the bus during the period on a moving reference; the seed's
+    explicit law on the true robot is past 1 at every point, in the bus attitude."""
+    from breve.diagnostics.period_map import path_period_maps
+
+    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false"])
+    setup = prepare(spec, robot, load_target(spec.target))
+    along = path_period_maps(spec, setup, robot)
+    dt, m, K, D = spec.controller.dt, robot.mass, spec.controller.com.K, spec.controller.com.D
+    zoh = np.abs(np.linalg.eigvals(np.array([[1 - dt * dt * K / (2 * m), dt - dt * dt * D / (2 * m)],
+                                             [-dt * K / m, 1 - dt * D / m]]))).max()
+    assert len(along.s) == 24 and along.outside_limits == () and set(along.task) == {"CoM"}
+    within("radius along the path - the CoM's zero-order hold", np.abs(along.radius - zoh).max(), 1e-5, 1.1e-6)
+    legacy = load_spec(SPECS / "legacy_truth.yaml", ["inspection.enabled=false"])
+    setup = prepare(legacy, robot, load_target(legacy.target))
+    along = path_period_maps(legacy, setup, robot)
+    assert np.all(along.radius > 2.8) and set(along.task) == {"bus attitude"}
+    assert "UNSTABLE" in along.line()

@@ -242,6 +242,88 @@ def start_period_map(spec, setup, robot) -> PeriodMapResult | None:
     return pm.at(x)
 
 
+#: Points along the planned path at which ``breve check`` takes the map (:func:`path_period_maps`).
+PATH_POINTS = 24
+
+
+@dataclass(frozen=True)
+class PathPeriodMaps:
+    """The period map at points along the planned path (:func:`path_period_maps`).
+
+    Attributes:
+        s: (K,) arc lengths [m] of the points; fraction: (K,) as fractions of the path.
+        radius: (K,) spectral radius at each; task: (K,) the largest multiplier's task at each.
+        worst: index of the largest radius; outside_limits: indices of points whose state has a
+            joint at or past a stop (their maps are not meaningful; excluded from ``worst``).
+    """
+
+    s: np.ndarray
+    fraction: np.ndarray
+    radius: np.ndarray
+    task: tuple[str, ...]
+    worst: int
+    outside_limits: tuple[int, ...]
+
+    def record(self) -> dict:
+        return {"points": len(self.s), "fraction": self.fraction.tolist(), "radius": self.radius.tolist(),
+                "task": list(self.task), "worst": self.worst, "outside_limits": list(self.outside_limits)}
+
+    def line(self) -> str:
+        """One line for ``breve check``."""
+        i = self.worst
+        r = float(self.radius[i])
+        verdict = "stable along the path" if r < 1.0 else "the loop as flown is UNSTABLE there"
+        skipped = (f"; {len(self.outside_limits)} points with a joint on a stop not measured" if self.outside_limits
+                   else "")
+        return (f"closed-loop period map along the planned path ({len(self.s)} points, the robot on its moving "
+                f"reference): largest spectral radius {r:.5g} at {100 * self.fraction[i]:.0f} % of the path "
+                f"({self.task[i]}); {verdict}{skipped}")
+
+
+def path_period_maps(spec, setup, robot, points: int = PATH_POINTS) -> PathPeriodMaps | None:
+    """The period map at ``points`` evenly spaced arc lengths of the planned path, each with the
+    robot on the reference there and moving with it: the arm angles by the start's inverse
+    kinematics (seeded by the previous point's), the velocity ``v = Gamma^-1 y_ref`` with
+    ``y_ref = [v_cd, omega_bd, nu_e+_des]`` at the speed profile's rate, the law's last desired
+    velocity its own at that state (one period evaluated first), the reference frozen. None on the
+    reduced plant (:func:`start_period_map`)."""
+    from breve.errors import SpecError
+    from breve.sim.initial import initial_state
+
+    if setup.plant.name == "reduced":
+        return None
+    g = setup.guidance
+    freeze = spec.controller.arm.null_space.freeze_floor
+    theta = np.array(setup.q0[7:])
+    rows = []
+    for s in np.linspace(0.0, g.length, points):
+        v_s, _ = g.speed(s)
+        ref = g.reference_at(0.0, float(s), float(v_s), 0.0)
+        try:
+            q, _ = initial_state(robot, ref, spec.guidance.camera.standoff, theta)
+        except SpecError:
+            continue  # a point the arm cannot reach in range: not a state the mission flies
+        theta = q[7:]
+        dyn = circumcentroidal(robot, q, np.zeros(robot.nv))
+        y = np.concatenate([ref.v_cd_W, ref.omega_bd_D, ref.nu_e_plus_des, np.zeros(robot.nv - 12)])
+        v = dyn.Gamma_inv @ y
+        pm = PeriodMap(setup, robot, ref, freeze)
+        nb = 9 + pm.controller.law.n_null
+        x = LoopState(q, v, np.zeros(nb), np.zeros(3) if pm.has_integral else None,
+                      np.zeros(robot.nv) if pm.has_delay else None)
+        x = dataclasses.replace(x, v_des_prev=pm.step(x).v_des_prev)  # in steady tracking: its own
+        res = pm.at(x)
+        rows.append((float(s), res.radius, res.task(0), bool(res.outside_limits)))
+    if not rows:
+        return None
+    s_arr = np.array([r[0] for r in rows])
+    radius = np.array([r[1] for r in rows])
+    outside = tuple(i for i, r in enumerate(rows) if r[3])
+    ok = [i for i in range(len(rows)) if i not in outside] or list(range(len(rows)))
+    worst = max(ok, key=lambda i: radius[i])
+    return PathPeriodMaps(s_arr, s_arr / g.length, radius, tuple(r[2] for r in rows), worst, outside)
+
+
 def start_period_map_record(spec, setup, robot) -> dict | None:
     """:func:`start_period_map`'s record for a run's summary, or None where there is no map or it
     cannot be taken (a state whose matrices fail, a plant that refuses a perturbed command): a
