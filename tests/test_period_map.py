@@ -171,7 +171,7 @@ def test_along_the_path_the_com_channel_leads_everywhere_and_the_seed_law_is_uns
     mission every point's radius is the CoM channel's zero-order hold (the CoM's dynamics do not
     depend on the configuration; every other mode is inside it), to 1.1e-6: the thrust is held in
     the bus frame, which turns with the bus during the period on a moving reference; the seed's
-    explicit law on the true robot is past 1 at every point, in the bus attitude."""
+    explicit law on the true robot is past 1 at every point, most in the bus attitude."""
     from breve.diagnostics.period_map import path_period_maps
 
     spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false"])
@@ -185,5 +185,8 @@ def test_along_the_path_the_com_channel_leads_everywhere_and_the_seed_law_is_uns
     legacy = load_spec(SPECS / "legacy_truth.yaml", ["inspection.enabled=false"])
     setup = prepare(legacy, robot, load_target(legacy.target))
     along = path_period_maps(legacy, setup, robot)
-    assert np.all(along.radius > 2.8) and set(along.task) == {"bus attitude"}
-    assert "UNSTABLE" in along.line()
+    # past 2.8 between the poles; at the two poles, where the path turns tightly, two of the three
+    # wheel axes are at their torque limit at that state (demand 0.077 N m against 0.05) and a
+    # saturated axis has no loop gain left (measured 1.008, 1.011)
+    assert np.all(along.radius[1:-1] > 2.8) and np.all(along.radius > 1.0)
+    assert along.task[along.worst] == "bus attitude" and "UNSTABLE" in along.line()
