@@ -59,5 +59,5 @@ def test_each_shipped_robot_flies_the_reference_mission_to_its_gates(name, tmp_p
     cam_mm, keep_out = MEASURED[name]
     card = res.scorecard
     within(f"{name}: camera position max [mm]", abs(1000 * card.row("camera_position_error_max").value - cam_mm), 0.05,
-           0.005)
-    within(f"{name}: keep-out min [m]", abs(card.row("keep_out_min").value - keep_out), 0.005, 0.0005)
+           2.4e-3)  # the table's rounding
+    within(f"{name}: keep-out min [m]", abs(card.row("keep_out_min").value - keep_out), 0.005, 3.5e-4)
