@@ -322,16 +322,18 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     found = preflight(resolved, setup, robot, target)  # raises what breve run would refuse
     if plan is not None and not plan.passes:
         found.append(plan.line())
-    from breve.diagnostics.period_map import path_period_maps, period_map_line, start_period_map
+    from breve.diagnostics.period_map import path_period_maps, period_map_line, start_period_map, untaken
 
-    pmap = start_period_map(resolved, setup, robot)  # the true loop's multipliers at the start
+    pmap, why = untaken(start_period_map, resolved, setup, robot)  # the true loop's multipliers at the start
     pmap_unstable = pmap is not None and pmap.radius >= 1.0 and not pmap.outside_limits
     if pmap_unstable:
         found.append(period_map_line(pmap))
-    along = path_period_maps(resolved, setup, robot)  # ... and along the planned path
+    along, why_along = untaken(path_period_maps, resolved, setup, robot)  # ... and along the planned path
     along_unstable = along is not None and along.radius[along.worst] >= 1.0
     if along_unstable:
         found.append(along.line())
+    for reason in dict.fromkeys(r for r in (why, why_along) if r):
+        found.append(f"the closed-loop period map could not be taken: {reason}")
     if not quiet:
         typer.echo(dump_spec(resolved), nl=False)
     for text in found:  # valid, but predictably bad (breve run warns the same lines)

@@ -218,6 +218,9 @@ class PeriodMap:
             plus = self._coordinates(self.step(self._displaced(x, blocks, j, step)), base)
             minus = self._coordinates(self.step(self._displaced(x, blocks, j, -step)), base)
             A[:, j] = (plus - minus) / (2.0 * step)
+        if not np.isfinite(A).all():
+            raise FloatingPointError("the period map is not finite at this state: one period from it overflows "
+                                     f"(control period {self.dt:g} s)")
         w, V = np.linalg.eig(A)
         order = np.argsort(-np.abs(w), kind="stable")
         w, V = w[order], V[:, order]
@@ -324,16 +327,22 @@ def path_period_maps(spec, setup, robot, points: int = PATH_POINTS) -> PathPerio
     return PathPeriodMaps(s_arr, s_arr / g.length, radius, tuple(r[2] for r in rows), worst, outside)
 
 
-def start_period_map_record(spec, setup, robot) -> dict | None:
-    """:func:`start_period_map`'s record for a run's summary, or None where there is no map or it
-    cannot be taken (a state whose matrices fail, a plant that refuses a perturbed command): a
-    diagnostic never fails the run it describes."""
+def untaken(fn, *args):
+    """``fn(*args)``, or ``(None, reason)`` where the map cannot be taken (a state whose matrices
+    fail, a plant that refuses a perturbed command, a period that overflows): a diagnostic never
+    fails the command or the run it describes. Returns ``(result, None)`` otherwise."""
     from breve.errors import BreveError
 
     try:
-        res = start_period_map(spec, setup, robot)
-    except (BreveError, np.linalg.LinAlgError, ArithmeticError, ValueError):
-        return None
+        return fn(*args), None
+    except (BreveError, np.linalg.LinAlgError, ArithmeticError, ValueError) as exc:
+        return None, str(exc)
+
+
+def start_period_map_record(spec, setup, robot) -> dict | None:
+    """:func:`start_period_map`'s record for a run's summary, or None where there is no map or it
+    cannot be taken (:func:`untaken`)."""
+    res, _ = untaken(start_period_map, spec, setup, robot)
     return None if res is None else res.record()
 
 
