@@ -190,3 +190,25 @@ def test_along_the_path_the_com_channel_leads_everywhere_and_the_seed_law_is_uns
     # saturated axis has no loop gain left (measured 1.008, 1.011)
     assert np.all(along.radius[1:-1] > 2.8) and np.all(along.radius > 1.0)
     assert along.task[along.worst] == "bus attitude" and "UNSTABLE" in along.line()
+
+
+def test_a_redundant_arm_adds_its_null_space_posture_mode():
+    """The 7-joint ``ur3_7_box``, damping only, explicit at dt 0.003: the closed forms hold with
+    the null row (nb = 10, nv = 13). D_breve has no null row (the posture law damps the null
+    velocity on its own, at D_N = controller.arm.null_space.D = 2 1/s), so M_breve^-1 D_breve's
+    null mode is 0 and the loop's is the posture law's 1 - dt D_N = 0.994, the mode wholly in the
+    null space."""
+    robot7 = load_robot("ur3_7_box")
+    spec, setup, pm, mu = _period_map(robot7, DAMPING_ONLY + ["controller.arm.null_space.K=0", "robot.model=ur3_7_box",
+                                                              "controller.damping=explicit", "controller.dt=0.003"])
+    res = pm.at(pm.state(setup.q0, setup.v0))
+    assert len(mu) == 10 and res.A.shape == (2 * robot7.nv + 10,) * 2
+    assert np.sum(np.abs(mu) < 1e-9) == 1  # the null mode, undamped by D_breve
+    mu_loop = np.where(np.abs(mu) < 1e-9, spec.controller.arm.null_space.D, mu)
+    expected = _closed_form(spec, robot7, 1.0 - spec.controller.dt * mu_loop, len(mu))
+    within("n = 7: eigenvalues vs closed form", _matched_gap(res.eigenvalues, expected), 1e-8, 7.0e-11)
+    null = [res.eigenvalues[i] for i in range(len(res.eigenvalues))
+            if abs(res.eigenvalues[i]) > 0.5 and res.tasks(i).get("null space", 0.0) > 0.999]
+    assert len(null) == 1
+    within("null-space mode - (1 - dt D_N)", abs(null[0] - (1.0 - spec.controller.dt * spec.controller.arm.null_space.D)),
+           1e-8, 1.1e-15)
