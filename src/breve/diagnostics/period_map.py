@@ -113,17 +113,11 @@ class PeriodMapResult:
         return max(shares, key=shares.get) if shares else "-"
 
     def record(self) -> dict:
-        """What a run's manifest says of it (``period_map``)."""
+        """What a run's ``summary.json`` says of it (``period_map``)."""
         z = self.eigenvalues[0]
         return {"at": "start", "radius": self.radius, "largest": [float(z.real), float(z.imag)],
                 "task": self.task(0), "task_shares": self.tasks(0), "outside_limits": list(self.outside_limits),
                 "dt": self.dt, "step": self.step, "dimension": int(self.A.shape[0])}
-
-    def velocity_share(self, i: int) -> float:
-        """Fraction of eigenvector ``i``'s norm in the velocity block (a mode of the rates, not of
-        the positions)."""
-        vec = self.eigenvectors[:, i]
-        return float(np.linalg.norm(vec[self.block("v")]) / max(np.linalg.norm(vec), 1e-300))
 
 
 class PeriodMap:

@@ -25,9 +25,10 @@ triangles under 5 mm and 5.5 % of that on triangles of 20-40 mm; the inward aim'
 stalled at 0.985-0.987 for any number of turns and either tilt (0.9978 with the sightings). The
 centroid sightings make what a pose sees independent of the grid's pitch
 (``tests/test_inspection.py``). Each costs a ray, and most of the centroids in view that no ray
-hit are occluded: from the reference mission's pose a fresh marking casts 2212 of them, twice the
-grid's cost; coverage casts only at triangles seen fewer than twice (what its sums need), so as
-the surface fills in the cost falls back toward the grid's.
+hit are occluded: from the reference mission's pose a marking casts about 2200 of them, twice
+the grid's cost. Coverage skips triangles already seen twice (nothing its sums need), but an
+occluded centroid is never seen and is cast at by every marking that has it in view, so the
+saving is small: a marking costs about three grid casts (``bench/coverage_cost.py``).
 """
 
 from __future__ import annotations

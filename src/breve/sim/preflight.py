@@ -128,8 +128,7 @@ def path_keep_out(setup, robot, target) -> PathKeepOut:
     reach, body = robot_reach(robot, setup.q0)
     pts = np.asarray(g.helix.points_W)[::PATH_KEEP_OUT_STRIDE]
     s = np.asarray(g.helix.s_table)[::PATH_KEEP_OUT_STRIDE]
-    target_bvh = setup.keep_out._tgt if setup.keep_out is not None else target
-    d = ball_distances(target_bvh, pts, reach)
+    d = ball_distances(target, pts, reach)  # its own BVH of the mesh (a few ms, once per check)
     i = int(np.argmin(d))
     half_gap = 0.5 * float(np.max(np.diff(s))) if len(s) > 1 else 0.0
     return PathKeepOut(float(d[i]) - half_gap, float(s[i] / g.length), reach, body)
