@@ -62,6 +62,7 @@ def cold_kernels() -> list[str]:
 def warm_up(report: Callable[[str], None] | None = None) -> float:
     """Compile (or load) every kernel the mission step uses, for the 6- and 7-DoF reference
     robots, by flying one control period of each; returns the wall time [s]."""
+    from breve.control import _kernel as _control_kernel
     from breve.control.digital import DigitalController
     from breve.dynamics import circumcentroidal, gamma_rate_corrected, reconstruct_velocity
     from breve.guidance import MissionGuidance
@@ -88,7 +89,8 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         KeepOut(robot, target).update(q, data)  # data.oMi is at q
         controller = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
         decision = controller.decide(dyn, ref, dyn.com, dyn.v_c)
-        controller.law.damping_matrix(controller.law.gains(1.0)[1], dyn.oMcam.rotation)  # the manifest's
+        controller.law.matrices(dyn.M_breve, dyn.oMcam.rotation)  # the manifest's
+        _control_kernel.modal_matrices(np.eye(9), np.ones(9), np.ones(9))  # controller.gains: auto
         dt, rest = spec.controller.dt, np.zeros(robot.nv)
         ReducedPlant(robot, controller.damping, spec.controller).advance(q, rest, dyn, decision, dt)
         reconstruct_velocity(dyn, gamma_rate_corrected(dyn, dyn.y, dt))

@@ -136,12 +136,37 @@ def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def spd_sqrt(M: np.ndarray) -> np.ndarray:
+    """The symmetric square root ``M^(1/2)`` (n, n) of a symmetric positive definite ``M``."""
+    w, V = np.linalg.eigh(M)
+    return np.dot(V * np.sqrt(np.maximum(w, 0.0)), V.T)
+
+
+@njit(cache=True)
+def modal_matrices(M_task: np.ndarray, K_rate: np.ndarray, D_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inertia-shaped (modal) task gains, ``controller.gains: auto`` (see
+    :mod:`breve.control.tuning`): ``D = M^(1/2) diag(D_rate) M^(1/2)`` and
+    ``K_lin = M^(1/2) diag(K_rate) M^(1/2)`` on the (9, 9) task block of ``M_breve``, so that
+    ``M^-1 D`` has exactly the eigenvalues ``D_rate`` [1/s] and ``M^-1 K_lin`` the eigenvalues
+    ``K_rate`` [1/s^2], with common eigenvectors: in the mass-normalised coordinates
+    ``M^(1/2) e`` every mode is a decoupled second-order system at its asked rate."""
+    R = spd_sqrt(M_task)
+    return np.dot(R * D_rate, R), np.dot(R * K_rate, R)
+
+
+@njit(cache=True)
 def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
         p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
         com_K, com_D, F_max, c_low, c_high, c_floor, K_b, D_b, K_e, D_e, derate_bus, mode,
         integ_on, K_i, integ_limit, r_cam, n_null, posture_on, K_N, D_N, theta_ref, with_stiffness,
-        dt, v_des_prev, has_prev, integral):
+        dt, v_des_prev, has_prev, integral, shaped):
     """One decision of the coordinated law (eqs. (1)-(3) of :mod:`breve.control.coordinated`).
+
+    ``shaped`` (``controller.gains: auto``): the gains are rates, not gains. ``com_K``,
+    ``com_D`` [1/s^2, 1/s] are multiplied by the mass, and ``K``/``D`` per task axis give the
+    task block's damping and stiffness through :func:`modal_matrices`; the stiffness acts on the
+    small-angle error ``W x = [2 eps_b; x_pos; 2 R_e eps_e]`` through ``(W J_x)^T`` (``W J_x = I``
+    at zero error, so ``K_lin`` is the linearised stiffness itself).
 
     ``p_c``, ``v_c`` are the CoM position and velocity as navigation reports them, ``v_c_true``
     the true one (``dyn.v_c``); ``theta_ref`` (n,) is the posture reference (the arm angles
@@ -155,6 +180,8 @@ def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, 
         pointing errors [deg] and the updated camera position integral.
     """
     nb = 9 + n_null
+    if shaped:
+        com_K, com_D = mass * com_K, mass * com_D
     f_c, f_sat = com_force(mass, p_c, v_c, p_cd, v_cd, a_cd, com_K, com_D, F_max)
     R_err_b = np.dot(R_bd.T, R_WB)
     eps_b, _, J_b = attitude_error(R_err_b)
@@ -178,9 +205,23 @@ def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, 
         v_des[:] = 0.0
     a_des = (v_des - v_des_prev) / dt if has_prev else np.zeros(nb)
     J_x = task_jacobian(J_b, J_e, R_We, n_null)
-    D = damping_matrix(Dd, R_We)
     e = v - v_des
-    stiffness = np.dot(J_x.T, K * x)
+    if shaped:
+        D = np.zeros((nb, nb))
+        D_task, K_lin = modal_matrices(M_breve[:9, :9].copy(), K[:9].copy(), Dd[:9].copy())
+        D[:9, :9] = D_task
+        # W J_x (9, nb), W = blkdiag(2 I, I, 2 R_e): the rows of the task block
+        WJ = J_x[:9, :].copy()
+        WJ[0:3, 0:3] *= 2.0
+        WJ[6:9, 6:9] = 2.0 * np.dot(R_We, np.ascontiguousarray(J_x[6:9, 6:9]))
+        WJ_T = np.ascontiguousarray(WJ.T)
+        Wx = x[:9].copy()
+        Wx[0:3] *= 2.0
+        Wx[6:9] = 2.0 * np.dot(R_We, x[6:9].copy())
+        stiffness = np.dot(WJ_T, np.dot(K_lin, Wx))
+    else:
+        D = damping_matrix(Dd, R_We)
+        stiffness = np.dot(J_x.T, K * x)
     if integ_on and mode == 0:
         # Camera position integral with anti-windup: the integrated error is clamped per axis.
         integral = np.minimum(np.maximum(integral + dt * x_pos, -integ_limit), integ_limit)
@@ -195,7 +236,9 @@ def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, 
         posture = np.dot(M_breve[:, 9:].copy(), a_N)
         f_explicit = f_explicit + posture
         F_breve = F_breve + posture
-    if with_stiffness:
+    if with_stiffness and shaped:
+        S = np.dot(WJ_T, np.dot(K_lin, WJ))
+    elif with_stiffness:
         S = np.dot(J_x.T, K.reshape(-1, 1) * J_x)
     else:
         S = np.empty((0, 0))
@@ -260,7 +303,7 @@ def command(M, v, v_next, dt, C_hat_rows, y, Gamma, f_c, thrust_limit, thrust_li
 (P_COM_K, P_COM_D, P_F_MAX, P_C_LOW, P_C_HIGH, P_C_FLOOR, P_K_I, P_INTEG_LIMIT, P_R_CAM, P_K_N, P_D_N,
  P_THRUST_LIMIT, P_WHEEL_LIMIT, P_DT, P_ABSURD, N_PAR) = range(16)
 (F_DERATE_BUS, F_MODE, F_INTEG_ON, F_N_NULL, F_POSTURE_ON, F_WITH_STIFFNESS, F_THRUST_LIMITED, F_WHEEL_LIMITED,
- F_DAMPING, F_SUBSTEPS, N_FLAGS) = range(11)
+ F_DAMPING, F_SUBSTEPS, F_SHAPED, N_FLAGS) = range(12)
 #: :func:`period`'s status: the damping law's factorization or dsygv failed (the caller raises).
 PERIOD_OK, PERIOD_STEP_FAILED, PERIOD_EIG_FAILED = 0, 1, 2
 
@@ -330,7 +373,7 @@ def period(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_brev
         par[P_COM_K], par[P_COM_D], par[P_F_MAX], par[P_C_LOW], par[P_C_HIGH], par[P_C_FLOOR],
         gain_tab[0:3], gain_tab[3:6], gain_tab[6:12], gain_tab[12:18], flags[F_DERATE_BUS] != 0, flags[F_MODE],
         flags[F_INTEG_ON] != 0, par[P_K_I], par[P_INTEG_LIMIT], par[P_R_CAM], n_null, flags[F_POSTURE_ON] != 0,
-        par[P_K_N], par[P_D_N], theta_ref, with_stiffness, dt, v_des_prev, has_prev, integral)
+        par[P_K_N], par[P_D_N], theta_ref, with_stiffness, dt, v_des_prev, has_prev, integral, flags[F_SHAPED] != 0)
     f_applied = f_c + force_offset if force_noisy else f_c
     n = drive_tab.shape[0] // 2
     at, bit_at = output_offsets(nb, n, with_stiffness)

@@ -104,12 +104,28 @@ class CoordinatedController:
         self.n_null = n_null
         null = spec.arm.null_space
         self.posture_on = n_null > 0 and null.enable
-        self.K_N, self.D_N = null.K, null.D
         self.posture_ref: np.ndarray | None = None  # (n,) [rad], set_posture()
-        g_b, g_e = spec.base.gains, spec.ee.gains
-        self.K_b, self.D_b = _diag3(g_b.K), _diag3(g_b.D)
-        self.K_e = np.concatenate([_diag3(g_e.K_pos), _diag3(g_e.K_rot)])
-        self.D_e = np.concatenate([_diag3(g_e.D_pos), _diag3(g_e.D_rot)])
+        #: ``controller.gains: auto``: the gains below are rates, shaped by the inertia at each
+        #: decision (:mod:`breve.control.tuning`); ``rates`` what is flown.
+        self.shaped = spec.gains == "auto"
+        self.rates = None
+        if self.shaped:
+            from breve.control.tuning import delivered_rates
+
+            r = self.rates = delivered_rates(spec)
+            mu, w2 = r.delivered, r.stiffness
+            self.com_K, self.com_D = w2("com"), mu["com"]
+            self.K_N, self.D_N = w2("null"), mu["null"]
+            self.K_b, self.D_b = np.full(3, w2("bus")), np.full(3, mu["bus"])
+            self.K_e = np.repeat([w2("camera_position"), w2("camera_rotation")], 3)
+            self.D_e = np.repeat([mu["camera_position"], mu["camera_rotation"]], 3)
+        else:
+            g_b, g_e = spec.base.gains, spec.ee.gains
+            self.com_K, self.com_D = spec.com.K, spec.com.D
+            self.K_N, self.D_N = null.K, null.D
+            self.K_b, self.D_b = _diag3(g_b.K), _diag3(g_b.D)
+            self.K_e = np.concatenate([_diag3(g_e.K_pos), _diag3(g_e.K_rot)])
+            self.D_e = np.concatenate([_diag3(g_e.D_pos), _diag3(g_e.D_rot)])
         self._v_des_prev: np.ndarray | None = None
         self._integral = np.zeros(3)  # integrated camera position error [m s]
         self._gains_cache: tuple[float, tuple[np.ndarray, np.ndarray]] = (float("nan"), (None, None))
@@ -131,6 +147,30 @@ class CoordinatedController:
         D.flags.writeable = False
         self._gains_cache = (gamma, (K, D))
         return K, D
+
+    def matrices(self, M_breve: np.ndarray, R_W_cam: np.ndarray, gamma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """(K_lin, D_breve) (nb, nb) the law acts with at zero task error after the ramp ``gamma``:
+        the damping matrix and the linearised stiffness ``J_x^T K J_x`` (both quaternion
+        Jacobians 0.5 I) of the diagonal gains, or under ``controller.gains: auto`` the
+        inertia-shaped pair of :func:`breve.control._kernel.modal_matrices` on ``M_breve``'s task
+        block. The one place outside the compiled law that turns gains into matrices (the
+        diagnostics and the manifest read it)."""
+        K, Dd = self.gains(gamma)
+        nb = K.size
+        if self.shaped:
+            D, K_lin = np.zeros((nb, nb)), np.zeros((nb, nb))
+            D[:9, :9], K_lin[:9, :9] = _kernel.modal_matrices(np.ascontiguousarray(M_breve[:9, :9]),
+                                                              np.array(K[:9]), np.array(Dd[:9]))
+            return K_lin, D
+        return self.linear_stiffness(K, R_W_cam), self.damping_matrix(Dd, R_W_cam)
+
+    @staticmethod
+    def linear_stiffness(K_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
+        """``J_x^T diag(K) J_x`` (nb, nb) of the diagonal gains at zero task error (both
+        quaternion Jacobians 0.5 I)."""
+        half = 0.5 * np.eye(3)
+        J_x = CoordinatedController.task_jacobian(half, half, R_W_cam, K_diag.size - 9)
+        return J_x.T @ (K_diag[:, None] * J_x)
 
     @staticmethod
     def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
@@ -211,10 +251,10 @@ class CoordinatedController:
             dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
             dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c,
             dyn.v_breve, q_arm, dyn.Z, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W, ref.R_W_bd, ref.omega_bd_D,
-            ref.R_W_ed, ref.nu_e_plus_des, spec.com.K, spec.com.D, spec.com.F_max, c.low, c.high, c.floor,
+            ref.R_W_ed, ref.nu_e_plus_des, self.com_K, self.com_D, spec.com.F_max, c.low, c.high, c.floor,
             self.K_b, self.D_b, self.K_e, self.D_e, spec.base.derate.gain, self._mode, integ.enabled,
             integ.K_i, integ.limit, self.r_cam, self.n_null, self.posture_on, self.K_N, self.D_N, theta_ref,
-            self.with_stiffness, dt, prev, has_prev, integral)
+            self.with_stiffness, dt, prev, has_prev, integral, self.shaped)
         self.carry(v_des, integral)
         v = dyn.v_breve
         # The kernel's shapes are right by construction: skip ReducedDynamics' shape checks.

@@ -218,7 +218,7 @@ class DigitalController:
                           and type(self.damping)._step_impl is Integrator._step_impl)
         c, integ = spec.conditioning, spec.ee.integral
         par = np.zeros(k.N_PAR)
-        for i, value in ((k.P_COM_K, spec.com.K), (k.P_COM_D, spec.com.D), (k.P_F_MAX, spec.com.F_max),
+        for i, value in ((k.P_COM_K, law.com_K), (k.P_COM_D, law.com_D), (k.P_F_MAX, spec.com.F_max),
                          (k.P_C_LOW, c.low), (k.P_C_HIGH, c.high), (k.P_C_FLOOR, c.floor), (k.P_K_I, integ.K_i),
                          (k.P_INTEG_LIMIT, integ.limit), (k.P_R_CAM, law.r_cam), (k.P_K_N, law.K_N),
                          (k.P_D_N, law.D_N), (k.P_THRUST_LIMIT, self._thrust_limit),
@@ -230,7 +230,7 @@ class DigitalController:
                          (k.F_WITH_STIFFNESS, law.with_stiffness), (k.F_THRUST_LIMITED, self.thrust_limit is not None),
                          (k.F_WHEEL_LIMITED, self.wheel_limit is not None),
                          (k.F_DAMPING, -1 if self.damping.kernel_code is None else self.damping.kernel_code),
-                         (k.F_SUBSTEPS, self.damping.substeps)):
+                         (k.F_SUBSTEPS, self.damping.substeps), (k.F_SHAPED, law.shaped)):
             flags[i] = int(value)
         self._par, self._flags = par, flags
         self._gain_tab = np.concatenate([law.K_b, law.D_b, law.K_e, law.D_e])

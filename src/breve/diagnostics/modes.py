@@ -98,9 +98,9 @@ def _rates_by_name(spec, robot, states) -> dict[str, list[float]]:
         dyn = circumcentroidal(robot, q, v, data)
         if dyn.singular:
             continue
-        _, Dd = ctrl.gains(conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor))
+        _, D = ctrl.matrices(dyn.M_breve, dyn.oMcam.rotation, conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor))
         best: dict[str, float] = {}
-        for m in mode_shapes(dyn.M_breve, ctrl.damping_matrix(Dd, dyn.oMcam.rotation)):
+        for m in mode_shapes(dyn.M_breve, D):
             best[m.name] = max(best.get(m.name, 0.0), m.mu)
         for name, mu in best.items():
             rates[name].append(mu)

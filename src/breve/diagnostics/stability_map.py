@@ -104,8 +104,7 @@ def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> Stab
         q = robot.q_nominal.copy()
         q[7:] = rng.uniform(-np.pi, np.pi, robot.n_arm)
         dyn = circumcentroidal(robot, q, v, data)
-        K, Dd = ctrl.gains(conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor))
-        D = ctrl.damping_matrix(Dd, dyn.oMcam.rotation)
+        _, D = ctrl.matrices(dyn.M_breve, dyn.oMcam.rotation, conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor))
         s_min[i] = dyn.s_min_G
         mu[i] = eigh(D, dyn.M_breve, eigvals_only=True)[-1] if not dyn.singular else np.inf
     keep = np.isfinite(mu)

@@ -115,11 +115,8 @@ class StepTheory:
         return self.law.critical_period(self.mu_max)
 
 
-def linear_stiffness(K_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
-    """``J_x^T diag(K) J_x`` at zero task error (both quaternion Jacobians 0.5 I)."""
-    half = 0.5 * np.eye(3)
-    J_x = CoordinatedController.task_jacobian(half, half, R_W_cam, K_diag.size - 9)
-    return J_x.T @ (K_diag[:, None] * J_x)
+#: ``J_x^T diag(K) J_x`` at zero task error (the diagonal gains' linearised stiffness).
+linear_stiffness = CoordinatedController.linear_stiffness
 
 
 def theory_from_matrices(M: np.ndarray, D: np.ndarray, K_lin: np.ndarray, dt: float, integrator: str = "explicit_euler",
@@ -162,9 +159,7 @@ def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt
     c = spec.controller.conditioning
     gamma = conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor)
     ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
-    K, Dd = ctrl.gains(gamma)
-    R_We = dyn.oMcam.rotation
-    D = ctrl.damping_matrix(Dd, R_We)
+    K_lin, D = ctrl.matrices(dyn.M_breve, dyn.oMcam.rotation, gamma)
     options = spec.controller.damping_options if name == spec.controller.damping_integrator else {}
-    return theory_from_matrices(dyn.M_breve, D, linear_stiffness(K, R_We), dt, name, options,
+    return theory_from_matrices(dyn.M_breve, D, K_lin, dt, name, options,
                                 step=step, t=t, s_min_G=dyn.s_min_G, gamma=gamma)

@@ -731,6 +731,9 @@ def load_robot(
                          "arm description", str(path))
     bus = bus if bus is not None else spec.bus
     bus_frame = bus_frame or spec.bus_frame
+    # The description's own last frame (the arm's tip), taken before a bus adds its frame: with
+    # the bus's frame last, a bare arm on robot.bus had its camera at the bus centre.
+    last = model.frames[len(model.frames) - 1].name
     if bus is not None:
         if bus.mass <= 0 or min(bus.size) <= 0:
             raise ModelError(f"bus box needs positive mass and size, got {bus}", str(path))
@@ -738,7 +741,6 @@ def load_robot(
         bus_frame = bus_frame or "bus"
     if not bus_frame:
         bus_frame = next(f.name for f in model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
-    last = model.frames[len(model.frames) - 1].name
     ee_frame = ee_frame or spec.ee_frame or last
     camera_frame = camera_frame or spec.camera_frame or ee_frame
     if camera_axis not in (None, "+z"):

@@ -354,9 +354,7 @@ def initial_damping(setup: MissionSetup, robot) -> tuple[np.ndarray, np.ndarray]
     (conditioning ramp at 1): what the manifest's effective damping and ``breve check``'s
     preflight judge the damping law on."""
     dyn = circumcentroidal(robot, setup.q0, setup.v0)
-    law = setup.controller.law
-    _, D = law.gains(1.0)
-    return dyn.M_breve, law.damping_matrix(D, dyn.oMcam.rotation)
+    return dyn.M_breve, setup.controller.law.matrices(dyn.M_breve, dyn.oMcam.rotation)[1]
 
 
 def controller_record(spec, setup: MissionSetup, robot) -> dict:

@@ -341,6 +341,21 @@ class ArmControlSpec(StrictModel):
     )
 
 
+class TaskRatesSpec(StrictModel):
+    """The closed-loop rates asked of each task under ``controller.gains: auto``
+    (:mod:`breve.control.tuning`). A rate is the task's damping rate ``mu`` [1/s] (an eigenvalue
+    of ``M^-1 D``); its stiffness follows from ``damping_ratio`` (``omega = mu / (2 zeta)``, so
+    at the default 1 both poles of each mode sit at ``mu / 2``). Rates past what the control
+    period resolves are lowered to it, and ``breve check``/``breve tune`` say so."""
+
+    com: PositiveFloat = Field(0.5, description="CoM channel damping rate [1/s] (D = m mu)")
+    bus: PositiveFloat = Field(5.0, description="bus attitude damping rate [1/s]")
+    camera_position: PositiveFloat = Field(5.0, description="camera position damping rate [1/s]")
+    camera_rotation: PositiveFloat = Field(5.0, description="camera rotation damping rate [1/s]")
+    null: PositiveFloat = Field(2.0, description="null-space posture damping rate [1/s] (n = 7)")
+    damping_ratio: PositiveFloat = Field(1.0, description="damping ratio zeta of every task's modes")
+
+
 #: How the digital controller discretises its damping (the registered reduced-velocity step
 #: whose nominal-model motion the command reproduces; see ``breve.control.digital``).
 DAMPING_LAWS = {
@@ -368,6 +383,11 @@ class ControllerSpec(StrictModel):
     mode: Literal["coordinated", "base", "com"] = Field(
         "coordinated", description="full bus + camera law, bus attitude only (diagnostic), or CoM only"
     )
+    gains: Literal["spec", "auto"] = Field(
+        "spec", description="'spec': the diagonal gains below (com, base.gains, ee.gains, arm.null_space); 'auto': "
+        "inertia-shaped gains from controller.rates, lowered to what controller.dt resolves (breve.control.tuning)",
+    )
+    rates: TaskRatesSpec = TaskRatesSpec()
     com: ComGainsSpec = ComGainsSpec()
     base: BaseControlSpec = BaseControlSpec()
     ee: EEControlSpec = EEControlSpec()
@@ -390,6 +410,10 @@ class ControllerSpec(StrictModel):
         data = handler(self)
         if self.arm == ArmControlSpec():
             data.pop("arm", None)
+        if self.gains == "spec":  # the same for the automatic gains' keys
+            data.pop("gains", None)
+            if self.rates == TaskRatesSpec():
+                data.pop("rates", None)
         return data
 
 

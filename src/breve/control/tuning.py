@@ -1,0 +1,197 @@
+"""Gains for the robot and the rate: ``controller.gains: auto``.
+
+The diagonal gains of ``controller.com``/``base.gains``/``ee.gains`` are per-axis numbers in
+N m, N/m, N m s, ...: what they do depends on the robot's inertia. On the shipped UR3 bus the
+task block of ``M_breve`` has eigenvalues from 1.8e-4 kg m^2 (the wrist) to 5 kg, and with
+diagonal gains its damping rates ``eig(M^-1 D)`` at one gain spread over a factor of 85; an arm
+a user brings moves them again (the Unitree Z1's wrist puts the fastest at 3762 1/s, 113 per
+period at 33 Hz).
+
+``auto`` asks for rates instead (``controller.rates``, [1/s]) and shapes the gains by the inertia
+at every decision (:func:`breve.control._kernel.modal_matrices`)::
+
+    D = M^(1/2) diag(mu) M^(1/2),   K_lin = M^(1/2) diag(omega^2) M^(1/2),   omega = mu / (2 zeta)   (1)
+
+on the task block of ``M_breve`` (bus attitude, camera position, camera rotation), so that in
+the law's model every mode is a decoupled second-order system at its asked damping rate ``mu``
+and ratio ``zeta``, whatever the robot; the CoM channel uses ``D = m mu_com`` and
+``K = m omega_com^2``; the null-space posture (n = 7) its own rate. ``D`` and ``K_lin`` are
+symmetric positive definite: the damping dissipates, as the diagonal law's does.
+
+What the period can resolve. A damping mode of rate ``mu`` decays per period by the damping
+law's multiplier ``rho(dt mu)`` (``Integrator.amplification``), i.e. at the effective rate
+``-ln|rho| / dt``; :func:`rate_cap` is the largest rate whose effective rate is within
+:data:`RATE_TOLERANCE` (10 %) of it (implicit damping: ``dt mu <= 0.2302``, 7.67 1/s at 33 Hz;
+explicit: ``dt mu <= 0.1761``, 5.87 1/s). An asked rate above the cap is lowered to it, and
+:func:`rates_report` says what the rate cannot give. Whether the true loop (the held command on
+the multibody plant) is stable at the delivered rates is the period map's to say
+(:mod:`breve.diagnostics.period_map`): ``breve check`` and ``breve tune`` take it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Largest relative shortfall (or excess) of the effective rate against the asked one.
+RATE_TOLERANCE = 0.1
+#: The tasks whose rates ``controller.rates`` asks for, in the law's order.
+TASKS = ("com", "bus", "camera_position", "camera_rotation", "null")
+
+
+def effective_rate(integrator, mu: float, dt: float) -> float:
+    """The damping mode's rate per period under the law [1/s]: ``-ln|rho(mu, dt)| / dt`` (inf when
+    ``rho`` is 0, e.g. explicit damping at ``dt mu = 1``)."""
+    rho = abs(float(integrator.amplification(mu, dt)))
+    return math.inf if rho == 0.0 else -math.log(rho) / dt
+
+
+def rate_cap(integrator, dt: float, tolerance: float = RATE_TOLERANCE) -> float:
+    """The largest damping rate [1/s] that ``integrator`` at period ``dt`` [s] delivers within
+    ``tolerance`` (its effective rate, :func:`effective_rate`, within ``1 +- tolerance`` of it).
+
+    Bisection on ``x = dt mu`` in (0, min(stability limit, 1)): the relative error of the rate
+    grows monotonically with ``x`` on every registered law (``ln(1 + x) / x`` implicit,
+    ``-ln(1 - x) / x`` explicit)."""
+    def off(x: float) -> float:
+        return abs(effective_rate(integrator, x / dt, dt) * dt / x - 1.0)
+
+    lo, hi = 0.0, min(float(integrator.stability_limit), 1.0)
+    if off(hi) <= tolerance:
+        return hi / dt
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if off(mid) <= tolerance:
+            lo = mid
+        else:
+            hi = mid
+    return lo / dt
+
+
+@dataclass(frozen=True)
+class DeliveredRates:
+    """The rates ``controller.gains: auto`` flies (:func:`delivered_rates`).
+
+    Attributes:
+        asked, delivered: ``{task: mu [1/s]}`` (:data:`TASKS`); delivered = min(asked, cap).
+        cap: the law's :func:`rate_cap` at the controller period [1/s].
+        damping_ratio: zeta of every mode; dt: the control period [s]; law: the damping law's name.
+    """
+
+    asked: dict[str, float]
+    delivered: dict[str, float]
+    cap: float
+    damping_ratio: float
+    dt: float
+    law: str
+
+    def stiffness(self, task: str) -> float:
+        """``omega^2 = (mu / (2 zeta))^2`` [1/s^2] of a task at its delivered rate."""
+        return (self.delivered[task] / (2.0 * self.damping_ratio)) ** 2
+
+    @property
+    def lowered(self) -> tuple[str, ...]:
+        """The tasks asked faster than the period resolves."""
+        return tuple(t for t in TASKS if self.delivered[t] < self.asked[t])
+
+    def lines(self) -> list[str]:
+        """What the rate cannot give, one line per lowered task (``breve check``, ``breve tune``)."""
+        hz = 1.0 / self.dt
+        return [f"{task.replace('_', ' ')} asked at {self.asked[task]:.4g} 1/s: at {hz:.3g} Hz the fastest this "
+                f"loop can be within {100 * RATE_TOLERANCE:.0f} % is {self.cap:.4g} 1/s ({self.law} damping); "
+                f"flying {self.delivered[task]:.4g} 1/s" for task in self.lowered]
+
+    def record(self) -> dict:
+        return {"asked": dict(self.asked), "delivered": dict(self.delivered), "cap": self.cap,
+                "damping_ratio": self.damping_ratio, "dt": self.dt, "law": self.law}
+
+
+def delivered_rates(controller_spec) -> DeliveredRates:
+    """The rates a ``controller.gains: auto`` spec flies: each asked rate of ``controller.rates``
+    lowered to the damping law's :func:`rate_cap` at ``controller.dt`` (the null-space posture,
+    whose damping is explicit whatever the law, to the explicit law's)."""
+    from breve.control.digital import damping_law
+    from breve.integrators import get_integrator
+
+    law = damping_law(controller_spec)
+    dt = controller_spec.dt
+    cap = rate_cap(law, dt)
+    null_cap = rate_cap(get_integrator("explicit_euler"), dt)
+    r = controller_spec.rates
+    asked = {t: float(getattr(r, t)) for t in TASKS}
+    delivered = {t: min(asked[t], null_cap if t == "null" else cap) for t in TASKS}
+    return DeliveredRates(asked, delivered, cap, float(r.damping_ratio), dt, controller_spec.damping)
+
+
+def modal_rates(M_task: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """The damping rates ``eig(M^-1 D)`` [1/s], ascending (generalised symmetric eigenproblem)."""
+    from scipy.linalg import eigh
+
+    return np.sort(eigh(D, M_task, eigvals_only=True))
+
+
+#: Nominal pose errors of a mission, against which :func:`actuator_margins` checks the gains:
+#: the bus turned by 1 deg about each of its axes, the CoM displaced by 2 cm along each world
+#: axis (the arm held: the camera error follows), one at a time. The reference mission flies
+#: within 0.003 deg and 0.3 mm of its reference at the automatic gains: these are the errors
+#: of a disturbed start, not of the flight.
+NOMINAL_BUS_TURN = np.deg2rad(1.0)
+NOMINAL_COM_OFFSET = 0.02
+
+
+def actuator_margins(setup, robot) -> dict[str, float]:
+    """The largest actuator demand over limit [-] the law asks at the mission's start under each
+    nominal pose error (:data:`NOMINAL_BUS_TURN`, :data:`NOMINAL_COM_OFFSET`), per actuator group:
+    ``{"thrusters", "wheels", "joints"}`` (a group without a limit is left out). Below 1 the
+    nominal errors do not saturate the actuators. The controller's carried state is restored."""
+    import pinocchio as pin
+
+    from breve.dynamics import circumcentroidal
+
+    controller = setup.controller
+    ref = setup.guidance.start()
+    limits = {"thrusters": (slice(0, 3), controller.thrust_limit), "wheels": (slice(3, 6), controller.wheel_limit),
+              "joints": (slice(6, robot.nv), np.asarray(controller.joint_limit, dtype=float))}
+    worst = {name: 0.0 for name, (_, lim) in limits.items() if lim is not None}
+    data = robot.create_data()
+    for i in range(6):
+        dq = np.zeros(robot.nv)
+        dq[i] = NOMINAL_COM_OFFSET if i < 3 else NOMINAL_BUS_TURN
+        q = pin.integrate(robot.model, setup.q0, dq)
+        saved = controller.snapshot()
+        try:
+            dyn = circumcentroidal(robot, q, setup.v0, data)
+            demand = np.abs(controller.decide(dyn, ref, dyn.com, dyn.v_c).command.tau_demand)
+        finally:
+            controller.restore(saved)
+        for name in worst:
+            sl, lim = limits[name]
+            worst[name] = max(worst[name], float(np.max(demand[sl] / lim)))
+    return worst
+
+
+def task_rates_from_map(result) -> dict[str, float]:
+    """Each task's effective damping rate [1/s] on the true loop, from a period map
+    (:class:`~breve.diagnostics.period_map.PeriodMapResult`): the rates ``-ln|z| / dt`` of its
+    multipliers, each weighted by its eigenvector's share in the task (``result.tasks(i)``),
+    summed, and divided by half the summed shares (a second-order mode's two poles sum to its
+    damping rate). Weighting by shares rather than giving each eigenvector to its largest task
+    keeps the measure when the tasks share a rate: the asked rates are often equal, and an
+    eigenvalue shared by several tasks has eigenvectors that mix them arbitrarily."""
+    total: dict[str, float] = {}
+    weight: dict[str, float] = {}
+    for i, z in enumerate(result.eigenvalues):
+        if abs(z) == 0.0:
+            continue
+        rate = -np.log(abs(z)) / result.dt
+        for task, share in result.tasks(i).items():
+            total[task] = total.get(task, 0.0) + share * rate
+            weight[task] = weight.get(task, 0.0) + share
+    return {task: total[task] / (weight[task] / 2.0) for task in total if weight[task] > 1e-9}
+
+
+#: The period map's task names for :data:`TASKS`.
+MAP_TASKS = {"com": "CoM", "bus": "bus attitude", "camera_position": "camera position",
+             "camera_rotation": "camera rotation", "null": "null space"}

@@ -1,0 +1,118 @@
+"""``controller.gains: auto`` (breve.control.tuning): inertia-shaped gains from asked rates.
+
+The claims measured here: the rate cap is the damping law's own closed form; on the true loop
+(the closed-loop period map of the flown code, the multibody plant under the held command) each
+task's velocity modes are multiplied per period by the law's multiplier at exactly the asked
+rate, whatever the robot's inertia; ``breve tune`` reports the rates as delivered on the
+reference mission; a bare arm on ``robot.bus`` keeps its own tip as the camera.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from breve.control.tuning import RATE_TOLERANCE, rate_cap
+from breve.diagnostics.period_map import PeriodMap
+from breve.inspection import load_target
+from breve.integrators import get_integrator
+from breve.model import load_robot
+from breve.sim.loop import prepare
+from breve.spec import load_spec
+from conftest import SPECS
+from tolerance import within
+
+#: Distinct rates per task [1/s], a damping ratio so large that the stiffness is nil
+#: (omega^2 = (mu / 2 zeta)^2 < 1e-11 1/s^2), actuators unlimited: the damping-only loop.
+RATES = {"com": 0.5, "bus": 3.0, "camera_position": 5.0, "camera_rotation": 7.0}
+DAMPING_ONLY_AUTO = (["inspection.enabled=false", "controller.gains=auto", "controller.rates.damping_ratio=1e6",
+                      "controller.base.torque_limit=null", "controller.base.thrust_limit=null"]
+                     + [f"controller.rates.{k}={v}" for k, v in RATES.items()])
+
+
+@pytest.mark.parametrize("law, relation, measured", [
+    ("imex_euler", lambda x: math.log1p(x) / x - (1.0 - RATE_TOLERANCE), 2.5e-16),       # ln(1 + x) / x = 0.9
+    ("explicit_euler", lambda x: -math.log1p(-x) / x - (1.0 + RATE_TOLERANCE), 1.7e-16),  # -ln(1 - x) / x = 1.1
+])
+def test_the_rate_cap_is_the_laws_closed_form(law, relation, measured):
+    dt = 0.03
+    x = brentq(relation, 1e-6, 0.99, xtol=1e-15)
+    cap = rate_cap(get_integrator(law), dt)
+    within(f"{law}: dt * cap vs the closed form's root {x:.6f}", abs(dt * cap - x), 1e-12, measured)
+
+
+def _gap(measured: np.ndarray, expected: np.ndarray) -> float:
+    """Largest |measured - expected| after pairing nearest first (relative to 1 + |expected|)."""
+    left = list(expected)
+    worst = 0.0
+    for z in sorted(measured, key=lambda c: -abs(c)):
+        j = int(np.argmin([abs(z - e) for e in left]))
+        worst = max(worst, abs(z - left[j]) / (1.0 + abs(left[j])))
+        left.pop(j)
+    return worst
+
+
+def test_on_the_true_loop_every_task_decays_at_its_asked_rate():
+    """ur3_box at rest, stiffness nil: the period map's eigenvalues are 1/(1 + dt mu) for each task's
+    three velocity modes at its own asked rate (implicit damping), 1 - dt mu_com for the CoM
+    channel (its force is held), 1 for the positions and 0 for the last desired velocity. The
+    diagonal gains give 9 different rates on this robot (1.0 to 1116 1/s at the shipped ones);
+    the shaped ones give exactly the four asked."""
+    robot = load_robot("ur3_box")
+    spec = load_spec(SPECS / "inspection.yaml", DAMPING_ONLY_AUTO)
+    setup = prepare(spec, robot, load_target(spec.target))
+    pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
+    res = pm.at(pm.state(setup.q0, setup.v0))
+    dt = spec.controller.dt
+    task = [RATES[t] for t in ("bus", "camera_position", "camera_rotation") for _ in range(3)]
+    expected = np.concatenate([1.0 / (1.0 + dt * np.array(task)), np.full(3, 1.0 - dt * RATES["com"]),
+                               np.ones(robot.nv), np.zeros(9)]).astype(complex)
+    within("auto gains: period map eigenvalues vs the asked rates' multipliers", _gap(res.eigenvalues, expected),
+           1e-8, 7.2e-11)
+
+
+def test_breve_tune_reports_the_reference_mission_as_delivered(tmp_path, capsys):
+    """``breve tune`` on specs/inspection.yaml: the spec's own gains span 1.02-1116 1/s (6 of 9 modes
+    past the 7.67 1/s the 33 Hz period delivers); the automatic ones are delivered on the true loop
+    within 10 % (4.565 1/s for 5 asked: the implicit law's ln(1 + dt mu) / dt is 4.659), the
+    loop is stable along the path, nothing saturates; the written spec flies the same rates."""
+    from breve.cli import tune_command
+
+    out = tmp_path / "tuned.yaml"
+    assert tune_command(str(SPECS / "inspection.yaml"), None, str(out)) == 0
+    text = capsys.readouterr().out
+    assert "6 of 9 past the 7.672 1/s" in text, text
+    row = next(line for line in text.splitlines() if line.strip().startswith("camera rotation"))
+    asked, flown, per_period, true_loop = (float(x) for x in row.split()[2:6])
+    within("tune: camera rotation delivered on the true loop vs asked", abs(true_loop / asked - 1.0),
+           RATE_TOLERANCE, 0.087)
+    # the table prints 4 significant digits
+    within("tune: per period vs ln(1 + dt mu) / dt", abs(per_period - math.log1p(0.03 * flown) / 0.03), 1e-3, 2.7e-4)
+    assert "stable along the path" in text
+    tuned = load_spec(out)
+    assert tuned.controller.gains == "auto" and tuned.controller.rates.camera_rotation == flown
+
+
+def test_an_asked_rate_past_what_the_period_resolves_is_lowered_and_said(capsys):
+    from breve.cli import tune_command
+
+    tune_command(str(SPECS / "inspection.yaml"), ["inspection.enabled=false", "controller.rates.camera_rotation=1116"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert ("camera rotation asked at 1116 1/s: at 33.3 Hz the fastest this loop can be within 10 % is 7.672 1/s "
+            "(implicit damping); flying 7.672 1/s") in text, text
+
+
+def test_a_bare_arm_on_a_bus_keeps_its_own_tip_as_the_camera():
+    """A fixed-base description on ``robot.bus``: the camera defaults to the description's last
+    frame, not to the bus frame the box adds (it did: the UR3 of example-robot-data on a bus had
+    its camera at the bus centre, and no camera pose could be reached)."""
+    from breve.model import BusBox
+    from test_lock_joints import ERD
+
+    path = ERD / "ur_description" / "urdf" / "ur3_robot.urdf"
+    bare = load_robot(path)
+    on_bus = load_robot(path, bus=BusBox(12.0, (0.25, 0.25, 0.25), mount="side"))
+    assert on_bus.camera_frame == bare.camera_frame == "tool0"
