@@ -297,8 +297,9 @@ def test_check_warns_where_the_outcome_is_predictable(capsys):
     assert main(["check", str(specs / "legacy_explicit.yaml"), "-q"]) == 0
     err = capsys.readouterr().err
     assert "the bus rate mode has dt * mu = 3.86 > 2" in err and "ripple at the control rate" in err, err
+    # the sampled law past its limit on the multibody plant: the true loop is unstable, check fails it
     assert main(["check", str(specs / "inspection.yaml"), "-q", "--set", "controller.damping=explicit",
-                 "--set", "simulation.duration=30"]) == 0
+                 "--set", "simulation.duration=30"]) == 1
     err = capsys.readouterr().err
     assert "the camera rotation mode has dt * mu = 33.48 > 2" in err and "diverge within seconds" in err, err
     assert "ends before metrics.window_start" in err and "the orbit needs about 655 s" in err, err

@@ -174,17 +174,18 @@ def test_run_on_a_campaign_file_points_to_breve_campaign(tmp_path, capsys):
 # -- unit slips --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("override, key, hint", [
-    ("controller.dt=30", "controller.dt is 30 s", "write controller.dt=0.03"),
+@pytest.mark.parametrize("override, key, hint, exit_code", [
+    # a 30 s period also makes the true loop unstable: check fails it (exit 1) besides the warning
+    ("controller.dt=30", "controller.dt is 30 s", "write controller.dt=0.03", 1),
     ("inspection.camera.h_fov_deg=1.05", "inspection.camera.h_fov_deg is 1.05 deg",
-     "write inspection.camera.h_fov_deg=60.16"),
+     "write inspection.camera.h_fov_deg=60.16", 0),
     ("inspection.camera.v_fov_deg=0.785", "inspection.camera.v_fov_deg is 0.785 deg",
-     "write inspection.camera.v_fov_deg=44.98"),
-    ("guidance.orbit.tilt=30", "guidance.orbit.tilt is 30 rad", "write guidance.orbit.tilt=0.5236"),
+     "write inspection.camera.v_fov_deg=44.98", 0),
+    ("guidance.orbit.tilt=30", "guidance.orbit.tilt is 30 rad", "write guidance.orbit.tilt=0.5236", 0),
 ])
-def test_check_warns_of_a_likely_unit_slip(capsys, override, key, hint):
+def test_check_warns_of_a_likely_unit_slip(capsys, override, key, hint, exit_code):
     code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q", "--set", override)
-    assert code == 0
+    assert code == exit_code, err
     line = next((x for x in err.splitlines() if x.startswith("warning: ") and key in x), None)
     assert line is not None and hint in line, err
 

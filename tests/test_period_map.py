@@ -155,7 +155,10 @@ def test_breve_check_names_the_unstable_mode_of_the_seed_law_on_the_true_robot(c
     warns that the loop as flown is unstable; the reference mission's check says it is stable."""
     from breve.cli import check_command
 
-    assert check_command(str(SPECS / "legacy_truth.yaml"), None, quiet=True) == 0
+    assert check_command(str(SPECS / "legacy_truth.yaml"), None, quiet=True) == 1  # the true loop is unstable
+    err = " ".join(capsys.readouterr().err.split())
+    assert "error: the loop as flown is unstable" in err and "--allow-unstable" in err
+    assert check_command(str(SPECS / "legacy_truth.yaml"), None, quiet=True, allow_unstable=True) == 0
     err = " ".join(capsys.readouterr().err.split())
     assert "warning: closed-loop period map at the start" in err and "UNSTABLE" in err, err
     radius = float(err.split("closed-loop period map at the start")[1].split("spectral radius ")[1].split(",")[0])

@@ -296,7 +296,8 @@ def _damping_note(run_dir) -> str | None:
     return damping_summary(modes, record.get("damping", "?"), record.get("dt", float("nan")))
 
 
-def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = False) -> int:
+def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = False,
+                  allow_unstable: bool = False) -> int:
     """``breve check``: validate a spec completely (robot, target, damping law, plant, initial pose)
     without running it, print the resolved spec as YAML, and warn (exit 0) where the outcome is
     predictable: explicit damping past ``dt mu = 2``, no scored step, an orbit longer than the
@@ -304,7 +305,10 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     at the start has a multiplier outside the unit circle (:mod:`breve.diagnostics.period_map`);
     and print the coverage the plan predicts (:mod:`breve.inspection.predict`) and the period
     map's spectral radius. A robot that starts inside the
-    keep-out distance is an error (exit 2), as in ``breve run``, which warns the same lines."""
+    keep-out distance is an error (exit 2), as in ``breve run``, which warns the same lines. A spec
+    whose true loop is unstable (the period map's radius at or past 1 at the start or along the
+    path) fails: exit 1, unless ``allow_unstable`` (the ripple demonstrations fly such loops on
+    purpose; ``breve run`` flies them and warns)."""
     from breve.inspection import load_target
     from breve.model import robot_from_spec
     from breve.sim.loop import prepare
@@ -353,6 +357,11 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
         f"{resolved.controller.dt:g} s, plant {setup.plant.name}"
         f"{' ' + setup.plant.backend if setup.plant.backend else ''}, "
         f"path {setup.guidance.length:.1f} m, spec sha256 {spec_hash(resolved)[:12]}", err=True)
+    if (pmap_unstable or along_unstable) and not allow_unstable:
+        typer.echo("error: the loop as flown is unstable (the closed-loop period map above): lower the rates "
+                   "(controller.gains: auto, breve tune) or the control period; --allow-unstable checks it "
+                   "anyway", err=True)
+        return EXIT_GATES
     return EXIT_OK
 
 
@@ -362,9 +371,12 @@ def check_cmd(
     set_: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
                               help="Override a key, e.g. --set controller.dt=0.01 (repeatable)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Only validate; do not print the resolved spec."),
+    allow_unstable: bool = typer.Option(False, "--allow-unstable",
+                                        help="Exit 0 even when the closed-loop period map says the loop is unstable."),
 ) -> None:
-    """Validate a spec without running it (robot, target, damping law, plant, initial pose); print it resolved."""
-    code = check_command(spec, set_ or None, quiet)
+    """Validate a spec without running it (robot, target, damping law, plant, initial pose); print it resolved.
+    Exit 1 when the loop as flown is unstable (closed-loop period map), 2 on bad input."""
+    code = check_command(spec, set_ or None, quiet, allow_unstable)
     if code:
         raise typer.Exit(code)
 
