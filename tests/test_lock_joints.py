@@ -12,10 +12,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from breve.dynamics import circumcentroidal
 from breve.errors import ModelError
 from breve.model import load_robot, robot_from_spec
 from breve.model.loader import _example_robot_data_dir
 from breve.spec import dump_spec, load_spec
+from conftest import SPECS
 from tolerance import within
 
 ERD = _example_robot_data_dir()
@@ -139,6 +141,38 @@ def test_a_bus_from_the_spec_carries_a_bare_arm():
     assert load_spec({}).robot.bus is None and "mount" not in dump_spec(load_spec({}))
     with pytest.raises(ModelError, match="carries its bus"):
         robot_from_spec(load_spec({}, ["robot.bus={mass: 12.0, size: [0.25, 0.25, 0.25]}"]).robot)
+
+
+#: The Unitree Z1 (jaw locked, camera along the gripper's x) on the top face of a 20 kg, 0.3 m bus.
+Z1_ON_TOP = ["robot.lock_joints={jointGripper: null}", "robot.camera_axis=+x", "guidance.camera.standoff=0.55"]
+
+
+def test_an_arm_mounted_off_centre_starts_inside_its_ranges_where_the_centre_has_no_start():
+    """``robot.bus.mount_offset``: at the top face's centre the Z1's camera would sit on its own
+    first joint's axis, and the pose it must take (0.55 m from the CoM along the pointing axis)
+    needs joint4 at -2.43 rad, past its 1.52 rad stop: refused, naming the joint. Mounted 0.14 m
+    off centre it starts inside every range, well conditioned (s_min_J 0.0776). An offset off the
+    face is refused by the spec, naming the key."""
+    from breve.errors import SpecError
+    from breve.guidance import MissionGuidance
+    from breve.inspection import load_target
+    from breve.sim.initial import initial_state
+
+    def start(offset):
+        spec = load_spec(SPECS / "inspection.yaml", [f"robot.model={_z1()}", *Z1_ON_TOP,
+                         "robot.bus={mass: 20.0, size: [0.3, 0.3, 0.3], mount: top, mount_offset: " + offset + "}"])
+        robot = robot_from_spec(spec.robot)
+        ref = MissionGuidance(load_target(spec.target), spec.guidance).start()
+        return robot, initial_state(robot, ref, spec.guidance.camera.standoff)[0]
+
+    with pytest.raises(SpecError, match="joint4 at -2.43"):
+        start("[0, 0, 0]")
+    robot, q = start("[0.14, 0, 0]")
+    assert np.all((q[7:] >= robot.lower_limit) & (q[7:] <= robot.upper_limit))
+    s_min_J = circumcentroidal(robot, q, np.zeros(robot.nv)).s_min_J
+    within("Z1 off centre: s_min_J at the start - 0.0776", abs(s_min_J - 0.0776), 1e-3, 3.0e-6)
+    with pytest.raises(SpecError, match=r"robot.bus.*must lie on the top face"):
+        load_spec({}, ["robot.bus={mass: 20.0, size: [0.3, 0.3, 0.3], mount: top, mount_offset: [0.2, 0, 0]}"])
 
 
 @pytest.mark.parametrize("axis, column, sign", [("+x", 0, 1.0), ("-x", 0, -1.0), ("+y", 1, 1.0), ("-y", 1, -1.0),

@@ -54,18 +54,29 @@ class BusBox:
     mass: float
     size: tuple[float, float, float]
     mount: str = "top"
+    #: (3,) where on the mount face the arm's root sits, from the face's centre, bus axes [m]
+    #: (in the face's plane: its normal component must be 0). An arm whose camera would
+    #: otherwise sit on its own first joint's axis (the Unitree Z1 on the top face: a singular
+    #: start) is mounted off centre.
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if self.mount not in ("top", "side"):
             raise ModelError(f"BusBox.mount must be 'top' or 'side', got {self.mount!r}")
+        from breve.spec.schema import mount_offset_problem
+
+        problem = mount_offset_problem(self.mount, self.size, self.offset)
+        if problem:
+            raise ModelError(f"BusBox: {problem}")
 
     def mount_placement(self) -> pin.SE3:
         """Placement of the arm's root link frame in the bus frame (centre of the mount face)."""
         a, _, c = self.size
+        off = np.asarray(self.offset, dtype=float)
         if self.mount == "top":
-            return pin.SE3(np.eye(3), np.array([0.0, 0.0, c / 2.0]))
+            return pin.SE3(np.eye(3), np.array([0.0, 0.0, c / 2.0]) + off)
         R = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # Ry(pi/2): arm z = bus x
-        return pin.SE3(R, np.array([a / 2.0, 0.0, 0.0]))
+        return pin.SE3(R, np.array([a / 2.0, 0.0, 0.0]) + off)
 
     def inertia(self) -> pin.Inertia:
         """Box inertia about its centre, in the bus frame [kg, m, kg m^2]."""
@@ -631,7 +642,8 @@ def robot_from_spec(robot_spec, **kwargs) -> RobotModel:
     """The robot of a mission spec's ``robot`` block (model, frames, locked joints, bus): what
     every command loads. ``kwargs`` go to :func:`load_robot`."""
     b = getattr(robot_spec, "bus", None)
-    bus = None if b is None else BusBox(float(b.mass), tuple(float(x) for x in b.size), b.mount)
+    bus = None if b is None else BusBox(float(b.mass), tuple(float(x) for x in b.size), b.mount,
+                                        tuple(float(x) for x in b.mount_offset))
     return load_robot(robot_spec.model, bus_frame=robot_spec.bus_frame, ee_frame=robot_spec.ee_frame,
                       camera_frame=robot_spec.camera_frame, lock_joints=robot_spec.lock_joints, bus=bus,
                       camera_axis=robot_spec.camera_axis, **kwargs)

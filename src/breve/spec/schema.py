@@ -32,6 +32,18 @@ class SimulationSpec(StrictModel):
     seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the run's numpy Generator")
 
 
+def mount_offset_problem(mount: str, size, offset) -> str | None:
+    """Why ``offset`` [m] (bus axes, from the mount face's centre) does not lie on the ``mount``
+    face of a box of edge lengths ``size`` [m], or None when it does."""
+    normal = 2 if mount == "top" else 0
+    half = [float(x) / 2.0 for x in size]
+    off = [float(x) for x in offset]
+    if len(off) != 3 or off[normal] != 0.0 or any(abs(off[i]) > half[i] for i in range(3)):
+        return (f"the mount offset {off} must lie on the {mount} face: its {'xyz'[normal]} component 0 and the "
+                f"others within half the bus size ({half[0]:g}, {half[1]:g}, {half[2]:g}) m")
+    return None
+
+
 class BusSpec(StrictModel):
     """A box bus for a fixed-base arm description (``breve.model.BusBox``)."""
 
@@ -41,6 +53,17 @@ class BusSpec(StrictModel):
     mount: Literal["top", "side"] = Field(
         "side", description="the face the arm is mounted on: 'top' (+z, arm base z along bus z) or 'side' (+x, "
         "arm base z along bus x, as the shipped robots: the pointing axis, bus z, across the arm's base axis)")
+    mount_offset: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)] = Field(
+        [0.0, 0.0, 0.0], description="where on the mount face the arm's root sits, from the face's centre, bus "
+        "axes [m] (its component along the face's normal 0): off centre for an arm whose camera would sit on "
+        "its first joint's axis")
+
+    @model_validator(mode="after")
+    def _offset_on_face(self):
+        problem = mount_offset_problem(self.mount, self.size, self.mount_offset)
+        if problem:
+            raise ValueError(problem)
+        return self
 
 
 class RobotSpec(StrictModel):
