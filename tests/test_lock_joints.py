@@ -192,3 +192,20 @@ def test_the_camera_looks_along_the_axis_the_spec_names(axis, column, sign):
     within(f"{axis}: optical z - the frame's axis", np.abs(N.rotation[:, 2] - sign * M.rotation[:, column]).max(),
            1e-15, 0.0)
     assert np.array_equal(N.translation, M.translation) and abs(np.linalg.det(N.rotation) - 1.0) < 1e-15
+
+
+def test_the_z1_on_its_own_base_is_refused_at_its_singular_start(capsys):
+    """example-robot-data's Z1 as it ships (its base link the bus, jaw locked, camera along the
+    gripper's x): every pose 0.3 m from the CoM along the pointing axis puts the camera on its
+    first joint's axis, s_min_J 1.17e-4 (it flew to divergence at step 4849 at the shipped gains
+    and at 5337 at the automatic ones); check and run refuse it before the run, exit 2, naming the
+    standoff and the mount."""
+    from breve.cli import EXIT_BAD_INPUT, main
+
+    code = main(["check", str(SPECS / "inspection.yaml"), "-q", "--set", f"robot.model={_z1()}",
+                 "--set", "robot.lock_joints={jointGripper: null}", "--set", "robot.camera_axis=+x",
+                 "--set", "guidance.camera.standoff=0.3"])
+    err = " ".join(capsys.readouterr().err.split())
+    assert code == EXIT_BAD_INPUT, err
+    assert "[guidance.camera.standoff]: the arm starts at a singularity: s_min_J = 0.000117" in err, err
+    assert "robot.bus.mount_offset" in err

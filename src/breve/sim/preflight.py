@@ -68,8 +68,8 @@ def preflight(spec, setup, robot, target) -> list[str]:
 
     Raises:
         SpecError: a control period of :data:`SLOW_DT` or more that is longer than
-            :data:`MAX_DT_FRACTION` of the mission, or a
-            robot that starts inside the keep-out distance (:func:`start_clearance`), naming the
+            :data:`MAX_DT_FRACTION` of the mission, an arm that starts at a singularity
+            (:func:`start_conditioning`), or a robot that starts inside the keep-out distance (:func:`start_clearance`), naming the
             key to change and the numbers.
     """
     dt, duration = spec.controller.dt, spec.simulation.duration
@@ -78,6 +78,7 @@ def preflight(spec, setup, robot, target) -> list[str]:
                         f"{int(duration // dt + 1e-9)} commands (a period of {SLOW_DT:g} s or more may be at most "
                         f"{MAX_DT_FRACTION:g} of simulation.duration, {MAX_DT_FRACTION * duration:g} s); "
                         f"controller.dt is in seconds: {dt:g} ms is controller.dt={dt / 1000:g}", key="controller.dt")
+    start_conditioning(spec, setup, robot)
     start_clearance(spec, setup, robot, target)
     about_target = target_warnings(spec, target)
     camera_band_reach(spec, setup, robot, target, hints=about_target)
@@ -169,6 +170,30 @@ def visibility_warnings(spec, setup) -> list[str]:
 #: mission's scale (:data:`breve.inspection.keepout.BOUND_SLACK`), so a clearance this message
 #: proposes (rounded up to the millimetre) passes it.
 START_SLACK = 1e-6
+
+
+def start_conditioning(spec, setup, robot) -> float:
+    """``s_min_J`` (the smallest singular value of the camera's Jacobian J_e) at the mission's
+    start; raises where it is below ``controller.reconstruction.onset``: the arm starts at a
+    singularity, where one direction of the camera task has (almost) no joint motion, the law
+    damps the arm row and holds its null-space basis from the first step. Example-robot-data's
+    Unitree Z1 on its own base starts at 1.2e-4 (its camera on its first joint's axis) and
+    diverges at either gains.
+
+    Raises:
+        SpecError: below the onset, naming ``guidance.camera.standoff`` and the ways out."""
+    from breve.dynamics import circumcentroidal
+
+    s_min_J = float(circumcentroidal(robot, setup.q0, setup.v0).s_min_J)
+    onset = spec.controller.reconstruction.onset
+    if s_min_J < onset:
+        raise SpecError(f"the arm starts at a singularity: s_min_J = {s_min_J:.3g} at the start, below "
+                        f"controller.reconstruction.onset ({onset:g}), where the camera task loses a direction "
+                        "(a camera on one of the arm's joint axes, as an arm on its own base or at the centre of a "
+                        "bus's top face): change the standoff, mount the arm elsewhere (robot.bus, "
+                        "robot.bus.mount_offset) or give robot.initial_arm near a better-conditioned solution",
+                        key="guidance.camera.standoff")
+    return s_min_J
 
 
 def start_clearance(spec, setup, robot, target) -> float:
