@@ -215,3 +215,28 @@ def test_a_redundant_arm_adds_its_null_space_posture_mode():
     assert len(null) == 1
     within("null-space mode - (1 - dt D_N)", abs(null[0] - (1.0 - spec.controller.dt * spec.controller.arm.null_space.D)),
            1e-8, 1.1e-15)
+
+
+
+@pytest.mark.parametrize("name, measured", [("ur3_box", (1.1e-14, 9.9e-10)), ("ur3_7_box", (1.1e-14, 1.1e-9))])
+def test_the_mujoco_backend_gives_the_same_period_map(name, measured):
+    """The map of the same flown period with the plant on MuJoCo instead of Pinocchio's ABA
+    (``plant.backend: mujoco``, the robot's MJCF twin), at the automatic gains: at the start the
+    whole spectrum agrees to round-off (at rest over one period both integrate the same rigid
+    bodies), and along the path, the robot moving, the radius to 1e-9 (the two integrators'
+    own errors)."""
+    from breve.diagnostics.period_map import path_period_maps, start_period_map
+
+    maps = {}
+    for backend in ("pinocchio", "mujoco"):
+        spec = load_spec(SPECS / "inspection.yaml", [f"robot.model={name}", "inspection.enabled=false",
+                                                     f"plant.backend={backend}", "controller.gains=auto"])
+        robot = load_robot(name)
+        setup = prepare(spec, robot, load_target(spec.target))
+        assert type(setup.plant).__name__ == {"pinocchio": "PinocchioPlant", "mujoco": "MujocoPlant"}[backend]
+        maps[backend] = (start_period_map(spec, setup, robot), path_period_maps(spec, setup, robot, points=6).radius)
+    (a, ra), (b, rb) = maps["pinocchio"], maps["mujoco"]
+    within(f"{name}: start spectrum, mujoco vs pinocchio", _matched_gap(b.eigenvalues, a.eigenvalues), 1e-12,
+           measured[0])
+    within(f"{name}: radius along the path, mujoco vs pinocchio", float(np.max(np.abs(rb - ra) / ra)), 1e-8,
+           measured[1])
