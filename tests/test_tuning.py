@@ -55,23 +55,27 @@ def _gap(measured: np.ndarray, expected: np.ndarray) -> float:
     return worst
 
 
-def test_on_the_true_loop_every_task_decays_at_its_asked_rate():
+@pytest.mark.parametrize("name, measured", [("ur3_box", 7.2e-11), ("ur3_7_box", 7.2e-11)])
+def test_on_the_true_loop_every_task_decays_at_its_asked_rate(name, measured):
     """ur3_box at rest, stiffness nil: the period map's eigenvalues are 1/(1 + dt mu) for each task's
     three velocity modes at its own asked rate (implicit damping), 1 - dt mu_com for the CoM
     channel (its force is held), 1 for the positions and 0 for the last desired velocity. The
     diagonal gains give 9 different rates on this robot (1.0 to 1116 1/s at the shipped ones);
-    the shaped ones give exactly the four asked."""
-    robot = load_robot("ur3_box")
+    the shaped ones give exactly the four asked. On the 7-joint arm (shaped on the task inertia
+    with the null coordinate free) the same, and the posture's explicit 1 - dt mu_null."""
+    robot = load_robot(name)
     spec = load_spec(SPECS / "inspection.yaml", DAMPING_ONLY_AUTO)
     setup = prepare(spec, robot, load_target(spec.target))
     pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
     res = pm.at(pm.state(setup.q0, setup.v0))
     dt = spec.controller.dt
     task = [RATES[t] for t in ("bus", "camera_position", "camera_rotation") for _ in range(3)]
-    expected = np.concatenate([1.0 / (1.0 + dt * np.array(task)), np.full(3, 1.0 - dt * RATES["com"]),
-                               np.ones(robot.nv), np.zeros(9)]).astype(complex)
-    within("auto gains: period map eigenvalues vs the asked rates' multipliers", _gap(res.eigenvalues, expected),
-           1e-8, 7.2e-11)
+    n_null = robot.n_arm - 6
+    null = [1.0 - dt * spec.controller.rates.null] * n_null
+    expected = np.concatenate([1.0 / (1.0 + dt * np.array(task)), null, np.full(3, 1.0 - dt * RATES["com"]),
+                               np.ones(robot.nv), np.zeros(9 + n_null)]).astype(complex)
+    within(f"{name}, auto gains: period map eigenvalues vs the asked rates' multipliers",
+           _gap(res.eigenvalues, expected), 1e-8, measured)
 
 
 def test_breve_tune_reports_the_reference_mission_as_delivered(tmp_path, capsys):
@@ -94,6 +98,20 @@ def test_breve_tune_reports_the_reference_mission_as_delivered(tmp_path, capsys)
     assert "stable along the path" in text
     tuned = load_spec(out)
     assert tuned.controller.gains == "auto" and tuned.controller.rates.camera_rotation == flown
+
+
+def test_a_redundant_arms_tasks_and_posture_are_delivered(capsys):
+    """ur3_7_box: the task gains shaped on the task inertia seen with the null coordinate free (the
+    Schur complement of M_breve's null block) deliver the tasks as on the 6-joint arm (4.565 1/s
+    for 5), and the posture its own 2 1/s (2.047 on the true loop, by participation factors)."""
+    from breve.cli import tune_command
+
+    assert tune_command(str(SPECS / "inspection.yaml"), ["robot.model=ur3_7_box", "inspection.enabled=false"]) == 0
+    rows = {line.split()[0] + (line.split()[1] if line.split()[0] == "camera" else ""): line.split()
+            for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
+    within("ur3_7_box: camera rotation on the true loop / 5 - 1", abs(float(rows["camerarotation"][5]) / 5.0 - 1.0),
+           RATE_TOLERANCE, 0.087)
+    within("ur3_7_box: null on the true loop / 2 - 1", abs(float(rows["null"][4]) / 2.0 - 1.0), RATE_TOLERANCE, 0.024)
 
 
 def test_an_asked_rate_past_what_the_period_resolves_is_lowered_and_said(capsys):

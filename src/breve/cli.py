@@ -397,6 +397,7 @@ def tune_command(spec: str, overrides: list[str] | None = None, write: str | Non
     from breve.diagnostics.period_map import path_period_maps, start_period_map, untaken
     from breve.dynamics import circumcentroidal
     from breve.inspection import load_target
+    from breve.integrators import get_integrator
     from breve.model import robot_from_spec
     from breve.sim.loop import prepare
     from breve.spec import dump_spec, load_spec
@@ -432,11 +433,11 @@ def tune_command(spec: str, overrides: list[str] | None = None, write: str | Non
         if task == "null" and n_null == 0:
             continue
         flown = rates.delivered[task]
-        law = setup.controller.damping if task != "null" else None
-        per = tuning.effective_rate(law, flown, rates.dt) if law is not None else float("nan")
+        law = setup.controller.damping if task != "null" else get_integrator("explicit_euler")  # the posture's
+        per = tuning.effective_rate(law, flown, rates.dt)
         true = true_rates.get(tuning.MAP_TASKS[task], float("nan"))
         ok = abs(true / flown - 1.0) <= tuning.RATE_TOLERANCE if np.isfinite(true) else False
-        delivered &= ok or task == "null"
+        delivered &= ok
         lines.append(f"  {task.replace('_', ' '):<16}{rates.asked[task]:>9.4g}{flown:>9.4g}{per:>12.4g}"
                      f"{true:>11.4g}{'' if ok else '  (not within 10 %)'}")
     for text in rates.lines():
@@ -452,6 +453,10 @@ def tune_command(spec: str, overrides: list[str] | None = None, write: str | Non
     lines.append(f"nominal pose errors (bus {np.rad2deg(tuning.NOMINAL_BUS_TURN):g} deg, CoM "
                  f"{100 * tuning.NOMINAL_COM_OFFSET:g} cm, one at a time): largest demand over limit "
                  + ", ".join(f"{k} {v:.3g}" for k, v in margins.items()) + (" (saturates)" if saturates else ""))
+    if saturates:  # the stiffness, which the errors load, goes with the rate squared
+        scale = 0.9 / max(margins.values()) ** 0.5
+        lines.append(f"  to keep them within the limits at these errors, scale controller.rates by {scale:.2g} (the "
+                     "stiffness goes with the rate squared), or give the actuators more authority")
     if write:
         out = auto.model_copy(update={"controller": auto.controller.model_copy(
             update={"rates": auto.controller.rates.model_copy(update=dict(rates.delivered))})})

@@ -90,7 +90,8 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         controller = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
         decision = controller.decide(dyn, ref, dyn.com, dyn.v_c)
         controller.law.matrices(dyn.M_breve, dyn.oMcam.rotation)  # the manifest's
-        _control_kernel.modal_matrices(np.eye(9), np.ones(9), np.ones(9))  # controller.gains: auto
+        _control_kernel.modal_matrices(_control_kernel.task_inertia(dyn.M_breve, robot.n_arm - 6), np.ones(9),
+                                       np.ones(9))  # controller.gains: auto
         dt, rest = spec.controller.dt, np.zeros(robot.nv)
         ReducedPlant(robot, controller.damping, spec.controller).advance(q, rest, dyn, decision, dt)
         reconstruct_velocity(dyn, gamma_rate_corrected(dyn, dyn.y, dt))

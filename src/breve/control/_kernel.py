@@ -143,11 +143,24 @@ def spd_sqrt(M: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def task_inertia(M_breve: np.ndarray, n_null: int) -> np.ndarray:
+    """The (9, 9) inertia the task block moves with: ``M_breve``'s task block, or for a redundant
+    arm the Schur complement ``M_tt - M_tN M_NN^-1 M_Nt``, whose inverse is the task block of
+    ``M_breve^-1`` (the null coordinate is free to move under a task force: the posture acts
+    through its own columns, eq. (3) of :mod:`breve.control.coordinated`)."""
+    M_tt = np.ascontiguousarray(M_breve[:9, :9])
+    if n_null == 0:
+        return M_tt
+    M_tN = np.ascontiguousarray(M_breve[:9, 9:])
+    return M_tt - np.dot(M_tN, np.linalg.solve(np.ascontiguousarray(M_breve[9:, 9:]), M_tN.T.copy()))
+
+
+@njit(cache=True)
 def modal_matrices(M_task: np.ndarray, K_rate: np.ndarray, D_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Inertia-shaped (modal) task gains, ``controller.gains: auto`` (see
     :mod:`breve.control.tuning`): ``D = M^(1/2) diag(D_rate) M^(1/2)`` and
-    ``K_lin = M^(1/2) diag(K_rate) M^(1/2)`` on the (9, 9) task block of ``M_breve``, so that
-    ``M^-1 D`` has exactly the eigenvalues ``D_rate`` [1/s] and ``M^-1 K_lin`` the eigenvalues
+    ``K_lin = M^(1/2) diag(K_rate) M^(1/2)`` on the task inertia ``M`` (:func:`task_inertia`), so
+    that ``M^-1 D`` has exactly the eigenvalues ``D_rate`` [1/s] and ``M^-1 K_lin`` the eigenvalues
     ``K_rate`` [1/s^2], with common eigenvectors: in the mass-normalised coordinates
     ``M^(1/2) e`` every mode is a decoupled second-order system at its asked rate."""
     R = spd_sqrt(M_task)
@@ -208,7 +221,7 @@ def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, 
     e = v - v_des
     if shaped:
         D = np.zeros((nb, nb))
-        D_task, K_lin = modal_matrices(M_breve[:9, :9].copy(), K[:9].copy(), Dd[:9].copy())
+        D_task, K_lin = modal_matrices(task_inertia(M_breve, n_null), K[:9].copy(), Dd[:9].copy())
         D[:9, :9] = D_task
         # W J_x (9, nb), W = blkdiag(2 I, I, 2 R_e): the rows of the task block
         WJ = J_x[:9, :].copy()

@@ -159,8 +159,8 @@ class CoordinatedController:
         nb = K.size
         if self.shaped:
             D, K_lin = np.zeros((nb, nb)), np.zeros((nb, nb))
-            D[:9, :9], K_lin[:9, :9] = _kernel.modal_matrices(np.ascontiguousarray(M_breve[:9, :9]),
-                                                              np.array(K[:9]), np.array(Dd[:9]))
+            D[:9, :9], K_lin[:9, :9] = _kernel.modal_matrices(
+                _kernel.task_inertia(np.ascontiguousarray(M_breve, dtype=float), nb - 9), np.array(K[:9]), np.array(Dd[:9]))
             return K_lin, D
         return self.linear_stiffness(K, R_W_cam), self.damping_matrix(Dd, R_W_cam)
 

@@ -174,22 +174,38 @@ def actuator_margins(setup, robot) -> dict[str, float]:
 
 def task_rates_from_map(result) -> dict[str, float]:
     """Each task's effective damping rate [1/s] on the true loop, from a period map
-    (:class:`~breve.diagnostics.period_map.PeriodMapResult`): the rates ``-ln|z| / dt`` of its
-    multipliers, each weighted by its eigenvector's share in the task (``result.tasks(i)``),
-    summed, and divided by half the summed shares (a second-order mode's two poles sum to its
-    damping rate). Weighting by shares rather than giving each eigenvector to its largest task
-    keeps the measure when the tasks share a rate: the asked rates are often equal, and an
-    eigenvalue shared by several tasks has eigenvectors that mix them arbitrarily."""
-    total: dict[str, float] = {}
-    weight: dict[str, float] = {}
-    for i, z in enumerate(result.eigenvalues):
-        if abs(z) == 0.0:
-            continue
-        rate = -np.log(abs(z)) / result.dt
-        for task, share in result.tasks(i).items():
-            total[task] = total.get(task, 0.0) + share * rate
-            weight[task] = weight.get(task, 0.0) + share
-    return {task: total[task] / (weight[task] / 2.0) for task in total if weight[task] > 1e-9}
+    (:class:`~breve.diagnostics.period_map.PeriodMapResult`).
+
+    The map is written in task coordinates (``q`` and ``v`` through ``Gamma``:
+    ``A_y = T A T^-1``) and each multiplier ``z_i`` is shared among the tasks by its
+    participation factors ``|l_ki r_ki|`` (left and right eigenvectors, normalised per mode),
+    the modal-analysis measure of which states a mode belongs to: unlike the right eigenvector
+    alone it gives a driven coordinate no share in the mode that drives it (a redundant arm's
+    null coordinate is pushed by the task, never the reverse), and summed over equal
+    multipliers it does not depend on the basis chosen for them (the asked rates are often
+    equal). A task's rate is its shares of ``-ln|z_i| / dt`` summed, divided by half its summed
+    shares (a second-order mode's two poles sum to its damping rate)."""
+    from scipy.linalg import eig
+
+    from breve.diagnostics.period_map import TASKS as MAP_ROWS
+
+    nv = result.Gamma.shape[0]
+    T = np.eye(result.A.shape[0])
+    T[:nv, :nv] = result.Gamma
+    T[nv:2 * nv, nv:2 * nv] = result.Gamma
+    w, L, R = eig(T @ result.A @ np.linalg.inv(T), left=True, right=True)
+    P = np.abs(np.conj(L) * R)
+    P /= np.maximum(P.sum(axis=0, keepdims=True), 1e-300)
+    rows = {name: np.r_[a:b, nv + a:nv + b] for name, (a, b) in MAP_ROWS.items() if b <= nv}
+    if nv > 12:
+        rows["null space"] = np.r_[12:nv, nv + 12:2 * nv]
+    out = {}
+    rate = np.where(np.abs(w) > 0.0, -np.log(np.maximum(np.abs(w), 1e-300)) / result.dt, 0.0)
+    for name, idx in rows.items():
+        share = P[idx, :].sum(axis=0)
+        if share.sum() > 1e-9:
+            out[name] = float(np.sum(share * rate) / (share.sum() / 2.0))
+    return out
 
 
 #: The period map's task names for :data:`TASKS`.
