@@ -240,3 +240,20 @@ def test_the_mujoco_backend_gives_the_same_period_map(name, measured):
            measured[0])
     within(f"{name}: radius along the path, mujoco vs pinocchio", float(np.max(np.abs(rb - ra) / ra)), 1e-8,
            measured[1])
+
+
+def test_breve_stability_maps_the_true_loop_along_the_path(tmp_path, capsys):
+    """``breve stability`` on the seed's law on the true robot: besides dt mu over configurations,
+    the period map's radius at 24 points along the path (JSON and ``period_map.png``): past 2.8 in
+    the bus attitude between the poles, as ``breve check`` says (measured 2.8682)."""
+    import json
+
+    from breve.cli import stability_command
+
+    assert stability_command(str(SPECS / "legacy_truth.yaml"), samples=8, out=str(tmp_path)) == 0
+    record = json.loads((tmp_path / "stability.json").read_text())["period_map_along_path"]
+    assert (tmp_path / "period_map.png").stat().st_size > 10_000
+    worst = record["worst"]
+    assert record["points"] == 24 and record["task"][worst] == "bus attitude"
+    within("stability: largest radius along the path - 2.8682", abs(record["radius"][worst] - 2.8682), 1e-3, 4.8e-5)
+    assert "largest spectral radius 2.8682" in capsys.readouterr().out

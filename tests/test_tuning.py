@@ -88,7 +88,9 @@ def test_breve_tune_reports_the_reference_mission_as_delivered(tmp_path, capsys)
     out = tmp_path / "tuned.yaml"
     assert tune_command(str(SPECS / "inspection.yaml"), None, str(out)) == 0
     text = capsys.readouterr().out
-    assert "6 of 9 past the 7.672 1/s" in text, text
+    assert "from 1.024 to 1116 1/s" in text and "6 of 9 past the 7.672 1/s" in text, text
+    wheels = float(text.split("wheels ")[1].split(",")[0])
+    within("tune: wheel demand over limit, bus turned 1 deg - 0.519", abs(wheels - 0.519), 0.005, 0.0)
     row = next(line for line in text.splitlines() if line.strip().startswith("camera rotation"))
     asked, flown, per_period, true_loop = (float(x) for x in row.split()[2:6])
     within("tune: camera rotation delivered on the true loop vs asked", abs(true_loop / asked - 1.0),

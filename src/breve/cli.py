@@ -593,9 +593,11 @@ def default_stability_dir(spec):
 
 def stability_command(source: str, samples: int = 400, seed: int = 0, out: str | None = None,
                       as_json: bool = False) -> int:
-    """``breve stability``: dt * mu_max over sampled arm configurations (and along a run).
+    """``breve stability``: dt * mu_max over sampled arm configurations (and along a run), and on
+    the multibody plant the closed-loop period map's spectral radius at 24 points along the
+    planned path (the loop as flown; ``period_map.png``).
 
-    Writes ``dt_mu_max.png`` and ``stability.json`` into ``out``; default ``RUN_DIR/stability`` for
+    Writes ``dt_mu_max.png``, ``period_map.png`` and ``stability.json`` into ``out``; default ``RUN_DIR/stability`` for
     a run directory, :func:`default_stability_dir` for a spec.
     """
     from pathlib import Path
@@ -621,6 +623,12 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
     fig = sm.stability_figure(sets, out_dir / "dt_mu_max.png")
     result = {"spec": spec.name, "dt": spec.controller.dt, "damping": spec.controller.damping,
               "figure": str(fig), "sets": [s.summary() for s in sets]}
+    along, why = _path_period_maps_of(spec)  # the true loop's radius along the path (None: reduced plant)
+    if along is not None:
+        result["period_map_along_path"] = {**along.record(), "figure": str(sm.period_map_figure(
+            along, out_dir / "period_map.png"))}
+    elif why:
+        result["period_map_along_path"] = {"not_taken": why}
     (out_dir / "stability.json").write_text(json.dumps(result, indent=2) + "\n")
     if as_json:
         typer.echo(json.dumps(result, indent=2))
@@ -646,8 +654,28 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
                     "limit on its model: past 2 it flies less than a third of the specified damping rate, it does "
                     "not ripple (the true loop's stability is another matter)")
         typer.echo(line)
-    typer.echo(f"figure: {fig}")
+    if along is not None:
+        typer.echo(along.line())
+    elif why:
+        typer.echo(f"the closed-loop period map could not be taken: {why}")
+    typer.echo(f"figure: {fig}" + (f", {result['period_map_along_path']['figure']}" if along is not None else ""))
     return EXIT_OK
+
+
+def _path_period_maps_of(spec):
+    """(:func:`breve.diagnostics.period_map.path_period_maps` of the spec's mission, why not):
+    ``(None, None)`` on the reduced plant, which has no map; ``(None, reason)`` where it cannot be
+    taken."""
+    from breve.diagnostics.period_map import path_period_maps, untaken
+    from breve.inspection import load_target
+    from breve.model import robot_from_spec
+    from breve.sim.loop import prepare
+
+    if spec.plant.model == "reduced":
+        return None, None
+    robot = robot_from_spec(spec.robot)
+    setup = prepare(spec, robot, load_target(spec.target))
+    return untaken(path_period_maps, spec, setup, robot)
 
 
 @app.command("stability", cls=_Command)

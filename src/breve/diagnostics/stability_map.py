@@ -197,3 +197,30 @@ def stability_figure(samples: list[StabilitySamples], path: Path) -> Path:
     fig.savefig(tmp, format="png")
     tmp.replace(path)
     return path
+
+
+def period_map_figure(along, path: Path) -> Path:
+    """The closed-loop period map's spectral radius [-] along the planned path
+    (:func:`breve.diagnostics.period_map.path_period_maps`) against the fraction of the path, one
+    marker per point coloured by the task of its largest multiplier, the unit circle's 1 as a
+    line; written to ``path`` (PNG, temp name then rename)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.0, 3.6), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    for task in dict.fromkeys(along.task):
+        idx = [i for i, t in enumerate(along.task) if t == task]
+        ax.plot(100 * along.fraction[idx], along.radius[idx], "o", ms=4, label=task)
+    ax.axhline(1.0, color="crimson", lw=1.0, label="1: unstable above")
+    ax.set_xlabel("planned path [%]")
+    ax.set_ylabel("spectral radius of the period map")
+    ax.set_title("the loop as flown, along the path (closed-loop period map)")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, format="png")
+    tmp.replace(path)
+    return path
