@@ -136,3 +136,25 @@ def test_a_bare_arm_on_a_bus_keeps_its_own_tip_as_the_camera():
     bare = load_robot(path)
     on_bus = load_robot(path, bus=BusBox(12.0, (0.25, 0.25, 0.25), mount="side"))
     assert on_bus.camera_frame == bare.camera_frame == "tool0"
+
+
+def test_check_and_the_manifest_say_what_the_automatic_gains_fly(tmp_path, capsys):
+    """A rate asked past the period's: ``breve check`` warns (exit 0: the mission is valid, it flies
+    7.672 1/s); a run's manifest records the rates asked and flown."""
+    import json
+
+    import breve
+    from breve.cli import check_command
+
+    over = ["controller.gains=auto", "controller.rates.bus=50", "inspection.enabled=false"]
+    assert check_command(str(SPECS / "inspection.yaml"), over, quiet=True) == 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "warning: bus asked at 50 1/s: at 33.3 Hz the fastest this loop can be within 10 % is 7.672 1/s" in err
+    from breve.sim.preflight import PreflightWarning
+
+    with pytest.warns(PreflightWarning, match="bus asked at 50 1/s"):  # breve run warns the same line
+        breve.run(load_spec(SPECS / "inspection.yaml", over + ["simulation.duration=1",
+                                                               "simulation.termination=duration"]), out=tmp_path / "run")
+    gains = json.loads((tmp_path / "run" / "manifest.json").read_text())["controller"]["gains"]
+    assert gains["mode"] == "auto" and gains["asked"]["bus"] == 50.0 and gains["delivered"]["bus"] == gains["cap"]
+    within("manifest: the cap - 7.672 1/s", abs(gains["cap"] - 7.672), 1e-3, 9.3e-5)

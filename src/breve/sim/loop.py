@@ -365,5 +365,9 @@ def controller_record(spec, setup: MissionSetup, robot) -> dict:
 
     c = spec.controller
     modes = effective_damping(setup.integrator, *initial_damping(setup, robot), c.dt)
-    return {"dt": c.dt, "damping": c.damping, "damping_integrator": setup.integrator.name, "delay": c.delay,
-            "effective_damping": [m.as_dict() for m in modes]}
+    out = {"dt": c.dt, "damping": c.damping, "damping_integrator": setup.integrator.name, "delay": c.delay,
+           "effective_damping": [m.as_dict() for m in modes]}
+    rates = setup.controller.law.rates
+    if rates is not None:  # controller.gains: auto: the rates asked and flown
+        out["gains"] = {"mode": "auto", **rates.record()}
+    return out

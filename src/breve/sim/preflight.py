@@ -83,8 +83,9 @@ def preflight(spec, setup, robot, target) -> list[str]:
     about_target = target_warnings(spec, target)
     camera_band_reach(spec, setup, robot, target, hints=about_target)
     keep = path_keep_out(setup, robot, target) if setup.keep_out is not None else None
+    rates = setup.controller.law.rates  # controller.gains: auto: what the period cannot give
     return (preflight_warnings(spec, setup, robot) + about_target + visibility_warnings(spec, setup)
-            + path_keep_out_warnings(spec, keep))
+            + path_keep_out_warnings(spec, keep) + (rates.lines() if rates is not None else []))
 
 
 #: Every how many samples of the path table (20001 on a mission) the path keep-out bound is taken.
