@@ -23,6 +23,7 @@ from breve.model import load_robot
 from breve.sim.loop import prepare
 from breve.spec import load_spec
 from conftest import SPECS
+from test_period_map import _matched_gap
 from tolerance import within
 
 #: Distinct rates per task [1/s], a damping ratio so large that the stiffness is nil
@@ -42,17 +43,6 @@ def test_the_rate_cap_is_the_laws_closed_form(law, relation, measured):
     x = brentq(relation, 1e-6, 0.99, xtol=1e-15)
     cap = rate_cap(get_integrator(law), dt)
     within(f"{law}: dt * cap vs the closed form's root {x:.6f}", abs(dt * cap - x), 1e-12, measured)
-
-
-def _gap(measured: np.ndarray, expected: np.ndarray) -> float:
-    """Largest |measured - expected| after pairing nearest first (relative to 1 + |expected|)."""
-    left = list(expected)
-    worst = 0.0
-    for z in sorted(measured, key=lambda c: -abs(c)):
-        j = int(np.argmin([abs(z - e) for e in left]))
-        worst = max(worst, abs(z - left[j]) / (1.0 + abs(left[j])))
-        left.pop(j)
-    return worst
 
 
 @pytest.mark.parametrize("name, measured", [("ur3_box", 7.2e-11), ("ur3_7_box", 7.2e-11)])
@@ -75,7 +65,7 @@ def test_on_the_true_loop_every_task_decays_at_its_asked_rate(name, measured):
     expected = np.concatenate([1.0 / (1.0 + dt * np.array(task)), null, np.full(3, 1.0 - dt * RATES["com"]),
                                np.ones(robot.nv), np.zeros(9 + n_null)]).astype(complex)
     within(f"{name}, auto gains: period map eigenvalues vs the asked rates' multipliers",
-           _gap(res.eigenvalues, expected), 1e-8, measured)
+           _matched_gap(res.eigenvalues, expected), 1e-8, measured)
 
 
 def test_breve_tune_reports_the_reference_mission_as_delivered(tmp_path, capsys):
