@@ -39,6 +39,7 @@ from breve.inspection import (
 )
 from breve.inspection import raycast
 from breve.inspection import satellite as sat
+from conftest import SPECS
 from tolerance import within
 
 # Camera looking down -z_W from above: x_C = x_W, y_C = -y_W, z_C = -z_W (right-handed).
@@ -655,3 +656,31 @@ def test_guidance_on_the_satellite_and_coverage_from_its_camera_poses(satellite)
     cov, counted = np.array(history).T
     assert np.all(np.diff(cov) >= 0) and np.all(counted > 0)
     assert 0.3 < cov[-1] < 0.95                         # 0.657 when written: the first ~1/3 of the helix
+
+
+def test_a_flight_that_stops_inspecting_is_told_against_its_plan(tmp_path, capsys):
+    """The flown coverage against the plan's (the planned camera poses, no dynamics). With no
+    stiffness at all (``controller.mode: com``) the bus stops following the inward direction and
+    the camera ends up looking away: coverage stays at 0.847 while the plan sees 0.994 by 400 s;
+    the run says so, with the camera axis error over the shortfall (median 100 deg). The reference
+    mission cut at 200 s also fails its coverage gate, but it keeps up with its plan: nothing is
+    said."""
+    import json
+
+    from breve.cli import main
+
+    short = ["simulation.termination=duration", "inspection.mark_every=10"]
+    code = main(["run", str(SPECS / "inspection.yaml"), "--out", str(tmp_path / "com"), "--set", "controller.mode=com",
+                 "--set", "simulation.duration=400", *sum((["--set", s] for s in short), [])])
+    assert code == 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "warning: the mission is not inspecting as planned: its coverage ends at 0.847" in err, err
+    record = json.loads((tmp_path / "com" / "summary.json").read_text())["inspection_shortfall"]
+    within("shortfall: planned final - 0.9936", abs(record["planned_final"] - 0.9936), 1e-3, 2.3e-5)
+    within("shortfall: camera axis error median - 100.5 deg", abs(record["camera_axis_error_deg"]["median"] - 100.5),
+           0.5, 1.5e-2)
+    assert main(["run", str(SPECS / "inspection.yaml"), "--out", str(tmp_path / "ref"), "--set", "simulation.duration=200",
+                 *sum((["--set", s] for s in short), [])]) == 0
+    summary = json.loads((tmp_path / "ref" / "summary.json").read_text())
+    assert "inspection_shortfall" not in summary
+    assert next(r for r in summary["scorecard"]["rows"] if r["name"] == "coverage_final")["passed"] is False

@@ -83,6 +83,20 @@ def _default_run_dir(spec: MissionSpec) -> Path:
     return path
 
 
+def _inspection_shortfall(spec, target, scorecard, signals: dict, t: np.ndarray, status: str) -> dict | None:
+    """Where a complete run whose coverage gate failed fell behind its plan's coverage
+    (:func:`breve.inspection.predict.inspection_shortfall`; the plan is rolled out only then,
+    about 2 s), or None."""
+    if status != "complete" or not spec.inspection.enabled or "coverage_visible" not in signals:
+        return None
+    gate = next((r for r in scorecard.rows if r.name == "coverage_final"), None)
+    if gate is None or gate.passed is not False:
+        return None
+    from breve.inspection.predict import inspection_shortfall
+
+    return inspection_shortfall(spec, target, t, signals["coverage_visible"], signals.get("z_e_err_deg"))
+
+
 def run(
     spec: str | Path | dict | MissionSpec,
     out: str | Path | None = None,
@@ -188,6 +202,7 @@ def run(
         pmap_record = None if outcome.status == "interrupted" else start_period_map_record(spec, setup, robot)
         scorecard = compute_scorecard(signals, t, spec.metrics.gates, spec.metrics.window_start,
                                       notes={"dt_mu_max": dt_mu_max_note(spec.controller, pmap_record)})
+        shortfall = _inspection_shortfall(spec, target, scorecard, signals, t, outcome.status)
         summary = {
             "status": outcome.status,
             "n_steps": outcome.n_steps,
@@ -198,6 +213,8 @@ def run(
             "period_map": pmap_record,
             "scorecard": scorecard.to_json(),
         }
+        if shortfall is not None:
+            summary["inspection_shortfall"] = shortfall
         error = outcome.divergence.as_dict() if outcome.divergence else None
         interrupt = None
         if outcome.status == "interrupted":

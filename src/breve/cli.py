@@ -277,6 +277,11 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
             from breve.diagnostics.period_map import period_map_record_text
 
             err.print(f"[yellow]note:[/yellow] {period_map_record_text(pmap)}", highlight=False)
+        short = (reader.summary or {}).get("inspection_shortfall")
+        if short:
+            from breve.inspection.predict import shortfall_line
+
+            err.print(f"[yellow]warning:[/yellow] {shortfall_line(short)}", highlight=False)
     if result.status == "diverged":
         err.print(f"[red]diverged:[/red] {result.outcome.divergence.as_dict()['message']}")
         return EXIT_DIVERGED
@@ -326,14 +331,14 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     found = preflight(resolved, setup, robot, target)  # raises what breve run would refuse
     if plan is not None and not plan.passes:
         found.append(plan.line())
-    from breve.diagnostics.period_map import path_period_maps, period_map_line, start_period_map, untaken
+    from breve.diagnostics.period_map import path_period_maps, period_map_line, start_period_map, unstable, untaken
 
     pmap, why = untaken(start_period_map, resolved, setup, robot)  # the true loop's multipliers at the start
-    pmap_unstable = pmap is not None and pmap.radius >= 1.0 and not pmap.outside_limits
+    pmap_unstable = pmap is not None and unstable(pmap.radius) and not pmap.outside_limits
     if pmap_unstable:
         found.append(period_map_line(pmap))
     along, why_along = untaken(path_period_maps, resolved, setup, robot)  # ... and along the planned path
-    along_unstable = along is not None and along.radius[along.worst] >= 1.0
+    along_unstable = along is not None and unstable(along.radius[along.worst])
     if along_unstable:
         found.append(along.line())
     for reason in dict.fromkeys(r for r in (why, why_along) if r):
@@ -394,7 +399,7 @@ def tune_command(spec: str, overrides: list[str] | None = None, write: str | Non
     from pathlib import Path
 
     from breve.control import tuning
-    from breve.diagnostics.period_map import path_period_maps, start_period_map, untaken
+    from breve.diagnostics.period_map import path_period_maps, start_period_map, unstable, untaken
     from breve.dynamics import circumcentroidal
     from breve.inspection import load_target
     from breve.integrators import get_integrator
@@ -446,7 +451,7 @@ def tune_command(spec: str, overrides: list[str] | None = None, write: str | Non
         lines.append(f"the closed-loop period map could not be taken at the start: {why}")
         delivered = False
     along, why_along = untaken(path_period_maps, auto, setup, robot)
-    stable = along is not None and along.radius[along.worst] < 1.0
+    stable = along is not None and not unstable(along.radius[along.worst])
     lines.append(along.line() if along is not None else f"the period map along the path could not be taken: {why_along}")
     margins = tuning.actuator_margins(setup, robot)
     saturates = any(m >= 1.0 for m in margins.values())

@@ -377,12 +377,14 @@ def dt_mu_max_note(controller_spec, period_map: dict | None = None) -> str:
         controller_spec: the spec's ``controller`` (``damping``, ``damping_options``).
         period_map: the run summary's ``period_map``, or None.
     """
+    from breve.diagnostics.period_map import verdict
+
     note = _law_note(controller_spec)
     if not period_map:
         return note
     r = period_map["radius"]
     flown = ("at or past a joint stop, not measured" if period_map.get("outside_limits") else
-             f"radius {r:.4g} ({period_map.get('task', '-')}): {'stable' if r < 1.0 else 'UNSTABLE'}")
+             f"radius {r:.4g} ({period_map.get('task', '-')}): {verdict(r)}")
     return f"{note}; the loop as flown, its period map at the start: {flown}"
 
 

@@ -44,6 +44,21 @@ from breve.dynamics import circumcentroidal
 
 #: Central-difference step (module docstring).
 STEP = 1e-6
+#: How far past 1 a spectral radius may read and still be a mode nothing pulls back (a position
+#: without stiffness: multiplier exactly 1, which the differences give to about 1e-10) rather than
+#: a growing one.
+MARGINAL = 1e-7
+
+
+def unstable(radius: float) -> bool:
+    """A spectral radius of a growing mode: past 1 by more than :data:`MARGINAL`."""
+    return radius > 1.0 + MARGINAL
+
+
+def verdict(radius: float) -> str:
+    """``"stable"``, ``"marginal"`` (a multiplier on the unit circle within :data:`MARGINAL`:
+    a mode nothing pulls back) or ``"UNSTABLE"``."""
+    return "UNSTABLE" if unstable(radius) else ("marginal" if radius >= 1.0 - MARGINAL else "stable")
 #: The circumcentroidal tasks: rows of ``y = Gamma v`` (the null space's rows follow, n = 7).
 TASKS = {"CoM": (0, 3), "bus attitude": (3, 6), "camera position": (6, 9), "camera rotation": (9, 12)}
 
@@ -269,7 +284,8 @@ class PathPeriodMaps:
         """One line for ``breve check``."""
         i = self.worst
         r = float(self.radius[i])
-        verdict = "stable along the path" if r < 1.0 else "the loop as flown is UNSTABLE there"
+        verdict = {"stable": "stable along the path", "UNSTABLE": "the loop as flown is UNSTABLE there",
+                   "marginal": "marginally stable along the path (a mode nothing pulls back)"}[globals()["verdict"](r)]
         skipped = (f"; {len(self.outside_limits)} points with a joint on a stop not measured" if self.outside_limits
                    else "")
         return (f"closed-loop period map along the planned path ({len(self.s)} points, the robot on its moving "
@@ -355,8 +371,9 @@ def period_map_record_text(record: dict) -> str:
     if record["outside_limits"]:
         return text + (f"; arm joints {', '.join(str(i + 1) for i in record['outside_limits'])} start at or past "
                        "their limits, where the joint stops make the map meaningless")
-    return text + ("; the loop is stable near the start" if record["radius"] < 1.0 else
-                   "; the loop as flown is UNSTABLE from the start")
+    return text + {"stable": "; the loop is stable near the start",
+                   "marginal": "; the loop is marginally stable near the start (a mode nothing pulls back)",
+                   "UNSTABLE": "; the loop as flown is UNSTABLE from the start"}[verdict(record["radius"])]
 
 
 def _complex(z: complex) -> str:
