@@ -2,17 +2,19 @@
 
 The diagonal gains of ``controller.com``/``base.gains``/``ee.gains`` are per-axis numbers in
 N m, N/m, N m s, ...: what they do depends on the robot's inertia. On the shipped UR3 bus the
-task block of ``M_breve`` has eigenvalues from 1.8e-4 kg m^2 (the wrist) to 5 kg, and with
-diagonal gains its damping rates ``eig(M^-1 D)`` at one gain spread over a factor of 85; an arm
-a user brings moves them again (the Unitree Z1's wrist puts the fastest at 3762 1/s, 113 per
-period at 33 Hz).
+task block of ``M_breve`` has eigenvalues from 1.8e-4 kg m^2 (the wrist) to 5 kg and strong
+coupling between the axes: the shipped gains give damping rates ``eig(M^-1 D)`` from 1.02 to
+1116 1/s, and even diagonal gains set from each axis's own inertia (``D_i = mu / (M^-1)_ii``)
+spread them over a factor of 85. An arm a user brings moves them again (the Unitree Z1 on its
+own base puts the fastest at 3762 1/s, 113 per period at 33 Hz).
 
 ``auto`` asks for rates instead (``controller.rates``, [1/s]) and shapes the gains by the inertia
 at every decision (:func:`breve.control._kernel.modal_matrices`)::
 
     D = M^(1/2) diag(mu) M^(1/2),   K_lin = M^(1/2) diag(omega^2) M^(1/2),   omega = mu / (2 zeta)   (1)
 
-on the task block of ``M_breve`` (bus attitude, camera position, camera rotation), so that in
+on the task inertia ``M`` (bus attitude, camera position, camera rotation: the task block of
+``M_breve``, for a redundant arm its Schur complement, :func:`breve.control._kernel.task_inertia`), so that in
 the law's model every mode is a decoupled second-order system at its asked damping rate ``mu``
 and ratio ``zeta``, whatever the robot; the CoM channel uses ``D = m mu_com`` and
 ``K = m omega_com^2``; the null-space posture (n = 7) its own rate. ``D`` and ``K_lin`` are
@@ -23,7 +25,7 @@ law's multiplier ``rho(dt mu)`` (``Integrator.amplification``), i.e. at the effe
 ``-ln|rho| / dt``; :func:`rate_cap` is the largest rate whose effective rate is within
 :data:`RATE_TOLERANCE` (10 %) of it (implicit damping: ``dt mu <= 0.2302``, 7.67 1/s at 33 Hz;
 explicit: ``dt mu <= 0.1761``, 5.87 1/s). An asked rate above the cap is lowered to it, and
-:func:`rates_report` says what the rate cannot give. Whether the true loop (the held command on
+:meth:`DeliveredRates.lines` says what the rate cannot give. Whether the true loop (the held command on
 the multibody plant) is stable at the delivered rates is the period map's to say
 (:mod:`breve.diagnostics.period_map`): ``breve check`` and ``breve tune`` take it.
 """
