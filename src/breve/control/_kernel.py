@@ -426,7 +426,12 @@ def period(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_brev
     bits[bit_at[B_SPEED_LIM]:bit_at[B_SPEED_LIM + 1]] = speed_lim
     bound = par[P_ABSURD]
     bits[bit_at[B_SOUND]] = within(f_c, bound) and within(F_law, bound) and within(F, bound) and within(tau, bound)
-    mu_max, info = max_damping_rate(M_breve, D)
+    if flags[F_SHAPED] != 0:
+        # the shaped damping's rates are the asked ones by construction (M^-1 D is similar to
+        # diag(rates) on the task inertia, whose inverse is M_breve^-1's task block): no dsygv
+        mu_max, info = float(np.max(Dd[:9])), 0
+    else:
+        mu_max, info = max_damping_rate(M_breve, D)
     out[at[O_MU_MAX]] = mu_max
     if info != 0:
         return PERIOD_EIG_FAILED, info, 0, out, bits
