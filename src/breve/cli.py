@@ -311,8 +311,8 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     and print the coverage the plan predicts (:mod:`breve.inspection.predict`) and the period
     map's spectral radius. A robot that starts inside the
     keep-out distance is an error (exit 2), as in ``breve run``, which warns the same lines. A spec
-    whose true loop is unstable (the period map's radius at or past 1 at the start or along the
-    path) fails: exit 1, unless ``allow_unstable`` (the ripple demonstrations fly such loops on
+    whose true loop is unstable (the period map's radius past 1 by more than
+    :data:`~breve.diagnostics.period_map.MARGINAL` at the start or along the path) fails: exit 1, unless ``allow_unstable`` (the ripple demonstrations fly such loops on
     purpose; ``breve run`` flies them and warns)."""
     from breve.inspection import load_target
     from breve.model import robot_from_spec

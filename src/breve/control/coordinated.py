@@ -152,8 +152,8 @@ class CoordinatedController:
         """(K_lin, D_breve) (nb, nb) the law acts with at zero task error after the ramp ``gamma``:
         the damping matrix and the linearised stiffness ``J_x^T K J_x`` (both quaternion
         Jacobians 0.5 I) of the diagonal gains, or under ``controller.gains: auto`` the
-        inertia-shaped pair of :func:`breve.control._kernel.modal_matrices` on ``M_breve``'s task
-        block. The one place outside the compiled law that turns gains into matrices (the
+        inertia-shaped pair of :func:`breve.control._kernel.modal_matrices` on the task inertia
+        (:func:`breve.control._kernel.task_inertia`). The one place outside the compiled law that turns gains into matrices (the
         diagnostics and the manifest read it)."""
         K, Dd = self.gains(gamma)
         nb = K.size

@@ -78,13 +78,15 @@ class DeliveredRates:
 
     Attributes:
         asked, delivered: ``{task: mu [1/s]}`` (:data:`TASKS`); delivered = min(asked, cap).
-        cap: the law's :func:`rate_cap` at the controller period [1/s].
+        cap: the law's :func:`rate_cap` at the controller period [1/s]; null_cap: the explicit
+            law's, which the null-space posture's damping is whatever the law.
         damping_ratio: zeta of every mode; dt: the control period [s]; law: the damping law's name.
     """
 
     asked: dict[str, float]
     delivered: dict[str, float]
     cap: float
+    null_cap: float
     damping_ratio: float
     dt: float
     law: str
@@ -102,11 +104,13 @@ class DeliveredRates:
         """What the rate cannot give, one line per lowered task (``breve check``, ``breve tune``)."""
         hz = 1.0 / self.dt
         return [f"{task.replace('_', ' ')} asked at {self.asked[task]:.4g} 1/s: at {hz:.3g} Hz the fastest this "
-                f"loop can be within {100 * RATE_TOLERANCE:.0f} % is {self.cap:.4g} 1/s ({self.law} damping); "
+                f"loop can be within {100 * RATE_TOLERANCE:.0f} % is {self.delivered[task]:.4g} 1/s "
+                f"({'explicit posture' if task == 'null' else self.law} damping); "
                 f"flying {self.delivered[task]:.4g} 1/s" for task in self.lowered]
 
     def record(self) -> dict:
         return {"asked": dict(self.asked), "delivered": dict(self.delivered), "cap": self.cap,
+                "null_cap": self.null_cap,
                 "damping_ratio": self.damping_ratio, "dt": self.dt, "law": self.law}
 
 
@@ -124,7 +128,7 @@ def delivered_rates(controller_spec) -> DeliveredRates:
     r = controller_spec.rates
     asked = {t: float(getattr(r, t)) for t in TASKS}
     delivered = {t: min(asked[t], null_cap if t == "null" else cap) for t in TASKS}
-    return DeliveredRates(asked, delivered, cap, float(r.damping_ratio), dt, controller_spec.damping)
+    return DeliveredRates(asked, delivered, cap, null_cap, float(r.damping_ratio), dt, controller_spec.damping)
 
 
 def modal_rates(M_task: np.ndarray, D: np.ndarray) -> np.ndarray:
