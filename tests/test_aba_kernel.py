@@ -318,7 +318,7 @@ def test_run_free_steps_and_stops():
     q, v = q0, v0
     for _ in range(3):
         q, v = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
-    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 3, lower, upper)
+    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 3, lower, upper, _aba._NO_WHEELS, False)
     assert k == 3 and np.array_equal(q_run, q) and np.array_equal(v_run, v)
 
     # a stop put between the third step's start and end on an arm joint that passes there
@@ -331,14 +331,14 @@ def test_run_free_steps_and_stops():
     assert theta[3, j] > theta[:3, j].max()
     up = upper.copy()
     up[j] = 0.5 * (theta[:3, j].max() + theta[3, j])
-    q2, v2, _ = _aba.run_free(*tree, q0, v0, tau, h, 2, lower, upper)
-    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 10, lower, up)
+    q2, v2, _ = _aba.run_free(*tree, q0, v0, tau, h, 2, lower, upper, _aba._NO_WHEELS, False)
+    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 10, lower, up, _aba._NO_WHEELS, False)
     assert k == 2 and np.array_equal(q_run, q2) and np.array_equal(v_run, v2)
 
     # starting on a stop: nothing done
     on = upper.copy()
     on[0] = q0[7]
-    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 5, lower, on)
+    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 5, lower, on, _aba._NO_WHEELS, False)
     assert k == 0 and np.array_equal(q_run, q0) and np.array_equal(v_run, v0)
 
 

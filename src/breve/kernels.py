@@ -103,6 +103,10 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         on_stop[7 + j], push[6 + j] = robot.upper_limit[j], 1.0
         PinocchioPlant(robot, dt / 2).run(on_stop, rest, push, dt)
         PinocchioPlant(robot, dt / 2, integrator="euler").run(q, rest, rest, dt)
+        # a bus with wheels (breve.hardware): the gyrostat's free flight and its stop-path step
+        wheels = np.array([[0.0, 0.0, 1e-3], [0.0, 1e-3, 0.0]])
+        PinocchioPlant(robot, dt / 2).run(q, rest, rest, dt, Hw=wheels)
+        PinocchioPlant(robot, dt / 2).run(on_stop, rest, push, dt, Hw=wheels)
         plant_kernels.aba(*plant_kernels.tree_of(robot.model), q, rest, rest)
         plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))

@@ -63,6 +63,9 @@ class ActuatorCommand:
         wheel_saturated: (3,) wheel axes at their limit.
         joint_saturated: (n,) joints at their torque limit.
         speed_limited: (n,) joints at their rated speed whose outward torque was withheld.
+        bus: on a bus with hardware, the thruster on-times and wheel motor torques
+            (:class:`~breve.hardware.allocation.BusCommand`; ``tau[0:6]`` is then their mean
+            wrench, the gyroscopic torque excluded); None on the idealised bus.
     """
 
     tau: np.ndarray
@@ -72,6 +75,7 @@ class ActuatorCommand:
     wheel_saturated: np.ndarray
     joint_saturated: np.ndarray
     speed_limited: np.ndarray
+    bus: object = None
 
     @property
     def thrust_B(self) -> np.ndarray:
@@ -172,6 +176,12 @@ class DigitalController:
         self.delay = spec.delay
         self._pending = ActuatorCommand.zero(robot.nv)
         self._period_setup(robot)
+        self.allocator = None   # set by allocate_with() on a bus with hardware
+
+    def allocate_with(self, allocator) -> None:
+        """Give the law's bus wrench to the bus hardware through ``allocator`` (an
+        :class:`~breve.hardware.allocation.Allocator`) every period."""
+        self.allocator = allocator
 
     @property
     def held_next(self) -> ActuatorCommand:
@@ -183,14 +193,16 @@ class DigitalController:
         self._pending = command
 
     def snapshot(self) -> tuple:
-        """What the controller carries from one period to the next (the law's state and the
-        delayed command), to :meth:`restore` later."""
-        return self.law.snapshot(), self._pending
+        """What the controller carries from one period to the next (the law's state, the
+        delayed command and the pulse modulation's remainder), to :meth:`restore` later."""
+        return self.law.snapshot(), self._pending, None if self.allocator is None else self.allocator.snapshot()
 
     def restore(self, snapshot: tuple) -> None:
         """Put back what :meth:`snapshot` took."""
-        law_state, self._pending = snapshot
+        law_state, self._pending, remainder = snapshot
         self.law.restore(law_state)
+        if remainder is not None:
+            self.allocator.restore(remainder)
 
     @property
     def joint_limit(self) -> np.ndarray:
@@ -248,7 +260,8 @@ class DigitalController:
         self._nb = nb
         self._zero3 = np.zeros(3)
 
-    def decide(self, dyn, ref, p_c: np.ndarray, v_c: np.ndarray, force_offset: np.ndarray | None = None) -> Decision:
+    def decide(self, dyn, ref, p_c: np.ndarray, v_c: np.ndarray, force_offset: np.ndarray | None = None,
+               wheels: np.ndarray | None = None) -> Decision:
         """One control period at the measured state ``dyn``.
 
         Args:
@@ -257,6 +270,8 @@ class DigitalController:
             p_c, v_c: (3,) CoM position [m] and velocity [m/s] as navigation reports them.
             force_offset: (3,) actuation noise [N] added to the CoM force after the law's
                 saturation (``Uncertainty.force_offset``), or None.
+            wheels: (n_w,) the wheels' absolute axial momenta [N m s] as measured (a bus with
+                hardware), or None.
 
         Raises:
             numpy.linalg.LinAlgError: the damping law's matrix or ``M_breve`` is not SPD.
@@ -264,6 +279,7 @@ class DigitalController:
         if callable(force_offset):
             raise TypeError("decide() takes the actuation noise as an array, Uncertainty.force_offset, "
                             "not a callable")
+        self._wheels_now, self._dyn_now = wheels, dyn
         if not self._compiled:
             return self._decide_stepwise(dyn, ref, p_c, v_c, force_offset)
         law = self.law
@@ -316,11 +332,28 @@ class DigitalController:
         return self._decision(ctrl, command, v_next, f_c, mu_max, sound)
 
     def _decision(self, ctrl, command, v_next, f_c, mu_max, sound) -> Decision:
+        if self.allocator is not None:
+            command = self._allocated(command)
         if self.delay:
             held, self._pending = self._pending, command
         else:
             held = command
         return Decision(ctrl, command, held, v_next, f_c, mu_max, sound)
+
+    def _allocated(self, command: ActuatorCommand) -> ActuatorCommand:
+        """``command`` with its bus wrench given to the hardware (thruster on-times, wheel motor
+        torques); the residual of the allocation flags the bus axes it could not meet."""
+        dyn, al = self._dyn_now, self.allocator
+        R = dyn.oMbus.rotation
+        r_Bc_B = R.T @ (dyn.com - dyn.oMbus.translation)
+        h = self._wheels_now
+        bus = al.allocate(command.tau[0:3], command.tau[3:6], r_Bc_B, dyn.omega_B, h)
+        tau = command.tau.copy()
+        tau[0:3] = bus.thrust_B
+        tau[3:6] = bus.bus_torque_B(al.hw.axis_B)
+        res = np.abs(bus.residual)
+        return ActuatorCommand(tau, command.tau_demand, command.F_breve, res[0:3] > RESIDUAL_FORCE,
+                               res[3:6] > RESIDUAL_TORQUE, command.joint_saturated, command.speed_limited, bus)
 
     def command(self, dyn, ctrl: ControlOutput, v_breve_next: np.ndarray, f_c_W: np.ndarray) -> ActuatorCommand:
         """Eqs. (1)-(2) and the actuator limits (compiled: :func:`breve.control._kernel.command`)."""
@@ -329,6 +362,13 @@ class DigitalController:
             red.M, red.v, v_breve_next, self.dt, dyn.C_hat[3:], dyn.y, dyn.Gamma, np.asarray(f_c_W, dtype=float),
             self._thrust_limit, self.thrust_limit is not None, self._wheel_limit, self.wheel_limit is not None,
             self.joint_limit, self.speed_limit, dyn.v[6:]))
+
+
+#: Allocation residuals above which a bus axis is flagged as not met [N], [N m]: the weighted
+#: least squares leaves ~1e-9 N and ~1e-11 N m where the wrench is feasible (measured on the
+#: reference bus, tests/test_bus_hardware.py).
+RESIDUAL_FORCE = 1e-6
+RESIDUAL_TORQUE = 1e-7
 
 
 @dataclass(frozen=True)

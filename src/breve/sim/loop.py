@@ -112,6 +112,7 @@ class MissionSetup:
     coverage: CoverageMap | None
     resources: ResourceTracker | None = None
     keep_out: KeepOut | None = None  # robot-to-target distance (breve.inspection.keepout), None when off
+    wheels0: np.ndarray | None = None  # the wheels' initial momenta (bus hardware), None on the idealised bus
 
 
 def prepare(spec, robot, target) -> MissionSetup:
@@ -142,7 +143,28 @@ def prepare(spec, robot, target) -> MissionSetup:
     keep_out_on = spec.inspection.enabled if spec.keep_out.enabled is None else spec.keep_out.enabled
     keep_out = KeepOut(robot, target) if keep_out_on else None
     return MissionSetup(guidance, controller, damping_law, plant, q, v, noise, camera, coverage,
-                        _resource_tracker(spec, robot), keep_out=keep_out)
+                        _resource_tracker(spec, robot), keep_out=keep_out,
+                        wheels0=_bus_hardware(spec, controller, plant))
+
+
+def _bus_hardware(spec, controller, plant) -> np.ndarray | None:
+    """Give the controller its allocator and the plant its wheels when the bus flies hardware;
+    the wheels' initial absolute momenta (n_w,) [N m s] (on the set-point, the robot at rest), or
+    None on the idealised bus."""
+    from breve.hardware.allocation import Allocator
+    from breve.hardware.layout import bus_hardware
+    from breve.hardware.plant import BusPlant
+
+    try:
+        hw = bus_hardware(spec.bus)
+    except ValueError as exc:
+        raise SpecError(str(exc), key="bus") from None
+    if hw is None:
+        return None
+    controller.allocate_with(Allocator(hw, spec.bus, spec.controller.dt))
+    h0 = np.linalg.pinv(hw.axis_B) @ np.asarray(spec.bus.momentum.set_point, dtype=float)
+    plant.bus = BusPlant(hw, h0)
+    return h0
 
 
 def _resource_tracker(spec, robot) -> ResourceTracker:
@@ -180,6 +202,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
     keep_out, keep_out_record = setup.keep_out, {}
     data = robot.create_data()
     null_basis, freeze_floor = None, spec.controller.arm.null_space.freeze_floor
+    wheels = setup.wheels0   # the wheels' momenta as the plant last reported them (bus hardware)
 
     n_max = int(math.floor(sim.duration / dt + 1e-9))
     expected = min(n_max, int(guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
@@ -205,7 +228,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
             ref = guidance.update(t, p_c, dt)
             if sim.termination == "orbit_complete" and ref.complete:
                 break
-            decision = controller.decide(dyn, ref, p_c, v_c, noise.force_offset)  # actuation noise after saturation
+            decision = controller.decide(dyn, ref, p_c, v_c, noise.force_offset, wheels)  # actuation noise after saturation
             ctrl = decision.ctrl
             red = ctrl.reduced
             dt_mu = dt * decision.mu_max
@@ -225,7 +248,15 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
                                  tau_held=tau_held, f_c=ctrl.f_c_W, F_command=command.F_breve,
                                  tau_command=command.tau)
-            resources.update(tau_held[0:3], tau_held[3:6], dyn.omega_B)
+            if step.wheels is None:
+                resources.update(tau_held[0:3], tau_held[3:6], dyn.omega_B)
+            else:
+                wheels = step.wheels
+                bus = decision.held.bus
+                fired, burnt = (0.0, 0.0) if bus is None else (bus.fired_impulse, bus.propellant)
+                axis = controller.allocator.hw.axis_B
+                resources.update_fired(tau_held[0:3], fired, burnt, axis @ step.diagnostics["wheel_momentum"],
+                                       _wheel_fraction(controller.allocator.hw, step.diagnostics["wheel_momentum"]))
             inspection_record = {}
             if coverage is not None:
                 if k % insp.mark_every == 0:
@@ -295,6 +326,11 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         info = Divergence("model", 0, k, float("nan"), detail=f"linear algebra failed at step {k}: {exc}")
         return MissionOutcome("diverged", k, t, info, warned)
     return MissionOutcome("interrupted" if interrupted else "complete", k, t, None, warned)
+
+
+def _wheel_fraction(hw, momentum: np.ndarray) -> float:
+    """The largest share of a wheel's capacity its momentum ``J Omega`` (n_w,) uses."""
+    return float(np.max(np.abs(momentum) / hw.capacity))
 
 
 def plant_record(spec, plant) -> dict:

@@ -57,7 +57,7 @@ class ResourceTracker:
         wheel_capacity: per-axis wheel momentum capacity [N m s], or None (no capacity).
     """
 
-    __slots__ = ("mass0", "isp", "g0", "dt", "wheel_capacity", "_c", "_state")
+    __slots__ = ("mass0", "isp", "g0", "dt", "wheel_capacity", "_c", "_state", "_fraction")
 
     def __init__(self, mass0: float, isp: float, dt: float, g0: float = G0,
                  wheel_capacity: float | None = None):
@@ -67,6 +67,7 @@ class ResourceTracker:
         self.wheel_capacity = None if wheel_capacity is None else float(wheel_capacity)
         self._c = self.isp * self.g0  # effective exhaust velocity [m/s]
         self._state = np.zeros(_resources.STATE_SIZE)
+        self._fraction = None   # the wheels' share of their capacity, from the plant (bus hardware)
 
     @property
     def impulse(self) -> float:
@@ -116,6 +117,27 @@ class ResourceTracker:
             m, dm = self.mass, float(np.abs(f).sum()) * self.dt / self._c
             raise ValueError(f"propellant exhausted the mass ({m} kg left, {dm} kg asked)")
 
+    def update_fired(self, thrust_B, fired_impulse: float, propellant: float, wheel_momentum_B,
+                     wheel_fraction: float) -> None:
+        """Advance one control period of a bus with hardware (:mod:`breve.hardware`): the
+        thrusters fired ``fired_impulse`` [N s] (``sum F_i t_i``) burning ``propellant`` [kg]
+        for a mean force ``thrust_B`` (3,) [N]; the wheels' momentum ``wheel_momentum_B`` (3,)
+        [N m s] is the plant's state (bus axes), ``wheel_fraction`` its largest share of a
+        wheel's capacity. The delta-v is ``|thrust| dt / m`` at the period's mid mass (the
+        pulses burn under 1e-5 of the mass a period: the rocket equation's difference is below
+        that squared)."""
+        st = self._state
+        f = float(np.linalg.norm(thrust_B))
+        m = self.mass0 - st[_resources.PROPELLANT]
+        if propellant >= m:
+            raise ValueError(f"propellant exhausted the mass ({m} kg left, {propellant} kg asked)")
+        st[_resources.DELTA_V] += f * self.dt / (m - 0.5 * propellant)
+        st[_resources.PROPELLANT] += propellant
+        st[_resources.IMPULSE] += f * self.dt
+        st[_resources.IMPULSE_AXES] += fired_impulse
+        st[_resources.H:_resources.H + 3] = np.asarray(wheel_momentum_B, dtype=float)
+        self._fraction = float(wheel_fraction)
+
     def record(self) -> dict:
         """The values to log after the latest update."""
         impulse, impulse_axes, propellant, delta_v, hx, hy, hz = self._state.tolist()
@@ -128,5 +150,6 @@ class ResourceTracker:
             "delta_v": delta_v,
             "wheel_momentum_B": self._state[_resources.H:_resources.H + 3].copy(),
             "wheel_momentum_max_axis": h_max,
-            "wheel_momentum_fraction": 0.0 if cap is None else h_max / cap,
+            "wheel_momentum_fraction": (self._fraction if self._fraction is not None
+                                        else 0.0 if cap is None else h_max / cap),
         }

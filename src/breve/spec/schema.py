@@ -12,16 +12,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
 
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
-PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-
-
-class StrictModel(BaseModel):
-    """Base: unknown keys are errors; strict types (no string-to-number or number-to-bool
-    coercion; an integer is accepted where a float is expected)."""
-
-    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True, frozen=True)
+from breve.spec.schema_base import FiniteFloat, NonNegFloat, PositiveFloat, StrictModel
+from breve.spec.bus_hardware import BusHardwareSpec
 
 
 class SimulationSpec(StrictModel):
@@ -584,6 +576,35 @@ class MissionSpec(StrictModel):
     logging: LoggingSpec = LoggingSpec()
     metrics: MetricsSpec = MetricsSpec()
     resources: ResourcesSpec = ResourcesSpec()
+    bus: BusHardwareSpec = BusHardwareSpec()
+
+    @model_serializer(mode="wrap")
+    def _omit_ideal_bus(self, handler):
+        # A spec on the idealised bus actuators dumps (and hashes) as before bus hardware existed.
+        data = handler(self)
+        if not self.bus.enabled:
+            data.pop("bus", None)
+        return data
+
+    @model_validator(mode="after")
+    def _hardware_owns_its_limits(self):
+        # With thrusters and wheels, their own limits, Isp and capacity apply; the idealised keys
+        # that say the same thing would be silently ignored, so they are refused.
+        if not self.bus.enabled:
+            return self
+        base = self.controller.base
+        for key, value in (("controller.base.thrust_limit", base.thrust_limit),
+                           ("controller.base.torque_limit", base.torque_limit)):
+            if value is not None:
+                raise ValueError(f"{key}: bus.thrusters and bus.wheels carry their own limits; leave {key} null")
+        for key in ("isp", "wheel_capacity"):
+            if key in self.resources.model_fields_set:
+                raise ValueError(f"resources.{key}: with bus hardware each thruster has its isp and each wheel its "
+                                 f"capacity (rotor_inertia x max_speed_rpm); drop resources.{key}")
+        if self.plant.model != "multibody" or self.plant.backend != "pinocchio":
+            raise ValueError("bus.thrusters / bus.wheels fly on plant.model: multibody with plant.backend: "
+                             "pinocchio (the MuJoCo rotors and the seed's plant do not carry wheel state yet)")
+        return self
 
     @model_validator(mode="after")
     def _scan_needs_coverage(self):

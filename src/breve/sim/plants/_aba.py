@@ -702,36 +702,74 @@ def rk4_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper):
     Returns:
         (q, v): (nq,), (nv,) new arrays.
     """
+    return rk4_gyro_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, _NO_WHEELS, False)
+
+
+_NO_WHEELS = np.zeros((2, 3))
+
+
+@njit(cache=True)
+def rk4_gyro_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, Hw, gyro):
+    """:func:`rk4_step` on a gyrostat: the bus carries wheels of absolute momentum ``Hw[0] +
+    t Hw[1]`` (bus axes, [N m s]; ``t`` into the step) whose gyroscopic torque ``-omega x H_w``
+    acts on the bus at every stage (:func:`_gyro_tau`); ``gyro`` False is :func:`rk4_step`."""
     q = np.empty_like(q0)
     v = np.empty_like(v0)
     _rk4_into(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, _workspace(joint.shape[0]),
-              np.empty((9, v0.shape[0])), np.empty((6, 6)), np.empty_like(q0), q, v)
+              np.empty((10, v0.shape[0])), np.empty((6, 6)), np.empty_like(q0), q, v, Hw, gyro)
     return q, v
 
 
 @njit(cache=True)
-def _stage_into(joint, body, extra, q0, v0, tau, ch, k, a, on_stop, lower, upper, ws, J, xi, vs, qs, a_out, k_out):
+def _gyro_tau(tau, v, Hw, c, gyro, out):
+    """The generalized force of a stage: ``tau``, and on a gyrostat (``gyro``) the wheels'
+    gyroscopic torque on the bus ``-omega x H_w`` added, with ``omega = v[3:6]`` the bus rate
+    (bus frame) and ``H_w = Hw[0] + c Hw[1]`` the wheels' absolute momentum in bus axes at the
+    stage's time ``c`` into the step (it is linear in time under held motor torques). Returns
+    ``tau`` itself when not ``gyro`` (bit-identical to a plant without wheels)."""
+    if not gyro:
+        return tau
+    for r in range(tau.shape[0]):
+        out[r] = tau[r]
+    hx, hy, hz = Hw[0, 0] + c * Hw[1, 0], Hw[0, 1] + c * Hw[1, 1], Hw[0, 2] + c * Hw[1, 2]
+    wx, wy, wz = v[3], v[4], v[5]
+    out[3] -= wy * hz - wz * hy
+    out[4] -= wz * hx - wx * hz
+    out[5] -= wx * hy - wy * hx
+    return out
+
+
+@njit(cache=True)
+def _stage_into(joint, body, extra, q0, v0, tau, ch, k, a, on_stop, lower, upper, ws, J, xi, vs, qs, a_out, k_out,
+                Hw, gyro, tau_s):
     """The RK4 stage at ``xi = ch k``, ``v = v0 + ch a``: its acceleration ``a_out`` and tangent
-    rate ``k_out`` (``xi``, ``vs``, ``qs`` hold the stage's point)."""
+    rate ``k_out`` (``xi``, ``vs``, ``qs`` hold the stage's point; ``Hw``, ``gyro``: the
+    wheels, :func:`_gyro_tau`, ``tau_s`` its work array)."""
     for r in range(v0.shape[0]):
         xi[r] = ch * k[r]
         vs[r] = v0[r] + ch * a[r]
     _integrate_into(joint, q0, xi, qs)
-    _acceleration_into(joint, body, extra, qs, vs, tau, on_stop, lower, upper, ws, a_out)
+    _acceleration_into(joint, body, extra, qs, vs, _gyro_tau(tau, vs, Hw, ch, gyro, tau_s), on_stop, lower, upper,
+                       ws, a_out)
     _jlog6_exp6_into(xi, J)
     _rate_into(J, vs, k_out)
 
 
 @njit(cache=True)
-def _rk4_into(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, ws, S, J, qs, q, v):
+def _rk4_into(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, ws, S, J, qs, q, v, Hw, gyro):
     """:func:`rk4_step` into ``q``, ``v``, with the work arrays ``ws`` (:func:`_workspace`),
-    ``S`` (9, nv), ``J`` (6, 6) and ``qs`` (nq,)."""
-    a1, a2, a3, a4, k2, k3, k4, xi, vs = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8]
-    _acceleration_into(joint, body, extra, q0, v0, tau, on_stop, lower, upper, ws, a1)
+    ``S`` (10, nv), ``J`` (6, 6) and ``qs`` (nq,); on a gyrostat (``gyro``) with the wheels'
+    momentum ``Hw`` (2, 3) (:func:`_gyro_tau`)."""
+    a1, a2, a3, a4, k2, k3, k4, xi, vs, tau_s = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8], S[9]
+    _acceleration_into(joint, body, extra, q0, v0, _gyro_tau(tau, v0, Hw, 0.0, gyro, tau_s), on_stop, lower, upper,
+                       ws, a1)
     hh = 0.5 * h
-    _stage_into(joint, body, extra, q0, v0, tau, hh, v0, a1, on_stop, lower, upper, ws, J, xi, vs, qs, a2, k2)
-    _stage_into(joint, body, extra, q0, v0, tau, hh, k2, a2, on_stop, lower, upper, ws, J, xi, vs, qs, a3, k3)
-    _stage_into(joint, body, extra, q0, v0, tau, h, k3, a3, on_stop, lower, upper, ws, J, xi, vs, qs, a4, k4)
+    _stage_into(joint, body, extra, q0, v0, tau, hh, v0, a1, on_stop, lower, upper, ws, J, xi, vs, qs, a2, k2,
+                Hw, gyro, tau_s)
+    _stage_into(joint, body, extra, q0, v0, tau, hh, k2, a2, on_stop, lower, upper, ws, J, xi, vs, qs, a3, k3,
+                Hw, gyro, tau_s)
+    _stage_into(joint, body, extra, q0, v0, tau, h, k3, a3, on_stop, lower, upper, ws, J, xi, vs, qs, a4, k4,
+                Hw, gyro, tau_s)
     w = h / 6.0
     for r in range(v0.shape[0]):  # k1 = v0; NumPy's order for w * (k1 + 2 (k2 + k3) + k4)
         xi[r] = w * (v0[r] + 2.0 * (k2[r] + k3[r]) + k4[r])
@@ -754,7 +792,7 @@ def joint_gap(theta, lower, upper):
 
 
 @njit(cache=True)
-def run_free(joint, body, extra, q, v, tau, h, n, lower, upper):
+def run_free(joint, body, extra, q, v, tau, h, n, lower, upper, Hw, gyro):
     """Up to ``n`` :func:`rk4_step` of ``h`` [s] under the held ``tau``, while no joint meets a stop.
 
     The arm angles are ``q[7:]`` with limits ``lower``, ``upper`` (n_arm,). A step after which
@@ -763,7 +801,8 @@ def run_free(joint, body, extra, q, v, tau, h, n, lower, upper):
     returns at once.
 
     A NaN state is not a stop (NaN > 0 is false, as in the Python plant): divergence is the
-    caller's check.
+    caller's check. On a gyrostat (``gyro``) the wheels' momentum is ``Hw[0] + t Hw[1]`` (bus
+    axes, ``t`` from the run's start; :func:`rk4_gyro_step`).
 
     Returns:
         (q, v, k_done): the state after ``k_done`` accepted steps (copies), ``0 <= k_done <= n``.
@@ -772,12 +811,15 @@ def run_free(joint, body, extra, q, v, tau, h, n, lower, upper):
     v = v.copy()
     if not joint_gap(q[7:], lower, upper) < 0.0:  # on a stop (or NaN): the caller's business
         return q, v, 0
-    ws, S, J, qs = _workspace(joint.shape[0]), np.empty((9, v.shape[0])), np.empty((6, 6)), np.empty_like(q)
+    ws, S, J, qs = _workspace(joint.shape[0]), np.empty((10, v.shape[0])), np.empty((6, 6)), np.empty_like(q)
     q_next, v_next = np.empty_like(q), np.empty_like(v)
+    Hk = Hw.copy()
     for k in range(n):
-        _rk4_into(joint, body, extra, q, v, tau, h, False, lower, upper, ws, S, J, qs, q_next, v_next)
+        _rk4_into(joint, body, extra, q, v, tau, h, False, lower, upper, ws, S, J, qs, q_next, v_next, Hk, gyro)
         if joint_gap(q_next[7:], lower, upper) > 0.0:
             return q, v, k
         q, q_next = q_next, q
         v, v_next = v_next, v
+        for r in range(3):   # the wheels' momentum at the next step's start
+            Hk[0, r] = Hw[0, r] + (k + 1) * h * Hw[1, r]
     return q, v, n

@@ -106,35 +106,51 @@ class PinocchioPlant:
         self._run_lower = lower if self._stops else np.full_like(lower, -np.inf)
         self._run_upper = upper if self._stops else np.full_like(upper, np.inf)
         self._on_stop = False
+        self._Hw = _aba._NO_WHEELS
+        self.bus = None   # a BusPlant (breve.hardware.plant) when the bus flies thrusters and wheels
 
     def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> PlantRecord:
-        """Move the robot over one control period under ``decision.held.tau``."""
+        """Move the robot over one control period under ``decision.held`` (its ``tau``, or on a
+        bus with hardware its thruster pulses and wheel motor torques)."""
+        if self.bus is not None:
+            return self.bus.advance(self, q, v, decision.held, dt)
         step = self.run(q, v, decision.held.tau, dt)
         return held_record(step.q, step.v, decision.held, step.substeps, step.limit_stopped)
 
-    def run(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, duration: float) -> MultibodyStep:
-        """Integrate ``duration`` [s] (a whole number of plant steps) under the held ``tau`` (nv,)."""
-        n = substeps_of(duration, self.h)
+    def run(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, duration: float, h: float | None = None,
+            Hw: np.ndarray | None = None) -> MultibodyStep:
+        """Integrate ``duration`` [s] (a whole number of plant steps ``h``, the plant's step when
+        None) under the held ``tau`` (nv,); on a gyrostat, with the wheels' momentum ``Hw`` (2, 3)
+        in bus axes at the start and its rate (:func:`breve.sim.plants._aba.rk4_gyro_step`)."""
+        h = self.h if h is None else h
+        n = substeps_of(duration, h)
+        gyro = Hw is not None
+        self._Hw = _aba._NO_WHEELS if Hw is None else Hw.copy()
         done = 0
         if self.integrator_name == "rk4":
             # Free flight in one compiled call; it stops before a step that would reach a joint
             # stop, or at once when one is on a stop, and the loop below takes it from there.
             q, v, done = _aba.run_free(*self._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
-                                       np.asarray(tau, dtype=float), self.h, n, self._run_lower, self._run_upper)
+                                       np.asarray(tau, dtype=float), h, n, self._run_lower, self._run_upper,
+                                       self._Hw, gyro)
+            if gyro:
+                self._Hw[0] += done * h * self._Hw[1]
         stopped = 0
         # each state's gap is computed once, and not at all when the compiled run flew the period
         gap = self._gap(q) if self._stops and done < n else -math.inf
         for _ in range(done, n):
             # resting stop torques only where a joint starts the step on a stop (cheap to know)
             self._on_stop = gap >= 0.0
-            q_next, v_next = self._stage(q, v, tau, self.h)
+            q_next, v_next = self._stage(q, v, tau, h)
             if self._stops:
                 gap = self._gap(q_next)
                 if gap > 0.0:
-                    q_next, v_next, events = self._step_to_stops(q, v, tau, self.h)
+                    q_next, v_next, events = self._step_to_stops(q, v, tau, h)
                     stopped += events
                     gap = self._gap(q_next)
             q, v = q_next, v_next
+            if gyro:
+                self._Hw[0] += h * self._Hw[1]
         return MultibodyStep(q, v, n, stopped)
 
     def _gap(self, q: np.ndarray) -> float:
@@ -168,10 +184,13 @@ class PinocchioPlant:
         rest = h - hi
         if rest <= 1e-15 * h:
             return q_hi, v_hi, events
+        Hw_start = self._Hw[0].copy()
+        self._Hw[0] += hi * self._Hw[1]   # the wheels' momentum at the contact time (gyrostat only)
         q, v = self._stage(q_hi, v_hi, tau, rest)
         if self._gap(q) > 0.0:
             q, v, more = self._step_to_stops(q_hi, v_hi, tau, rest, depth + 1)
             events += more
+        self._Hw[0] = Hw_start
         return q, v, events
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -182,11 +201,15 @@ class PinocchioPlant:
     # -- integrators ------------------------------------------------------------------------
 
     def _euler(self, q, v, tau, h):
+        gyro = self._Hw is not _aba._NO_WHEELS
+        tau = _aba._gyro_tau(tau, v, self._Hw, 0.0, gyro, np.empty_like(v)) if gyro else tau
         v_next = v + h * self.acceleration(q, v, tau)
         return _aba.integrate(self._tree.joint, q, h * v_next), v_next
 
     def _rk4(self, q0, v0, tau, h):
-        return _aba.rk4_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper)
+        if self._Hw is _aba._NO_WHEELS:
+            return _aba.rk4_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper)
+        return _aba.rk4_gyro_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper, self._Hw, True)
 
     # -- hardware limits --------------------------------------------------------------------
 

@@ -28,6 +28,8 @@ class PlantRecord:
             below their rated speed.
         substeps: plant steps taken over the period; limit_stopped: joint-stop events.
         diagnostics: the plant's own signals for the run log, ``{name: value}`` (empty for most).
+        wheels: (n_w,) the reaction wheels' absolute axial momenta at the period's end [N m s]
+            (what the controller measures next period), or None on a bus without wheel state.
     """
 
     q: np.ndarray
@@ -41,6 +43,7 @@ class PlantRecord:
     substeps: int
     limit_stopped: int
     diagnostics: dict = field(default_factory=dict)
+    wheels: np.ndarray | None = None
 
 
 class Plant(Protocol):

@@ -1,0 +1,205 @@
+"""Allocation: the law's bus wrench to thruster on-times and wheel motor torques, each period.
+
+The law asks a bus wrench ``(f*, tau_law)`` (bus frame, about the bus frame's origin; the
+generalized force's first six entries). The hardware gives it as
+
+    B_f u = f*,    B_tau u - A m - omega x (A h) = tau_law                  (1)
+
+with ``u`` (n_t,) the thrusters' mean forces over the period (``0 <= u_i <= F_i``: on-time
+``t_i = u_i dt / F_i``), ``m`` (n_w,) the wheel motor torques (``|m_j| <= m_max``; the bus
+feels ``-A m``), and ``-omega x (A h)`` the wheels' gyroscopic torque on the bus, which the
+allocation compensates from the measured wheel momenta ``h``.
+
+Where (1) has many solutions, the thrusters' torque goes to a target ``T*``: the moment about the
+bus origin of the force acting through the system's centre of mass, ``r_Bc x f*`` (so the force
+adds no net angular momentum about the CoM for the wheels to absorb), plus the momentum dump
+``-k (H_w - H_set)`` (``H_w = A J Omega``, the wheels' momentum in bus axes). The wheels take the
+rest of the torque, so the wheels' momentum obeys ``dH_w/dt = -k (H_w - H_set) + (r_Bc x f* -
+tau*)``: a first-order unload at rate ``k`` that leaves the net force unchanged. (The dump alone,
+without ``r_Bc x f*``, leaves the thrust's moment to the wheels until the dump catches up: on
+the reference mission they reached their capacity within 40 s.) One bounded least-squares
+problem holds the three wishes in order of weight,
+
+    min  w_F |B_f u - f*|^2 + w_T |B_tau u - A m - tau*|^2 + w_thr |B_tau u - T*|^2 + eps (|u|^2 + |m|^2)
+
+(``tau* = tau_law + omega x (A h)``), solved by DAQP (a dual active-set QP solver; ``bench/
+allocation_solvers.py`` measures it against SciPy's bounded-variable least squares): exact in
+(1) where the limits allow it, least squares where they do not; the residual of (1) is logged.
+
+Pulse modulation (``bus.allocation.modulation: remainder``): a thruster cannot fire less than
+its ``min_on_time``. The on-time wanted this period plus what was not fired before is fired when
+it reaches the minimum (at most one period; what is left carries over), else carried whole. The
+mean impulse over periods is the allocation's (a Schmitt trigger drops the part below its
+threshold: a steady bias on the CoM loop). The wheels then re-solve (1)'s torque row for the
+thrust actually fired, within their limits; what they cannot take is the modulation residual.
+Pulses are centred in the period; the plant integrates their edges (:mod:`breve.hardware.plant`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import daqp
+import numpy as np
+
+from breve.hardware.layout import G0, BusHardware
+
+
+@dataclass(frozen=True, slots=True)
+class BusCommand:
+    """What the bus hardware is commanded over one period.
+
+    Attributes:
+        on_time: (n_t,) each thruster's on-time from the period's start [s].
+        motor_torque: (n_w,) each wheel's motor torque on its rotor [N m] (the bus feels -A m).
+        thrust_B: (3,) mean thruster force over the period, bus frame [N].
+        thruster_torque_B: (3,) mean thruster torque about the bus origin [N m].
+        residual: (6,) wanted minus allocated mean bus wrench, before pulse modulation [N, N m].
+        modulation_residual: (6,) wanted minus the wrench actually fired (after modulation).
+        fired_impulse: sum of F_i t_i [N s]; propellant: sum of F_i t_i / (Isp_i g0) [kg].
+    """
+
+    on_time: np.ndarray
+    motor_torque: np.ndarray
+    thrust_B: np.ndarray
+    thruster_torque_B: np.ndarray
+    residual: np.ndarray
+    modulation_residual: np.ndarray
+    fired_impulse: float
+    propellant: float
+
+    def bus_torque_B(self, wheel_axis_B: np.ndarray) -> np.ndarray:
+        """(3,) mean actuator torque on the bus [N m]: the thrusters' and the motors' reaction
+        (the gyroscopic torque excluded)."""
+        return self.thruster_torque_B - wheel_axis_B @ self.motor_torque
+
+
+class Allocator:
+    """The allocation and pulse modulation of one mission (it carries the modulation's remainder).
+
+    Args:
+        hardware: the :class:`~breve.hardware.layout.BusHardware`.
+        spec: the spec's ``bus`` section (``allocation``, ``momentum``).
+        dt: control period [s].
+    """
+
+    def __init__(self, hardware: BusHardware, spec, dt: float):
+        self.hw = hardware
+        self.dt = float(dt)
+        a, mom = spec.allocation, spec.momentum
+        self.modulate = a.modulation == "remainder"
+        self.gain = float(mom.gain)
+        self.set_point_B = np.asarray(mom.set_point, dtype=float)
+        B = hardware.wrench_per_newton
+        self._B = B
+        n_t, n_w = hardware.n_thrusters, hardware.n_wheels
+        self._n_t, self._n_w = n_t, n_w
+        A = hardware.axis_B
+        # Rows of the stacked least squares (force, torque, thruster torque), weighted.
+        sf, st, sr = np.sqrt(a.force_weight), np.sqrt(a.torque_weight), np.sqrt(a.thruster_torque_weight)
+        G = np.zeros((9, n_t + n_w))
+        G[0:3, :n_t] = sf * B[0:3]
+        G[3:6, :n_t] = st * B[3:6]
+        G[3:6, n_t:] = -st * A
+        G[6:9, :n_t] = sr * B[3:6]
+        self._G = G
+        self._w = np.array([sf] * 3 + [st] * 3 + [sr] * 3)
+        self._H = 2.0 * (G.T @ G) + 2.0 * a.propellant_weight * np.eye(n_t + n_w)
+        self._upper = np.concatenate([hardware.max_force, hardware.max_torque])
+        self._lower = np.concatenate([np.zeros(n_t), -hardware.max_torque])
+        self._A_empty = np.zeros((0, n_t + n_w))
+        self._sense = np.zeros(n_t + n_w, dtype=np.int32)
+        self._t_to_u = hardware.max_force / self.dt       # mean force per second of on-time [N/s]
+        self._c = hardware.isp * G0                       # exhaust velocity [m/s]
+        self._A_pinv = np.linalg.pinv(A)
+        self.remainder = np.zeros(n_t)                    # on-time wanted and not yet fired [s]
+        self._groups = same_direction_groups(hardware.direction_B)
+
+    # -- the carried state (the period map and checkpoints take it) --------------------------
+
+    def snapshot(self) -> np.ndarray:
+        return self.remainder.copy()
+
+    def restore(self, snapshot: np.ndarray) -> None:
+        self.remainder = np.asarray(snapshot, dtype=float).copy()
+
+    # -- one period --------------------------------------------------------------------------
+
+    def solve(self, f_B: np.ndarray, tau_star_B: np.ndarray, T_target_B: np.ndarray) -> np.ndarray:
+        """The bounded least squares: (n_t + n_w,) ``[u; m]`` (mean thrusts [N], motor torques [N m]).
+
+        Raises:
+            RuntimeError: DAQP did not report an optimum (it does on every bounded, convex
+                problem of this form; the message carries its exit flag).
+        """
+        g = np.concatenate([f_B, tau_star_B, T_target_B]) * self._w
+        f = -2.0 * (self._G.T @ g)
+        x, _, exitflag, _ = daqp.solve(self._H, f, self._A_empty, self._upper, self._lower, self._sense)
+        if exitflag < 1:
+            raise RuntimeError(f"allocation: DAQP exit flag {exitflag} on f_B {f_B}, tau* {tau_star_B}")
+        return np.clip(np.asarray(x, dtype=float), self._lower, self._upper)
+
+    def allocate(self, f_B, tau_B, r_Bc_B, omega_B, h) -> BusCommand:
+        """One period's :class:`BusCommand`.
+
+        Args:
+            f_B, tau_B: (3,) the law's bus force [N] and torque [N m] (bus frame, bus origin).
+            r_Bc_B: (3,) the system CoM from the bus origin, bus frame [m].
+            omega_B: (3,) bus rate [rad/s]; h: (n_w,) the wheels' absolute axial momenta [N m s].
+        """
+        hw, n_t, dt = self.hw, self._n_t, self.dt
+        A = hw.axis_B
+        f_B = np.asarray(f_B, dtype=float)
+        H_abs = A @ h
+        tau_star = np.asarray(tau_B, dtype=float) + np.cross(omega_B, H_abs)
+        H_w = A @ hw.relative_momentum(h, omega_B)
+        T_target = np.cross(r_Bc_B, f_B) - self.gain * (H_w - self.set_point_B)
+        x = self.solve(f_B, tau_star, T_target)
+        u, m = x[:n_t], x[n_t:]
+        B = self._B
+        wrench_wanted = np.concatenate([f_B, tau_star])
+        residual = wrench_wanted - np.concatenate([B[0:3] @ u, B[3:6] @ u - A @ m])
+        t_wanted = u / self._t_to_u
+        if self.modulate:
+            t_on = self._modulate(t_wanted)
+            u_fired = t_on * self._t_to_u
+            # the wheels take the torque the pulses change, within their limits
+            m = np.clip(self._A_pinv @ (B[3:6] @ u_fired - tau_star), -hw.max_torque, hw.max_torque)
+        else:
+            t_on, u_fired = t_wanted, u
+        thrust, thr_torque = B[0:3] @ u_fired, B[3:6] @ u_fired
+        mod_residual = wrench_wanted - np.concatenate([thrust, thr_torque - A @ m])
+        impulse = hw.max_force * t_on
+        return BusCommand(t_on, m, thrust, thr_torque, residual, mod_residual,
+                          float(impulse.sum()), float((impulse / self._c).sum()))
+
+    def _modulate(self, t_wanted: np.ndarray) -> np.ndarray:
+        """Remainder pulse modulation (see the module's docstring); updates the remainder.
+
+        Thrusters pushing the same way fire together: when one of them has reached its minimum
+        on-time, every one of them with on-time owed fires, at least its minimum. Fired one at a
+        time, two such thrusters mounted either side of the CoM would take turns and kick the bus
+        with the torque of a whole pulse each time (measured: 0.028 N m against the reference
+        wheels' 0.004). A thruster that fired more than it was owed carries the excess as a
+        negative remainder, so each thruster's impulse over time is still the allocation's."""
+        hw, dt = self.hw, self.dt
+        total = self.remainder + t_wanted
+        t_on = np.zeros_like(total)
+        for group in self._groups:
+            owed = total[group]
+            if np.max(owed - hw.min_on_time[group]) >= 0.0:
+                t_on[group] = np.where(owed > 0.0, np.minimum(np.maximum(owed, hw.min_on_time[group]), dt), 0.0)
+        self.remainder = total - t_on
+        return t_on
+
+
+def same_direction_groups(direction_B: np.ndarray, tol: float = 1e-9) -> list[np.ndarray]:
+    """Index arrays of the thrusters whose unit directions (n_t, 3) agree to ``tol``."""
+    groups, seen = [], np.zeros(direction_B.shape[0], dtype=bool)
+    for i in range(direction_B.shape[0]):
+        if seen[i]:
+            continue
+        members = np.flatnonzero(np.linalg.norm(direction_B - direction_B[i], axis=1) <= tol)
+        seen[members] = True
+        groups.append(members)
+    return groups

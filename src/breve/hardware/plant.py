@@ -1,0 +1,117 @@
+"""The bus hardware in the multibody plant: thruster pulses with their edges, wheels as state.
+
+The bus with its wheels is a gyrostat. Each wheel's rotor spins about its axis ``a_j`` with
+absolute axial momentum ``h_j = J_j (a_j . omega + Omega_j)``; with its motor torque ``m_j``
+held, ``dh_j/dt = m_j`` exactly (a symmetric rotor on a frictionless bearing), so ``h`` is
+linear in time over a held interval. The bus feels the motors' reaction ``-A m`` and the
+gyroscopic torque ``-omega x (A h)`` (bus frame), which the plant's integrator evaluates at
+every stage (:func:`breve.sim.plants._aba.rk4_gyro_step`); the robot model's bus inertia is the
+platform's, without the rotors' spin-axis inertia (that is in ``h``). The system's angular
+momentum is then the robot's plus ``R_B A h``, conserved under internal torques
+(tests/test_bus_hardware.py measures it).
+
+A wheel at its speed limit (``|Omega_j| >= Omega_max``) gets no motor torque that would drive it
+faster, checked at each held interval's start (at most one control period; the speed then
+overshoots by at most ``m_max dt / J``, under 1 % on the reference wheels).
+
+Thruster ``i`` fires for its on-time ``t_i`` centred in the period (its impulse acts at the
+period's mid-time, as the zero-order hold's does): the period is cut at every pulse edge, and
+each piece is integrated with whole plant steps no longer than ``plant.dt`` under its constant
+wrench, so the plant never steps across an edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from breve.hardware.layout import BusHardware
+from breve.sim.plants.record import PlantRecord
+
+
+class BusPlant:
+    """The wheels' state and the pulse timing of a :class:`~breve.sim.plants.multibody.PinocchioPlant`.
+
+    Args:
+        hardware: the bus's :class:`BusHardware`.
+        h0: (n_w,) initial absolute wheel momenta [N m s].
+    """
+
+    def __init__(self, hardware: BusHardware, h0: np.ndarray):
+        self.hw = hardware
+        self.h = np.asarray(h0, dtype=float).copy()
+        self._B = hardware.wrench_per_newton
+        self.on_time_total = np.zeros(hardware.n_thrusters)   # cumulative firing [s]
+        self.t = 0.0
+
+    def limited_torque(self, m: np.ndarray, omega_B: np.ndarray) -> np.ndarray:
+        """(n_w,) the motor torques a wheel at its speed limit can still give (none outward)."""
+        Omega = self.hw.wheel_speed(self.h, omega_B)
+        out = (Omega >= self.hw.max_speed) & (m > 0.0) | (Omega <= -self.hw.max_speed) & (m < 0.0)
+        return np.where(out, 0.0, m)
+
+    def advance(self, plant, q: np.ndarray, v: np.ndarray, held, dt: float) -> PlantRecord:
+        """One control period of ``plant`` under ``held`` (an ActuatorCommand whose ``bus`` is a
+        :class:`~breve.hardware.allocation.BusCommand`, or None: every thruster and motor off)."""
+        hw, B = self.hw, self._B
+        A = hw.axis_B
+        bus = held.bus
+        on = np.zeros(hw.n_thrusters) if bus is None else np.asarray(bus.on_time, dtype=float)
+        m_cmd = np.zeros(hw.n_wheels) if bus is None else np.asarray(bus.motor_torque, dtype=float)
+        # Each pulse is centred in the period, [(dt - t_i) / 2, (dt + t_i) / 2]: its impulse then
+        # acts at the period's mid-time, as the zero-order hold's does, so the state at the
+        # period's end differs from the held wrench's only at second order in the pulse.
+        start = 0.5 * (dt - on)
+        stop = start + on
+        edges = sorted({float(t) for t in np.concatenate([start, stop]) if 0.0 < t < dt and 0.0 < t})
+        tau = np.array(held.tau, dtype=float)
+        t0, substeps, stopped = 0.0, 0, 0
+        wrench_dt = np.zeros(6)     # the actuators' bus wrench integrated over the period
+        m_dt = np.zeros(hw.n_wheels)
+        for t1 in edges + [dt]:
+            length = t1 - t0
+            if length <= 1e-12 * dt:
+                t0 = t1
+                continue
+            mid = 0.5 * (t0 + t1)
+            firing = (on > 0.0) & (start < mid) & (stop > mid)
+            thrust = B[:, firing] @ hw.max_force[firing]
+            m = self.limited_torque(m_cmd, v[3:6])
+            tau[0:3] = thrust[0:3]
+            tau[3:6] = thrust[3:6] - A @ m
+            Hw = np.vstack([A @ self.h, A @ m])
+            n = max(1, math.ceil(length / plant.h - 1e-9))
+            step = plant.run(q, v, tau, length, length / n, Hw)
+            q, v = step.q, step.v
+            substeps += step.substeps
+            stopped += step.limit_stopped
+            self.h = self.h + length * m
+            wrench_dt += length * tau[0:6]
+            m_dt += length * m
+            t0 = t1
+        self.on_time_total += on
+        self.t += dt
+        tau_mean = np.array(held.tau, dtype=float)
+        tau_mean[0:6] = wrench_dt / dt
+        omega = v[3:6]
+        Omega = hw.wheel_speed(self.h, omega)
+        diagnostics = {
+            "wheel_torque_B": -(A @ m_dt) / dt,
+            "thruster_torque_B": tau_mean[3:6] + (A @ m_dt) / dt,
+            "wheel_motor_torque": m_dt / dt,
+            "wheel_momentum": hw.rotor_inertia * Omega,
+            "wheel_speed_rpm": Omega * 30.0 / math.pi,
+            "wheel_speed_fraction": float(np.max(np.abs(Omega) / hw.max_speed)),
+            "thruster_on_time": on,
+            "thruster_duty": float(np.max(self.on_time_total) / self.t),
+        }
+        # every row carries the same keys (a held zero command under a delay has no allocation)
+        residual = np.zeros(6) if bus is None else bus.residual
+        modulation = np.zeros(6) if bus is None else bus.modulation_residual
+        diagnostics["allocation_force_residual"] = float(np.linalg.norm(residual[0:3]))
+        diagnostics["allocation_torque_residual"] = float(np.linalg.norm(residual[3:6]))
+        diagnostics["modulation_torque_residual"] = float(np.linalg.norm(modulation[3:6]))
+        return PlantRecord(q, v, tau_mean, held.F_breve, held.thrust_saturated, held.wheel_saturated,
+                           held.joint_saturated, held.speed_limited, substeps, stopped, diagnostics,
+                           wheels=self.h.copy())

@@ -1,0 +1,271 @@
+"""The bus hardware (breve.hardware): allocation, pulse modulation, the gyrostat plant, the spec.
+
+Closed forms on the reference layout (twelve one-way thrusters in opposed, offset pairs; three
+wheels on the bus axes), and the physics of the plant against invariants it does not impose:
+the system's angular momentum with the wheels' (Pinocchio's centroidal momentum plus
+``R_B A h``), and the impulse of a pulse in the system's linear momentum.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from breve.control.digital import ActuatorCommand
+from breve.errors import SpecError
+from breve.hardware.allocation import Allocator, BusCommand
+from breve.hardware.layout import bus_hardware
+from breve.hardware.plant import BusPlant
+from breve.hardware.presets import ARM, THRUSTER
+from breve.model import load_robot
+from breve.sim.plants.multibody import PinocchioPlant
+from breve.spec import load_spec
+from breve.spec.bus_hardware import BusHardwareSpec
+from tolerance import within
+
+HARDWARE = ["bus.thrusters=reference", "bus.wheels=reference", "controller.base.thrust_limit=null",
+            "controller.base.torque_limit=null"]
+DT = 0.03
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return load_spec("specs/inspection.yaml", overrides=HARDWARE)
+
+
+@pytest.fixture(scope="module")
+def hw(spec):
+    return bus_hardware(spec.bus)
+
+
+def _allocator(spec, hw, modulation="none", gain=0.0):
+    bus = spec.bus.model_copy(update={
+        "allocation": spec.bus.allocation.model_copy(update={"modulation": modulation}),
+        "momentum": spec.bus.momentum.model_copy(update={"gain": gain})})
+    return Allocator(hw, bus, DT)
+
+
+# -- allocation ---------------------------------------------------------------------------------
+
+
+def test_a_pure_force_is_fired_by_the_pair_that_pushes_that_way(spec, hw):
+    """f = 0.05 N along +x, no torque, CoM at the bus origin: the two +x thrusters fire 0.025 N
+    each (the least propellant), nothing else; the wheels idle."""
+    cmd = _allocator(spec, hw).allocate([0.05, 0.0, 0.0], np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    u = cmd.on_time * hw.max_force / DT
+    want = np.zeros(12)
+    want[0:2] = 0.025
+    within("pure force: thrusts against the closed form [N]", np.max(np.abs(u - want)), 1e-8, 9.8e-12)
+    within("pure force: residual [N, N m]", np.max(np.abs(cmd.residual)), 1e-8, 2.5e-12)
+    within("pure force: wheel torque [N m]", np.max(np.abs(cmd.motor_torque)), 1e-10, 6.8e-13)
+
+
+def test_a_torque_beyond_the_wheels_is_made_up_by_a_thruster_couple(spec, hw):
+    """tau_z = 0.006 N m, over the wheel's 0.004: the wheel gives its 0.004 (the bus feels -m,
+    so m = -0.004) and one x thruster against the other of the opposite direction give the
+    0.002 N m left, 0.002 / 0.04 / 2 = 0.025 N each, with no net force."""
+    cmd = _allocator(spec, hw).allocate(np.zeros(3), [0.0, 0.0, 0.006], np.zeros(3), np.zeros(3), np.zeros(3))
+    within("couple: residual [N, N m]", np.max(np.abs(cmd.residual)), 1e-7, 2.0e-9)
+    within("couple: z wheel at its limit [N m]", abs(cmd.motor_torque[2] + 0.004), 1e-12, 0.0)
+    within("couple: thruster torque [N m]", abs(cmd.thruster_torque_B[2] - 0.002), 1e-7, 2.0e-9)
+    within("couple: net force [N]", np.max(np.abs(cmd.thrust_B)), 1e-12, 6.9e-18)
+    u = cmd.on_time * hw.max_force / DT
+    within("couple: propellant-least (two thrusters at 0.025 N) [N]", abs(u.sum() - 0.05), 1e-6, 5.0e-8)
+
+
+def test_a_force_beyond_the_thrusters_is_met_in_least_squares(spec, hw):
+    """0.3 N over the +x pair's 2 F: both fire the full period, the residual is the 0.3 N left
+    (the closed form of the bounded least squares), and the torque is still met."""
+    cmd = _allocator(spec, hw).allocate([2 * THRUSTER["max_force"] + 0.3, 0.0, 0.0], [0.0, 0.001, 0.0], np.zeros(3), np.zeros(3), np.zeros(3))
+    within("saturated: both +x thrusters full period [s]", np.max(np.abs(cmd.on_time[0:2] - DT)), 1e-9, 0.0)
+    within("saturated: force residual is the 0.3 N left [N]", abs(cmd.residual[0] - 0.3), 1e-9, 0.0)
+    within("saturated: torque still met [N m]", np.max(np.abs(cmd.residual[3:6])), 1e-8, 5.9e-10)
+
+
+def test_a_momentum_dump_leaves_no_net_force(spec, hw):
+    """No wrench asked, wheels off their set-point: the thrusters make the dump torque -k H_w
+    with zero net force, and the wheels take the opposite, so that H_w decays at k."""
+    k = 0.2
+    al = _allocator(spec, hw, gain=k)
+    H_w = np.array([0.005, -0.003, 0.002])
+    h = H_w  # at rest, absolute = relative momentum; axes = bus axes
+    cmd = al.allocate(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), h)
+    within("dump: net force [N]", np.max(np.abs(cmd.thrust_B)), 1e-12, 1.7e-18)
+    # -k H_w is 1e-3 N m: the propellant weight trades 3e-4 of it (the weights' ratio)
+    within("dump: thruster torque is -k H_w [N m]", np.max(np.abs(cmd.thruster_torque_B + k * H_w)), 1e-6, 3.1e-7)
+    within("dump: the wheels' momentum rate is -k H_w [N m]", np.max(np.abs(cmd.motor_torque + k * H_w)), 1e-6,
+           3.1e-7)
+    within("dump: the bus feels nothing [N m]", np.max(np.abs(cmd.bus_torque_B(hw.axis_B))), 1e-12, 1.0e-15)
+
+
+def test_remainder_modulation_keeps_the_impulse_and_the_minimum_pulse(spec, hw):
+    """A steady 3 ms a period wanted of one +x pair (under the 10 ms minimum): every pulse is at
+    least the minimum, and after 100 periods the fired on-time is the wanted 0.3 s to within
+    one minimum pulse per thruster (what the remainder still owes)."""
+    al = _allocator(spec, hw, modulation="remainder")
+    u_wanted = THRUSTER["max_force"] * 0.003 / DT   # mean thrust for 3 ms a period
+    fired = np.zeros(12)
+    pulses = []
+    for _ in range(100):
+        cmd = al.allocate([2 * u_wanted, 0.0, 0.0], np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        fired += cmd.on_time
+        pulses.extend(t for t in cmd.on_time if t > 0.0)
+    assert min(pulses) >= THRUSTER["min_on_time"] - 1e-15
+    within("modulation: impulse kept [s of on-time]", np.max(np.abs(fired[0:2] - 0.3)), THRUSTER["min_on_time"],
+           5.8e-11)
+    # the pair fires together (no torque kick from a pulse of one alone)
+    assert np.array_equal(fired[0] > 0, fired[1] > 0)
+
+
+# -- the gyrostat plant -------------------------------------------------------------------------
+
+
+def _held(nv, bus: BusCommand):
+    tau = np.zeros(nv)
+    off = np.zeros(3, dtype=bool)
+    cmd = ActuatorCommand(tau, tau.copy(), np.zeros(nv - 3), off, off, np.zeros(nv - 6, dtype=bool),
+                          np.zeros(nv - 6, dtype=bool), bus)
+    return SimpleNamespace(held=cmd)
+
+
+def _bus_command(n_t, n_w, on_time=None, motor=None) -> BusCommand:
+    z6 = np.zeros(6)
+    return BusCommand(np.zeros(n_t) if on_time is None else on_time, np.zeros(n_w) if motor is None else motor,
+                      np.zeros(3), np.zeros(3), z6, z6, 0.0, 0.0)
+
+
+def _system_momentum(robot, q, v, hw, h):
+    data = robot.model.createData()
+    hg = pin.computeCentroidalMomentum(robot.model, data, q, v)
+    R_B = pin.Quaternion(q[3:7]).toRotationMatrix()   # q[3:7] = (x, y, z, w)
+    return hg.linear.copy(), hg.angular + R_B @ (hw.axis_B @ h)
+
+
+def test_a_wheel_spun_up_in_free_flight_conserves_the_systems_angular_momentum(hw):
+    """Motor torques held for 3 s on a robot at rest: the rotors gain ``m t`` exactly, and the
+    robot turns the other way so that its angular momentum plus the wheels' (R_B A h) stays
+    zero, to the plant's RK4 accuracy (not imposed: nothing projects the state)."""
+    robot = load_robot("ur3_box")
+    plant = PinocchioPlant(robot, DT / 2)
+    plant.bus = BusPlant(hw, np.zeros(3))
+    m = np.array([0.002, -0.001, 0.003])
+    q, v = robot.q_nominal.copy(), np.zeros(robot.nv)
+    held = _held(robot.nv, _bus_command(12, 3, motor=m))
+    n = 100
+    for _ in range(n):
+        rec = plant.advance(q, v, None, held, DT)
+        q, v = rec.q, rec.v
+    within("spin-up: h = m t [N m s]", np.max(np.abs(rec.wheels - m * n * DT)), 1e-15, 1.7e-17)
+    lin, ang = _system_momentum(robot, q, v, hw, rec.wheels)
+    within("spin-up: angular momentum of robot + wheels [N m s]", np.linalg.norm(ang), 1e-11, 9.4e-14)
+    within("spin-up: linear momentum [N s]", np.linalg.norm(lin), 1e-11, 4.2e-13)
+    # the robot really turned: its own angular momentum carries the wheels' opposite
+    assert np.linalg.norm(ang - pin.Quaternion(q[3:7]).toRotationMatrix() @ (hw.axis_B @ rec.wheels)) > 1e-3
+    # speed relative to the bus from h = J (a . omega + Omega)
+    Omega = rec.diagnostics["wheel_speed_rpm"] * np.pi / 30.0
+    within("spin-up: wheel speed from h = J (a.omega + Omega) [rad/s]",
+           np.max(np.abs(hw.rotor_inertia * (Omega + v[3:6]) - rec.wheels)), 1e-15, 1e-19)
+
+
+def test_gyroscopic_coupling_conserves_momentum_with_the_bus_turning(hw):
+    """Wheels spinning at a third of their capacity and the robot tumbling, no torque: the
+    gyroscopic torque turns momentum between bus and wheels, and the sum is conserved to RK4's
+    accuracy; halving the plant step shrinks the error by ~16 (order 4)."""
+    robot = load_robot("ur3_box")
+    errors = []
+    for h in (DT / 2, DT / 4):
+        plant = PinocchioPlant(robot, h)
+        h0 = hw.capacity / 3.0
+        plant.bus = BusPlant(hw, h0)
+        q = robot.q_nominal.copy()
+        v = np.zeros(robot.nv)
+        v[3:6] = [0.3, -0.2, 0.4]
+        held = _held(robot.nv, _bus_command(12, 3))
+        _, ang0 = _system_momentum(robot, q, v, hw, h0)
+        for _ in range(100):
+            rec = plant.advance(q, v, None, held, DT)
+            q, v = rec.q, rec.v
+        _, ang = _system_momentum(robot, q, v, hw, rec.wheels)
+        errors.append(np.linalg.norm(ang - ang0))
+        within("gyrostat: wheels' absolute momentum unchanged without motor torque [N m s]",
+               np.max(np.abs(rec.wheels - h0)), 0.0, 0.0)
+    within("gyrostat: angular momentum drift at dt/2 [N m s]", errors[0], 1e-9, 1.7e-11)
+    assert errors[0] / errors[1] > 8.0, f"not fourth order: {errors}"
+
+
+def test_a_thruster_pulse_puts_its_impulse_F_t_into_the_momentum(hw):
+    """One +x thruster fires 13 ms inside a 30 ms period on a robot at rest: the system's linear
+    momentum is ``F t d`` (d the thrust direction in the world, the bus barely turning), and
+    the plant cut the period at both pulse edges."""
+    robot = load_robot("ur3_box")
+    plant = PinocchioPlant(robot, DT / 2)
+    plant.bus = BusPlant(hw, np.zeros(3))
+    q, v = robot.q_nominal.copy(), np.zeros(robot.nv)
+    on = np.zeros(12)
+    on[0] = 0.013
+    rec = plant.advance(q, v, None, _held(robot.nv, _bus_command(12, 3, on_time=on)), DT)
+    lin, ang = _system_momentum(robot, rec.q, rec.v, hw, rec.wheels)
+    R0 = pin.Quaternion(q[3:7]).toRotationMatrix()
+    impulse = THRUSTER["max_force"] * 0.013 * (R0 @ hw.direction_B[0])
+    # the bus turns ~1e-5 rad during the pulse: the force turns with it, a 1e-5 relative error
+    within("pulse: linear momentum is F t d [N s]", np.linalg.norm(lin - impulse), 1e-8, 9.4e-10)
+    assert np.linalg.norm(ang) > 1e-5, "the pulse acts off the CoM: it turns the robot"
+    assert rec.substeps == 4, "the period is cut at the pulse's two edges: 8.5 + 13 + 8.5 ms, one 15 ms step each"
+
+
+# -- the spec ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("overrides, needle", [
+    (["bus.thrusters=reference"], "bus.thrusters needs bus.wheels"),
+    (["bus.thrusters=reference", "bus.wheels=reference"], "controller.base.thrust_limit"),
+    (HARDWARE + ["resources.isp=70"], "resources.isp"),
+    (HARDWARE + ["plant.backend=mujoco"], "plant.backend: pinocchio"),
+])
+def test_a_hardware_spec_that_contradicts_itself_is_refused_by_name(overrides, needle):
+    with pytest.raises(SpecError, match=needle.replace(".", r"\.")):
+        load_spec("specs/inspection.yaml", overrides=overrides)
+
+
+def test_thrusters_that_cannot_push_every_way_are_refused():
+    one_way = [{"position": [0.0, 0.0, 0.0], "direction": [1.0, 0.0, 0.0], "max_force": 0.1, "min_on_time": 0.01,
+                "isp": 230.0}] * 6
+    bad = BusHardwareSpec(thrusters=one_way, wheels="reference")
+    with pytest.raises(ValueError, match="one-way thrust"):
+        bus_hardware(bad)
+
+
+def test_the_idealised_bus_dumps_and_hashes_as_before():
+    plain = load_spec("specs/inspection.yaml")
+    assert "bus" not in plain.model_dump()
+    assert "bus" in load_spec("specs/inspection.yaml", overrides=HARDWARE).model_dump()
+
+
+# -- the reference mission on its hardware ----------------------------------------------------------
+
+
+def test_the_reference_mission_flies_on_flyable_hardware(tmp_path):
+    """``specs/inspection_flyable.yaml`` end to end (655 s, ~35 s here): it passes its gates, the
+    wheels never pass a sixth of their capacity (the idealised bus needs 6.53x its own), the
+    allocation meets every wrench the law asks, and the propellant is within the budget."""
+    import breve
+    from breve.runlog.reader import open_run
+
+    res = breve.run("specs/inspection_flyable.yaml", out=tmp_path / "flyable")
+    reader = open_run(res.run_dir)
+    card = res.scorecard
+    assert res.status == "complete" and card.passed
+    within("wheel momentum / capacity, max over wheels and the log", card.row("wheel_momentum_capacity").value,
+           0.25, measured=0.159)
+    within("wheel speed / limit", reader.signal("wheel_speed_fraction").max(), 0.25, measured=0.159)
+    within("allocation force residual [N]", reader.signal("allocation_force_residual").max(), 1e-5,
+           measured=9.1e-7)
+    within("allocation torque residual [N m]", reader.signal("allocation_torque_residual").max(), 1e-6,
+           measured=5.5e-8)
+    within("bus pointing error max [deg] (gate 1)", card.row("bus_pointing_error_max").value, 0.8, measured=0.52)
+    within("camera position error max [m]", card.row("camera_position_error_max").value, 1e-3, measured=4.2e-4)
+    within("propellant / bus.propellant_mass", card.row("propellant_total").value / 0.1, 0.7, measured=0.56)
+    within("largest thruster duty", reader.signal("thruster_duty")[-1], 0.4, measured=0.26)
