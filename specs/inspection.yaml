@@ -3,7 +3,12 @@
 # helix 1 m outside it, bus pointing inward, camera 0.275 m from the system CoM looking at the
 # surface. The digital controller runs at 33 Hz (controller.dt 0.03 s) with implicit damping and
 # holds its actuator commands over each period; the robot is the multibody plant (Pinocchio ABA,
-# Lie-group RK4). Gates: camera position error p99 < 0.2 m, coverage of the visible area > 0.99.
+# Lie-group RK4). The bus flies its hardware (breve.hardware): twelve one-way 0.25 N thrusters
+# fired in pulses of at least 10 ms and three 0.015 N m s reaction wheels that are plant state,
+# the law's bus wrench allocated to them every period, momentum dumped by thruster couples
+# (specs/inspection_ideal.yaml flies the idealised actuators instead). Gates: camera position
+# error p99 < 0.2 m, coverage of the visible area > 0.99, wheels under capacity, thruster duty,
+# allocation residual and propellant budget (the defaults).
 name: inspection
 simulation:
   duration: 1200.0
@@ -35,9 +40,9 @@ controller:
   # decision, so the loop is the same on every robot. `controller.gains: spec` flies the
   # diagonal gains of controller.com, base.gains and ee.gains instead (the seed's law does).
   gains: auto
-  base:
-    torque_limit: 0.05
-    thrust_limit: 2.0
+bus:
+  thrusters: reference
+  wheels: reference
 plant:
   model: multibody
   backend: pinocchio

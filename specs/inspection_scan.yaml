@@ -6,7 +6,7 @@
 # at 0.979 and fails the coverage gate. (On the 5-turn helix the scan aim reaches 0.99 at 389 s:
 # there the path, not the aim, decides when the last of the surface, the bus's underside, comes
 # into sight.) examples/scan_vs_inward.py measures all four.
-extends: inspection.yaml
+extends: inspection_ideal.yaml
 name: inspection_scan
 guidance:
   orbit:

@@ -13,12 +13,13 @@
 #   all; at the default it would cross first (dt mu = 33) and the run would diverge. At 0.01 its
 #   rate is 56 1/s (dt mu = 1.67 < 2), so the bus mode is the one past the limit, as in the seed.
 # - controller.ee.gains.D_pos = 1.0 N s/m (default 10) for the same reason (rate 19 1/s).
-# - controller.base.torque_limit = 0.05 N m (inherited): reaction wheels saturate; without it
+# - controller.base.torque_limit = 0.05 N m (inherited from the idealised bus of
+#   specs/inspection_ideal.yaml): reaction wheels saturate; without it
 #   the same crossing diverges within seconds.
 # The bus gains stay at the seed's K = D = 2 (controller.base.derate.gain false).
 # - guidance.orbit.max_acceleration = null: the seed's reference flew at cruise everywhere (no
 #   speed profile), so this spec reproduces it bit for bit (a test pins its hashes).
-extends: inspection.yaml
+extends: inspection_ideal.yaml
 name: legacy_explicit
 plant:
   model: reduced

@@ -95,8 +95,9 @@ def runs(tmp_path_factory):
         out["legacy"] = breve.run(SPECS / "legacy_explicit.yaml", out=base / "legacy", overrides=short(150))
     out["dt010"] = breve.run(SPECS / "omega_ripple_dt010.yaml", out=base / "dt010", overrides=short(100))
     # the seed's diagonal gains under implicit damping (the README's seed table)
-    out["imex"] = breve.run(SPECS / "inspection.yaml", out=base / "imex", overrides=short(150) + DIAGONAL)
-    out["imex_reduced"] = breve.run(SPECS / "inspection.yaml", out=base / "imex_reduced",
+    # (on the idealised bus the seed flew: the seed's plant carries no wheel state)
+    out["imex"] = breve.run(SPECS / "inspection_ideal.yaml", out=base / "imex", overrides=short(150) + DIAGONAL)
+    out["imex_reduced"] = breve.run(SPECS / "inspection_ideal.yaml", out=base / "imex_reduced",
                                     overrides=short(150) + DIAGONAL + ["plant.model=reduced"])
     with pytest.warns(StabilityWarning, match=r"dt \* mu_max = 3\.8"):
         out["truth"] = breve.run(SPECS / "legacy_truth.yaml", out=base / "truth", overrides=short(150))

@@ -13,7 +13,7 @@ from breve.campaign import BaselineError, check_baseline, pin_baseline
 from breve.campaign.commands import baseline_check_command, baseline_pin_command
 from breve.runlog import open_run
 
-SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
+SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection_ideal.yaml"
 SHORT = ["simulation.duration=8", "simulation.termination=duration", "metrics.window_start=2",
          "controller.gains=spec"]  # the diagonal gains: a changed gain key changes the flight
 

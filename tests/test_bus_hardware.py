@@ -26,14 +26,12 @@ from breve.spec import load_spec
 from breve.spec.bus_hardware import BusHardwareSpec
 from tolerance import within
 
-HARDWARE = ["bus.thrusters=reference", "bus.wheels=reference", "controller.base.thrust_limit=null",
-            "controller.base.torque_limit=null"]
 DT = 0.03
 
 
 @pytest.fixture(scope="module")
 def spec():
-    return load_spec("specs/inspection.yaml", overrides=HARDWARE)
+    return load_spec("specs/inspection.yaml")   # the reference bus hardware
 
 
 @pytest.fixture(scope="module")
@@ -213,21 +211,22 @@ def test_a_thruster_pulse_puts_its_impulse_F_t_into_the_momentum(hw):
     # the bus turns ~1e-5 rad during the pulse: the force turns with it, a 1e-5 relative error
     within("pulse: linear momentum is F t d [N s]", np.linalg.norm(lin - impulse), 1e-8, 9.4e-10)
     assert np.linalg.norm(ang) > 1e-5, "the pulse acts off the CoM: it turns the robot"
-    assert rec.substeps == 4, "the period is cut at the pulse's two edges: 8.5 + 13 + 8.5 ms, one 15 ms step each"
+    assert rec.substeps == 3, "the period is cut at the pulse's two edges: 8.5 + 13 + 8.5 ms, one step each"
 
 
 # -- the spec ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("overrides, needle", [
-    (["bus.thrusters=reference"], "bus.thrusters needs bus.wheels"),
-    (["bus.thrusters=reference", "bus.wheels=reference"], "controller.base.thrust_limit"),
-    (HARDWARE + ["resources.isp=70"], "resources.isp"),
-    (HARDWARE + ["plant.backend=mujoco"], "plant.backend: pinocchio"),
+@pytest.mark.parametrize("base, overrides, needle", [
+    ("inspection_ideal", ["bus.thrusters=reference"], "bus.thrusters needs bus.wheels"),
+    ("inspection_ideal", ["bus.thrusters=reference", "bus.wheels=reference"], "controller.base.thrust_limit"),
+    ("inspection", ["resources.isp=70"], "resources.isp"),
+    ("inspection", ["plant.backend=mujoco"], "plant.backend: pinocchio"),
+    ("inspection", ["plant.model=reduced"], "plant.backend: pinocchio"),
 ])
-def test_a_hardware_spec_that_contradicts_itself_is_refused_by_name(overrides, needle):
+def test_a_hardware_spec_that_contradicts_itself_is_refused_by_name(base, overrides, needle):
     with pytest.raises(SpecError, match=needle.replace(".", r"\.")):
-        load_spec("specs/inspection.yaml", overrides=overrides)
+        load_spec(f"specs/{base}.yaml", overrides=overrides)
 
 
 def test_thrusters_that_cannot_push_every_way_are_refused():
@@ -239,33 +238,52 @@ def test_thrusters_that_cannot_push_every_way_are_refused():
 
 
 def test_the_idealised_bus_dumps_and_hashes_as_before():
-    plain = load_spec("specs/inspection.yaml")
+    plain = load_spec("specs/inspection_ideal.yaml")
     assert "bus" not in plain.model_dump()
-    assert "bus" in load_spec("specs/inspection.yaml", overrides=HARDWARE).model_dump()
+    assert "bus" in load_spec("specs/inspection.yaml").model_dump()
 
 
 # -- the reference mission on its hardware ----------------------------------------------------------
 
 
 def test_the_reference_mission_flies_on_flyable_hardware(tmp_path):
-    """``specs/inspection_flyable.yaml`` end to end (655 s, ~35 s here): it passes its gates, the
+    """``specs/inspection.yaml`` end to end (655 s, ~35 s here): it passes its gates, the
     wheels never pass a sixth of their capacity (the idealised bus needs 6.53x its own), the
     allocation meets every wrench the law asks, and the propellant is within the budget."""
     import breve
     from breve.runlog.reader import open_run
 
-    res = breve.run("specs/inspection_flyable.yaml", out=tmp_path / "flyable")
+    res = breve.run("specs/inspection.yaml", out=tmp_path / "flyable")
     reader = open_run(res.run_dir)
     card = res.scorecard
     assert res.status == "complete" and card.passed
     within("wheel momentum / capacity, max over wheels and the log", card.row("wheel_momentum_capacity").value,
            0.25, measured=0.159)
     within("wheel speed / limit", reader.signal("wheel_speed_fraction").max(), 0.25, measured=0.159)
-    within("allocation force residual [N]", reader.signal("allocation_force_residual").max(), 1e-5,
-           measured=9.1e-7)
-    within("allocation torque residual [N m]", reader.signal("allocation_torque_residual").max(), 1e-6,
-           measured=5.5e-8)
+    within("allocation force residual [N]", reader.signal("allocation_force_residual").max(), 1e-12,
+           measured=9.2e-17)
+    within("allocation torque residual [N m]", reader.signal("allocation_torque_residual").max(), 1e-12,
+           measured=3.4e-17)
     within("bus pointing error max [deg] (gate 1)", card.row("bus_pointing_error_max").value, 0.8, measured=0.52)
     within("camera position error max [m]", card.row("camera_position_error_max").value, 1e-3, measured=4.2e-4)
-    within("propellant / bus.propellant_mass", card.row("propellant_total").value / 0.1, 0.7, measured=0.56)
+    within("propellant / bus.propellant_mass", card.row("propellant_budget").value, 0.5, measured=0.28)
     within("largest thruster duty", reader.signal("thruster_duty")[-1], 0.4, measured=0.26)
+
+
+def test_the_report_draws_the_hardware_over_the_mission(tmp_path):
+    """A 30 s run on the hardware: the report's ``bus_hardware.png`` is drawn (a PNG of the
+    standard width) from the logged wheel momenta, on-times and propellant; on the idealised bus
+    it is left out with its reason."""
+    import breve
+    from breve.diagnostics.figures import FigureUnavailable, hardware_figure
+    from breve.runlog.reader import open_run
+
+    short = ["simulation.duration=30", "simulation.termination=duration", "inspection.enabled=false"]
+    run = open_run(breve.run("specs/inspection.yaml", out=tmp_path / "hw", overrides=short).run_dir)
+    path = hardware_figure(run, tmp_path / "figures")
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and int.from_bytes(data[16:20], "big") == 1000
+    assert run.signal("thruster_on_time").shape[1] == 12 and run.signal("wheel_momentum").shape[1] == 3
+    ideal = open_run(breve.run("specs/inspection_ideal.yaml", out=tmp_path / "ideal", overrides=short).run_dir)
+    with pytest.raises(FigureUnavailable, match="wheel_momentum"):
+        hardware_figure(ideal, tmp_path / "figures")

@@ -108,7 +108,7 @@ def test_shipped_campaigns_plan_stable_readable_cases():
 
 
 def test_seeds_come_from_the_campaign_entropy(tmp_path):
-    base = str(ROOT / "specs" / "inspection.yaml")
+    base = str(ROOT / "specs" / "inspection_ideal.yaml")
     spec = load_campaign({"name": "s", "base": base, "grid": {"controller.dt": [0.03, 0.01]},
                           "seeds": {"count": 3}, "entropy": 12345})
     cases = plan_cases(spec)
@@ -127,13 +127,13 @@ def test_seeds_come_from_the_campaign_entropy(tmp_path):
 
 
 @pytest.mark.parametrize("text, key, line", [
-    ("name: x\nbase: ../specs/inspection.yaml\ngrdi: {controller.dt: [0.01]}\n", "grdi", 3),
-    ("name: x\nbase: ../specs/inspection.yaml\nzip:\n  controller.dt: [0.01, 0.02]\n"
+    ("name: x\nbase: ../specs/inspection_ideal.yaml\ngrdi: {controller.dt: [0.01]}\n", "grdi", 3),
+    ("name: x\nbase: ../specs/inspection_ideal.yaml\nzip:\n  controller.dt: [0.01, 0.02]\n"
      "  controller.damping: [implicit]\n", "zip", 3),
-    ("name: x\nbase: ../specs/inspection.yaml\ngrid:\n  controller.dt: []\n", "grid.controller.dt", 4),
-    ("name: x\nbase: ../specs/inspection.yaml\nseeds: {cnt: 3}\n", "seeds.cnt", 3),
+    ("name: x\nbase: ../specs/inspection_ideal.yaml\ngrid:\n  controller.dt: []\n", "grid.controller.dt", 4),
+    ("name: x\nbase: ../specs/inspection_ideal.yaml\nseeds: {cnt: 3}\n", "seeds.cnt", 3),
     ("name: x\nbase: ../specs/nope.yaml\n", "base", 2),
-    ("base: ../specs/inspection.yaml\n", "name", 1),
+    ("base: ../specs/inspection_ideal.yaml\n", "name", 1),
 ])
 def test_bad_campaign_specs_name_the_key_and_file(tmp_path, text, key, line):
     folder = tmp_path / "campaigns"
@@ -148,7 +148,7 @@ def test_bad_campaign_specs_name_the_key_and_file(tmp_path, text, key, line):
 
 
 def test_campaign_level_and_case_level_spec_errors():
-    base = str(ROOT / "specs" / "inspection.yaml")
+    base = str(ROOT / "specs" / "inspection_ideal.yaml")
     # A misspelt axis key makes every case invalid: a campaign error naming the key.
     with pytest.raises(SpecError, match="gainz"):
         plan_cases(load_campaign({"name": "x", "base": base, "grid": {"controller.base.gainz.D": [1, 2]}}))
@@ -173,7 +173,7 @@ def test_jobqueue_is_optional_and_the_folder_is_locked(tmp_path):
     except ImportError:
         with pytest.raises(CampaignError, match="pip install dask-jobqueue"):
             jobqueue_cluster("slurm", cores=1, memory="1GB")
-    spec = {"name": "locked", "base": str(ROOT / "specs" / "inspection.yaml")}
+    spec = {"name": "locked", "base": str(ROOT / "specs" / "inspection_ideal.yaml")}
     (tmp_path / "out").mkdir()
     with DirLock(tmp_path / "out"):
         with pytest.raises(CampaignError, match="another campaign driver"):
@@ -363,7 +363,7 @@ def test_deterministic_failures_are_recorded_once_on_an_embedded_cluster(tmp_pat
     (missing URDF, raised on the worker) and a divergence (huge explicit damping, no wheel limit)
     are each recorded once with attempts == 1; the valid case completes."""
     spec = {
-        "name": "failing", "base": str(ROOT / "specs" / "inspection.yaml"),
+        "name": "failing", "base": str(ROOT / "specs" / "inspection_ideal.yaml"),
         "overrides": ["simulation.duration=20", "simulation.termination=duration", "logging.segment_steps=50",
                       "controller.gains=spec"],
         "zip": {"controller.base.gains.D": [2, -1, 2, 2],
@@ -413,7 +413,7 @@ def test_campaign_joins_an_external_scheduler(tmp_path, monkeypatch):
         with Client(address, set_as_default=False, timeout="30s") as client:
             client.wait_for_workers(1, timeout=60)
         monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", address)
-        spec = {"name": "external", "base": str(ROOT / "specs" / "inspection.yaml"),
+        spec = {"name": "external", "base": str(ROOT / "specs" / "inspection_ideal.yaml"),
                 "overrides": ["simulation.duration=10", "simulation.termination=duration"],
                 "grid": {"controller.dt": [0.03, 0.02]}}
         result = run_campaign(spec, tmp_path / "out")
@@ -585,7 +585,7 @@ def test_a_mission_spec_given_as_a_campaign_is_one_clear_error(tmp_path, capsys,
 
     monkeypatch.chdir(ROOT)
 
-    for name in ("inspection.yaml", "legacy_explicit.yaml"):   # sections; extends + sections
+    for name in ("inspection_ideal.yaml", "legacy_explicit.yaml"):   # sections; extends + sections
         path = ROOT / "specs" / name
         with pytest.raises(SpecError) as info:
             load_campaign(path)
@@ -596,12 +596,12 @@ def test_a_mission_spec_given_as_a_campaign_is_one_clear_error(tmp_path, capsys,
     with pytest.raises(SpecError, match="mission spec"):
         load_campaign({"name": "only a name"})
     capsys.readouterr()
-    assert main(["campaign", "specs/inspection.yaml", "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    assert main(["campaign", "specs/inspection_ideal.yaml", "--out", str(tmp_path / "out"), "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert err.count("error:") == 1 and "breve run specs/inspection.yaml" in err, err
+    assert err.count("error:") == 1 and "breve run specs/inspection_ideal.yaml" in err, err
     assert not (tmp_path / "out").exists()
     # A campaign keeps its own errors, with a hint for a mission section written into it.
-    base = str(ROOT / "specs" / "inspection.yaml")
+    base = str(ROOT / "specs" / "inspection_ideal.yaml")
     with pytest.raises(SpecError, match=r"'controller' is a mission section: put it in the base file"):
         load_campaign({"name": "x", "base": base, "controller": {"dt": 0.01}})
     with pytest.raises(SpecError, match="required key 'base' is missing"):

@@ -24,7 +24,7 @@ from breve.spec import load_spec
 
 @pytest.fixture(scope="module")
 def mission():
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.gains=spec"])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", "controller.gains=spec"])
     robot = load_robot(spec.robot.model)
     return spec, robot, load_target(spec.target)
 
@@ -60,7 +60,7 @@ def test_effective_damping_of_the_implicit_law(mission):
 
 
 def test_manifest_records_controller_and_plant(tmp_path):
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "r", overrides=short(1) + ["inspection.enabled=false"])
+    res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "r", overrides=short(1) + ["inspection.enabled=false"])
     m = open_run(res.run_dir).manifest
     assert m["plant"] == {"model": "multibody", "backend": "pinocchio", "integrator": "rk4", "dt": 0.015, "substeps": 2}
     c = m["controller"]
@@ -77,7 +77,7 @@ def test_reference_gains_with_sampled_damping_diverge(tmp_path, plant, measured)
     actuator limits only bound the wild motion for a while: on the multibody plant M_breve
     loses definiteness at 1.14 s)."""
     with pytest.warns(StabilityWarning):
-        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / plant,
+        res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / plant,
                         overrides=short(5) + ["inspection.enabled=false", "controller.damping=explicit",
                                               "controller.gains=spec", f"plant.model={plant}"])
     assert res.status == "diverged"
@@ -92,7 +92,7 @@ def test_commands_are_clipped_to_their_actuators_and_flagged(mission):
     """Limits tightened so that all three saturate: every held command within its limit, flags
     exactly where the demand exceeded it, the speed governor withholds outward torque."""
     spec, robot, target = mission
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.base.thrust_limit=1e-4",
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", "controller.base.thrust_limit=1e-4",
                                                  "controller.base.torque_limit=1e-4"])
     setup = prepare(spec, robot, target)
     ctl = setup.controller
@@ -128,7 +128,7 @@ def test_one_period_delay_holds_the_previous_command(mission):
     """controller.delay: 1 holds each command from the next period on; the first period is
     actuator-off. Without delay the held command is the one just computed."""
     spec, robot, target = mission
-    delayed = prepare(load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.gains=spec", "controller.delay=1"]),
+    delayed = prepare(load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", "controller.gains=spec", "controller.delay=1"]),
                       robot, target)
     prompt = prepare(spec, robot, target)
     q, v = prompt.q0, prompt.v0
@@ -201,7 +201,7 @@ def test_compiled_period_is_its_stages_called_one_by_one(robot_name, damping, ov
     one from Python (``law.compute``, ``Integrator.step``, ``command``, ``max_damping_rate``):
     the buffer layout and the state carried between periods (the feed-forward's last v_des,
     the camera integral, the delayed command) are right."""
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", f"robot.model={robot_name}",
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", f"robot.model={robot_name}",
                                                  f"controller.damping={damping}", "controller.ee.integral.enabled=true",
                                                  *overrides])
     robot, target = load_robot(spec.robot.model), load_target(spec.target)

@@ -49,7 +49,7 @@ def test_a_one_period_delay_is_a_sampled_data_instability_of_about_six_samples(t
     period, the oscillation is gone (the jumps fall by more than 100x)."""
     base = ["robot.model=ur10_box", *DIAGONAL, "controller.damping=explicit", "controller.ee.gains.D_rot=0.025",
             *short(20), "metrics.window_start=5"]
-    run = _fly(tmp_path, "delay", "inspection.yaml", [*base, "controller.delay=1"])
+    run = _fly(tmp_path, "delay", "inspection_ideal.yaml", [*base, "controller.delay=1"])
     d = diagnose(run.run_dir)
     assert d.verdict == "sampled-data instability", d.reason
     ev = d.loop
@@ -69,7 +69,7 @@ def test_a_one_period_delay_is_a_sampled_data_instability_of_about_six_samples(t
     t0, t1 = d.window[0], d.window[1]
     _, rms = _jumps(run.run_dir, t0, t1)
     for name, extra in (("no_delay", []), ("half", ["controller.delay=1", "controller.dt=0.015", "plant.dt=0.015"])):
-        rerun = _fly(tmp_path, name, "inspection.yaml", [*base, *extra])
+        rerun = _fly(tmp_path, name, "inspection_ideal.yaml", [*base, *extra])
         _, rms_rerun = _jumps(rerun.run_dir, t0, t1)
         within(f"{name}: jump RMS over the delayed run's", rms_rerun / rms, 0.01, measured={"no_delay": 1.9e-3,
                                                                                            "half": 9.8e-4}[name])
@@ -106,7 +106,7 @@ def test_explicit_damping_just_under_its_limit_is_a_decaying_ring(tmp_path):
     alternation is gone, with the plant step halved it stays."""
     base = ["robot.model=ur5_box", *DIAGONAL, "controller.damping=explicit", "controller.ee.gains.D_rot=0.0262",
             *short(40), "metrics.window_start=10"]
-    run = _fly(tmp_path, "ring", "inspection.yaml", base)
+    run = _fly(tmp_path, "ring", "inspection_ideal.yaml", base)
     d = diagnose(run.run_dir)
     assert d.verdict == "decaying ring", d.reason
     ring = d.loop.worst.ring
@@ -117,7 +117,7 @@ def test_explicit_damping_just_under_its_limit_is_a_decaying_ring(tmp_path):
     lead = d.directions[0].direction
     for name, extra, alternates in (("half_period", ["controller.dt=0.015", "plant.dt=0.015"], False),
                                     ("half_plant_step", ["plant.dt=0.0075"], True)):
-        rerun = _fly(tmp_path, name, "inspection.yaml", [*base, *extra])
+        rerun = _fly(tmp_path, name, "inspection_ideal.yaml", [*base, *extra])
         Y, _ = _jumps(rerun.run_dir, t0, t1)
         assert (lag1(np.diff(Y, axis=0) @ lead) < -0.5) == alternates, name
 
@@ -128,7 +128,7 @@ def test_a_posture_loop_past_its_explicit_limit_is_named_by_its_task_and_term(tm
     Truth: with the plant step halved the ripple stays; at half the period (1 - 1.2 = -0.2) it is
     gone."""
     base = ["robot.model=xarm7_box", *DIAGONAL, "controller.arm.null_space.D=80", *short(30), "metrics.window_start=10"]
-    run = _fly(tmp_path, "posture", "inspection.yaml", base)
+    run = _fly(tmp_path, "posture", "inspection_ideal.yaml", base)
     d = diagnose(run.run_dir)
     assert d.verdict == "sampled-data instability", d.reason
     m = d.loop.worst.dominant
@@ -142,7 +142,7 @@ def test_a_posture_loop_past_its_explicit_limit_is_named_by_its_task_and_term(tm
     lead = d.ripples[0].direction
     for name, extra, ripples in (("half_plant_step", ["plant.dt=0.0075"], True),
                                  ("half_period", ["controller.dt=0.015", "plant.dt=0.015"], False)):
-        rerun = _fly(tmp_path, name, "inspection.yaml", [*base, *extra])
+        rerun = _fly(tmp_path, name, "inspection_ideal.yaml", [*base, *extra])
         Y, _ = _jumps(rerun.run_dir, t0, t1)
         assert (lag1(np.diff(Y, axis=0) @ lead) < -0.8) == ripples, name
 
@@ -154,7 +154,7 @@ def test_a_lightly_damped_stiffness_well_resolved_is_a_continuous_time_oscillati
     frequency in hertz (the law-only reading said "no ripple": the signal is smooth at the step)."""
     base = ["robot.model=ur10_box", "controller.rates.camera_position=1", "controller.rates.camera_rotation=1",
             "controller.rates.bus=1", "controller.rates.damping_ratio=0.05", *short(30), "metrics.window_start=10"]
-    run = _fly(tmp_path, "osc", "inspection.yaml", [*base, "controller.dt=0.005", "plant.dt=0.005"])
+    run = _fly(tmp_path, "osc", "inspection_ideal.yaml", [*base, "controller.dt=0.005", "plant.dt=0.005"])
     d = diagnose(run.run_dir)
     assert d.verdict == "continuous-time oscillation", d.reason
     osc = d.loop.worst.oscillation
@@ -164,7 +164,7 @@ def test_a_lightly_damped_stiffness_well_resolved_is_a_continuous_time_oscillati
     assert d.loop.worst.radius < 1.0
     # the logs over the whole scored window, 10-30 s (the frequency read to 0.05 Hz, padded finer)
     X, _ = _jumps(run.run_dir, 10, 30)
-    rerun = _fly(tmp_path, "osc_half", "inspection.yaml", [*base, "controller.dt=0.0025", "plant.dt=0.0025"])
+    rerun = _fly(tmp_path, "osc_half", "inspection_ideal.yaml", [*base, "controller.dt=0.0025", "plant.dt=0.0025"])
     Y, _ = _jumps(rerun.run_dir, 10, 30)
     # the strongest line between 1.2 and 2 Hz in each log (below it the CoM channel's own pair,
     # 0.8 Hz, leads the half-period log's spectrum)
@@ -186,7 +186,7 @@ def test_a_stiff_light_arm_that_diverges_under_the_implicit_law_gets_its_cause_a
             "robot.ee_frame=j2s6s200_end_effector", "robot.bus={mass: 20.0, size: [0.3, 0.3, 0.3], mount: top}",
             "guidance.camera.standoff=0.4", "guidance.orbit.clearance=1.125", *DIAGONAL,
             "controller.ee.gains.K_pos=2000", *short(20), "metrics.window_start=5"]
-    run = _fly(tmp_path, "stiff", "inspection.yaml", base)
+    run = _fly(tmp_path, "stiff", "inspection_ideal.yaml", base)
     assert run.status == "diverged"
     d = diagnose(run.run_dir)
     old = diagnose(run.run_dir, with_loop=False)
@@ -198,5 +198,5 @@ def test_a_stiff_light_arm_that_diverges_under_the_implicit_law_gets_its_cause_a
     # the gain remedy: the camera spring, not the wrist's rotation stiffness its mode lives in
     assert "controller.ee.gains.K_pos at 0.25x (500)" in d.reason
     assert d.loop.saturation["first"] is not None and "first limit to give way" in d.reason
-    third = _fly(tmp_path, "third", "inspection.yaml", [*base, "controller.dt=0.01", "plant.dt=0.01"])
+    third = _fly(tmp_path, "third", "inspection_ideal.yaml", [*base, "controller.dt=0.01", "plant.dt=0.01"])
     assert third.status == "complete"

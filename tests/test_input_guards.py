@@ -20,8 +20,8 @@ SPECS = Path(__file__).resolve().parents[1] / "specs"
 
 
 def test_set_with_a_mapping_merges_into_the_section_like_extends(tmp_path):
-    base = load_spec(SPECS / "inspection.yaml")
-    over = load_spec(SPECS / "inspection.yaml", ["controller={dt: 0.01}"])
+    base = load_spec(SPECS / "inspection_ideal.yaml")   # its per-axis limits are the file's, not the defaults
+    over = load_spec(SPECS / "inspection_ideal.yaml", ["controller={dt: 0.01}"])
     assert over.controller.dt == 0.01
     # the keys the mapping does not give keep the file's values (they were silently null)
     assert over.controller.base.torque_limit == base.controller.base.torque_limit == 0.05
@@ -29,13 +29,13 @@ def test_set_with_a_mapping_merges_into_the_section_like_extends(tmp_path):
     assert over.controller.ee == base.controller.ee
     # exactly what a child file gives under extends (one merge)
     child = tmp_path / "child.yaml"
-    child.write_text(f"extends: {SPECS / 'inspection.yaml'}\ncontroller:\n  dt: 0.01\n", encoding="utf-8")
+    child.write_text(f"extends: {SPECS / 'inspection_ideal.yaml'}\ncontroller:\n  dt: 0.01\n", encoding="utf-8")
     assert spec_hash(load_spec(child)) == spec_hash(over)
 
 
 def test_set_with_a_nested_mapping_and_into_a_list_item():
-    base = load_spec(SPECS / "inspection.yaml")
-    over = load_spec(SPECS / "inspection.yaml", ["controller={base: {torque_limit: 0.1}}",
+    base = load_spec(SPECS / "inspection_ideal.yaml")   # the idealised bus has per-axis limits to merge into
+    over = load_spec(SPECS / "inspection_ideal.yaml", ["controller={base: {torque_limit: 0.1}}",
                                                  "metrics.gates[0]={limit: 0.5}"])
     assert over.controller.base.torque_limit == 0.1
     assert over.controller.base.thrust_limit == 2.0 and over.controller.base.gains == base.controller.base.gains
@@ -45,7 +45,7 @@ def test_set_with_a_nested_mapping_and_into_a_list_item():
 
 def test_a_bad_value_inside_a_merged_mapping_is_blamed_on_the_override():
     with pytest.raises(SpecError) as info:
-        load_spec(SPECS / "inspection.yaml", ["controller={dt: fast}"])
+        load_spec(SPECS / "inspection_ideal.yaml", ["controller={dt: fast}"])
     assert info.value.key == "controller.dt" and info.value.location == "--set"
 
 
@@ -72,7 +72,7 @@ def _sets(overrides: list[str]) -> list[str]:
 
 
 def test_check_refuses_a_robot_starting_inside_the_target_naming_the_clearance(capsys):
-    code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q", *_sets(INSIDE))
+    code, _, err = _cli(capsys, "check", str(SPECS / "inspection_ideal.yaml"), "-q", *_sets(INSIDE))
     assert code == 2
     assert "[guidance.orbit.clearance]" in err and "now 0.01 m" in err
     # the numbers: the camera's signed distance (measured -0.2247 m) and the clearance at which
@@ -83,7 +83,7 @@ def test_check_refuses_a_robot_starting_inside_the_target_naming_the_clearance(c
 
 @pytest.mark.parametrize("clearance, ok", [("0.614", False), ("0.615", True)])
 def test_the_proposed_clearance_is_the_first_that_passes(capsys, clearance, ok):
-    code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q",
+    code, _, err = _cli(capsys, "check", str(SPECS / "inspection_ideal.yaml"), "-q",
                         *_sets(["target.mesh=sphere", f"guidance.orbit.clearance={clearance}"]))
     assert (code == 0) == ok, err
     if not ok:
@@ -93,21 +93,21 @@ def test_the_proposed_clearance_is_the_first_that_passes(capsys, clearance, ok):
 def test_run_refuses_it_too_and_writes_nothing(tmp_path, capsys):
     import breve
 
-    code, _, err = _cli(capsys, "run", str(SPECS / "inspection.yaml"), "--out", str(tmp_path / "r"),
+    code, _, err = _cli(capsys, "run", str(SPECS / "inspection_ideal.yaml"), "--out", str(tmp_path / "r"),
                         *_sets(INSIDE + QUICK))
     assert code == 2 and "[guidance.orbit.clearance]" in err and "to 0.615 m or more" in err
     assert not (tmp_path / "r").exists()
     with pytest.raises(SpecError) as info:
-        breve.run(SPECS / "inspection.yaml", out=tmp_path / "r2", overrides=INSIDE + QUICK)
+        breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "r2", overrides=INSIDE + QUICK)
     assert info.value.key == "guidance.orbit.clearance" and not (tmp_path / "r2").exists()
 
 
 def test_inside_the_target_is_refused_even_with_the_keep_out_off(capsys):
-    code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q",
+    code, _, err = _cli(capsys, "check", str(SPECS / "inspection_ideal.yaml"), "-q",
                         *_sets(INSIDE + ["keep_out.enabled=false"]))
     assert code == 2 and "inside the target" in err and "where the start clears the surface" in err
     # outside the target but within keep_out.distance is fine when the keep-out is off
-    code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q",
+    code, _, err = _cli(capsys, "check", str(SPECS / "inspection_ideal.yaml"), "-q",
                         *_sets(["target.mesh=sphere", "guidance.orbit.clearance=0.4", "keep_out.enabled=false"]))
     assert code == 0, err
 
@@ -117,11 +117,11 @@ def test_inside_the_target_is_refused_even_with_the_keep_out_off(capsys):
 
 def test_run_prints_the_warnings_check_prints_before_the_run_starts(tmp_path, capsys):
     short = ["simulation.duration=3", "simulation.termination=duration", "plant.model=reduced"]
-    code, _, check_err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q", *_sets(short))
+    code, _, check_err = _cli(capsys, "check", str(SPECS / "inspection_ideal.yaml"), "-q", *_sets(short))
     assert code == 0
     warned = [line for line in check_err.splitlines() if line.startswith("warning: ")]
     assert any("no step is scored" in w and "metrics.window_start (60 s)" in w for w in warned), check_err
-    code, out, err = _cli(capsys, "run", str(SPECS / "inspection.yaml"), "--out", str(tmp_path / "r"), *_sets(short))
+    code, out, err = _cli(capsys, "run", str(SPECS / "inspection_ideal.yaml"), "--out", str(tmp_path / "r"), *_sets(short))
     assert code == 0 and "scorecard" in out
     lines = err.splitlines()
     for w in warned:
@@ -138,7 +138,7 @@ def test_breve_run_warns_the_preflight_lines_as_preflight_warnings(tmp_path):
     from breve.sim.preflight import PreflightWarning, preflight_warnings
 
     short = ["simulation.duration=3", "simulation.termination=duration", "plant.model=reduced"]
-    spec = load_spec(SPECS / "inspection.yaml", short)
+    spec = load_spec(SPECS / "inspection_ideal.yaml", short)
     robot, target = load_robot(spec.robot.model), load_target(spec.target)
     expected = preflight_warnings(spec, prepare(spec, robot, target), robot)
     assert len(expected) == 1 and "no step is scored" in expected[0]
@@ -184,7 +184,7 @@ def test_run_on_a_campaign_file_points_to_breve_campaign(tmp_path, capsys):
     ("guidance.orbit.tilt=30", "guidance.orbit.tilt is 30 rad", "write guidance.orbit.tilt=0.5236", 0),
 ])
 def test_check_warns_of_a_likely_unit_slip(capsys, override, key, hint, exit_code):
-    code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q", "--set", override)
+    code, _, err = _cli(capsys, "check", str(SPECS / "inspection_ideal.yaml"), "-q", "--set", override)
     assert code == exit_code, err
     line = next((x for x in err.splitlines() if x.startswith("warning: ") and key in x), None)
     assert line is not None and hint in line, err
@@ -200,13 +200,13 @@ def test_the_shipped_specs_read_no_unit_slip():
 def test_a_control_period_of_seconds_that_leaves_a_few_commands_is_refused(tmp_path, capsys):
     over = ["controller.dt=30", "simulation.duration=60", "simulation.termination=duration", "plant.model=reduced"]
     for command in ("check", "run"):
-        code, _, err = _cli(capsys, command, str(SPECS / "inspection.yaml"), *_sets(over),
+        code, _, err = _cli(capsys, command, str(SPECS / "inspection_ideal.yaml"), *_sets(over),
                             *(["--out", str(tmp_path / "r")] if command == "run" else ["-q"]))
         assert code == 2, err
         assert "[controller.dt]" in err and "only 2 commands" in err and "controller.dt=0.03" in err
     assert not (tmp_path / "r").exists()
     # a short test mission at the reference's period is not refused (three steps)
-    code, _, err = _cli(capsys, "check", str(SPECS / "inspection.yaml"), "-q", "--set", "simulation.duration=0.09")
+    code, _, err = _cli(capsys, "check", str(SPECS / "inspection_ideal.yaml"), "-q", "--set", "simulation.duration=0.09")
     assert code == 0, err
 
 
@@ -235,7 +235,7 @@ def test_a_urdf_inertia_breaking_the_triangle_inequality_is_refused(tmp_path, ca
     msg = str(info.value)
     assert info.value.path == str(path) and msg.startswith(f"{path}: link 'shoulder_link'")
     assert "triangle inequality" in msg and "the largest, 0.01, exceeds the sum of the other two, 0.002" in msg
-    for command in (["robot", str(path)], ["check", str(SPECS / "inspection.yaml"), "-q", "--set", f"robot.model={path}"]):
+    for command in (["robot", str(path)], ["check", str(SPECS / "inspection_ideal.yaml"), "-q", "--set", f"robot.model={path}"]):
         code, _, err = _cli(capsys, *command)
         assert code == 2 and f"{path}: link 'shoulder_link'" in err and "triangle inequality" in err
 
@@ -301,7 +301,7 @@ def _one_case_campaign(tmp_path, name: str, base: str, *overrides: str) -> Path:
 
 def _tiny_campaign(tmp_path) -> Path:
     """One 1 s case on the reduced plant (so that code which does not refuse finishes quickly)."""
-    return _one_case_campaign(tmp_path, "tiny", "inspection.yaml", "plant.model=reduced")
+    return _one_case_campaign(tmp_path, "tiny", "inspection_ideal.yaml", "plant.model=reduced")
 
 
 @pytest.mark.parametrize("n", [0, 1.5, True])
@@ -417,7 +417,7 @@ ODD_DT = ["controller.dt=0.0051", "simulation.duration=20", "simulation.terminat
 def odd_run(tmp_path_factory):
     import breve
 
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path_factory.mktemp("odd") / "run", overrides=ODD_DT)
+    res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path_factory.mktemp("odd") / "run", overrides=ODD_DT)
     assert res.status == "complete" and res.outcome.n_steps == 3921
     return res.run_dir
 

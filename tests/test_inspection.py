@@ -640,7 +640,7 @@ def test_guidance_on_the_satellite_and_coverage_from_its_camera_poses(satellite)
     from breve.guidance import MissionGuidance
     from breve.spec import load_spec
 
-    spec = load_spec(Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml")
+    spec = load_spec(Path(__file__).resolve().parents[1] / "specs" / "inspection_ideal.yaml")
     guidance = MissionGuidance(satellite, spec.guidance)
     orbit_radius = np.linalg.norm(guidance.helix.points_W, axis=1)
     within("helix radius = bounding radius + clearance",
@@ -670,7 +670,7 @@ def test_a_flight_that_stops_inspecting_is_told_against_its_plan(tmp_path, capsy
     from breve.cli import main
 
     short = ["simulation.termination=duration", "inspection.mark_every=10"]
-    code = main(["run", str(SPECS / "inspection.yaml"), "--out", str(tmp_path / "com"), "--set", "controller.mode=com",
+    code = main(["run", str(SPECS / "inspection_ideal.yaml"), "--out", str(tmp_path / "com"), "--set", "controller.mode=com",
                  "--set", "simulation.duration=400", *sum((["--set", s] for s in short), [])])
     assert code == 0
     err = " ".join(capsys.readouterr().err.split())
@@ -682,7 +682,7 @@ def test_a_flight_that_stops_inspecting_is_told_against_its_plan(tmp_path, capsy
     # the default gate on the camera axis error fails it (p99 under 5 deg; this one is past 100 deg)
     rows = {r["name"]: r for r in json.loads((tmp_path / "com" / "summary.json").read_text())["scorecard"]["rows"]}
     assert rows["camera_axis_error_p99"]["passed"] is False and rows["camera_axis_error_p99"]["value"] > 90.0
-    assert main(["run", str(SPECS / "inspection.yaml"), "--out", str(tmp_path / "ref"), "--set", "simulation.duration=200",
+    assert main(["run", str(SPECS / "inspection_ideal.yaml"), "--out", str(tmp_path / "ref"), "--set", "simulation.duration=200",
                  *sum((["--set", s] for s in short), [])]) == 0
     summary = json.loads((tmp_path / "ref" / "summary.json").read_text())
     assert "inspection_shortfall" not in summary

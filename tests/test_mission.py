@@ -91,7 +91,7 @@ def _hashes(run_dir: Path) -> dict:
 
 
 def test_same_spec_and_seed_give_identical_logs_in_two_processes(tmp_path):
-    cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection.yaml"), "--no-progress", "--json",
+    cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection_ideal.yaml"), "--no-progress", "--json",
            "--set", "simulation.duration=15", "--set", "simulation.termination=duration"]
     for name in ("a", "b"):
         subprocess.run([*cmd, "--out", str(tmp_path / name)], check=True, capture_output=True)
@@ -132,7 +132,7 @@ def test_nan_injected_mid_run_stops_the_run(tmp_path, monkeypatch):
         return decide(self, dyn, ref, p_c, v_c, *args)
 
     monkeypatch.setattr(DigitalController, "decide", poisoned)
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "nan", overrides=short(10) + ["logging.segment_steps=50"])
+    res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "nan", overrides=short(10) + ["logging.segment_steps=50"])
     reader = open_run(tmp_path / "nan")
     assert res.status == reader.status == "diverged"
     assert reader.manifest["error"]["field"] == "q" and reader.manifest["error"]["index"] == 0
@@ -160,7 +160,7 @@ def test_an_unsound_command_under_a_delay_ends_the_run_before_it_is_held(tmp_pat
         return d
 
     monkeypatch.setattr(DigitalController, "decide", inflated)
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "run", overrides=short(1) + ["controller.delay=1"])
+    res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "run", overrides=short(1) + ["controller.delay=1"])
     reader = open_run(tmp_path / "run")
     assert res.status == reader.status == "diverged"
     assert reader.manifest["error"]["field"] == "F_command" and reader.manifest["error"]["step"] == 3
@@ -169,7 +169,7 @@ def test_an_unsound_command_under_a_delay_ends_the_run_before_it_is_held(tmp_pat
 
 
 def test_cli_exit_codes(tmp_path, capsys):
-    spec = SPECS / "inspection.yaml"
+    spec = SPECS / "inspection_ideal.yaml"
     # Bad input: exit 2, message names the key, no run directory left behind.
     assert main(["run", str(spec), "--out", str(tmp_path / "bad"), "--set", "controller.dt=-1"]) == 2
     assert "controller.dt" in capsys.readouterr().err
@@ -193,7 +193,7 @@ def test_sigkilled_mission_reads_back_incomplete_never_corrupt(tmp_path):
     # opens 2.0-3.8 s after the start on a quiet machine (Python, Numba and the kernel cache load,
     # the robot, the target) and later on a busy one, so each kill waits for the directory to
     # appear (its manifest is published atomically with it) and lands 0.2-4 s after that.
-    cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection.yaml"), "--no-progress",
+    cmd = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection_ideal.yaml"), "--no-progress",
            "--set", "simulation.duration=900", "--set", "simulation.termination=duration",
            "--set", "logging.segment_steps=100"]
     for i, delay in enumerate(rng.uniform(0.2, 4.0, size=4)):
@@ -227,7 +227,7 @@ def test_uncertainty_off_draws_nothing_and_camera_noise_touches_only_coverage(tm
                    "uncertainty.camera_position_std=0.05"],
         "state": ["uncertainty.enabled=true", "uncertainty.state_position_std=0.001"],
     }
-    h = {k: open_run(breve.run(SPECS / "inspection.yaml", out=tmp_path / k, overrides=base + o).run_dir).array_hashes()
+    h = {k: open_run(breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / k, overrides=base + o).run_dir).array_hashes()
          for k, o in runs_.items()}
     assert h["zero"] == h["default"]
     changed = {k for k in h["camera"] if h["camera"][k] != h["default"][k]}
@@ -241,7 +241,7 @@ def test_newton_holds_at_every_step_with_momentum_projection(tmp_path):
     projection it drifts. (The multibody plant never projects: its momentum is measured in
     test_plant_multibody.)"""
     def residual(extra):
-        res = breve.run(SPECS / "inspection.yaml", out=tmp_path / str(len(extra)),
+        res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / str(len(extra)),
                         overrides=short(30) + ["plant.model=reduced", *extra])
         r = open_run(res.run_dir)
         v_c, f_c, dt = r.signal("v_c"), r.signal("f_c"), r.spec["controller"]["dt"]
@@ -267,7 +267,7 @@ def test_bad_input_exits_2_and_leaves_no_run_directory(tmp_path, capsys, overrid
     import re
 
     out = tmp_path / "run"
-    code = main(["run", str(SPECS / "inspection.yaml"), "--out", str(out), "--no-progress", "--set", override])
+    code = main(["run", str(SPECS / "inspection_ideal.yaml"), "--out", str(out), "--no-progress", "--set", override])
     err = capsys.readouterr().err
     assert code == 2, err
     assert re.search(expect, err, re.S), err
@@ -276,7 +276,7 @@ def test_bad_input_exits_2_and_leaves_no_run_directory(tmp_path, capsys, overrid
 
 def test_second_robot_flies_the_mission(tmp_path):
     """example-robot-data's UR5 on a side-mounted 20 kg bus runs the same mission spec."""
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "ur5", overrides=short(90) + ["robot.model=ur5_box"])
+    res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "ur5", overrides=short(90) + ["robot.model=ur5_box"])
     assert res.status == "complete"
     within("UR5 camera position error p99 [m]", res.scorecard.row("camera_position_error_p99").value, 0.02,
            measured=1.4e-3)
@@ -328,16 +328,18 @@ def test_reduced_and_multibody_plants_side_by_side(runs):
 
 
 def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
-    """`make demo`'s mission end to end (655 s, 21848 periods, ~25 s here): the digital
-    controller at 33 Hz on the true robot passes its gates to the last step, poles included
-    (the bus tumbled in the last seconds before the speed profile: 14.8 deg); the README quotes
-    these values."""
-    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "demo")
+    """The reference mission on the idealised bus (`specs/inspection_ideal.yaml`, what `make demo`
+    flew before the bus had hardware) end to end (655 s, 21848 periods, ~25 s here): the digital
+    controller at 33 Hz on the true robot meets every gate to the last step, poles included
+    (the bus tumbled in the last seconds before the speed profile: 14.8 deg), but one: its
+    wheels store 6.53x their capacity, which no hardware could (tests/test_bus_hardware.py flies
+    `make demo`'s hardware). The README quotes these values."""
+    res = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "demo")
     reader = open_run(res.run_dir)
     assert res.status == "complete" and res.outcome.n_steps == 21848
     assert reader.manifest["plant"] == {"model": "multibody", "backend": "pinocchio", "integrator": "rk4",
                                         "dt": 0.015, "substeps": 2}
-    assert res.scorecard.passed
+    assert [r.name for r in res.scorecard.rows if r.status == "fail"] == ["wheel_momentum_capacity"]
     card = res.scorecard
     within("camera position error p99 [m]", card.row("camera_position_error_p99").value, 0.01, measured=1.3e-4)
     within("camera position error max, whole log [m]", card.row("camera_position_error_max").value, 0.01,
@@ -364,7 +366,7 @@ def test_full_reference_mission_flies_on_the_multibody_plant(tmp_path):
     from breve.inspection.predict import predict_coverage
     from breve.spec import load_spec
 
-    spec = load_spec(SPECS / "inspection.yaml")
+    spec = load_spec(SPECS / "inspection_ideal.yaml")
     pred = predict_coverage(spec, load_target(spec.target))
     t, seen = reader.signal("t"), reader.signal("coverage_visible")
     t_gate = float(t[np.argmax(seen > 0.99)])

@@ -35,7 +35,7 @@ def robot():
 
 
 def _period_map(robot, overrides):
-    spec = load_spec(SPECS / "inspection.yaml", overrides)
+    spec = load_spec(SPECS / "inspection_ideal.yaml", overrides)
     setup = prepare(spec, robot, load_target(spec.target))
     pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
     M, D = initial_damping(setup, robot)
@@ -107,7 +107,7 @@ def test_a_one_period_delay_gives_the_roots_of_z2_minus_z_plus_dt_mu(robot):
 def test_the_step_is_converged(robot):
     """Halving the finite-difference step changes the map of the reference mission's own
     controller (stiffness on, implicit damping, limits on) by 3e-10 of its largest entry."""
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.gains=spec"])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", "controller.gains=spec"])
     setup = prepare(spec, robot, load_target(spec.target))
     pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
     x = pm.state(setup.q0, setup.v0)
@@ -120,7 +120,7 @@ def test_a_state_on_a_joint_stop_is_flagged(robot):
     """Past a joint's limit the plant's stop acts and a perturbation that crosses it reads as an
     enormous multiplier: the result names the joint instead of passing the number off as the
     loop's (the reference arm's start is inside every limit)."""
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.gains=spec"])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", "controller.gains=spec"])
     setup = prepare(spec, robot, load_target(spec.target))
     pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
     assert pm.at(pm.state(setup.q0, setup.v0)).outside_limits == ()
@@ -135,7 +135,7 @@ def test_the_com_channel_is_its_zero_order_hold_closed_form(robot):
     period's start and held while m a = f moves the CoM exactly (no internal motion moves it):
     the zero-order hold of m x'' = -K x - D x', eigenvalues of
     [[1 - dt^2 K / 2m, dt - dt^2 D / 2m], [-dt K / m, 1 - dt D / m]], three times."""
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.gains=spec"])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", "controller.gains=spec"])
     setup = prepare(spec, robot, load_target(spec.target))
     from breve.diagnostics.period_map import start_period_map
 
@@ -155,7 +155,7 @@ def test_at_the_automatic_gains_the_com_channel_is_the_zero_order_hold_of_its_as
     mu = controller.rates.com = 0.5 1/s and omega = mu / 2 zeta = 0.25 rad/s, so the CoM's
     zero-order hold (as above) has the real multipliers 0.99295 and 0.99203, whatever the
     robot's mass; the loop's largest multiplier is the first (the README's 0.99295)."""
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false"])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false"])
     assert spec.controller.gains == "auto"
     setup = prepare(spec, robot, load_target(spec.target))
     from breve.diagnostics.period_map import start_period_map
@@ -185,7 +185,7 @@ def test_breve_check_names_the_unstable_mode_of_the_seed_law_on_the_true_robot(c
     radius = float(err.split("closed-loop period map at the start")[1].split("spectral radius ")[1].split(",")[0])
     within("legacy on the true robot: radius - |1 - 3.86|", abs(radius - 2.86), 0.02, 8.2e-3)
     assert "(bus attitude 100 %)" in err
-    assert check_command(str(SPECS / "inspection.yaml"), ["inspection.enabled=false"], quiet=True) == 0
+    assert check_command(str(SPECS / "inspection_ideal.yaml"), ["inspection.enabled=false"], quiet=True) == 0
     err = " ".join(capsys.readouterr().err.split())
     assert "the loop is stable near the start" in err and "(CoM 100 %)" in err, err
 
@@ -198,7 +198,7 @@ def test_along_the_path_the_com_channel_leads_everywhere_and_the_seed_law_is_uns
     explicit law on the true robot is past 1 at every point, most in the bus attitude."""
     from breve.diagnostics.period_map import path_period_maps
 
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", "controller.gains=spec"])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", "controller.gains=spec"])
     setup = prepare(spec, robot, load_target(spec.target))
     along = path_period_maps(spec, setup, robot)
     dt, m, K, D = spec.controller.dt, robot.mass, spec.controller.com.K, spec.controller.com.D
@@ -250,7 +250,7 @@ def test_the_mujoco_backend_gives_the_same_period_map(name, measured):
 
     maps = {}
     for backend in ("pinocchio", "mujoco"):
-        spec = load_spec(SPECS / "inspection.yaml", [f"robot.model={name}", "inspection.enabled=false",
+        spec = load_spec(SPECS / "inspection_ideal.yaml", [f"robot.model={name}", "inspection.enabled=false",
                                                      f"plant.backend={backend}", "controller.gains=auto"])
         robot = load_robot(name)
         setup = prepare(spec, robot, load_target(spec.target))

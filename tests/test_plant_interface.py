@@ -18,7 +18,7 @@ from breve.spec import load_spec
 
 
 def _mission(*overrides):
-    spec = load_spec(SPECS / "inspection.yaml", ["inspection.enabled=false", *short(2), *overrides])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", *short(2), *overrides])
     robot = load_robot(spec.robot.model)
     return spec, robot, load_target(spec.target)
 

@@ -153,7 +153,7 @@ MISSION = ["simulation.duration=10", "simulation.termination=duration", "inspect
 def test_backends_agree_over_a_mission(tmp_path):
     runs = {}
     for backend in ("pinocchio", "mujoco"):
-        result = breve.run(SPECS / "inspection.yaml", out=tmp_path / backend,
+        result = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / backend,
                            overrides=[*MISSION, f"plant.backend={backend}"])
         assert result.status == "complete"
         runs[backend] = open_run(tmp_path / backend)
@@ -209,7 +209,7 @@ def test_divergence_ends_the_run_as_diverged(tmp_path, monkeypatch):
         return run(self, q, v, tau, duration)
 
     monkeypatch.setattr(MujocoPlant, "run", blow_up_at_step_5)
-    result = breve.run(SPECS / "inspection.yaml", out=tmp_path / "run",
+    result = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "run",
                        overrides=[*MISSION, "simulation.duration=1", "plant.backend=mujoco"])
     assert result.status == "diverged"
     reader = open_run(tmp_path / "run")
@@ -263,7 +263,7 @@ def test_joint_limits_hold_on_both_backends(tmp_path):
 def test_robot_without_mjcf_is_a_spec_error(tmp_path):
     out = tmp_path / "run"
     with pytest.raises(SpecError, match="needs an MJCF") as exc:
-        breve.run(SPECS / "inspection.yaml", out=out,
+        breve.run(SPECS / "inspection_ideal.yaml", out=out,
                   overrides=[*MISSION, "robot.model=ur5_box", "plant.backend=mujoco"])
     assert exc.value.key == "plant.backend"
     assert "plant.backend: pinocchio" in str(exc.value)
@@ -280,7 +280,7 @@ def test_missing_mujoco_is_a_spec_error(ur3, monkeypatch):
 def test_make_plant_mujoco_default_integrator(ur3):
     from breve.spec import load_spec
 
-    spec = load_spec(SPECS / "inspection.yaml", ["plant.backend=mujoco"])
+    spec = load_spec(SPECS / "inspection_ideal.yaml", ["plant.backend=mujoco"])  # no wheel state on MuJoCo yet
     plant = make_plant(spec, ur3, None)
     assert (plant.name, plant.backend, plant.integrator_name, plant.h) == ("multibody", "mujoco", "rk4", H)
     with pytest.raises(ValueError, match="integrator"):

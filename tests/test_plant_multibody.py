@@ -256,7 +256,7 @@ def reference_setups(ur3):
     """The reference mission's initial state and parts, per controller.damping."""
     out = {}
     for damping in ("explicit", "implicit"):
-        spec = load_spec(SPECS / "inspection.yaml", [f"controller.damping={damping}", "controller.gains=spec"])
+        spec = load_spec(SPECS / "inspection_ideal.yaml", [f"controller.damping={damping}", "controller.gains=spec"])
         out[damping] = (spec, prepare(spec, ur3, load_target(spec.target)))
     return out
 
@@ -354,7 +354,7 @@ def test_multibody_plant_approaches_the_reduced_plant_as_dt_shrinks(tmp_path):
     dts = (0.03, 0.01, 0.003)
     dv, dpe = [], []
     for dt in dts:
-        runs = {m: _mission(tmp_path / f"{m}-{dt}", "inspection.yaml",
+        runs = {m: _mission(tmp_path / f"{m}-{dt}", "inspection_ideal.yaml",
                             common + [f"plant.model={m}", f"controller.dt={dt}"])
                 for m in ("reduced", "multibody")}
         a, b = runs["reduced"], runs["multibody"]
@@ -378,7 +378,7 @@ def ripple_runs(tmp_path_factory):
     common = ["simulation.duration=40", "simulation.termination=duration", "inspection.enabled=false"]
     with pytest.warns(StabilityWarning, match=r"dt \* mu_max = 3\.8"):
         legacy = _mission(base / "legacy", "legacy_truth.yaml", common)
-    return {"legacy": legacy, "inspection": _mission(base / "inspection", "inspection.yaml", common)}
+    return {"legacy": legacy, "inspection": _mission(base / "inspection", "inspection_ideal.yaml", common)}
 
 
 def _jump_evidence(reader, window=(20.0, 40.0)):

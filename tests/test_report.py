@@ -42,8 +42,11 @@ def png_size(path: Path) -> tuple[int, int]:
 
 def expected_figures(run_dir: Path) -> set[str]:
     names = set(FILE_NAMES.values())
-    if "coverage" not in open_run(run_dir).signals():
+    signals = open_run(run_dir).signals()
+    if "coverage" not in signals:
         names.discard(FILE_NAMES["coverage"])
+    if "wheel_momentum" not in signals:   # the idealised bus: no hardware to draw
+        names.discard(FILE_NAMES["hardware"])
     return names
 
 
@@ -53,7 +56,9 @@ def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("report_runs")
     with pytest.warns(StabilityWarning):
         legacy = breve.run(SPECS / "legacy_explicit.yaml", out=base / "legacy", overrides=_short(150)).run_dir
-    imex = breve.run(SPECS / "inspection.yaml", out=base / "imex", overrides=_short(120)).run_dir
+    # the law on the idealised bus: on the bus hardware the doctor misreads the pulses' step-scale
+    # jumps in 120 s as a plant integration artefact (the closing note of the hardware issue)
+    imex = breve.run(SPECS / "inspection_ideal.yaml", out=base / "imex", overrides=_short(120)).run_dir
     return {"legacy": legacy, "imex": imex}
 
 

@@ -111,7 +111,7 @@ def test_wheel_step_under_torque_and_rate_matches_a_fine_integration():
 
 
 def test_short_reference_mission_logs_resources(tmp_path):
-    result = breve.run(SPECS / "inspection.yaml", out=tmp_path / "run",
+    result = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "run",
                        overrides=["simulation.duration=20", "simulation.termination=duration",
                                   "inspection.enabled=false"])
     assert result.status == "complete"
@@ -156,6 +156,6 @@ def test_short_reference_mission_logs_resources(tmp_path):
                         ("wheel_momentum_max", np.linalg.norm(h, axis=1).max())):
         assert rows[name]["status"] == "report"
         assert rows[name]["value"] == pytest.approx(float(value), rel=1e-12)
-    cap = rows["wheel_momentum_capacity"]
-    assert cap["op"] is None and cap["status"] == "report"
+    cap = rows["wheel_momentum_capacity"]   # gated: under 1 (the short run's wheels are past it)
+    assert cap["op"] == "<" and cap["limit"] == 1.0 and cap["status"] == ("pass" if cap["value"] < 1 else "fail")
     assert cap["value"] == pytest.approx(np.abs(h).max() / 0.05, rel=1e-12)

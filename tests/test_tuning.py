@@ -54,7 +54,7 @@ def test_on_the_true_loop_every_task_decays_at_its_asked_rate(name, measured):
     the shaped ones give exactly the four asked. On the 7-joint arm (shaped on the task inertia
     with the null coordinate free) the same, and the posture's explicit 1 - dt mu_null."""
     robot = load_robot(name)
-    spec = load_spec(SPECS / "inspection.yaml", DAMPING_ONLY_AUTO)
+    spec = load_spec(SPECS / "inspection_ideal.yaml", DAMPING_ONLY_AUTO)
     setup = prepare(spec, robot, load_target(spec.target))
     pm = PeriodMap(setup, robot, setup.guidance.reference_at(0.0, 0.0, 0.0, 0.0))
     res = pm.at(pm.state(setup.q0, setup.v0))
@@ -69,14 +69,14 @@ def test_on_the_true_loop_every_task_decays_at_its_asked_rate(name, measured):
 
 
 def test_breve_tune_reports_the_reference_mission_as_delivered(tmp_path, capsys):
-    """``breve tune`` on specs/inspection.yaml: the spec's own gains span 1.02-1116 1/s (6 of 9 modes
+    """``breve tune`` on specs/inspection_ideal.yaml: the spec's own gains span 1.02-1116 1/s (6 of 9 modes
     past the 7.67 1/s the 33 Hz period delivers); the automatic ones are delivered on the true loop
     within 10 % (4.565 1/s for 5 asked: the implicit law's ln(1 + dt mu) / dt is 4.659), the
     loop is stable along the path, nothing saturates; the written spec flies the same rates."""
     from breve.cli import tune_command
 
     out = tmp_path / "tuned.yaml"
-    assert tune_command(str(SPECS / "inspection.yaml"), ["controller.gains=spec"], str(out)) == 0
+    assert tune_command(str(SPECS / "inspection_ideal.yaml"), ["controller.gains=spec"], str(out)) == 0
     text = capsys.readouterr().out
     assert "from 1.024 to 1116 1/s" in text and "6 of 9 past the 7.672 1/s" in text, text
     wheels = float(text.split("wheels ")[1].split(",")[0])
@@ -98,7 +98,7 @@ def test_a_redundant_arms_tasks_and_posture_are_delivered(capsys):
     for 5), and the posture its own 2 1/s (2.047 on the true loop, by participation factors)."""
     from breve.cli import tune_command
 
-    assert tune_command(str(SPECS / "inspection.yaml"), ["robot.model=ur3_7_box", "inspection.enabled=false"]) == 0
+    assert tune_command(str(SPECS / "inspection_ideal.yaml"), ["robot.model=ur3_7_box", "inspection.enabled=false"]) == 0
     rows = {line.split()[0] + (line.split()[1] if line.split()[0] == "camera" else ""): line.split()
             for line in capsys.readouterr().out.splitlines() if line.startswith("  ")}
     within("ur3_7_box: camera rotation on the true loop / 5 - 1", abs(float(rows["camerarotation"][5]) / 5.0 - 1.0),
@@ -109,7 +109,7 @@ def test_a_redundant_arms_tasks_and_posture_are_delivered(capsys):
 def test_an_asked_rate_past_what_the_period_resolves_is_lowered_and_said(capsys):
     from breve.cli import tune_command
 
-    tune_command(str(SPECS / "inspection.yaml"), ["inspection.enabled=false", "controller.rates.camera_rotation=1116"])
+    tune_command(str(SPECS / "inspection_ideal.yaml"), ["inspection.enabled=false", "controller.rates.camera_rotation=1116"])
     text = " ".join(capsys.readouterr().out.split())
     assert ("camera rotation asked at 1116 1/s: at 33.3 Hz the fastest this loop can be within 10 % is 7.672 1/s "
             "(implicit damping); flying 7.672 1/s") in text, text
@@ -137,13 +137,13 @@ def test_check_and_the_manifest_say_what_the_automatic_gains_fly(tmp_path, capsy
     from breve.cli import check_command
 
     over = ["controller.gains=auto", "controller.rates.bus=50", "inspection.enabled=false"]
-    assert check_command(str(SPECS / "inspection.yaml"), over, quiet=True) == 0
+    assert check_command(str(SPECS / "inspection_ideal.yaml"), over, quiet=True) == 0
     err = " ".join(capsys.readouterr().err.split())
     assert "warning: bus asked at 50 1/s: at 33.3 Hz the fastest this loop can be within 10 % is 7.672 1/s" in err
     from breve.sim.preflight import PreflightWarning
 
     with pytest.warns(PreflightWarning, match="bus asked at 50 1/s"):  # breve run warns the same line
-        breve.run(load_spec(SPECS / "inspection.yaml", over + ["simulation.duration=1",
+        breve.run(load_spec(SPECS / "inspection_ideal.yaml", over + ["simulation.duration=1",
                                                                "simulation.termination=duration"]), out=tmp_path / "run")
     gains = json.loads((tmp_path / "run" / "manifest.json").read_text())["controller"]["gains"]
     assert gains["mode"] == "auto" and gains["asked"]["bus"] == 50.0 and gains["delivered"]["bus"] == gains["cap"]

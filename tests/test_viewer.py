@@ -39,7 +39,7 @@ SHORT_S = 20.0   # simulated seconds of the test runs: 666 steps at controller.d
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("viewer") / "short"
-    res = breve.run(SPECS / "inspection.yaml", out=out, overrides=short(SHORT_S))
+    res = breve.run(SPECS / "inspection_ideal.yaml", out=out, overrides=short(SHORT_S))
     assert res.status == "complete"
     return out
 

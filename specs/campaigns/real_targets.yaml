@@ -15,7 +15,7 @@
 name: real_targets
 description: >
   Real satellite models and a user-made target at 3.5 m, inward and scan aim, turns planned from the target.
-base: ../inspection.yaml
+base: ../inspection_ideal.yaml
 overrides:
   - target.recentre=true
   - target.size=3.5

@@ -123,7 +123,11 @@ def robot_report(source: str = "ur3_box", as_json: bool = False, overrides: list
     from breve.model import robot_from_spec
     from breve.spec import load_spec
 
-    robot = robot_from_spec(load_spec({}, [f"robot.model={source}", *(overrides or [])]).robot)
+    from breve.hardware.layout import bus_hardware, hardware_lines
+
+    mission = load_spec({}, [f"robot.model={source}", *(overrides or [])])
+    robot = robot_from_spec(mission.robot)
+    hw = bus_hardware(mission.bus)   # shown when --set bus.thrusters=... bus.wheels=... gives it
     cond = nominal_conditioning(robot)
     if as_json:
         return json.dumps(
@@ -143,6 +147,7 @@ def robot_report(source: str = "ur3_box", as_json: bool = False, overrides: list
                     for i, name in enumerate(robot.arm_joint_names)
                 ],
                 "conditioning": cond.as_dict(),
+                **({} if hw is None else {"bus_hardware": hw.rows()}),
             },
             indent=2,
         )
@@ -154,6 +159,8 @@ def robot_report(source: str = "ur3_box", as_json: bool = False, overrides: list
         f"    s_min(Gamma) = {cond.s_min_G:.5f}   s_min(J_e) = {cond.s_min_J:.5f}   cond(Gamma) = {cond.cond_G:.1f}",
         f"    eig(M_breve) in [{cond.M_breve_eig[0]:.4g}, {cond.M_breve_eig[-1]:.4g}]",
     ]
+    if hw is not None:
+        lines += ["  " + line for line in hardware_lines(hw, mission.bus.propellant_mass)]
     if cond.s_min_G < SINGULAR_S_MIN:
         lines.append(f"  warning: the nominal configuration is singular (s_min(Gamma) = {cond.s_min_G:.2g} < "
                      f"{SINGULAR_S_MIN:g}, cond(Gamma) = {cond.cond_G:.2g}): M_breve is not meaningful there; "
@@ -167,8 +174,9 @@ def robot_cmd(
                                  help="Shipped robot name (ur3_box, ur3_7_box, ur5_box, ur10_box, xarm7_box) or URDF/MJCF path."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
     overrides: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
-                                        help="Set a robot key, e.g. --set 'robot.lock_joints={jointGripper: 0}' "
-                                             "(repeatable)."),
+                                        help="Set a robot key, e.g. --set 'robot.lock_joints={jointGripper: 0}', "
+                                             "or the bus hardware to show, --set bus.thrusters=reference "
+                                             "--set bus.wheels=reference (repeatable)."),
 ) -> None:
     """Load a robot, print its summary and the conditioning of its nominal configuration."""
     typer.echo(robot_report(source, as_json, overrides))
@@ -353,6 +361,11 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
         typer.echo(f"# {period_map_line(pmap)}", err=True)
     if along is not None and not along_unstable:
         typer.echo(f"# {along.line()}", err=True)
+    if setup.controller.allocator is not None:
+        from breve.hardware.layout import hardware_lines
+
+        for line in hardware_lines(setup.controller.allocator.hw, resolved.bus.propellant_mass):
+            typer.echo(f"# {line}", err=True)
     if resolved.inspection.enabled:
         from breve.inspection.predict import predict_coverage
 

@@ -177,11 +177,14 @@ class DigitalController:
         self._pending = ActuatorCommand.zero(robot.nv)
         self._period_setup(robot)
         self.allocator = None   # set by allocate_with() on a bus with hardware
+        self._wheels_last = None
 
-    def allocate_with(self, allocator) -> None:
+    def allocate_with(self, allocator, wheels0: np.ndarray) -> None:
         """Give the law's bus wrench to the bus hardware through ``allocator`` (an
-        :class:`~breve.hardware.allocation.Allocator`) every period."""
+        :class:`~breve.hardware.allocation.Allocator`) every period; ``wheels0`` (n_w,) the
+        wheels' momenta [N m s] until a period measures them."""
         self.allocator = allocator
+        self._wheels_last = np.asarray(wheels0, dtype=float).copy()
 
     @property
     def held_next(self) -> ActuatorCommand:
@@ -271,7 +274,7 @@ class DigitalController:
             force_offset: (3,) actuation noise [N] added to the CoM force after the law's
                 saturation (``Uncertainty.force_offset``), or None.
             wheels: (n_w,) the wheels' absolute axial momenta [N m s] as measured (a bus with
-                hardware), or None.
+                hardware), or None (the last measured, or the initial ones).
 
         Raises:
             numpy.linalg.LinAlgError: the damping law's matrix or ``M_breve`` is not SPD.
@@ -279,7 +282,9 @@ class DigitalController:
         if callable(force_offset):
             raise TypeError("decide() takes the actuation noise as an array, Uncertainty.force_offset, "
                             "not a callable")
-        self._wheels_now, self._dyn_now = wheels, dyn
+        if wheels is not None:
+            self._wheels_last = wheels
+        self._wheels_now, self._dyn_now = self._wheels_last, dyn
         if not self._compiled:
             return self._decide_stepwise(dyn, ref, p_c, v_c, force_offset)
         law = self.law
@@ -364,9 +369,9 @@ class DigitalController:
             self.joint_limit, self.speed_limit, dyn.v[6:]))
 
 
-#: Allocation residuals above which a bus axis is flagged as not met [N], [N m]: the weighted
-#: least squares leaves ~1e-9 N and ~1e-11 N m where the wrench is feasible (measured on the
-#: reference bus, tests/test_bus_hardware.py).
+#: Allocation residuals above which a bus axis is flagged as not met [N], [N m]: where the wrench
+#: is feasible the allocation meets it as equality constraints, to 9e-17 N and 3e-17 N m on the
+#: reference mission (tests/test_bus_hardware.py).
 RESIDUAL_FORCE = 1e-6
 RESIDUAL_TORQUE = 1e-7
 

@@ -18,6 +18,8 @@ Figures (key: file name):
   panel scaled to its own range;
 - ``stability``: ``stability_number.png``: ``dt * mu_max`` with the run's damping law's limit and the
   region above it shaded;
+- ``hardware``: ``bus_hardware.png``: on a bus with hardware, each wheel's momentum over its
+  capacity, each thruster's on-time per period, and the propellant over its budget;
 - ``bus_rate``: ``bus_rate_window.png``: ``omega_b`` over the diagnosis window and a ~60-step zoom
   with the diagnosed signal projected on its dominant direction (the period-2 alternation);
 - ``lag1``: ``lag1_directions.png``: lag-1 correlation per SVD direction of the diagnosed signal.
@@ -47,6 +49,7 @@ FILE_NAMES: dict[str, str] = {
     "conditioning": "conditioning.png",
     "stability": "stability_number.png",
     "actuators": "actuator_margin.png",
+    "hardware": "bus_hardware.png",
     "bus_rate": "bus_rate_window.png",
     "lag1": "lag1_directions.png",
 }
@@ -484,6 +487,55 @@ def actuator_figure(reader, out_dir: Path) -> Path:
     return _save(fig, out_dir, "actuators")
 
 
+def hardware_plot(reader) -> Figure:
+    """A bus with hardware (``bus.thrusters``, ``bus.wheels``) over the mission: each wheel's
+    momentum ``J Omega`` over its capacity (the gate's 1 drawn), each thruster's firing (its
+    on-time over the period, one row per thruster), and the propellant burnt over the budget."""
+    s = _need(reader, "t", "wheel_momentum", "thruster_on_time", "wheel_momentum_fraction", "propellant_fraction")
+    t = s["t"]
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    wheels = _spec_get(reader, "bus", "wheels", default=None)
+    from breve.hardware.layout import wheel_specs
+
+    capacity = np.array([w.capacity for w in wheel_specs(_wheel_value(wheels))])
+    h = s["wheel_momentum"].reshape(len(t), -1) / capacity
+    on = s["thruster_on_time"].reshape(len(t), -1) / dt
+    fig = _new_figure((10.0, 8.0))
+    ax_h, ax_on, ax_p = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": (1.2, 1.4, 0.8)})
+    for j in range(h.shape[1]):
+        ax_h.plot(t, h[:, j], lw=0.9, color=_COLORS[j % len(_COLORS)], label=f"wheel {j}")
+    for level in (-1.0, 1.0):
+        ax_h.axhline(level, color="crimson", lw=1.2)
+    peak = float(np.nanmax(np.abs(h))) if h.size else float("nan")
+    ax_h.set_ylabel("J Omega / capacity")
+    ax_h.set_title(f"bus hardware: {_run_label(reader)}\nwheels at most {peak:.3g} of their capacity (gate 1, red); "
+                   f"thrusters' duty up to {float(np.nanmax(on.mean(axis=0))):.2f}")
+    ax_h.grid(True, alpha=0.3)
+    _legend(ax_h)
+    ax_on.imshow(on.T, aspect="auto", interpolation="nearest", cmap="Greys", vmin=0.0, vmax=1.0,
+                 extent=(float(t[0]), float(t[-1]) + dt, on.shape[1] - 0.5, -0.5))
+    ax_on.set_ylabel("thruster (on-time / period)")
+    ax_p.plot(t, s["propellant_fraction"], lw=1.0, color="tab:purple")
+    ax_p.set_ylabel("propellant / budget")
+    ax_p.grid(True, alpha=0.3)
+    ax_p.set_xlabel("time t [s]")
+    return fig
+
+
+def _wheel_value(wheels):
+    """``bus.wheels`` as the manifest's spec holds it ('reference' or a list of dicts)."""
+    from breve.spec.bus_hardware import WheelSpec
+
+    if wheels is None:
+        raise FigureUnavailable("the run's bus has no wheels (bus.wheels)")
+    return wheels if wheels == "reference" else [WheelSpec(**w) for w in wheels]
+
+
+def hardware_figure(reader, out_dir: Path) -> Path:
+    """Write :func:`hardware_plot` of the run to ``out_dir / bus_hardware.png``; returns the path."""
+    return _save(hardware_plot(reader), out_dir, "hardware")
+
+
 # ---- diagnosis figures -------------------------------------------------------------------------
 
 def _window_index(t: np.ndarray, diagnosis: Diagnosis) -> np.ndarray:
@@ -574,6 +626,7 @@ FIGURES: dict[str, tuple[Callable[..., Path], bool]] = {
     "conditioning": (conditioning_figure, False),
     "stability": (stability_figure, False),
     "actuators": (actuator_figure, False),
+    "hardware": (hardware_figure, False),
     "bus_rate": (bus_rate_figure, True),
     "lag1": (lag1_figure, True),
 }
@@ -590,6 +643,8 @@ __all__ = [
     "bus_rate_figure",
     "conditioning_figure",
     "conditioning_plot",
+    "hardware_figure",
+    "hardware_plot",
     "coverage_figure",
     "lag1_figure",
     "plain_log_ticks",

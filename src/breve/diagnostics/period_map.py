@@ -35,6 +35,7 @@ forms above hold to 7e-11 (``tests/test_period_map.py``). Cost: ``2 dim(x)`` con
 from __future__ import annotations
 
 import dataclasses
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -169,12 +170,22 @@ class PeriodMap:
         """One control period from ``x`` (eq. 1): the state at the start of the next."""
         controller, law = self.controller, self.controller.law
         saved = controller.snapshot()
+        # On a bus with hardware the wheels' momenta are held at their state (a parameter of the
+        # map, not a coordinate: the dump moves them at bus.momentum.gain, a multiplier of
+        # 1 - gain dt), and the thrusters fire their mean thrusts unmodulated.
+        bus = getattr(self.plant, "bus", None)
+        bus_saved = None if bus is None else bus.snapshot()
+        smooth = nullcontext() if controller.allocator is None else controller.allocator.smooth()
         try:
             law.carry(x.v_des_prev.copy(), x.integral.copy() if x.integral is not None else law.carried()[2].copy())
             if x.held is not None:
                 controller.held_next = dataclasses.replace(controller.held_next, tau=x.held.copy())
             dyn = circumcentroidal(self.robot, x.q, x.v, self.data, None, self.freeze_floor)
-            decision = controller.decide(dyn, self.ref, dyn.com, dyn.v_c)
+            with smooth:
+                if bus is None:
+                    decision = controller.decide(dyn, self.ref, dyn.com, dyn.v_c)
+                else:
+                    decision = controller.decide(dyn, self.ref, dyn.com, dyn.v_c, wheels=bus.h)
             nxt = self.plant.advance(x.q, x.v, dyn, decision, self.dt)
             prev, _, integral = law.carried()
             return LoopState(np.asarray(nxt.q, dtype=float), np.asarray(nxt.v, dtype=float),
@@ -183,6 +194,8 @@ class PeriodMap:
                              np.asarray(controller.held_next.tau, dtype=float).copy() if x.held is not None else None)
         finally:
             controller.restore(saved)
+            if bus is not None:
+                bus.restore(bus_saved)
 
     def _blocks(self, x: LoopState) -> tuple[tuple[str, slice], ...]:
         nv = self.robot.nv

@@ -83,6 +83,11 @@ CAPTIONS: dict[str, tuple[str, str]] = {
                   "their limits (which are per axis): how close the mission comes to saturating its actuators "
                   "(poles included). The peaks in the title are per axis; the scorecard's wheel-torque row is "
                   "the norm of the three axes, so it reads between 1 and sqrt(3) times the per-axis peak."),
+    "hardware": ("Bus hardware",
+                 "On a bus with thrusters and wheels (bus.thrusters, bus.wheels): each wheel's momentum "
+                 "J Omega over its capacity against the gate's 1, each thruster's on-time over the control "
+                 "period (one row per thruster, dark = firing the whole period), and the propellant burnt "
+                 "over the budget bus.propellant_mass. Not drawn on the idealised bus."),
     "bus_rate": ("Bus rate over the diagnosis window",
                  "Bus rate omega_b [rad/s] over the diagnosis window, a zoom on its last steps, and the "
                  "diagnosed signal projected on its dominant SVD direction: a period-2 ripple "

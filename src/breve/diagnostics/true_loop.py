@@ -184,11 +184,13 @@ def unsaturated(controller) -> None:
 
 def loop_overrides(spec) -> list[str]:
     """The overrides that make a run's spec the map's: no coverage (the scan aim flown inward),
-    no thrust, wheel or CoM-force limit."""
+    no thrust, wheel or CoM-force limit (and no bus hardware: ideal actuators)."""
     out = ["inspection.enabled=false", "controller.base.thrust_limit=null", "controller.base.torque_limit=null",
            f"controller.com.F_max={UNLIMITED:g}"]
     if spec.guidance.camera.aim != "inward":
         out.append("guidance.camera.aim=inward")
+    if spec.bus.enabled:   # the bus hardware's limits and pulses lifted too: the law's loop on ideal actuators
+        out += ["bus.thrusters=null", "bus.wheels=null"]
     return out
 
 

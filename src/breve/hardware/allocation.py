@@ -23,8 +23,10 @@ problem holds the three wishes in order of weight,
     min  w_F |B_f u - f*|^2 + w_T |B_tau u - A m - tau*|^2 + w_thr |B_tau u - T*|^2 + eps (|u|^2 + |m|^2)
 
 (``tau* = tau_law + omega x (A h)``), solved by DAQP (a dual active-set QP solver; ``bench/
-allocation_solvers.py`` measures it against SciPy's bounded-variable least squares): exact in
-(1) where the limits allow it, least squares where they do not; the residual of (1) is logged.
+allocation_solvers.py`` measures it against SciPy's bounded-variable least squares). It is
+solved first with (1) as equality constraints (exact to round-off, and so linear in the wrench
+asked: the period map differentiates it), and only when the limits make (1) infeasible as the
+weighted least squares above; the residual of (1) is logged.
 
 Pulse modulation (``bus.allocation.modulation: remainder``): a thruster cannot fire less than
 its ``min_on_time``. The on-time wanted this period plus what was not fired before is fired when
@@ -37,12 +39,19 @@ Pulses are centred in the period; the plant integrates their edges (:mod:`breve.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import daqp
 import numpy as np
 
 from breve.hardware.layout import G0, BusHardware
+
+
+#: DAQP's bound tolerance [N, N m]. Its default (1e-6) let a thrust come out at -1.2e-7 N, which
+#: the clip to the bounds then turned into a 2.5e-7 N force residual: twice the force a period
+#: map's perturbation asks (the map's CoM multiplier read 0.9978 for the closed form's 0.99295).
+PRIMAL_TOL = 1e-14
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,6 +114,17 @@ class Allocator:
         self._G = G
         self._w = np.array([sf] * 3 + [st] * 3 + [sr] * 3)
         self._H = 2.0 * (G.T @ G) + 2.0 * a.propellant_weight * np.eye(n_t + n_w)
+        # The exact problem: (1) as equalities, the thruster-torque wish and the propellant as cost.
+        E = np.zeros((6, n_t + n_w))
+        E[0:3, :n_t] = B[0:3]
+        E[3:6, :n_t] = B[3:6]
+        E[3:6, n_t:] = -A
+        self._E = E
+        self._G_thr = G[6:9] / sr
+        self._H_eq = 2.0 * a.thruster_torque_weight * (self._G_thr.T @ self._G_thr) \
+            + 2.0 * a.propellant_weight * np.eye(n_t + n_w)
+        self._w_thr = a.thruster_torque_weight
+        self._sense_eq = np.concatenate([np.zeros(n_t + n_w, dtype=np.int32), np.full(6, 5, dtype=np.int32)])
         self._upper = np.concatenate([hardware.max_force, hardware.max_torque])
         self._lower = np.concatenate([np.zeros(n_t), -hardware.max_torque])
         self._A_empty = np.zeros((0, n_t + n_w))
@@ -113,7 +133,11 @@ class Allocator:
         self._c = hardware.isp * G0                       # exhaust velocity [m/s]
         self._A_pinv = np.linalg.pinv(A)
         self.remainder = np.zeros(n_t)                    # on-time wanted and not yet fired [s]
-        self._groups = same_direction_groups(hardware.direction_B)
+        groups = same_direction_groups(hardware.direction_B)
+        self._n_groups = len(groups)
+        self._group_of = np.empty(n_t, dtype=np.int64)
+        for g, members in enumerate(groups):
+            self._group_of[members] = g
 
     # -- the carried state (the period map and checkpoints take it) --------------------------
 
@@ -122,6 +146,18 @@ class Allocator:
 
     def restore(self, snapshot: np.ndarray) -> None:
         self.remainder = np.asarray(snapshot, dtype=float).copy()
+
+    @contextmanager
+    def smooth(self):
+        """Allocate without pulse modulation inside the block (the mean thrusts as fired): the
+        period map differentiates the loop, and the modulation's on/off decisions have no
+        derivative."""
+        saved = self.modulate
+        self.modulate = False
+        try:
+            yield self
+        finally:
+            self.modulate = saved
 
     # -- one period --------------------------------------------------------------------------
 
@@ -132,11 +168,17 @@ class Allocator:
             RuntimeError: DAQP did not report an optimum (it does on every bounded, convex
                 problem of this form; the message carries its exit flag).
         """
-        g = np.concatenate([f_B, tau_star_B, T_target_B]) * self._w
-        f = -2.0 * (self._G.T @ g)
-        x, _, exitflag, _ = daqp.solve(self._H, f, self._A_empty, self._upper, self._lower, self._sense)
-        if exitflag < 1:
-            raise RuntimeError(f"allocation: DAQP exit flag {exitflag} on f_B {f_B}, tau* {tau_star_B}")
+        wrench = np.concatenate([f_B, tau_star_B])
+        f = -2.0 * self._w_thr * (self._G_thr.T @ T_target_B)
+        x, _, exitflag, _ = daqp.solve(self._H_eq, f, self._E, np.concatenate([self._upper, wrench]),
+                                       np.concatenate([self._lower, wrench]), self._sense_eq, primal_tol=PRIMAL_TOL)
+        if exitflag != 1:   # the limits cannot give the wrench: least squares over it
+            g = np.concatenate([f_B, tau_star_B, T_target_B]) * self._w
+            f = -2.0 * (self._G.T @ g)
+            x, _, exitflag, _ = daqp.solve(self._H, f, self._A_empty, self._upper, self._lower, self._sense,
+                                           primal_tol=PRIMAL_TOL)
+            if exitflag < 1:
+                raise RuntimeError(f"allocation: DAQP exit flag {exitflag} on f_B {f_B}, tau* {tau_star_B}")
         return np.clip(np.asarray(x, dtype=float), self._lower, self._upper)
 
     def allocate(self, f_B, tau_B, r_Bc_B, omega_B, h) -> BusCommand:
@@ -147,13 +189,13 @@ class Allocator:
             r_Bc_B: (3,) the system CoM from the bus origin, bus frame [m].
             omega_B: (3,) bus rate [rad/s]; h: (n_w,) the wheels' absolute axial momenta [N m s].
         """
-        hw, n_t, dt = self.hw, self._n_t, self.dt
+        hw, n_t = self.hw, self._n_t
         A = hw.axis_B
         f_B = np.asarray(f_B, dtype=float)
         H_abs = A @ h
-        tau_star = np.asarray(tau_B, dtype=float) + np.cross(omega_B, H_abs)
+        tau_star = np.asarray(tau_B, dtype=float) + cross3(omega_B, H_abs)
         H_w = A @ hw.relative_momentum(h, omega_B)
-        T_target = np.cross(r_Bc_B, f_B) - self.gain * (H_w - self.set_point_B)
+        T_target = cross3(r_Bc_B, f_B) - self.gain * (H_w - self.set_point_B)
         x = self.solve(f_B, tau_star, T_target)
         u, m = x[:n_t], x[n_t:]
         B = self._B
@@ -182,13 +224,12 @@ class Allocator:
         with the torque of a whole pulse each time (measured: 0.028 N m against the reference
         wheels' 0.004). A thruster that fired more than it was owed carries the excess as a
         negative remainder, so each thruster's impulse over time is still the allocation's."""
-        hw, dt = self.hw, self.dt
+        t_min = self.hw.min_on_time
         total = self.remainder + t_wanted
-        t_on = np.zeros_like(total)
-        for group in self._groups:
-            owed = total[group]
-            if np.max(owed - hw.min_on_time[group]) >= 0.0:
-                t_on[group] = np.where(owed > 0.0, np.minimum(np.maximum(owed, hw.min_on_time[group]), dt), 0.0)
+        reached = np.full(self._n_groups, -np.inf)
+        np.maximum.at(reached, self._group_of, total - t_min)
+        fire = (reached[self._group_of] >= 0.0) & (total > 0.0)
+        t_on = np.where(fire, np.minimum(np.maximum(total, t_min), self.dt), 0.0)
         self.remainder = total - t_on
         return t_on
 
@@ -203,3 +244,8 @@ def same_direction_groups(direction_B: np.ndarray, tol: float = 1e-9) -> list[np
         seen[members] = True
         groups.append(members)
     return groups
+
+
+def cross3(a, b) -> np.ndarray:
+    """``a x b`` for two (3,) vectors (NumPy's ``cross`` costs ~15 us a call on its checks)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

@@ -88,6 +88,15 @@ class BusHardware:
         return out
 
 
+def hardware_lines(hw: BusHardware, propellant_mass: float | None = None) -> list[str]:
+    """The bus hardware as text lines (``breve robot``, ``breve check``)."""
+    lines = [f"bus hardware: {hw.n_thrusters} thrusters, {hw.n_wheels} reaction wheels"
+             + ("" if propellant_mass is None else f", propellant budget {propellant_mass:g} kg")]
+    for row in hw.rows():
+        lines.append(f"  {row['device']:<12} at {row['where [m]']:<26} along {row['direction']:<22} {row['limit']}")
+    return lines
+
+
 def _vec(v) -> str:
     return "(" + ", ".join(f"{x:+.4g}" for x in v) + ")"
 

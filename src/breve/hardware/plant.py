@@ -45,6 +45,15 @@ class BusPlant:
         self.on_time_total = np.zeros(hardware.n_thrusters)   # cumulative firing [s]
         self.t = 0.0
 
+    def snapshot(self) -> tuple:
+        """The wheels' state and the firing bookkeeping, to :meth:`restore` (the period map
+        evaluates periods from one state)."""
+        return self.h.copy(), self.on_time_total.copy(), self.t
+
+    def restore(self, snapshot: tuple) -> None:
+        h, on, t = snapshot
+        self.h, self.on_time_total, self.t = h.copy(), on.copy(), t
+
     def limited_torque(self, m: np.ndarray, omega_B: np.ndarray) -> np.ndarray:
         """(n_w,) the motor torques a wheel at its speed limit can still give (none outward)."""
         Omega = self.hw.wheel_speed(self.h, omega_B)
@@ -64,7 +73,8 @@ class BusPlant:
         # period's end differs from the held wrench's only at second order in the pulse.
         start = 0.5 * (dt - on)
         stop = start + on
-        edges = sorted({float(t) for t in np.concatenate([start, stop]) if 0.0 < t < dt and 0.0 < t})
+        cuts = np.unique(np.concatenate([start[on > 0.0], stop[on > 0.0]]))
+        edges = cuts[(cuts > 0.0) & (cuts < dt)].tolist()
         tau = np.array(held.tau, dtype=float)
         t0, substeps, stopped = 0.0, 0, 0
         wrench_dt = np.zeros(6)     # the actuators' bus wrench integrated over the period
@@ -80,7 +90,8 @@ class BusPlant:
             m = self.limited_torque(m_cmd, v[3:6])
             tau[0:3] = thrust[0:3]
             tau[3:6] = thrust[3:6] - A @ m
-            Hw = np.vstack([A @ self.h, A @ m])
+            Hw = np.empty((2, 3))
+            Hw[0], Hw[1] = A @ self.h, A @ m
             n = max(1, math.ceil(length / plant.h - 1e-9))
             step = plant.run(q, v, tau, length, length / n, Hw)
             q, v = step.q, step.v

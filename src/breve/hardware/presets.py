@@ -7,7 +7,7 @@ Thrusters: twelve 0.25 N ADN-monopropellant thrusters. The specific impulse (230
 NanoAvionics EPSS C2's (its datasheet's figure 5, as Basilisk's ``simIncludeThruster`` records
 it) and the minimum on-time (10 ms) Basilisk's estimate for that class; the thrust is our
 sizing, a quarter of the EPSS C2's 1.0 N, measured on the reference mission
-(``specs/inspection_flyable.yaml``): at 1.0 N the minimum impulse bit (10 mN s), fired 0.3 m
+(``specs/inspection.yaml``): at 1.0 N the minimum impulse bit (10 mN s), fired 0.3 m
 from the system's CoM, kicks the bus by 2 deg within 40 s; at 0.1 N the thrusters run out
 (the CoM error reaches 0.2 m) while they also make the torque the 0.004 N m wheels cannot; at
 0.25 N the mission passes with the bus within 0.52 deg and the camera within 0.42 mm. The

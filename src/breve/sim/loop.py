@@ -161,15 +161,23 @@ def _bus_hardware(spec, controller, plant) -> np.ndarray | None:
         raise SpecError(str(exc), key="bus") from None
     if hw is None:
         return None
-    controller.allocate_with(Allocator(hw, spec.bus, spec.controller.dt))
     h0 = np.linalg.pinv(hw.axis_B) @ np.asarray(spec.bus.momentum.set_point, dtype=float)
+    controller.allocate_with(Allocator(hw, spec.bus, spec.controller.dt), h0)
     plant.bus = BusPlant(hw, h0)
     return h0
 
 
 def _resource_tracker(spec, robot) -> ResourceTracker:
     return ResourceTracker(robot.mass, spec.resources.isp, spec.controller.dt,
-                           wheel_capacity=spec.resources.wheel_capacity)
+                           wheel_capacity=spec.resources.wheel_capacity,
+                           propellant_budget=spec.bus.propellant_mass, thrust_limit=spec.controller.base.thrust_limit)
+
+
+def _clip_residual(held) -> dict:
+    """What the idealised bus's limits withheld of the law's bus wrench (its "allocation
+    residual"; a bus with hardware logs its allocation's own)."""
+    d = held.tau_demand - held.tau
+    return {"allocation_force_residual": _norm(d[0:3]), "allocation_torque_residual": _norm(d[3:6])}
 
 
 def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
@@ -256,7 +264,8 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 fired, burnt = (0.0, 0.0) if bus is None else (bus.fired_impulse, bus.propellant)
                 axis = controller.allocator.hw.axis_B
                 resources.update_fired(tau_held[0:3], fired, burnt, axis @ step.diagnostics["wheel_momentum"],
-                                       _wheel_fraction(controller.allocator.hw, step.diagnostics["wheel_momentum"]))
+                                       _wheel_fraction(controller.allocator.hw, step.diagnostics["wheel_momentum"]),
+                                       step.diagnostics["thruster_duty"])
             inspection_record = {}
             if coverage is not None:
                 if k % insp.mark_every == 0:
@@ -300,6 +309,7 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                     "bus_torque_saturated": step.wheel_saturated,
                     "arm_torque_saturated": step.joint_saturated,
                     "joint_speed_limited": step.speed_limited,
+                    **_clip_residual(decision.held),   # a bus with hardware: its diagnostics below
                     "plant_substeps": step.substeps,
                     "joint_stops": step.limit_stopped,
                     **step.diagnostics,   # the plant's own signals (the seed's plant: its reconstruction)

@@ -34,6 +34,11 @@ rounding. Holding the rate over the period is first order in the rate's change o
 (the bus turns ~1e-3 rad per period on the reference mission). ``wheel_momentum_max_axis`` is
 ``max_i |h_w,i|`` [N m s]; ``wheel_momentum_fraction`` is that over the per-axis wheel capacity
 (0 when there is none: no capacity, nothing used of it).
+
+Flyability (the default gates): ``thruster_duty`` is the largest thruster's share of the time it
+fired (the idealised bus's six one-way thrusters at ``controller.base.thrust_limit``; 0 without
+a limit), ``propellant_fraction`` the propellant burnt over ``bus.propellant_mass``. On a bus with
+hardware (:mod:`breve.hardware`) the plant's thrusters and wheels give them instead.
 """
 
 from __future__ import annotations
@@ -57,10 +62,12 @@ class ResourceTracker:
         wheel_capacity: per-axis wheel momentum capacity [N m s], or None (no capacity).
     """
 
-    __slots__ = ("mass0", "isp", "g0", "dt", "wheel_capacity", "_c", "_state", "_fraction")
+    __slots__ = ("mass0", "isp", "g0", "dt", "wheel_capacity", "_c", "_state", "_fraction", "propellant_budget",
+                 "thrust_limit", "_fired_time", "_t", "_duty")
 
     def __init__(self, mass0: float, isp: float, dt: float, g0: float = G0,
-                 wheel_capacity: float | None = None):
+                 wheel_capacity: float | None = None, propellant_budget: float | None = None,
+                 thrust_limit: float | None = None):
         if not (mass0 > 0 and isp > 0 and dt > 0 and g0 > 0):
             raise ValueError(f"mass0, isp, dt and g0 must be > 0, got {mass0}, {isp}, {dt}, {g0}")
         self.mass0, self.isp, self.g0, self.dt = float(mass0), float(isp), float(g0), float(dt)
@@ -68,6 +75,12 @@ class ResourceTracker:
         self._c = self.isp * self.g0  # effective exhaust velocity [m/s]
         self._state = np.zeros(_resources.STATE_SIZE)
         self._fraction = None   # the wheels' share of their capacity, from the plant (bus hardware)
+        self.propellant_budget = None if propellant_budget is None else float(propellant_budget)
+        self.thrust_limit = None if thrust_limit is None else float(thrust_limit)
+        # the idealised bus's six one-way thrusters (each axis, each way): seconds at full thrust
+        self._fired_time = np.zeros(6)
+        self._t = 0.0
+        self._duty = 0.0
 
     @property
     def impulse(self) -> float:
@@ -116,14 +129,19 @@ class ResourceTracker:
                                  np.asarray(omega_B, dtype=float), self.dt, self._c, self.mass0):
             m, dm = self.mass, float(np.abs(f).sum()) * self.dt / self._c
             raise ValueError(f"propellant exhausted the mass ({m} kg left, {dm} kg asked)")
+        self._t += self.dt
+        if self.thrust_limit is not None:  # an unlimited thruster fires for no time: duty 0
+            self._fired_time[0:3] += np.maximum(f, 0.0) * (self.dt / self.thrust_limit)
+            self._fired_time[3:6] += np.maximum(-f, 0.0) * (self.dt / self.thrust_limit)
+            self._duty = float(self._fired_time.max() / self._t)
 
     def update_fired(self, thrust_B, fired_impulse: float, propellant: float, wheel_momentum_B,
-                     wheel_fraction: float) -> None:
+                     wheel_fraction: float, duty: float) -> None:
         """Advance one control period of a bus with hardware (:mod:`breve.hardware`): the
         thrusters fired ``fired_impulse`` [N s] (``sum F_i t_i``) burning ``propellant`` [kg]
         for a mean force ``thrust_B`` (3,) [N]; the wheels' momentum ``wheel_momentum_B`` (3,)
         [N m s] is the plant's state (bus axes), ``wheel_fraction`` its largest share of a
-        wheel's capacity. The delta-v is ``|thrust| dt / m`` at the period's mid mass (the
+        wheel's capacity, ``duty`` the largest thruster's share of the time fired. The delta-v is ``|thrust| dt / m`` at the period's mid mass (the
         pulses burn under 1e-5 of the mass a period: the rocket equation's difference is below
         that squared)."""
         st = self._state
@@ -137,6 +155,7 @@ class ResourceTracker:
         st[_resources.IMPULSE_AXES] += fired_impulse
         st[_resources.H:_resources.H + 3] = np.asarray(wheel_momentum_B, dtype=float)
         self._fraction = float(wheel_fraction)
+        self._duty = float(duty)
 
     def record(self) -> dict:
         """The values to log after the latest update."""
@@ -152,4 +171,6 @@ class ResourceTracker:
             "wheel_momentum_max_axis": h_max,
             "wheel_momentum_fraction": (self._fraction if self._fraction is not None
                                         else 0.0 if cap is None else h_max / cap),
+            "thruster_duty": self._duty,
+            "propellant_fraction": 0.0 if self.propellant_budget is None else propellant / self.propellant_budget,
         }

@@ -93,7 +93,9 @@ class BusHardwareSpec(StrictModel):
     wheels: Literal["reference"] | list[WheelSpec] | None = Field(
         None, description="the reaction wheels: 'reference' (three orthogonal wheels) or a list; null = the "
         "idealised per-axis torque of controller.base.torque_limit")
-    propellant_mass: PositiveFloat = Field(0.1, description="propellant budget on board [kg] (a gate)")
+    propellant_mass: PositiveFloat = Field(
+        0.2, description="propellant budget on board [kg] (gated; our default: twice the 98 g the UR5 burns on "
+        "the reference mission, the reference UR3 56 g)")
     allocation: AllocationSpec = AllocationSpec()
     momentum: MomentumSpec = MomentumSpec()
 

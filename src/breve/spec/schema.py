@@ -542,11 +542,29 @@ def _default_gates() -> list[GateSpec]:
                  label="thruster impulse |f_B| dt, whole mission", window_start=0.0),
         GateSpec(name="wheel_momentum_max", signal="wheel_momentum_B", reduction="max", unit="N m s",
                  label="reaction-wheel momentum, max norm over the whole log", window_start=0.0),
-        # max_i |h_i| / resources.wheel_capacity (0 when the capacity is null), so a limit of 1
-        # follows the spec's capacity. Report-only: the reference mission has no momentum
-        # dumping and reaches several times the default capacity (README, "Measured here").
-        GateSpec(name="wheel_momentum_capacity", signal="wheel_momentum_fraction", reduction="max",
-                 unit="", label="reaction-wheel momentum, max per axis over the capacity, whole log",
+        # Flyability. The wheels' momentum J Omega over their capacity J Omega_max is also their
+        # speed over its limit (one gate for both): per wheel on a bus with hardware (bus.wheels),
+        # per axis against resources.wheel_capacity on the idealised bus (0 when that is null).
+        # The idealised reference bus reaches 6.53x; the flyable one 0.159 (README).
+        GateSpec(name="wheel_momentum_capacity", signal="wheel_momentum_fraction", reduction="max", op="<",
+                 limit=1.0, unit="", label="reaction-wheel momentum (= speed) over its capacity, max over the "
+                 "wheels and the whole log", window_start=0.0),
+        # A thruster firing more than half the time does the wheels' job (our limit; the flyable
+        # reference mission's busiest thruster: 0.26).
+        GateSpec(name="thruster_duty_max", signal="thruster_duty", reduction="final", op="<", limit=0.5, unit="",
+                 label="largest thruster's share of the mission it fired", window_start=0.0),
+        # What the actuators could not give of the law's bus wrench: the allocation's residual on
+        # a bus with hardware (9.2e-17 N, 3.4e-17 N m at most on the reference mission, where every
+        # wrench was feasible), what the per-axis limits clipped on the idealised bus.
+        GateSpec(name="allocation_force_residual_max", signal="allocation_force_residual", reduction="max",
+                 op="<", limit=1e-4, unit="N", label="bus force asked and not given, max over the whole log",
+                 window_start=0.0),
+        GateSpec(name="allocation_torque_residual_max", signal="allocation_torque_residual", reduction="max",
+                 op="<", limit=1e-5, unit="N m", label="bus torque asked and not given, max over the whole log",
+                 window_start=0.0),
+        # The fired impulse is propellant x Isp g0: within the budget's impulse iff within the budget.
+        GateSpec(name="propellant_budget", signal="propellant_fraction", reduction="final", op="<", limit=1.0,
+                 unit="", label="propellant burnt over bus.propellant_mass (the impulse over the budget's)",
                  window_start=0.0),
         # Keep-out (breve.inspection.keepout): limit = keep_out.distance's default.
         GateSpec(name="keep_out_min", signal="keep_out_distance", reduction="min", op=">",
@@ -597,8 +615,9 @@ class MissionSpec(StrictModel):
                            ("controller.base.torque_limit", base.torque_limit)):
             if value is not None:
                 raise ValueError(f"{key}: bus.thrusters and bus.wheels carry their own limits; leave {key} null")
-        for key in ("isp", "wheel_capacity"):
-            if key in self.resources.model_fields_set:
+        defaults = ResourcesSpec()
+        for key in ("isp", "wheel_capacity"):   # a dumped spec carries the defaults: only a change is refused
+            if getattr(self.resources, key) != getattr(defaults, key):
                 raise ValueError(f"resources.{key}: with bus hardware each thruster has its isp and each wheel its "
                                  f"capacity (rotor_inertia x max_speed_rpm); drop resources.{key}")
         if self.plant.model != "multibody" or self.plant.backend != "pinocchio":
