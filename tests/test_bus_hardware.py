@@ -287,3 +287,35 @@ def test_the_report_draws_the_hardware_over_the_mission(tmp_path):
     ideal = open_run(breve.run("specs/inspection_ideal.yaml", out=tmp_path / "ideal", overrides=short).run_dir)
     with pytest.raises(FigureUnavailable, match="wheel_momentum"):
         hardware_figure(ideal, tmp_path / "figures")
+
+
+def test_the_compiled_pulsed_period_is_the_python_loop(hw, monkeypatch):
+    """The compiled period (``breve.hardware._pulses``) against the Python loop that flies the
+    periods with a joint stop: the same state after ten periods of pulses, motor torques and a
+    tumbling bus, to round-off (bit-identical here: the same operations in the same order)."""
+    from breve.hardware import _pulses
+
+    robot = load_robot("ur3_box")
+    rng = np.random.default_rng(3)
+    on = np.where(rng.random((10, 12)) < 0.4, rng.uniform(0.0, DT, (10, 12)), 0.0)
+    motor = rng.uniform(-0.004, 0.004, (10, 3))
+
+    def fly(compiled: bool):
+        plant = PinocchioPlant(robot, DT / 2)
+        plant.bus = BusPlant(hw, hw.capacity / 4)
+        q, v = robot.q_nominal.copy(), np.zeros(robot.nv)
+        v[3:6] = [0.3, -0.2, 0.4]
+        v[6:] = 0.1
+        for k in range(10):
+            rec = plant.advance(q, v, None, _held(robot.nv, _bus_command(12, 3, on[k], motor[k])), DT)
+            q, v = rec.q, rec.v
+        return q, v, rec.wheels, rec.substeps
+
+    q_c, v_c, h_c, n_c = fly(True)
+    real = _pulses.pulsed_period
+    monkeypatch.setattr(_pulses, "pulsed_period", lambda *a: (False,) + real(*a)[1:])
+    q_p, v_p, h_p, n_p = fly(False)
+    assert n_c == n_p
+    within("compiled vs Python period: q", np.max(np.abs(q_c - q_p)), 1e-13, 0.0)
+    within("compiled vs Python period: v", np.max(np.abs(v_c - v_p)), 1e-12, 0.0)
+    within("compiled vs Python period: wheel momenta [N m s]", np.max(np.abs(h_c - h_p)), 1e-16, 0.0)

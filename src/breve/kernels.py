@@ -32,10 +32,11 @@ def _dispatchers() -> list:
     from breve.sim import _resources as resources
     from breve.sim.plants import _aba as plant
     from breve.sim.plants import _reduced as reduced_plant
+    from breve.hardware import _pulses as pulses
 
     out = []
     for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, reduced_plant, guard, resources,
-                   raycast, keepout):
+                   raycast, keepout, pulses):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -57,6 +58,22 @@ def cold_kernels() -> list[str]:
         if not entries:
             cold.append(f"{d.py_func.__module__}.{d.py_func.__name__}")
     return cold
+
+
+def _warm_pulses(robot, q, dt: float) -> None:
+    """A period of the reference bus hardware's pulses (breve.hardware._pulses)."""
+    from breve.hardware import _pulses
+    from breve.hardware.layout import bus_hardware
+    from breve.spec import load_spec
+    from breve.sim.plants import _aba
+
+    hw = bus_hardware(load_spec({"bus": {"thrusters": "reference", "wheels": "reference"}}).bus)
+    on = np.zeros(hw.n_thrusters)
+    on[0] = 0.5 * dt
+    none = np.full(robot.n_arm, np.inf)
+    _pulses.pulsed_period(*_aba.tree_of(robot.model), q, np.zeros(robot.nv), np.zeros(robot.nv), on,
+                          hw.wrench_per_newton, hw.max_force, hw.axis_B, np.zeros(hw.n_wheels), np.zeros(hw.n_wheels),
+                          hw.rotor_inertia, hw.max_speed, dt, dt / 2, -none, none)
 
 
 def warm_up(report: Callable[[str], None] | None = None) -> float:
@@ -107,6 +124,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         wheels = np.array([[0.0, 0.0, 1e-3], [0.0, 1e-3, 0.0]])
         PinocchioPlant(robot, dt / 2).run(q, rest, rest, dt, Hw=wheels)
         PinocchioPlant(robot, dt / 2).run(on_stop, rest, push, dt, Hw=wheels)
+        _warm_pulses(robot, q, dt)
         plant_kernels.aba(*plant_kernels.tree_of(robot.model), q, rest, rest)
         plant_kernels.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))

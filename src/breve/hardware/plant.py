@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from breve.hardware import _pulses
 from breve.hardware.layout import BusHardware
 from breve.sim.plants.record import PlantRecord
 
@@ -60,14 +61,12 @@ class BusPlant:
         out = (Omega >= self.hw.max_speed) & (m > 0.0) | (Omega <= -self.hw.max_speed) & (m < 0.0)
         return np.where(out, 0.0, m)
 
-    def advance(self, plant, q: np.ndarray, v: np.ndarray, held, dt: float) -> PlantRecord:
-        """One control period of ``plant`` under ``held`` (an ActuatorCommand whose ``bus`` is a
-        :class:`~breve.hardware.allocation.BusCommand`, or None: every thruster and motor off)."""
+    def _loop(self, plant, q, v, tau, on, m_cmd, dt):
+        """The period piece by piece through the plant's own ``run`` (which handles the joint
+        stops): the Python twin of :func:`breve.hardware._pulses.pulsed_period`. Returns (q, v,
+        substeps, joint-stop events, the actuators' bus wrench and the motor torques integrated)."""
         hw, B = self.hw, self._B
         A = hw.axis_B
-        bus = held.bus
-        on = np.zeros(hw.n_thrusters) if bus is None else np.asarray(bus.on_time, dtype=float)
-        m_cmd = np.zeros(hw.n_wheels) if bus is None else np.asarray(bus.motor_torque, dtype=float)
         # Each pulse is centred in the period, [(dt - t_i) / 2, (dt + t_i) / 2]: its impulse then
         # acts at the period's mid-time, as the zero-order hold's does, so the state at the
         # period's end differs from the held wrench's only at second order in the pulse.
@@ -75,9 +74,8 @@ class BusPlant:
         stop = start + on
         cuts = np.unique(np.concatenate([start[on > 0.0], stop[on > 0.0]]))
         edges = cuts[(cuts > 0.0) & (cuts < dt)].tolist()
-        tau = np.array(held.tau, dtype=float)
         t0, substeps, stopped = 0.0, 0, 0
-        wrench_dt = np.zeros(6)     # the actuators' bus wrench integrated over the period
+        wrench_dt = np.zeros(6)
         m_dt = np.zeros(hw.n_wheels)
         for t1 in edges + [dt]:
             length = t1 - t0
@@ -101,6 +99,27 @@ class BusPlant:
             wrench_dt += length * tau[0:6]
             m_dt += length * m
             t0 = t1
+        return q, v, substeps, stopped, wrench_dt, m_dt
+
+    def advance(self, plant, q: np.ndarray, v: np.ndarray, held, dt: float) -> PlantRecord:
+        """One control period of ``plant`` under ``held`` (an ActuatorCommand whose ``bus`` is a
+        :class:`~breve.hardware.allocation.BusCommand`, or None: every thruster and motor off)."""
+        hw, B = self.hw, self._B
+        A = hw.axis_B
+        bus = held.bus
+        on = np.zeros(hw.n_thrusters) if bus is None else np.asarray(bus.on_time, dtype=float)
+        m_cmd = np.zeros(hw.n_wheels) if bus is None else np.asarray(bus.motor_torque, dtype=float)
+        tau = np.array(held.tau, dtype=float)
+        ok = False
+        stopped = 0
+        if plant.integrator_name == "rk4":   # the period in one compiled call, unless a joint stop is met
+            ok, q_c, v_c, h_c, substeps, wrench_dt, m_dt = _pulses.pulsed_period(
+                *plant._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau, on, B, hw.max_force, A,
+                m_cmd, self.h, hw.rotor_inertia, hw.max_speed, dt, plant.h, plant._run_lower, plant._run_upper)
+            if ok:
+                q, v, self.h = q_c, v_c, h_c
+        if not ok:
+            q, v, substeps, stopped, wrench_dt, m_dt = self._loop(plant, q, v, tau, on, m_cmd, dt)
         self.on_time_total += on
         self.t += dt
         tau_mean = np.array(held.tau, dtype=float)
