@@ -1,10 +1,10 @@
 """The bus hardware as arrays: where each thruster pushes, what each wheel can give.
 
 Thruster ``i`` at ``r_i`` (bus frame) pushing along the unit ``d_i`` with force ``F_i`` puts on
-the bus, about the bus frame's origin, the wrench ``F_i [d_i; r_i x d_i]``: the columns of
-``B`` (6, n_t), so a set of mean forces ``u`` (0 <= u_i <= F_i over a period) gives ``B u / F``
-... written per unit force: ``wrench = B_unit u``. Pinocchio's free-flyer generalized force is
-exactly this wrench (force and torque at the joint frame, in the bus frame).
+the bus, about the bus frame's origin, the wrench ``F_i [d_i; r_i x d_i]``. Per newton these are
+the columns of ``B`` (6, n_t) (:attr:`BusHardware.wrench_per_newton`), so mean forces ``u``
+(``0 <= u_i <= F_i`` over a period) give the mean wrench ``B u``. Pinocchio's free-flyer
+generalized force is exactly this wrench (force and torque at the joint frame, in the bus frame).
 
 Wheel ``j`` spins about the unit ``a_j`` (columns of ``A``, (3, n_w)) with rotor inertia
 ``J_j``; its absolute axial momentum ``h_j = J_j (a_j . omega + Omega_j)`` (``Omega_j`` its speed
