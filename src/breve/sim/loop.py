@@ -262,10 +262,11 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
                 wheels = step.wheels
                 bus = decision.held.bus
                 fired, burnt = (0.0, 0.0) if bus is None else (bus.fired_impulse, bus.propellant)
+                # the plant's own figures: J Omega / (J Omega_max) is its speed fraction
+                diag = step.diagnostics
                 axis = controller.allocator.hw.axis_B
-                resources.update_fired(tau_held[0:3], fired, burnt, axis @ step.diagnostics["wheel_momentum"],
-                                       _wheel_fraction(controller.allocator.hw, step.diagnostics["wheel_momentum"]),
-                                       step.diagnostics["thruster_duty"])
+                resources.update_fired(tau_held[0:3], fired, burnt, axis @ diag["wheel_momentum"],
+                                       diag["wheel_speed_fraction"], diag["thruster_duty"])
             inspection_record = {}
             if coverage is not None:
                 if k % insp.mark_every == 0:
@@ -336,11 +337,6 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         info = Divergence("model", 0, k, float("nan"), detail=f"linear algebra failed at step {k}: {exc}")
         return MissionOutcome("diverged", k, t, info, warned)
     return MissionOutcome("interrupted" if interrupted else "complete", k, t, None, warned)
-
-
-def _wheel_fraction(hw, momentum: np.ndarray) -> float:
-    """The largest share of a wheel's capacity its momentum ``J Omega`` (n_w,) uses."""
-    return float(np.max(np.abs(momentum) / hw.capacity))
 
 
 def plant_record(spec, plant) -> dict:
