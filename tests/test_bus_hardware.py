@@ -221,8 +221,7 @@ def test_a_thruster_pulse_puts_its_impulse_F_t_into_the_momentum(hw):
     ("inspection_ideal", ["bus.thrusters=reference"], "bus.thrusters needs bus.wheels"),
     ("inspection_ideal", ["bus.thrusters=reference", "bus.wheels=reference"], "controller.base.thrust_limit"),
     ("inspection", ["resources.isp=70"], "resources.isp"),
-    ("inspection", ["plant.backend=mujoco"], "plant.backend: pinocchio"),
-    ("inspection", ["plant.model=reduced"], "plant.backend: pinocchio"),
+    ("inspection", ["plant.model=reduced"], "the seed's reduced plant has no wheel state"),
 ])
 def test_a_hardware_spec_that_contradicts_itself_is_refused_by_name(base, overrides, needle):
     with pytest.raises(SpecError, match=needle.replace(".", r"\.")):

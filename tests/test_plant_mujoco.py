@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import mujoco  # test-only dependency, installed by the test extra: a missing one must fail
 import numpy as np
@@ -19,13 +20,18 @@ from conftest import SPECS, random_states
 from tolerance import within
 
 import breve
+from breve.control.digital import ActuatorCommand
 from breve.errors import DivergenceError, SpecError
+from breve.hardware.allocation import BusCommand
+from breve.hardware.layout import bus_hardware
+from breve.hardware.plant import BusPlant
 from breve.model import ROBOTS_DIR, load_robot
 from breve.runlog import open_run
 from breve.sim.loop import Divergence
 from breve.sim.plants import make_plant
 from breve.sim.plants.multibody import PinocchioPlant
 from breve.sim.plants.mujoco_backend import MujocoPlant
+from breve.spec import load_spec
 
 MUJOCO_4 = int(mujoco.__version__.split(".")[0]) >= 4
 DT = 0.03  # the inspection mission's control period
@@ -257,7 +263,113 @@ def test_joint_limits_hold_on_both_backends(tmp_path):
     assert stops > 0  # measured 98 (periods ending past the range)
 
 
-# -- 6. robots without an MJCF, mujoco missing ----------------------------------------------------
+# -- 6. the bus hardware: rotor bodies, motors, pulses -------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def hw():
+    return bus_hardware(load_spec(SPECS / "inspection.yaml").bus)   # the reference thrusters and wheels
+
+
+def _hardware_held(nv, on_time, motor, tau_arm):
+    """What the digital controller holds on the bus hardware: on-times, motor torques, arm torques."""
+    tau = np.zeros(nv)
+    tau[6:] = tau_arm
+    off = np.zeros(3, dtype=bool)
+    z6 = np.zeros(6)
+    bus = BusCommand(on_time, motor, np.zeros(3), np.zeros(3), z6, z6, 0.0, 0.0)
+    return SimpleNamespace(held=ActuatorCommand(tau, tau.copy(), np.zeros(nv - 3), off, off,
+                                                np.zeros(nv - 6, dtype=bool), np.zeros(nv - 6, dtype=bool), bus))
+
+
+def test_the_rotors_are_bodies_on_hinges_with_their_motors(ur3, hw):
+    """Three rotor hinges and three motors on top of the robot's joints and actuators; the bus body
+    gives up exactly the rotors' mass and transverse inertia, so the robot's mass and CoM are the
+    same (the construction's acceleration check against the gyrostat's ABA passed too)."""
+    plant = MujocoPlant(ur3, H, "rk4", hardware=hw)
+    m = plant.model
+    assert (m.nq, m.nv, m.nu) == (ur3.nq + 3, ur3.nv + 3, ur3.nv + 3)
+    rotors = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"breve_rotor_{j}") for j in range(3)]
+    assert all(m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE for j in rotors)
+    within("rotor hinge axes vs the wheels' [-]", np.abs(np.array([m.jnt_axis[j] for j in rotors]).T - hw.axis_B).max(),
+           1e-12, measured=0.0)
+    plain = MujocoPlant(ur3, H, "rk4").model
+    within("total mass with rotors vs without [kg]", abs(m.body_subtreemass[1] - plain.body_subtreemass[1]), 1e-12,
+           measured=0.0)
+
+
+def test_backends_agree_with_wheels_and_pulses_over_10_s(ur3, hw):
+    """The same 333 periods of random centred pulses (12 thrusters, 30 % firing), wheel motor torques
+    over their whole range and an arm held by a PD to its pose, on a tumbling bus with spinning
+    wheels: Pinocchio's gyrostat (wheel momentum as a state) against MuJoCo's rotor bodies."""
+    rng = np.random.default_rng(3)
+    n = int(round(10 / DT))
+    on = np.where(rng.random((n, 12)) < 0.3, rng.uniform(0.0, DT, (n, 12)), 0.0)
+    motor = rng.uniform(-1.0, 1.0, (n, 3)) * hw.max_torque
+    runs = {}
+    for plant in (PinocchioPlant(ur3, H, "rk4"), MujocoPlant(ur3, H, "rk4", hardware=hw)):
+        plant.bus = BusPlant(hw, hw.capacity / 4)
+        q, v = ur3.q_nominal.copy(), np.zeros(ur3.nv)
+        v[3:6] = [0.1, -0.05, 0.08]
+        v[6:] = 0.02
+        substeps = 0
+        for k in range(n):
+            tau_arm = -0.05 * (q[7:] - ur3.q_nominal[7:]) - 0.005 * v[6:]   # stable at dt on the wrist
+            rec = plant.advance(q, v, None, _hardware_held(ur3.nv, on[k], motor[k], tau_arm), DT)
+            q, v = rec.q, rec.v
+            substeps += rec.substeps
+        runs[plant.backend] = q, v, rec.wheels, substeps
+    (q_p, v_p, h_p, n_p), (q_m, v_m, h_m, n_m) = runs["pinocchio"], runs["mujoco"]
+    assert n_p == n_m > 2 * n   # every pulse edge a step boundary on both
+    within("10 s of pulses and wheels, MuJoCo vs Pinocchio: q", np.abs(pin.difference(ur3.model, q_p, q_m)).max(),
+           1e-9, measured=6.0e-12)
+    within("10 s of pulses and wheels, MuJoCo vs Pinocchio: v", np.abs(v_p - v_m).max(), 1e-9, measured=8.4e-13)
+    within("10 s of pulses and wheels, MuJoCo vs Pinocchio: wheel momenta [N m s]", np.abs(h_p - h_m).max(),
+           1e-12, measured=3.6e-17)
+    assert np.abs(h_p - hw.capacity / 4).max() > 1e-4   # the motors moved the wheels (measured 1.9e-3)
+
+
+@pytest.mark.parametrize("backend", ["pinocchio", "mujoco"])
+def test_a_wheel_at_its_speed_limit_gives_no_more_torque_that_way(ur3, hw, backend):
+    """Wheel 0 at +6000 rpm (its limit) on a bus at rest: a positive motor torque is withheld (its
+    speed stays), a negative one slows it; wheel 1, inside its range, takes its torque."""
+    plant = PinocchioPlant(ur3, H, "rk4") if backend == "pinocchio" else MujocoPlant(ur3, H, "rk4", hardware=hw)
+    h0 = np.array([hw.capacity[0], 0.0, 0.0])
+    for sign in (1.0, -1.0):
+        plant.bus = BusPlant(hw, h0)
+        motor = np.array([sign, 1.0, 0.0]) * hw.max_torque
+        rec = plant.advance(ur3.q_nominal.copy(), np.zeros(ur3.nv), None,
+                            _hardware_held(ur3.nv, np.zeros(12), motor, np.zeros(ur3.n_arm)), DT)
+        gained = rec.wheels - h0
+        if sign > 0:
+            within(f"{backend}: wheel at +limit pushed outward, momentum gained [N m s]", abs(gained[0]), 1e-15,
+                   measured=0.0)
+        else:
+            within(f"{backend}: wheel at +limit slowed by -m_max over dt [N m s]",
+                   abs(gained[0] + hw.max_torque[0] * DT), 1e-15, measured=1.7e-18)
+        within(f"{backend}: wheel in range takes m_max dt [N m s]", abs(gained[1] - hw.max_torque[1] * DT), 1e-15,
+               measured=1.7e-18)
+
+
+def test_hardware_mission_agrees_on_both_backends(tmp_path):
+    """The reference mission on its bus hardware for 10 s, closed loop: allocation, modulation and
+    momentum dumping decide on each backend's own state, and the pulses stay the same."""
+    runs = {}
+    for backend in ("pinocchio", "mujoco"):
+        result = breve.run(SPECS / "inspection.yaml", out=tmp_path / backend,
+                           overrides=[*MISSION, f"plant.backend={backend}"])
+        assert result.status == "complete"
+        runs[backend] = open_run(tmp_path / backend)
+    pn, mj = runs["pinocchio"], runs["mujoco"]
+    assert mj.manifest["plant"]["backend"] == "mujoco" and mj.n_steps == pn.n_steps
+    assert pn.signal("thruster_on_time").max() > 0.0   # the thrusters fired
+    for name, bound, measured in (("pe_err", 1e-10, 1.6e-13), ("wheel_momentum", 1e-11, 3.2e-14),
+                                  ("thruster_on_time", 1e-9, 1.5e-12)):
+        d = np.abs(mj.signal(name) - pn.signal(name)).max()
+        within(f"10 s hardware mission, {name}, MuJoCo vs Pinocchio", d, bound, measured=measured)
+
+
+# -- 7. robots without an MJCF, mujoco missing ----------------------------------------------------
 
 
 def test_robot_without_mjcf_is_a_spec_error(tmp_path):

@@ -65,3 +65,19 @@ def test_heavier_arms_on_the_reference_hardware(tmp_path, name):
     within("wheel momentum / capacity", abs(card.row("wheel_momentum_capacity").value - fraction), 0.01, 5e-3)
     within("propellant [kg]", abs(card.row("propellant_total").value - propellant), 0.002, 5e-4)
     within("largest thruster duty", abs(card.row("thruster_duty_max").value - duty), 0.01, 5e-3)
+
+
+@pytest.mark.slow
+def test_the_reference_mission_on_hardware_passes_on_mujoco(tmp_path):
+    """`make demo` with `--set plant.backend=mujoco`: the rotors as MuJoCo bodies fly the same
+    mission, with the Pinocchio plant's numbers to the digits the README gives (0.159 of the wheels'
+    capacity, camera max 0.42 mm, bus max 0.52 deg)."""
+    res = breve.run(SPECS / "inspection.yaml", out=tmp_path / "mujoco", overrides=["plant.backend=mujoco"])
+    card = res.scorecard
+    assert res.status == "complete" and card.passed, card.render()
+    within("MuJoCo: wheel momentum / capacity", abs(card.row("wheel_momentum_capacity").value - 0.159), 0.005,
+           2e-4)
+    within("MuJoCo: camera position max [m]", abs(card.row("camera_position_error_max").value - 4.22e-4), 2e-5,
+           4e-8)
+    within("MuJoCo: bus pointing max [deg], relative", abs(card.row("bus_pointing_error_max").value / 0.521 - 1),
+           0.05, 3e-4)

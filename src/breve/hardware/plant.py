@@ -26,9 +26,27 @@ import math
 
 import numpy as np
 
-from breve.hardware import _pulses
 from breve.hardware.layout import BusHardware
 from breve.sim.plants.record import PlantRecord
+
+
+def pulse_pieces(on: np.ndarray, dt: float) -> list[tuple[float, np.ndarray]]:
+    """The period cut at every pulse edge: ``[(length [s], firing (n_t,) bool), ...]`` in time
+    order, thruster ``i`` firing over ``[(dt - t_i) / 2, (dt + t_i) / 2]`` (``on`` (n_t,) the
+    on-times [s]). Centred, each pulse's impulse acts at the period's mid-time, as the zero-order
+    hold's does, so the state at the period's end differs from the held wrench's only at second
+    order in the pulse. :func:`breve.hardware._pulses.pulsed_period` is its compiled twin."""
+    start = 0.5 * (dt - on)
+    stop = start + on
+    cuts = np.unique(np.concatenate([start[on > 0.0], stop[on > 0.0]]))
+    pieces = []
+    t0 = 0.0
+    for t1 in cuts[(cuts > 0.0) & (cuts < dt)].tolist() + [dt]:
+        if t1 - t0 > 1e-12 * dt:    # a repeated edge makes no piece
+            mid = 0.5 * (t0 + t1)
+            pieces.append((t1 - t0, (on > 0.0) & (start < mid) & (stop > mid)))
+        t0 = t1
+    return pieces
 
 
 class BusPlant:
@@ -55,51 +73,13 @@ class BusPlant:
         h, on, t = snapshot
         self.h, self.on_time_total, self.t = h.copy(), on.copy(), t
 
-    def limited_torque(self, m: np.ndarray, omega_B: np.ndarray) -> np.ndarray:
-        """(n_w,) the motor torques a wheel at its speed limit can still give (none outward)."""
-        Omega = self.hw.wheel_speed(self.h, omega_B)
+    def limited_torque(self, m: np.ndarray, omega_B: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
+        """(n_w,) the motor torques a wheel at its speed limit can still give (none outward), the
+        wheels' momenta ``h`` (n_w,) [N m s] (the carried ones when None) and the bus rate
+        ``omega_B`` (3,) [rad/s] at the held interval's start."""
+        Omega = self.hw.wheel_speed(self.h if h is None else h, omega_B)
         out = (Omega >= self.hw.max_speed) & (m > 0.0) | (Omega <= -self.hw.max_speed) & (m < 0.0)
         return np.where(out, 0.0, m)
-
-    def _loop(self, plant, q, v, tau, on, m_cmd, dt):
-        """The period piece by piece through the plant's own ``run`` (which handles the joint
-        stops): the Python twin of :func:`breve.hardware._pulses.pulsed_period`. Returns (q, v,
-        substeps, joint-stop events, the actuators' bus wrench and the motor torques integrated)."""
-        hw, B = self.hw, self._B
-        A = hw.axis_B
-        # Each pulse is centred in the period, [(dt - t_i) / 2, (dt + t_i) / 2]: its impulse then
-        # acts at the period's mid-time, as the zero-order hold's does, so the state at the
-        # period's end differs from the held wrench's only at second order in the pulse.
-        start = 0.5 * (dt - on)
-        stop = start + on
-        cuts = np.unique(np.concatenate([start[on > 0.0], stop[on > 0.0]]))
-        edges = cuts[(cuts > 0.0) & (cuts < dt)].tolist()
-        t0, substeps, stopped = 0.0, 0, 0
-        wrench_dt = np.zeros(6)
-        m_dt = np.zeros(hw.n_wheels)
-        for t1 in edges + [dt]:
-            length = t1 - t0
-            if length <= 1e-12 * dt:
-                t0 = t1
-                continue
-            mid = 0.5 * (t0 + t1)
-            firing = (on > 0.0) & (start < mid) & (stop > mid)
-            thrust = B[:, firing] @ hw.max_force[firing]
-            m = self.limited_torque(m_cmd, v[3:6])
-            tau[0:3] = thrust[0:3]
-            tau[3:6] = thrust[3:6] - A @ m
-            Hw = np.empty((2, 3))
-            Hw[0], Hw[1] = A @ self.h, A @ m
-            n = max(1, math.ceil(length / plant.h - 1e-9))
-            step = plant.run(q, v, tau, length, length / n, Hw)
-            q, v = step.q, step.v
-            substeps += step.substeps
-            stopped += step.limit_stopped
-            self.h = self.h + length * m
-            wrench_dt += length * tau[0:6]
-            m_dt += length * m
-            t0 = t1
-        return q, v, substeps, stopped, wrench_dt, m_dt
 
     def advance(self, plant, q: np.ndarray, v: np.ndarray, held, dt: float) -> PlantRecord:
         """One control period of ``plant`` under ``held`` (an ActuatorCommand whose ``bus`` is a
@@ -110,16 +90,7 @@ class BusPlant:
         on = np.zeros(hw.n_thrusters) if bus is None else np.asarray(bus.on_time, dtype=float)
         m_cmd = np.zeros(hw.n_wheels) if bus is None else np.asarray(bus.motor_torque, dtype=float)
         tau = np.array(held.tau, dtype=float)
-        ok = False
-        stopped = 0
-        if plant.integrator_name == "rk4":   # the period in one compiled call, unless a joint stop is met
-            ok, q_c, v_c, h_c, substeps, wrench_dt, m_dt = _pulses.pulsed_period(
-                *plant._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau, on, B, hw.max_force, A,
-                m_cmd, self.h, hw.rotor_inertia, hw.max_speed, dt, plant.h, plant._run_lower, plant._run_upper)
-            if ok:
-                q, v, self.h = q_c, v_c, h_c
-        if not ok:
-            q, v, substeps, stopped, wrench_dt, m_dt = self._loop(plant, q, v, tau, on, m_cmd, dt)
+        q, v, self.h, substeps, stopped, wrench_dt, m_dt = plant.pulsed_period(self, q, v, tau, on, m_cmd, dt)
         self.on_time_total += on
         self.t += dt
         tau_mean = np.array(held.tau, dtype=float)

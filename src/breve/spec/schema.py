@@ -620,9 +620,9 @@ class MissionSpec(StrictModel):
             if getattr(self.resources, key) != getattr(defaults, key):
                 raise ValueError(f"resources.{key}: with bus hardware each thruster has its isp and each wheel its "
                                  f"capacity (rotor_inertia x max_speed_rpm); drop resources.{key}")
-        if self.plant.model != "multibody" or self.plant.backend != "pinocchio":
-            raise ValueError("bus.thrusters / bus.wheels fly on plant.model: multibody with plant.backend: "
-                             "pinocchio (the MuJoCo rotors and the seed's plant do not carry wheel state yet)")
+        if self.plant.model != "multibody":
+            raise ValueError("bus.thrusters / bus.wheels fly on plant.model: multibody (pinocchio or mujoco); "
+                             "the seed's reduced plant has no wheel state")
         return self
 
     @model_validator(mode="after")

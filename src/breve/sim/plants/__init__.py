@@ -17,6 +17,7 @@ actuators at a limit, substeps, joint-stop events, its own diagnostics), and ``n
 
 from __future__ import annotations
 
+from breve.errors import SpecError
 from breve.sim.plants.multibody import (
     DEFAULT_SUBSTEPS,
     MultibodyStep,
@@ -53,9 +54,14 @@ def make_plant(spec, robot, damping):
     integrator = p.integrator or "rk4"
     if p.backend == "pinocchio":
         return PinocchioPlant(robot, h, integrator)
+    from breve.hardware.layout import bus_hardware
     from breve.sim.plants.mujoco_backend import MujocoPlant
 
-    return MujocoPlant(robot, h, integrator)
+    try:
+        hardware = bus_hardware(spec.bus)   # the wheels are rotor bodies in the MJCF
+    except ValueError as exc:
+        raise SpecError(str(exc), key="bus") from None
+    return MujocoPlant(robot, h, integrator, hardware)
 
 
 __all__ = [

@@ -23,6 +23,21 @@ order of Pinocchio's ``tau = [f_B; tau_B; tau_arm]`` so that ``ctrl = tau``:
   constant would be a different force;
 * one motor per arm joint (joint transmission, gear 1).
 
+Bus hardware (``bus.thrusters``, ``bus.wheels``; ``hardware=``). Each wheel is a rotor body on
+a hinge about its axis at the bus body's centre of mass, with a motor on the hinge (gear 1,
+``ctrl`` after the robot's): MuJoCo applies the motor torque between rotor and bus, and the
+gyroscopic coupling and the wheels' momentum are its own multibody physics. The rotor carries
+the axial inertia ``J``, which the robot's bus body does not (the Pinocchio plant's gyrostat
+convention), plus a share of the bus body's mass and a thin disc's transverse inertia, taken off
+the bus body so that the robot is unchanged (MuJoCo needs a moving body's mass and inertia
+positive). Thruster pulses drive the six bus actuators with the firing thrusters' wrench; the
+period is cut at every pulse edge and each piece flown in whole steps with ``opt.timestep`` set
+for it, as the Pinocchio plant does (:meth:`MujocoPlant.pulsed_period`). The wheels' state
+between periods is their absolute axial momenta ``h = J (a . omega + Omega)`` (what the
+:class:`~breve.hardware.plant.BusPlant` carries), set as the rotors' rates at each period's
+start. Over 10 s of random pulses and motor torques on a tumbling bus the two plants agree to
+6e-12 in ``q`` and 4e-17 N m s in ``h`` (tests/test_plant_mujoco.py).
+
 Nothing clips: ``ctrllimited``/``forcelimited`` are off on the actuators and ``actfrclimited``
 (``actuatorfrcrange``) is off on the joints, since the controller clips its own commands. One
 ``mj_step(m, d, nstep=N)`` then advances a whole control period with ``ctrl`` set once.
@@ -89,6 +104,10 @@ from breve.sim.plants.record import PlantRecord, held_record
 MIN_MUJOCO = "3.2.7"
 _MJCF_SUFFIXES = (".xml", ".mjcf")
 _SITE = "breve_bus_actuation"
+_ROTOR = "breve_rotor_"
+#: A rotor's mass as a share of the bus body's, and its transverse inertia as a share of its axial
+#: one (a thin disc): both are moved from the bus body to the rotor, so the robot is unchanged.
+_ROTOR_MASS_SHARE, _ROTOR_TRANSVERSE = 0.01, 0.5
 #: Mismatch of the acceleration (relative) / CoM [m] above which the MJCF is not the Pinocchio robot.
 _SAME_ROBOT_TOL = 1e-8
 
@@ -152,6 +171,51 @@ def mjcf_of(robot) -> Path:
     )
 
 
+def _sym6(M: np.ndarray) -> list[float]:
+    """A symmetric 3x3 as MJCF's ``fullinertia`` (xx, yy, zz, xy, xz, yz)."""
+    return [M[0, 0], M[1, 1], M[2, 2], M[0, 1], M[0, 2], M[1, 2]]
+
+
+def _add_rotors(mj, spec, root, compiled, hardware) -> None:
+    """The wheels as rotor bodies on hinge joints of the bus (``root``), ``spec`` edited in place.
+
+    Rotor ``j`` sits at the bus body's centre of mass, spins about ``a_j`` and carries the axial
+    inertia ``J_j``, which the robot's bus body does not (the gyrostat convention of the Pinocchio
+    plant: the bus is the platform, the spin-axis inertia is in ``h``). MuJoCo needs a positive
+    mass and transverse inertia on a moving body, so the rotor also carries a share of the bus
+    body's mass and the transverse inertia of a thin disc, both taken off the bus body: the
+    platform with its rotors locked is then exactly the robot's bus plus ``sum J_j a_j a_j^T``.
+    ``compiled``: the model without rotors, whose bus body's inertial is read.
+    """
+    R = np.empty(9)
+    mj.mju_quat2Mat(R, compiled.body_iquat[1])
+    R = R.reshape(3, 3)
+    com = np.array(compiled.body_ipos[1], dtype=float)
+    inertia = R @ np.diag(compiled.body_inertia[1]) @ R.T     # about the bus CoM, bus axes
+    mass = float(compiled.body_mass[1])
+    rotor_mass = _ROTOR_MASS_SHARE * mass
+    for j in range(hardware.n_wheels):
+        a = hardware.axis_B[:, j]
+        J = float(hardware.rotor_inertia[j])
+        transverse = _ROTOR_TRANSVERSE * J * (np.eye(3) - np.outer(a, a))
+        inertia = inertia - transverse
+        mass -= rotor_mass
+        rotor = root.add_body(name=f"{_ROTOR}{j}body", pos=com.tolist(), quat=[1.0, 0.0, 0.0, 0.0])
+        rotor.explicitinertial = True
+        rotor.mass = rotor_mass
+        rotor.ipos = [0.0, 0.0, 0.0]
+        rotor.fullinertia = _sym6(transverse + J * np.outer(a, a))
+        rotor.add_joint(name=f"{_ROTOR}{j}", type=mj.mjtJoint.mjJNT_HINGE, axis=a.tolist(), pos=[0.0, 0.0, 0.0])
+    if mass <= 0.0 or np.linalg.eigvalsh(inertia).min() <= 0.0:
+        raise SpecError("the bus body is too light for its wheels' rotors (its inertia less the rotors' is not "
+                        "positive); use plant.backend: pinocchio", key="plant.backend")
+    root.explicitinertial = True
+    root.mass = mass
+    root.ipos = com.tolist()
+    root.iquat = [1.0, 0.0, 0.0, 0.0]
+    root.fullinertia = _sym6(inertia)
+
+
 def _as_slice(idx: np.ndarray):
     """``idx`` as a slice when it is a contiguous run (the usual serial arm), else as is."""
     if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
@@ -169,6 +233,9 @@ class MujocoPlant:
         robot: the :class:`~breve.model.RobotModel` (its MJCF is found from ``robot.source``).
         h: plant step [s] (MuJoCo's ``opt.timestep``).
         integrator: ``"rk4"``, ``"implicitfast"`` or ``"euler"`` (MuJoCo's own).
+        hardware: the bus's :class:`~breve.hardware.layout.BusHardware` (``bus.thrusters`` and
+            ``bus.wheels``), or None for the idealised bus. Its wheels become rotor bodies on
+            hinge joints with their motors (see the module's "Bus hardware").
 
     Raises:
         SpecError: mujoco missing, no MJCF, or an MJCF that is not the Pinocchio robot (key
@@ -179,7 +246,7 @@ class MujocoPlant:
     name = "multibody"
     backend = "mujoco"
 
-    def __init__(self, robot, h: float, integrator: str = "rk4"):
+    def __init__(self, robot, h: float, integrator: str = "rk4", hardware=None):
         if integrator not in _INTEGRATORS:
             raise ValueError(f"mujoco plant integrator must be one of {sorted(_INTEGRATORS)}, got {integrator!r}")
         mj = _import_mujoco()
@@ -190,7 +257,9 @@ class MujocoPlant:
         self.h = float(h)
         self.integrator_name = integrator
         self.path = mjcf_of(robot)
-        self.model = self._compile(mj, robot, self.path)
+        self.hardware = hardware
+        self.bus = None   # the BusPlant the mission loop attaches (breve.hardware.plant)
+        self.model = self._compile(mj, robot, self.path, hardware)
         m = self.model
         m.opt.timestep = self.h
         m.opt.integrator = getattr(mj.mjtIntegrator, _INTEGRATORS[integrator])
@@ -206,8 +275,12 @@ class MujocoPlant:
 
         # Arm joints in Pinocchio's order: qpos/qvel addresses and MuJoCo ranges.
         jids = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, n) for n in robot.arm_joint_names]
+        rotors = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, f"{_ROTOR}{j}") for j in range(self.n_wheels)]
         if min(jids, default=0) < 0:  # names differ: fall back to MuJoCo's order after the free joint
-            jids = list(range(1, m.njnt))
+            jids = [j for j in range(1, m.njnt) if j not in rotors]
+        self._wqadr = np.array([m.jnt_qposadr[j] for j in rotors], dtype=int)
+        self._wdadr = np.array([m.jnt_dofadr[j] for j in rotors], dtype=int)
+        self._wctrl = np.arange(robot.nv, robot.nv + self.n_wheels)   # the rotor motors' ctrl
         self._qadr = _as_slice(np.array([m.jnt_qposadr[j] for j in jids], dtype=int))
         self._dadr = _as_slice(np.array([m.jnt_dofadr[j] for j in jids], dtype=int))
         limited = np.array([bool(m.jnt_limited[j]) for j in jids])
@@ -227,9 +300,13 @@ class MujocoPlant:
 
     # -- model --------------------------------------------------------------------------------
 
+    @property
+    def n_wheels(self) -> int:
+        return 0 if self.hardware is None else self.hardware.n_wheels
+
     @staticmethod
-    def _compile(mj, robot, path: Path):
-        """The robot's MJCF with breve's actuators, as an ``MjModel``."""
+    def _compile(mj, robot, path: Path, hardware=None):
+        """The robot's MJCF with breve's actuators (and the wheels' rotors), as an ``MjModel``."""
         try:
             spec = mj.MjSpec.from_file(str(path))
         except Exception as exc:  # MuJoCo raises ValueError with its parser's message
@@ -265,12 +342,23 @@ class MujocoPlant:
             arm = [j.name for j in spec.joints if j.type != mj.mjtJoint.mjJNT_FREE]
         for n in arm:
             motor(f"breve_drive_{n}", mj.mjtTrn.mjTRN_JOINT, n, [1.0, 0, 0, 0, 0, 0])
-        try:
-            m = spec.compile()
-        except Exception as exc:
-            raise SpecError(f"MuJoCo could not compile {path} with breve's actuators: {exc}",
-                            key="plant.backend") from None
-        if m.nq != robot.nq or m.nv != robot.nv or m.jnt_type[0] != mj.mjtJoint.mjJNT_FREE or m.nu != robot.nv:
+
+        def compiled():
+            try:
+                return spec.compile()
+            except Exception as exc:
+                raise SpecError(f"MuJoCo could not compile {path} with breve's actuators: {exc}",
+                                key="plant.backend") from None
+
+        n_w = 0
+        if hardware is not None:
+            n_w = hardware.n_wheels
+            _add_rotors(mj, spec, root, compiled(), hardware)
+            for j in range(n_w):
+                motor(f"breve_motor_{j}", mj.mjtTrn.mjTRN_JOINT, f"{_ROTOR}{j}", [1.0, 0, 0, 0, 0, 0])
+        m = compiled()
+        if (m.nq != robot.nq + n_w or m.nv != robot.nv + n_w or m.jnt_type[0] != mj.mjtJoint.mjJNT_FREE
+                or m.nu != robot.nv + n_w):
             raise SpecError(
                 f"the MJCF {path} has nq = {m.nq}, nv = {m.nv} but the Pinocchio model of robot "
                 f"'{robot.name}' has nq = {robot.nq}, nv = {robot.nv}: they are not the same robot; "
@@ -292,8 +380,15 @@ class MujocoPlant:
         v = 0.2 * np.cos(1.0 + k)
         tau = 0.5 * np.sin(2.0 + k)
         data = robot.create_data()
-        a_pin = pin.aba(robot.model, data, q, v, tau)
-        err_a = np.abs(self.acceleration(q, v, tau) - a_pin).max() / np.abs(a_pin).max()
+        h = m_w = None
+        tau_pin = tau.copy()
+        if self.n_wheels:   # the gyrostat: spinning wheels, motors on; the bus feels -A m - omega x A h
+            A = self.hardware.axis_B
+            h = 0.5 * self.hardware.capacity * np.cos(np.arange(self.n_wheels) + 0.5)
+            m_w = 0.5 * self.hardware.max_torque * np.sin(np.arange(self.n_wheels) + 1.5)
+            tau_pin[3:6] -= A @ m_w + np.cross(v[3:6], A @ h)
+        a_pin = pin.aba(robot.model, data, q, v, tau_pin)
+        err_a = np.abs(self.acceleration(q, v, tau, h, m_w) - a_pin).max() / np.abs(a_pin).max()
         err_c = np.abs(pin.centerOfMass(robot.model, data, q) - self.data.subtree_com[0]).max()
         if not (err_a <= _SAME_ROBOT_TOL and err_c <= _SAME_ROBOT_TOL):
             raise SpecError(
@@ -309,8 +404,10 @@ class MujocoPlant:
         self._mj.mju_quat2Mat(self._R, quat_wxyz)
         return self._R.reshape(3, 3)
 
-    def _set_state(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Pinocchio ``(q, v)`` into ``data.qpos``/``data.qvel``."""
+    def _set_state(self, q: np.ndarray, v: np.ndarray, h: np.ndarray | None = None) -> None:
+        """Pinocchio ``(q, v)`` into ``data.qpos``/``data.qvel``; with wheels, their absolute axial
+        momenta ``h`` (n_w,) [N m s] (None: zero) as the rotors' rates ``h / J - a . omega``, the
+        rotor angles at zero (a symmetric rotor's angle enters nothing)."""
         d = self.data
         qpos, qvel = d.qpos, d.qvel
         qpos[0:3] = q[0:3]
@@ -320,6 +417,15 @@ class MujocoPlant:
         qvel[0:3] = self._rotation(qpos[3:7]) @ v[0:3]
         qvel[3:6] = v[3:6]
         qvel[self._dadr] = v[6:]
+        if self.n_wheels:
+            qpos[self._wqadr] = 0.0
+            hw = self.hardware
+            qvel[self._wdadr] = hw.wheel_speed(np.zeros(self.n_wheels) if h is None else h, v[3:6])
+
+    def _wheel_momentum(self) -> np.ndarray:
+        """(n_w,) the wheels' absolute axial momenta ``J (a . omega + Omega)`` [N m s] now."""
+        hw = self.hardware
+        return hw.rotor_inertia * (hw.axis_B.T @ self.data.qvel[3:6] + self.data.qvel[self._wdadr])
 
     def _get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``data.qpos``/``data.qvel`` as Pinocchio ``(q, v)`` (new arrays, unit quaternion)."""
@@ -337,11 +443,14 @@ class MujocoPlant:
         v[6:] = qvel[self._dadr]
         return q, v
 
-    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """(nv,) MuJoCo's ``qacc`` at ``(q, v)`` under ``ctrl = tau``, in Pinocchio's convention."""
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: np.ndarray | None = None,
+                     motor: np.ndarray | None = None) -> np.ndarray:
+        """(nv,) MuJoCo's ``qacc`` at ``(q, v)`` under ``ctrl = tau``, in Pinocchio's convention;
+        with wheels, at their momenta ``h`` (n_w,) [N m s] under the motor torques ``motor``
+        (n_w,) [N m] (None: zero)."""
         d = self.data
-        self._set_state(q, v)
-        d.ctrl[:] = tau
+        self._set_state(q, v, h)
+        self._command(tau, motor)
         self._mj.mj_forward(self.model, d)
         a = np.empty(self.robot.nv)
         a[0:3] = self._rotation(d.qpos[3:7]).T @ d.qacc[0:3] - np.cross(v[3:6], v[0:3])
@@ -352,7 +461,10 @@ class MujocoPlant:
     # -- stepping -----------------------------------------------------------------------------
 
     def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> PlantRecord:
-        """Move the robot over one control period under ``decision.held.tau``."""
+        """Move the robot over one control period under ``decision.held.tau`` (on a bus with
+        hardware, its thruster pulses and wheel motor torques)."""
+        if self.bus is not None:
+            return self.bus.advance(self, q, v, decision.held, dt)
         step = self.run(q, v, decision.held.tau, dt)
         return held_record(step.q, step.v, decision.held, step.substeps, step.limit_stopped)
 
@@ -363,24 +475,80 @@ class MujocoPlant:
             DivergenceError: MuJoCo flagged a bad position, velocity or acceleration.
         """
         n = substeps_of(duration, self.h)
-        d = self.data
         self._set_state(q, v)
-        d.ctrl[:] = tau
-        d.qacc_warmstart[:] = 0.0  # the result is a function of (q, v, tau) alone
+        self._command(tau)
+        self._steps(n, self.h)
+        q_next, v_next = self._get_state()
+        return MultibodyStep(q_next, v_next, n, self._stopped(q_next))
+
+    def pulsed_period(self, bus, q, v, tau, on, m_cmd, dt):
+        """One control period on the bus hardware: the interface of
+        :meth:`~breve.sim.plants.multibody.PinocchioPlant.pulsed_period`. The period is cut at
+        every pulse edge (:func:`~breve.hardware.plant.pulse_pieces`) and each piece is flown with
+        whole MuJoCo steps no longer than the plant step (``opt.timestep`` set per piece) under
+        its thrust (the six bus actuators) and the rotor motors' torques, which MuJoCo applies
+        between rotor and bus itself.
+
+        Returns:
+            (q, v, h, substeps, limited joints past their range at the end, the actuators' bus
+            wrench integrated (6,), the motor torques integrated (n_w,)).
+        """
+        from breve.hardware.plant import pulse_pieces
+
+        hw = self.hardware
+        if hw is None or bus.hw.n_wheels != hw.n_wheels:
+            raise ValueError("MujocoPlant.pulsed_period: the plant was built without these wheels "
+                             "(give MujocoPlant(..., hardware=) the bus's layout)")
+        A, B = hw.axis_B, hw.wrench_per_newton
+        self._set_state(q, v, bus.h)
+        substeps = 0
+        wrench_dt = np.zeros(6)
+        m_dt = np.zeros(hw.n_wheels)
+        try:
+            for length, firing in pulse_pieces(on, dt):
+                thrust = B[:, firing] @ hw.max_force[firing]
+                m = bus.limited_torque(m_cmd, self.data.qvel[3:6], self._wheel_momentum())
+                tau[0:6] = thrust       # the motors' reaction on the bus is MuJoCo's, through the hinges
+                self._command(tau, m)
+                n = max(1, math.ceil(length / self.h - 1e-9))
+                self._steps(n, length / n)
+                substeps += n
+                wrench_dt[0:3] += length * thrust[0:3]
+                wrench_dt[3:6] += length * (thrust[3:6] - A @ m)
+                m_dt += length * m
+        finally:
+            self.model.opt.timestep = self.h
+        q_next, v_next = self._get_state()
+        return q_next, v_next, self._wheel_momentum(), substeps, self._stopped(q_next), wrench_dt, m_dt
+
+    def _command(self, tau: np.ndarray, motor: np.ndarray | None = None) -> None:
+        """``ctrl``: the robot's generalized force ``tau`` (nv,), then the rotor motors' torques
+        (n_w,) [N m] (None: zero)."""
+        ctrl = self.data.ctrl
+        ctrl[:self.robot.nv] = tau
+        if self.n_wheels:
+            ctrl[self._wctrl] = 0.0 if motor is None else motor
+
+    def _steps(self, n: int, h: float) -> None:
+        """``n`` MuJoCo steps of ``h`` [s] from the state set, the divergence watch after them."""
+        d = self.data
+        self.model.opt.timestep = h
+        d.qacc_warmstart[:] = 0.0  # the result is a function of the state and the command alone
         d.time = self.t
         self._mj.mj_step(self.model, d, nstep=n)
         messages = _take_messages() if _MUJOCO_MESSAGES else []
         if (self._warnings[self._bad_idx] != 1).any():
             self._diverged(messages)
         for message in messages:
-            warnings.warn(f"MuJoCo, plant period at t = {self.t:.4f} s: {message}", MujocoWarning, stacklevel=2)
-        self.t += n * self.h
-        q_next, v_next = self._get_state()
-        stopped = 0
-        if self._limited:
-            theta = q_next[7:]
-            stopped = int(np.count_nonzero((theta < self._lower) | (theta > self._upper)))
-        return MultibodyStep(q_next, v_next, n, stopped)
+            warnings.warn(f"MuJoCo, plant period at t = {self.t:.4f} s: {message}", MujocoWarning, stacklevel=3)
+        self.t += n * h
+
+    def _stopped(self, q: np.ndarray) -> int:
+        """The limited arm joints past their range in ``q``."""
+        if not self._limited:
+            return 0
+        theta = q[7:]
+        return int(np.count_nonzero((theta < self._lower) | (theta > self._upper)))
 
     def _arm_warnings(self) -> None:
         """Set every warning counter to 1: a change of a bad-state one means a new warning, and

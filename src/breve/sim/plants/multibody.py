@@ -153,6 +153,52 @@ class PinocchioPlant:
                 self._Hw[0] += h * self._Hw[1]
         return MultibodyStep(q, v, n, stopped)
 
+    def pulsed_period(self, bus, q, v, tau, on, m_cmd, dt):
+        """One control period on a gyrostat bus under thruster pulses and wheel motor torques
+        (:class:`~breve.hardware.plant.BusPlant` says the physics): ``tau`` (nv,) the held
+        generalized force, whose first six entries the pulses and motors replace; ``on`` (n_t,)
+        on-times [s]; ``m_cmd`` (n_w,) motor torques [N m]; ``bus`` carries the wheels' momenta.
+
+        With RK4 the period is one compiled call (:func:`breve.hardware._pulses.pulsed_period`)
+        unless it meets a joint stop; the piece-by-piece loop through :meth:`run` (which handles
+        the stops) is its Python twin, bit for bit.
+
+        Returns:
+            (q, v, h, substeps, joint-stop events, the actuators' bus wrench integrated (6,),
+            the motor torques integrated (n_w,)).
+        """
+        from breve.hardware import _pulses
+        from breve.hardware.plant import pulse_pieces
+
+        hw = bus.hw
+        if self.integrator_name == "rk4":
+            ok, q_c, v_c, h_c, substeps, wrench_dt, m_dt = _pulses.pulsed_period(
+                *self._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float), tau, on, hw.wrench_per_newton,
+                hw.max_force, hw.axis_B, m_cmd, bus.h, hw.rotor_inertia, hw.max_speed, dt, self.h,
+                self._run_lower, self._run_upper)
+            if ok:
+                return q_c, v_c, h_c, substeps, 0, wrench_dt, m_dt
+        A, B, h = hw.axis_B, hw.wrench_per_newton, bus.h.copy()
+        substeps, stopped = 0, 0
+        wrench_dt = np.zeros(6)
+        m_dt = np.zeros(hw.n_wheels)
+        for length, firing in pulse_pieces(on, dt):
+            thrust = B[:, firing] @ hw.max_force[firing]
+            m = bus.limited_torque(m_cmd, v[3:6], h)
+            tau[0:3] = thrust[0:3]
+            tau[3:6] = thrust[3:6] - A @ m
+            Hw = np.empty((2, 3))
+            Hw[0], Hw[1] = A @ h, A @ m
+            n = max(1, math.ceil(length / self.h - 1e-9))
+            step = self.run(q, v, tau, length, length / n, Hw)
+            q, v = step.q, step.v
+            substeps += step.substeps
+            stopped += step.limit_stopped
+            h = h + length * m
+            wrench_dt += length * tau[0:6]
+            m_dt += length * m
+        return q, v, h, substeps, stopped, wrench_dt, m_dt
+
     def _gap(self, q: np.ndarray) -> float:
         """Largest distance [rad] of a joint past its range (<= 0: every joint inside)."""
         return _aba.joint_gap(q[7:], self._lower, self._upper)
