@@ -536,7 +536,7 @@ def _check_form(form: dict, value: dict, where: str = "") -> None:
 
 def test_json_keys_are_the_docstrings(runs, capsys):
     form = _docstring_form(importlib.import_module("breve.diagnostics.diagnose").__doc__)
-    assert list(form)[:3] == ["run_dir", "status", "signal"] and "verdict" in form and len(form) == 19
+    assert list(form)[:3] == ["run_dir", "status", "signal"] and "verdict" in form and len(form) == 20
     for name in ("legacy", "imex"):  # remedies filled in and null
         code, out, _ = _diagnose_cli(capsys, runs[name].run_dir, "--json")
         assert code == 0

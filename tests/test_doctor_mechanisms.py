@@ -6,7 +6,8 @@ doctor issue names): a one-period computation delay on the UR10, the seed's law 
 UR3 over a window where the wheels hold it, explicit damping just under its limit on the UR5,
 the null-space posture damping of the xArm7 past its explicit limit, a lightly damped stiffness
 on the UR10 well resolved at 200 Hz, and a stiff camera spring that makes the Kinova Jaco diverge
-under the implicit law. About two minutes here.
+under the implicit law; and the reference mission's own bus hardware, whose thruster pulse train
+alternates. About two minutes here.
 """
 
 from __future__ import annotations
@@ -200,3 +201,51 @@ def test_a_stiff_light_arm_that_diverges_under_the_implicit_law_gets_its_cause_a
     assert d.loop.saturation["first"] is not None and "first limit to give way" in d.reason
     third = _fly(tmp_path, "third", "inspection_ideal.yaml", [*base, "controller.dt=0.01", "plant.dt=0.01"])
     assert third.status == "complete"
+
+
+def test_the_thrusters_pulse_train_is_named_not_blamed_on_the_plant(tmp_path):
+    """The reference mission on its bus hardware (`make demo`'s spec), first 120 s, judged over
+    90-120 s: remainder pulse modulation fires the thrusters' minimum impulse bit on one period and
+    off the next, and the body rates alternate, while the loop as flown (allocation smoothed) is
+    stable with no ring. Truth, read from the causal reruns' logs: with
+    ``bus.allocation.modulation: none`` the alternation is gone (the jumps fall to 0.024x), with
+    the plant step halved it stays (1.0x). Before the pulse evidence the doctor called this a
+    plant integration artefact."""
+    from breve.diagnostics.causal import causal
+
+    run = breve.run(SPECS / "inspection.yaml", out=tmp_path / "hw",
+                    overrides=[*OFF, "simulation.duration=120", "simulation.termination=duration"])
+    res = causal(run.run_dir, out=tmp_path / "causal")
+    d = res.original
+    t0, t1 = d.window[0], d.window[1]
+    X, _ = _jumps(run.run_dir, t0, t1)
+    lead = np.linalg.svd(np.diff(X, axis=0), full_matrices=False)[2][0]   # the jumps' dominant direction
+    along = np.diff(X, axis=0) @ lead
+    assert lag1(along) < -0.9   # measured -0.96
+    truth = {}
+    for name in ("modulation", "plant_step"):
+        Y, _ = _jumps(res.experiment(name).run_dir, t0, t1)
+        along_rerun = np.diff(Y, axis=0) @ lead
+        truth[name] = np.sqrt(np.mean(along_rerun ** 2) / np.mean(along ** 2)), lag1(along_rerun)
+    # along the jumps' dominant direction (the whole jump falls to 0.034x: the slow motion's jumps remain;
+    # along the doctor's jump direction 0, 0.0068x)
+    within("no modulation: jump RMS over the original's", truth["modulation"][0], 0.05, measured=2.4e-2)
+    assert truth["modulation"][1] > 0.0                                     # measured +0.73: smooth
+    within("half the plant step: jump RMS over the original's, - 1", abs(truth["plant_step"][0] - 1), 0.01,
+           measured=3.7e-11)
+    assert truth["plant_step"][1] < -0.9                                    # measured -0.96: still alternating
+
+    assert d.verdict == "pulse modulation", d.reason
+    old = diagnose(run.run_dir, with_loop=False)
+    assert old.verdict == "plant integration artefact"   # the law's own model cannot see the pulses
+    assert d.loop.worst.radius < 1.0 and d.loop.worst.ring is None
+    pu = d.pulses
+    assert pu.alternates and pu.modulation == "remainder"
+    assert d.to_json()["pulses"] == pu.as_dict() and pu.as_dict()["alternates"] is True
+    within("fired force's jumps' lag-1 vs -0.99", abs(pu.lag1 + 0.99), 0.05, measured=3.2e-3)
+    assert "minimum impulse bit" in d.reason and "plant's integration" not in d.reason
+    assert res.outcome(res.experiment("modulation")) == "gone"
+    assert res.outcome(res.experiment("plant_step")) == "kept"
+    assert res.conclusion.startswith("pulse modulation"), res.conclusion
+    without = res.experiment("modulation").diagnosis
+    assert without.verdict == "no ripple" and not without.pulses.alternates, without.reason

@@ -525,10 +525,10 @@ def diagnose_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the diagnosis as JSON."),
     causal: bool = typer.Option(False, "--causal", help="Also rerun the spec in the experiments that separate the "
                                 "causes (a faster rate, implicit damping, half the plant step, the multibody "
-                                "plant) and compare."),
+                                "plant, no delay, no pulse modulation) and compare."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No line per causal rerun on stderr."),
 ) -> None:
-    """Diagnose a run's ripple: the sampled law at its rate, the plant's integration, or none? (the seed's evidence)"""
+    """Diagnose a run's ripple: the sampled law at its rate, the plant's integration, the thrusters' pulses, or none? (the seed's evidence)"""
     code = diagnose_command(run_dir, window, signal, as_json, causal, not no_progress)
     if code:
         raise typer.Exit(code)

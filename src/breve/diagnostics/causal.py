@@ -17,6 +17,9 @@ over the same window:
     reduced plant the plant step is the control step, and (d) is the experiment).
 (d) ``multibody``: a reduced-plant run on the multibody plant (the true robot).
 (e) ``delay``: ``controller.delay: 0`` (only for a run with a one-period delay).
+(f) ``modulation``: ``bus.allocation.modulation: none`` (only for a run on bus hardware with the
+    remainder modulation): the thrusters fire the on-times the allocation asks, below their
+    minimum too, so the pulse train no longer quantises the law's force.
 
 Beside each rerun's log the table gives the loop's own answer: the spectral radius of the
 unsaturated period map (:mod:`breve.diagnostics.true_loop`) at the original's worst state of the
@@ -56,7 +59,7 @@ from breve.runlog import RunLogError, open_run
 
 #: The experiments, in order, with their table labels.
 EXPERIMENTS = (("rate", "(a) rate"), ("implicit", "(b) implicit"), ("plant_step", "(c) plant step"),
-               ("multibody", "(d) multibody"), ("delay", "(e) no delay"))
+               ("multibody", "(d) multibody"), ("delay", "(e) no delay"), ("modulation", "(f) no modulation"))
 #: A ripple is gone when the projected jump RMS falls below this fraction of the original's ...
 GONE_RATIO = 0.01
 #: ... and kept when it stays above this fraction with the lag-1 below RIPPLE_LAG1.
@@ -208,6 +211,9 @@ class CausalResult:
                                     "seed's simulation), not of the law"),
             ("delay", "gone"): f"{noun} gone without the delay: the computation delay is the cause",
             ("delay", "kept"): f"{verb} without the delay too: not the delay",
+            ("modulation", "gone"): (f"{noun} gone without the pulse modulation: the thrusters' minimum impulse "
+                                     "bit is the cause"),
+            ("modulation", "kept"): f"{verb} without the pulse modulation too: not the pulse train",
         }.get((e.name, out))
         if text is not None:
             return text + ring
@@ -223,12 +229,15 @@ class CausalResult:
                     "have nothing to separate")
         noun = self.subject
         phrase = {"rate": "a faster rate", "implicit": "implicit damping", "plant_step": "halving the plant step",
-                  "multibody": "the multibody plant (the true robot)", "delay": "removing the delay"}
+                  "multibody": "the multibody plant (the true robot)", "delay": "removing the delay",
+                  "modulation": "firing without the pulse modulation"}
         out = {e.name: self.outcome(e) for e in self.experiments}
         gone = [n for n, o in out.items() if o == "gone"]
         kept = [n for n, o in out.items() if o == "kept"]
         if out.get("plant_step") == "gone":
             head = "plant integration artefact"
+        elif out.get("modulation") == "gone":
+            head = "pulse modulation (the thrusters' minimum impulse bit), not the law nor the plant"
         elif out.get("delay") == "gone" and out.get("plant_step") != "gone":
             head = "sampled-data instability of the delayed loop" + (", diverging" if noun == "divergence" else "")
         elif out.get("multibody") == "gone":
@@ -456,6 +465,12 @@ def _plan(original: Diagnosis, spec_dict: dict) -> list[tuple[str, list[str], st
     # (e) the delay
     if spec.controller.delay:
         plan.append(("delay", ["controller.delay=0"], "controller.delay 1 -> 0, the rest unchanged", ""))
+
+    # (f) the pulse modulation of the bus hardware
+    if spec.bus.enabled and spec.bus.allocation.modulation != "none":
+        plan.append(("modulation", ["bus.allocation.modulation=none"],
+                     f"bus.allocation.modulation {spec.bus.allocation.modulation} -> none (on-times fired as the "
+                     "allocation asks, below the minimum too)", ""))
     return plan
 
 
@@ -485,7 +500,7 @@ def _map_radius(loop, original: Diagnosis, overrides: list[str]) -> float | None
 def causal(run_dir: str | Path, window: tuple[float | None, float | None] = (None, None),
            signal: str = "v_breve", out: str | Path | None = None, progress: Progress | None = None
            ) -> CausalResult:
-    """Diagnose ``run_dir``, rerun its spec in experiments (a)-(d), diagnose each over the same window.
+    """Diagnose ``run_dir``, rerun its spec in experiments (a)-(f), diagnose each over the same window.
 
     Args:
         run_dir: the run to explain.

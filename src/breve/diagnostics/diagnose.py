@@ -31,7 +31,8 @@ On the multibody plant the loop decides the verdict and the log confirms it or t
 they disagree and why (:func:`classify_loop`): a multiplier outside the unit circle is a
 sampled-data instability (period-2, an N-sample oscillation, or monotone) unless halving the
 plant step alone removes it (a plant integration artefact); inside, a ring with an alternating
-log is a decaying ring; a strong alternation with neither is the plant's; a lightly damped
+log is a decaying ring; a strong alternation with neither is the pulse modulation's when the
+bus's fired force alternates with it, else the plant's; a lightly damped
 resolved pair that the log shows and whose frequency holds at half the period is a
 continuous-time oscillation; a diverged run gets the map before the divergence, the first limit
 that gave way and the period that is stable. Where the law's own model (below) agrees, its
@@ -50,6 +51,11 @@ Verdicts (``verdict.kind`` in the JSON, stable strings):
   controller is not the cause, the plant's integration is suspect (``--causal`` halves the plant
   step, which settles it); on the reduced plant, where the two steps are one, the reason names
   the experiment that separates them.
+- ``pulse modulation``: a direction ripples while the loop as flown is stable with no ring, and
+  the bus flies thrusters whose fired force alternates from period to period
+  (:mod:`breve.diagnostics.pulses`): the minimum impulse bit's pulse train, which the period map
+  (allocation smoothed) does not see; ``--causal`` reflies it with ``bus.allocation.modulation:
+  none``.
 - ``decaying ring``: the jumps alternate below the ripple's amplitude or persistence under a law
   whose multiplier is in (-1, 0) (explicit: ``1 < dt mu_max < 2``, multiplier ``1 - dt mu``).
 - ``continuous-time oscillation``: the signal is rough at the step scale (dominant lag-1 < 0.5)
@@ -82,6 +88,8 @@ JSON form (:meth:`Diagnosis.to_json`, keys stable)::
      "divergence": null | {...},
      "loop": null | {"readings", "worst", "saturation", "variants", "term", "remedy", "log_fast",
                      "log_slow"},
+     "pulses": null | {"modulation", "axis", "lag1", "jump_rms", "thrust_rms", "modulated_share",
+                       "alternates"},
      "verdict": {"kind", "reason"}}
 """
 
@@ -98,6 +106,7 @@ from rich.table import Table
 
 from breve.control.digital import damping_law
 from breve.diagnostics import modes as _modes
+from breve.diagnostics.pulses import pulse_evidence
 from breve.diagnostics.signals import (
     MIN_WINDOW_SAMPLES,
     ROUNDING_AMPLITUDE,
@@ -117,7 +126,7 @@ from breve.spec import load_spec
 
 SIGNALS = ("v_breve", "omega_b")
 #: The verdict kinds (``verdict.kind`` in the JSON).
-VERDICTS = ("sampled-data instability", "plant integration artefact", "decaying ring",
+VERDICTS = ("sampled-data instability", "plant integration artefact", "pulse modulation", "decaying ring",
             "continuous-time oscillation", "no ripple", "diverged")
 PERIOD2_LAG1 = -0.5
 SMOOTH_LAG1 = 0.5
@@ -230,6 +239,7 @@ class Diagnosis:
     verdict: str
     reason: str
     loop: object = None   # breve.diagnostics.true_loop.LoopEvidence, None on the reduced plant
+    pulses: object = None  # breve.diagnostics.pulses.PulseEvidence, None on the idealised bus
 
     @property
     def ripples(self) -> list[JumpDirection]:
@@ -275,6 +285,7 @@ class Diagnosis:
             "provenance": self.provenance,
             "divergence": self.divergence,
             "loop": None if self.loop is None else self.loop.as_dict(),
+            "pulses": None if self.pulses is None else self.pulses.as_dict(),
             "verdict": {"kind": self.verdict, "reason": self.reason},
         }
 
@@ -327,6 +338,12 @@ class Diagnosis:
             if ev.log_fast is not None:
                 t.add_row("   log: fastest oscillation of the jumps (2-8 samples)",
                           f"{ev.log_fast.period_samples:.2f} samples", f"{ev.log_fast.power_ratio:.3g}x its band's median")
+        if self.pulses is not None:
+            pu = self.pulses
+            t.add_row(f"   thrusters' fired force: jumps' lag-1 (bus {'xyz'[pu.axis]}) / jump / RMS",
+                      f"{pu.lag1:+.3f} / {pu.jump_rms:.3g} / {pu.thrust_rms:.3g} N",
+                      ("alternates: the pulse modulation" if pu.alternates else "smooth")
+                      + f" (modulation {pu.modulation}, residual in {pu.modulated_share:.0%} of periods)")
         t.add_row("3. mode alignment |cos|", f"{self.mode_alignment:.3f}",
                   "theory and data agree" if self.mode_alignment > 0.8 else "")
         t.add_row("4. per-step jump (mean / p99)", f"{self.jump.mean:.4g} / {self.jump.p99:.4g}", "")
@@ -537,12 +554,13 @@ def _log_agrees(ev, m, directions) -> tuple[bool, str]:
 
 def classify_loop(ev, directions: list[JumpDirection], signal_lag1: float, *, explicit: bool,
                   status: str, divergence: dict | None, old: tuple[str, str],
-                  noisy: bool = False) -> tuple[str, str]:
+                  noisy: bool = False, pulses=None) -> tuple[str, str]:
     """(verdict kind, reason) from the true loop (:func:`breve.diagnostics.true_loop.loop_evidence`),
     confirmed or contradicted by the log; ``old`` is :func:`classify`'s reading (the law's own
     model), kept where the two agree so that its numbers stay in the text; ``noisy``: the run
     drew navigation or actuation noise (``uncertainty.enabled``), a reason the log may not show
-    a mode."""
+    a mode; ``pulses``: the fired force's alternation on bus hardware
+    (:class:`~breve.diagnostics.pulses.PulseEvidence`, None on the idealised bus)."""
     from breve.diagnostics.period_map import unstable
     from breve.diagnostics.true_loop import PEAK_RATIO, SAME_FREQUENCY, SAME_PERIOD
 
@@ -612,6 +630,18 @@ def classify_loop(ev, directions: list[JumpDirection], signal_lag1: float, *, ex
                   "the map does not move with the plant step, so it does not settle this: --causal halves the "
                   "plant step in the log")
         r = ripples[0]
+        if pulses is not None and pulses.alternates:
+            modulation = (f"the modulation (bus.allocation.modulation: {pulses.modulation}) left a torque residual in "
+                          f"{pulses.modulated_share:.0%} of the periods" if pulses.modulation != "none" else
+                          "the allocation itself switches them (bus.allocation.modulation: none)")
+            return "pulse modulation", (
+                f"jump direction {r.index} alternates (lag-1 {r.lag1:+.3f}) at {r.amplitude:.2g} of the signal's RMS in "
+                f"{r.persistence:.0%} of the window, but {where}, stable, with no ring: the controller's sampling does "
+                f"not make this alternation. The thrusters fire in pulses and the force they fire alternates from "
+                f"period to period (lag-1 {pulses.lag1:+.2f} on the bus {'xyz'[pulses.axis]} axis, jumps of "
+                f"{pulses.jump_rms:.2g} N against {pulses.thrust_rms:.2g} N RMS; {modulation}): the pulse train "
+                f"quantises the law's force to the minimum impulse bit, which the map (allocation smoothed) does not "
+                f"see. --causal reflies the window without the modulation and with the plant step halved.{sat}")
         return "plant integration artefact", (
             f"jump direction {r.index} alternates (lag-1 {r.lag1:+.3f}) at {r.amplitude:.2g} of the signal's RMS in "
             f"{r.persistence:.0%} of the window, but {where}, stable, with no ring ({both}): the controller's "
@@ -785,6 +815,7 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
                                plant=plant.get("model", spec.plant.model), status=status, divergence=divergence,
                                mode_name=fastest.name, remedies=remedies)
     loop, loop_note = None, None
+    pulses = pulse_evidence(reader, spec, idx)
     if with_loop and plant.get("model", spec.plant.model) != "reduced":
         # the true loop decides (its period map); the law's model stays as evidence beside it
         from breve.diagnostics.period_map import untaken
@@ -794,7 +825,8 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
         if loop is not None:
             verdict, reason = classify_loop(loop, directions, data.dominant_lag1, explicit=explicit,
                                             status=status, divergence=divergence,
-                                            old=(verdict, reason), noisy=bool(spec.uncertainty.enabled))
+                                            old=(verdict, reason), noisy=bool(spec.uncertainty.enabled),
+                                            pulses=pulses)
         else:
             reason += f" (The loop's period map could not be taken: {loop_note}.)"
     if status == "incomplete":
@@ -819,5 +851,5 @@ def diagnose(run_dir: str | Path, window: tuple[float | None, float | None] = (N
         gamma_direction=gamma_dir, theory=th, mode=mode, remedies=remedies,
         mode_alignment=alignments[lead.index], jump=jump_stats(X),
         provenance={"n_checked": int(len(check)), "max_abs_diff_s_min_G": float(diff)},
-        divergence=divergence, verdict=verdict, reason=reason, loop=loop,
+        divergence=divergence, verdict=verdict, reason=reason, loop=loop, pulses=pulses,
     )
