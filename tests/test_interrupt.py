@@ -25,6 +25,7 @@ import breve
 from breve.cli import main
 from breve.errors import RunInterrupted
 from breve.runlog import RunWriter, open_run
+from breve.runlog.writer import KEEP_STATES
 
 SEGMENT = 100
 CMD = [sys.executable, "-m", "breve.cli", "run", str(SPECS / "inspection.yaml"), "--no-progress",
@@ -115,7 +116,10 @@ def test_signal_closes_the_run_interrupted_with_every_step_published(interrupted
         np.testing.assert_array_equal(steps, np.arange(expected, expected + seg["n_steps"]))
         expected += seg["n_steps"]
     assert expected == published
-    assert sorted(p.name for p in (out / "segments").iterdir()) == [s["name"] for s in reader.segments]
+    # the segments and the mission states beside the last KEEP_STATES of them (the resume's checkpoints)
+    states = [s["state"]["name"] for s in reader.segments if "state" in s]
+    assert states == [s["state"]["name"] for s in reader.segments[-len(states):]] and 1 <= len(states) <= KEEP_STATES
+    assert sorted(p.name for p in (out / "segments").iterdir()) == sorted([s["name"] for s in reader.segments] + states)
     reader.verify()
     np.testing.assert_array_equal(reader.steps(), np.arange(published))
     for sig_name, spec in reader.schema.items():

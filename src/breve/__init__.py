@@ -13,3 +13,14 @@ def run(spec, out=None, overrides=None, progress=None, planning=None):
         from breve.api import run as _run
 
         return _run(spec, out=out, overrides=overrides, progress=progress, planning=planning)
+
+
+def resume(run_dir, force=False, progress=None):
+    """Continue a killed, interrupted or disk-full run from its last checkpoint; see
+    :func:`breve.api.resume`."""
+    from breve.sim.interrupt import StartupSigint
+
+    with StartupSigint():
+        from breve.api import resume as _resume
+
+        return _resume(run_dir, force=force, progress=progress)

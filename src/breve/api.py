@@ -15,15 +15,15 @@ import numpy as np
 
 from breve.control.digital import dt_mu_max_note
 from breve.diagnostics.period_map import start_period_map_record
-from breve.errors import RunInterrupted, SpecError
+from breve.errors import ResumeError, RunInterrupted, SpecError
 from breve.guidance.plan import plan_orbit
 from breve.inspection import load_target
 from breve.kernels import announce_if_cold
 from breve.metrics import Scorecard, compute_scorecard
 from breve.model import load_robot, robot_from_spec
-from breve.runlog import RunWriter, provenance
+from breve.runlog import RunWriter, open_run, provenance
 from breve.sim.interrupt import SignalStop, raise_if_sigint_swallowed
-from breve.sim.loop import MissionOutcome, controller_record, plant_record, prepare, simulate
+from breve.sim.loop import Mission, MissionOutcome, controller_record, plant_record, prepare, simulate
 from breve.sim.preflight import PreflightWarning, preflight
 from breve.spec import MissionSpec, dump_spec, load_spec, spec_hash
 
@@ -176,12 +176,23 @@ def run(
         else setup.coverage.visibility.record(),
         "spec_sha256": spec_hash(spec),
     }
-    gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}
-    kept: dict[str, list] = {name: [] for name in gate_signals}
-
+    mission = Mission(spec, robot, setup)
     raise_if_sigint_swallowed()  # a Ctrl-C during start-up that a library caught: nothing written
-    with RunWriter(run_dir, spec.model_dump(mode="json"), manifest, spec.logging.segment_steps,
-                   spec_yaml=dump_spec(spec)) as writer:
+    writer = RunWriter(run_dir, spec.model_dump(mode="json"), manifest, spec.logging.segment_steps,
+                       spec_yaml=dump_spec(spec), checkpoint=mission.checkpoint)
+    return _fly(spec, robot, target, mission, writer, {}, progress)
+
+
+def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[str, list],
+         progress: Callable[[float, float], None] | None) -> RunResult:
+    """Fly ``mission`` into the open ``writer`` (a new run, or one reopened to resume) and close
+    it with its summary; ``kept`` holds the gate signals of the steps already logged (a resume)."""
+    setup = mission.setup
+    gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}
+    for name in gate_signals:
+        kept.setdefault(name, [])
+    run_dir = writer.run_dir
+    with writer:
 
         def sink(record: dict) -> None:
             writer.append(record)
@@ -192,7 +203,7 @@ def run(
         stopper = SignalStop()
         t0 = time.perf_counter()
         with stopper:   # only while the loop runs: SIGINT/SIGTERM end it after the current step
-            outcome = simulate(spec, robot, target, sink=sink, progress=progress, setup=setup,
+            outcome = simulate(spec, robot, target, sink=sink, progress=progress, mission=mission,
                                stop=stopper.requested)
         wall = time.perf_counter() - t0
         signals = {name: np.asarray(v) for name, v in kept.items() if v}
@@ -228,3 +239,63 @@ def run(
     elif stopper.signum == signal.SIGINT:
         result.raise_if_interrupted()
     return result
+
+
+def resume(run_dir: str | Path, force: bool = False,
+           progress: Callable[[float, float], None] | None = None) -> RunResult:
+    """Continue a killed, interrupted or disk-full run from its last verified checkpoint.
+
+    The run's own resolved spec is flown again from the mission state stored beside its last
+    intact segment (:mod:`breve.sim.state`): the segments after it are dropped, the mission is
+    restored and the loop goes on writing into the same run directory, so that the finished log
+    is bit-identical to a run that was never stopped (on the same machine and code). The
+    manifest's ``resumed`` list records each resume (the step it resumed at, when, the status it
+    resumed from, and under ``force`` what differed); ``summary.json`` scores the whole log.
+
+    Args:
+        run_dir: the run directory to continue.
+        force: resume even when the code version or the machine's fingerprint differ (the log is
+            then not bit-identical to an uninterrupted run); what differs is recorded.
+        progress: as for :func:`run`.
+
+    Raises:
+        ResumeError: the run is complete or diverged, has no intact checkpoint, or its spec,
+            code version or machine differ (named; the spec is never overridden by ``force``).
+        RunLogError: the run directory is unreadable.
+    """
+    from breve.sim.resume import checkpoint_of, resume_differences
+
+    run_dir = Path(run_dir)
+    reader = open_run(run_dir)
+    status = reader.status
+    if status == "complete":
+        raise ResumeError(f"{run_dir}: the run is complete; there is nothing to resume")
+    if status == "diverged":
+        raise ResumeError(f"{run_dir}: the run diverged at step {reader.n_steps}; resuming it would diverge "
+                          "again. Change the spec and run it anew")
+    spec = load_spec(reader.spec)
+    spec_differs, differences = resume_differences(reader.manifest, spec)
+    if spec_differs:
+        raise ResumeError(f"{run_dir}: {spec_differs}; a resume flies the spec the run was started with")
+    if differences and not force:
+        raise ResumeError(f"{run_dir}: " + "; ".join(differences) + ". A resume here would not be bit-identical "
+                          "to the uninterrupted run: resume on the machine and code that started it, or pass "
+                          "--force to resume anyway (recorded in the manifest)")
+    keep, state = checkpoint_of(reader)
+    robot = robot_from_spec(spec.robot)
+    target = load_target(spec.target)
+    announce_if_cold()
+    setup = prepare(spec, robot, target)
+    mission = Mission(spec, robot, setup)
+    try:
+        mission.restore(state)
+    except ValueError as exc:
+        raise ResumeError(f"{run_dir}: the checkpoint does not fit this mission ({exc}); run it anew") from None
+    n = state.step
+    gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}
+    kept = {name: list(reader.signal(name)[:n]) for name in gate_signals if name in reader.signals()}
+    resumed = {"step": n, "t": n * spec.controller.dt, "at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+               "from_status": status, "forced": list(differences)}
+    raise_if_sigint_swallowed()
+    writer = RunWriter.reopen(run_dir, keep, resumed, checkpoint=mission.checkpoint)
+    return _fly(spec, robot, target, mission, writer, kept, progress)

@@ -206,9 +206,11 @@ def target_cmd(
 EXIT_OK, EXIT_GATES, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 1, 2, 3
 
 
-def run_command(spec: str, overrides: list[str] | None = None, out: str | None = None, as_json: bool = False,
-                strict: bool = False, show_progress: bool = True) -> int:
-    """``breve run``: run a mission, print its scorecard; returns the exit code.
+def run_command(spec: str | None, overrides: list[str] | None = None, out: str | None = None, as_json: bool = False,
+                strict: bool = False, show_progress: bool = True, resume: str | None = None,
+                force: bool = False) -> int:
+    """``breve run``: run a mission (or with ``resume``, continue a run directory from its last
+    checkpoint: :func:`breve.resume`), print its scorecard; returns the exit code.
 
     0 on a completed run whatever the gates say (1 with ``strict`` when a gate fails), 2 on bad
     input (raised as BreveError to :func:`main`), 3 when the run diverged, 130 (SIGINT, Ctrl-C)
@@ -222,6 +224,19 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
     from breve.errors import RunInterrupted
 
     err = Console(stderr=True)
+    if (spec is None) == (resume is None):
+        raise BreveError("breve run takes a spec to run, or --resume RUN_DIR to continue a run (not both)")
+    if resume is not None and (overrides or out):
+        raise BreveError("--resume continues a run with the spec and directory it was started with: "
+                         "drop --set and --out")
+    if force and resume is None:
+        raise BreveError("--force goes with --resume")
+
+    def launch(progress=None, planning=None):
+        if resume is not None:
+            return breve.resume(resume, force=force, progress=progress)
+        return breve.run(spec, out=out, overrides=overrides, progress=progress, planning=planning)
+
     try:
         if show_progress and not as_json:
             columns = (TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
@@ -239,15 +254,14 @@ def run_command(spec: str, overrides: list[str] | None = None, out: str | None =
                 bar.update(task, completed=f, t=t)
 
             try:
-                result = breve.run(spec, out=out, overrides=overrides, progress=tick,
-                                   planning=lambda line: err.print(line, highlight=False))
+                result = launch(tick, lambda line: err.print(line, highlight=False))
                 if task is not None:
                     bar.update(task, completed=1.0)
             finally:
                 if task is not None:   # Progress.stop prints a newline even when never started
                     bar.stop()
         else:
-            result = breve.run(spec, out=out, overrides=overrides)
+            result = launch()
     except RunInterrupted as exc:   # SIGINT: breve.run closed the run, then raised
         if exc.result is None:
             typer.echo(str(exc), err=True)
@@ -436,7 +450,7 @@ def tune_cmd(
 
 @app.command("run", cls=_Command)
 def run_cmd(
-    spec: str = typer.Argument(..., help="Mission spec YAML (e.g. specs/inspection.yaml)."),
+    spec: str = typer.Argument(None, help="Mission spec YAML (e.g. specs/inspection.yaml); not with --resume."),
     set_: list[str] = typer.Option(None, "--set", metavar="KEY=VALUE",
                               help="Override a key, e.g. --set controller.dt=0.01 (repeatable)."),
     out: str = typer.Option(None, "--out", metavar="DIR",
@@ -445,9 +459,14 @@ def run_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the scorecard as JSON on stdout."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when a gate fails."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    resume: str = typer.Option(None, "--resume", metavar="RUN_DIR",
+                               help="Continue a killed, interrupted or disk-full run from its last checkpoint "
+                                    "(bit-identical to a run never stopped, on the same machine and code)."),
+    force: bool = typer.Option(False, "--force", help="With --resume: resume even if the code or the machine "
+                                                      "differ (recorded in the manifest)."),
 ) -> None:
-    """Run a mission: write a run directory and print its scorecard."""
-    code = run_command(spec, set_ or None, out, as_json, strict, not no_progress)
+    """Run a mission: write a run directory and print its scorecard (or --resume one)."""
+    code = run_command(spec, set_ or None, out, as_json, strict, not no_progress, resume, force)
     if code:
         raise typer.Exit(code)
 

@@ -50,6 +50,12 @@ class OutputWriteError(BreveError):
         self.path = None if path is None else str(path)
 
 
+class ResumeError(BreveError):
+    """A run cannot be resumed (``breve run --resume``): it is complete or diverged, it has no
+    checkpoint, or its spec, code or machine differ from the resuming process's. The message
+    names the run directory and what differs, and says what to do."""
+
+
 class DivergenceError(BreveError):
     """A simulation state went non-finite or absurd; the run was stopped and recorded."""
 

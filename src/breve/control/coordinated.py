@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from breve.carried import Carries
 from breve.control import _kernel
 from breve.dynamics import Circumcentroidal
 from breve.integrators import ReducedDynamics
@@ -87,7 +88,7 @@ class ControlOutput:
     z_e_err_deg: float
 
 
-class CoordinatedController:
+class CoordinatedController(Carries):
     """Coordinated CoM + bus + camera law (modes ``coordinated``, ``base``, ``com``).
 
     Args:
@@ -96,6 +97,10 @@ class CoordinatedController:
         with_stiffness: also return the linearised stiffness ``S = J_x^T K J_x`` (only
             integrators that treat the stiffness implicitly need it; it costs a 9x9 product).
     """
+
+    #: what the law carries between decisions: the last desired velocity (the feed-forward's
+    #: backward difference), the camera position integral, and the gains of the last ramp value
+    CARRIED = ("_v_des_prev", "_integral", "_gains_cache")
 
     def __init__(self, spec, r_cam: float, with_stiffness: bool = False, n_null: int = 0):
         self.spec = spec

@@ -34,6 +34,7 @@ datasheet torque limits). A drive at its rated speed gives no torque that would 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -206,6 +207,24 @@ class DigitalController:
         self.law.restore(law_state)
         if remainder is not None:
             self.allocator.restore(remainder)
+
+    def carried_state(self) -> dict:
+        """Everything the controller carries to the next period, deep-copied (the mission state's
+        ``controller`` part): the law's state, the command waiting under a delay, the wheels'
+        last measurement and the pulse modulation's remainder."""
+        return {"law": self.law.carried_state(), "pending": copy.deepcopy(self._pending),
+                "wheels_last": copy.deepcopy(self._wheels_last),
+                "allocator": None if self.allocator is None else self.allocator.carried_state()}
+
+    def load_carried_state(self, state: dict) -> None:
+        """Put back (copies of) what :meth:`carried_state` took."""
+        self.law.load_carried_state(state["law"])
+        self._pending = copy.deepcopy(state["pending"])
+        self._wheels_last = copy.deepcopy(state["wheels_last"])
+        if (state["allocator"] is None) != (self.allocator is None):
+            raise ValueError("the controller's state and the controller disagree on the bus hardware")
+        if self.allocator is not None:
+            self.allocator.load_carried_state(state["allocator"])
 
     @property
     def joint_limit(self) -> np.ndarray:

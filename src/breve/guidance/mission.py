@@ -44,6 +44,7 @@ by :meth:`MissionGuidance.attach_coverage`.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -171,6 +172,30 @@ class MissionGuidance:
             raise ValueError("attach_coverage: guidance.camera.aim is 'inward'; only the scan aim uses coverage")
         self.scan = ScanPlanner(target, camera, self.spec.camera.scan)
         self.coverage = coverage
+
+    def carried_state(self) -> dict:
+        """What guidance carries to the next period, deep-copied (the mission state's ``guidance``
+        part): the reference's progress ``s_d``; under the scan aim the re-plan step, the goal, the
+        swing last referenced, the slew and the planner's last scores."""
+        out = {"s_d": self.s_d}
+        if self.slew is not None:
+            out.update({name: copy.deepcopy(getattr(self, name, None))
+                        for name in ("_step", "_goal", "_goal_aim_W", "_ref_theta", "_ref_theta_dot")})
+            out["slew"] = self.slew.carried_state()
+            out["scan"] = None if self.scan is None else self.scan.carried_state()
+        return out
+
+    def load_carried_state(self, state: dict) -> None:
+        """Put back (copies of) what :meth:`carried_state` took."""
+        if ("slew" in state) != (self.slew is not None):
+            raise ValueError("the guidance state and the guidance disagree on the camera aim")
+        self.s_d = state["s_d"]
+        if self.slew is not None:
+            for name in ("_step", "_goal", "_goal_aim_W", "_ref_theta", "_ref_theta_dot"):
+                setattr(self, name, copy.deepcopy(state[name]))
+            self.slew.load_carried_state(state["slew"])
+            if state["scan"] is not None:
+                self.scan.load_carried_state(state["scan"])
 
     def record(self) -> dict:
         """Extra run-log fields of the step just referenced (empty for the inward aim): the scan

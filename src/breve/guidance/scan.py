@@ -57,6 +57,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from breve.carried import Carries
 from breve.inspection.camera import PinholeCamera
 
 
@@ -86,7 +87,7 @@ def candidate_swings(cone: float, rings: int, per_ring: int) -> np.ndarray:
     return np.array(out)
 
 
-class AimSlew:
+class AimSlew(Carries):
     """Rate- and acceleration-limited swing (see the module docstring, "Slew").
 
     Args:
@@ -95,6 +96,8 @@ class AimSlew:
     Attributes:
         theta, theta_dot: (2,) swing [rad] and its rate [rad/s] for the current step.
     """
+
+    CARRIED = ("theta", "theta_dot")   # the swing and its rate
 
     def __init__(self, cone: float, max_rate: float, max_accel: float):
         self.cone, self.max_rate, self.max_accel = float(cone), float(max_rate), float(max_accel)
@@ -158,7 +161,7 @@ class AimSlew:
         return cap * n + w * tan
 
 
-class ScanPlanner:
+class ScanPlanner(Carries):
     """Scores candidate swings by the unseen area their coarse frustum would see (module docstring).
 
     Args:
@@ -171,6 +174,8 @@ class ScanPlanner:
         last_scores: (C,) unseen area per candidate at the last plan [m^2].
         n_plans: plans made so far.
     """
+
+    CARRIED = ("last_scores", "n_plans")   # the last plan's scores and the plans made
 
     def __init__(self, target, camera: PinholeCamera, options):
         self.target = target

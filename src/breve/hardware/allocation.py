@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import daqp
 import numpy as np
 
+from breve.carried import Carries
 from breve.hardware.layout import G0, BusHardware
 
 
@@ -83,7 +84,7 @@ class BusCommand:
         return self.thruster_torque_B - wheel_axis_B @ self.motor_torque
 
 
-class Allocator:
+class Allocator(Carries):
     """The allocation and pulse modulation of one mission (it carries the modulation's remainder).
 
     Args:
@@ -91,6 +92,8 @@ class Allocator:
         spec: the spec's ``bus`` section (``allocation``, ``momentum``).
         dt: control period [s].
     """
+
+    CARRIED = ("remainder",)   # the pulse modulation's on-time not yet fired [s]
 
     def __init__(self, hardware: BusHardware, spec, dt: float):
         self.hw = hardware

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from breve.carried import Carries
 from breve.hardware.layout import BusHardware
 from breve.sim.plants.record import PlantRecord
 
@@ -49,13 +50,15 @@ def pulse_pieces(on: np.ndarray, dt: float) -> list[tuple[float, np.ndarray]]:
     return pieces
 
 
-class BusPlant:
+class BusPlant(Carries):
     """The wheels' state and the pulse timing of a :class:`~breve.sim.plants.multibody.PinocchioPlant`.
 
     Args:
         hardware: the bus's :class:`BusHardware`.
         h0: (n_w,) initial absolute wheel momenta [N m s].
     """
+
+    CARRIED = ("h", "on_time_total", "t")   # the wheels' momenta and the firing so far
 
     def __init__(self, hardware: BusHardware, h0: np.ndarray):
         self.hw = hardware

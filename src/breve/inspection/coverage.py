@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from breve.carried import Carries
 
-class CoverageMap:
+
+class CoverageMap(Carries):
     """Per-triangle seen counters of one target over a mission.
 
     Args:
@@ -40,6 +42,8 @@ class CoverageMap:
         last_rays_counted: rays of the last marking whose hit counted: the grid's rays in the
             depth band and the centroid sightings.
     """
+
+    CARRIED = ("_counts", "_once", "_twice", "_once_visible", "n_marks", "last_rays_counted")   # the seen-triangle counts and the coverage read from them
 
     def __init__(self, target, visibility=None):
         self.target = target

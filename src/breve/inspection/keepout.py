@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
+from breve.carried import Carries
 from breve.inspection import _keepout
 
 #: Radius of the camera's sphere at the camera frame [m] (a small inspection camera's housing).
@@ -273,7 +274,7 @@ BOUND_SLACK = 1e-4
 
 
 @dataclass
-class KeepOut:
+class KeepOut(Carries):
     """Per-step minimum distance of a robot's bodies to a target mesh (exact, pruned).
 
     ``update(q, data)`` after the step's forward kinematics (``data.oMi`` at ``q``). The value is
@@ -296,6 +297,8 @@ class KeepOut:
       ``m + cut_margin`` for a farther one (its floor then lasts a few updates). A body whose
       bound is not positive (it may be inside the mesh) is always computed in full.
     """
+
+    CARRIED = ("_floor", "_last", "_W")   # each body's distance bound and last exact distance (the visit order)
 
     robot: object
     target: object

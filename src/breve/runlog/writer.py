@@ -10,7 +10,15 @@ Layout of a run directory::
       segments/
         seg_000000.parquet steps [0, segment_steps)
         seg_000001.parquet steps [segment_steps, 2 segment_steps)
+        seg_000001.state   (with a checkpoint) the mission's state at the end of segment 1
         ...
+
+Checkpoints. Given ``checkpoint`` (a callable returning the mission's state as bytes, or None
+when there is none to give), the writer publishes it beside each segment as ``seg_NNNNNN.state``,
+after the segment and before the manifest that lists both (the segment's record carries the
+state's name, sha256 and size); the states of the last :data:`KEEP_STATES` segments are kept, older
+ones deleted once the manifest no longer lists them. :meth:`RunWriter.reopen` continues a run from
+the end of one of its segments (``breve run --resume``).
 
 Publication order makes every state a reader can observe consistent:
 
@@ -40,6 +48,7 @@ If even that write fails, the error says so and the run reads as ``incomplete``.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import secrets
 import shutil
@@ -63,8 +72,11 @@ FORMAT_VERSION = 2
 FINAL_STATUSES = ("complete", "diverged", "failed", "interrupted")
 RESERVED_KEYS = frozenset(
     {"format", "format_version", "status", "created", "closed", "segment_steps", "schema", "n_steps",
-     "segments", "error", "interrupt"}
+     "segments", "error", "interrupt", "resumed"}
 )
+#: Segments whose mission state is kept (the last one's and the one before, should the last
+#: segment be found corrupt).
+KEEP_STATES = 2
 SEGMENT_DIR = "segments"
 #: Hidden file of disk space held for the final manifest (a temp name: readers ignore it).
 RESERVE_NAME = ".space-reserve.tmp"
@@ -106,6 +118,11 @@ def _chained(exc: RunLogError, more: str) -> RunLogError:
     return out
 
 
+def state_name(index: int) -> str:
+    """File name of the mission state at the end of segment ``index``."""
+    return f"seg_{index:06d}.state"
+
+
 def segment_name(index: int) -> str:
     """File name of segment ``index`` inside ``segments/``."""
     return f"seg_{index:06d}.parquet"
@@ -123,6 +140,8 @@ class RunWriter:
             Strict JSON; keys reserved by the format (``status``, ``segments``, ...) are refused.
         segment_steps: steps per published segment file; a SIGKILL loses fewer than this many.
         spec_yaml: optional source text of the spec, written verbatim to ``spec.yaml``.
+        checkpoint: called at each segment's publication; the bytes it returns (the mission's
+            state at the segment's end) are published beside the segment, None publishes none.
 
     Use as a context manager: leaving the block normally closes with ``"complete"`` (unless
     :meth:`close` was called), a :class:`NonFiniteRecordError` closes with ``"diverged"`` and its
@@ -132,8 +151,11 @@ class RunWriter:
     """
 
     def __init__(self, run_dir: Path | str, spec: Mapping, manifest: Mapping | None = None,
-                 segment_steps: int = 500, *, spec_yaml: str | None = None):
+                 segment_steps: int = 500, *, spec_yaml: str | None = None,
+                 checkpoint: Callable[[], bytes | None] | None = None):
         self.run_dir = Path(run_dir)
+        self._checkpoint = checkpoint
+        self._expected_schema = None   # a reopened run's schema, which its records must keep
         if not isinstance(segment_steps, int) or isinstance(segment_steps, bool) or segment_steps < 1:
             raise RunLogError(f"segment_steps must be a positive int, got {segment_steps!r}", self.run_dir)
         self.segment_steps = segment_steps
@@ -204,6 +226,59 @@ class RunWriter:
             raise RunLogError(f"cannot create the run directory: {exc}", run_dir) from exc
         fsync_dir(parent)
         self._segment_dir = run_dir / SEGMENT_DIR
+
+    @classmethod
+    def reopen(cls, run_dir: Path | str, keep: int, resumed: Mapping,
+               checkpoint: Callable[[], bytes | None] | None = None) -> RunWriter:
+        """Continue a run (killed, interrupted or failed) after its first ``keep`` segments.
+
+        The manifest is republished first, status ``running``, listing those segments and a
+        ``resumed`` record more (``resumed``: a strict-JSON mapping, e.g. the step and the time);
+        then the later segments, their states and ``summary.json`` are deleted (a crash in between
+        leaves files that no manifest lists). The next records must have the run's schema.
+
+        Raises:
+            RunLogError: no readable manifest, or ``keep`` outside the run's segments.
+        """
+        self = cls.__new__(cls)
+        self.run_dir = Path(run_dir)
+        path = self.run_dir / "manifest.json"
+        try:
+            manifest = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise RunLogError(f"cannot reopen the run: manifest.json is unreadable ({exc})", path) from None
+        segments = list(manifest.get("segments") or [])
+        if not 0 <= keep <= len(segments):
+            raise RunLogError(f"cannot keep {keep} segments of a run that has {len(segments)}", self.run_dir)
+        kept, later = segments[:keep], segments[keep:]
+        for key in ("closed", "error", "interrupt"):
+            manifest.pop(key, None)
+        manifest.update(status="running", segments=kept, n_steps=sum(e["n_steps"] for e in kept))
+        manifest["resumed"] = [*manifest.get("resumed", []), dict(resumed)]
+        self._strict_json(manifest, "manifest")
+        self.segment_steps = int(manifest["segment_steps"])
+        self._manifest = manifest
+        self._checkpoint = checkpoint
+        self._expected_schema = manifest.get("schema") if kept else None
+        self._specs, self._names, self._slots, self._fast, self._blocks, self._fblock = None, frozenset(), [], [], {}, None
+        self._fill = 0
+        self._published = manifest["n_steps"]
+        self._closed = False
+        self._segment_dir = self.run_dir / SEGMENT_DIR
+        self._reserve_bytes = 0
+        try:
+            write_synced(self.run_dir / RESERVE_NAME, bytes(RESERVE_BYTES))
+            self._reserve_bytes = RESERVE_BYTES
+        except OSError:
+            pass   # a full disk: the resume goes on without its reserve (a failure is still recorded if it can be)
+        self._write_manifest()
+        listed = {e["name"] for e in kept} | {e["state"]["name"] for e in kept if "state" in e}
+        for entry in later:
+            for name in (entry["name"], (entry.get("state") or {}).get("name")):
+                if name and name not in listed:
+                    (self._segment_dir / name).unlink(missing_ok=True)
+        (self.run_dir / "summary.json").unlink(missing_ok=True)
+        return self
 
     # ---- schema --------------------------------------------------------------------------------
 
@@ -290,6 +365,11 @@ class RunWriter:
         first = self._specs is None
         if first:
             self._fix_schema(record)
+            if self._expected_schema is not None and \
+                    {sp.name: sp.to_json() for sp in self._specs} != self._expected_schema:
+                self._unfix_schema()
+                raise RecordSchemaError("the resumed run's records do not have the signals of the run it "
+                                        "continues (another code version?)", self.run_dir)
         i = self._fill
         try:
             try:
@@ -416,15 +496,34 @@ class RunWriter:
             publish_bytes(self._segment_dir / name, data)
         except OSError as exc:
             raise RunLogError(f"cannot publish segment {name}: {exc}", self.run_dir) from exc
-        self._manifest["segments"].append(
-            {"name": name, "first_step": first_step, "n_steps": n, "sha256": hashlib.sha256(data).hexdigest(),
-             "bytes": len(data)}
-        )
+        entry = {"name": name, "first_step": first_step, "n_steps": n, "sha256": hashlib.sha256(data).hexdigest(),
+                 "bytes": len(data)}
+        dropped = self._publish_state(entry)
+        self._manifest["segments"].append(entry)
         self._manifest["schema"] = {s.name: s.to_json() for s in self._specs}
         self._manifest["n_steps"] = first_step + n
         self._published = first_step + n
         self._fill = 0
         self._write_manifest()
+        for old in dropped:   # no longer listed: a crash before this leaves a file readers ignore
+            (self._segment_dir / old).unlink(missing_ok=True)
+
+    def _publish_state(self, entry: dict) -> list[str]:
+        """Publish the checkpoint's bytes beside the segment ``entry`` (recorded in it); the names
+        of the older states the manifest stops listing (to delete once it is published)."""
+        if self._checkpoint is None:
+            return []
+        state = self._checkpoint()
+        if state is None:
+            return []
+        name = state_name(len(self._manifest["segments"]))
+        try:
+            publish_bytes(self._segment_dir / name, state)
+        except OSError as exc:
+            raise RunLogError(f"cannot publish the mission state {name}: {exc}", self.run_dir) from exc
+        entry["state"] = {"name": name, "sha256": hashlib.sha256(state).hexdigest(), "bytes": len(state)}
+        listed = [e for e in self._manifest["segments"] if "state" in e]
+        return [e.pop("state")["name"] for e in listed[:max(0, len(listed) + 1 - KEEP_STATES)]]
 
     def _write_manifest(self, final: bool = False) -> None:
         """Publish the manifest. ``final``: release the space reserve first (the last write)."""

@@ -27,6 +27,7 @@ when it passes 2 under a law with explicit damping (the seed's period-2 conditio
 
 from __future__ import annotations
 
+import copy
 import math
 import warnings
 from collections.abc import Callable
@@ -47,6 +48,7 @@ from breve._guard import ABSURD, within
 from breve.sim.divergence import Divergence, check_divergence
 from breve.sim.plants import make_plant
 from breve.sim.resources import ResourceTracker
+from breve.sim.state import MissionState
 from breve.sim.uncertainty import Uncertainty
 
 
@@ -180,147 +182,246 @@ def _clip_residual(held) -> dict:
     return {"allocation_force_residual": _norm(d[0:3]), "allocation_torque_residual": _norm(d[3:6])}
 
 
+class Mission:
+    """One mission in flight: its parts (a :class:`MissionSetup`) and the loop's own carried values.
+
+    :meth:`step` runs one control period in place and returns its run-log record;
+    :meth:`state` takes the whole discrete state at the start of the next period as one
+    :class:`~breve.sim.state.MissionState` (a deep copy) and :meth:`restore` puts one back, so
+    ``restore(s); step(); state()`` is the mission's ``step(state) -> (state, record)``
+    (:meth:`step_from`). A checkpoint stores a state; ``breve run --resume`` restores it.
+
+    Args:
+        spec, robot: the mission's spec and robot model.
+        setup: its :func:`prepare` result.
+    """
+
+    #: The parts whose own state a :class:`~breve.sim.state.MissionState` holds, by name.
+    PARTS = ("controller", "plant", "guidance", "noise", "coverage", "resources", "keep_out")
+
+    def __init__(self, spec, robot, setup: MissionSetup):
+        self.spec, self.robot, self.setup = spec, robot, setup
+        self.dt = spec.controller.dt
+        self.resources = setup.resources or _resource_tracker(spec, robot)
+        self._data = robot.create_data()
+        self._freeze_floor = spec.controller.arm.null_space.freeze_floor
+        self._stability_limit = setup.damping_law.stability_limit  # the law's own limit (2, 2 N, none)
+        self.k = 0
+        self.q, self.v = setup.q0, setup.v0
+        self.null_basis = None
+        self.wheels = setup.wheels0   # the wheels' momenta as the plant last reported them (bus hardware)
+        self.keep_out_record: dict = {}
+        self.warned = False
+        self._in_step = False   # True inside step(), and after one that did not finish
+
+    def _part(self, name: str):
+        s = self.setup
+        return {"controller": s.controller, "plant": s.plant, "guidance": s.guidance, "noise": s.noise,
+                "coverage": s.coverage, "resources": self.resources, "keep_out": s.keep_out}[name]
+
+    def state(self) -> MissionState:
+        """The whole discrete state at the start of the period about to run (a deep copy)."""
+        parts = {}
+        for name in self.PARTS:
+            part = self._part(name)
+            parts[name] = None if part is None else part.carried_state()
+        return MissionState(self.k, self.q.copy(), self.v.copy(), copy.deepcopy(self.wheels),
+                            copy.deepcopy(self.null_basis), copy.deepcopy(self.keep_out_record), self.warned, parts)
+
+    def restore(self, state: MissionState) -> None:
+        """Put the mission at ``state`` (copies of it: the same state can be restored again).
+
+        Raises:
+            ValueError: a state of another mission (its parts do not match this one's).
+        """
+        for name in self.PARTS:
+            part = self._part(name)
+            if (part is None) != (state.parts.get(name) is None):
+                raise ValueError(f"the mission state's '{name}' does not match this mission's")
+            if part is not None:
+                part.load_carried_state(state.parts[name])
+        self.k = int(state.step)
+        self.q, self.v = state.q.copy(), state.v.copy()
+        self.wheels = copy.deepcopy(state.wheels)
+        self.null_basis = copy.deepcopy(state.null_basis)
+        self.keep_out_record = copy.deepcopy(state.keep_out_record)
+        self.warned = bool(state.warned)
+        self._in_step = False
+
+    def checkpoint(self) -> bytes | None:
+        """The state as bytes for the run log's checkpoint (:meth:`MissionState.to_bytes`), or None
+        inside a period, or after one that did not finish (a divergence, the orbit's end): such a
+        state is no period's start."""
+        return None if self._in_step else self.state().to_bytes()
+
+    def step_from(self, state: MissionState) -> tuple[MissionState, dict | None]:
+        """``step(state) -> (state, record)``: the period from ``state``, and the state after it."""
+        self.restore(state)
+        record = self.step()
+        return self.state(), record
+
+    def step(self, record: bool = True) -> dict | None:
+        """Run the period ``k`` in place; its run-log record (``{}`` when ``record`` is False), or
+        None when the orbit is complete and the mission ends before this period (nothing moves).
+
+        Raises:
+            DivergenceError: a value out of bounds (raised before anything non-finite is logged).
+        """
+        spec, robot, dt, k = self.spec, self.robot, self.dt, self.k
+        sim, insp = spec.simulation, spec.inspection
+        s = self.setup
+        guidance, controller, damping_law, plant = s.guidance, s.controller, s.damping_law, s.plant
+        noise, camera, coverage, keep_out, resources = s.noise, s.camera, s.coverage, s.keep_out, self.resources
+        q, v, wheels = self.q, self.v, self.wheels
+        t = k * dt
+        self._in_step = True
+        dyn = circumcentroidal(robot, q, v, self._data, self.null_basis, self._freeze_floor)
+        self.null_basis = dyn.Z  # held while s_min_J < freeze_floor (redundant arms; empty for n = 6)
+        if keep_out is not None and k % spec.keep_out.every == 0:  # data.oMi is at q here
+            ko = keep_out.update(q, self._data)
+            self.keep_out_record = {"keep_out_distance": ko.distance, "keep_out_body": ko.body}
+        noise.tick()
+        p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
+        ref = guidance.update(t, p_c, dt)
+        if sim.termination == "orbit_complete" and ref.complete:
+            return None
+        decision = controller.decide(dyn, ref, p_c, v_c, noise.force_offset, wheels)  # actuation noise after saturation
+        ctrl = decision.ctrl
+        red = ctrl.reduced
+        dt_mu = dt * decision.mu_max
+        if dt_mu > self._stability_limit and not self.warned:
+            warnings.warn(stability_warning_text(damping_law, spec.controller.damping, decision.mu_max, dt, t),
+                          StabilityWarning, stacklevel=3)   # the caller of simulate
+            self.warned = True
+        step = plant.advance(q, v, dyn, decision, dt)   # a PlantRecord, whatever the plant
+        tau_held, F_applied = step.tau_applied, step.F_applied
+        # The controller's period checked its own outputs (decision.sound: the law's force and
+        # wrench, this period's command); what the plant applied is checked here (the held
+        # command, or the seed's plant's own wrench). The full check, which names the field,
+        # runs only when one of them is out of bounds.
+        if not (decision.sound and within(step.q, ABSURD) and within(step.v, ABSURD)
+                and within(F_applied, ABSURD) and within(tau_held, ABSURD)):
+            command = decision.command
+            check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
+                             tau_held=tau_held, f_c=ctrl.f_c_W, F_command=command.F_breve,
+                             tau_command=command.tau)
+        if step.wheels is None:
+            resources.update(tau_held[0:3], tau_held[3:6], dyn.omega_B)
+        else:
+            self.wheels = step.wheels
+            bus = decision.held.bus
+            fired, burnt = (0.0, 0.0) if bus is None else (bus.fired_impulse, bus.propellant)
+            # the plant's own figures: J Omega / (J Omega_max) is its speed fraction
+            diag = step.diagnostics
+            axis = controller.allocator.hw.axis_B
+            resources.update_fired(tau_held[0:3], fired, burnt, axis @ diag["wheel_momentum"],
+                                   diag["wheel_speed_fraction"], diag["thruster_duty"])
+        inspection_record = {}
+        if coverage is not None:
+            if k % insp.mark_every == 0:
+                R_cam, p_cam = noise.camera_pose(dyn.oMcam.rotation, dyn.oMcam.translation)
+                coverage.mark(camera, R_cam, p_cam)
+            inspection_record = {"coverage": coverage.coverage, "coverage_twice": coverage.coverage_twice,
+                                 "coverage_visible": coverage.coverage_visible}
+        out = {}
+        if record:
+            p_e = dyn.oMcam.translation
+            out = {
+                "t": t,
+                "q": q,
+                "v": v,
+                "v_breve": dyn.v_breve,
+                "v_c": dyn.v_c,
+                "omega_b": dyn.omega_B,
+                "p_c": dyn.com,
+                "p_cd": ref.p_cd_W,
+                "v_cd": ref.v_cd_W,
+                "pc_err": _norm(dyn.com - ref.p_cd_W),
+                "p_e": p_e,
+                "p_ed": ref.p_ed_W,
+                "pe_err": _norm(p_e - ref.p_ed_W),
+                "v_breve_des": red.v_des,
+                "x_tilde": ctrl.x_tilde,
+                "z_b_err_deg": ctrl.z_b_err_deg,
+                "z_e_err_deg": ctrl.z_e_err_deg,
+                "s_min_G": dyn.s_min_G,
+                "s_min_J": dyn.s_min_J,
+                "gamma": ctrl.gamma,
+                "dt_mu_max": dt_mu,
+                "f_c": decision.f_c_W,
+                "f_c_saturated": ctrl.f_c_saturated,
+                "F_breve": ctrl.F_breve,
+                "F_applied": F_applied,
+                "tau_held": tau_held,
+                "thrust_B": tau_held[0:3],
+                "wheel_torque_B": tau_held[3:6],
+                "joint_torque": tau_held[6:],
+                "thrust_saturated": step.thrust_saturated,
+                "bus_torque_saturated": step.wheel_saturated,
+                "arm_torque_saturated": step.joint_saturated,
+                "joint_speed_limited": step.speed_limited,
+                **_clip_residual(decision.held),   # a bus with hardware: its diagnostics below
+                "plant_substeps": step.substeps,
+                "joint_stops": step.limit_stopped,
+                **step.diagnostics,   # the plant's own signals (the seed's plant: its reconstruction)
+                "progress": ref.progress,
+                **inspection_record,
+                **self.keep_out_record,
+                **resources.record(),
+                **guidance.record(),  # the scan aim's swing; nothing for the inward aim
+            }
+        self.q, self.v = step.q, step.v
+        self.k = k + 1
+        self._in_step = False
+        return out
+
+
 def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
              progress: Callable[[float, float], None] | None = None,
-             setup: MissionSetup | None = None, stop: Callable[[], bool] | None = None) -> MissionOutcome:
+             setup: MissionSetup | None = None, stop: Callable[[], bool] | None = None,
+             mission: Mission | None = None) -> MissionOutcome:
     """Run the mission loop of ``spec`` and hand every step's record to ``sink``.
 
     Args:
         spec: a validated ``MissionSpec``.
         robot: the loaded :class:`~breve.model.RobotModel`.
         target: the inspection target (``bounding_radius``, ``aim_points``).
-        sink: called with each step's record (a dict of floats, ints, bools and arrays).
+        sink: called with each step's record (a dict of floats, ints, bools and arrays), after the
+            step: the mission's :meth:`Mission.state` is then the next period's (what a
+            checkpoint taken inside ``sink`` stores).
         progress: called as ``progress(fraction_done, t)`` about every second of simulated time.
         setup: the result of :func:`prepare` (built here when omitted).
         stop: polled before each step (so between steps, never inside one); when it returns True
             the loop ends with status ``interrupted`` after the last whole step.
+        mission: the :class:`Mission` to fly on (a resumed one, restored to its checkpoint);
+            built from ``setup`` when omitted.
 
     Returns:
         :class:`MissionOutcome`. Divergence does not raise: it ends the loop with status
         ``diverged`` and the offending field; nothing non-finite reaches ``sink``.
     """
-    sim = spec.simulation
     dt = spec.controller.dt
-    setup = setup or prepare(spec, robot, target)
-    guidance, controller, damping_law, plant = setup.guidance, setup.controller, setup.damping_law, setup.plant
-    q, v = setup.q0, setup.v0
-    noise, camera, coverage = setup.noise, setup.camera, setup.coverage
-    resources = setup.resources or _resource_tracker(spec, robot)
-    insp = spec.inspection
-    keep_out, keep_out_record = setup.keep_out, {}
-    data = robot.create_data()
-    null_basis, freeze_floor = None, spec.controller.arm.null_space.freeze_floor
-    wheels = setup.wheels0   # the wheels' momenta as the plant last reported them (bus hardware)
-
-    n_max = int(math.floor(sim.duration / dt + 1e-9))
-    expected = min(n_max, int(guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
-    warned = False
-    stability_limit = damping_law.stability_limit  # the law's own limit (2, 2 N, none), read once
+    if mission is None:
+        mission = Mission(spec, robot, setup or prepare(spec, robot, target))
+    n_max = int(math.floor(spec.simulation.duration / dt + 1e-9))
+    expected = min(n_max, int(mission.setup.guidance.length / spec.guidance.orbit.cruise_speed / dt) + 1)
     report_every = max(1, int(round(1.0 / dt)))
-    k = 0
-    t = 0.0
     interrupted = False
+    record = sink is not None
+    k = mission.k
+    t = k * dt   # the time of the last period begun (a complete run's t_end is its last step's)
     try:
-        for k in range(n_max):
+        while mission.k < n_max:
+            k = mission.k
             t = k * dt
             if stop is not None and stop():
                 interrupted = True
                 break
-            dyn = circumcentroidal(robot, q, v, data, null_basis, freeze_floor)
-            null_basis = dyn.Z  # held while s_min_J < freeze_floor (redundant arms; empty for n = 6)
-            if keep_out is not None and k % spec.keep_out.every == 0:  # data.oMi is at q here
-                ko = keep_out.update(q, data)
-                keep_out_record = {"keep_out_distance": ko.distance, "keep_out_body": ko.body}
-            noise.tick()
-            p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
-            ref = guidance.update(t, p_c, dt)
-            if sim.termination == "orbit_complete" and ref.complete:
+            out = mission.step(record)
+            if out is None:   # the orbit is complete
                 break
-            decision = controller.decide(dyn, ref, p_c, v_c, noise.force_offset, wheels)  # actuation noise after saturation
-            ctrl = decision.ctrl
-            red = ctrl.reduced
-            dt_mu = dt * decision.mu_max
-            if dt_mu > stability_limit and not warned:
-                warnings.warn(stability_warning_text(damping_law, spec.controller.damping, decision.mu_max, dt, t),
-                              StabilityWarning, stacklevel=2)
-                warned = True
-            step = plant.advance(q, v, dyn, decision, dt)   # a PlantRecord, whatever the plant
-            tau_held, F_applied = step.tau_applied, step.F_applied
-            # The controller's period checked its own outputs (decision.sound: the law's force and
-            # wrench, this period's command); what the plant applied is checked here (the held
-            # command, or the seed's plant's own wrench). The full check, which names the field,
-            # runs only when one of them is out of bounds.
-            if not (decision.sound and within(step.q, ABSURD) and within(step.v, ABSURD)
-                    and within(F_applied, ABSURD) and within(tau_held, ABSURD)):
-                command = decision.command
-                check_divergence(k, q=step.q, v=step.v, F_breve=ctrl.F_breve, F_applied=F_applied,
-                                 tau_held=tau_held, f_c=ctrl.f_c_W, F_command=command.F_breve,
-                                 tau_command=command.tau)
-            if step.wheels is None:
-                resources.update(tau_held[0:3], tau_held[3:6], dyn.omega_B)
-            else:
-                wheels = step.wheels
-                bus = decision.held.bus
-                fired, burnt = (0.0, 0.0) if bus is None else (bus.fired_impulse, bus.propellant)
-                # the plant's own figures: J Omega / (J Omega_max) is its speed fraction
-                diag = step.diagnostics
-                axis = controller.allocator.hw.axis_B
-                resources.update_fired(tau_held[0:3], fired, burnt, axis @ diag["wheel_momentum"],
-                                       diag["wheel_speed_fraction"], diag["thruster_duty"])
-            inspection_record = {}
-            if coverage is not None:
-                if k % insp.mark_every == 0:
-                    R_cam, p_cam = noise.camera_pose(dyn.oMcam.rotation, dyn.oMcam.translation)
-                    coverage.mark(camera, R_cam, p_cam)
-                inspection_record = {"coverage": coverage.coverage, "coverage_twice": coverage.coverage_twice,
-                                     "coverage_visible": coverage.coverage_visible}
-            if sink is not None:
-                p_e = dyn.oMcam.translation
-                sink({
-                    "t": t,
-                    "q": q,
-                    "v": v,
-                    "v_breve": dyn.v_breve,
-                    "v_c": dyn.v_c,
-                    "omega_b": dyn.omega_B,
-                    "p_c": dyn.com,
-                    "p_cd": ref.p_cd_W,
-                    "v_cd": ref.v_cd_W,
-                    "pc_err": _norm(dyn.com - ref.p_cd_W),
-                    "p_e": p_e,
-                    "p_ed": ref.p_ed_W,
-                    "pe_err": _norm(p_e - ref.p_ed_W),
-                    "v_breve_des": red.v_des,
-                    "x_tilde": ctrl.x_tilde,
-                    "z_b_err_deg": ctrl.z_b_err_deg,
-                    "z_e_err_deg": ctrl.z_e_err_deg,
-                    "s_min_G": dyn.s_min_G,
-                    "s_min_J": dyn.s_min_J,
-                    "gamma": ctrl.gamma,
-                    "dt_mu_max": dt_mu,
-                    "f_c": decision.f_c_W,
-                    "f_c_saturated": ctrl.f_c_saturated,
-                    "F_breve": ctrl.F_breve,
-                    "F_applied": F_applied,
-                    "tau_held": tau_held,
-                    "thrust_B": tau_held[0:3],
-                    "wheel_torque_B": tau_held[3:6],
-                    "joint_torque": tau_held[6:],
-                    "thrust_saturated": step.thrust_saturated,
-                    "bus_torque_saturated": step.wheel_saturated,
-                    "arm_torque_saturated": step.joint_saturated,
-                    "joint_speed_limited": step.speed_limited,
-                    **_clip_residual(decision.held),   # a bus with hardware: its diagnostics below
-                    "plant_substeps": step.substeps,
-                    "joint_stops": step.limit_stopped,
-                    **step.diagnostics,   # the plant's own signals (the seed's plant: its reconstruction)
-                    "progress": ref.progress,
-                    **inspection_record,
-                    **keep_out_record,
-                    **resources.record(),
-                    **guidance.record(),  # the scan aim's swing; nothing for the inward aim
-                })
-            q, v = step.q, step.v
+            if record:
+                sink(out)
             if progress is not None and k % report_every == 0:
                 progress(min(1.0, k / expected), t)
         else:
@@ -329,14 +430,14 @@ def simulate(spec, robot, target, sink: Callable[[dict], None] | None = None,
         info = getattr(exc, "info", None)
         if info is not None and info.step < 0:  # raised by a plant, which does not know the step
             info.step = k
-        return MissionOutcome("diverged", k, t, info, warned)
+        return MissionOutcome("diverged", k, t, info, mission.warned)
     except np.linalg.LinAlgError as exc:
         # A state gone wild can make the model's matrices lose definiteness before any value is
         # absurd (e.g. M_breve at an arm singularity reached by a diverging loop): the run has
         # diverged, and the last published step is the last sound one.
         info = Divergence("model", 0, k, float("nan"), detail=f"linear algebra failed at step {k}: {exc}")
-        return MissionOutcome("diverged", k, t, info, warned)
-    return MissionOutcome("interrupted" if interrupted else "complete", k, t, None, warned)
+        return MissionOutcome("diverged", k, t, info, mission.warned)
+    return MissionOutcome("interrupted" if interrupted else "complete", k, t, None, mission.warned)
 
 
 def plant_record(spec, plant) -> dict:

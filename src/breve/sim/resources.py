@@ -45,12 +45,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from breve.carried import Carries
 from breve.sim import _resources
 
 G0 = 9.80665  # standard gravity [m/s^2]
 
 
-class ResourceTracker:
+class ResourceTracker(Carries):
     """Cumulative thruster and wheel resources of one mission (the update is compiled:
     :mod:`breve.sim._resources`).
 
@@ -61,6 +62,8 @@ class ResourceTracker:
         g0: standard gravity [m/s^2] in ``Isp g0``.
         wheel_capacity: per-axis wheel momentum capacity [N m s], or None (no capacity).
     """
+
+    CARRIED = ("_state", "_t", "_fired_time", "_duty", "_fraction")   # impulse, propellant, delta-v, wheel momentum, firing
 
     __slots__ = ("mass0", "isp", "g0", "dt", "wheel_capacity", "_c", "_state", "_fraction", "propellant_budget",
                  "thrust_limit", "_fired_time", "_t", "_duty")

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from breve.carried import Carries
 from breve.errors import SpecError
 
 STD_FIELDS = ("camera_position_std", "camera_angle_std", "state_position_std", "state_velocity_std", "force_std")
@@ -94,7 +95,7 @@ def rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
 
 
-class Uncertainty:
+class Uncertainty(Carries):
     """The noise model of one run.
 
     Args:
@@ -109,6 +110,8 @@ class Uncertainty:
         n_ticks: ticks so far; n_draws: random numbers drawn so far.
         sample: this step's :class:`NoiseSample`.
     """
+
+    CARRIED = ("rng", "n_ticks", "n_draws", "_R_tilt", "sample")   # the generator and the last draw
 
     def __init__(self, config, rng: np.random.Generator):
         stds = {}

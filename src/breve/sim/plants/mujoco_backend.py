@@ -521,6 +521,17 @@ class MujocoPlant:
         q_next, v_next = self._get_state()
         return q_next, v_next, self._wheel_momentum(), substeps, self._stopped(q_next), wrench_dt, m_dt
 
+    def carried_state(self) -> dict:
+        """What the plant carries to the next period: its time (for messages) and on bus hardware
+        the wheels' state; MuJoCo's ``mjData`` is set from ``(q, v)`` and the wheels each period."""
+        return {"t": self.t, "bus": None if self.bus is None else self.bus.carried_state()}
+
+    def load_carried_state(self, state: dict) -> None:
+        """Put back what :meth:`carried_state` took."""
+        self.t = state["t"]
+        if state["bus"] is not None:
+            self.bus.load_carried_state(state["bus"])
+
     def _command(self, tau: np.ndarray, motor: np.ndarray | None = None) -> None:
         """``ctrl``: the robot's generalized force ``tau`` (nv,), then the rotor motors' torques
         (n_w,) [N m] (None: zero)."""

@@ -199,6 +199,17 @@ class PinocchioPlant:
             m_dt += length * m
         return q, v, h, substeps, stopped, wrench_dt, m_dt
 
+    def carried_state(self) -> dict:
+        """What the plant carries to the next period (the mission state's ``plant`` part): on bus
+        hardware the wheels' state (:class:`~breve.hardware.plant.BusPlant`); nothing else (the
+        joint-stop flag is found again from ``q`` at each period's start)."""
+        return {"bus": None if self.bus is None else self.bus.carried_state()}
+
+    def load_carried_state(self, state: dict) -> None:
+        """Put back what :meth:`carried_state` took."""
+        if state["bus"] is not None:
+            self.bus.load_carried_state(state["bus"])
+
     def _gap(self, q: np.ndarray) -> float:
         """Largest distance [rad] of a joint past its range (<= 0: every joint inside)."""
         return _aba.joint_gap(q[7:], self._lower, self._upper)

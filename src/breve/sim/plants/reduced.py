@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from breve._linalg import not_spd
+from breve.carried import Carries
 from breve.dynamics import DampingSchedule, ReconstructionTier, project_momentum
 from breve.sim.plants import _reduced
 from breve.sim.plants.record import PlantRecord
@@ -57,7 +58,7 @@ class PlantStep:
     substeps: int = 1
 
 
-class ReducedPlant:
+class ReducedPlant(Carries):
     """Closed-loop reduced dynamics integrated at the control step.
 
     Args:
@@ -68,6 +69,8 @@ class ReducedPlant:
             that the CoM moves exactly at the integrated ``v_c`` (Newton's law holds to round-off
             at every step and any dt).
     """
+
+    CARRIED = ("_theta_dot_last",)   # the arm rates held if a reconstruction fails
 
     def __init__(self, robot, damping_law, controller_spec, momentum_projection: bool = True):
         self.robot = robot
