@@ -714,3 +714,40 @@ def test_ripple_figure_reads_the_jumps_when_the_signal_lag1_looks_smooth(tmp_pat
     assert pts["smooth"][0, 1] > RIPPLE_LAG1
     assert [p.name for p in campaign_report(tmp_path)] == ["ripple_vs_dt.png", "metrics_vs_controller.dt.png",
                                                           "report.md"]
+
+
+def test_a_killed_campaign_continues_its_cases_from_their_checkpoints(parallel, cluster, tmp_path):
+    """The driver and its workers SIGKILLed (the whole process group) once a dt 0.01 case's attempt
+    lists 1000 of its 3000 steps: run again, that case continues from its attempt's last checkpoint
+    (``continued_from_step`` >= 1000 in its record; measured 1000, and 500 for the other dt 0.01
+    case) instead of from the start, and every case ends
+    bit-identical to the uninterrupted campaign's."""
+    out = tmp_path / "killed"
+    args = [sys.executable, "-m", "breve.cli", "campaign", str(OMEGA), "--out", str(out), "--workers", "2",
+            "--no-progress", *[a for o in SHORT for a in ("--set", o)]]
+    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+
+    def furthest() -> int:
+        best = 0
+        for p in (out / "cases").glob(".c00[23]-*.attempt-*") if (out / "cases").is_dir() else []:
+            try:
+                best = max(best, json.loads((p / "manifest.json").read_text())["n_steps"])
+            except (OSError, ValueError, KeyError):
+                pass
+        return best
+
+    deadline = time.monotonic() + 180
+    while furthest() < 1000:
+        assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+        assert time.monotonic() < deadline, "no dt 0.01 case reached 1000 steps"
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    result = run_campaign(OMEGA, out, scheduler=cluster.scheduler_address, extra_overrides=SHORT)
+    assert result.ok and all(r["status"] == "complete" for r in result.records), result.records
+    continued = {r["case_id"]: r.get("continued_from_step") for r in result.records if r.get("continued_from_step")}
+    # the furthest at 1000 or more; the other dt 0.01 case, killed too, from its own last checkpoint
+    assert max(continued.values(), default=0) >= 1000, result.records
+    assert all(step >= 500 and step % 500 == 0 for step in continued.values()), continued
+    assert _hashes(out) == _hashes(parallel.out_dir)
+    assert _hidden(out) == [], "no attempt folder is left behind"

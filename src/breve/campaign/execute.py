@@ -37,7 +37,12 @@ once the run has *finished* (status ``complete`` or ``diverged``), writes ``case
 and renames it to ``cases/<id>`` (an ``interrupted`` run, stopped by SIGTERM under the synchronous
 scheduler, is never published: the campaign ends with :class:`~breve.errors.RunInterrupted`). A
 worker killed mid-case therefore leaves only a hidden folder (removed when the campaign ends),
-never a partial ``cases/<id>`` (R12 of docs/reliability.md; the trap of hats-import#634). If two
+never a partial ``cases/<id>`` (R12 of docs/reliability.md; the trap of hats-import#634).
+When a killed campaign is run again, each case's furthest dead attempt that carries a
+checkpoint (the run log's mission states, ``breve run --resume``) is kept and its case continues
+from there instead of from the start, bit-identical (``continued_from_step`` in ``case.json``); an
+attempt that cannot be resumed (no checkpoint, another machine or code) is deleted and its case
+runs afresh. A worker that dies within a session is not resumed: its case reruns from the start. If two
 attempts of one case both finish (a worker presumed dead was not), the second finds
 ``cases/<id>`` taken and discards its own copy.
 
@@ -185,6 +190,56 @@ def _attempt_prefix(case_id: str, session: str) -> str:
     return f".{case_id}.attempt-{session}-"
 
 
+#: A killed driver's attempt kept for its checkpoint: ``cases/.<id>.resume-<token>``.
+_RESUME_TAG = ".resume-"
+
+
+def _resumable(path: Path) -> int:
+    """Steps a dead attempt could be resumed at (its last checkpoint), 0 when it cannot."""
+    from breve.runlog import RunLogError, open_run
+
+    try:
+        reader = open_run(path)
+        if reader.status not in ("incomplete", "interrupted", "failed"):
+            return 0
+        ends = [s["first_step"] + s["n_steps"] for s in reader.segments if "state" in s]
+        return max((e for e in ends if e <= reader.n_steps), default=0)
+    except (RunLogError, OSError, KeyError, TypeError):
+        return 0
+
+
+def _keep_resumable(cases_dir: Path) -> None:
+    """Of the attempts a dead driver left, keep each case's furthest one that has a checkpoint as
+    ``.<id>.resume-<token>`` (a case of the next session resumes it); delete the rest."""
+    best: dict[str, tuple[int, Path]] = {}
+    for p in cases_dir.iterdir():
+        if not p.name.startswith(".") or (".attempt-" not in p.name and _RESUME_TAG not in p.name):
+            continue
+        case_id = p.name[1:].split(".attempt-")[0].split(_RESUME_TAG)[0]
+        steps = _resumable(p)
+        if steps and steps > best.get(case_id, (0, None))[0]:
+            if case_id in best:
+                shutil.rmtree(best[case_id][1], ignore_errors=True)
+            best[case_id] = (steps, p)
+        else:
+            shutil.rmtree(p, ignore_errors=True)
+    for case_id, (_, p) in best.items():
+        if _RESUME_TAG not in p.name:
+            os.rename(p, cases_dir / f".{case_id}{_RESUME_TAG}{secrets.token_hex(3)}")
+
+
+def _claim_resumable(cases_dir: Path, case_id: str, attempt: Path) -> bool:
+    """Move the case's kept attempt (if any) to ``attempt``; True when this attempt got it (the
+    rename is atomic: of two workers only one claims it)."""
+    for p in cases_dir.glob(f".{case_id}{_RESUME_TAG}*"):
+        try:
+            os.rename(p, attempt)
+            return True
+        except OSError:
+            continue
+    return False
+
+
 def _count_attempts(cases_dir: Path, case_id: str, session: str) -> int:
     prefix = _attempt_prefix(case_id, session)
     return sum(1 for p in cases_dir.iterdir() if p.name.startswith(prefix))
@@ -211,6 +266,26 @@ def _republished(final: Path, cases_dir: Path, case_id: str, session: str) -> di
     record["attempts"] = (record.get("attempts") or 1) + 1 + _count_attempts(cases_dir, case_id, session)
     write_json(final / "case.json", record)
     return record
+
+
+def _resume_or_run(breve, payload: Mapping[str, Any], attempt: Path, claimed: bool, record: dict):
+    """Resume the claimed attempt from its checkpoint when it is this case's run and it can be
+    (``record["continued_from_step"]`` says where), else run the case afresh into ``attempt``."""
+    from breve.errors import ResumeError
+    from breve.runlog import RunLogError, open_run
+
+    record["continued_from_step"] = None
+    if claimed:
+        try:
+            if open_run(attempt).manifest.get("spec_sha256") != payload["spec_sha256"]:
+                raise ResumeError("another spec")
+            result = breve.resume(attempt)
+            record["continued_from_step"] = open_run(attempt).manifest["resumed"][-1]["step"]
+            return result
+        except (ResumeError, RunLogError):
+            shutil.rmtree(attempt, ignore_errors=True)
+            attempt.mkdir()
+    return breve.run(payload["spec"], out=attempt)
 
 
 def run_case(payload: Mapping[str, Any]) -> dict:
@@ -240,12 +315,16 @@ def run_case(payload: Mapping[str, Any]) -> dict:
         return _republished(final, cases_dir, case_id, session)
     # The worker's pid in the name says whose attempt it was (and lets a test kill that worker).
     attempt = cases_dir / f"{_attempt_prefix(case_id, session)}{os.getpid()}-{secrets.token_hex(3)}"
-    attempt.mkdir()   # counts the attempt even if the worker dies before the run opens its log
+    # a killed campaign's attempt of this case with a checkpoint is continued; else a fresh one
+    # (made here: it counts the attempt even if the worker dies before the run opens its log)
+    claimed = _claim_resumable(cases_dir, case_id, attempt)
+    if not claimed:
+        attempt.mkdir()
     t0 = time.perf_counter()
     try:
         _check_same_resolution(payload, record["worker"])
         with one_line_warnings():   # `warning: ...` as breve run prints it, also in a worker process
-            result = breve.run(payload["spec"], out=attempt)
+            result = _resume_or_run(breve, payload, attempt, claimed, record)
     except BreveError as exc:
         shutil.rmtree(attempt, ignore_errors=True)
         return {**record, "status": "failed", "attempts": _count_attempts(cases_dir, case_id, session) + 1,
@@ -486,7 +565,7 @@ def run_campaign(
     scheduler_text = "synchronous" if scheduler == "synchronous" else ""
 
     with DirLock(out):
-        _clean_stale(cases_dir)   # attempts of a driver that died; no driver owns them now
+        _keep_resumable(cases_dir)   # attempts of a driver that died: kept where a checkpoint continues them
         records: dict[str, dict] = {}
         pending: list[Case] = []
         reruns: list[str] = []
@@ -549,6 +628,8 @@ def run_campaign(
                 for thing in closers:
                     thing.close()
         _clean_stale(cases_dir, session)
+        for p in cases_dir.glob(f".*{_RESUME_TAG}*"):   # kept for a case published before: not needed
+            shutil.rmtree(p, ignore_errors=True)
 
         ordered = [records[c.case_id] for c in cases]
         wall = time.perf_counter() - t_start
