@@ -167,10 +167,10 @@ def test_run_help_reads_as_documented(capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "100")
     assert main(["run", "-h"]) == 0
     out = capsys.readouterr().out
-    assert "Usage: breve run [OPTIONS] SPEC" in out
+    assert "Usage: breve run [OPTIONS] [SPEC]" in out
     flat = _collapse(out)
     for text in ("--set KEY=VALUE", "--out DIR", "--json Print", "--strict Exit 1", "--no-progress No progress",
-                 "logging.out_dir defaults to runs"):
+                 "logging.out_dir defaults to runs", "--resume RUN_DIR Continue a killed", "--force With --resume"):
         assert text in flat, (text, flat)
     assert main(["diagnose", "-h"]) == 0
     flat = _collapse(capsys.readouterr().out)
@@ -187,7 +187,7 @@ def test_no_arguments_prints_the_command_list_and_exits_0(capsys):
     out = capsys.readouterr().out
     assert "pin" in out and "check" in out
     assert main(["run"]) == 2
-    assert "Missing argument 'SPEC'" in capsys.readouterr().err
+    assert "breve run takes a spec to run, or --resume RUN_DIR" in capsys.readouterr().err
     assert main(["no-such-command"]) == 2
 
 
