@@ -11,6 +11,7 @@ implementation's, bit for bit. ``func.py_func`` runs the same source in the inte
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -20,6 +21,54 @@ from breve._guard import within
 
 #: ``controller.mode`` codes.
 MODES = {"coordinated": 0, "base": 1, "com": 2}
+
+
+class LawConfig(NamedTuple):
+    """The coordinated law's configuration, built once from the spec
+    (:attr:`breve.control.coordinated.CoordinatedController.config`): everything :func:`law`
+    reads besides the state, as one typed record that the compiled law and the interpreted one
+    (``law.py_func``) read alike (Numba types a named tuple field by field)."""
+
+    com_K: float           # CoM stiffness [N/m] (shaped: its rate squared [1/s^2])
+    com_D: float           # CoM damping [N s/m] (shaped: its rate [1/s])
+    F_max: float           # CoM force limit [N]
+    c_low: float           # conditioning ramp: s_min_G at and below which the gains are c_floor
+    c_high: float          # ... and at and above which they are whole
+    c_floor: float
+    K_b: np.ndarray        # (3,) bus attitude stiffness (shaped: rates squared)
+    D_b: np.ndarray        # (3,) bus attitude damping (shaped: rates)
+    K_e: np.ndarray        # (6,) camera position, rotation stiffness
+    D_e: np.ndarray        # (6,) camera position, rotation damping
+    derate_bus: bool       # the ramp scales the bus gains too
+    mode: int              # MODES
+    integ_on: bool         # camera position integral
+    K_i: float             # its gain
+    integ_limit: float     # its clamp per axis [m s]
+    r_cam: float           # camera standoff from the CoM [m]
+    n_null: int            # null-space coordinates (n - 6)
+    posture_on: bool       # the null-space posture pull, eq. (3)
+    K_N: float
+    D_N: float
+    with_stiffness: bool   # return the linearised stiffness (implicit-stiffness damping laws)
+    shaped: bool           # controller.gains: auto (the gains are rates)
+
+
+class PeriodConfig(NamedTuple):
+    """The digital controller's configuration for :func:`controller_period`, built once from the
+    spec and the robot (:class:`breve.control.digital.DigitalController`; rebuilt when its joint
+    limits are set): the law's, the period and the actuators'."""
+
+    law: LawConfig
+    dt: float              # control period [s]
+    thrust_limit: float    # [N] per bus axis (0.0 when not limited)
+    thrust_limited: bool
+    wheel_limit: float     # [N m] per bus axis (0.0 when not limited)
+    wheel_limited: bool
+    damping: int           # the damping law's kernel code (breve.integrators._kernel)
+    substeps: int          # its substeps per period
+    absurd: float          # the divergence guard's bound on the outputs
+    joint_limit: np.ndarray  # (n,) joint torque limits [N m]
+    speed_limit: np.ndarray  # (n,) joint rated speeds [rad/s]
 
 
 @njit(cache=True)
@@ -168,12 +217,10 @@ def modal_matrices(M_task: np.ndarray, K_rate: np.ndarray, D_rate: np.ndarray) -
 
 
 @njit(cache=True)
-def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
-        p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
-        com_K, com_D, F_max, c_low, c_high, c_floor, K_b, D_b, K_e, D_e, derate_bus, mode,
-        integ_on, K_i, integ_limit, r_cam, n_null, posture_on, K_N, D_N, theta_ref, with_stiffness,
-        dt, v_des_prev, has_prev, integral, shaped):
-    """One decision of the coordinated law (eqs. (1)-(3) of :mod:`breve.control.coordinated`).
+def law(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
+        p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des, theta_ref, dt, v_des_prev, has_prev, integral):
+    """One decision of the coordinated law (eqs. (1)-(3) of :mod:`breve.control.coordinated`)
+    under its configuration ``cfg`` (a :class:`LawConfig`).
 
     ``shaped`` (``controller.gains: auto``): the gains are rates, not gains. ``com_K``,
     ``com_D`` [1/s^2, 1/s] are multiplied by the mass, and ``K``/``D`` per task axis give the
@@ -192,10 +239,12 @@ def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, 
         the commanded reduced wrench, task and velocity errors, the ramp and the gains used, the
         pointing errors [deg] and the updated camera position integral.
     """
+    n_null, mode, shaped, r_cam = cfg.n_null, cfg.mode, cfg.shaped, cfg.r_cam
     nb = 9 + n_null
+    com_K, com_D = cfg.com_K, cfg.com_D
     if shaped:
         com_K, com_D = mass * com_K, mass * com_D
-    f_c, f_sat = com_force(mass, p_c, v_c, p_cd, v_cd, a_cd, com_K, com_D, F_max)
+    f_c, f_sat = com_force(mass, p_c, v_c, p_cd, v_cd, a_cd, com_K, com_D, cfg.F_max)
     R_err_b = np.dot(R_bd.T, R_WB)
     eps_b, _, J_b = attitude_error(R_err_b)
     eps_e, _, J_e = attitude_error(np.dot(R_ed.T, R_We))
@@ -207,8 +256,8 @@ def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, 
     x[6:9] = eps_e
     if n_null > 0:
         x[9:] = np.dot(Z.T, q_arm - theta_ref)
-    gamma = conditioning_ramp(s_min_G, c_low, c_high, c_floor)
-    K, Dd = gains(gamma, K_b, D_b, K_e, D_e, n_null, derate_bus, mode)
+    gamma = conditioning_ramp(s_min_G, cfg.c_low, cfg.c_high, cfg.c_floor)
+    K, Dd = gains(gamma, cfg.K_b, cfg.D_b, cfg.K_e, cfg.D_e, n_null, cfg.derate_bus, mode)
     v_des = np.zeros(nb)
     v_des[0:3] = omega_des_B
     v_des[3:9] = nu_des
@@ -235,23 +284,23 @@ def law(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, 
     else:
         D = damping_matrix(Dd, R_We)
         stiffness = np.dot(J_x.T, K * x)
-    if integ_on and mode == 0:
+    if cfg.integ_on and mode == 0:
         # Camera position integral with anti-windup: the integrated error is clamped per axis.
-        integral = np.minimum(np.maximum(integral + dt * x_pos, -integ_limit), integ_limit)
-        stiffness[3:6] += gamma * K_i * integral
+        integral = np.minimum(np.maximum(integral + dt * x_pos, -cfg.integ_limit), cfg.integ_limit)
+        stiffness[3:6] += gamma * cfg.K_i * integral
     FF = np.dot(M_breve, a_des)
     coupling = -np.dot(C_c, v_c_true)  # the plant's own CoM coupling, at the true CoM velocity
     f_explicit = -np.dot(C_breve, e) - stiffness + coupling + FF
     F_breve = FF + np.dot(C_breve, v_des) - np.dot(D, e) - stiffness
-    if posture_on and n_null > 0:
+    if cfg.posture_on and n_null > 0:
         # eq. (3): through the inertia's null columns, invisible to the task
-        a_N = -K_N * x[9:] - D_N * v[9:]
+        a_N = -cfg.K_N * x[9:] - cfg.D_N * v[9:]
         posture = np.dot(M_breve[:, 9:].copy(), a_N)
         f_explicit = f_explicit + posture
         F_breve = F_breve + posture
-    if with_stiffness and shaped:
+    if cfg.with_stiffness and shaped:
         S = np.dot(WJ_T, np.dot(K_lin, WJ))
-    elif with_stiffness:
+    elif cfg.with_stiffness:
         S = np.dot(J_x.T, K.reshape(-1, 1) * J_x)
     else:
         S = np.empty((0, 0))
@@ -310,129 +359,87 @@ def command(M, v, v_next, dt, C_hat_rows, y, Gamma, f_c, thrust_limit, thrust_li
     return tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim
 
 
-#: Layout of :func:`controller_period`'s ``par`` (float64) and ``flags`` (int64) arrays, built once per
-#: controller by :meth:`breve.control.digital.DigitalController` (configuration is passed as
-#: arguments, never read from globals, which Numba would freeze into its cache).
-(P_COM_K, P_COM_D, P_F_MAX, P_C_LOW, P_C_HIGH, P_C_FLOOR, P_K_I, P_INTEG_LIMIT, P_R_CAM, P_K_N, P_D_N,
- P_THRUST_LIMIT, P_WHEEL_LIMIT, P_DT, P_ABSURD, N_PAR) = range(16)
-(F_DERATE_BUS, F_MODE, F_INTEG_ON, F_N_NULL, F_POSTURE_ON, F_WITH_STIFFNESS, F_THRUST_LIMITED, F_WHEEL_LIMITED,
- F_DAMPING, F_SUBSTEPS, F_SHAPED, N_FLAGS) = range(12)
 #: :func:`controller_period`'s status: the damping law's factorization or dsygv failed (the caller raises).
 PERIOD_OK, PERIOD_STEP_FAILED, PERIOD_EIG_FAILED = 0, 1, 2
 
 
-#: :func:`controller_period`'s outputs: the float buffer's fields in order (ids ``O_*``) and the bool
-#: buffer's (ids ``B_*``); their sizes are :func:`output_offsets`'s, the only description of
-#: where each field lies (the kernel writes by it, :func:`period_layout` reads it for Python).
-FLOAT_OUTPUTS = ("f_c", "D", "f_explicit", "v_des", "S", "F_law", "x", "e", "K", "Dd", "integral", "v_next", "tau",
-                 "demand", "F", "gamma", "z_b", "z_e", "mu_max", "f_applied")
-(O_F_C, O_D, O_F_EXPLICIT, O_V_DES, O_S, O_F_LAW, O_X, O_E, O_K, O_DD, O_INTEGRAL, O_V_NEXT, O_TAU, O_DEMAND, O_F,
- O_GAMMA, O_Z_B, O_Z_E, O_MU_MAX, O_F_APPLIED) = range(len(FLOAT_OUTPUTS))
-BOOL_OUTPUTS = ("f_sat", "thrust_sat", "wheel_sat", "joint_sat", "speed_lim", "sound")
-(B_F_SAT, B_THRUST_SAT, B_WHEEL_SAT, B_JOINT_SAT, B_SPEED_LIM, B_SOUND) = range(len(BOOL_OUTPUTS))
+class PeriodOutput(NamedTuple):
+    """What :func:`controller_period` returns: the law's outputs, the reduced step and the command."""
+
+    f_c: np.ndarray          # (3,) CoM force [N], after its limit
+    f_sat: bool              # the CoM force was limited
+    D: np.ndarray            # (nb, nb) damping matrix
+    f_explicit: np.ndarray   # (nb,) the explicit forces of the reduced step
+    v_des: np.ndarray        # (nb,) desired reduced velocity
+    S: np.ndarray            # (nb, nb) linearised stiffness ((0, 0) unless with_stiffness)
+    F_law: np.ndarray        # (nb,) the law's reduced wrench
+    x: np.ndarray            # (nb,) task errors
+    e: np.ndarray            # (nb,) velocity errors
+    K: np.ndarray            # (nb,) stiffness after the ramp and mode
+    Dd: np.ndarray           # (nb,) damping after the ramp and mode
+    integral: np.ndarray     # (3,) the camera position integral, updated
+    gamma: float             # conditioning ramp
+    z_b: float               # bus pointing error [deg]
+    z_e: float               # camera pointing error [deg]
+    f_applied: np.ndarray    # (3,) the CoM force with actuation noise
+    v_next: np.ndarray       # (nb,) the damping law's next reduced velocity
+    tau: np.ndarray          # (nv,) the command [f_B; tau_B; tau_arm], limited
+    demand: np.ndarray       # (nv,) the command before the limits
+    F: np.ndarray            # (nb,) the reduced wrench the command gives
+    thrust_sat: np.ndarray   # (3,) thrust limited per bus axis
+    wheel_sat: np.ndarray    # (3,) wheel torque limited per bus axis
+    joint_sat: np.ndarray    # (n,) joint torque limited
+    speed_lim: np.ndarray    # (n,) joint at its rated speed
+    mu_max: float            # fastest damping rate of (M, D) [1/s]
+    sound: bool              # the outputs are finite and within cfg.absurd
 
 
 @njit(cache=True)
-def output_offsets(nb: int, n: int, with_stiffness: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Start offsets of :func:`controller_period`'s float fields (``FLOAT_OUTPUTS`` order, one more entry:
-    the buffer's size) and of its bool fields, for ``nb`` reduced coordinates, ``n`` arm joints
-    (nv = nb + 3 for the command's generalized forces); ``S`` is empty without stiffness."""
-    nv = nb + 3
-    sizes = np.array([3, nb * nb, nb, nb, nb * nb if with_stiffness else 0, nb, nb, nb, nb, nb, 3, nb, nv, nv, nb,
-                      1, 1, 1, 1, 3])
-    floats = np.zeros(sizes.shape[0] + 1, dtype=np.int64)
-    floats[1:] = np.cumsum(sizes)
-    bit_sizes = np.array([1, 3, 3, n, n, 1])
-    bools = np.zeros(bit_sizes.shape[0] + 1, dtype=np.int64)
-    bools[1:] = np.cumsum(bit_sizes)
-    return floats, bools
-
-
-def period_layout(nb: int, n: int, with_stiffness: bool) -> tuple[dict, dict]:
-    """Where :func:`controller_period` puts each output: ``{name: (start, stop)}`` in its float buffer and
-    in its bool buffer (:func:`output_offsets` by name)."""
-    floats, bools = output_offsets(nb, n, with_stiffness)
-    return ({name: (int(floats[i]), int(floats[i + 1])) for i, name in enumerate(FLOAT_OUTPUTS)},
-            {name: (int(bools[i]), int(bools[i + 1])) for i, name in enumerate(BOOL_OUTPUTS)})
-
-
-@njit(cache=True)
-def controller_period(mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
-           C_hat_rows, y, Gamma, theta_dot, p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
-           par, flags, gain_tab, drive_tab, theta_ref, v_des_prev, has_prev, integral, force_offset, force_noisy):
+def controller_period(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
+                      C_hat_rows, y, Gamma, theta_dot, p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
+                      theta_ref, v_des_prev, has_prev, integral, force_offset, force_noisy):
     """One whole control period of the digital controller, in one call: the law (:func:`law`),
     the actuation noise on the saturated CoM force (``+ force_offset`` when ``force_noisy``),
     the damping law's reduced step (:func:`breve.integrators._kernel.reduced_step`), the
     actuator command with its limits (:func:`command`) and ``mu_max`` of the law's ``(M, D)``
     (:func:`breve.integrators._kernel.max_damping_rate`).
 
-    ``par``/``flags`` hold the configuration (layout ``P_*``/``F_*``), ``gain_tab`` the diagonal
-    gains ``[K_b; D_b; K_e; D_e]`` (18,), ``drive_tab`` the joint torque and speed limits (2 n,).
-    The divergence guard's common path is folded in: the ``sound`` bit says that the CoM force,
-    the law's wrench and the command (``F``, ``tau``) are finite and within ``par[P_ABSURD]``.
+    ``cfg`` is the configuration (a :class:`PeriodConfig`). The divergence guard's common path is
+    folded in: the ``sound`` bit says that the CoM force, the law's wrench and the command (``F``,
+    ``tau``) are finite and within ``cfg.absurd``.
 
     Returns:
-        ``(status, info, which, out, bits)``: ``out`` (float64) and ``bits`` (bool) hold the
-        outputs at :func:`output_offsets`'s offsets (:func:`period_layout` names them); ``status`` says which stage failed (``info``
-        its LAPACK info, ``which`` the factored matrix of a failed reduced step).
+        ``(status, info, which, out)``: ``out`` the outputs (a :class:`PeriodOutput`); ``status``
+        says which stage failed (``info`` its LAPACK info, ``which`` the factored matrix of a
+        failed reduced step; the outputs after that stage are then empty).
     """
-    n_null = flags[F_N_NULL]
-    nb = 9 + n_null
-    with_stiffness = flags[F_WITH_STIFFNESS] != 0
-    dt = par[P_DT]
+    lc = cfg.law
+    nb = 9 + lc.n_null
+    with_stiffness = lc.with_stiffness
+    dt = cfg.dt
     (f_c, f_sat, D, f_explicit, v_des, S, F_law, x, e, gamma, K, Dd, z_b, z_e, integral_next) = law(
-        mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
-        p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des,
-        par[P_COM_K], par[P_COM_D], par[P_F_MAX], par[P_C_LOW], par[P_C_HIGH], par[P_C_FLOOR],
-        gain_tab[0:3], gain_tab[3:6], gain_tab[6:12], gain_tab[12:18], flags[F_DERATE_BUS] != 0, flags[F_MODE],
-        flags[F_INTEG_ON] != 0, par[P_K_I], par[P_INTEG_LIMIT], par[P_R_CAM], n_null, flags[F_POSTURE_ON] != 0,
-        par[P_K_N], par[P_D_N], theta_ref, with_stiffness, dt, v_des_prev, has_prev, integral, flags[F_SHAPED] != 0)
+        lc, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,
+        p_cd, v_cd, a_cd, R_bd, omega_bd_D, R_ed, nu_des, theta_ref, dt, v_des_prev, has_prev, integral)
     f_applied = f_c + force_offset if force_noisy else f_c
-    n = drive_tab.shape[0] // 2
-    at, bit_at = output_offsets(nb, n, with_stiffness)
-    out = np.zeros(at[-1])
-    bits = np.zeros(bit_at[-1], dtype=np.bool_)
-    out[at[O_F_C]:at[O_F_C + 1]] = f_c
-    out[at[O_D]:at[O_D + 1]] = D.ravel()
-    out[at[O_F_EXPLICIT]:at[O_F_EXPLICIT + 1]] = f_explicit
-    out[at[O_V_DES]:at[O_V_DES + 1]] = v_des
-    if with_stiffness:
-        out[at[O_S]:at[O_S + 1]] = S.ravel()
-    out[at[O_F_LAW]:at[O_F_LAW + 1]] = F_law
-    out[at[O_X]:at[O_X + 1]] = x
-    out[at[O_E]:at[O_E + 1]] = e
-    out[at[O_K]:at[O_K + 1]] = K
-    out[at[O_DD]:at[O_DD + 1]] = Dd
-    out[at[O_INTEGRAL]:at[O_INTEGRAL + 1]] = integral_next
-    bits[bit_at[B_F_SAT]] = f_sat
-    out[at[O_GAMMA]] = gamma
-    out[at[O_Z_B]] = z_b
-    out[at[O_Z_E]] = z_e
-    out[at[O_F_APPLIED]:at[O_F_APPLIED + 1]] = f_applied
-    v_next, info, which = reduced_step(flags[F_DAMPING], flags[F_SUBSTEPS], M_breve, D, S, f_explicit, v, v_des, dt)
+    v_next, info, which = reduced_step(cfg.damping, cfg.substeps, M_breve, D, S, f_explicit, v, v_des, dt)
     if info != 0:
-        return PERIOD_STEP_FAILED, info, which, out, bits
-    out[at[O_V_NEXT]:at[O_V_NEXT + 1]] = v_next
+        return PERIOD_STEP_FAILED, info, which, PeriodOutput(
+            f_c, f_sat, D, f_explicit, v_des, S, F_law, x, e, K, Dd, integral_next, gamma, z_b, z_e, f_applied,
+            v_next, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(3, np.bool_), np.zeros(3, np.bool_),
+            np.zeros(0, np.bool_), np.zeros(0, np.bool_), 0.0, False)
     tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim = command(
-        M_breve, v, v_next, dt, C_hat_rows, y, Gamma, f_applied, par[P_THRUST_LIMIT],
-        flags[F_THRUST_LIMITED] != 0, par[P_WHEEL_LIMIT], flags[F_WHEEL_LIMITED] != 0, drive_tab[:n],
-        drive_tab[n:], theta_dot)
-    out[at[O_TAU]:at[O_TAU + 1]] = tau
-    out[at[O_DEMAND]:at[O_DEMAND + 1]] = demand
-    out[at[O_F]:at[O_F + 1]] = F
-    bits[bit_at[B_THRUST_SAT]:bit_at[B_THRUST_SAT + 1]] = thrust_sat
-    bits[bit_at[B_WHEEL_SAT]:bit_at[B_WHEEL_SAT + 1]] = wheel_sat
-    bits[bit_at[B_JOINT_SAT]:bit_at[B_JOINT_SAT + 1]] = joint_sat
-    bits[bit_at[B_SPEED_LIM]:bit_at[B_SPEED_LIM + 1]] = speed_lim
-    bound = par[P_ABSURD]
-    bits[bit_at[B_SOUND]] = within(f_c, bound) and within(F_law, bound) and within(F, bound) and within(tau, bound)
-    if flags[F_SHAPED] != 0:
+        M_breve, v, v_next, dt, C_hat_rows, y, Gamma, f_applied, cfg.thrust_limit, cfg.thrust_limited,
+        cfg.wheel_limit, cfg.wheel_limited, cfg.joint_limit, cfg.speed_limit, theta_dot)
+    bound = cfg.absurd
+    sound = within(f_c, bound) and within(F_law, bound) and within(F, bound) and within(tau, bound)
+    if lc.shaped:
         # the shaped damping's rates are the asked ones by construction (M^-1 D is similar to
         # diag(rates) on the task inertia, whose inverse is M_breve^-1's task block): no dsygv
         mu_max, info = float(np.max(Dd[:9])), 0
     else:
         mu_max, info = max_damping_rate(M_breve, D)
-    out[at[O_MU_MAX]] = mu_max
+    out = PeriodOutput(f_c, f_sat, D, f_explicit, v_des, S, F_law, x, e, K, Dd, integral_next, gamma, z_b, z_e,
+                       f_applied, v_next, tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim, mu_max, sound)
     if info != 0:
-        return PERIOD_EIG_FAILED, info, 0, out, bits
-    return PERIOD_OK, 0, 0, out, bits
+        return PERIOD_EIG_FAILED, info, 0, out
+    return PERIOD_OK, 0, 0, out

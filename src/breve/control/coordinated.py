@@ -135,6 +135,7 @@ class CoordinatedController(Carries):
         self._integral = np.zeros(3)  # integrated camera position error [m s]
         self._gains_cache: tuple[float, tuple[np.ndarray, np.ndarray]] = (float("nan"), (None, None))
         self._mode = _kernel.MODES[spec.mode]
+        self._config: _kernel.LawConfig | None = None   # built on first use (config)
         self._no_prev = np.zeros(9 + n_null)  # stands in for the previous v_des before the first step
 
     def gains(self, gamma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -193,6 +194,24 @@ class CoordinatedController(Carries):
         return _kernel.task_jacobian(np.asarray(J_b, dtype=float), np.asarray(J_e, dtype=float), R_W_cam, n_null)
 
     @property
+    def config(self) -> _kernel.LawConfig:
+        """The law's configuration as the compiled law reads it (built on first use, from the
+        gains and the spec; the law's gains are not changed after construction)."""
+        if self._config is None:
+            spec = self.spec
+            c, integ = spec.conditioning, spec.ee.integral
+            arr = lambda a: np.ascontiguousarray(a, dtype=float)   # noqa: E731 - one dtype per field for Numba
+            self._config = _kernel.LawConfig(
+                com_K=float(self.com_K), com_D=float(self.com_D), F_max=float(spec.com.F_max), c_low=float(c.low),
+                c_high=float(c.high), c_floor=float(c.floor), K_b=arr(self.K_b), D_b=arr(self.D_b),
+                K_e=arr(self.K_e), D_e=arr(self.D_e), derate_bus=bool(spec.base.derate.gain), mode=int(self._mode),
+                integ_on=bool(integ.enabled), K_i=float(integ.K_i), integ_limit=float(integ.limit),
+                r_cam=float(self.r_cam), n_null=int(self.n_null), posture_on=bool(self.posture_on),
+                K_N=float(self.K_N), D_N=float(self.D_N), with_stiffness=bool(self.with_stiffness),
+                shaped=bool(self.shaped))
+        return self._config
+
+    @property
     def mode_code(self) -> int:
         """``controller.mode`` as the compiled law's code (``_kernel.MODES``)."""
         return self._mode
@@ -246,20 +265,15 @@ class CoordinatedController(Carries):
         """
         p_c = dyn.com if p_c is None else p_c
         v_c = dyn.v_c if v_c is None else v_c
-        spec = self.spec
-        c, integ = spec.conditioning, spec.ee.integral
         q_arm = dyn.q[7:]
         theta_ref = q_arm if self.posture_ref is None else self.posture_ref
         prev, has_prev, integral = self.carried()
         (f_c, f_sat, D, f_explicit, v_des, S, F_breve, x, e, gamma, K, Dd, z_b, z_e,
          integral) = _kernel.law(
-            dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
-            dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c,
-            dyn.v_breve, q_arm, dyn.Z, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W, ref.R_W_bd, ref.omega_bd_D,
-            ref.R_W_ed, ref.nu_e_plus_des, self.com_K, self.com_D, spec.com.F_max, c.low, c.high, c.floor,
-            self.K_b, self.D_b, self.K_e, self.D_e, spec.base.derate.gain, self._mode, integ.enabled,
-            integ.K_i, integ.limit, self.r_cam, self.n_null, self.posture_on, self.K_N, self.D_N, theta_ref,
-            self.with_stiffness, dt, prev, has_prev, integral, self.shaped)
+            self.config, dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c,
+            dyn.oMbus.rotation, dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve,
+            dyn.C_c, dyn.v_breve, q_arm, dyn.Z, ref.p_cd_W, ref.v_cd_W, ref.a_cd_W, ref.R_W_bd, ref.omega_bd_D,
+            ref.R_W_ed, ref.nu_e_plus_des, theta_ref, dt, prev, has_prev, integral)
         self.carry(v_des, integral)
         v = dyn.v_breve
         # The kernel's shapes are right by construction: skip ReducedDynamics' shape checks.

@@ -172,8 +172,9 @@ class DigitalController:
         self.wheel_limit = spec.base.torque_limit
         self._thrust_limit = 0.0 if self.thrust_limit is None else float(self.thrust_limit)
         self._wheel_limit = 0.0 if self.wheel_limit is None else float(self.wheel_limit)
-        self._drive_tab = np.concatenate([np.asarray(robot.effort_limit, dtype=float),
-                                          np.asarray(robot.velocity_limit, dtype=float)])
+        self._joint_limit = np.ascontiguousarray(robot.effort_limit, dtype=float)
+        self._speed_limit = np.ascontiguousarray(robot.velocity_limit, dtype=float)
+        self._config = None
         self.delay = spec.delay
         self._pending = ActuatorCommand.zero(robot.nv)
         self._period_setup(robot)
@@ -229,58 +230,51 @@ class DigitalController:
     @property
     def joint_limit(self) -> np.ndarray:
         """(n,) joint torque limits [N m] (the robot's datasheet; settable)."""
-        return self._drive_tab[:self._drive_tab.shape[0] // 2]
+        return self._joint_limit
 
     @joint_limit.setter
     def joint_limit(self, value) -> None:
-        self._drive_tab = np.concatenate([self._per_joint(value, "joint_limit"), self.speed_limit])
+        self._joint_limit = self._per_joint(value, "joint_limit")
+        self._configure()
 
     @property
     def speed_limit(self) -> np.ndarray:
         """(n,) joint rated speeds [rad/s] (settable)."""
-        return self._drive_tab[self._drive_tab.shape[0] // 2:]
+        return self._speed_limit
 
     @speed_limit.setter
     def speed_limit(self, value) -> None:
-        self._drive_tab = np.concatenate([self.joint_limit, self._per_joint(value, "speed_limit")])
+        self._speed_limit = self._per_joint(value, "speed_limit")
+        self._configure()
 
     def _per_joint(self, value, name: str) -> np.ndarray:
-        a = np.asarray(value, dtype=float)
-        n = self._drive_tab.shape[0] // 2
+        a = np.ascontiguousarray(value, dtype=float)
+        n = self._joint_limit.shape[0]
         if a.shape != (n,):
             raise ValueError(f"{name} needs one value per arm joint, shape ({n},), got {a.shape}")
         return a
 
     def _period_setup(self, robot) -> None:
-        """The compiled period's configuration arrays and output layout (built once)."""
-        law, spec, k = self.law, self.spec, _kernel
+        """The compiled period's configuration and output layout (built once)."""
+        law = self.law
         # A damping law with a Python update (no kernel_code, or a subclass overriding
         # _step_impl) takes the stage-by-stage path, so that its own update is the one flown.
         self._compiled = (self.damping.kernel_code is not None
                           and type(self.damping)._step_impl is Integrator._step_impl)
-        c, integ = spec.conditioning, spec.ee.integral
-        par = np.zeros(k.N_PAR)
-        for i, value in ((k.P_COM_K, law.com_K), (k.P_COM_D, law.com_D), (k.P_F_MAX, spec.com.F_max),
-                         (k.P_C_LOW, c.low), (k.P_C_HIGH, c.high), (k.P_C_FLOOR, c.floor), (k.P_K_I, integ.K_i),
-                         (k.P_INTEG_LIMIT, integ.limit), (k.P_R_CAM, law.r_cam), (k.P_K_N, law.K_N),
-                         (k.P_D_N, law.D_N), (k.P_THRUST_LIMIT, self._thrust_limit),
-                         (k.P_WHEEL_LIMIT, self._wheel_limit), (k.P_DT, self.dt), (k.P_ABSURD, ABSURD)):
-            par[i] = value
-        flags = np.zeros(k.N_FLAGS, dtype=np.int64)
-        for i, value in ((k.F_DERATE_BUS, spec.base.derate.gain), (k.F_MODE, law.mode_code), (k.F_INTEG_ON, integ.enabled),
-                         (k.F_N_NULL, law.n_null), (k.F_POSTURE_ON, law.posture_on),
-                         (k.F_WITH_STIFFNESS, law.with_stiffness), (k.F_THRUST_LIMITED, self.thrust_limit is not None),
-                         (k.F_WHEEL_LIMITED, self.wheel_limit is not None),
-                         (k.F_DAMPING, -1 if self.damping.kernel_code is None else self.damping.kernel_code),
-                         (k.F_SUBSTEPS, self.damping.substeps), (k.F_SHAPED, law.shaped)):
-            flags[i] = int(value)
-        self._par, self._flags = par, flags
-        self._gain_tab = np.concatenate([law.K_b, law.D_b, law.K_e, law.D_e])
-        nb = 9 + law.n_null
-        floats, bits = k.period_layout(nb, robot.n_arm, law.with_stiffness)
-        self._slices = {name: slice(*span) for name, span in {**floats, **bits}.items()}
-        self._nb = nb
+        self._configure()
+        self._nb = 9 + law.n_null
         self._zero3 = np.zeros(3)
+
+    def _configure(self) -> None:
+        """The :class:`~breve.control._kernel.PeriodConfig` the compiled period reads (again after a
+        joint limit is set)."""
+        self._config = _kernel.PeriodConfig(
+            law=self.law.config, dt=float(self.dt), thrust_limit=self._thrust_limit,
+            thrust_limited=self.thrust_limit is not None, wheel_limit=self._wheel_limit,
+            wheel_limited=self.wheel_limit is not None,
+            damping=-1 if self.damping.kernel_code is None else int(self.damping.kernel_code),
+            substeps=int(self.damping.substeps), absurd=float(ABSURD), joint_limit=self._joint_limit,
+            speed_limit=self._speed_limit)
 
     def decide(self, dyn, ref, p_c: np.ndarray, v_c: np.ndarray, force_offset: np.ndarray | None = None,
                wheels: np.ndarray | None = None) -> Decision:
@@ -310,13 +304,12 @@ class DigitalController:
         q_arm = dyn.q[7:]
         prev, has_prev, integral = law.carried()
         noisy = force_offset is not None
-        status, info, which, out, bits = _kernel.controller_period(
-            dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
+        status, info, which, out = _kernel.controller_period(
+            self._config, dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
             dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c, dyn.v_breve,
             q_arm, dyn.Z, dyn.C_hat[3:], dyn.y, dyn.Gamma, dyn.v[6:], ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
-            ref.R_W_bd, ref.omega_bd_D, ref.R_W_ed, ref.nu_e_plus_des, self._par, self._flags, self._gain_tab,
-            self._drive_tab, q_arm if law.posture_ref is None else law.posture_ref,
-            prev, has_prev, integral,
+            ref.R_W_bd, ref.omega_bd_D, ref.R_W_ed, ref.nu_e_plus_des,
+            q_arm if law.posture_ref is None else law.posture_ref, prev, has_prev, integral,
             force_offset if noisy else self._zero3, noisy)
         damping = self.damping
         damping.count_compiled_step()
@@ -325,19 +318,14 @@ class DigitalController:
         damping.n_steps += 1  # as Integrator.step counts: a step that raised is not counted
         if status == _kernel.PERIOD_EIG_FAILED:
             raise damping_rate_error(info, self._nb)
-        sl, nb = self._slices, self._nb
-        v_des = out[sl["v_des"]]
-        law.carry(v_des, out[sl["integral"]])
-        D = out[sl["D"]].reshape(nb, nb)
-        S = out[sl["S"]].reshape(nb, nb) if law.with_stiffness else None
-        reduced = ReducedDynamics.trusted(dyn.M_breve, D, out[sl["f_explicit"]], dyn.v_breve, v_des, S)
-        gamma, z_b, z_e, mu_max = out[sl["gamma"].start:sl["mu_max"].stop].tolist()
-        ctrl = ControlOutput(out[sl["f_c"]], bool(bits[sl["f_sat"].start]), reduced, out[sl["F_law"]], out[sl["x"]], out[sl["e"]],
-                             gamma, out[sl["K"]], out[sl["Dd"]], z_b, z_e)
-        command = ActuatorCommand(out[sl["tau"]], out[sl["demand"]], out[sl["F"]], bits[sl["thrust_sat"]],
-                                  bits[sl["wheel_sat"]], bits[sl["joint_sat"]], bits[sl["speed_lim"]])
-        return self._decision(ctrl, command, out[sl["v_next"]], out[sl["f_applied"]], mu_max,
-                              bool(bits[sl["sound"].start]))
+        law.carry(out.v_des, out.integral)
+        reduced = ReducedDynamics.trusted(dyn.M_breve, out.D, out.f_explicit, dyn.v_breve, out.v_des,
+                                          out.S if law.with_stiffness else None)
+        ctrl = ControlOutput(out.f_c, out.f_sat, reduced, out.F_law, out.x, out.e, out.gamma, out.K, out.Dd,
+                             out.z_b, out.z_e)
+        command = ActuatorCommand(out.tau, out.demand, out.F, out.thrust_sat, out.wheel_sat, out.joint_sat,
+                                  out.speed_lim)
+        return self._decision(ctrl, command, out.v_next, out.f_applied, out.mu_max, out.sound)
 
     def _decide_stepwise(self, dyn, ref, p_c, v_c, force_offset) -> Decision:
         """:meth:`decide` for a damping law with no compiled update (the same stages, each
