@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from breve.dynamics._kernel import generalized_force
 from breve.integrators._kernel import max_damping_rate, reduced_step
 from breve._guard import within
 
@@ -176,6 +177,13 @@ def task_jacobian(J_b: np.ndarray, J_e: np.ndarray, R_W_cam: np.ndarray, n_null:
 
 
 @njit(cache=True)
+def task_stiffness(K: np.ndarray, J_x: np.ndarray) -> np.ndarray:
+    """``J_x^T diag(K) J_x`` (nb, nb): the diagonal gains' linearised stiffness (the law's
+    ``S``; at zero task error :meth:`~breve.control.coordinated.CoordinatedController.matrices`)."""
+    return np.dot(J_x.T, K.reshape(-1, 1) * J_x)
+
+
+@njit(cache=True)
 def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
     """D_breve (nb, nb): diagonal, with the camera's rotational block in camera axes (``R D R^T``)."""
     D = np.diag(D_diag)
@@ -301,7 +309,7 @@ def law(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_br
     if cfg.with_stiffness and shaped:
         S = np.dot(WJ_T, np.dot(K_lin, WJ))
     elif cfg.with_stiffness:
-        S = np.dot(J_x.T, K.reshape(-1, 1) * J_x)
+        S = task_stiffness(K, J_x)
     else:
         S = np.empty((0, 0))
     z_b = angle_between_deg(R_WB[:, 2].copy(), R_bd[:, 2].copy())
@@ -336,11 +344,7 @@ def command(M, v, v_next, dt, C_hat_rows, y, Gamma, f_c, thrust_limit, thrust_li
         (tau, demand, F, thrust_sat (3,), wheel_sat (3,), joint_sat (n,), speed_limited (n,)).
     """
     F = np.dot(M, v_next - v) / dt + np.dot(C_hat_rows, y)
-    nb = F.shape[0]
-    wrench = np.empty(nb + 3)
-    wrench[:3] = f_c
-    wrench[3:] = F
-    demand = np.dot(Gamma.T, wrench)
+    demand = generalized_force(Gamma, f_c, F)
     tau = demand.copy()
     thrust_sat = _clip_block(tau, 0, thrust_limit, thrust_limited)
     wheel_sat = _clip_block(tau, 3, wheel_limit, wheel_limited)

@@ -154,6 +154,24 @@ class CoordinatedController(Carries):
         self._gains_cache = (gamma, (K, D))
         return K, D
 
+    @classmethod
+    def of(cls, spec, robot, with_stiffness: bool = False) -> CoordinatedController:
+        """The law of a mission spec on ``robot`` (its standoff, its null space): what the
+        diagnostics rebuild a run's law with."""
+        return cls(spec.controller, spec.guidance.camera.standoff, with_stiffness=with_stiffness,
+                   n_null=robot.n_arm - 6)
+
+    def ramp(self, s_min_G: float) -> float:
+        """The conditioning ramp gamma at ``s_min_G`` (``controller.conditioning``)."""
+        c = self.spec.conditioning
+        return float(_kernel.conditioning_ramp(float(s_min_G), c.low, c.high, c.floor))
+
+    def matrices_at(self, dyn) -> tuple[np.ndarray, np.ndarray, float]:
+        """(K_lin, D_breve, gamma): :meth:`matrices` at the state ``dyn`` with its ramp."""
+        gamma = self.ramp(dyn.s_min_G)
+        K_lin, D = self.matrices(dyn.M_breve, dyn.oMcam.rotation, gamma)
+        return K_lin, D, gamma
+
     def matrices(self, M_breve: np.ndarray, R_W_cam: np.ndarray, gamma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """(K_lin, D_breve) (nb, nb) the law acts with at zero task error after the ramp ``gamma``:
         the damping matrix and the linearised stiffness ``J_x^T K J_x`` (both quaternion
@@ -176,7 +194,7 @@ class CoordinatedController(Carries):
         quaternion Jacobians 0.5 I)."""
         half = 0.5 * np.eye(3)
         J_x = CoordinatedController.task_jacobian(half, half, R_W_cam, K_diag.size - 9)
-        return J_x.T @ (K_diag[:, None] * J_x)
+        return _kernel.task_stiffness(np.ascontiguousarray(K_diag, dtype=float), J_x)
 
     @staticmethod
     def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:

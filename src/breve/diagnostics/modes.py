@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigh
 
-from breve.control import CoordinatedController, conditioning_ramp
+from breve.control import CoordinatedController
 from breve.dynamics import circumcentroidal
 
 #: Mode names by block of ``v_breve`` (6-dof arm), and the gain that sets each one's damping.
@@ -90,15 +90,14 @@ class RateRange:
 
 
 def _rates_by_name(spec, robot, states) -> dict[str, list[float]]:
-    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
-    c = spec.controller.conditioning
+    ctrl = CoordinatedController.of(spec, robot)
     data = robot.create_data()
     rates: dict[str, list[float]] = {name: [] for name, _, _ in blocks_for(robot.nv - 3)}
     for q, v in states:
         dyn = circumcentroidal(robot, q, v, data)
         if dyn.singular:
             continue
-        _, D = ctrl.matrices(dyn.M_breve, dyn.oMcam.rotation, conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor))
+        _, D, _ = ctrl.matrices_at(dyn)
         best: dict[str, float] = {}
         for m in mode_shapes(dyn.M_breve, D):
             best[m.name] = max(best.get(m.name, 0.0), m.mu)

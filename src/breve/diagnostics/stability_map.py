@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import eigh
 
-from breve.control import CoordinatedController, conditioning_ramp
+from breve.control import CoordinatedController
 from breve.control.digital import damping_law
 from breve.dynamics import circumcentroidal
 from breve.model import robot_from_spec
@@ -95,8 +95,7 @@ def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> Stab
     """mu_max over ``n`` random arm configurations with the spec's gains (after the ramp)."""
     robot = robot or robot_from_spec(spec.robot)
     rng = np.random.default_rng(seed)
-    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
-    c = spec.controller.conditioning
+    ctrl = CoordinatedController.of(spec, robot)
     data = robot.create_data()
     s_min, mu = np.empty(n), np.empty(n)
     v = np.zeros(robot.nv)
@@ -104,7 +103,7 @@ def sample_configurations(spec, n: int = 400, seed: int = 0, robot=None) -> Stab
         q = robot.q_nominal.copy()
         q[7:] = rng.uniform(-np.pi, np.pi, robot.n_arm)
         dyn = circumcentroidal(robot, q, v, data)
-        _, D = ctrl.matrices(dyn.M_breve, dyn.oMcam.rotation, conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor))
+        _, D, _ = ctrl.matrices_at(dyn)
         s_min[i] = dyn.s_min_G
         mu[i] = eigh(D, dyn.M_breve, eigvals_only=True)[-1] if not dyn.singular else np.inf
     keep = np.isfinite(mu)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigh
 
-from breve.control import CoordinatedController, conditioning_ramp
+from breve.control import CoordinatedController
 from breve.dynamics import circumcentroidal
 from breve.integrators import Integrator, get_integrator
 
@@ -156,10 +156,7 @@ def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt
     dt = spec.controller.dt if dt is None else dt
     name = spec.controller.damping_integrator if integrator_name is None else integrator_name
     dyn = circumcentroidal(robot, q, v)
-    c = spec.controller.conditioning
-    gamma = conditioning_ramp(dyn.s_min_G, c.low, c.high, c.floor)
-    ctrl = CoordinatedController(spec.controller, spec.guidance.camera.standoff, n_null=robot.n_arm - 6)
-    K_lin, D = ctrl.matrices(dyn.M_breve, dyn.oMcam.rotation, gamma)
+    K_lin, D, gamma = CoordinatedController.of(spec, robot).matrices_at(dyn)
     options = spec.controller.damping_options if name == spec.controller.damping_integrator else {}
     return theory_from_matrices(dyn.M_breve, D, K_lin, dt, name, options,
                                 step=step, t=t, s_min_G=dyn.s_min_G, gamma=gamma)

@@ -122,6 +122,26 @@ def algebra(Ag: np.ndarray, dAg: np.ndarray, J_cam: np.ndarray, dJ_cam: np.ndarr
 
 
 @njit(cache=True)
+def generalized_force(Gamma: np.ndarray, f_c: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``tau = Gamma^T [f_c; F]`` (nv,), eq. (5): the actuator-frame generalized force ``[f_B; tau_B;
+    tau_arm]`` of the CoM force ``f_c`` (3,) [N, world] and the reduced wrench ``F`` (nv - 3,). The
+    one copy: the controller's command, the seed's plant and
+    :func:`breve.dynamics.circumcentroidal.generalized_forces` call it."""
+    wrench = np.empty(F.shape[0] + 3)
+    wrench[:3] = f_c
+    wrench[3:] = F
+    return np.dot(Gamma.T, wrench)
+
+
+@njit(cache=True)
+def com_increment(f_c: np.ndarray, C_hat: np.ndarray, y: np.ndarray, mass: float, dt: float) -> np.ndarray:
+    """``dt (f_c - C_hat[:3] y) / m`` (3,): the CoM channel's row of eq. (4) over ``dt`` [s] (``dt``
+    1: the CoM acceleration ``v_c_dot`` itself; the Coriolis row is zero to round-off, the
+    channel decouples). The one copy (the seed's plant, :func:`breve.dynamics.circumcentroidal.reduced_acceleration`)."""
+    return dt * (f_c - np.dot(np.ascontiguousarray(C_hat[:3]), y)) / mass
+
+
+@njit(cache=True)
 def rate_corrected(y_next: np.ndarray, Gamma_dot: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
     """``y_next - dt Gamma_dot v`` (nv,): what a step reconstructs at the current configuration
     (``breve.dynamics.circumcentroidal.gamma_rate_corrected`` explains why)."""
@@ -150,8 +170,15 @@ def reconstruct(Gamma: np.ndarray, y: np.ndarray, lam: float, theta_dot_last: np
             theta_dot, solved = x, True
     if not solved:
         tier = TIER_HOLD
-    # The CoM row's v_B block is exactly R_WB (the CoM moves rigidly with a bus translation),
-    # so its inverse is the transpose.
-    rest = np.concatenate((omega, theta_dot))
-    v_B = np.dot(np.ascontiguousarray(Gamma[0:3, 0:3]).T, y[0:3] - np.dot(np.ascontiguousarray(Gamma[0:3, 3:]), rest))
+    v_B = com_row_solve(Gamma, y[0:3], np.concatenate((omega, theta_dot)))
     return np.concatenate((v_B, omega, theta_dot)), tier
+
+
+@njit(cache=True)
+def com_row_solve(J_com: np.ndarray, v_c: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """``v_B`` (3,) [m/s, bus frame] from the CoM row ``J_com v = v_c`` (``J_com`` (3, nv), or
+    Gamma's first three rows) with the rest of ``v`` (nv - 3,) given. The row's ``v_B`` block is
+    exactly ``R_WB`` (the CoM moves rigidly with a bus translation), so its inverse is the
+    transpose. The one copy: :func:`reconstruct` and
+    :func:`breve.dynamics.reconstruction.project_momentum` call it."""
+    return np.dot(np.ascontiguousarray(J_com[0:3, 0:3]).T, v_c - np.dot(np.ascontiguousarray(J_com[0:3, 3:]), rest))

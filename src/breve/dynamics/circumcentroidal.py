@@ -257,7 +257,7 @@ def generalized_forces(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.nda
     Returns:
         (nv,) ``[f_B (bus frame, N); tau_B (N m); tau_arm (N m)] = Gamma^T [f_c; F_breve]``.
     """
-    return dyn.Gamma.T @ np.concatenate([f_c_W, F_breve])
+    return _kernel.generalized_force(dyn.Gamma, np.asarray(f_c_W, dtype=float), np.asarray(F_breve, dtype=float))
 
 
 def reduced_acceleration(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.ndarray) -> np.ndarray:
@@ -269,7 +269,7 @@ def reduced_acceleration(dyn: Circumcentroidal, f_c_W: np.ndarray, F_breve: np.n
         ``M_breve v_breve_dot = F_breve - C_breve v_breve - C_c v_c``.
     """
     y = dyn.y
-    v_c_dot = (f_c_W - dyn.C_hat[:3] @ y) / dyn.mass
+    v_c_dot = _kernel.com_increment(np.asarray(f_c_W, dtype=float), dyn.C_hat, y, dyn.mass, 1.0)
     rhs = F_breve - dyn.C_breve @ dyn.v_breve - dyn.C_c @ dyn.v_c
     v_breve_dot = spd_solve(dyn.M_breve, rhs, "M_breve")
     return np.concatenate([v_c_dot, v_breve_dot])

@@ -133,5 +133,5 @@ def project_momentum(J_com: np.ndarray, v: np.ndarray, v_c_W: np.ndarray) -> np.
         (nv,) corrected velocity (a new array).
     """
     out = np.array(v, dtype=float)
-    out[:3] = J_com[:, :3].T @ (v_c_W - J_com[:, 3:] @ out[3:])  # the v_B block is R_WB
+    out[:3] = _kernel.com_row_solve(np.asarray(J_com, dtype=float), np.asarray(v_c_W, dtype=float), out[3:])
     return out

@@ -129,6 +129,21 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def camera_reference(r_cam: float, p: np.ndarray, R_ed: np.ndarray, omega_ed_W: np.ndarray):
+    """The camera's reference position ``p_ed`` (3,) [m] and twist relative to the CoM ``nu_e+``
+    (6,) [m/s; rad/s] of the camera frame ``R_ed`` (3, 3) turning at ``omega_ed_W`` (3,) [rad/s],
+    ``r_cam`` [m] out from the CoM reference ``p`` along the frame's axis: ``p_ed = p + r z``,
+    ``nu_e+ = [r omega x z; omega]``. The one copy (the inward aim here, the scan aim's swung frame
+    in :mod:`breve.guidance.mission`)."""
+    z_ed = R_ed[:, 2].copy()
+    p_ed = p + r_cam * z_ed
+    nu = np.empty(6)
+    nu[:3] = r_cam * cross3(omega_ed_W, z_ed)
+    nu[3:] = omega_ed_W
+    return p_ed, nu
+
+
+@njit(cache=True)
 def _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w, ds_tab):
     """The reference at arc length ``s`` whose helix point ``(p, t, p_ss)`` is known. The camera
     frame is the bus frame (the inward aim, :mod:`breve.guidance.mission`): one field evaluation."""
@@ -136,11 +151,7 @@ def _reference_at_point(s, s_dot, s_ddot, r_cam, p, t, p_ss, s_tab, bus_R, bus_w
     R_bd, w_b = field_at(s, i, s_tab, bus_R, bus_w, ds_tab)
     R_ed = R_bd.copy()
     omega_ed_W = np.dot(R_ed, w_b * s_dot)
-    z_ed = R_ed[:, 2].copy()
-    p_ed = p + r_cam * z_ed
-    nu = np.empty(6)
-    nu[:3] = r_cam * cross3(omega_ed_W, z_ed)
-    nu[3:] = omega_ed_W
+    p_ed, nu = camera_reference(r_cam, p, R_ed, omega_ed_W)
     return (i, p, s_dot * t, s_ddot * t + s_dot * s_dot * p_ss, R_bd, w_b * s_dot, R_ed, omega_ed_W, p_ed, nu)
 
 

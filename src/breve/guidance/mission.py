@@ -94,10 +94,6 @@ class Reference:
     aim_W: np.ndarray
 
 
-#: Cross product of two 3-vectors (compiled; np.cross costs ~20 us per call on the step path).
-cross3 = _kernel.cross3
-
-
 #: (3 x^2 - 2 x^3, its derivative), x clamped to [0, 1]: the startup ramp (compiled).
 smoothstep = _kernel.smoothstep
 
@@ -269,9 +265,8 @@ class MissionGuidance:
         R_bd = ref.R_W_bd
         R_ed = R_bd @ swing_rotation(theta)
         omega_ed_W = R_bd @ (ref.omega_bd_D + swing_rate(theta, theta_dot))
-        z_ed = R_ed[:, 2]
-        nu = np.concatenate([self.r_cam * cross3(omega_ed_W, z_ed), omega_ed_W])
-        return dataclasses.replace(ref, R_W_ed=R_ed, omega_ed_W=omega_ed_W, p_ed_W=ref.p_cd_W + self.r_cam * z_ed,
+        p_ed, nu = _kernel.camera_reference(self.r_cam, ref.p_cd_W, R_ed, omega_ed_W)
+        return dataclasses.replace(ref, R_W_ed=R_ed, omega_ed_W=omega_ed_W, p_ed_W=p_ed,
                                    nu_e_plus_des=nu, aim_W=ref.aim_W if aim_W is None else aim_W)
 
     def reference_at(self, t: float, s: float, s_dot: float, s_ddot: float) -> Reference:

@@ -58,19 +58,21 @@ import numpy as np
 import pinocchio as pin
 
 from breve.carried import Carries
+from breve.guidance._kernel import exp3
 from breve.inspection.camera import PinholeCamera
 
 
 def swing_rotation(theta: np.ndarray) -> np.ndarray:
-    """Q(theta) (3, 3): the rotation by the swing ``theta`` (2,) [rad] about an axis in the x-y plane."""
-    return pin.exp3(np.array([theta[0], theta[1], 0.0]))
+    """Q(theta) (3, 3): the rotation by the swing ``theta`` (2,) [rad] about an axis in the x-y plane
+    (:func:`breve.guidance._kernel.exp3`, the formula ``pin.exp3`` evaluates, bit for bit)."""
+    return exp3(np.array([float(theta[0]), float(theta[1]), 0.0]))
 
 
 def swing_rate(theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
     """(3,) angular velocity of Q(theta) in the frame Q turns from (D axes) [rad/s]:
     ``Q J_r(theta) theta_dot``, eq. (2)."""
     th = np.array([theta[0], theta[1], 0.0])
-    return pin.exp3(th) @ (pin.Jexp3(th) @ np.array([theta_dot[0], theta_dot[1], 0.0]))
+    return exp3(th) @ (pin.Jexp3(th) @ np.array([theta_dot[0], theta_dot[1], 0.0]))
 
 
 def candidate_swings(cone: float, rings: int, per_ring: int) -> np.ndarray:

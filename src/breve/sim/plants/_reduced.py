@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from breve._lapack_jit import spd_solve
-from breve.dynamics._kernel import rate_corrected, reconstruct
+from breve.dynamics._kernel import com_increment, generalized_force, rate_corrected, reconstruct
 
 #: Status codes of :func:`reduced_plant_period`.
 OK, BUS_SOLVE_FAILED = 0, 1
@@ -48,7 +48,7 @@ def reduced_plant_period(M, v_breve, v_breve_next, f_c, Gamma, Gamma_dot, v, C_h
     """
     v_b = v_breve_next.copy()
     F = np.dot(M, v_b - v_breve) / dt
-    tau = np.dot(Gamma.T, np.concatenate((f_c, F)))
+    tau = generalized_force(Gamma, f_c, F)
     bus_sat = np.zeros(3, dtype=np.bool_)
     n = Gamma.shape[0] - 6
     if bus_limited:
@@ -69,7 +69,7 @@ def reduced_plant_period(M, v_breve, v_breve_next, f_c, Gamma, Gamma_dot, v, C_h
             v_b = v_b + dt * x
     arm_sat = np.abs(tau[6:]) > effort_limit
 
-    v_c_next = y[:3] + dt * (f_c - np.dot(np.ascontiguousarray(C_hat[:3]), y)) / mass
+    v_c_next = y[:3] + com_increment(f_c, C_hat, y, mass, dt)
     y_next = rate_corrected(np.concatenate((v_c_next, v_b)), Gamma_dot, v, dt)
     v_new, tier = reconstruct(Gamma, y_next, lam, theta_dot_last)
     th_dot = v_new[6:]
@@ -83,5 +83,5 @@ def reduced_plant_period(M, v_breve, v_breve_next, f_c, Gamma, Gamma_dot, v, C_h
                 th_dot[j] = 0.0
                 stopped += 1
     Fh = F + np.dot(np.ascontiguousarray(C_hat[3:]), y)
-    tau_held = np.dot(Gamma.T, np.concatenate((f_c, Fh)))
+    tau_held = generalized_force(Gamma, f_c, Fh)
     return OK, v_new, v_c_next, F, tau, tau_held, bus_sat, arm_sat, tier, clipped, stopped, 0
