@@ -1,4 +1,4 @@
-"""The compiled multibody step (breve.sim.plants._aba) against Pinocchio and against physics.
+"""The compiled multibody step (breve.sim.plants._aba, _liegroup, _rk4) against Pinocchio and against physics.
 
 Pinocchio is the independent reference for ABA, integrate and Jlog6(exp6(.)); where Pinocchio's
 own Jlog6 loses digits (|omega| in ~1e-4 .. 1e-2, and near pi) the reference is the Bernoulli
@@ -17,7 +17,7 @@ import pinocchio as pin
 import pytest
 
 from breve.model import load_robot
-from breve.sim.plants import _aba
+from breve.sim.plants import _aba, _liegroup, _rk4, _tree
 from breve.sim.plants.multibody import PinocchioPlant
 
 #: Joint limits for a step that starts off every stop (rk4_step reads them only on a stop).
@@ -87,7 +87,7 @@ def dexp_inv_series(xi):
 
 def test_aba_matches_pinocchio(robot):
     m = robot.model
-    data, tree = m.createData(), _aba.tree_of(m)
+    data, tree = m.createData(), _tree.tree_of(m)
     rng = np.random.default_rng(10)
     worst = 0.0
     for _ in range(200):
@@ -125,7 +125,7 @@ def _toy_model(rng):
 def test_aba_general_tree_gravity_armature():
     rng = np.random.default_rng(11)
     m = _toy_model(rng)
-    data, tree = m.createData(), _aba.tree_of(m)
+    data, tree = m.createData(), _tree.tree_of(m)
     worst = 0.0
     for _ in range(100):
         q = pin.randomConfiguration(m, -np.ones(m.nq), np.ones(m.nq))
@@ -140,7 +140,7 @@ def test_tree_of_refuses_other_joints():
     j = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
     m.addJoint(j, pin.JointModelPX(), pin.SE3.Identity(), "slider")
     with pytest.raises(ValueError, match="JointModelPX"):
-        _aba.tree_of(m)
+        _tree.tree_of(m)
 
 
 # -- Lie-group maps -----------------------------------------------------------------------------
@@ -150,14 +150,14 @@ def test_tree_of_refuses_other_joints():
 def test_integrate_matches_pinocchio(scale):
     """Through both Taylor branches of Pinocchio's exp6 (|w| < 1.2e-4) and exp3 (|w|^2 < 1.2e-4)."""
     robot = load_robot("ur5_box")
-    m, tree = robot.model, _aba.tree_of(robot.model)
+    m, tree = robot.model, _tree.tree_of(robot.model)
     rng = np.random.default_rng(12)
     lo, hi = np.r_[-np.ones(7), robot.lower_limit], np.r_[np.ones(7), robot.upper_limit]
     worst = 0.0
     for _ in range(100):
         q = pin.randomConfiguration(m, lo, hi)
         dq = scale * rng.normal(size=m.nv)
-        worst = max(worst, np.max(np.abs(_aba.integrate(tree.joint, q, dq) - pin.integrate(m, q, dq))))
+        worst = max(worst, np.max(np.abs(_liegroup.integrate(tree.joint, q, dq) - pin.integrate(m, q, dq))))
     assert worst <= 1e-15  # measured <= 2.2e-16 at every scale
 
 
@@ -171,7 +171,7 @@ def test_jlog6_exp6_matches_pinocchio(scale):
         xi = scale * rng.normal(size=6)
         if np.linalg.norm(xi[3:]) > 3.0:  # near pi Pinocchio's log3 loses digits (1e-13 at 3.1)
             continue
-        worst = max(worst, np.max(np.abs(_aba.jlog6_exp6(xi) - pin.Jlog6(pin.exp6(xi)))))
+        worst = max(worst, np.max(np.abs(_liegroup.jlog6_exp6(xi) - pin.Jlog6(pin.exp6(xi)))))
     assert worst <= 1e-13  # measured <= 1.5e-14 (scale 2.0), <= 1.1e-16 for the tiny scales
 
 
@@ -183,7 +183,7 @@ def test_jlog6_exp6_against_series(scale):
     worst = 0.0
     for _ in range(100):
         xi = scale * rng.normal(size=6)
-        worst = max(worst, np.max(np.abs(_aba.jlog6_exp6(xi) - dexp_inv_series(xi))))
+        worst = max(worst, np.max(np.abs(_liegroup.jlog6_exp6(xi) - dexp_inv_series(xi))))
     assert worst <= 1e-14  # measured <= 1.1e-15 (scale 0.6), 1.1e-16 .. 2.2e-16 below
 
 
@@ -193,7 +193,7 @@ def test_jlog6_exp6_inverts_jexp6():
         xi = rng.normal(size=6)
         if np.linalg.norm(xi[3:]) > 3.0:
             continue
-        residual = _aba.jlog6_exp6(xi) @ pin.Jexp6(xi) - np.eye(6)
+        residual = _liegroup.jlog6_exp6(xi) @ pin.Jexp6(xi) - np.eye(6)
         assert np.max(np.abs(residual)) <= 1e-13  # measured <= 5.6e-15
 
 
@@ -231,13 +231,13 @@ def _rk4_reference(m, data, q0, v0, tau, h, pinocchio_jlog6=False):
 
 def test_rk4_step_matches_plant(robot):
     m, h = robot.model, 0.015
-    data, tree = m.createData(), _aba.tree_of(m)
+    data, tree = m.createData(), _tree.tree_of(m)
     plant = PinocchioPlant(robot, h)
     rng = np.random.default_rng(16)
     worst_plant, worst_ref = np.zeros(2), np.zeros(2)
     for _ in range(20):
         q, v, tau = mission_state(robot, rng)
-        qa, va = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
+        qa, va = _rk4.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
         assert all(np.array_equal(x, y) for x, y in zip(plant._rk4(q, v, tau, h), (qa, va)))  # the plant's step
         for worst, (qb, vb) in ((worst_plant, _rk4_reference(m, data, q, v, tau, h, pinocchio_jlog6=True)),
                                 (worst_ref, _rk4_reference(m, data, q, v, tau, h))):
@@ -265,13 +265,13 @@ def test_free_floating_momentum_conserved():
     m = robot.model
     drift = {}
     for h, n in ((0.015, 67), (0.0075, 134)):  # ~1 s
-        data, tree = m.createData(), _aba.tree_of(m)
+        data, tree = m.createData(), _tree.tree_of(m)
         rng = np.random.default_rng(17)
         q, v, _ = mission_state(robot, rng)
         tau = np.r_[np.zeros(6), rng.normal(scale=0.05, size=m.nv - 6)]
         h0 = _momentum(m, data, q, v)
         for _ in range(n):
-            q, v = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
+            q, v = _rk4.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
         drift[h] = np.max(np.abs(_momentum(m, data, q, v) - h0)) / np.max(np.abs(h0))
     # relative to max |h|; measured 1.2e-6 at h = 0.015 s (2.7e-11 when the file's 0.6 m wrist
     # cylinders, 100 times the inertia, kept the wrists slow), 8.7e-8 at h / 2: ratio 13.5
@@ -283,14 +283,14 @@ def test_rk4_order_four():
     """Error at T = 0.24 s against a run at h/8 of the finest: log-log slope ~4."""
     robot = load_robot("ur3_box")
     m = robot.model
-    tree = _aba.tree_of(m)
+    tree = _tree.tree_of(m)
     rng = np.random.default_rng(18)
     q0, v0, tau = mission_state(robot, rng)
 
     def run(n):
         q, v = q0, v0
         for _ in range(n):
-            q, v = _aba.rk4_step(*tree, q, v, tau, 0.24 / n, False, NO_STOP, NO_STOP)
+            q, v = _rk4.rk4_step(*tree, q, v, tau, 0.24 / n, False, NO_STOP, NO_STOP)
         return q, v
 
     q_ref, v_ref = run(256)
@@ -309,7 +309,7 @@ def test_rk4_order_four():
 def test_run_free_steps_and_stops():
     robot = load_robot("ur3_box")
     m, h = robot.model, 0.015
-    tree = _aba.tree_of(m)
+    tree = _tree.tree_of(m)
     rng = np.random.default_rng(19)
     q0, v0, tau = mission_state(robot, rng)
     lower, upper = robot.lower_limit, robot.upper_limit
@@ -317,43 +317,43 @@ def test_run_free_steps_and_stops():
     # free: n steps, each bit-identical to rk4_step
     q, v = q0, v0
     for _ in range(3):
-        q, v = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
-    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 3, lower, upper, _aba._NO_WHEELS, False)
+        q, v = _rk4.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
+    q_run, v_run, k = _rk4.run_free(*tree, q0, v0, tau, h, 3, lower, upper, _rk4.NO_WHEELS, False)
     assert k == 3 and np.array_equal(q_run, q) and np.array_equal(v_run, v)
 
     # a stop put between the third step's start and end on an arm joint that passes there
     q, v, theta = q0, v0, [q0[7:]]
     for _ in range(3):
-        q, v = _aba.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
+        q, v = _rk4.rk4_step(*tree, q, v, tau, h, False, NO_STOP, NO_STOP)
         theta.append(q[7:])
     theta = np.array(theta)
     j = int(np.argmax(theta[3] - theta[:3].max(axis=0)))
     assert theta[3, j] > theta[:3, j].max()
     up = upper.copy()
     up[j] = 0.5 * (theta[:3, j].max() + theta[3, j])
-    q2, v2, _ = _aba.run_free(*tree, q0, v0, tau, h, 2, lower, upper, _aba._NO_WHEELS, False)
-    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 10, lower, up, _aba._NO_WHEELS, False)
+    q2, v2, _ = _rk4.run_free(*tree, q0, v0, tau, h, 2, lower, upper, _rk4.NO_WHEELS, False)
+    q_run, v_run, k = _rk4.run_free(*tree, q0, v0, tau, h, 10, lower, up, _rk4.NO_WHEELS, False)
     assert k == 2 and np.array_equal(q_run, q2) and np.array_equal(v_run, v2)
 
     # starting on a stop: nothing done
     on = upper.copy()
     on[0] = q0[7]
-    q_run, v_run, k = _aba.run_free(*tree, q0, v0, tau, h, 5, lower, on, _aba._NO_WHEELS, False)
+    q_run, v_run, k = _rk4.run_free(*tree, q0, v0, tau, h, 5, lower, on, _rk4.NO_WHEELS, False)
     assert k == 0 and np.array_equal(q_run, q0) and np.array_equal(v_run, v0)
 
 
 _INTERPRETED = """
 import sys, numpy as np
 from breve.model import load_robot
-from breve.sim.plants import _aba
+from breve.sim.plants import _aba, _liegroup, _rk4, _tree
 data = dict(np.load(sys.argv[1]))
 robot = load_robot("ur3_box")
-tree = _aba.tree_of(robot.model)
+tree = _tree.tree_of(robot.model)
 q, v, tau, lower, upper = data["q"], data["v"], data["tau"], data["lower"], data["upper"]
 out = {"a": _aba.aba(*tree, q, v, tau)}
-out["q1"], out["v1"] = _aba.rk4_step(*tree, q, v, tau, 0.015, False, lower, upper)
+out["q1"], out["v1"] = _rk4.rk4_step(*tree, q, v, tau, 0.015, False, lower, upper)
 qs = q.copy(); qs[8] = upper[1]  # the shoulder on its upper stop, pushed into it
-out["qs"], out["vs"] = _aba.rk4_step(*tree, qs, np.r_[v[:7], 0.0, v[8:]], tau, 0.015, True, lower, upper)
+out["qs"], out["vs"] = _rk4.rk4_step(*tree, qs, np.r_[v[:7], 0.0, v[8:]], tau, 0.015, True, lower, upper)
 np.savez(sys.argv[2], **out)
 """
 
@@ -374,12 +374,12 @@ def test_interpreted_fallback_agrees(tmp_path):
     subprocess.run([sys.executable, "-c", _INTERPRETED, str(tmp_path / "in.npz"), str(tmp_path / "out.npz")],
                    check=True, env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
     got = np.load(tmp_path / "out.npz")
-    tree = _aba.tree_of(robot.model)
+    tree = _tree.tree_of(robot.model)
     want = {"a": _aba.aba(*tree, q, v, tau)}
-    want["q1"], want["v1"] = _aba.rk4_step(*tree, q, v, tau, 0.015, False, lower, upper)
+    want["q1"], want["v1"] = _rk4.rk4_step(*tree, q, v, tau, 0.015, False, lower, upper)
     qs = q.copy()
     qs[8] = upper[1]
-    want["qs"], want["vs"] = _aba.rk4_step(*tree, qs, np.r_[v[:7], 0.0, v[8:]], tau, 0.015, True, lower, upper)
+    want["qs"], want["vs"] = _rk4.rk4_step(*tree, qs, np.r_[v[:7], 0.0, v[8:]], tau, 0.015, True, lower, upper)
     assert want["vs"][7] == 0.0  # held on its stop by the resting torque
     for key, value in want.items():
         np.testing.assert_array_equal(got[key], value, err_msg=key)  # measured: every entry equal

@@ -1,7 +1,7 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba``,
+``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba`` (and its ``_spatial``, ``_liegroup``, ``_rk4``),
 ``breve.sim.plants._reduced``, ``breve._guard``, ``breve.sim._resources``,
 ``breve.inspection._raycast``, ``breve.inspection._keepout``, with LAPACK through
 :mod:`breve._lapack_jit`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
@@ -31,12 +31,15 @@ def _dispatchers() -> list:
     from breve import _guard as guard
     from breve.sim import _resources as resources
     from breve.sim.plants import _aba as plant
+    from breve.sim.plants import _liegroup as liegroup
+    from breve.sim.plants import _rk4 as rk4
+    from breve.sim.plants import _spatial as spatial
     from breve.sim.plants import _reduced as reduced_plant
     from breve.hardware import _pulses as pulses
 
     out = []
-    for module in (_lapack_jit, dynamics, guidance, integrators, control, plant, reduced_plant, guard, resources,
-                   raycast, keepout, pulses):
+    for module in (_lapack_jit, dynamics, guidance, integrators, control, spatial, plant, liegroup, rk4, reduced_plant,
+                   guard, resources, raycast, keepout, pulses):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -65,13 +68,13 @@ def _warm_pulses(robot, q, dt: float) -> None:
     from breve.hardware import _pulses
     from breve.hardware.layout import bus_hardware
     from breve.spec import load_spec
-    from breve.sim.plants import _aba
+    from breve.sim.plants import _tree
 
     hw = bus_hardware(load_spec({"bus": {"thrusters": "reference", "wheels": "reference"}}).bus)
     on = np.zeros(hw.n_thrusters)
     on[0] = 0.5 * dt
     none = np.full(robot.n_arm, np.inf)
-    _pulses.pulsed_period(*_aba.tree_of(robot.model), q, np.zeros(robot.nv), np.zeros(robot.nv), on,
+    _pulses.pulsed_period(*_tree.tree_of(robot.model), q, np.zeros(robot.nv), np.zeros(robot.nv), on,
                           hw.wrench_per_newton, hw.max_force, hw.axis_B, np.zeros(hw.n_wheels), np.zeros(hw.n_wheels),
                           hw.rotor_inertia, hw.max_speed, dt, dt / 2, -none, none)
 
@@ -87,7 +90,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
     from breve.inspection.keepout import KeepOut
     from breve.model import load_robot
     from breve.sim.divergence import check_divergence
-    from breve.sim.plants import _aba as plant_kernels
+    from breve.sim.plants import _aba, _liegroup, _tree
     from breve.sim.plants.multibody import PinocchioPlant
     from breve.sim.plants.reduced import ReducedPlant
     from breve.sim.resources import ResourceTracker
@@ -125,8 +128,8 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         PinocchioPlant(robot, dt / 2).run(q, rest, rest, dt, Hw=wheels)
         PinocchioPlant(robot, dt / 2).run(on_stop, rest, push, dt, Hw=wheels)
         _warm_pulses(robot, q, dt)
-        plant_kernels.aba(*plant_kernels.tree_of(robot.model), q, rest, rest)
-        plant_kernels.jlog6_exp6(np.zeros(6))
+        _aba.aba(*_tree.tree_of(robot.model), q, rest, rest)
+        _liegroup.jlog6_exp6(np.zeros(6))
     check_divergence(0, q=q, v=np.zeros(3))
     ResourceTracker(1.0, 200.0, 0.03).update(np.ones(3), np.ones(3), np.ones(3))
     # a coverage marking's ray cast (one origin), and the scan aim's step (its swing, its re-plan

@@ -15,7 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
-from breve.sim.plants._aba import _rk4_into, _workspace, joint_gap
+from breve.sim.plants._aba import workspace
+from breve.sim.plants._rk4 import joint_gap, rk4_into
 
 
 @njit(cache=True)
@@ -53,7 +54,7 @@ def pulsed_period(joint, body, extra, q, v, tau, on, B, F, A, m_cmd, h, J, omega
                     nc += 1
     cuts[nc] = dt
     edges = np.sort(cuts[:nc + 1])
-    ws, S, Jm, qs = _workspace(joint.shape[0]), np.empty((10, nv)), np.empty((6, 6)), np.empty_like(q)
+    ws, S, Jm, qs = workspace(joint.shape[0]), np.empty((10, nv)), np.empty((6, 6)), np.empty_like(q)
     q_next, v_next = np.empty_like(q), np.empty_like(v)
     tau_s = tau.copy()
     m = np.empty(n_w)
@@ -91,7 +92,7 @@ def pulsed_period(joint, body, extra, q, v, tau, on, B, F, A, m_cmd, h, J, omega
         n = max(1, math.ceil(length / h_plant - 1e-9))
         step = length / n
         for k in range(n):
-            _rk4_into(joint, body, extra, q, v, tau_s, step, False, lower, upper, ws, S, Jm, qs, q_next, v_next, Hk,
+            rk4_into(joint, body, extra, q, v, tau_s, step, False, lower, upper, ws, S, Jm, qs, q_next, v_next, Hk,
                       True)
             if joint_gap(q_next[7:], lower, upper) > 0.0:
                 return False, q, v, h, substeps, wrench_dt, m_dt

@@ -5,7 +5,7 @@ absolute axial momentum ``h_j = J_j (a_j . omega + Omega_j)``; with its motor to
 held, ``dh_j/dt = m_j`` exactly (a symmetric rotor on a frictionless bearing), so ``h`` is
 linear in time over a held interval. The bus feels the motors' reaction ``-A m`` and the
 gyroscopic torque ``-omega x (A h)`` (bus frame), which the plant's integrator evaluates at
-every stage (:func:`breve.sim.plants._aba.rk4_gyro_step`); the robot model's bus inertia is the
+every stage (:func:`breve.sim.plants._rk4.rk4_gyro_step`); the robot model's bus inertia is the
 platform's, without the rotors' spin-axis inertia (that is in ``h``). The system's angular
 momentum is then the robot's plus ``R_B A h``, conserved under internal torques
 (tests/test_bus_hardware.py measures it).

@@ -8,7 +8,9 @@ advances ``(q, v)`` on the Lie group at the plant step ``h`` (``plant.dt``, a wh
 the integrator keeps.
 
 ABA, the free flyer's ``integrate`` and ``Jlog6(exp6(.))`` and the RK4 step run compiled
-(:mod:`breve.sim.plants._aba`, checked against Pinocchio's own ``aba``, ``integrate`` and
+(one algorithm per module: the tree :mod:`~breve.sim.plants._tree`, ABA :mod:`~breve.sim.plants._aba`,
+the Lie-group maps :mod:`~breve.sim.plants._liegroup`, RK4 and the run :mod:`~breve.sim.plants._rk4`;
+checked against Pinocchio's own ``aba``, ``integrate`` and
 ``Jlog6`` in tests/test_aba_kernel.py), so that a control period of free flight is one call;
 only the joint-stop events (rare) come back to Python.
 
@@ -43,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from breve.sim.plants import _aba
+from breve.sim.plants import _liegroup, _rk4, _tree
 from breve.sim.plants.record import PlantRecord, held_record
 
 
@@ -97,7 +99,7 @@ class PinocchioPlant:
         self.h = float(h)
         self.integrator_name = integrator
         self._stage = self._rk4 if integrator == "rk4" else self._euler
-        self._tree = _aba.tree_of(robot.model)  # raises for joints the compiled ABA does not know
+        self._tree = _tree.tree_of(robot.model)  # raises for joints the compiled ABA does not know
         lower = np.ascontiguousarray(robot.lower_limit, dtype=float)
         upper = np.ascontiguousarray(robot.upper_limit, dtype=float)
         self._stops = joint_stops and bool(np.isfinite(lower).any() or np.isfinite(upper).any())
@@ -106,7 +108,7 @@ class PinocchioPlant:
         self._run_lower = lower if self._stops else np.full_like(lower, -np.inf)
         self._run_upper = upper if self._stops else np.full_like(upper, np.inf)
         self._on_stop = False
-        self._Hw = _aba._NO_WHEELS
+        self._Hw = _rk4.NO_WHEELS
         self.bus = None   # a BusPlant (breve.hardware.plant) when the bus flies thrusters and wheels
 
     def advance(self, q: np.ndarray, v: np.ndarray, dyn, decision, dt: float) -> PlantRecord:
@@ -121,16 +123,16 @@ class PinocchioPlant:
             Hw: np.ndarray | None = None) -> MultibodyStep:
         """Integrate ``duration`` [s] (a whole number of plant steps ``h``, the plant's step when
         None) under the held ``tau`` (nv,); on a gyrostat, with the wheels' momentum ``Hw`` (2, 3)
-        in bus axes at the start and its rate (:func:`breve.sim.plants._aba.rk4_gyro_step`)."""
+        in bus axes at the start and its rate (:func:`breve.sim.plants._rk4.rk4_gyro_step`)."""
         h = self.h if h is None else h
         n = substeps_of(duration, h)
         gyro = Hw is not None
-        self._Hw = _aba._NO_WHEELS if Hw is None else Hw.copy()
+        self._Hw = _rk4.NO_WHEELS if Hw is None else Hw.copy()
         done = 0
         if self.integrator_name == "rk4":
             # Free flight in one compiled call; it stops before a step that would reach a joint
             # stop, or at once when one is on a stop, and the loop below takes it from there.
-            q, v, done = _aba.run_free(*self._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
+            q, v, done = _rk4.run_free(*self._tree, np.asarray(q, dtype=float), np.asarray(v, dtype=float),
                                        np.asarray(tau, dtype=float), h, n, self._run_lower, self._run_upper,
                                        self._Hw, gyro)
             if gyro:
@@ -212,7 +214,7 @@ class PinocchioPlant:
 
     def _gap(self, q: np.ndarray) -> float:
         """Largest distance [rad] of a joint past its range (<= 0: every joint inside)."""
-        return _aba.joint_gap(q[7:], self._lower, self._upper)
+        return _rk4.joint_gap(q[7:], self._lower, self._upper)
 
     def _step_to_stops(self, q0, v0, tau, h, depth: int = 0):
         """One plant step in which a joint reaches its stop: locate the contact time by the
@@ -253,20 +255,20 @@ class PinocchioPlant:
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(nv,) ``ABA(q, v, tau)`` [m/s^2, rad/s^2], with the joints resting on a stop and pushed
         into it held there by their internal stop torque (when the step started on a stop)."""
-        return _aba.acceleration(*self._tree, q, v, tau, self._on_stop, self._lower, self._upper)
+        return _rk4.acceleration(*self._tree, q, v, tau, self._on_stop, self._lower, self._upper)
 
     # -- integrators ------------------------------------------------------------------------
 
     def _euler(self, q, v, tau, h):
-        gyro = self._Hw is not _aba._NO_WHEELS
-        tau = _aba._gyro_tau(tau, v, self._Hw, 0.0, gyro, np.empty_like(v)) if gyro else tau
+        gyro = self._Hw is not _rk4.NO_WHEELS
+        tau = _rk4.gyro_tau(tau, v, self._Hw, 0.0, gyro, np.empty_like(v)) if gyro else tau
         v_next = v + h * self.acceleration(q, v, tau)
-        return _aba.integrate(self._tree.joint, q, h * v_next), v_next
+        return _liegroup.integrate(self._tree.joint, q, h * v_next), v_next
 
     def _rk4(self, q0, v0, tau, h):
-        if self._Hw is _aba._NO_WHEELS:
-            return _aba.rk4_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper)
-        return _aba.rk4_gyro_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper, self._Hw, True)
+        if self._Hw is _rk4.NO_WHEELS:
+            return _rk4.rk4_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper)
+        return _rk4.rk4_gyro_step(*self._tree, q0, v0, tau, h, self._on_stop, self._lower, self._upper, self._Hw, True)
 
     # -- hardware limits --------------------------------------------------------------------
 
@@ -287,7 +289,7 @@ class PinocchioPlant:
             cols = 6 + past
             Minv = self._minverse(q)
             mu = np.linalg.solve(Minv[np.ix_(cols, cols)], -over[past])
-            q[:] = _aba.integrate(self._tree.joint, q, Minv[:, cols] @ mu)
+            q[:] = _liegroup.integrate(self._tree.joint, q, Minv[:, cols] @ mu)
             q[7 + past] = np.clip(q[7 + past], self._lower[past], self._upper[past])  # rounding only
         at_low, at_high = q[7:] <= self._lower, q[7:] >= self._upper
         active = np.zeros(self.model.nv - 6, dtype=bool)
