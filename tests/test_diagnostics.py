@@ -36,7 +36,7 @@ from breve.diagnostics import (
 )
 from breve.diagnostics.diagnose import DiagnosisError, remedies_for
 from breve.diagnostics.signals import MIN_WINDOW_SAMPLES, RIPPLE_AMPLITUDE, RIPPLE_LAG1, RIPPLE_PERSISTENCE
-from breve.integrators import ReducedDynamics, get_integrator
+from breve.damping_laws import ReducedDynamics, get_damping_law
 from breve.sim.loop import StabilityWarning
 
 # -- 1. known answers on small linear systems --------------------------------------------------------
@@ -110,7 +110,7 @@ def test_lag1_reads_minus_one_on_a_growing_period2():
     within("lag-1 + 1 of a growing period-2", lag1(x) + 1, 1e-12, measured=0.0)
     within("lag-1 - 1 of a smooth ramp", 1 - lag1(np.linspace(0, 1, 50)), 1e-12, measured=0.0)
     # The sampled law's own growth, before any limit: e_k = (1 - dt mu)^k e_0 at dt = 1.3 dt*.
-    stepper, v, out = get_integrator("explicit_euler"), FAST.copy(), []
+    stepper, v, out = get_damping_law("explicit_euler"), FAST.copy(), []
     for _ in range(30):
         v = stepper.step(ReducedDynamics(M=M, D=D, f_explicit=np.zeros(3), v=v, v_des=np.zeros(3)), 1.3 * DT_STAR)
         out.append(v @ FAST)

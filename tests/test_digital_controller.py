@@ -15,7 +15,7 @@ import breve
 from breve.control.digital import ActuatorCommand, DampingMode, damping_summary, effective_damping
 from breve.dynamics import circumcentroidal
 from breve.inspection import load_target
-from breve.integrators import ImexEuler, get_integrator
+from breve.damping_laws import ImexEuler, get_damping_law
 from breve.model import load_robot
 from breve.runlog import open_run
 from breve.sim.loop import StabilityWarning, prepare
@@ -34,7 +34,7 @@ def _initial_modes(spec, robot, target, damping: str):
     dyn = circumcentroidal(robot, setup.q0, setup.v0)
     law = setup.controller.law
     _, D = law.gains(1.0)
-    return effective_damping(get_integrator(damping), dyn.M_breve, law.damping_matrix(D, dyn.oMcam.rotation),
+    return effective_damping(get_damping_law(damping), dyn.M_breve, law.damping_matrix(D, dyn.oMcam.rotation),
                              spec.controller.dt)
 
 
@@ -64,7 +64,7 @@ def test_manifest_records_controller_and_plant(tmp_path):
     m = open_run(res.run_dir).manifest
     assert m["plant"] == {"model": "multibody", "backend": "pinocchio", "integrator": "rk4", "dt": 0.015, "substeps": 2}
     c = m["controller"]
-    assert (c["dt"], c["damping"], c["damping_integrator"], c["delay"]) == (0.03, "implicit", "imex_euler", 0)
+    assert (c["dt"], c["damping"], c["damping_law"], c["delay"]) == (0.03, "implicit", "imex_euler", 0)
     assert len(c["effective_damping"]) == 9
     assert np.all(np.diff([x["mu"] for x in c["effective_damping"]]) <= 0)
 
@@ -198,7 +198,7 @@ def _fields(d):
 def test_compiled_period_is_its_stages_called_one_by_one(robot_name, damping, overrides):
     """The controller's one compiled call per period (law, actuation noise, damping step,
     command with limits, mu_max) gives, bit for bit, what the same kernels give called one by
-    one from Python (``law.compute``, ``Integrator.step``, ``command``, ``max_damping_rate``):
+    one from Python (``law.compute``, ``DampingLaw.step``, ``command``, ``max_damping_rate``):
     the buffer layout and the state carried between periods (the feed-forward's last v_des,
     the camera integral, the delayed command) are right."""
     spec = load_spec(SPECS / "inspection_ideal.yaml", ["inspection.enabled=false", f"robot.model={robot_name}",

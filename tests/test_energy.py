@@ -11,7 +11,7 @@ from breve.control import CoordinatedController
 from breve.dynamics import circumcentroidal
 from breve.guidance import MissionGuidance
 from breve.inspection import SphereTarget
-from breve.integrators import critical_step, get_integrator
+from breve.damping_laws import critical_step, get_damping_law
 from breve.model import load_robot
 from breve.sim.initial import initial_state
 from breve.sim.plants import ReducedPlant
@@ -32,7 +32,7 @@ def _passive_energy_history(integrator: str, dt: float | None = 0.03, steps: int
     rng = np.random.default_rng(5)
     v = 0.05 * rng.standard_normal(robot.nv)
     controller = CoordinatedController(spec.controller, spec.guidance.camera.standoff)
-    plant = ReducedPlant(robot, get_integrator(integrator), spec.controller)
+    plant = ReducedPlant(robot, get_damping_law(integrator), spec.controller)
     data = robot.create_data()
     if dt is None:
         dyn = circumcentroidal(robot, q, v, data)

@@ -145,7 +145,7 @@ def test_stability_map_says_past_two_is_stable_under_implicit_damping(legacy):
 
     run = from_run(legacy, 0.03)
     assert run.damping == "explicit" and run.explicit
-    assert run.limit == 2.0   # the law's own limit (Integrator.stability_limit)
+    assert run.limit == 2.0   # the law's own limit (DampingLaw.stability_limit)
     implicit = dataclasses.replace(run, damping="implicit", limit=math.inf)
     # three explicit substeps: limit 6, which the legacy trace (peak 3.86) stays under
     substeps = dataclasses.replace(run, damping="explicit_substeps", limit=6.0)

@@ -40,7 +40,7 @@ import breve
 from breve.diagnostics import direction_evidence
 from breve.dynamics import circumcentroidal
 from breve.inspection import load_target
-from breve.integrators import ReducedDynamics
+from breve.damping_laws import ReducedDynamics
 from breve.model import load_robot
 from breve.runlog import open_run
 from breve.sim.loop import StabilityWarning, prepare

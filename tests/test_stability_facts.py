@@ -1,6 +1,6 @@
 """One source for each stability fact: every shipped damping law flown below and past its own limit.
 
-The damping law owns its stability limit (``Integrator.stability_limit``), its multiplier
+The damping law owns its stability limit (``DampingLaw.stability_limit``), its multiplier
 (``amplification``) and its critical period (``critical_period``); the run's monitor, ``breve
 check``'s preflight, the doctor's verdict and remedies read them from it. Before, each of them
 wrote the explicit law's "2" and "1 - dt mu": ten explicit substeps (limit 20) were warned of at

@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 from breve.control.tuning import RATE_TOLERANCE, rate_cap
 from breve.diagnostics.period_map import PeriodMap
 from breve.inspection import load_target
-from breve.integrators import get_integrator
+from breve.damping_laws import get_damping_law
 from breve.model import load_robot
 from breve.sim.loop import prepare
 from breve.spec import load_spec
@@ -41,7 +41,7 @@ DAMPING_ONLY_AUTO = (["inspection.enabled=false", "controller.gains=auto", "cont
 def test_the_rate_cap_is_the_laws_closed_form(law, relation, measured):
     dt = 0.03
     x = brentq(relation, 1e-6, 0.99, xtol=1e-15)
-    cap = rate_cap(get_integrator(law), dt)
+    cap = rate_cap(get_damping_law(law), dt)
     within(f"{law}: dt * cap vs the closed form's root {x:.6f}", abs(dt * cap - x), 1e-12, measured)
 
 

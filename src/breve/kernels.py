@@ -1,7 +1,7 @@
 """breve's compiled kernels: which there are, whether their on-disk cache is warm, and warming it.
 
 The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.guidance._kernel``,
-``breve.integrators._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba`` (and its ``_spatial``, ``_liegroup``, ``_rk4``),
+``breve.damping_laws._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba`` (and its ``_spatial``, ``_liegroup``, ``_rk4``),
 ``breve.sim.plants._reduced``, ``breve._guard``, ``breve.sim._resources``,
 ``breve.inspection._raycast``, ``breve.inspection._keepout``, with LAPACK through
 :mod:`breve._lapack_jit`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
@@ -27,7 +27,7 @@ def _dispatchers() -> list:
     from breve.guidance import _kernel as guidance
     from breve.inspection import _keepout as keepout
     from breve.inspection import _raycast as raycast
-    from breve.integrators import _kernel as integrators
+    from breve.damping_laws import _kernel as damping_laws
     from breve import _guard as guard
     from breve.sim import _resources as resources
     from breve.sim.plants import _aba as plant
@@ -38,7 +38,7 @@ def _dispatchers() -> list:
     from breve.hardware import _pulses as pulses
 
     out = []
-    for module in (_lapack_jit, dynamics, guidance, integrators, control, spatial, plant, liegroup, rk4, reduced_plant,
+    for module in (_lapack_jit, dynamics, guidance, damping_laws, control, spatial, plant, liegroup, rk4, reduced_plant,
                    guard, resources, raycast, keepout, pulses):
         for name in sorted(vars(module)):
             obj = getattr(module, name)

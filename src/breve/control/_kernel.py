@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from breve.dynamics._kernel import generalized_force
-from breve.integrators._kernel import max_damping_rate, reduced_step
+from breve.damping_laws._kernel import max_damping_rate, reduced_step
 from breve._guard import within
 
 #: ``controller.mode`` codes.
@@ -65,7 +65,7 @@ class PeriodConfig(NamedTuple):
     thrust_limited: bool
     wheel_limit: float     # [N m] per bus axis (0.0 when not limited)
     wheel_limited: bool
-    damping: int           # the damping law's kernel code (breve.integrators._kernel)
+    damping: int           # the damping law's kernel code (breve.damping_laws._kernel)
     substeps: int          # its substeps per period
     absurd: float          # the divergence guard's bound on the outputs
     joint_limit: np.ndarray  # (n,) joint torque limits [N m]
@@ -404,9 +404,9 @@ def controller_period(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G,
                       theta_ref, v_des_prev, has_prev, integral, force_offset, force_noisy):
     """One whole control period of the digital controller, in one call: the law (:func:`law`),
     the actuation noise on the saturated CoM force (``+ force_offset`` when ``force_noisy``),
-    the damping law's reduced step (:func:`breve.integrators._kernel.reduced_step`), the
+    the damping law's reduced step (:func:`breve.damping_laws._kernel.reduced_step`), the
     actuator command with its limits (:func:`command`) and ``mu_max`` of the law's ``(M, D)``
-    (:func:`breve.integrators._kernel.max_damping_rate`).
+    (:func:`breve.damping_laws._kernel.max_damping_rate`).
 
     ``cfg`` is the configuration (a :class:`PeriodConfig`). The divergence guard's common path is
     folded in: the ``sound`` bit says that the CoM force, the law's wrench and the command (``F``,

@@ -1,7 +1,7 @@
 """The coordinated bus-attitude / camera impedance controller in circumcentroidal coordinates.
 
-Continuous-time only: this module never steps anything (integrators own dt). Per control step
-it returns the CoM force and the reduced dynamics *split* the integrator needs.
+Continuous-time only: this module never steps anything (the damping law owns dt). Per control
+step it returns the CoM force and the reduced dynamics *split* the damping law needs.
 
 Reduced error coordinates (nb = 9 for n = 6, 10 for n = 7)::
 
@@ -19,7 +19,7 @@ seed diagnosis's right-hand side (docs/seed_diagnosis.md)
 
 i.e. the commanded reduced wrench is ``F_breve = M_breve a_des + C_breve v_des - D e - J_x^T K x``
 and the plant's own CoM coupling ``C_c v_c`` (zero to round-off, see the dynamics tests) is not
-compensated. The damping ``-D e`` is handed to the integrator separately
+compensated. The damping ``-D e`` is handed to the damping law separately
 (``f_explicit = RHS + D e``) so that it may be treated implicitly.
 
 Redundant arms (n = 7, nb = 10). ``v_breve`` gains the null velocity ``nu_N = Z^T theta_dot``
@@ -50,7 +50,7 @@ import numpy as np
 from breve.carried import Carries
 from breve.control import _kernel
 from breve.dynamics import Circumcentroidal
-from breve.integrators import ReducedDynamics
+from breve.damping_laws import ReducedDynamics
 
 
 def _diag3(g) -> np.ndarray:
@@ -64,7 +64,7 @@ class ControlOutput:
     Attributes:
         f_c_W: (3,) CoM force [N] (after saturation).
         f_c_saturated: True when the CoM force hit F_max.
-        reduced: the split reduced dynamics for the integrator.
+        reduced: the split reduced dynamics for the damping law.
         F_breve: (nb,) commanded reduced wrench (actuator intent before the plant's saturation).
         x_tilde: (nb,) task error.
         e: (nb,) reduced velocity error.
@@ -95,7 +95,7 @@ class CoordinatedController(Carries):
         spec: the mission's ``ControllerSpec``.
         r_cam: camera standoff from the CoM [m].
         with_stiffness: also return the linearised stiffness ``S = J_x^T K J_x`` (only
-            integrators that treat the stiffness implicitly need it; it costs a 9x9 product).
+            damping laws that treat the stiffness implicitly need it; it costs a 9x9 product).
     """
 
     #: what the law carries between decisions: the last desired velocity (the feed-forward's

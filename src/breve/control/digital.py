@@ -44,10 +44,10 @@ from breve._linalg import not_spd
 from breve.control import _kernel
 from breve.control.coordinated import ControlOutput, CoordinatedController
 from breve.control.damping import damping_law
-from breve.integrators import Integrator, max_damping_rate
-from breve.integrators._kernel import FACTORED
-from breve.integrators.base import ReducedDynamics
-from breve.integrators.stability import damping_rate_error
+from breve.damping_laws import DampingLaw, max_damping_rate
+from breve.damping_laws._kernel import FACTORED
+from breve.damping_laws.base import ReducedDynamics
+from breve.damping_laws.stability import damping_rate_error
 from breve._guard import ABSURD, within
 
 
@@ -260,7 +260,7 @@ class DigitalController:
         # A damping law with a Python update (no kernel_code, or a subclass overriding
         # _step_impl) takes the stage-by-stage path, so that its own update is the one flown.
         self._compiled = (self.damping.kernel_code is not None
-                          and type(self.damping)._step_impl is Integrator._step_impl)
+                          and type(self.damping)._step_impl is DampingLaw._step_impl)
         self._configure()
         self._nb = 9 + law.n_null
         self._zero3 = np.zeros(3)
@@ -315,7 +315,7 @@ class DigitalController:
         damping.count_compiled_step()
         if status == _kernel.PERIOD_STEP_FAILED:
             raise not_spd(FACTORED[which], info, damping.factorization)
-        damping.n_steps += 1  # as Integrator.step counts: a step that raised is not counted
+        damping.n_steps += 1  # as DampingLaw.step counts: a step that raised is not counted
         if status == _kernel.PERIOD_EIG_FAILED:
             raise damping_rate_error(info, self._nb)
         law.carry(out.v_des, out.integral)
@@ -410,7 +410,7 @@ class DampingMode:
                 "bus_share": self.bus_share, "ratio": self.ratio}
 
 
-def effective_damping(damping: Integrator, M: np.ndarray, D: np.ndarray, dt: float) -> list[DampingMode]:
+def effective_damping(damping: DampingLaw, M: np.ndarray, D: np.ndarray, dt: float) -> list[DampingMode]:
     """Per mode of ``M^-1 D`` (``D u = mu M u``), the specified and the effective decay rate.
 
     Args:

@@ -57,7 +57,7 @@ def tune_report(given, robot, target) -> TuneReport:
     from breve.control import tuning
     from breve.diagnostics.period_map import path_period_maps, start_period_map, unstable, untaken
     from breve.dynamics import circumcentroidal
-    from breve.integrators import get_integrator
+    from breve.damping_laws import get_damping_law
     from breve.sim.loop import prepare
     from breve.spec import load_spec
 
@@ -89,7 +89,7 @@ def tune_report(given, robot, target) -> TuneReport:
         if task == "null" and n_null == 0:
             continue
         flown = rates.delivered[task]
-        law = setup.controller.damping if task != "null" else get_integrator("explicit_euler")  # the posture's
+        law = setup.controller.damping if task != "null" else get_damping_law("explicit_euler")  # the posture's
         per = tuning.effective_rate(law, flown, rates.dt)
         true = true_rates.get(tuning.MAP_TASKS[task], float("nan"))
         ok = abs(true / flown - 1.0) <= tuning.RATE_TOLERANCE if np.isfinite(true) else False

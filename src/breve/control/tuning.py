@@ -21,7 +21,7 @@ and ratio ``zeta``, whatever the robot; the CoM channel uses ``D = m mu_com`` an
 symmetric positive definite: the damping dissipates, as the diagonal law's does.
 
 What the period can resolve. A damping mode of rate ``mu`` decays per period by the damping
-law's multiplier ``rho(dt mu)`` (``Integrator.amplification``), i.e. at the effective rate
+law's multiplier ``rho(dt mu)`` (``DampingLaw.amplification``), i.e. at the effective rate
 ``-ln|rho| / dt``; :func:`rate_cap` is the largest rate whose effective rate is within
 :data:`RATE_TOLERANCE` (10 %) of it (implicit damping: ``dt mu <= 0.2302``, 7.67 1/s at 33 Hz;
 explicit: ``dt mu <= 0.1761``, 5.87 1/s). An asked rate above the cap is lowered to it, and
@@ -43,24 +43,24 @@ RATE_TOLERANCE = 0.1
 TASKS = ("com", "bus", "camera_position", "camera_rotation", "null")
 
 
-def effective_rate(integrator, mu: float, dt: float) -> float:
+def effective_rate(law, mu: float, dt: float) -> float:
     """The damping mode's rate per period under the law [1/s]: ``-ln|rho(mu, dt)| / dt`` (inf when
     ``rho`` is 0, e.g. explicit damping at ``dt mu = 1``)."""
-    rho = abs(float(integrator.amplification(mu, dt)))
+    rho = abs(float(law.amplification(mu, dt)))
     return math.inf if rho == 0.0 else -math.log(rho) / dt
 
 
-def rate_cap(integrator, dt: float, tolerance: float = RATE_TOLERANCE) -> float:
-    """The largest damping rate [1/s] that ``integrator`` at period ``dt`` [s] delivers within
+def rate_cap(law, dt: float, tolerance: float = RATE_TOLERANCE) -> float:
+    """The largest damping rate [1/s] that the damping law ``law`` at period ``dt`` [s] delivers within
     ``tolerance`` (its effective rate, :func:`effective_rate`, within ``1 +- tolerance`` of it).
 
     Bisection on ``x = dt mu`` in (0, min(stability limit, 1)): the relative error of the rate
     grows monotonically with ``x`` on every registered law (``ln(1 + x) / x`` implicit,
     ``-ln(1 - x) / x`` explicit)."""
     def off(x: float) -> float:
-        return abs(effective_rate(integrator, x / dt, dt) * dt / x - 1.0)
+        return abs(effective_rate(law, x / dt, dt) * dt / x - 1.0)
 
-    lo, hi = 0.0, min(float(integrator.stability_limit), 1.0)
+    lo, hi = 0.0, min(float(law.stability_limit), 1.0)
     if off(hi) <= tolerance:
         return hi / dt
     for _ in range(60):
@@ -119,12 +119,12 @@ def delivered_rates(controller_spec) -> DeliveredRates:
     lowered to the damping law's :func:`rate_cap` at ``controller.dt`` (the null-space posture,
     whose damping is explicit whatever the law, to the explicit law's)."""
     from breve.control.damping import damping_law
-    from breve.integrators import get_integrator
+    from breve.damping_laws import get_damping_law
 
     law = damping_law(controller_spec)
     dt = controller_spec.dt
     cap = rate_cap(law, dt)
-    null_cap = rate_cap(get_integrator("explicit_euler"), dt)
+    null_cap = rate_cap(get_damping_law("explicit_euler"), dt)
     r = controller_spec.rates
     asked = {t: float(getattr(r, t)) for t in TASKS}
     delivered = {t: min(asked[t], null_cap if t == "null" else cap) for t in TASKS}

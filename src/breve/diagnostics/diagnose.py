@@ -41,7 +41,7 @@ numbers stay in the text. On the reduced plant (the law's own model) the rules b
 Verdicts (``verdict.kind`` in the JSON, stable strings):
 
 - ``sampled-data instability``: a direction ripples while the law samples its damping past its
-  own stability limit at the control rate (``dt mu_max`` above ``Integrator.stability_limit``: 2
+  own stability limit at the control rate (``dt mu_max`` above ``DampingLaw.stability_limit``: 2
   explicit, 2 N for N explicit substeps; the map's dominant eigenvalue real and below -1). Under a
   zero-order hold the sampled damping gives exactly ``v+ = rho v`` per mode on the true robot
   (``rho = 1 - dt mu`` explicit): this law at this rate ripples on hardware.
@@ -146,7 +146,7 @@ class Remedies:
 
     Attributes:
         critical_dt: the damping law's critical period for the fastest mode [s]
-            (``Integrator.critical_period``: ``2 / mu_max`` explicit, ``2 N / mu_max`` for N
+            (``DampingLaw.critical_period``: ``2 / mu_max`` explicit, ``2 N / mu_max`` for N
             explicit substeps): the law is stable on its model at a shorter period.
         control_dt: a round control period below it [s].
         gain, gain_now, gain_stable: the spec key of the fastest mode's damping gain, its value,
@@ -414,7 +414,7 @@ def classify(directions: list[JumpDirection], signal_lag1: float, th: StepTheory
         mode_name: the fastest damping mode's physical name; remedies: their numbers.
     """
     ev = th.map_run.value
-    # The law's own facts (Integrator.stability_limit, ringing_limit, amplification): 2, 1 and
+    # The law's own facts (DampingLaw.stability_limit, ringing_limit, amplification): 2, 1 and
     # 1 - dt mu for explicit damping, 2 N, N (odd N) and (1 - dt mu / N)^N for N substeps.
     growing = th.past_limit and abs(ev) > 1.0
     unstable_law = growing and th.map_run.is_real and ev.real < -1.0       # a growing period-2

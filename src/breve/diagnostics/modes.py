@@ -1,6 +1,6 @@
 """Which physical mode of the damping is past its limit, and whether the configuration matters.
 
-The damping modes solve ``D_breve u = mu M_breve u`` (``breve.integrators.stability``). Each
+The damping modes solve ``D_breve u = mu M_breve u`` (``breve.damping_laws.stability``). Each
 mode shape ``u`` (nb,) lives in ``v_breve = [omega_B; nu_e+]``: for a 6-dof arm its blocks are
 the bus rate (0:3), the camera's CoM-relative translation rate (3:6) and the camera's rotation
 rate (6:9). A mode is named after the block holding most of its M-weighted energy

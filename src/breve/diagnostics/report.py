@@ -192,7 +192,7 @@ def _damping_law(reader: RunReader) -> tuple[str, str]:
     rec = m.get("controller") if isinstance(m.get("controller"), dict) else {}
     spec_ctrl = reader.spec.get("controller") if isinstance(reader.spec, dict) else None
     spec_ctrl = spec_ctrl if isinstance(spec_ctrl, dict) else {}
-    step = str(rec.get("damping_integrator") or m.get("integrator") or "?")
+    step = str(rec.get("damping_law") or rec.get("damping_integrator") or m.get("integrator") or "?")  # older runs
     law = rec.get("damping") or spec_ctrl.get("damping")
     if not law:
         return f"unknown (the run records only its step, {step})", step

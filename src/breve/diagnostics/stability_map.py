@@ -1,6 +1,6 @@
 """Where does a step cross its damping law's limit? ``dt * mu_max`` over a mission and over the arm.
 
-The limit is the law's own (``Integrator.stability_limit``: 2 for explicit damping, 2 N for N
+The limit is the law's own (``DampingLaw.stability_limit``: 2 for explicit damping, 2 N for N
 explicit substeps, none for the implicit laws on their model).
 
 ``mu_max = max eig(M_breve^-1 D_breve)`` depends on the configuration (through M_breve) and on
@@ -39,7 +39,7 @@ class StabilitySamples:
         mu_max: (n,) fastest damping rate [1/s].
         dt: the step judged [s].
         damping: the spec's ``controller.damping``.
-        limit: that law's stability limit on ``dt * mu`` (``Integrator.stability_limit``; inf for
+        limit: that law's stability limit on ``dt * mu`` (``DampingLaw.stability_limit``; inf for
             the implicit laws).
         t: (n,) time [s] for a run, None for sampled configurations.
     """

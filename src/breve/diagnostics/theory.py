@@ -3,10 +3,10 @@
 At a logged step ``k`` we rebuild ``M_breve(q_k)``, the damping ``D_breve`` the controller used
 (its gains after the conditioning ramp on the rebuilt ``s_min_G``), the damping rates
 ``mu_i = eig(M_breve^-1 D_breve)``, the run's damping law's own facts at the fastest rate (its
-stability limit, multiplier and critical period, from :class:`~breve.integrators.Integrator`:
+stability limit, multiplier and critical period, from :class:`~breve.damping_laws.DampingLaw`:
 ``dt* = 2 / mu_max`` for explicit damping, ``2 N / mu_max`` for N explicit substeps, none for the
 implicit laws), and the linearised
-discrete map of ``[x_tilde; e]`` (``Integrator.error_map``) for the run's integrator and, for
+discrete map of ``[x_tilde; e]`` (``DampingLaw.error_map``) for the run's integrator and, for
 comparison, for ``imex_euler``. The map's stiffness is ``K_lin = J_x^T K J_x`` with ``J_x`` at zero
 task error (``0.5 I`` on both attitude blocks): the linearisation about the reference.
 """
@@ -20,7 +20,7 @@ from scipy.linalg import eigh
 
 from breve.control import CoordinatedController
 from breve.dynamics import circumcentroidal
-from breve.integrators import Integrator, get_integrator
+from breve.damping_laws import DampingLaw, get_damping_law
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class StepTheory:
         map_run: dominant eigenpair of the run integrator's map.
         map_imex: the same for ``imex_euler``.
         M_breve, D_breve: (nb, nb) the rebuilt matrices.
-        law: the analysed damping law (an :class:`~breve.integrators.Integrator`), whose facts
+        law: the analysed damping law (an :class:`~breve.damping_laws.DampingLaw`), whose facts
             ``stability_limit``, ``multiplier``, ``critical_dt`` and ``ringing_limit`` read.
     """
 
@@ -78,7 +78,7 @@ class StepTheory:
     map_imex: MapEigen
     M_breve: np.ndarray
     D_breve: np.ndarray
-    law: Integrator
+    law: DampingLaw
 
     @property
     def mu_max(self) -> float:
@@ -131,8 +131,8 @@ def theory_from_matrices(M: np.ndarray, D: np.ndarray, K_lin: np.ndarray, dt: fl
     """
     nb = M.shape[0]
     mu = eigh(D, M, eigvals_only=True)  # all rates, ascending (generalized symmetric problem)
-    stepper = get_integrator(integrator, **(options or {}))
-    imex = get_integrator("imex_euler")
+    stepper = get_damping_law(integrator, **(options or {}))
+    imex = get_damping_law("imex_euler")
     return StepTheory(
         step=step, t=t, s_min_G=s_min_G, gamma=gamma, mu=mu, dt=dt,
         map_run=dominant_eigen(stepper.error_map(M, D, K_lin, dt), nb),
@@ -154,9 +154,9 @@ def theory_at(spec, robot, q: np.ndarray, v: np.ndarray, step: int, t: float, dt
         integrator_name: integrator to analyse (default the run's).
     """
     dt = spec.controller.dt if dt is None else dt
-    name = spec.controller.damping_integrator if integrator_name is None else integrator_name
+    name = spec.controller.damping_law_name if integrator_name is None else integrator_name
     dyn = circumcentroidal(robot, q, v)
     K_lin, D, gamma = CoordinatedController.of(spec, robot).matrices_at(dyn)
-    options = spec.controller.damping_options if name == spec.controller.damping_integrator else {}
+    options = spec.controller.damping_options if name == spec.controller.damping_law_name else {}
     return theory_from_matrices(dyn.M_breve, D, K_lin, dt, name, options,
                                 step=step, t=t, s_min_G=dyn.s_min_G, gamma=gamma)

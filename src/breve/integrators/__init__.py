@@ -1,45 +1,17 @@
-"""Steppers of the reduced ("breve") velocity: the controller gives the split, integrators own dt.
+"""Renamed: the controller's damping laws are :mod:`breve.damping_laws` (``DampingLaw``,
+``get_damping_law``, ``LAW_NAMES``). This alias keeps old imports working for one release and warns.
 
-    M v_dot = f_explicit - D (v - v_des)          (ReducedDynamics; continuous time)
-    v+ = get_integrator(name).step(sys, dt)       (dt in [s])
-
-Registered names (``INTEGRATORS``; specs use ``integrator.name``, default ``"imex_euler"``):
-
-    explicit_euler           forward Euler, rho = 1 - dt mu, stable iff dt mu_max < 2 (legacy)
-    imex_euler               damping implicit, rho = 1 / (1 + dt mu), unconditionally stable
-    implicit_pd              damping and linearised stiffness S implicit (imex when S is None)
-    explicit_euler_substeps  N explicit substeps, stable iff dt mu_max < 2 N (reference)
-
-``stability_number(M, D, dt) = dt mu_max`` and ``critical_step(M, D) = 2 / mu_max`` diagnose the
-damping mode; ``Integrator.error_map`` gives the linearised closed-loop map of [x_tilde; e].
+"Integrator" now means only the plant's numerical integrator (``plant.integrator``).
 """
 
-from breve.integrators import euler as _euler  # noqa: F401  (fills the registry)
-from breve.integrators.base import (
-    Integrator,
-    ReducedDynamics,
-    get_integrator,
-    register,
-    registered_names,
-)
-from breve.integrators.euler import ExplicitEuler, ExplicitEulerSubsteps, ImexEuler, ImplicitPD
-from breve.integrators.stability import critical_step, max_damping_rate, stability_number
+import warnings
 
-#: Names of the built-in integrators (``registered_names()`` also sees later ``@register`` calls).
-INTEGRATORS: tuple[str, ...] = registered_names()
+from breve.damping_laws import *  # noqa: F401,F403
+from breve.damping_laws import LAW_NAMES, DampingLaw, get_damping_law
 
-__all__ = [
-    "INTEGRATORS",
-    "ExplicitEuler",
-    "ExplicitEulerSubsteps",
-    "ImexEuler",
-    "ImplicitPD",
-    "Integrator",
-    "ReducedDynamics",
-    "critical_step",
-    "get_integrator",
-    "max_damping_rate",
-    "register",
-    "registered_names",
-    "stability_number",
-]
+warnings.warn("breve.integrators is now breve.damping_laws (Integrator -> DampingLaw, get_integrator -> "
+              "get_damping_law, INTEGRATORS -> LAW_NAMES)", DeprecationWarning, stacklevel=2)
+
+Integrator = DampingLaw
+get_integrator = get_damping_law
+INTEGRATORS = LAW_NAMES

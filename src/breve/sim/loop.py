@@ -61,7 +61,7 @@ def stability_warning_text(law, damping: str, mu_max: float, dt: float, t: float
     """The monitor's one warning: the fastest damping mode past ``law``'s own stability limit.
 
     Args:
-        law: the run's damping law (an :class:`~breve.integrators.Integrator`).
+        law: the run's damping law (an :class:`~breve.damping_laws.DampingLaw`).
         damping: its ``controller.damping`` name; mu_max [1/s]; dt [s]; t [s] the step's time.
     """
     dt_mu = dt * mu_max
@@ -465,7 +465,7 @@ def controller_record(spec, setup: MissionSetup, robot) -> dict:
 
     c = spec.controller
     modes = effective_damping(setup.damping_law, *initial_damping(setup, robot), c.dt)
-    out = {"dt": c.dt, "damping": c.damping, "damping_integrator": setup.damping_law.name, "delay": c.delay,
+    out = {"dt": c.dt, "damping": c.damping, "damping_law": setup.damping_law.name, "delay": c.delay,
            "effective_damping": [m.as_dict() for m in modes]}
     rates = setup.controller.law.rates
     if rates is not None:  # controller.gains: auto: the rates asked and flown

@@ -4,7 +4,7 @@ These are warnings, not errors: the spec is valid and will run, but its outcome 
 from the spec and the initial state alone:
 
 * a damping law with ``dt * mu`` past its own stability limit in a mode at the initial state
-  (``Integrator.stability_limit``: 2 explicit, 2 N for N explicit substeps, none for the implicit
+  (``DampingLaw.stability_limit``: 2 explicit, 2 N for N explicit substeps, none for the implicit
   laws): that mode's error is multiplied by the law's ``amplification`` (``1 - dt mu < -1``
   explicit: a period-2 ripple that only the actuator limits can bound; far past, a divergence);
 * a mission that ends before the scoring window starts: no step is scored, the gated rows read

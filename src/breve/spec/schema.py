@@ -413,7 +413,7 @@ class ControllerSpec(StrictModel):
     joint_limit_clip: bool = Field(True, description="reduced plant: stop joints at their position limits")
 
     @property
-    def damping_integrator(self) -> str:
+    def damping_law_name(self) -> str:
         """Registered name of the reduced-velocity step behind ``damping``."""
         return DAMPING_LAWS[self.damping]
 

@@ -63,7 +63,7 @@ class ReducedPlant(Carries):
 
     Args:
         robot: the robot model.
-        damping_law: the controller's damping law (a :class:`breve.integrators.Integrator`).
+        damping_law: the controller's damping law (a :class:`breve.damping_laws.DampingLaw`).
         controller_spec: the mission's ``ControllerSpec`` (limits, reconstruction schedule).
         momentum_projection: after the configuration update, correct the bus linear velocity so
             that the CoM moves exactly at the integrated ``v_c`` (Newton's law holds to round-off

@@ -5,10 +5,10 @@ The decay rates mu of ``e_dot = -M^-1 D e`` solve the generalized symmetric eige
     D u = mu M u,   M SPD, D symmetric PSD  =>  mu real, >= 0                            (1)
 
 Explicit Euler is stable iff ``dt * mu_max < 2`` (docs/seed_diagnosis.md); compare the number with
-``Integrator.stability_limit`` for any registered method.
+``DampingLaw.stability_limit`` for any registered method.
 
 These are called every control step on 9 x 9, so they go to LAPACK ``dsygv`` (values only;
-compiled, :func:`breve.integrators._kernel.max_damping_rate`, the digital controller's period
+compiled, :func:`breve.damping_laws._kernel.max_damping_rate`, the digital controller's period
 calls the same kernel).
 Median of 1e4 calls on 9 x 9 (this machine, numpy 2.4 / scipy 1.17):
 
@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from breve.integrators import _kernel
+from breve.damping_laws import _kernel
 
 
 def max_damping_rate(M: np.ndarray, D: np.ndarray) -> float:

@@ -1,10 +1,10 @@
 """The reduced steps and the stability number, compiled (Numba, cached on disk).
 
-The only copy of the updates (E1), (I1), (I2) and (S1) of :mod:`breve.integrators.euler` and of
-``mu_max`` of :mod:`breve.integrators.stability` (see their docstrings for the mathematics). The
+The only copy of the updates (E1), (I1), (I2) and (S1) of :mod:`breve.damping_laws.euler` and of
+``mu_max`` of :mod:`breve.damping_laws.stability` (see their docstrings for the mathematics). The
 Python classes keep the traits, options and counters and call :func:`reduced_step`; the digital
 controller calls it from its own compiled period (:func:`breve.control._kernel.controller_period`), so a
-mission's step and a direct ``Integrator.step`` are the same code. LAPACK goes through
+mission's step and a direct ``DampingLaw.step`` are the same code. LAPACK goes through
 :mod:`breve._lapack_jit` with the arguments scipy's wrappers pass (bit-equal to them).
 """
 
@@ -15,7 +15,7 @@ from numba import njit
 
 from breve._lapack_jit import cholesky_solve, cholesky_upper, generalized_eigenvalues, spd_solve
 
-#: ``Integrator.kernel_code`` of the shipped reduced steps.
+#: ``DampingLaw.kernel_code`` of the shipped reduced steps.
 EXPLICIT, IMEX, IMPLICIT_PD, SUBSTEPS = 0, 1, 2, 3
 #: Which matrix a failed factorization was of (``reduced_step``'s third value), for the message.
 FACTORED = ("M", "M + dt D", "M + dt D + dt^2 S")

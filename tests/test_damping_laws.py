@@ -1,6 +1,6 @@
-"""breve.integrators: one shared suite over every registered integrator (R5, R6 of docs/reliability.md).
+"""breve.damping_laws: one shared suite over every registered integrator (R5, R6 of docs/reliability.md).
 
-Every test named ``test_*(name)`` runs for each name in ``INTEGRATORS``; integrator-specific
+Every test named ``test_*(name)`` runs for each name in ``LAW_NAMES``; integrator-specific
 facts (the seed's regime table for explicit Euler, IMEX = backward Euler, ...) are written against
 the declared traits (``order``, ``implicit_damping``, ``stability_limit``) or in a per-name
 table that must cover the registry, so a new integrator cannot slip past the suite.
@@ -20,16 +20,16 @@ import scipy.linalg as sla
 from tolerance import within
 
 from breve.errors import SpecError
-from breve.integrators import (
-    INTEGRATORS,
+from breve.damping_laws import (
+    LAW_NAMES,
     ReducedDynamics,
     critical_step,
-    get_integrator,
+    get_damping_law,
     max_damping_rate,
     register,
     stability_number,
 )
-from breve.integrators.base import Integrator
+from breve.damping_laws.base import DampingLaw
 
 NB = 9
 SEED_DT_MU = 3.84  # dt mu_max at the nominal dt = 0.03 s, near-singular step (docs/seed_diagnosis.md)
@@ -70,7 +70,7 @@ def _damped(M, D, v, v_des=None, f=None, S=None) -> ReducedDynamics:
                            v_des=zero if v_des is None else v_des, S=S)
 
 
-def _one_step_matrix(integ: Integrator, M, D, dt) -> np.ndarray:
+def _one_step_matrix(integ: DampingLaw, M, D, dt) -> np.ndarray:
     """Damping-only one-step matrix P (e+ = P e), built by stepping the unit vectors."""
     eye = np.eye(M.shape[0])
     return np.column_stack([integ.step(_damped(M, D, eye[:, i]), dt) for i in range(M.shape[0])])
@@ -108,7 +108,7 @@ def _sweep_targets() -> np.ndarray:
 LEVELS = [32 * 2**j for j in range(6)]  # steps over T: 5 halvings
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_convergence_order_split_linear_system(name):
     """M y' = -D y - K y: D through the integrator, f_explicit = -K y re-evaluated each step (S = K).
 
@@ -119,7 +119,7 @@ def test_convergence_order_split_linear_system(name):
     y0 = np.random.default_rng(6).standard_normal(NB)
     T = 1.0
     y_ref = sla.expm(-np.linalg.solve(M, D + K) * T) @ y0
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     dts, errors = [], []
     for n in LEVELS:
         dt, y = T / n, y0
@@ -133,7 +133,7 @@ def test_convergence_order_split_linear_system(name):
     assert np.all((ratios >= 2**p / 4) & (ratios <= 4 * 2**p)), f"{name}: halving ratios {ratios}"
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_convergence_order_closed_loop(name):
     """x' = e, M e' = -D e - K x stepped as in the controller: e+ = step(f = -K x, S = K), x+ = x + dt e+.
 
@@ -146,7 +146,7 @@ def test_convergence_order_closed_loop(name):
     A_c = np.block([[np.zeros((NB, NB)), np.eye(NB)],
                     [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
     z_ref = sla.expm(A_c * T) @ np.concatenate([x0, e0])
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     dts, errors = [], []
     for n in LEVELS:
         dt, x, e = T / n, x0, e0
@@ -209,17 +209,17 @@ def _exact_reference_step(name: str, sys: ReducedDynamics, dt: float) -> np.ndar
 
 
 def test_reference_table_covers_registry():
-    for name in INTEGRATORS:
+    for name in LAW_NAMES:
         _exact_reference_step(name, _damped(np.eye(2), np.eye(2), np.ones(2)), 0.1)
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_step_matches_exact_reference(name):
     """Full split (f_explicit, v_des, S all non-zero), dt mu_max from 1e-2 to 1e3 (the stable range
     only, for explicit methods). Error relative to the state scale max(|v|, |v+|)."""
     M, D, K = _linear_system()
     rng = np.random.default_rng(8)
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     mu_max = _mu(M, D)[-1]
     worst = 0.0
     for dt_mu in (1e-2, 0.5, 1.5, 10.0, 1e3):
@@ -233,7 +233,7 @@ def test_step_matches_exact_reference(name):
     within(f"{name}: step vs exact reference", worst, 1e-12, measured=1.4e-13)
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_damping_only_imex_is_backward_euler(name):
     """MuJoCo-style equivalence: with damping only (no stiffness; a constant feed-forward allowed),
     an integrator with ``implicit_damping`` is fully implicit (backward) Euler,
@@ -243,7 +243,7 @@ def test_damping_only_imex_is_backward_euler(name):
     at every dt mu_max in [1e-3, 1e6]: its v+ satisfies that equation to a normwise backward
     error of 1e-14 (independent of conditioning), and is within 1e-13 of its exact solution
     (cond(M + dt D) up to 1e4 here)."""
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     if not integ.implicit_damping:
         pytest.skip(f"{name} treats the damping explicitly (its one-step form: test_step_matches_exact_reference)")
     M, D, _ = _linear_system()
@@ -277,7 +277,7 @@ def _sweep(name: str):
     1e6^200 and 1e-6^200 in range.
     """
     rng = np.random.default_rng(10)
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     rows = []
     for target in _sweep_targets():
         M = _spd(rng, NB, 1.0, 10.0 ** rng.uniform(0.0, 4.0))
@@ -297,7 +297,7 @@ def _sweep(name: str):
     return integ, rows
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_stability_sweep(name):
     """Below the declared ``stability_limit`` (inf with implicit damping): spectral radius < 1 and
     ||e_{k+1}||_M <= ||e_k||_M (1 + 1e-12) at every one of the 200 steps. Above it (negative
@@ -339,7 +339,7 @@ def test_explicit_euler_negative_control():
 # -- the seed's regime table on the scalar damping mode ---------------------------------------------
 
 
-def _scalar_sequence(integ: Integrator, dt_mu: float, n: int = 40) -> np.ndarray:
+def _scalar_sequence(integ: DampingLaw, dt_mu: float, n: int = 40) -> np.ndarray:
     """e_k for e' = -mu e at mu = 128 1/s, m = 2/128 (the seed's light mode), e_0 = 1."""
     m = 2.0 / SEED_MU
     M, D = np.array([[m]]), np.array([[m * SEED_MU]])
@@ -353,7 +353,7 @@ def _scalar_sequence(integ: Integrator, dt_mu: float, n: int = 40) -> np.ndarray
 def test_seed_regime_table_explicit_euler():
     """dt mu = 0.5 / 1.5 / 2.0 / 3.84: monotone decay / decaying alternation / undamped period 2 /
     growing period 2, rho = 1 - dt mu, lag-1 correlation +1 / < 0 / -1 / -1."""
-    integ = get_integrator("explicit_euler")
+    integ = get_damping_law("explicit_euler")
     worst_rho = 0.0
     for dt_mu in (0.5, 1.5, 2.0, SEED_DT_MU):
         e = _scalar_sequence(integ, dt_mu)
@@ -378,7 +378,7 @@ def test_seed_regime_table_explicit_euler():
 
 def test_seed_regime_table_imex_euler():
     """At the same dt mu, IMEX Euler gives rho = 1 / (1 + dt mu) in (0, 1): monotone, lag-1 > 0."""
-    integ = get_integrator("imex_euler")
+    integ = get_damping_law("imex_euler")
     worst_rho = 0.0
     for dt_mu in (0.5, 1.5, 2.0, SEED_DT_MU):
         e = _scalar_sequence(integ, dt_mu)
@@ -389,11 +389,11 @@ def test_seed_regime_table_imex_euler():
     within("imex_euler: measured rho - 1/(1 + dt mu)", worst_rho, 1e-13, measured=2.2e-16)
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_amplification_matches_one_step_ratio(name):
     """amplification(mu, dt) = e+/e on e' = -mu e, from dt mu = 1e-3 to 1e6 (absolute error for
     |rho| <= 1, relative above); the sign pattern of 40 steps follows sign(rho) (lag-1 correlation)."""
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     m = 2.0 / SEED_MU
     M, D = np.array([[m]]), np.array([[m * SEED_MU]])
     worst = 0.0
@@ -408,11 +408,11 @@ def test_amplification_matches_one_step_ratio(name):
         assert math.copysign(1.0, _lag1(_scalar_sequence(integ, dt_mu))) == math.copysign(1.0, rho)
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_amplification_diagonalises_damping_only_step(name):
     """On the 9-dof damping-only problem the one-step matrix is V diag(rho(mu_i)) V^T M with
     D V = M V diag(mu), V^T M V = I: amplification() is the whole story mode by mode."""
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     M, D, _ = _linear_system()
     mu, V = sla.eigh(D, M)
     worst = 0.0
@@ -442,11 +442,11 @@ def _dominant_eigenvalue(A: np.ndarray) -> complex:
     return complex(lam[np.argmax(np.abs(lam))])
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_error_map_matches_stepping(name):
     """[x+; e+] = error_map [x; e] against stepping the loop (e+ = step(f = -K x, S = K),
     x+ = x + dt e+) for 20 steps at the seed's regime, every step."""
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     M, D, K, dt = _seed_closed_loop()
     A = integ.error_map(M, D, K, dt)
     assert A.shape == (2 * NB, 2 * NB)
@@ -464,11 +464,11 @@ def test_error_map_matches_stepping(name):
     within(f"{name}: error_map vs stepping", worst, 1e-12, measured=1.4e-14)
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_error_map_dominant_eigenvalue_at_seed_regime(name):
     """dt mu_max = 3.84: below the declared stability limit |lambda| < 1; above it (explicit Euler)
     the dominant eigenvalue is real and < -1, the seed's growing period 2 (seed: -2.81)."""
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     M, D, K, dt = _seed_closed_loop()
     lam = _dominant_eigenvalue(integ.error_map(M, D, K, dt))
     if SEED_DT_MU < integ.stability_limit:
@@ -481,11 +481,11 @@ def test_error_map_seed_values():
     """explicit_euler: lambda real < -1 (-2.93 here with K = D = 2; 1 - 3.84 = -2.84 without stiffness);
     imex_euler: |lambda| < 1."""
     M, D, K, dt = _seed_closed_loop()
-    lam_ee = _dominant_eigenvalue(get_integrator("explicit_euler").error_map(M, D, K, dt))
-    lam_imex = _dominant_eigenvalue(get_integrator("imex_euler").error_map(M, D, K, dt))
+    lam_ee = _dominant_eigenvalue(get_damping_law("explicit_euler").error_map(M, D, K, dt))
+    lam_imex = _dominant_eigenvalue(get_damping_law("imex_euler").error_map(M, D, K, dt))
     assert lam_ee.imag == 0.0 and lam_ee.real < -1.0
     assert abs(lam_imex) < 1.0
-    lam_ee0 = _dominant_eigenvalue(get_integrator("explicit_euler").error_map(M, D, 0.0 * K, dt))
+    lam_ee0 = _dominant_eigenvalue(get_damping_law("explicit_euler").error_map(M, D, 0.0 * K, dt))
     within("explicit_euler, K = 0: lambda - (1 - 3.84)", abs(lam_ee0 - (1.0 - SEED_DT_MU)), 1e-12, measured=2.3e-14)
     print(f"[seed] dt = {dt:.5f} s: explicit lambda = {lam_ee.real:.4f}, imex |lambda| = {abs(lam_imex):.6f}")
 
@@ -496,7 +496,7 @@ def test_implicit_pd_is_backward_euler_on_closed_loop():
     A_c = np.block([[np.zeros((NB, NB)), np.eye(NB)],
                     [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
     for h in (dt, 100 * dt):
-        A = get_integrator("implicit_pd").error_map(M, D, K, h)
+        A = get_damping_law("implicit_pd").error_map(M, D, K, h)
         ref = np.linalg.inv(np.eye(2 * NB) - h * A_c)
         within(f"implicit_pd vs backward Euler, dt = {h:.3g}", np.linalg.norm(A - ref) / np.linalg.norm(ref),
                1e-12, measured=5.2e-15)
@@ -514,12 +514,12 @@ COST_PER_STEP = {
 
 
 def test_cost_table_covers_registry():
-    assert set(COST_PER_STEP) == set(INTEGRATORS)
+    assert set(COST_PER_STEP) == set(LAW_NAMES)
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_work_counters(name):
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     M, D, K = _linear_system()
     sys = _damped(M, D, np.ones(NB), f=np.ones(NB), S=K)
     for _ in range(7):
@@ -534,7 +534,7 @@ def test_work_counters(name):
 
 
 def test_substeps_option_sets_the_cost():
-    integ = get_integrator("explicit_euler_substeps", substeps=3)
+    integ = get_damping_law("explicit_euler_substeps", substeps=3)
     assert integ.options == {"substeps": 3} and integ.stability_limit == 6.0
     M, D, _ = _linear_system()
     for _ in range(4):
@@ -545,9 +545,9 @@ def test_substeps_option_sets_the_cost():
 # -- registry, traits and errors --------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_declared_traits(name):
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     cls = type(integ)
     assert cls.name == name
     assert isinstance(cls.order, int) and not isinstance(cls.order, bool) and cls.order >= 1
@@ -559,62 +559,62 @@ def test_declared_traits(name):
 def test_every_damping_law_is_a_registered_integrator():
     from breve.spec.schema import DAMPING_LAWS, ControllerSpec
 
-    assert ControllerSpec().damping == "implicit" and ControllerSpec().damping_integrator == "imex_euler"
-    assert set(DAMPING_LAWS.values()) == set(INTEGRATORS)
+    assert ControllerSpec().damping == "implicit" and ControllerSpec().damping_law_name == "imex_euler"
+    assert set(DAMPING_LAWS.values()) == set(LAW_NAMES)
 
 
 def test_unknown_name_lists_valid_names():
     with pytest.raises(SpecError) as info:
-        get_integrator("imex_eulr")
+        get_damping_law("imex_eulr")
     msg = str(info.value)
-    assert info.value.key == "integrator.name"
+    assert info.value.key == "controller.damping"
     assert "Did you mean 'imex_euler'?" in msg
-    assert all(name in msg for name in INTEGRATORS)
+    assert all(name in msg for name in LAW_NAMES)
     with pytest.raises(SpecError, match="Valid names"):
-        get_integrator("rk4")
+        get_damping_law("rk4")
 
 
 def test_bad_options_raise_spec_error():
     with pytest.raises(SpecError) as info:
-        get_integrator("imex_euler", substeps=3)
-    assert info.value.key == "integrator.options.substeps" and "options: none" in str(info.value)
+        get_damping_law("imex_euler", substeps=3)
+    assert info.value.key == "controller.damping_options.substeps" and "options: none" in str(info.value)
     with pytest.raises(SpecError) as info:
-        get_integrator("explicit_euler_substeps", sub_steps=3)
-    assert info.value.key == "integrator.options.sub_steps" and "substeps" in str(info.value)
+        get_damping_law("explicit_euler_substeps", sub_steps=3)
+    assert info.value.key == "controller.damping_options.sub_steps" and "substeps" in str(info.value)
     for bad in (0, -2, 2.5, True, "10"):
         with pytest.raises(SpecError) as info:
-            get_integrator("explicit_euler_substeps", substeps=bad)
-        assert info.value.key == "integrator.options.substeps"
+            get_damping_law("explicit_euler_substeps", substeps=bad)
+        assert info.value.key == "controller.damping_options.substeps"
 
 
 def test_register_rejects_bad_classes():
-    before = set(INTEGRATORS)
+    before = set(LAW_NAMES)
 
-    class NoTraits(Integrator):
+    class NoTraits(DampingLaw):
         name = "no_traits"
 
     with pytest.raises(TypeError, match="order"):
         register(NoTraits)
 
-    class Duplicate(type(get_integrator("imex_euler"))):
+    class Duplicate(type(get_damping_law("imex_euler"))):
         pass
 
     with pytest.raises(TypeError, match="already registered"):
         register(Duplicate)
 
-    class Abstract(Integrator):
+    class Abstract(DampingLaw):
         name, order, implicit_damping, implicit_stiffness = "abstract", 1, False, False
 
     with pytest.raises(TypeError, match="_step_impl"):
         register(Abstract)
     with pytest.raises(SpecError):
-        get_integrator("no_traits")
-    assert set(INTEGRATORS) == before
+        get_damping_law("no_traits")
+    assert set(LAW_NAMES) == before
 
 
-@pytest.mark.parametrize("name", INTEGRATORS)
+@pytest.mark.parametrize("name", LAW_NAMES)
 def test_step_rejects_bad_input(name):
-    integ = get_integrator(name)
+    integ = get_damping_law(name)
     M, D, _ = _linear_system()
     v = np.ones(NB)
     sys = _damped(M, D, v)
@@ -669,3 +669,15 @@ def test_stability_number_edge_cases():
     m = np.diag([2.0 / SEED_MU] + [1.0] * (NB - 1))
     assert critical_step(m, 2.0 * np.eye(NB)) == pytest.approx(2.0 / SEED_MU, rel=1e-14)
     assert stability_number(m, 2.0 * np.eye(NB), 0.03) == pytest.approx(SEED_DT_MU, rel=1e-14)
+
+
+def test_the_old_package_name_still_imports_and_says_where_the_laws_went():
+    """``breve.integrators`` became ``breve.damping_laws`` ("integrator" now means only the plant's):
+    the old names import for one release, with a DeprecationWarning naming the new ones."""
+    import importlib
+    import sys
+
+    sys.modules.pop("breve.integrators", None)
+    with pytest.warns(DeprecationWarning, match="breve.integrators is now breve.damping_laws"):
+        old = importlib.import_module("breve.integrators")
+    assert old.Integrator is DampingLaw and old.get_integrator is get_damping_law and old.INTEGRATORS == LAW_NAMES

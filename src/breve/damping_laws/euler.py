@@ -1,6 +1,6 @@
 """First-order steppers of the reduced velocity: explicit, IMEX, implicit-PD and substepped Euler.
 
-Notation (see ``breve.integrators.base``): eq. (1) ``M v_dot = f_explicit - D (v - v_des)``,
+Notation (see ``breve.damping_laws.base``): eq. (1) ``M v_dot = f_explicit - D (v - v_des)``,
 ``e = v - v_des``, ``mu`` an eigenvalue of ``M^-1 D`` [1/s] (a damping decay rate), ``h`` a
 (sub)step [s]. Each class gives its update, the multiplier ``rho(dt mu)`` of the damping mode
 ``e_dot = -mu e`` and the (P, G) of ``e+ = P e + G f_explicit`` (base eq. (2)).
@@ -14,17 +14,17 @@ from typing import ClassVar
 import numpy as np
 
 from breve.errors import SpecError
-from breve.integrators.base import (
-    Integrator,
+from breve.damping_laws.base import (
+    DampingLaw,
     ReducedDynamics,
     register,
     spd_solve,
 )
-from breve.integrators import _kernel
+from breve.damping_laws import _kernel
 
 
 @register
-class ExplicitEuler(Integrator):
+class ExplicitEuler(DampingLaw):
     """Forward Euler on the reduced velocity (legacy: reproduces the seed's controller).
 
         v+ = v + dt M^-1 (f_explicit - D (v - v_des))                                    (E1)
@@ -73,8 +73,8 @@ class ExplicitEuler(Integrator):
 
 
 @register
-class ImexEuler(Integrator):
-    """IMEX Euler: damping implicit, every other force explicit (the default integrator).
+class ImexEuler(DampingLaw):
+    """IMEX Euler: damping implicit, every other force explicit (the default damping law).
 
         M (v+ - v) = dt (f_explicit - D (v+ - v_des))                                     (I1)
     <=> (M + dt D)(v+ - v) = dt (f_explicit - D (v - v_des))                               (I2)
@@ -143,7 +143,7 @@ class ImplicitPD(ImexEuler):
 
 
 @register
-class ExplicitEulerSubsteps(Integrator):
+class ExplicitEulerSubsteps(DampingLaw):
     """N explicit Euler substeps of h = dt / N (a fine-step reference for the damping).
 
     ``f_explicit`` is frozen over dt; the damping is re-evaluated every substep:
@@ -158,7 +158,7 @@ class ExplicitEulerSubsteps(Integrator):
     error constant shrinks by N. Costs N times explicit Euler; use it to check a run, not to fly.
 
     Args:
-        substeps: N >= 1 (spec ``integrator.options.substeps``; default 10).
+        substeps: N >= 1 (spec ``controller.damping_options.substeps``; default 10).
     """
 
     name: ClassVar[str] = "explicit_euler_substeps"
@@ -169,7 +169,7 @@ class ExplicitEulerSubsteps(Integrator):
     def __init__(self, *, substeps: int = 10) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
             raise SpecError(f"substeps must be an integer >= 1, got {substeps!r}",
-                            key="integrator.options.substeps")
+                            key="controller.damping_options.substeps")
         self.substeps = int(substeps)
         super().__init__()
 

@@ -1,6 +1,6 @@
-"""The split the controller hands over, the integrator ABC and the name registry.
+"""The split the controller hands over, the damping law ABC and the name registry.
 
-The controller computes continuous-time quantities only; an integrator owns ``dt`` and steps the
+The controller computes continuous-time quantities only; a damping law owns ``dt`` and steps the
 reduced ("breve") velocity ``v = [omega_B; nu_e]`` (nb = 9 for a 6-dof arm) of
 
     M v_dot = f_explicit - D (v - v_des)                                                 (1)
@@ -14,13 +14,13 @@ Linear analysis. For a fixed ``S`` every method below is affine in ``(e, f_expli
 
     e+ = P e + G f_explicit,        e = v - v_des,  e+ = v+ - v_des                      (2)
 
-with P, G (nb, nb) from ``Integrator._linear_maps``. Closing the loop ``x_dot = e``,
+with P, G (nb, nb) from ``DampingLaw._linear_maps``. Closing the loop ``x_dot = e``,
 ``f_explicit = -K_lin x`` with the position moved by the new velocity (``x+ = x + dt e+``) gives
 the (2nb, 2nb) map of ``z = [x_tilde; e]``
 
     z+ = [[I - dt G K_lin, dt P], [-G K_lin, P]] z                                       (3)
 
-which is ``Integrator.error_map`` (the seed's 18 x 18 discrete map for nb = 9).
+which is ``DampingLaw.error_map`` (the seed's 18 x 18 discrete map for nb = 9).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ import numpy as np
 
 from breve._linalg import not_spd, spd_solve
 from breve.errors import SpecError
-from breve.integrators import _kernel
+from breve.damping_laws import _kernel
 
 _TRAITS = {"name": str, "order": int, "implicit_damping": bool, "implicit_stiffness": bool}
 
@@ -95,17 +95,17 @@ class ReducedDynamics:
 _NO_S = np.empty((0, 0))  # the compiled update's "no stiffness matrix"
 
 
-class Integrator(ABC):
-    """One-step integrator of eq. (1): ``v+ = step(sys, dt)``.
+class DampingLaw(ABC):
+    """A damping law: the one-step discretisation of eq. (1), ``v+ = step(sys, dt)``.
 
     Subclasses declare their traits as class variables and implement ``_step_impl`` (or name
     a compiled update, ``kernel_code``: the shipped methods' updates live in
-    :mod:`breve.integrators._kernel`), ``amplification``, ``stability_limit`` and
+    :mod:`breve.damping_laws._kernel`), ``amplification``, ``stability_limit`` and
     ``_linear_maps``. There is no ``init``: every
     method here is one-step (no history to start), so the only state is the work counters.
 
     Traits:
-        name: registry name used by specs (``integrator.name``).
+        name: registry name (``controller.damping`` maps to it: ``breve.spec.schema.DAMPING_LAWS``).
         order: global order of accuracy p (error O(dt^p)).
         implicit_damping: the damping ``-D (v - v_des)`` is evaluated at v+.
         implicit_stiffness: the linearised stiffness S is evaluated at x+ = x + dt e+.
@@ -120,7 +120,7 @@ class Integrator(ABC):
     order: ClassVar[int]
     implicit_damping: ClassVar[bool]
     implicit_stiffness: ClassVar[bool]
-    #: The compiled update (a code of :mod:`breve.integrators._kernel`), or None for a method
+    #: The compiled update (a code of :mod:`breve.damping_laws._kernel`), or None for a method
     #: whose ``_step_impl`` is Python.
     kernel_code: ClassVar[int | None] = None
     #: Substeps of the compiled update (``SUBSTEPS`` only).
@@ -234,7 +234,7 @@ class Integrator(ABC):
         """(P, G) of eq. (2), both (nb, nb), in closed form (no counters touched)."""
 
     def error_map(self, M: np.ndarray, D: np.ndarray, K_lin: np.ndarray, dt: float) -> np.ndarray:
-        """Linearised discrete closed-loop map of eq. (3) for this integrator.
+        """Linearised discrete closed-loop map of eq. (3) for this damping law.
 
         The loop is ``x_dot = e``, ``M e_dot = -D e - K_lin x`` (``f_explicit = -K_lin x``,
         ``S = K_lin``; J_x = I in the reduced model) stepped as ``e+ = step(...)``, then
@@ -279,62 +279,62 @@ class Integrator(ABC):
 
 # -- registry -------------------------------------------------------------------------------------
 
-_REGISTRY: dict[str, type[Integrator]] = {}
-_I = TypeVar("_I", bound=type[Integrator])
+_REGISTRY: dict[str, type[DampingLaw]] = {}
+_I = TypeVar("_I", bound=type[DampingLaw])
 
 
 def register(cls: _I) -> _I:
-    """Class decorator: add an ``Integrator`` subclass to the registry under ``cls.name``.
+    """Class decorator: add an ``DampingLaw`` subclass to the registry under ``cls.name``.
 
     Raises:
         TypeError: a trait is missing or of the wrong type, or the name is taken.
     """
-    if not (isinstance(cls, type) and issubclass(cls, Integrator)):
-        raise TypeError(f"@register needs an Integrator subclass, got {cls!r}")
+    if not (isinstance(cls, type) and issubclass(cls, DampingLaw)):
+        raise TypeError(f"@register needs an DampingLaw subclass, got {cls!r}")
     for trait, kind in _TRAITS.items():
         value = getattr(cls, trait, None)
         # bool is an int subclass: an order of True would pass isinstance(value, int)
         if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
             raise TypeError(f"{cls.__qualname__} must declare {trait}: ClassVar[{kind.__name__}]")
     missing = set(cls.__abstractmethods__) if inspect.isabstract(cls) else set()
-    if cls.kernel_code is None and cls._step_impl is Integrator._step_impl:
+    if cls.kernel_code is None and cls._step_impl is DampingLaw._step_impl:
         missing.add("_step_impl")  # (or a compiled update, kernel_code)
     if missing:
         raise TypeError(f"{cls.__qualname__} does not implement {', '.join(sorted(missing))}")
     if cls.name in _REGISTRY:
-        raise TypeError(f"integrator name {cls.name!r} is already registered by {_REGISTRY[cls.name].__qualname__}")
+        raise TypeError(f"damping law name {cls.name!r} is already registered by {_REGISTRY[cls.name].__qualname__}")
     _REGISTRY[cls.name] = cls
     return cls
 
 
 def registered_names() -> tuple[str, ...]:
-    """Names of every registered integrator, in registration order."""
+    """Names of every registered damping law, in registration order."""
     return tuple(_REGISTRY)
 
 
-def get_integrator(name: str, **options: object) -> Integrator:
-    """A fresh integrator by registry name, e.g. ``get_integrator("explicit_euler_substeps", substeps=4)``.
+def get_damping_law(name: str, **options: object) -> DampingLaw:
+    """A fresh damping law by registry name, e.g. ``get_damping_law("explicit_euler_substeps", substeps=4)``.
 
     Args:
-        name: a registered name (``INTEGRATORS``); specs give it as ``integrator.name``.
-        **options: keyword options of that integrator (``integrator.options``).
+        name: a registered name (``LAW_NAMES``); specs give it as ``controller.damping``.
+        **options: keyword options of that law (``controller.damping_options``).
 
     Raises:
-        SpecError: unknown name (key ``integrator.name``; the message lists the valid names and
-            the closest match) or an unknown or invalid option (key ``integrator.options.<opt>``).
+        SpecError: unknown name (key ``controller.damping``; the message lists the valid names and
+            the closest match) or an unknown or invalid option (key ``controller.damping_options.<opt>``).
     """
     cls = _REGISTRY.get(name)
     if cls is None:
         names = list(_REGISTRY)
         close = difflib.get_close_matches(str(name), names, n=1)
         hint = f" Did you mean '{close[0]}'?" if close else ""
-        raise SpecError(f"unknown integrator {name!r}.{hint} Valid names: {', '.join(names)}",
-                        key="integrator.name")
+        raise SpecError(f"unknown damping law {name!r}.{hint} Valid names: {', '.join(names)}",
+                        key="controller.damping")
     accepted = [p for p in inspect.signature(cls.__init__).parameters.values()
                 if p.kind is inspect.Parameter.KEYWORD_ONLY]
     for option in options:
         if option not in {p.name for p in accepted}:
             valid = ", ".join(p.name for p in accepted) or "none"
-            raise SpecError(f"integrator {name!r} has no option {option!r}; its options: {valid}",
-                            key=f"integrator.options.{option}")
+            raise SpecError(f"damping law {name!r} has no option {option!r}; its options: {valid}",
+                            key=f"controller.damping_options.{option}")
     return cls(**options)
