@@ -209,13 +209,13 @@ def test_exponent_floats_without_a_dot():
 def test_dump_writes_the_pure_python_emitters_text():
     """dump_spec uses libyaml's emitter when PyYAML has it: the text must be the pure-Python
     emitter's, on the shipped specs and on names that need quoting, escaping or unicode."""
-    from breve.spec import loading
+    from breve.spec import marks
 
     class PurePython(yaml.SafeDumper):
         pass
 
-    PurePython.add_implicit_resolver("tag:yaml.org,2002:float", loading._EXP_FLOAT, loading._FLOAT_FIRST)
-    PurePython.add_representer(str, loading._represent_str)
+    PurePython.add_implicit_resolver("tag:yaml.org,2002:float", marks._EXP_FLOAT, marks._FLOAT_FIRST)
+    PurePython.add_representer(str, marks._represent_str)
     specs = [load_spec(p) for p in sorted(SPECS.glob("*.yaml"))]   # the mission specs (campaigns/ apart)
     names = ["1e-3", "héllo wörld", "a\x85b", "x" * 200, "yes", "null", "  lead", "trail  ", "tab\there", "#hash",
              "a: b", "- dash", "multi\nline", "\u2028", "'q'", '"dq"', "0x1F", ".inf", "~", "ü" * 100]
