@@ -156,14 +156,18 @@ MISSION = ["simulation.duration=10", "simulation.termination=duration", "inspect
            "metrics.window_start=0"]
 
 
-def test_backends_agree_over_a_mission(tmp_path):
+def _on_both_backends(tmp_path, spec: str):
+    """The 10 s ``MISSION`` of ``spec`` flown on each backend: their run readers (Pinocchio, MuJoCo)."""
     runs = {}
     for backend in ("pinocchio", "mujoco"):
-        result = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / backend,
-                           overrides=[*MISSION, f"plant.backend={backend}"])
+        result = breve.run(SPECS / spec, out=tmp_path / backend, overrides=[*MISSION, f"plant.backend={backend}"])
         assert result.status == "complete"
         runs[backend] = open_run(tmp_path / backend)
-    pn, mj = runs["pinocchio"], runs["mujoco"]
+    return runs["pinocchio"], runs["mujoco"]
+
+
+def test_backends_agree_over_a_mission(tmp_path):
+    pn, mj = _on_both_backends(tmp_path, "inspection_ideal.yaml")
     assert mj.manifest["plant"]["backend"] == "mujoco"
     assert mj.manifest["plant"]["integrator"] == "rk4"  # the default when plant.integrator is null
     assert mj.n_steps == pn.n_steps == int(round(10 / DT))
@@ -354,13 +358,7 @@ def test_a_wheel_at_its_speed_limit_gives_no_more_torque_that_way(ur3, hw, backe
 def test_hardware_mission_agrees_on_both_backends(tmp_path):
     """The reference mission on its bus hardware for 10 s, closed loop: allocation, modulation and
     momentum dumping decide on each backend's own state, and the pulses stay the same."""
-    runs = {}
-    for backend in ("pinocchio", "mujoco"):
-        result = breve.run(SPECS / "inspection.yaml", out=tmp_path / backend,
-                           overrides=[*MISSION, f"plant.backend={backend}"])
-        assert result.status == "complete"
-        runs[backend] = open_run(tmp_path / backend)
-    pn, mj = runs["pinocchio"], runs["mujoco"]
+    pn, mj = _on_both_backends(tmp_path, "inspection.yaml")
     assert mj.manifest["plant"]["backend"] == "mujoco" and mj.n_steps == pn.n_steps
     assert pn.signal("thruster_on_time").max() > 0.0   # the thrusters fired
     for name, bound, measured in (("pe_err", 1e-10, 1.6e-13), ("wheel_momentum", 1e-11, 3.2e-14),
