@@ -72,3 +72,19 @@ def test_the_loop_flies_a_plant_it_has_never_seen_through_the_interface():
         np.testing.assert_array_equal(a["q"], b["q"])
         np.testing.assert_array_equal(a["tau_held"], b["tau_held"])
     assert [r["periods"] for r in wrapped] == list(range(1, out.n_steps + 1))
+
+
+def test_a_plant_that_declares_no_carried_state_flies_without_checkpoints():
+    """A plant of one's own without ``carried_state()``: the mission flies it, writes no mission
+    state (``checkpoint()`` is None, so a resume would say there is no checkpoint), and asking for
+    the state names the part."""
+    from breve.sim.loop import Mission
+
+    spec, robot, target = _mission()
+    setup = prepare(spec, robot, target)
+    setup = dataclasses.replace(setup, plant=_Counting(setup.plant))
+    mission = Mission(spec, robot, setup)
+    assert mission.step() is not None and mission.k == 1
+    assert not mission.checkpointable and mission.checkpoint() is None
+    with pytest.raises(TypeError, match="the mission's plant does not declare its carried state"):
+        mission.state()

@@ -246,18 +246,6 @@ class CoordinatedController(Carries):
         self._v_des_prev = v_des
         self._integral = integral
 
-    def snapshot(self) -> tuple:
-        """What the law carries from one decision to the next, to :meth:`restore` later (the
-        period map evaluates one period many times from the same state)."""
-        prev = None if self._v_des_prev is None else np.array(self._v_des_prev)
-        return prev, np.array(self._integral)
-
-    def restore(self, snapshot: tuple) -> None:
-        """Put back what :meth:`snapshot` took."""
-        prev, integral = snapshot
-        self._v_des_prev = None if prev is None else np.array(prev)
-        self._integral = np.array(integral)
-
     def set_posture(self, theta_ref: np.ndarray) -> None:
         """The posture reference (n,) [rad] of a redundant arm's null-space pull."""
         self.posture_ref = np.array(theta_ref, dtype=float)

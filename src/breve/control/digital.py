@@ -197,18 +197,6 @@ class DigitalController:
     def held_next(self, command: ActuatorCommand) -> None:
         self._pending = command
 
-    def snapshot(self) -> tuple:
-        """What the controller carries from one period to the next (the law's state, the
-        delayed command and the pulse modulation's remainder), to :meth:`restore` later."""
-        return self.law.snapshot(), self._pending, None if self.allocator is None else self.allocator.snapshot()
-
-    def restore(self, snapshot: tuple) -> None:
-        """Put back what :meth:`snapshot` took."""
-        law_state, self._pending, remainder = snapshot
-        self.law.restore(law_state)
-        if remainder is not None:
-            self.allocator.restore(remainder)
-
     def carried_state(self) -> dict:
         """Everything the controller carries to the next period, deep-copied (the mission state's
         ``controller`` part): the law's state, the command waiting under a delay, the wheels'

@@ -166,12 +166,12 @@ def actuator_margins(setup, robot) -> dict[str, float]:
         dq = np.zeros(robot.nv)
         dq[i] = NOMINAL_COM_OFFSET if i < 3 else NOMINAL_BUS_TURN
         q = pin.integrate(robot.model, setup.q0, dq)
-        saved = controller.snapshot()
+        saved = controller.carried_state()
         try:
             dyn = circumcentroidal(robot, q, setup.v0, data)
             demand = np.abs(controller.decide(dyn, ref, dyn.com, dyn.v_c).command.tau_demand)
         finally:
-            controller.restore(saved)
+            controller.load_carried_state(saved)
         for name in worst:
             sl, lim = limits[name]
             worst[name] = max(worst[name], float(np.max(demand[sl] / lim)))

@@ -169,12 +169,14 @@ class PeriodMap:
     def step(self, x: LoopState) -> LoopState:
         """One control period from ``x`` (eq. 1): the state at the start of the next."""
         controller, law = self.controller, self.controller.law
-        saved = controller.snapshot()
-        # On a bus with hardware the wheels' momenta are held at their state (a parameter of the
-        # map, not a coordinate: the dump moves them at bus.momentum.gain, a multiplier of
-        # 1 - gain dt), and the thrusters fire their mean thrusts unmodulated.
+        # every evaluation restarts from the same carried state (the parts' own, as a mission
+        # state holds it: breve.sim.state); on a bus with hardware the wheels' momenta are held at
+        # their state (a parameter of the map, not a coordinate: the dump moves them at
+        # bus.momentum.gain, a multiplier of 1 - gain dt), and the thrusters fire their mean
+        # thrusts unmodulated.
+        saved = controller.carried_state()
         bus = getattr(self.plant, "bus", None)
-        bus_saved = None if bus is None else bus.snapshot()
+        plant_saved = self.plant.carried_state() if hasattr(self.plant, "carried_state") else None
         smooth = nullcontext() if controller.allocator is None else controller.allocator.smooth()
         try:
             law.carry(x.v_des_prev.copy(), x.integral.copy() if x.integral is not None else law.carried()[2].copy())
@@ -193,9 +195,9 @@ class PeriodMap:
                              np.asarray(integral, dtype=float).copy() if x.integral is not None else None,
                              np.asarray(controller.held_next.tau, dtype=float).copy() if x.held is not None else None)
         finally:
-            controller.restore(saved)
-            if bus is not None:
-                bus.restore(bus_saved)
+            controller.load_carried_state(saved)
+            if plant_saved is not None:
+                self.plant.load_carried_state(plant_saved)
 
     def _blocks(self, x: LoopState) -> tuple[tuple[str, slice], ...]:
         nv = self.robot.nv

@@ -142,14 +142,6 @@ class Allocator(Carries):
         for g, members in enumerate(groups):
             self._group_of[members] = g
 
-    # -- the carried state (the period map and checkpoints take it) --------------------------
-
-    def snapshot(self) -> np.ndarray:
-        return self.remainder.copy()
-
-    def restore(self, snapshot: np.ndarray) -> None:
-        self.remainder = np.asarray(snapshot, dtype=float).copy()
-
     @contextmanager
     def smooth(self):
         """Allocate without pulse modulation inside the block (the mean thrusts as fired): the

@@ -67,15 +67,6 @@ class BusPlant(Carries):
         self.on_time_total = np.zeros(hardware.n_thrusters)   # cumulative firing [s]
         self.t = 0.0
 
-    def snapshot(self) -> tuple:
-        """The wheels' state and the firing bookkeeping, to :meth:`restore` (the period map
-        evaluates periods from one state)."""
-        return self.h.copy(), self.on_time_total.copy(), self.t
-
-    def restore(self, snapshot: tuple) -> None:
-        h, on, t = snapshot
-        self.h, self.on_time_total, self.t = h.copy(), on.copy(), t
-
     def limited_torque(self, m: np.ndarray, omega_B: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
         """(n_w,) the motor torques a wheel at its speed limit can still give (none outward), the
         wheels' momenta ``h`` (n_w,) [N m s] (the carried ones when None) and the bus rate

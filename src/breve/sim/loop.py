@@ -213,6 +213,10 @@ class Mission:
         self.keep_out_record: dict = {}
         self.warned = False
         self._in_step = False   # True inside step(), and after one that did not finish
+        # a part of one's own (a plant, say) that does not declare its carried state cannot be
+        # checkpointed: the run then writes no mission states (and cannot be resumed)
+        self.checkpointable = all(part is None or hasattr(part, "carried_state")
+                                  for part in map(self._part, self.PARTS))
 
     def _part(self, name: str):
         s = self.setup
@@ -220,7 +224,17 @@ class Mission:
                 "coverage": s.coverage, "resources": self.resources, "keep_out": s.keep_out}[name]
 
     def state(self) -> MissionState:
-        """The whole discrete state at the start of the period about to run (a deep copy)."""
+        """The whole discrete state at the start of the period about to run (a deep copy).
+
+        Raises:
+            TypeError: a part does not declare its carried state (``carried_state()``; see
+                :class:`breve.carried.Carries`).
+        """
+        if not self.checkpointable:
+            missing = [name for name in self.PARTS if self._part(name) is not None
+                       and not hasattr(self._part(name), "carried_state")]
+            raise TypeError(f"the mission's {', '.join(missing)} does not declare its carried state "
+                            "(carried_state() / load_carried_state(): breve.carried.Carries)")
         parts = {}
         for name in self.PARTS:
             part = self._part(name)
@@ -252,7 +266,7 @@ class Mission:
         """The state as bytes for the run log's checkpoint (:meth:`MissionState.to_bytes`), or None
         inside a period, or after one that did not finish (a divergence, the orbit's end): such a
         state is no period's start."""
-        return None if self._in_step else self.state().to_bytes()
+        return None if self._in_step or not self.checkpointable else self.state().to_bytes()
 
     def step_from(self, state: MissionState) -> tuple[MissionState, dict | None]:
         """``step(state) -> (state, record)``: the period from ``state``, and the state after it."""

@@ -59,6 +59,10 @@ class Plant(Protocol):
         circumcentroidal terms at ``(q, v)``)."""
         ...
 
+    # Optional: what the plant carries from one period to the next, for checkpoints (``breve run
+    # --resume``) and the period map: ``carried_state() -> dict`` and ``load_carried_state(dict)``
+    # (:class:`breve.carried.Carries`). A plant without them flies; its runs write no checkpoint.
+
 
 def held_record(q: np.ndarray, v: np.ndarray, held, substeps: int, limit_stopped: int) -> PlantRecord:
     """The record of a plant that applies the held command as it is (the multibody plants: the
