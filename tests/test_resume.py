@@ -86,6 +86,8 @@ def test_a_killed_run_resumes_bit_identical(reference, tmp_path, at):
     assert killed.status == "incomplete" and killed.n_steps >= at
     result = breve.resume(out)
     assert result.status == "complete" and result.outcome.n_steps == 1000
+    assert result.resumed_at % 100 == 0 and result.resumed_at >= at   # the speed counts the steps flown now
+    assert open_run(out).summary["steps_per_s"] == pytest.approx((1000 - result.resumed_at) / result.wall_time)
     reader = open_run(out)
     assert reader.array_hashes() == hashes
     resumed = reader.manifest["resumed"]

@@ -42,6 +42,8 @@ class RunResult:
         interrupt: for an interrupted run, the manifest's record: ``signal`` (``"SIGINT"``,
             ``"SIGTERM"``), ``signum``, ``step`` (steps run, all published), ``t`` [s] (simulated
             time reached, ``step * dt``), ``received`` (UTC time of the signal); else None.
+        resumed_at: for a resumed run (:func:`resume`), the step it continued from (the loop
+            flew ``outcome.n_steps - resumed_at`` steps in ``wall_time``); else None.
     """
 
     run_dir: Path
@@ -50,6 +52,13 @@ class RunResult:
     outcome: MissionOutcome
     wall_time: float
     interrupt: dict | None = None
+    resumed_at: int | None = None
+
+    @property
+    def steps_per_s(self) -> float:
+        """Steps the loop flew per second of wall time (a resumed run: those after its checkpoint)."""
+        flown = self.outcome.n_steps - (self.resumed_at or 0)
+        return flown / max(self.wall_time, 1e-9)
 
     @property
     def exit_code(self) -> int | None:
@@ -188,6 +197,7 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
     """Fly ``mission`` into the open ``writer`` (a new run, or one reopened to resume) and close
     it with its summary; ``kept`` holds the gate signals of the steps already logged (a resume)."""
     setup = mission.setup
+    start = mission.k   # 0, or the checkpoint's step when resumed
     gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}
     for name in gate_signals:
         kept.setdefault(name, [])
@@ -219,7 +229,7 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
             "n_steps": outcome.n_steps,
             "t_end": outcome.t_end,
             "wall_time_s": wall,
-            "steps_per_s": outcome.n_steps / wall if wall > 0 else None,
+            "steps_per_s": (outcome.n_steps - start) / wall if wall > 0 else None,
             "stability_warned": outcome.stability_warned,
             "period_map": pmap_record,
             "scorecard": scorecard.to_json(),
@@ -233,7 +243,7 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
                          "t": outcome.t_end, "received": stopper.received}
             summary["interrupt"] = interrupt
         writer.close(outcome.status, summary=summary, error=error, interrupt=interrupt)
-    result = RunResult(run_dir, outcome.status, scorecard, outcome, wall, interrupt)
+    result = RunResult(run_dir, outcome.status, scorecard, outcome, wall, interrupt, start or None)
     if interrupt is None:
         stopper.redeliver()   # a signal during the last step: the run is closed, now act on it
     elif stopper.signum == signal.SIGINT:

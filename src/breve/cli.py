@@ -281,8 +281,9 @@ def run_command(spec: str | None, overrides: list[str] | None = None, out: str |
     else:
         Console().print(card.to_table())
         typer.echo(f"run directory: {result.run_dir}")
-        typer.echo(f"status: {result.status}, {result.outcome.n_steps} steps, "
-                   f"{result.outcome.n_steps / max(result.wall_time, 1e-9):.0f} steps/s")
+        resumed = "" if result.resumed_at is None else f" (resumed at step {result.resumed_at})"
+        typer.echo(f"status: {result.status}, {result.outcome.n_steps} steps{resumed}, "
+                   f"{result.steps_per_s:.0f} steps/s")
         note = _damping_note(result.run_dir)
         if note:
             err.print(f"[yellow]note:[/yellow] {note}", highlight=False)
