@@ -216,8 +216,7 @@ def test_a_diverged_run_is_not_resumed(tmp_path):
     run = breve.run(SPECS / "inspection_ideal.yaml", out=tmp_path / "diverged", overrides=[
         *DIAGONAL, "controller.damping=explicit", "controller.ee.gains.D_rot=2.0", "inspection.enabled=false",
         "simulation.duration=20", "simulation.termination=duration"])
-    if run.status != "diverged":
-        pytest.skip(f"the case did not diverge ({run.status})")
+    assert run.status == "diverged"   # dt mu_max 335 under explicit damping (measured: diverges in the first second)
     with pytest.raises(ResumeError, match="diverged at step"):
         breve.resume(run.run_dir)
 

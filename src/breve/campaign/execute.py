@@ -195,16 +195,18 @@ _RESUME_TAG = ".resume-"
 
 
 def _resumable(path: Path) -> int:
-    """Steps a dead attempt could be resumed at (its last checkpoint), 0 when it cannot."""
+    """Steps a dead attempt could be resumed at (its last verified checkpoint, as a resume finds
+    it: :func:`breve.sim.resume.checkpoint_of`), 0 when it cannot."""
+    from breve.errors import ResumeError
     from breve.runlog import RunLogError, open_run
+    from breve.sim.resume import checkpoint_of
 
     try:
         reader = open_run(path)
         if reader.status not in ("incomplete", "interrupted", "failed"):
             return 0
-        ends = [s["first_step"] + s["n_steps"] for s in reader.segments if "state" in s]
-        return max((e for e in ends if e <= reader.n_steps), default=0)
-    except (RunLogError, OSError, KeyError, TypeError):
+        return checkpoint_of(reader)[1].step
+    except (ResumeError, RunLogError, OSError, KeyError, TypeError):
         return 0
 
 

@@ -260,7 +260,7 @@ class RunWriter:
         self._manifest = manifest
         self._checkpoint = checkpoint
         self._expected_schema = manifest.get("schema") if kept else None
-        self._specs, self._names, self._slots, self._fast, self._blocks, self._fblock = None, frozenset(), [], [], {}, None
+        self._unfix_schema()
         self._fill = 0
         self._published = manifest["n_steps"]
         self._closed = False
