@@ -278,3 +278,92 @@ def test_breve_stability_maps_the_true_loop_along_the_path(tmp_path, capsys):
     assert record["points"] == 24 and record["task"][worst] == "bus attitude"
     within("stability: largest radius along the path - 2.8682", abs(record["radius"][worst] - 2.8682), 1e-3, 4.8e-5)
     assert "largest spectral radius 2.8682" in capsys.readouterr().out
+
+
+def test_the_mission_map_at_the_start_is_the_frozen_map_and_its_period_two_mode(robot):
+    """breve.diagnostics.period_map.MissionPeriodMap steps the whole mission (Mission.step_from,
+    guidance updating from the displaced CoM) where PeriodMap holds a frozen reference. At the
+    start, on the damping-only explicit loop at dt mu 3.35, both are the same matrix (measured:
+    0.0 apart, the reference at t = 0 is the start's) and read the law's period-2 mode
+    1 - dt mu = -2.348."""
+    from breve.diagnostics.period_map import MissionPeriodMap, start_period_map
+    from breve.sim.loop import Mission
+
+    spec, setup, pm, mu = _period_map(robot, DAMPING_ONLY + ["controller.damping=explicit", "controller.dt=0.003"])
+    frozen = start_period_map(spec, setup, robot)
+    mission = Mission(spec, robot, setup)
+    before = mission.state()
+    res = MissionPeriodMap(mission).take()
+    within("mission map vs frozen map at the start", float(np.abs(res.A - frozen.A).max()), 1e-9, 0.0)
+    lead = res.eigenvalues[0]
+    within("mission map's leading multiplier vs 1 - dt mu_max", abs(lead - (1.0 - 0.003 * mu[-1])), 1e-8, 7e-11)
+    assert abs(lead.imag) < 1e-12 and lead.real < -2.0
+    after = mission.state()   # the map puts the mission back where it was
+    assert after.step == before.step and np.array_equal(after.q, before.q) and np.array_equal(after.v, before.v)
+
+
+@pytest.fixture(scope="module")
+def scan_run(tmp_path_factory):
+    """A 12 s flight of the scan aim (its swing, coverage and the automatic gains), logged (too
+    short to score: the preflight says so)."""
+    import breve.api as api
+    from breve.sim.preflight import PreflightWarning
+
+    out = tmp_path_factory.mktemp("scan") / "run"
+    with pytest.warns(PreflightWarning):
+        api.run(SPECS / "inspection_scan.yaml", out, ["simulation.duration=12"])
+    return out
+
+
+def test_on_the_scan_aim_the_flown_state_reads_the_com_hold_where_the_inward_stand_in_reads_growth(scan_run):
+    """Mid-run on the scan aim (logged step 300, 9 s), the map of the mission's own step from its
+    own state reads the CoM's zero-order hold 0.99295 (as at the start: the loop is stable, and the
+    log does not grow); the doctor's reconstruction of the same logged state on a frozen inward
+    reference (the scan's swing left out) reads a growing camera-rotation mode (measured 1.24):
+    the reason the doctor reads the loop at its operating point, and why the flown states are
+    read by the mission's own step."""
+    from breve.diagnostics.period_map import MissionPeriodMap
+    from breve.diagnostics.true_loop import TrueLoop
+    from breve.model import robot_from_spec
+    from breve.runlog import open_run
+    from breve.sim.loop import Mission
+
+    reader = open_run(scan_run)
+    spec = load_spec(reader.spec)
+    robot = robot_from_spec(spec.robot)
+    mission = Mission(spec, robot, prepare(spec, robot, load_target(spec.target)))
+    k = 300
+    while mission.k < k:
+        mission.step(record=False)
+    assert np.array_equal(mission.q, reader.signal("q")[k])   # re-flown bit for bit
+    flown = MissionPeriodMap(mission).take()
+    dt, mu = spec.controller.dt, spec.controller.rates.com
+    w = mu / (2 * spec.controller.rates.damping_ratio)
+    zoh = np.linalg.eigvals(np.array([[1 - dt * dt * w * w / 2, dt - dt * dt * mu / 2], [-dt * w * w, 1 - dt * mu]]))
+    within("flown state's radius vs the CoM's zero-order hold", abs(flown.radius - np.abs(zoh).max()), 1e-6, 2.7e-7)
+    assert flown.task(0) == "CoM"
+    stand_in = TrueLoop(reader.spec, reader).map_at(k)
+    assert stand_in.radius > 1.1 and stand_in.task(0) == "camera rotation"   # measured 1.2399
+
+
+def test_breve_stability_on_a_run_reads_the_flown_states_period_two_mode(tmp_path, capsys):
+    """``breve stability RUN_DIR`` re-flies the run and takes the map on 8 of its states: on the
+    seed's law on the true robot the first states read the bus attitude's -2.8682 (as breve check
+    at the start), the re-flown states equal the logged ones bit for bit (log_gap 0), and the
+    figure is written."""
+    import json
+
+    import breve.api as api
+    from breve.cli import stability_command
+
+    run = tmp_path / "run"
+    with pytest.warns(UserWarning):
+        api.run(SPECS / "legacy_truth.yaml", run, ["simulation.duration=1.5"])
+    assert stability_command(str(run), samples=8, out=str(tmp_path / "st")) == 0
+    record = json.loads((tmp_path / "st" / "stability.json").read_text())["period_map_flown"]
+    assert record["points"] == 8 and record["log_gap"] == 0.0
+    assert (tmp_path / "st" / "period_map_flown.png").stat().st_size > 10_000
+    worst = record["worst"]
+    assert record["task"][worst] == "bus attitude" and record["step"][worst] <= 14
+    within("flown: largest radius - 2.8682", abs(record["radius"][worst] - 2.8682), 1e-3, 4.8e-5)
+    assert "on the flown states" in capsys.readouterr().out

@@ -568,7 +568,9 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
                       as_json: bool = False) -> int:
     """``breve stability``: dt * mu_max over sampled arm configurations (and along a run), and on
     the multibody plant the closed-loop period map's spectral radius at 24 points along the
-    planned path (the loop as flown; ``period_map.png``).
+    planned path (the loop as flown; ``period_map.png``); for a run directory also at 8 of the run's
+    own states, the run re-flown and the map taken with the mission's own step
+    (:func:`breve.diagnostics.period_map.flown_period_maps`; ``period_map_flown.png``).
 
     Writes ``dt_mu_max.png``, ``period_map.png`` and ``stability.json`` into ``out``; default ``RUN_DIR/stability`` for
     a run directory, :func:`default_stability_dir` for a spec.
@@ -602,6 +604,14 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
             along, out_dir / "period_map.png"))}
     elif why:
         result["period_map_along_path"] = {"not_taken": why}
+    flown = None
+    if reader is not None:   # ... and on the run's own states, re-flown (the mission's step itself)
+        flown, why_flown = _flown_period_maps_of(reader, spec)
+        if flown is not None:
+            result["period_map_flown"] = {**flown.record(), "figure": str(sm.flown_period_map_figure(
+                flown, out_dir / "period_map_flown.png"))}
+        elif why_flown:
+            result["period_map_flown"] = {"not_taken": why_flown}
     (out_dir / "stability.json").write_text(json.dumps(result, indent=2) + "\n")
     if as_json:
         typer.echo(json.dumps(result, indent=2))
@@ -631,7 +641,13 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
         typer.echo(along.line())
     elif why:
         typer.echo(f"the closed-loop period map could not be taken: {why}")
-    typer.echo(f"figure: {fig}" + (f", {result['period_map_along_path']['figure']}" if along is not None else ""))
+    if flown is not None:
+        typer.echo(flown.line())
+    elif (result.get("period_map_flown") or {}).get("not_taken"):
+        typer.echo(f"the period map on the flown states could not be taken: {result['period_map_flown']['not_taken']}")
+    figures = [str(fig)] + [result[key]["figure"] for key in ("period_map_along_path", "period_map_flown")
+                            if "figure" in result.get(key, {})]
+    typer.echo(f"figure: {', '.join(figures)}")
     return EXIT_OK
 
 
@@ -656,10 +672,29 @@ def _path_period_maps_of(spec):
     return untaken(path_period_maps, lean, setup, robot)
 
 
+def _flown_period_maps_of(reader, spec):
+    """(:func:`breve.diagnostics.period_map.flown_period_maps` at
+    :data:`~breve.diagnostics.period_map.FLOWN_POINTS` evenly spaced periods of the run, why not):
+    the run's spec re-flown whole (guidance, coverage, keep-out and noise as they flew), the map
+    taken on its own states; ``(None, None)`` on the reduced plant."""
+    from breve.diagnostics.period_map import FLOWN_POINTS, flown_period_maps, untaken
+    from breve.inspection import load_target
+    from breve.model import robot_from_spec
+    from breve.sim.loop import prepare
+
+    if spec.plant.model == "reduced":
+        return None, None
+    n = len(reader.signal("t"))
+    steps = np.unique(np.linspace(1, max(1, n - 2), FLOWN_POINTS).astype(int))
+    robot = robot_from_spec(spec.robot)
+    setup = prepare(spec, robot, load_target(spec.target))
+    return untaken(flown_period_maps, spec, robot, setup, steps, reader)
+
+
 @app.command("stability", cls=_Command)
 def stability_cmd(
     source: str = typer.Argument(..., metavar="SPEC|RUN_DIR",
-                                 help="A mission spec YAML, or a run directory (adds the mission's trace)."),
+                                 help="A mission spec YAML, or a run directory (adds the mission's trace and the period map on its re-flown states)."),
     samples: int = typer.Option(400, "--samples", metavar="N", help="Number of sampled arm configurations."),
     seed: int = typer.Option(0, "--seed", metavar="N", help="Seed of the configuration sampler."),
     out: str = typer.Option(None, "--out", metavar="DIR",

@@ -30,11 +30,20 @@ difference is ``O(h^2)`` and the rounding error ``O(eps / h)``; at :data:`STEP` 
 the reference mission changes by 3e-10 of its largest entry when ``h`` is halved, and the closed
 forms above hold to 7e-11 (``tests/test_period_map.py``). Cost: ``2 dim(x)`` control periods
 (66 for the 6-joint arm without a delay, 33 coordinates: 0.12 s).
+
+Two maps. :class:`PeriodMap` steps the controller and the plant alone, with the reference frozen
+at one instant: what ``breve check``, the path maps and the doctor's operating points take, where
+there is no flight yet or the state is a constructed one. :class:`MissionPeriodMap` steps the
+whole mission (:meth:`breve.sim.loop.Mission.step_from`) from one of its
+:class:`~breve.sim.state.MissionState`: the map of the loop exactly as it flew there
+(:func:`flown_period_maps`, ``breve stability RUN_DIR``).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import warnings
 from contextlib import nullcontext
 from dataclasses import dataclass
 
@@ -254,6 +263,74 @@ class PeriodMap:
         return PeriodMapResult(A, blocks, w, V, float(np.abs(w).max()), self.dt, step, outside, np.array(Gamma))
 
 
+class MissionPeriodMap(PeriodMap):
+    """The period map of a mission in flight, at one of its states: every evaluation is the
+    mission's own step (:meth:`breve.sim.loop.Mission.step_from`) from the
+    :class:`~breve.sim.state.MissionState` with the coordinates of eq. (1) displaced.
+
+    Unlike :class:`PeriodMap` nothing is frozen or reconstructed: guidance updates from the
+    displaced CoM as it does in flight (its progress law reads it), the scan aim swings, the
+    camera integral, the command under a delay and every part's carried state are the mission's
+    own, and what the coordinates do not hold (the wheels' momenta, the modulation's remainder,
+    the noise generator, coverage) is restored at the state's value for every evaluation, so the
+    map is a pure function of the coordinates. As in :class:`PeriodMap`, the thrusters fire their
+    mean thrusts unmodulated (the on/off decisions have no derivative). A state before the first
+    period has no previous desired velocity; it is taken as zero, as :func:`start_period_map`
+    does.
+
+    Args:
+        mission: the :class:`~breve.sim.loop.Mission` (its parts are stepped; it is put back at
+            ``state`` when the map has been taken).
+        state: the state to take the map at (default: the mission's state now).
+    """
+
+    def __init__(self, mission, state=None):
+        super().__init__(mission.setup, mission.robot, ref=None, freeze_floor=mission.freeze_floor)
+        self.mission = mission
+        self.base = mission.state() if state is None else state
+        self.mission.restore(self.base)
+        self._nb = 9 + self.controller.law.n_null
+
+    def state_of(self, ms) -> LoopState:
+        """The coordinates of eq. (1) of a mission state."""
+        ctrl = ms.parts["controller"]
+        law = ctrl["law"]
+        prev = law["_v_des_prev"]
+        return LoopState(ms.q.copy(), ms.v.copy(), np.zeros(self._nb) if prev is None else np.array(prev, dtype=float),
+                         np.array(law["_integral"], dtype=float) if self.has_integral else None,
+                         np.array(ctrl["pending"].tau, dtype=float) if self.has_delay else None)
+
+    def _placed(self, x: LoopState):
+        """The base mission state with its coordinates set to ``x``."""
+        ms = copy.deepcopy(self.base)
+        ms.q, ms.v = x.q.copy(), x.v.copy()
+        ctrl = ms.parts["controller"]
+        ctrl["law"]["_v_des_prev"] = x.v_des_prev.copy()
+        if x.integral is not None:
+            ctrl["law"]["_integral"] = x.integral.copy()
+        if x.held is not None:
+            ctrl["pending"] = dataclasses.replace(ctrl["pending"], tau=x.held.copy())
+        return ms
+
+    def step(self, x: LoopState) -> LoopState:
+        """One period of the mission from the base state with coordinates ``x``."""
+        allocator = self.controller.allocator
+        smooth = nullcontext() if allocator is None else allocator.smooth()
+        try:
+            with smooth, warnings.catch_warnings():
+                warnings.simplefilter("ignore")   # a perturbed period's stability warning is not the mission's
+                nxt, record = self.mission.step_from(self._placed(x), record=False)
+        finally:
+            self.mission.restore(self.base)
+        if record is None:
+            raise ValueError(f"the mission's orbit is complete at step {self.base.step}: there is no period to map")
+        return self.state_of(nxt)
+
+    def take(self, step: float = STEP) -> PeriodMapResult:
+        """The map at the base state (:meth:`PeriodMap.at`)."""
+        return self.at(self.state_of(self.base), step)
+
+
 def start_period_map(spec, setup, robot) -> PeriodMapResult | None:
     """The period map at the mission's initial state: the robot at rest on the reference's start,
     the reference frozen there, nothing carried yet (no previous desired velocity, a zero integral
@@ -350,6 +427,99 @@ def path_period_maps(spec, setup, robot, points: int = PATH_POINTS) -> PathPerio
     ok = [i for i in range(len(rows)) if i not in outside] or list(range(len(rows)))
     worst = max(ok, key=lambda i: radius[i])
     return PathPeriodMaps(s_arr, s_arr / g.length, radius, tuple(r[2] for r in rows), worst, outside)
+
+
+#: Points of a run at which ``breve stability RUN_DIR`` takes the map on the flown states.
+FLOWN_POINTS = 8
+
+
+@dataclass(frozen=True)
+class FlownPeriodMaps:
+    """The period map at states of a mission as flown (:func:`flown_period_maps`).
+
+    Attributes:
+        step: (K,) the periods at whose start each map is taken; t: (K,) their times [s].
+        radius: (K,) spectral radius at each; task: (K,) the largest multiplier's task at each.
+        worst: index of the largest radius among the points off the joint stops.
+        outside_limits: indices of points with a joint at or past a stop.
+        log_gap: the largest ``|q - q_logged|`` over the points (the run re-flown against its
+            log; 0 on the machine that wrote it: the flight is bit-identical), or None without a log.
+    """
+
+    step: np.ndarray
+    t: np.ndarray
+    radius: np.ndarray
+    task: tuple[str, ...]
+    worst: int
+    outside_limits: tuple[int, ...]
+    log_gap: float | None
+
+    def record(self) -> dict:
+        return {"points": len(self.step), "step": self.step.tolist(), "t": self.t.tolist(),
+                "radius": self.radius.tolist(), "task": list(self.task), "worst": self.worst,
+                "outside_limits": list(self.outside_limits), "log_gap": self.log_gap}
+
+    def line(self) -> str:
+        """One line for ``breve stability``."""
+        i = self.worst
+        r = float(self.radius[i])
+        gap = ("" if self.log_gap is None else
+               "; the states re-flown bit for bit" if self.log_gap == 0.0 else
+               f"; the re-flown states differ from the log by up to {self.log_gap:.2g} (another machine's rounding)")
+        return (f"closed-loop period map on the flown states ({len(self.step)} points, the mission's own step "
+                f"from each): largest spectral radius {r:.5g} at t = {self.t[i]:.4g} s ({self.task[i]}); "
+                f"{verdict(r)}{gap}")
+
+
+def flown_period_maps(spec, robot, setup, steps, reader=None,
+                      progress=None) -> FlownPeriodMaps | None:
+    """The period map (:class:`MissionPeriodMap`) at the start of each period of ``steps``, the
+    mission flown to each (the whole mission as it flies: guidance, coverage, keep-out, noise;
+    nothing logged). With the run's log (``reader``) each state is compared with the logged ``q``.
+
+    Args:
+        spec, robot, setup: the mission (``breve.sim.loop.prepare``'s setup, not yet flown).
+        steps: period indices (sorted and deduplicated here); those past the mission's end are
+            dropped.
+        reader: the run's log, or None.
+        progress: called as ``progress(done, total)`` after each map.
+
+    Returns None when no point can be taken (the seed's reduced plant: its held rates are
+    not a coordinate of the map).
+    """
+    from breve.sim.loop import Mission
+
+    if setup.plant.name == "reduced":
+        return None
+    want = sorted({int(k) for k in steps if int(k) >= 0})
+    logged = None if reader is None else reader.signal("q")
+    if logged is not None:
+        want = [k for k in want if k < len(logged)]
+    mission = Mission(spec, robot, setup)
+    rows, gap = [], (0.0 if logged is not None else None)
+    for n, k in enumerate(want):
+        ended = False
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # the flight's own warnings were the run's to give
+            while mission.k < k:
+                if mission.step(record=False) is None:
+                    ended = True
+                    break
+        if ended:
+            break
+        if logged is not None:
+            gap = max(gap, float(np.abs(mission.q - np.asarray(logged[k], dtype=float)).max()))
+        res = MissionPeriodMap(mission).take()
+        rows.append((k, k * mission.dt, res.radius, res.task(0), bool(res.outside_limits)))
+        if progress is not None:
+            progress(n + 1, len(want))
+    if not rows:
+        return None
+    radius = np.array([r[2] for r in rows])
+    outside = tuple(i for i, r in enumerate(rows) if r[4])
+    ok = [i for i in range(len(rows)) if i not in outside] or list(range(len(rows)))
+    return FlownPeriodMaps(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), radius,
+                           tuple(r[3] for r in rows), max(ok, key=lambda i: radius[i]), outside, gap)
 
 
 def untaken(fn, *args):

@@ -203,19 +203,31 @@ def period_map_figure(along, path: Path) -> Path:
     (:func:`breve.diagnostics.period_map.path_period_maps`) against the fraction of the path, one
     marker per point coloured by the task of its largest multiplier, the unit circle's 1 as a
     line; written to ``path`` (PNG, temp name then rename)."""
+    return _radius_figure(100 * along.fraction, along.radius, along.task, "planned path [%]",
+                          "the loop as flown, along the path (closed-loop period map)", path)
+
+
+def flown_period_map_figure(flown, path: Path) -> Path:
+    """As :func:`period_map_figure`, on the states of a run re-flown
+    (:func:`breve.diagnostics.period_map.flown_period_maps`) against the mission time [s]."""
+    return _radius_figure(flown.t, flown.radius, flown.task, "t [s]",
+                          "the loop on its flown states (closed-loop period map)", path)
+
+
+def _radius_figure(x: np.ndarray, radius: np.ndarray, task, xlabel: str, title: str, path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(7.0, 3.6), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    for task in dict.fromkeys(along.task):
-        idx = [i for i, t in enumerate(along.task) if t == task]
-        ax.plot(100 * along.fraction[idx], along.radius[idx], "o", ms=4, label=task)
+    for name in dict.fromkeys(task):
+        idx = [i for i, t in enumerate(task) if t == name]
+        ax.plot(x[idx], radius[idx], "o", ms=4, label=name)
     ax.axhline(1.0, color="crimson", lw=1.0, label="1: unstable above")
-    ax.set_xlabel("planned path [%]")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("spectral radius of the period map")
-    ax.set_title("the loop as flown, along the path (closed-loop period map)")
+    ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

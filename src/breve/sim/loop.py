@@ -204,7 +204,7 @@ class Mission:
         self.dt = spec.controller.dt
         self.resources = setup.resources or _resource_tracker(spec, robot)
         self._data = robot.create_data()
-        self._freeze_floor = spec.controller.arm.null_space.freeze_floor
+        self.freeze_floor = spec.controller.arm.null_space.freeze_floor
         self._stability_limit = setup.damping_law.stability_limit  # the law's own limit (2, 2 N, none)
         self.k = 0
         self.q, self.v = setup.q0, setup.v0
@@ -268,11 +268,12 @@ class Mission:
         state is no period's start."""
         return None if self._in_step or not self.checkpointable else self.state().to_bytes()
 
-    def step_from(self, state: MissionState) -> tuple[MissionState, dict | None]:
-        """``step(state) -> (state, record)``: the period from ``state``, and the state after it."""
+    def step_from(self, state: MissionState, record: bool = True) -> tuple[MissionState, dict | None]:
+        """``step(state) -> (state, record)``: the period from ``state``, and the state after it
+        (the record as :meth:`step`'s; None when the orbit was complete before the period)."""
         self.restore(state)
-        record = self.step()
-        return self.state(), record
+        out = self.step(record)
+        return self.state(), out
 
     def step(self, record: bool = True) -> dict | None:
         """Run the period ``k`` in place; its run-log record (``{}`` when ``record`` is False), or
@@ -289,7 +290,7 @@ class Mission:
         q, v, wheels = self.q, self.v, self.wheels
         t = k * dt
         self._in_step = True
-        dyn = circumcentroidal(robot, q, v, self._data, self.null_basis, self._freeze_floor)
+        dyn = circumcentroidal(robot, q, v, self._data, self.null_basis, self.freeze_floor)
         self.null_basis = dyn.Z  # held while s_min_J < freeze_floor (redundant arms; empty for n = 6)
         if keep_out is not None and k % spec.keep_out.every == 0:  # data.oMi is at q here
             ko = keep_out.update(q, self._data)
