@@ -58,7 +58,7 @@ def _replay(ko, robot, qs):
     for q in qs:
         pin.forwardKinematics(robot.model, data, q)
         t0 = time.perf_counter_ns()
-        res = ko.update(q, data)
+        res = ko.update(data)
         us.append((time.perf_counter_ns() - t0) / 1e3)
         calls.append(res.n_exact)
         cut.append(getattr(res, "n_cut", 0))

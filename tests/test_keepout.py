@@ -81,7 +81,7 @@ def test_reference_robot_initial_state(reference):
     pin.forwardKinematics(robot.model, data, setup.q0)
     ko = setup.keep_out
     assert ko is not None and len(ko.names) == 14 and ko.names[0] == "bus" and ko.names[-1] == "camera"
-    res = ko.update(setup.q0, data)
+    res = ko.update(data)
     ref = ko.brute(data)
     assert (res.distance, res.body) == (ref.distance, ref.body)
     # brute force on the vertices: every body's mesh distance is at most its distance to the
@@ -113,7 +113,7 @@ def test_pruned_matches_every_body_along_a_path(reference):
         q[0:3] += rng.normal(0.0, 0.01, 3) - 0.02 * q[0:3] / np.linalg.norm(q[0:3])
         q[7:] += rng.normal(0.0, 0.02, robot.n_arm)
         pin.forwardKinematics(robot.model, data, q)
-        res = ko.update(q, data)
+        res = ko.update(data)
         calls += res.n_exact
         assert res.distance == ko.brute(data).distance
     assert calls < 60 * len(ko.names) / 2  # the bound skips most bodies
@@ -157,14 +157,14 @@ def test_bound_is_a_lower_bound(reference):
     ko = KeepOut(robot, target)
     data = robot.create_data()
     pin.forwardKinematics(robot.model, data, setup.q0)
-    ko.update(setup.q0, data)
+    ko.update(data)
     slack = []
     for q in _walk(robot, setup.q0, np.random.default_rng(1), 80):
         pin.forwardKinematics(robot.model, data, q)
         b = ko.bound(data)
         exact = np.array([ko.exact(i, data) for i in range(len(ko.names))])
         slack.append(exact - (b + BOUND_SLACK))
-        ko.update(q, data)
+        ko.update(data)
     slack = np.concatenate(slack)
     # the geometric bound alone (without BOUND_SLACK) holds: smallest margin measured 1.56e-5 m,
     # median 2.1e-2 m; every body is bounded (a floor for each after the first update)
@@ -199,7 +199,7 @@ def test_tie_goes_to_the_lower_index_as_brute(reference):
         pin.forwardKinematics(robot.model, data, q)
         if k % 2:
             ko._last[0] += 1.0  # visit the twin at 14 first
-        res, ref = ko.update(q, data), ko.brute(data)
+        res, ref = ko.update(data), ko.brute(data)
         assert (res.distance, res.body) == (ref.distance, ref.body) and ref.body == 0
 
 
@@ -212,7 +212,7 @@ def test_pruned_cost_on_mission_states(reference):
     full, calls, n = 0, 0, 0
     for q in _walk(robot, setup.q0, np.random.default_rng(4), 60, step_p=0.009, step_R=0.002, step_q=0.002, inward=0.0):
         pin.forwardKinematics(robot.model, data, q)
-        res = ko.update(q, data)
+        res = ko.update(data)
         assert (res.distance, res.body) == (ko.brute(data).distance, ko.brute(data).body)
         if n:  # after the first update, which computes every body in full
             calls += res.n_exact

@@ -106,7 +106,7 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         q = robot.q_nominal.copy()
         data = robot.create_data()
         dyn = circumcentroidal(robot, q, np.zeros(robot.nv), data, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
-        KeepOut(robot, target).update(q, data)  # data.oMi is at q
+        KeepOut(robot, target).update(data)  # data.oMi is at q
         controller = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
         decision = controller.decide(dyn, ref, dyn.com, dyn.v_c)
         controller.law.matrices(dyn.M_breve, dyn.oMcam.rotation)  # the manifest's

@@ -277,7 +277,7 @@ BOUND_SLACK = 1e-4
 class KeepOut(Carries):
     """Per-step minimum distance of a robot's bodies to a target mesh (exact, pruned).
 
-    ``update(q, data)`` after the step's forward kinematics (``data.oMi`` at ``q``). The value is
+    ``update(data)`` after the step's forward kinematics (``data.oMi`` at ``q``). The value is
     the minimum of every body's coal distance, bit for bit :meth:`brute`'s (the lowest index on a
     tie), with far fewer and cheaper coal calls:
 
@@ -347,9 +347,14 @@ class KeepOut(Carries):
         """(n,) lower bound [m] of each body's signed distance at ``data.oMi`` (from its floor)."""
         return self._placed(data)[1]
 
-    def update(self, q: np.ndarray, data) -> KeepOutResult:
-        """The minimum over bodies at ``data.oMi`` (``q``: (nq,) configuration, unused: the
-        bound reads the placements), with the coal calls it took."""
+    def update(self, data) -> KeepOutResult:
+        """The minimum over bodies placed at ``data.oMi``, with the coal calls it took.
+
+        Args:
+            data: the robot's ``pinocchio.Data`` with its joint placements ``oMi`` at the
+                configuration to check (nothing here places them: call after the forward
+                kinematics of that configuration, as the loop does after its dynamics pass).
+        """
         W, bound = self._placed(data)
         bound = bound.tolist()
         oMi, tgt, last, floor, Wl = data.oMi, self._tgt, self._last, self._floor, self._W

@@ -293,7 +293,7 @@ class Mission:
         dyn = circumcentroidal(robot, q, v, self._data, self.null_basis, self.freeze_floor)
         self.null_basis = dyn.Z  # held while s_min_J < freeze_floor (redundant arms; empty for n = 6)
         if keep_out is not None and k % spec.keep_out.every == 0:  # data.oMi is at q here
-            ko = keep_out.update(q, self._data)
+            ko = keep_out.update(self._data)
             self.keep_out_record = {"keep_out_distance": ko.distance, "keep_out_body": ko.body}
         noise.tick()
         p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
