@@ -68,6 +68,40 @@ def segment(s_tab: np.ndarray, s: float) -> int:
 
 
 @njit(cache=True)
+def helix_local(u: float, revolutions: float) -> np.ndarray:
+    """(3, 3) the columns ``p``, ``p_u``, ``p_uu`` of eq. (1) of the helix at parameter ``u``, in
+    the untilted frame at unit radius (``theta = pi u``, ``phi = 2 pi N u``): the only copy of the
+    helix's derivatives."""
+    th, ph = math.pi * u, 2.0 * math.pi * revolutions * u
+    a, b = math.pi, 2.0 * math.pi * revolutions
+    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
+    ab2 = a * a + b * b
+    local = np.empty((3, 3))
+    local[0, 0], local[0, 1], local[0, 2] = st * cp, a * ct * cp - b * st * sp, -ab2 * st * cp - 2 * a * b * ct * sp
+    local[1, 0], local[1, 1], local[1, 2] = st * sp, a * ct * sp + b * st * cp, -ab2 * st * sp + 2 * a * b * ct * cp
+    local[2, 0], local[2, 1], local[2, 2] = ct, -a * st, -a * a * ct
+    return local
+
+
+@njit(cache=True)
+def helix_curvature(u_tab: np.ndarray, revolutions: float, radius: float) -> np.ndarray:
+    """(N,) the curvature ``|p_ss|`` [1/m] of the helix at each parameter of ``u_tab`` (the tilt
+    does not change it): the normal part of ``p_uu`` over ``|p_u|^2``, from :func:`helix_local`."""
+    out = np.empty(u_tab.shape[0])
+    for i in range(u_tab.shape[0]):
+        local = helix_local(u_tab[i], revolutions)
+        pu0, pu1, pu2 = local[0, 1], local[1, 1], local[2, 1]
+        pa0, pa1, pa2 = local[0, 2], local[1, 2], local[2, 2]
+        speed2 = pu0 * pu0 + pu1 * pu1 + pu2 * pu2
+        speed = math.sqrt(speed2)
+        t0, t1, t2 = pu0 / speed, pu1 / speed, pu2 / speed
+        along = t0 * pa0 + t1 * pa1 + t2 * pa2
+        n0, n1, n2 = pa0 - along * t0, pa1 - along * t1, pa2 - along * t2
+        out[i] = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) / speed2 / radius   # the radius scales p_u, p_uu
+    return out
+
+
+@njit(cache=True)
 def helix_point(s: float, s_tab: np.ndarray, u_tab: np.ndarray, du_tab: np.ndarray, R_scaled: np.ndarray,
                 revolutions: float, length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(p_W, t_W, p_ss_W) at arc length ``s`` (clamped to the path), eqs. (1)-(2) of the helix:
@@ -84,15 +118,8 @@ def helix_point(s: float, s_tab: np.ndarray, u_tab: np.ndarray, du_tab: np.ndarr
     x2, x3 = x * x, x * x * x
     u = ((2 * x3 - 3 * x2 + 1) * u_tab[i] + (x3 - 2 * x2 + x) * h * du_tab[i]
          + (-2 * x3 + 3 * x2) * u_tab[i + 1] + (x3 - x2) * h * du_tab[i + 1])
-    th, ph = math.pi * u, 2.0 * math.pi * revolutions * u
-    a, b = math.pi, 2.0 * math.pi * revolutions
-    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
-    ab2 = a * a + b * b
     # Columns p, p_u, p_uu in the untilted frame; one product maps all three.
-    local = np.empty((3, 3))
-    local[0, 0], local[0, 1], local[0, 2] = st * cp, a * ct * cp - b * st * sp, -ab2 * st * cp - 2 * a * b * ct * sp
-    local[1, 0], local[1, 1], local[1, 2] = st * sp, a * ct * sp + b * st * cp, -ab2 * st * sp + 2 * a * b * ct * cp
-    local[2, 0], local[2, 1], local[2, 2] = ct, -a * st, -a * a * ct
+    local = helix_local(u, revolutions)
     # Products through BLAS (np.dot), as NumPy's ``@`` computes them: the same bits.
     W = np.dot(R_scaled, local)
     p = W[:, 0].copy()

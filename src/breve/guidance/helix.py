@@ -86,19 +86,9 @@ class Helix:
         return self.radius * local @ self.R_tilt.T
 
     def curvature_table(self) -> np.ndarray:
-        """(samples,) path curvature ``|p_ss|`` [1/m] at the table's nodes (analytic)."""
-        u = self.u_table
-        th, ph = self._angles(u)
-        a, b = math.pi, 2.0 * math.pi * self.revolutions
-        st, ct, sp, cp = np.sin(th), np.cos(th), np.sin(ph), np.cos(ph)
-        ab2 = a * a + b * b
-        p_u = np.stack([a * ct * cp - b * st * sp, a * ct * sp + b * st * cp, -a * st], axis=-1)
-        p_uu = np.stack([-ab2 * st * cp - 2 * a * b * ct * sp, -ab2 * st * sp + 2 * a * b * ct * cp,
-                         -a * a * ct], axis=-1)
-        speed2 = np.sum(p_u * p_u, axis=1)
-        t = p_u / np.sqrt(speed2)[:, None]
-        normal = p_uu - np.sum(t * p_uu, axis=1)[:, None] * t
-        return np.linalg.norm(normal, axis=1) / speed2 / self.radius  # the radius scales p_u, p_uu
+        """(samples,) path curvature ``|p_ss|`` [1/m] at the table's nodes (analytic: compiled,
+        :func:`breve.guidance._kernel.helix_curvature`)."""
+        return _kernel.helix_curvature(self.u_table, self.revolutions, self.radius)
 
     def at(self, s: float) -> HelixPoint:
         """Position, tangent and curvature vector at arc length ``s`` (clamped to the path); u(s)
