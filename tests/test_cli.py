@@ -44,6 +44,20 @@ def test_console_script_runs_in_a_subprocess():
     assert json.loads(out.stdout)["nv"] == 12
 
 
+def test_the_command_line_imports_no_numerics_until_a_command_needs_them():
+    """``breve --help`` and the CLI's import load none of the numerical stack (numpy, numba,
+    Pinocchio, SciPy, trimesh, pydantic): they are imported by the command that uses them, so the
+    help stays light (bench/startup.py: 0.48 s before, 0.25 s after)."""
+    heavy = ("numpy", "numba", "pinocchio", "scipy", "trimesh", "pydantic", "pyarrow")
+    code = ("import sys, breve.cli\n"
+            "from typer.testing import CliRunner\n"
+            "res = CliRunner().invoke(breve.cli.app, ['--help'])\n"
+            "assert res.exit_code == 0 and 'run' in res.output, res.output\n"
+            f"print(','.join(m for m in {heavy!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "", f"breve --help imported {out}"
+
+
 def test_version_flag(capsys):
     import breve
 

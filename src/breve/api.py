@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from breve.control.digital import dt_mu_max_note
-from breve.diagnostics.period_map import start_period_map_record
 from breve.errors import ResumeError, RunInterrupted, SpecError
 from breve.guidance.plan import plan_orbit
 from breve.inspection import load_target
@@ -220,6 +219,8 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
         t = signals.pop("t", np.zeros(0))
         # The true loop's multipliers at the start (about 0.1 s), taken once the loop is over so
         # that nothing of it can touch the run; breve check gives the same number before a run.
+        from breve.diagnostics.period_map import start_period_map_record   # the diagnostics: only at the end
+
         pmap_record = None if outcome.status == "interrupted" else start_period_map_record(spec, setup, robot)
         scorecard = compute_scorecard(signals, t, spec.metrics.gates, spec.metrics.window_start,
                                       notes={"dt_mu_max": dt_mu_max_note(spec.controller, pmap_record)})

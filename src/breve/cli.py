@@ -6,7 +6,6 @@ import json
 import sys
 from dataclasses import dataclass
 
-import numpy as np
 import typer
 from typer.core import TyperArgument, TyperCommand, TyperGroup, TyperOption
 
@@ -91,7 +90,7 @@ class Conditioning:
     s_min_G: float
     s_min_J: float
     cond_G: float
-    M_breve_eig: np.ndarray
+    M_breve_eig: np.ndarray  # noqa: F821 (numpy is imported where it is used: breve --help stays light)
 
     def as_dict(self) -> dict:
         return {
@@ -110,6 +109,8 @@ SINGULAR_S_MIN = 0.01
 
 def nominal_conditioning(robot) -> Conditioning:
     """Conditioning of ``robot.q_nominal``."""
+    import numpy as np
+
     from breve.dynamics import circumcentroidal
 
     d = circumcentroidal(robot, robot.q_nominal, np.zeros(robot.nv))
@@ -120,6 +121,8 @@ def nominal_conditioning(robot) -> Conditioning:
 def robot_report(source: str = "ur3_box", as_json: bool = False, overrides: list[str] | None = None) -> str:
     """Text (or JSON) summary of a robot and the conditioning of its nominal configuration;
     ``overrides`` set ``robot.*`` keys (``robot.lock_joints``, the frames) as in a mission spec."""
+    import numpy as np
+
     from breve.model import robot_from_spec
     from breve.spec import load_spec
 
@@ -685,6 +688,8 @@ def _flown_period_maps_of(reader, spec):
     if spec.plant.model == "reduced":
         return None, None
     n = len(reader.signal("t"))
+    import numpy as np
+
     steps = np.unique(np.linspace(1, max(1, n - 2), FLOWN_POINTS).astype(int))
     robot = robot_from_spec(spec.robot)
     setup = prepare(spec, robot, load_target(spec.target))
