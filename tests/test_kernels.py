@@ -156,3 +156,32 @@ def test_interpreted_fallback_flies_the_same_mission(tmp_path, spec):
         logs.append(done.stdout.splitlines())
     assert len(logs[0]) > 40
     assert logs[0] == logs[1]
+
+
+_OVERLOADS = """
+import json
+import breve.kernels as K
+K.warm_up(group="plants")
+print(json.dumps({f"{d.py_func.__module__}.{d.py_func.__name__}": [str(s) for s in d.overloads]
+                  for d in K._dispatchers() if len(d.overloads) > 1}))
+"""
+
+#: Kernels compiled for two argument types on purpose: ``_add_half_skew`` takes a block of a
+#: larger matrix (a non-contiguous view) as well as a whole one.
+_TWO_TYPES = {"breve.sim.plants._liegroup._add_half_skew"}
+
+
+@pytest.mark.slow
+def test_a_first_compile_compiles_each_plant_kernel_once(tmp_path):
+    """Numba compiles a kernel again for every new argument type, and a literal ``False`` or a
+    read-only array is a type of its own: before the fix the RK4 compiled four times (a literal
+    from run_free and the pulses, a read-only global from rk4_step), 1.26 s each. In an empty
+    cache the plant half of the warm-up (about 45 s) now compiles each kernel for one argument
+    type (the two-type ones listed, with their reason)."""
+    import json
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", _OVERLOADS], env=env, capture_output=True, text=True, timeout=600,
+                         check=True)
+    twice = json.loads(out.stdout.strip().splitlines()[-1])
+    assert set(twice) <= _TWO_TYPES, twice

@@ -79,26 +79,24 @@ def _warm_pulses(robot, q, dt: float) -> None:
                           hw.rotor_inertia, hw.max_speed, dt, dt / 2, -none, none)
 
 
-def warm_up(report: Callable[[str], None] | None = None) -> float:
-    """Compile (or load) every kernel the mission step uses, for the 6- and 7-DoF reference
-    robots, by flying one control period of each; returns the wall time [s]."""
+#: The warm-up's two halves, compiled by two processes at once where there are two cores (their
+#: kernels barely overlap): the dynamics, the controller, the seed's plant, guidance, the ray casts,
+#: coverage and keep-out; and the multibody plants, the bus hardware's pulses and the bookkeeping
+#: (57 s and 80 s with coverage in the second; this split is the measured balance).
+GROUPS = ("control", "plants")
+
+
+def _warm_control(spec, target) -> None:
+    """The dynamics, the digital controller (both gain modes), the seed's plant, the
+    reconstruction and keep-out."""
     from breve.control import _kernel as _control_kernel
     from breve.control.digital import DigitalController
     from breve.dynamics import circumcentroidal, gamma_rate_corrected, reconstruct_velocity
     from breve.guidance import MissionGuidance
-    from breve.inspection import CoverageMap, PinholeCamera, load_target
     from breve.inspection.keepout import KeepOut
     from breve.model import load_robot
-    from breve.sim.divergence import check_divergence
-    from breve.sim.plants import _aba, _liegroup, _tree
-    from breve.sim.plants.multibody import PinocchioPlant
     from breve.sim.plants.reduced import ReducedPlant
-    from breve.sim.resources import ResourceTracker
-    from breve.spec import load_spec
 
-    start = time.perf_counter()
-    spec = load_spec({"target": {"mesh": "sphere"}, "inspection": {"enabled": False}})
-    target = load_target(spec.target)
     guidance = MissionGuidance(target, spec.guidance, samples=201)
     ref = guidance.update(0.0, guidance.start().p_cd_W, spec.controller.dt)
     for name in ("ur3_box", "ur3_7_box"):
@@ -115,6 +113,25 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         dt, rest = spec.controller.dt, np.zeros(robot.nv)
         ReducedPlant(robot, controller.damping, spec.controller).advance(q, rest, dyn, decision, dt)
         reconstruct_velocity(dyn, gamma_rate_corrected(dyn, dyn.y, dt))
+    _warm_lapack()
+
+
+def _warm_plants(spec, target) -> None:
+    """The multibody plant (RK4 and Euler, the stop paths, the wheels), the pulses, the ABA, the
+    Lie-group maps, the bookkeeping, coverage's ray casts and the scan aim's step."""
+    from breve.guidance import MissionGuidance
+    from breve.inspection import CoverageMap, PinholeCamera
+    from breve.model import load_robot
+    from breve.sim.divergence import check_divergence
+    from breve.sim.plants import _aba, _liegroup, _tree
+    from breve.sim.plants.multibody import PinocchioPlant
+    from breve.sim.resources import ResourceTracker
+    from breve.spec import load_spec
+
+    for name in ("ur3_box", "ur3_7_box"):
+        robot = load_robot(name)
+        q = robot.q_nominal.copy()
+        dt, rest = spec.controller.dt, np.zeros(robot.nv)
         PinocchioPlant(robot, dt / 2).run(q, rest, rest, dt)
         # A joint on its stop and pushed into it (the resting-torque path, rare in a mission),
         # the Euler plant, and the kernels only the tests call.
@@ -130,8 +147,10 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
         _warm_pulses(robot, q, dt)
         _aba.aba(*_tree.tree_of(robot.model), q, rest, rest)
         _liegroup.jlog6_exp6(np.zeros(6))
-    check_divergence(0, q=q, v=np.zeros(3))
+    check_divergence(0, q=np.zeros(3), v=np.zeros(3))
     ResourceTracker(1.0, 200.0, 0.03).update(np.ones(3), np.ones(3), np.ones(3))
+    guidance = MissionGuidance(target, spec.guidance, samples=201)   # (compiled in both groups: coverage needs it)
+    ref = guidance.update(0.0, guidance.start().p_cd_W, spec.controller.dt)
     # a coverage marking's ray cast (one origin), and the scan aim's step (its swing, its re-plan
     # and aim points: rays with one origin each)
     CoverageMap(target).mark(PinholeCamera(), ref.R_W_ed, ref.p_ed_W)
@@ -143,10 +162,58 @@ def warm_up(report: Callable[[str], None] | None = None) -> float:
     from breve.inspection import _raycast
 
     _raycast._dot3(np.ones(3), np.ones(3))  # inlined into the others: its own cache entry only from a direct call
-    _warm_lapack()
+
+
+def warm_up(report: Callable[[str], None] | None = None, group: str | None = None) -> float:
+    """Compile (or load) every kernel the mission step uses, for the 6- and 7-DoF reference
+    robots, by flying one control period of each; returns the wall time [s].
+
+    Args:
+        report: called with one line when done.
+        group: one of :data:`GROUPS` to warm that half only (what each process of
+            :func:`warm_up_parallel` does); None for all.
+    """
+    from breve.inspection import load_target
+    from breve.spec import load_spec
+
+    if group not in (None, *GROUPS):
+        raise ValueError(f"unknown kernel group {group!r}: one of {', '.join(GROUPS)}")
+    start = time.perf_counter()
+    spec = load_spec({"target": {"mesh": "sphere"}, "inspection": {"enabled": False}})
+    target = load_target(spec.target)
+    if group in (None, "control"):
+        _warm_control(spec, target)
+    if group in (None, "plants"):
+        _warm_plants(spec, target)
     wall = time.perf_counter() - start
     if report is not None:
         report(f"breve: kernels ready in {wall:.1f} s")
+    return wall
+
+
+def warm_up_parallel(report: Callable[[str], None] | None = None, processes: int | None = None) -> float:
+    """:func:`warm_up` with its :data:`GROUPS` compiled by one process each at once (Numba
+    compiles on one core), then every kernel loaded here (anything still cold is compiled here);
+    serial where there is one core. Returns the wall time [s].
+
+    Raises:
+        RuntimeError: a group's process failed (its output is on stderr).
+    """
+    import os
+    import subprocess
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n = min(len(GROUPS), cores if processes is None else processes)
+    start = time.perf_counter()
+    if n > 1:
+        procs = {g: subprocess.Popen([sys.executable, "-m", "breve.kernels", "--group", g]) for g in GROUPS}
+        failed = [g for g, p in procs.items() if p.wait() != 0]
+        if failed:
+            raise RuntimeError(f"compiling the kernels failed in group {', '.join(failed)} (see above)")
+    warm_up()
+    wall = time.perf_counter() - start
+    if report is not None:
+        report(f"breve: kernels ready in {wall:.1f} s" + (f" ({n} processes)" if n > 1 else ""))
     return wall
 
 
@@ -178,6 +245,23 @@ def announce_if_cold(stream=None) -> None:
               "one to two minutes, cached afterwards)", file=stream or sys.stderr, flush=True)
 
 
-if __name__ == "__main__":
+def main(argv: list[str] | None = None) -> int:
+    """``python -m breve.kernels [--group G] [--serial]``: warm the cache (what ``make`` runs)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m breve.kernels", description="Compile breve's kernels into "
+                                 "their on-disk cache (or load them where it is warm).")
+    ap.add_argument("--group", choices=GROUPS, help="warm one half only (the parallel warm-up's processes)")
+    ap.add_argument("--serial", action="store_true", help="one process (default: one per group where there "
+                                                          "are the cores)")
+    args = ap.parse_args(argv)
+    if args.group is not None:
+        warm_up(group=args.group)
+        return 0
     announce_if_cold(sys.stdout)
-    warm_up(print)
+    (warm_up if args.serial else warm_up_parallel)(print)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

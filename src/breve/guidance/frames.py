@@ -30,10 +30,14 @@ class RotationField:
     """
 
     def __init__(self, s: np.ndarray, R: np.ndarray):
-        self.s = np.asarray(s, dtype=float)
-        self.R = np.asarray(R, dtype=float)
+        self.s = np.array(s, dtype=float)
+        self.R = np.array(R, dtype=float)
         self.w = np.array([pin.log3(self.R[i].T @ self.R[i + 1]) for i in range(len(self.s) - 1)])
         self.ds = np.diff(self.s)
+        # read-only from the start: the kernels then see one array type (Numba compiles a
+        # read-only array's call apart from a writable one's)
+        for a in (self.s, self.R, self.w, self.ds):
+            a.flags.writeable = False
 
     def segment(self, s: float) -> int:
         """Index i of the segment [s_i, s_(i+1)] holding ``s`` (clamped)."""

@@ -71,6 +71,10 @@ class Helix:
         self.du_ds = 1.0 / speed
         self.points_W = pts
         self.length = float(self.s_table[-1])
+        # read-only from the start (the tables are never changed): the kernels see one array
+        # type whoever calls them (Numba compiles a read-only array's call apart)
+        for a in (self.u_table, self.s_table, self.du_ds, self.points_W, self.R_scaled, self.R_tilt):
+            a.flags.writeable = False
 
     def _angles(self, u):
         return np.pi * u, 2.0 * np.pi * self.revolutions * u

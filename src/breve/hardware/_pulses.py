@@ -38,7 +38,10 @@ def pulsed_period(joint, body, extra, q, v, tau, on, B, F, A, m_cmd, h, J, omega
     h = h.copy()
     wrench_dt = np.zeros(6)
     m_dt = np.zeros(n_w)
-    if not joint_gap(q[7:], lower, upper) < 0.0:
+    # runtime flags for rk4_into (literals would make Numba compile it again for their types)
+    on_stop = not joint_gap(q[7:], lower, upper) < 0.0
+    gyro = n_w > 0   # the wheels' gyroscopic torque (with no wheels it would add -omega x 0)
+    if on_stop:
         return False, q, v, h, 0, wrench_dt, m_dt
     start = np.empty(n_t)
     stop = np.empty(n_t)
@@ -92,8 +95,8 @@ def pulsed_period(joint, body, extra, q, v, tau, on, B, F, A, m_cmd, h, J, omega
         n = max(1, math.ceil(length / h_plant - 1e-9))
         step = length / n
         for k in range(n):
-            rk4_into(joint, body, extra, q, v, tau_s, step, False, lower, upper, ws, S, Jm, qs, q_next, v_next, Hk,
-                      True)
+            rk4_into(joint, body, extra, q, v, tau_s, step, on_stop, lower, upper, ws, S, Jm, qs, q_next, v_next, Hk,
+                      gyro)
             if joint_gap(q_next[7:], lower, upper) > 0.0:
                 return False, q, v, h, substeps, wrench_dt, m_dt
             q, q_next = q_next, q

@@ -95,7 +95,6 @@ def acceleration(joint, body, extra, q, v, tau, on_stop, lower, upper):
     return a
 
 
-@njit(cache=True)
 def rk4_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper):
     """One Runge-Kutta-Munthe-Kaas step of order 4 (``PinocchioPlant._rk4``'s scheme).
 
@@ -121,10 +120,15 @@ def rk4_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper):
 
     Returns:
         (q, v): (nq,), (nv,) new arrays.
+
+    A Python call of :func:`rk4_gyro_step` without wheels: a compiled caller would pass its
+    ``False`` as a literal and :data:`NO_WHEELS` as a read-only constant, and Numba compiles a
+    second copy of the whole RK4 for those argument types (the first compile's cost).
     """
-    return rk4_gyro_step(joint, body, extra, q0, v0, tau, h, on_stop, lower, upper, NO_WHEELS, False)
+    return rk4_gyro_step(joint, body, extra, q0, v0, tau, h, bool(on_stop), lower, upper, NO_WHEELS, False)
 
 
+#: The wheels' momentum of a bus without wheels (never read: ``gyro`` False).
 NO_WHEELS = np.zeros((2, 3))
 
 
@@ -229,13 +233,16 @@ def run_free(joint, body, extra, q, v, tau, h, n, lower, upper, Hw, gyro):
     """
     q = q.copy()
     v = v.copy()
-    if not joint_gap(q[7:], lower, upper) < 0.0:  # on a stop (or NaN): the caller's business
+    # on a stop (or NaN): the caller's business. The flag passed on is this runtime False, not a
+    # literal: a literal would make Numba compile rk4_into a second time for its type.
+    on_stop = not joint_gap(q[7:], lower, upper) < 0.0
+    if on_stop:
         return q, v, 0
     ws, S, J, qs = workspace(joint.shape[0]), np.empty((10, v.shape[0])), np.empty((6, 6)), np.empty_like(q)
     q_next, v_next = np.empty_like(q), np.empty_like(v)
     Hk = Hw.copy()
     for k in range(n):
-        rk4_into(joint, body, extra, q, v, tau, h, False, lower, upper, ws, S, J, qs, q_next, v_next, Hk, gyro)
+        rk4_into(joint, body, extra, q, v, tau, h, on_stop, lower, upper, ws, S, J, qs, q_next, v_next, Hk, gyro)
         if joint_gap(q_next[7:], lower, upper) > 0.0:
             return q, v, k
         q, q_next = q_next, q
