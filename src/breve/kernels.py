@@ -6,9 +6,11 @@ The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.
 ``breve.inspection._raycast``, ``breve.inspection._keepout``, with LAPACK through
 :mod:`breve._lapack_jit`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
-compiles them (one to two minutes: 96.5 s on a 2-core AMD EPYC, 56.9 s on a faster core); afterwards they load in a fraction of a second, in every
+compiles them (about a minute: 85 kernels, 71 s in one process and 51 s in two on a 2-core AMD
+EPYC, ``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
-install (``python -m breve.kernels``), and ``breve run`` says so when it has to compile.
+install (``python -m breve.kernels``: the two :data:`GROUPS` in a process each where there are
+two cores), and ``breve run`` says so when it has to compile.
 """
 
 from __future__ import annotations
