@@ -48,7 +48,10 @@ bench: $(TEST_STAMP)
 	$(BIN)/python bench/plant_cost.py
 	$(BIN)/python bench/coverage_cost.py
 	$(BIN)/python bench/campaign_scaling.py
+	$(BIN)/python bench/case_setup.py
 	$(BIN)/python bench/allocation_solvers.py
+	$(BIN)/python bench/startup.py
+	$(BIN)/python bench/compile_cost.py
 
 # The convergence study behind the default plant step (about 2 min).
 bench-convergence: $(TEST_STAMP)

@@ -240,6 +240,43 @@ def test_ball_distances_are_the_surface_distance_less_the_radius(reference):
                1e-9, 4.5e-16)
 
 
+@pytest.mark.parametrize("mesh", ["satellite", "Juno.stl"])
+def test_the_least_ball_distance_on_a_path_is_the_full_sequences_with_a_tenth_of_the_calls(reference, mesh):
+    """:func:`nearest_ball` (the path keep-out's minimum, by Lipschitz branch and bound with cut
+    coal calls) returns the same bits and index as the minimum of every sample's full call, on the
+    reference orbit about the reference satellite and about NASA's Juno model at 3 m."""
+    from breve.inspection.keepout import ball_distances, nearest_ball, robot_reach
+    from breve.sim.preflight import PATH_KEEP_OUT_STRIDE
+
+    spec, robot, target, setup = reference
+    if mesh != "satellite":
+        spec = load_spec(SPECS / "inspection.yaml", [f"target.mesh={SPECS / 'targets' / mesh}", "target.size=3.0"])
+        target = load_target(spec.target)
+        setup = prepare(spec, robot, target)
+    reach, _ = robot_reach(robot, setup.q0)
+    pts = np.asarray(setup.guidance.helix.points_W)[::PATH_KEEP_OUT_STRIDE]
+    d_all = ball_distances(target, pts, reach)
+    d, i, calls = nearest_ball(target, pts, reach)
+    assert (d, i) == (float(d_all.min()), int(np.argmin(d_all)))
+    # measured: 194 (satellite), 296 (Juno) of 2001 centres
+    assert calls < 0.2 * len(pts)
+
+
+def test_the_least_ball_distance_through_the_target_and_on_a_tie():
+    """Centres on a line through the icosphere (inside: negative, computed in full, never cut)
+    and a sequence whose least value repeats: the first index of the least, as ``np.argmin``."""
+    from breve.inspection.keepout import ball_distances, nearest_ball
+
+    line = np.c_[np.linspace(-3.0, 3.0, 401), np.full(401, 0.1), np.zeros(401)]
+    for radius in (0.0, 0.3):
+        d_all = ball_distances(SPHERE, line, radius)
+        d, i, _ = nearest_ball(SPHERE, line, radius, coarse=16)
+        assert d < 0.0 and (d, i) == (float(d_all.min()), int(np.argmin(d_all)))
+    twice = np.r_[line[:200], line[:200]]     # every distance twice: the first of the least wins
+    d_all = ball_distances(SPHERE, twice, 0.1)
+    assert nearest_ball(SPHERE, twice, 0.1, coarse=7)[:2] == (float(d_all.min()), int(np.argmin(d_all)))
+
+
 def test_robot_reach_bounds_every_body_from_the_com(reference):
     """Every keep-out body's points lie within the reach of the system CoM (checked on each
     primitive's own points: box corners, capsule ends plus radius, the camera sphere), and the

@@ -128,6 +128,31 @@ def test_a_zero_step_run_reads_back_empty(tmp_path):
     assert run.summary is None and run.segments == []
 
 
+def test_a_campaign_session_asks_git_once_per_directory_and_outside_one_every_time(tmp_path):
+    """A real repository: inside ``session_git`` a commit made after the first read is not seen
+    (the answer is reused, no git call); outside the block, and in another session, it is."""
+    import subprocess
+
+    from breve.runlog.provenance import session_git
+
+    def git(*args):
+        subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=tmp_path, check=True,
+                       capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "a.txt").write_text("1")
+    git("add", "a.txt")
+    git("commit", "-qm", "one")
+    with session_git("s1"):
+        first = provenance(tmp_path)["git_revision"]
+        git("commit", "-qm", "two", "--allow-empty")
+        assert provenance(tmp_path)["git_revision"] == first
+    second = provenance(tmp_path)["git_revision"]
+    assert len(first) == 40 and second != first
+    with session_git("s2"):
+        assert provenance(tmp_path)["git_revision"] == second
+
+
 def test_provenance_has_versions_and_survives_outside_git(tmp_path):
     p = provenance(tmp_path)   # tmp_path is not inside a git checkout
     for key in ("python", "numpy", "pinocchio", "pyarrow", "breve"):

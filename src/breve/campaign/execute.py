@@ -302,6 +302,7 @@ def run_case(payload: Mapping[str, Any]) -> dict:
     import breve
     from breve.console import one_line_warnings
     from breve.runlog import open_run
+    from breve.runlog.provenance import session_git
 
     cases_dir = Path(payload["cases_dir"])
     case_id, session = payload["case_id"], payload["session"]
@@ -325,7 +326,8 @@ def run_case(payload: Mapping[str, Any]) -> dict:
     t0 = time.perf_counter()
     try:
         _check_same_resolution(payload, record["worker"])
-        with one_line_warnings():   # `warning: ...` as breve run prints it, also in a worker process
+        # `warning: ...` as breve run prints it, also in a worker process; git asked once per worker
+        with one_line_warnings(), session_git(session):
             result = _resume_or_run(breve, payload, attempt, claimed, record)
     except BreveError as exc:
         shutil.rmtree(attempt, ignore_errors=True)

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from breve._kept import Kept
 from breve.guidance import _kernel
 from breve.guidance.frames import RotationField, inward_frames
 from breve.guidance.helix import Helix
@@ -100,8 +101,7 @@ smoothstep = _kernel.smoothstep
 
 #: The path tables of the last few (target, orbit, samples) this process flew, read-only: a
 #: campaign's cases mostly share one path, whose tables take ~0.2 s to build at 20001 samples.
-_PATHS: dict[tuple, tuple] = {}
-_PATHS_KEPT = 4
+_PATHS: Kept[tuple] = Kept(4)
 
 
 def path_tables(target, orbit, samples: int) -> tuple:
@@ -112,8 +112,10 @@ def path_tables(target, orbit, samples: int) -> tuple:
     """
     fingerprint = getattr(target, "fingerprint", None)
     key = None if fingerprint is None else (fingerprint(), orbit.model_dump_json(), int(samples))
-    if key in _PATHS:
-        return _PATHS[key]
+    return _PATHS.get(key, lambda: _build_path_tables(target, orbit, samples))
+
+
+def _build_path_tables(target, orbit, samples: int) -> tuple:
     helix = Helix(target.bounding_radius + orbit.clearance, orbit.revolutions, orbit.tilt, samples)
     pts = helix.points_W
     bus_field = RotationField(helix.s_table, inward_frames(pts, helix.at(0.0).t_W))
@@ -124,12 +126,7 @@ def path_tables(target, orbit, samples: int) -> tuple:
     for a in (helix.u_table, helix.s_table, helix.du_ds, helix.points_W, helix.R_scaled, helix.R_tilt,
               bus_field.s, bus_field.R, bus_field.w, bus_field.ds, aim_table_W, v_table):
         a.flags.writeable = False
-    tables = (helix, bus_field, aim_table_W, v_table)
-    if key is not None:
-        if len(_PATHS) >= _PATHS_KEPT:
-            del _PATHS[next(iter(_PATHS))]  # the oldest
-        _PATHS[key] = tables
-    return tables
+    return helix, bus_field, aim_table_W, v_table
 
 
 class MissionGuidance:

@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 import trimesh
 
+from breve._kept import Kept
 from breve.carried import Carries
 from breve.inspection import _keepout
 
@@ -73,8 +74,20 @@ class Primitive:
         return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
 
 
+#: The BVHs of the last few meshes this process built one for, by content (a campaign worker's
+#: cases share their target's: ~6 ms a build on the reference satellite). coal's distance
+#: queries only read a finished BVH.
+_BVHS: Kept[coal.BVHModelOBBRSS] = Kept(4)
+
+
 def mesh_bvh(mesh: trimesh.Trimesh) -> coal.BVHModelOBBRSS:
-    """coal BVH of a triangle mesh, in the mesh's coordinates."""
+    """coal BVH of a triangle mesh, in the mesh's coordinates; built once per mesh content in a
+    process (trimesh's hash of its vertices and faces, which an edit of either changes)."""
+    key = (hash(mesh), np.shape(mesh.vertices), np.shape(mesh.faces))
+    return _BVHS.get(key, lambda: _build_bvh(mesh))
+
+
+def _build_bvh(mesh: trimesh.Trimesh) -> coal.BVHModelOBBRSS:
     V = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
     F = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     bvh = coal.BVHModelOBBRSS()
@@ -257,6 +270,62 @@ def ball_distances(target, centres_W: np.ndarray, radius: float) -> np.ndarray:
     compute = coal.ComputeDistance(shape, tgt.bvh)
     R = np.eye(3)
     return np.array([tgt.distance(compute, pin.SE3(R, np.asarray(c, dtype=float))) for c in centres_W])
+
+
+def nearest_ball(target, centres_W: np.ndarray, radius: float, coarse: int = 32) -> tuple[float, int, int]:
+    """The least of :func:`ball_distances` over a sequence of centres (a sampled path), and where,
+    with fewer and cheaper coal calls: ``(d, i, calls)``, ``d`` [m] the least signed distance,
+    ``i`` its centre's index (the first on a tie), ``calls`` how many centres were computed.
+
+    Branch and bound on the distance's 1-Lipschitz continuity in the centre:
+
+    1. every ``coarse``-th centre (and the last) in full;
+    2. every other centre ``c`` is at least ``max(d_a - |c - a|, d_b - |c - b|)`` from the surface,
+       ``a`` and ``b`` the computed centres either side; the centres are visited in the order of
+       that bound and the search stops at the first whose bound, less :data:`BOUND_SLACK`
+       (coal's own error), is above the least found: none after it can be the least;
+    3. a visited centre inside the clear ball of a computed neighbour (``|c - a| < d_a + radius``,
+       ``d_a > 0``) is outside the target, so coal's traversal is cut just above the least
+       (:meth:`_Target.distance`'s ``below``): only whether it is below matters.
+
+    The cut keeps coal's bits, so ``d`` and ``i`` are those of the full sequence bit for bit
+    (tested)."""
+    tgt = _as_target(target)
+    shape = coal.Sphere(float(radius))
+    compute = coal.ComputeDistance(shape, tgt.bvh)
+    R = np.eye(3)
+    C = np.asarray(centres_W, dtype=float)
+    n = len(C)
+    if n == 0:
+        raise ValueError("nearest_ball needs at least one centre")
+    knots = np.unique(np.r_[np.arange(0, n, max(1, int(coarse))), n - 1])
+    d_knot = np.array([tgt.distance(compute, pin.SE3(R, C[k])) for k in knots])
+    calls = len(knots)
+    j = int(np.argmin(d_knot))
+    best, arg = float(d_knot[j]), int(knots[j])
+    # each centre's bound from the knots either side of it
+    right = np.searchsorted(knots, np.arange(n))          # first knot >= i
+    left = np.maximum(right - 1, 0)
+    right = np.minimum(right, len(knots) - 1)
+    ia, ib = knots[left], knots[right]
+    ga = np.linalg.norm(C - C[ia], axis=1)
+    gb = np.linalg.norm(C - C[ib], axis=1)
+    bound = np.maximum(d_knot[left] - ga, d_knot[right] - gb)
+    outside = ((d_knot[left] > 0.0) & (ga < d_knot[left] + radius)) | ((d_knot[right] > 0.0) & (gb < d_knot[right] + radius))
+    is_knot = np.zeros(n, dtype=bool)
+    is_knot[knots] = True
+    for i in np.argsort(bound, kind="stable"):
+        if bound[i] - BOUND_SLACK > best:
+            break
+        if is_knot[i]:
+            continue
+        # just above the least: a tie at a lower index is returned exactly, and wins
+        cut = math.nextafter(best, math.inf) if outside[i] else math.inf
+        d = tgt.distance(compute, pin.SE3(R, C[i]), below=cut)
+        calls += 1
+        if d < best or (d == best and i < arg):
+            best, arg = d, int(i)
+    return best, arg, calls
 
 
 @dataclass

@@ -9,10 +9,15 @@ baseline pinned on one machine can say why it differs on another.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import copy
+import functools
 import os
 import platform
 import subprocess
 import sys
+from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
 
@@ -41,12 +46,25 @@ FINGERPRINT_ENVIRONMENT = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "NPY_DISABLE
 
 
 def package_versions() -> dict[str, str | None]:
-    """``{distribution: version or None if not installed}`` for :data:`RECORDED_PACKAGES`."""
+    """``{distribution: version or None if not installed}`` for :data:`RECORDED_PACKAGES`.
+
+    Read once per process (a copy each call): the versions of the packages this process imported,
+    which a later install does not change in it (reading the 20 distributions' metadata costs
+    ~30 ms, paid once per campaign worker, not per case)."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> dict[str, str | None]:
     return {dist: _version(dist) for dist in RECORDED_PACKAGES}
 
 
 def machine_fingerprint() -> dict:
     """What decides this machine's floating-point results, beyond the package versions.
+
+    Read once per process (a copy each call): NumPy, OpenBLAS and Numba pick their kernels when
+    they load, so the environment variables read later would not change them in this process
+    either (threadpoolctl's scan of the loaded libraries costs a few ms, paid once per worker).
 
     Returns:
         ``{"machine": "x86_64", "numpy_simd": NumPy's dispatch targets this process runs (its
@@ -56,6 +74,11 @@ def machine_fingerprint() -> dict:
         :data:`FINGERPRINT_ENVIRONMENT` variables that are set}``. Two machines with the same
         fingerprint and the same :func:`package_versions` run the same kernels.
     """
+    return copy.deepcopy(_machine_fingerprint())
+
+
+@functools.cache
+def _machine_fingerprint() -> dict:
     import scipy.linalg  # noqa: F401  (loads SciPy's BLAS, so threadpoolctl lists it)
     from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
 
@@ -112,6 +135,39 @@ def _git(args: list[str], cwd: Path) -> str | None:
     return out.stdout.strip() if out.returncode == 0 else None
 
 
+#: The git state read once per (campaign session, directory) in this process, while a
+#: :func:`session_git` block is open (a campaign worker runs every case of its session in it).
+_SESSION: contextvars.ContextVar[str | None] = contextvars.ContextVar("breve_git_session", default=None)
+_SESSION_GIT: dict[tuple[str, str], tuple[str | None, str | None]] = {}
+
+
+@contextlib.contextmanager
+def session_git(session: str) -> Iterator[None]:
+    """Within the block, :func:`provenance` asks git once per directory for ``session`` (a campaign
+    session's id) in this process, and reuses the answer: a campaign's cases record the revision
+    and dirty flag their worker found at its first case, without two git calls (~7 ms) per case.
+    The code a worker runs is what it imported, so an edit after its first case would not change
+    what it runs either; outside a block every call asks git."""
+    token = _SESSION.set(session)
+    try:
+        yield
+    finally:
+        _SESSION.reset(token)
+
+
+def _git_state(cwd: Path) -> tuple[str | None, str | None]:
+    """``(HEAD sha or None, porcelain status or None)`` of the checkout at ``cwd``."""
+    session = _SESSION.get()
+    key = None if session is None else (session, str(cwd.resolve()))
+    if key is not None and key in _SESSION_GIT:
+        return _SESSION_GIT[key]
+    revision = _git(["rev-parse", "HEAD"], cwd)
+    status = _git(["status", "--porcelain", "--untracked-files=no"], cwd) if revision else None
+    if key is not None:
+        _SESSION_GIT[key] = (revision, status)
+    return revision, status
+
+
 def provenance(cwd: Path | str | None = None) -> dict:
     """Versions and revision to store in a run's manifest.
 
@@ -130,8 +186,7 @@ def provenance(cwd: Path | str | None = None) -> dict:
     import breve
 
     cwd = Path.cwd() if cwd is None else Path(cwd)
-    revision = _git(["rev-parse", "HEAD"], cwd)
-    status = _git(["status", "--porcelain", "--untracked-files=no"], cwd) if revision else None
+    revision, status = _git_state(cwd)
     return {
         "python": platform.python_version(),
         "numpy": numpy.__version__,

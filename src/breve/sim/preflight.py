@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from breve._kept import Kept
 from breve.errors import SpecError
 
 
@@ -119,22 +120,29 @@ def path_keep_out(setup, robot, target) -> PathKeepOut:
     the robot's reach: every point of the robot is within ``reach`` of its system CoM
     (:func:`breve.inspection.keepout.robot_reach`, at the start configuration), so with the CoM
     at a path point ``p`` the robot is at least ``d(p) - reach`` from the target, ``d`` the
-    surface's distance (:func:`breve.inspection.keepout.ball_distances`). Taken at every
+    surface's distance (:func:`breve.inspection.keepout.nearest_ball`). Taken at every
     :data:`PATH_KEEP_OUT_STRIDE`-th path sample, less half the samples' spacing (the most the
     distance can fall between two of them). Measured: 0.666 m against the 0.689 m flown on the
     reference mission, 0.544 against 0.669 m with the UR5 (``ur5_box``), 0.667 against 0.686 m on
     the Juno model at 3.5 m. It does not know how the arm moves in flight or how far the CoM lags
     its path (camera position error max 0.47 mm on the reference mission)."""
-    from breve.inspection.keepout import ball_distances, robot_reach
+    from breve.inspection.keepout import nearest_ball, robot_reach
 
     g = setup.guidance
     reach, body = robot_reach(robot, setup.q0)
     pts = np.asarray(g.helix.points_W)[::PATH_KEEP_OUT_STRIDE]
     s = np.asarray(g.helix.s_table)[::PATH_KEEP_OUT_STRIDE]
-    d = ball_distances(target, pts, reach)  # its own BVH of the mesh (a few ms, once per check)
-    i = int(np.argmin(d))
+    # a campaign's cases mostly share the target, the path and the reach: the least is kept by them
+    fingerprint = getattr(target, "fingerprint", None)
+    key = None if fingerprint is None else (fingerprint(), pts.tobytes(), reach)
+    d, i, _ = _PATH_LEAST.get(key, lambda: nearest_ball(target, pts, reach))
     half_gap = 0.5 * float(np.max(np.diff(s))) if len(s) > 1 else 0.0
-    return PathKeepOut(float(d[i]) - half_gap, float(s[i] / g.length), reach, body)
+    return PathKeepOut(float(d) - half_gap, float(s[i] / g.length), reach, body)
+
+
+#: :func:`path_keep_out`'s least distance by (target, path samples, reach), the last few in this
+#: process (~10 ms each on the reference mission, 30-55 ms on the NASA models at 3 m).
+_PATH_LEAST: Kept[tuple] = Kept(4)
 
 
 def path_keep_out_warnings(spec, k: PathKeepOut | None) -> list[str]:
