@@ -19,7 +19,6 @@ from tolerance import SCALE, within
 import breve
 from breve.cli import main
 from breve.runlog import open_run
-from breve.sim.loop import StabilityWarning
 
 
 def dominant_lag1(signal: np.ndarray) -> float:

@@ -19,7 +19,7 @@ from breve.guidance.plan import plan_orbit
 from breve.inspection import load_target
 from breve.kernels import announce_if_cold
 from breve.metrics import Scorecard, compute_scorecard
-from breve.model import load_robot, robot_from_spec
+from breve.model import robot_from_spec
 from breve.runlog import RunWriter, open_run, provenance
 from breve.sim.interrupt import SignalStop, raise_if_sigint_swallowed
 from breve.sim.loop import Mission, MissionOutcome, controller_record, plant_record, prepare, simulate

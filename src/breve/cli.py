@@ -573,7 +573,7 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
     the multibody plant the closed-loop period map's spectral radius at 24 points along the
     planned path (the loop as flown; ``period_map.png``); for a run directory also at 8 of the run's
     own states, the run re-flown and the map taken with the mission's own step
-    (:func:`breve.diagnostics.period_map.flown_period_maps`; ``period_map_flown.png``).
+    (:func:`breve.diagnostics.flown_maps.flown_period_maps`; ``period_map_flown.png``).
 
     Writes ``dt_mu_max.png``, ``period_map.png`` and ``stability.json`` into ``out``; default ``RUN_DIR/stability`` for
     a run directory, :func:`default_stability_dir` for a spec.
@@ -676,11 +676,12 @@ def _path_period_maps_of(spec):
 
 
 def _flown_period_maps_of(reader, spec):
-    """(:func:`breve.diagnostics.period_map.flown_period_maps` at
-    :data:`~breve.diagnostics.period_map.FLOWN_POINTS` evenly spaced periods of the run, why not):
+    """(:func:`breve.diagnostics.flown_maps.flown_period_maps` at
+    :data:`~breve.diagnostics.flown_maps.FLOWN_POINTS` evenly spaced periods of the run, why not):
     the run's spec re-flown whole (guidance, coverage, keep-out and noise as they flew), the map
     taken on its own states; ``(None, None)`` on the reduced plant."""
-    from breve.diagnostics.period_map import FLOWN_POINTS, flown_period_maps, untaken
+    from breve.diagnostics.flown_maps import FLOWN_POINTS, flown_period_maps
+    from breve.diagnostics.period_map import untaken
     from breve.inspection import load_target
     from breve.model import robot_from_spec
     from breve.sim.loop import prepare

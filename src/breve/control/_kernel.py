@@ -418,8 +418,6 @@ def controller_period(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G,
         failed reduced step; the outputs after that stage are then empty).
     """
     lc = cfg.law
-    nb = 9 + lc.n_null
-    with_stiffness = lc.with_stiffness
     dt = cfg.dt
     (f_c, f_sat, D, f_explicit, v_des, S, F_law, x, e, gamma, K, Dd, z_b, z_e, integral_next) = law(
         lc, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_breve, C_c, v, q_arm, Z,

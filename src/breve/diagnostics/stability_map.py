@@ -209,7 +209,7 @@ def period_map_figure(along, path: Path) -> Path:
 
 def flown_period_map_figure(flown, path: Path) -> Path:
     """As :func:`period_map_figure`, on the states of a run re-flown
-    (:func:`breve.diagnostics.period_map.flown_period_maps`) against the mission time [s]."""
+    (:func:`breve.diagnostics.flown_maps.flown_period_maps`) against the mission time [s]."""
     return _radius_figure(flown.t, flown.radius, flown.task, "t [s]",
                           "the loop on its flown states (closed-loop period map)", path)
 

@@ -78,7 +78,7 @@ class BusPlant(Carries):
     def advance(self, plant, q: np.ndarray, v: np.ndarray, held, dt: float) -> PlantRecord:
         """One control period of ``plant`` under ``held`` (an ActuatorCommand whose ``bus`` is a
         :class:`~breve.hardware.allocation.BusCommand`, or None: every thruster and motor off)."""
-        hw, B = self.hw, self._B
+        hw = self.hw
         A = hw.axis_B
         bus = held.bus
         on = np.zeros(hw.n_thrusters) if bus is None else np.asarray(bus.on_time, dtype=float)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
+from pydantic import Field, field_validator, model_serializer, model_validator
 
 from breve.spec.schema_base import FiniteFloat, NonNegFloat, PositiveFloat, StrictModel
 from breve.spec.bus_hardware import BusHardwareSpec
