@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -54,9 +55,11 @@ class BusHardware:
     def n_wheels(self) -> int:
         return self.rotor_inertia.shape[0]
 
-    @property
+    @cached_property
     def wrench_per_newton(self) -> np.ndarray:
-        """(6, n_t) bus wrench [N; N m] per newton of each thruster: ``[d_i; r_i x d_i]``."""
+        """(6, n_t) bus wrench [N; N m] per newton of each thruster: ``[d_i; r_i x d_i]``
+        (computed once: the plant reads it every period, and ``np.cross`` costs ~15 us; left
+        writeable, as the compiled plant kernels were typed for, so none compiles twice)."""
         return np.vstack([self.direction_B.T, np.cross(self.position_B, self.direction_B).T])
 
     @property
