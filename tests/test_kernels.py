@@ -44,6 +44,9 @@ def test_lapack_from_compiled_code_is_scipys_to_the_bit():
         assert _lapack_jit.det_sign(A) == np.sign(np.linalg.det(A))
         x, info = _lapack_jit.general_solve(A[:7, :7], A[:7, 8].copy())   # the reconstruction's exact tier
         np.testing.assert_array_equal(x, lapack.dgesv(A[:7, :7], A[:7, 8])[2])
+        X, info = _lapack_jit.general_solve_columns(A[:3, :3].copy(), A[:3, 3:12].copy())   # the redundant arm's Schur complement
+        assert info == 0 and not X.flags.c_contiguous   # column-major, as np.linalg.solve's result in compiled code
+        np.testing.assert_array_equal(X, lapack.dgesv(A[:3, :3], A[:3, 3:12])[2])
         # The SPD solves and the generalized eigenvalues of the damping laws and mu_max, on a
         # matrix whose two triangles differ in the last bits (as R diag(d) R^T's do).
         P = A[:9, :9] @ A[:9, :9].T + 0.1 * np.eye(9)
@@ -56,10 +59,16 @@ def test_lapack_from_compiled_code_is_scipys_to_the_bit():
         np.testing.assert_array_equal(F.T, c)
         np.testing.assert_array_equal(_lapack_jit.cholesky_solve(F, b), lapack.dpotrs(c, b, lower=0)[0])
         np.testing.assert_array_equal(_lapack_jit.generalized_eigenvalues(D, P)[0], lapack.dsygv(D, P, jobz="N")[0])
+        w, V, info = _lapack_jit.symmetric_eigen(P)   # the modal gains' square root, from the lower triangle
+        w_ref, V_ref, info_ref = lapack.dsyevd(P, compute_v=1, lower=1)
+        assert info == info_ref == 0 and not V.flags.c_contiguous
+        np.testing.assert_array_equal(w, w_ref)
+        np.testing.assert_array_equal(V, V_ref)
     # Not positive definite: the same info as the wrappers'.
     assert _lapack_jit.spd_solve(-np.eye(9), np.ones(9))[1] == lapack.dposv(-np.eye(9), np.ones(9))[2] == 1
     singular = np.diag([1.0, 0.0, 2.0])   # exactly singular: info names the zero pivot, as dgesv's
     assert _lapack_jit.general_solve(singular, np.ones(3))[1] == lapack.dgesv(singular, np.ones(3))[3] == 2
+    assert _lapack_jit.general_solve_columns(singular, np.ones((3, 2)))[1] == 2
     assert _lapack_jit.generalized_eigenvalues(np.eye(9), -np.eye(9))[1] == 10
 
 

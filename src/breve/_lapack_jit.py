@@ -51,9 +51,12 @@ _dpotrf = _external("dpotrf", 5)
 _dpotrs = _external("dpotrs", 8)
 # dsygv(itype, jobz, uplo, n, a, lda, b, ldb, w, work, lwork, info)
 _dsygv = _external("dsygv", 12)
+# dsyevd(jobz, uplo, n, a, lda, w, work, lwork, iwork, liwork, info)
+_dsyevd = _external("dsyevd", 11)
 
 _JOBZ_N = np.array([ord("N")], dtype=np.int8)
 _JOBZ_A = np.array([ord("A")], dtype=np.int8)
+_JOBZ_V = np.array([ord("V")], dtype=np.int8)
 _UPLO_U = np.array([ord("U")], dtype=np.int8)
 _UPLO_L = np.array([ord("L")], dtype=np.int8)
 
@@ -171,6 +174,44 @@ def general_solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
     _dgesv(ints[0:].ctypes, ints[1:].ctypes, F.ctypes, ints[2:].ctypes, piv.ctypes, x.ctypes, ints[3:].ctypes,
            ints[4:].ctypes)
     return x, ints[4]
+
+
+@njit(cache=True)
+def general_solve_columns(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, int]:
+    """``X = A^-1 B`` for square ``A`` (n, n) and ``B`` (n, k) by LU with partial pivoting
+    (``dgesv`` on column-major copies, as Numba's ``np.linalg.solve``, whose ~5 s compile this
+    spares): ``X`` (n, k) column-major (a transposed view); info > 0: ``A`` is exactly singular."""
+    n, k = B.shape
+    F = to_fortran(A)
+    X = to_fortran(B)   # (k, n) C order: B column-major
+    piv = np.empty(n, dtype=np.int32)
+    ints = np.array([n, k, n, n, 0], dtype=np.int32)  # n nrhs lda ldb info
+    _dgesv(ints[0:].ctypes, ints[1:].ctypes, F.ctypes, ints[2:].ctypes, piv.ctypes, X.ctypes, ints[3:].ctypes,
+           ints[4:].ctypes)
+    return X.T, ints[4]
+
+
+@njit(cache=True)
+def symmetric_eigen(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Eigenvalues (n,) ascending and eigenvectors (n, n) column-major (a transposed view) of the
+    symmetric ``A``, from its lower triangle: ``dsyevd`` with its workspace query first, exactly
+    as Numba's ``np.linalg.eigh`` calls it (whose compile, ~2 s, this spares); info > 0: it did not
+    converge."""
+    n = A.shape[0]
+    F = to_fortran(A)
+    w = np.empty(n)
+    query = np.empty(1)
+    iquery = np.zeros(1, dtype=np.int32)
+    ints = np.array([n, n, -1, -1, 0], dtype=np.int32)  # n lda lwork liwork info
+    _dsyevd(_JOBZ_V.ctypes, _UPLO_L.ctypes, ints[0:].ctypes, F.ctypes, ints[1:].ctypes, w.ctypes, query.ctypes,
+            ints[2:].ctypes, iquery.ctypes, ints[3:].ctypes, ints[4:].ctypes)
+    ints[2] = int(query[0])
+    ints[3] = iquery[0]
+    work = np.empty(ints[2])
+    iwork = np.empty(ints[3], dtype=np.int32)
+    _dsyevd(_JOBZ_V.ctypes, _UPLO_L.ctypes, ints[0:].ctypes, F.ctypes, ints[1:].ctypes, w.ctypes, work.ctypes,
+            ints[2:].ctypes, iwork.ctypes, ints[3:].ctypes, ints[4:].ctypes)
+    return w, F.T, ints[4]
 
 
 @njit(cache=True)

@@ -235,6 +235,8 @@ def _warm_lapack() -> None:
     lj.det_sign(A)
     lj.spd_solve(A, b)
     lj.general_solve(A, b)
+    lj.general_solve_columns(A, np.ones((3, 2)))
+    lj.symmetric_eigen(A)
     lj.cholesky_solve(lj.cholesky_upper(A)[0], b)
     lj.generalized_eigenvalues(A, A)
 

@@ -19,6 +19,7 @@ from numba import njit
 from breve.dynamics._kernel import generalized_force
 from breve.damping_laws._kernel import max_damping_rate, reduced_step
 from breve._guard import within
+from breve._lapack_jit import general_solve_columns, symmetric_eigen
 
 #: ``controller.mode`` codes.
 MODES = {"coordinated": 0, "base": 1, "com": 2}
@@ -195,7 +196,11 @@ def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def spd_sqrt(M: np.ndarray) -> np.ndarray:
     """The symmetric square root ``M^(1/2)`` (n, n) of a symmetric positive definite ``M``."""
-    w, V = np.linalg.eigh(M)
+    if not np.all(np.isfinite(M)):
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+    w, V, info = symmetric_eigen(M)   # dsyevd, as np.linalg.eigh
+    if info > 0:
+        raise np.linalg.LinAlgError("Internal algorithm failed to converge.")
     return np.dot(V * np.sqrt(np.maximum(w, 0.0)), V.T)
 
 
@@ -209,7 +214,13 @@ def task_inertia(M_breve: np.ndarray, n_null: int) -> np.ndarray:
     if n_null == 0:
         return M_tt
     M_tN = np.ascontiguousarray(M_breve[:9, 9:])
-    return M_tt - np.dot(M_tN, np.linalg.solve(np.ascontiguousarray(M_breve[9:, 9:]), M_tN.T.copy()))
+    M_NN = np.ascontiguousarray(M_breve[9:, 9:])
+    if not (np.all(np.isfinite(M_NN)) and np.all(np.isfinite(M_tN))):
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+    X, info = general_solve_columns(M_NN, M_tN.T.copy())
+    if info > 0:
+        raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+    return M_tt - np.dot(M_tN, X)
 
 
 @njit(cache=True)

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
+from breve._lapack_jit import general_solve
 from breve.sim.plants._aba import aba_into, workspace
 from breve.sim.plants._liegroup import integrate_into, jlog6_exp6_into
 
@@ -64,7 +65,9 @@ def _resting_into(joint, body, extra, q, v, tau, lower, upper, ws, a):
             G[c, d] = Minv_E[cols[c], d]
     if not (np.all(np.isfinite(G)) and np.all(np.isfinite(rhs))):
         return  # a state gone non-finite: leave it to the loop's divergence check (no LinAlgError)
-    lam = np.linalg.solve(G, rhs)
+    lam, info = general_solve(G, rhs)   # dgesv, as np.linalg.solve (without its ~5 s compile)
+    if info > 0:
+        raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
     for i in range(nv):
         s = 0.0
         for c in range(r):
