@@ -1,0 +1,20 @@
+"""Navigation: sensors and the estimators a controller that flies on what it can know will read.
+
+- :mod:`breve.navigation.sensors`: gyro (angle and rate random walk), star tracker (noise across
+  and about the boresight, outages), joint encoders (resolution), relative position (noise
+  growing with range, dropouts), with datasheet-class presets;
+- :mod:`breve.navigation.attitude`: the multiplicative EKF for bus attitude and gyro bias, and
+  the consistency statistics (NEES, its chi-square band, the innovations' whiteness bound);
+- :mod:`breve.navigation.translation`: the Kalman filter of the CoM relative to the target, with
+  the commanded thrust as input.
+
+Not yet in the mission loop: the controller, guidance and keep-out still read the true state
+(with ``uncertainty.*``'s offsets).
+"""
+
+from breve.navigation.attitude import AttitudeMEKF, chi2_interval, lag1_bound, nees
+from breve.navigation.sensors import Gyro, JointEncoders, RelativePosition, StarTracker
+from breve.navigation.translation import RelativeKF
+
+__all__ = ["AttitudeMEKF", "Gyro", "JointEncoders", "RelativeKF", "RelativePosition", "StarTracker",
+           "chi2_interval", "lag1_bound", "nees"]
