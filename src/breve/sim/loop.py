@@ -115,6 +115,7 @@ class MissionSetup:
     resources: ResourceTracker | None = None
     keep_out: KeepOut | None = None  # robot-to-target distance (breve.inspection.keepout), None when off
     wheels0: np.ndarray | None = None  # the wheels' initial momenta (bus hardware), None on the idealised bus
+    navigation: object | None = None  # the navigation filters riding along (breve.navigation.navigator), None when off
 
 
 def prepare(spec, robot, target) -> MissionSetup:
@@ -144,9 +145,14 @@ def prepare(spec, robot, target) -> MissionSetup:
         guidance.attach_coverage(coverage, camera, target)
     keep_out_on = spec.inspection.enabled if spec.keep_out.enabled is None else spec.keep_out.enabled
     keep_out = KeepOut(robot, target) if keep_out_on else None
+    navigation = None
+    if spec.navigation.enabled:
+        from breve.navigation.navigator import Navigator
+
+        navigation = Navigator(spec.navigation, robot.mass, spec.controller.dt, spec.simulation.seed)
     return MissionSetup(guidance, controller, damping_law, plant, q, v, noise, camera, coverage,
                         _resource_tracker(spec, robot), keep_out=keep_out,
-                        wheels0=_bus_hardware(spec, controller, plant))
+                        wheels0=_bus_hardware(spec, controller, plant), navigation=navigation)
 
 
 def _bus_hardware(spec, controller, plant) -> np.ndarray | None:
@@ -197,7 +203,7 @@ class Mission:
     """
 
     #: The parts whose own state a :class:`~breve.sim.state.MissionState` holds, by name.
-    PARTS = ("controller", "plant", "guidance", "noise", "coverage", "resources", "keep_out")
+    PARTS = ("controller", "plant", "guidance", "noise", "coverage", "resources", "keep_out", "navigation")
 
     def __init__(self, spec, robot, setup: MissionSetup):
         self.spec, self.robot, self.setup = spec, robot, setup
@@ -221,7 +227,8 @@ class Mission:
     def _part(self, name: str):
         s = self.setup
         return {"controller": s.controller, "plant": s.plant, "guidance": s.guidance, "noise": s.noise,
-                "coverage": s.coverage, "resources": self.resources, "keep_out": s.keep_out}[name]
+                "coverage": s.coverage, "resources": self.resources, "keep_out": s.keep_out,
+                "navigation": s.navigation}[name]
 
     def state(self) -> MissionState:
         """The whole discrete state at the start of the period about to run (a deep copy).
@@ -297,12 +304,16 @@ class Mission:
             self.keep_out_record = {"keep_out_distance": ko.distance, "keep_out_body": ko.body}
         noise.tick()
         p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
+        nav_record = {} if s.navigation is None else \
+            s.navigation.step(k, self._data.oMi[1].rotation, dyn.com, dyn.v_c, q[7:])
         ref = guidance.update(t, p_c, dt)
         if sim.termination == "orbit_complete" and ref.complete:
             return None
         decision = controller.decide(dyn, ref, p_c, v_c, noise.force_offset, wheels)  # actuation noise after saturation
         ctrl = decision.ctrl
         red = ctrl.reduced
+        if s.navigation is not None:
+            s.navigation.command(decision.f_c_W)   # the relative filter's input over this period
         dt_mu = dt * decision.mu_max
         if dt_mu > self._stability_limit and not self.warned:
             warnings.warn(stability_warning_text(damping_law, spec.controller.damping, decision.mu_max, dt, t),
@@ -384,6 +395,7 @@ class Mission:
                 **self.keep_out_record,
                 **resources.record(),
                 **guidance.record(),  # the scan aim's swing; nothing for the inward aim
+                **nav_record,         # the navigation filters' errors and sigmas (navigation.enabled)
             }
         self.q, self.v = step.q, step.v
         self.k = k + 1

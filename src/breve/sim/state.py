@@ -85,6 +85,9 @@ _ALLOWED = frozenset({
     ("breve.control.digital", "ActuatorCommand"),
     ("breve.hardware.allocation", "BusCommand"),
     ("breve.sim.uncertainty", "NoiseSample"),
+    ("breve.navigation.sensors", "Gyro"),
+    ("breve.navigation.attitude", "AttitudeMEKF"),
+    ("breve.navigation.translation", "RelativeKF"),
 })
 _NUMPY_MODULES = ("numpy", "numpy.core.multiarray", "numpy._core.multiarray", "numpy._core.numeric",
                   "numpy.core.numeric", "numpy.random._pickle", "numpy.random._generator", "numpy.random._pcg64",

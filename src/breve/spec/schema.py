@@ -14,6 +14,7 @@ from pydantic import Field, field_validator, model_serializer, model_validator
 
 from breve.spec.schema_base import FiniteFloat, NonNegFloat, PositiveFloat, StrictModel
 from breve.spec.bus_hardware import BusHardwareSpec
+from breve.spec.navigation import NavigationSpec
 
 
 class SimulationSpec(StrictModel):
@@ -595,13 +596,17 @@ class MissionSpec(StrictModel):
     metrics: MetricsSpec = MetricsSpec()
     resources: ResourcesSpec = ResourcesSpec()
     bus: BusHardwareSpec = BusHardwareSpec()
+    navigation: NavigationSpec = NavigationSpec()
 
     @model_serializer(mode="wrap")
     def _omit_ideal_bus(self, handler):
-        # A spec on the idealised bus actuators dumps (and hashes) as before bus hardware existed.
+        # A spec on the idealised bus actuators dumps (and hashes) as before bus hardware existed;
+        # one without navigation, as before navigation existed.
         data = handler(self)
         if not self.bus.enabled:
             data.pop("bus", None)
+        if not self.navigation.enabled:
+            data.pop("navigation", None)
         return data
 
     @model_validator(mode="after")

@@ -1,0 +1,141 @@
+"""The navigation filters flying along a mission (``navigation.enabled``): one part of the loop.
+
+Every control period ``k`` (time ``t = k dt``), before the controller:
+
+1. the gyro samples the true bus rate over the period before ``t`` (a rate-integrating gyro: the
+   attitude's increment over the period, ``log(R_{k-1}^T R_k) / dt``; the bus's rate jitters
+   under the thrusters' pulses within a period, which a sample at ``t`` would alias) and the
+   MEKF propagates over it;
+2. every ``star_tracker.period`` the star tracker samples the true attitude (outside its outages)
+   and the MEKF updates;
+3. the relative filter propagates over the period before with the force the controller commanded
+   then (:meth:`Navigator.command`), and every ``relative.period`` updates on the sensor's
+   position of the CoM (unless the sample is lost);
+4. the encoders read the arm's angles.
+
+At ``k = 0`` the estimates start from the truth displaced by draws of their initial covariance
+(the start the filters claim). The sensors draw from their own stream of the run's seed
+(``SeedSequence(seed, spawn_key=(1,))``), so turning navigation on changes no other draw.
+
+The record is the estimates' errors against the truth and their sigmas; the controller,
+guidance and keep-out still read the true state (this part only rides along).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from breve.carried import Carries
+from breve.navigation.attitude import AttitudeMEKF, nees
+from breve.navigation.sensors import ARCSEC, DEG_PER_RT_HOUR, Gyro, JointEncoders, RelativePosition, StarTracker
+from breve.navigation.translation import RelativeKF
+
+#: The spawn key of the navigation sensors' random stream (the uncertainty model has the seed's own).
+NAVIGATION_STREAM = 1
+
+#: 1 deg/h [rad/s].
+DEG_PER_HOUR = math.radians(1.0) / 3600.0
+
+
+def _every(period: float, dt: float) -> int:
+    return max(1, int(round(period / dt)))
+
+
+class Navigator(Carries):
+    """Sensors and filters of one mission (module docstring).
+
+    Args:
+        nav: the spec's ``navigation`` section (enabled).
+        mass: the system's mass [kg] (the relative filter's input is force / mass).
+        dt: the control period [s].
+        seed: the run's seed.
+    """
+
+    CARRIED = ("rng", "gyro", "attitude", "relative", "force_W", "R_prev", "k")
+
+    def __init__(self, nav, mass: float, dt: float, seed: int):
+        s = nav.sensors
+        self.nav, self.mass, self.dt = nav, float(mass), float(dt)
+        self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(NAVIGATION_STREAM,)))
+        self.sigma_bias0 = s.gyro.initial_bias * DEG_PER_HOUR
+        self.gyro = Gyro(s.gyro.angle_random_walk * DEG_PER_RT_HOUR,
+                         s.gyro.bias_instability * DEG_PER_HOUR / math.sqrt(s.gyro.bias_time))
+        st = s.star_tracker
+        self.tracker = StarTracker(st.cross_boresight * ARCSEC, st.about_boresight * ARCSEC,
+                                   np.asarray(st.boresight, dtype=float), tuple(tuple(w) for w in st.outages))
+        self.tracker_every = _every(st.period, dt)
+        self.encoders = JointEncoders(2.0 * math.pi / 2 ** s.encoders.bits)
+        r = s.relative
+        self.sensor = RelativePosition(r.sigma_0, r.sigma_per_m, r.dropout)
+        self.relative_every = _every(r.period, dt)
+        self.attitude: AttitudeMEKF | None = None
+        self.relative: RelativeKF | None = None
+        self.force_W = np.zeros(3)
+        self.R_prev: np.ndarray | None = None
+        self.k = 0
+
+    def _start(self, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray) -> None:
+        nav, rng = self.nav, self.rng
+        self.gyro.bias = self.sigma_bias0 * rng.standard_normal(3)
+        s_att = math.radians(nav.initial_attitude)
+        R_hat = R_WB @ pin.exp3(s_att * rng.standard_normal(3))
+        self.attitude = AttitudeMEKF(R_hat, np.diag([s_att ** 2] * 3 + [self.sigma_bias0 ** 2] * 3),
+                                     self.gyro.angle_random_walk, self.gyro.rate_random_walk)
+        sig = np.array([nav.initial_position] * 3 + [nav.initial_velocity] * 3)
+        x0 = np.concatenate([p_c, v_c]) + sig * rng.standard_normal(6)
+        self.relative = RelativeKF(x0, np.diag(sig ** 2), nav.sensors.relative.accel_psd)
+
+    def step(self, k: int, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray, q_arm: np.ndarray) -> dict:
+        """Period ``k``'s sensing and filtering on the truth at its start (module docstring);
+        its record.
+
+        Args:
+            R_WB: (3, 3) the true bus attitude (world from bus);
+            p_c, v_c: (3,) the true CoM position [m] and velocity [m/s] relative to the target;
+            q_arm: (n,) the true joint angles [rad].
+        """
+        t = k * self.dt
+        if self.attitude is None:
+            self._start(R_WB, p_c, v_c)
+        att, rel, rng = self.attitude, self.relative, self.rng
+        star = lidar = False
+        R_WB = np.array(R_WB, dtype=float)
+        if k > 0:
+            omega_mean_B = pin.log3(self.R_prev.T @ R_WB) / self.dt
+            att.propagate(self.gyro.measure(omega_mean_B, self.dt, rng), self.dt)
+            rel.propagate(self.force_W, self.mass, self.dt)
+        if k % self.tracker_every == 0 and k > 0:
+            R_meas = self.tracker.measure(R_WB, t, rng)
+            if R_meas is not None:
+                att.update(R_meas, self.tracker.covariance_B)
+                star = True
+        if k % self.relative_every == 0 and k > 0:
+            z = self.sensor.measure(p_c, rng)
+            if z is not None:
+                rel.update(z, self.sensor.sigma(float(np.linalg.norm(z))))
+                lidar = True
+        q_read = self.encoders.measure(q_arm)
+        self.R_prev = R_WB
+        self.k = k + 1
+        e_att = att.error(R_WB, self.gyro.bias)
+        e_rel = np.concatenate([p_c, v_c]) - rel.x
+        return {
+            "nav_attitude_error_deg": math.degrees(float(np.linalg.norm(e_att[:3]))),
+            "nav_attitude_sigma_deg": att.sigma_deg(),
+            "nav_gyro_bias_error_deg_h": e_att[3:] / DEG_PER_HOUR,
+            "nav_position_error": float(np.linalg.norm(e_rel[:3])),
+            "nav_position_sigma": np.sqrt(np.diag(rel.P)[:3]),
+            "nav_velocity_error": float(np.linalg.norm(e_rel[3:])),
+            "nav_nees_attitude": nees(e_att, att.P),
+            "nav_nees_relative": nees(e_rel, rel.P),
+            "nav_encoder_error_max": float(np.abs(q_read - q_arm).max()) if len(q_arm) else 0.0,
+            "nav_star_tracker": star,
+            "nav_relative_sample": lidar,
+        }
+
+    def command(self, force_W: np.ndarray) -> None:
+        """The CoM force [N] the controller commanded this period: the relative filter's input over it."""
+        self.force_W = np.asarray(force_W, dtype=float).copy()

@@ -1,0 +1,85 @@
+"""The navigation filters riding along a mission (``navigation.enabled``): they change nothing
+else, carry through a checkpoint, and their estimates stay inside their covariance on the
+reference mission's own truth (its bus rates jittering under the thrusters' pulses)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SPECS, short
+
+import breve
+from breve.model import load_robot
+from breve.runlog import open_run
+from breve.sim.loop import Mission, prepare
+from breve.sim.state import MissionState
+from breve.spec import load_spec
+from breve.inspection import load_target
+
+NAV = ["navigation.enabled=true"]
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    """The reference mission (bus hardware), 40 s, with and without navigation."""
+    out = tmp_path_factory.mktemp("nav")
+    runs = {}
+    for name, extra in (("off", []), ("on", NAV)):
+        breve.run(SPECS / "inspection.yaml", out=out / name, overrides=short(40.0) + extra)
+        runs[name] = open_run(out / name)
+    return runs
+
+
+def test_a_spec_without_navigation_dumps_and_hashes_as_before_the_section():
+    spec = load_spec(SPECS / "inspection.yaml")
+    assert "navigation" not in spec.model_dump(mode="json")
+    assert "navigation" in load_spec(SPECS / "inspection.yaml", NAV).model_dump(mode="json")
+
+
+def test_navigation_rides_along_without_changing_any_other_signal(flown):
+    """Every signal of the run without navigation is bit for bit the same with it (its sensors
+    draw from their own stream of the seed, and the controller still reads the truth)."""
+    off, on = flown["off"].array_hashes(), flown["on"].array_hashes()
+    assert set(off) < set(on)
+    assert {k: on[k] for k in off} == off
+    assert {k for k in on if k not in off} >= {"nav_attitude_error_deg", "nav_position_error", "nav_nees_attitude",
+                                              "nav_nees_relative", "nav_attitude_sigma_deg", "nav_position_sigma"}
+
+
+def test_the_estimates_stay_inside_their_covariance_on_the_mission(flown):
+    """Over the run's second half: the attitude error's NEES (6 dof: attitude and gyro bias) and
+    the relative state's (6 dof) average inside chi-square's band for a time average of
+    correlated samples, loosely (measured 3.8 and 9.7; over 150 s windows of 30 s read 1.7-8.1
+    for the relative state); the attitude error's median is inside 3 sigma (measured 0.0032 deg
+    against 0.0055 deg: the star tracker's 6 arcsec is 0.0017 deg); the encoders' error is at most
+    half a count."""
+    run = flown["on"]
+    half = run.n_steps // 2
+    for name, measured in (("nav_nees_attitude", 3.8), ("nav_nees_relative", 9.7)):
+        mean = float(np.mean(np.asarray(run.signal(name))[half:]))
+        assert 1.0 < mean < 12.0, (name, mean, measured)
+    err = np.asarray(run.signal("nav_attitude_error_deg"))[half:]
+    sig = np.asarray(run.signal("nav_attitude_sigma_deg"))[half:]
+    assert np.median(err) < 3.0 * np.linalg.norm(sig, axis=1).max()
+    assert float(np.max(run.signal("nav_encoder_error_max"))) <= 0.5 * 2 * np.pi / 2 ** 18 + 1e-15
+
+
+def test_the_navigation_state_carries_through_a_checkpoint():
+    """``step(state)`` with navigation on is a function of the state: restored from its bytes
+    (the filters, the gyro's bias, the sensors' generator), the next 30 periods' navigation
+    records equal those of the mission that went on."""
+    spec = load_spec(SPECS / "inspection.yaml", short(5.0) + NAV)
+    robot = load_robot(spec.robot.model)
+    target = load_target(spec.target)
+    mission = Mission(spec, robot, prepare(spec, robot, target))
+    for _ in range(40):
+        mission.step()
+    saved = mission.state().to_bytes()
+    ahead = [mission.step() for _ in range(30)]
+    again = Mission(spec, robot, prepare(spec, robot, target))
+    again.restore(MissionState.from_bytes(saved))
+    replay = [again.step() for _ in range(30)]
+    for a, b in zip(ahead, replay):
+        for key in a:
+            if key.startswith("nav_"):
+                np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
