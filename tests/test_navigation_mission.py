@@ -83,3 +83,25 @@ def test_the_navigation_state_carries_through_a_checkpoint():
         for key in a:
             if key.startswith("nav_"):
                 np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
+
+
+def test_the_filters_are_consistent_over_a_50_seed_campaign(tmp_path):
+    """50 seeds of the reference mission (10 s each) on a real 2-worker Dask cluster, the
+    campaign machinery's own seeding: the average of the runs' final NEES (6 dof each: runs are
+    independent, the final time of each is one draw) inside the two-sided 95 % chi-square band
+    for 50 runs (5.08-7.00). Measured: attitude 6.19, relative 5.81."""
+    import warnings
+
+    from breve.campaign import run_campaign
+    from breve.navigation import chi2_interval
+
+    campaign = {"name": "nav_consistency", "base": str(SPECS / "inspection.yaml"),
+                "overrides": short(10.0) + NAV, "seeds": {"count": 50}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = run_campaign(campaign, tmp_path / "c", workers=2)
+    assert result.ok and len(result.records) == 50
+    lo, hi = chi2_interval(6, 50)
+    for name in ("nav_nees_attitude", "nav_nees_relative"):
+        final = [float(open_run(result.run_dir(r["case_id"])).signal(name)[-1]) for r in result.records]
+        assert lo <= np.mean(final) <= hi, (name, np.mean(final), (lo, hi))
