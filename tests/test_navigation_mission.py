@@ -25,7 +25,7 @@ def flown(tmp_path_factory):
     out = tmp_path_factory.mktemp("nav")
     runs = {}
     for name, extra in (("off", []), ("on", NAV)):
-        breve.run(SPECS / "inspection.yaml", out=out / name, overrides=short(40.0) + extra)
+        breve.run(SPECS / "inspection.yaml", out=out / name, overrides=short(40.0) + ["metrics.window_start=20"] + extra)
         runs[name] = open_run(out / name)
     return runs
 
@@ -44,6 +44,25 @@ def test_navigation_rides_along_without_changing_any_other_signal(flown):
     assert {k: on[k] for k in off} == off
     assert {k for k in on if k not in off} >= {"nav_attitude_error_deg", "nav_position_error", "nav_nees_attitude",
                                               "nav_nees_relative", "nav_attitude_sigma_deg", "nav_position_sigma"}
+
+
+def test_navigation_adds_its_two_gates_to_the_scorecard(flown):
+    """With navigation on the run is scored on the estimates' errors too (p99 under
+    ``navigation.attitude_error_limit`` and ``position_error_limit``); without it, on nothing new."""
+    rows = {r["name"]: r for r in flown["on"].summary["scorecard"]["rows"]}
+    assert rows["nav_attitude_error_p99"]["status"] == "pass" and rows["nav_position_error_p99"]["status"] == "pass"
+    assert rows["nav_attitude_error_p99"]["value"] < 0.02 and rows["nav_position_error_p99"]["value"] < 0.05
+    assert not any(r["name"].startswith("nav_") for r in flown["off"].summary["scorecard"]["rows"])
+
+
+@pytest.mark.slow
+def test_the_reference_mission_with_navigation_passes_its_gates(tmp_path):
+    """``specs/inspection_nav.yaml`` (655 s): every gate passes, the navigation rows too
+    (measured: attitude estimate's error p99 0.0074 deg, position 0.013 m)."""
+    result = breve.run(SPECS / "inspection_nav.yaml", out=tmp_path / "nav")
+    rows = {r.name: r for r in result.scorecard.rows}
+    assert result.scorecard.passed
+    assert rows["nav_attitude_error_p99"].value < 0.01 and rows["nav_position_error_p99"].value < 0.02
 
 
 def test_the_estimates_stay_inside_their_covariance_on_the_mission(flown):

@@ -197,7 +197,7 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
     it with its summary; ``kept`` holds the gate signals of the steps already logged (a resume)."""
     setup = mission.setup
     start = mission.k   # 0, or the checkpoint's step when resumed
-    gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}
+    gate_signals = {g.signal for g in spec.scored_gates} | {"t"}
     for name in gate_signals:
         kept.setdefault(name, [])
     run_dir = writer.run_dir
@@ -222,7 +222,7 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
         from breve.diagnostics.period_map import start_period_map_record   # the diagnostics: only at the end
 
         pmap_record = None if outcome.status == "interrupted" else start_period_map_record(spec, setup, robot)
-        scorecard = compute_scorecard(signals, t, spec.metrics.gates, spec.metrics.window_start,
+        scorecard = compute_scorecard(signals, t, spec.scored_gates, spec.metrics.window_start,
                                       notes={"dt_mu_max": dt_mu_max_note(spec.controller, pmap_record)})
         shortfall = _inspection_shortfall(spec, target, scorecard, signals, t, outcome.status)
         summary = {
@@ -303,7 +303,7 @@ def resume(run_dir: str | Path, force: bool = False,
     except ValueError as exc:
         raise ResumeError(f"{run_dir}: the checkpoint does not fit this mission ({exc}); run it anew") from None
     n = state.step
-    gate_signals = {g.signal for g in spec.metrics.gates} | {"t"}
+    gate_signals = {g.signal for g in spec.scored_gates} | {"t"}
     kept = {name: list(reader.signal(name)[:n]) for name in gate_signals if name in reader.signals()}
     resumed = {"step": n, "t": n * spec.controller.dt, "at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                "from_status": status, "forced": list(differences)}

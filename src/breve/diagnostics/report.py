@@ -172,7 +172,7 @@ def _scorecard(reader: RunReader) -> tuple[dict | None, str]:
         from breve.spec import load_spec
 
         spec = load_spec(reader.spec)
-        card = compute_scorecard(reader, None, spec.metrics.gates, spec.metrics.window_start,
+        card = compute_scorecard(reader, None, spec.scored_gates, spec.metrics.window_start,
                                  notes={"dt_mu_max": dt_mu_max_note(spec.controller,
                                                                     summary.get("period_map"))}).to_json()
     except (BreveError, ValueError, KeyError, TypeError) as exc:

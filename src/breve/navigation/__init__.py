@@ -8,8 +8,9 @@
 - :mod:`breve.navigation.translation`: the Kalman filter of the CoM relative to the target, with
   the commanded thrust as input.
 
-Not yet in the mission loop: the controller, guidance and keep-out still read the true state
-(with ``uncertainty.*``'s offsets).
+- :mod:`breve.navigation.navigator`: the filters flying along a mission (``navigation.enabled``),
+  logging their errors against the truth; the controller, guidance and keep-out still read the
+  true state (with ``uncertainty.*``'s offsets).
 """
 
 from breve.navigation.attitude import AttitudeMEKF, chi2_interval, lag1_bound, nees

@@ -82,3 +82,9 @@ class NavigationSpec(StrictModel):
     initial_attitude: PositiveFloat = Field(0.1, description="1-sigma per axis of the attitude estimate's start [deg]")
     initial_position: PositiveFloat = Field(0.05, description="1-sigma per axis of the CoM position estimate's start [m]")
     initial_velocity: PositiveFloat = Field(0.005, description="1-sigma per axis of the CoM velocity estimate's start [m/s]")
+    attitude_error_limit: PositiveFloat = Field(
+        0.02, description="gate: the attitude estimate's error, 99th percentile, under this [deg] (the reference "
+        "mission: 0.0074)")
+    position_error_limit: PositiveFloat = Field(
+        0.05, description="gate: the CoM position estimate's error, 99th percentile, under this [m] (the reference "
+        "mission: 0.013)")

@@ -598,6 +598,20 @@ class MissionSpec(StrictModel):
     bus: BusHardwareSpec = BusHardwareSpec()
     navigation: NavigationSpec = NavigationSpec()
 
+    @property
+    def scored_gates(self) -> list[GateSpec]:
+        """The gates a run is scored on: ``metrics.gates``, and with navigation on its two
+        (the attitude and position estimates' errors, ``navigation.*_error_limit``)."""
+        if not self.navigation.enabled:
+            return list(self.metrics.gates)
+        nav = self.navigation
+        return [*self.metrics.gates,
+                GateSpec(name="nav_attitude_error_p99", signal="nav_attitude_error_deg", reduction="p99", op="<",
+                         limit=nav.attitude_error_limit, unit="deg", label="attitude estimate's error, 99th percentile"),
+                GateSpec(name="nav_position_error_p99", signal="nav_position_error", reduction="p99", op="<",
+                         limit=nav.position_error_limit, unit="m",
+                         label="CoM position estimate's error, 99th percentile")]
+
     @model_serializer(mode="wrap")
     def _omit_ideal_bus(self, handler):
         # A spec on the idealised bus actuators dumps (and hashes) as before bus hardware existed;
