@@ -154,8 +154,8 @@ def test_dump_is_block_style_in_schema_order():
     text = dump_spec(load_spec(NON_DEFAULT))
     assert "{" not in text and "[" not in text
     top = [line.split(":")[0] for line in text.splitlines() if line and not line.startswith(" ")]
-    # the idealised bus's section (no bus.thrusters, no bus.wheels) is left out of the dump
-    assert top == [f for f in MissionSpec.model_fields if f != "bus"]
+    # the idealised bus's section (no bus.thrusters, no bus.wheels) and navigation off are left out of the dump
+    assert top == [f for f in MissionSpec.model_fields if f not in ("bus", "navigation")]
     doc = yaml.safe_load(text)
     assert list(doc["simulation"]) == ["duration", "termination", "seed"]
     assert list(doc["controller"])[:5] == ["dt", "damping", "damping_options", "delay", "mode"]
