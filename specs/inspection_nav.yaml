@@ -1,9 +1,10 @@
-# The reference inspection mission with its navigation filters flying along: a gyro (HG4930
-# class), a star tracker (BCT NST class, 1 Hz), 18-bit joint encoders and a close-range lidar
-# (1 cm + 0.1 % of range, 1 Hz) feed the attitude and gyro-bias MEKF and the relative CoM filter
-# (breve.navigation). They log their errors against the truth and are gated on them; the
-# controller, guidance and keep-out still fly on the true state (the next step of navigation).
+# The reference inspection mission flown on its navigation: a gyro (HG4930 class), a star tracker
+# (BCT NST class, 1 Hz), 18-bit joint and motor encoders and a close-range lidar (1 cm + 0.1 % of
+# range, 1 Hz) feed the attitude and gyro-bias MEKF and the relative CoM filter
+# (breve.navigation); the controller and guidance act on their estimate (navigation.control),
+# the camera marks coverage where it truly is, and the run is gated on the estimates' errors too.
 extends: inspection.yaml
 name: inspection_nav
 navigation:
   enabled: true
+  control: true

@@ -56,13 +56,52 @@ def test_navigation_adds_its_two_gates_to_the_scorecard(flown):
 
 
 @pytest.mark.slow
-def test_the_reference_mission_with_navigation_passes_its_gates(tmp_path):
-    """``specs/inspection_nav.yaml`` (655 s): every gate passes, the navigation rows too
-    (measured: attitude estimate's error p99 0.0074 deg, position 0.013 m)."""
+def test_the_reference_mission_flown_on_its_navigation_passes_its_gates(tmp_path):
+    """``specs/inspection_nav.yaml`` (655 s, the controller on the estimate): every gate passes,
+    the navigation rows too (measured: attitude estimate's error p99 0.0074 deg, position 0.013
+    m), and the camera's true position error is the CoM estimate's (p99 12.9 mm against 0.32 mm
+    on the truth): what the navigation costs the camera."""
     result = breve.run(SPECS / "inspection_nav.yaml", out=tmp_path / "nav")
     rows = {r.name: r for r in result.scorecard.rows}
     assert result.scorecard.passed
     assert rows["nav_attitude_error_p99"].value < 0.01 and rows["nav_position_error_p99"].value < 0.02
+    assert 0.005 < rows["camera_position_error_p99"].value < 0.03
+
+
+def test_the_estimated_state_of_exact_estimates_is_the_true_state():
+    """:meth:`Navigator.estimated_state` inverts the CoM map: given the truth as its estimates
+    (attitude, bias, gyro rate, CoM position and velocity, joint angles and rates) it returns the
+    mission's own ``(q, v)`` (the bus position and bus-frame velocity from Pinocchio's CoM of the
+    estimated configuration), on the UR3 and on a 7-joint arm mid-mission."""
+    from breve.dynamics import circumcentroidal
+
+    for model in ("ur3_box", "ur3_7_box"):
+        spec = load_spec(SPECS / "inspection.yaml", short(30.0) + NAV + [f"robot.model={model}"])
+        robot = load_robot(spec.robot.model)
+        mission = Mission(spec, robot, prepare(spec, robot, load_target(spec.target)))
+        for _ in range(700):   # 21 s: past the start's ramp, cruising
+            mission.step()
+        nav, q, v = mission.setup.navigation, mission.q, mission.v
+        assert np.abs(v[:3]).max() > 0.02   # a velocity to reconstruct (measured 0.037 m/s)
+        data = robot.create_data()
+        dyn = circumcentroidal(robot, q, v, data)
+        nav.attitude.R_WB = data.oMi[1].rotation.copy()
+        nav.omega_meas = v[3:6] + nav.attitude.bias
+        nav.relative.x = np.concatenate([dyn.com, dyn.v_c])
+        nav.q_read, nav.qdot_read = q[7:].copy(), v[6:].copy()
+        q_est, v_est, _, _ = nav.estimated_state(robot, robot.create_data())
+        sign = np.sign(q_est[6] * q[6])   # a quaternion and its negative are one attitude
+        np.testing.assert_allclose(q_est[:3], q[:3], atol=1e-12)   # measured 4.4e-16 m
+        np.testing.assert_allclose(sign * q_est[3:7], q[3:7], atol=1e-12)   # measured 1.1e-16
+        np.testing.assert_allclose(q_est[7:], q[7:], atol=0)
+        np.testing.assert_allclose(v_est, v, atol=1e-12)   # measured 2.8e-17
+
+
+def test_navigation_control_without_navigation_is_refused():
+    from breve.errors import SpecError
+
+    with pytest.raises(SpecError, match="navigation.enabled"):
+        load_spec(SPECS / "inspection.yaml", ["navigation.control=true"])
 
 
 def test_the_estimates_stay_inside_their_covariance_on_the_mission(flown):

@@ -9,8 +9,8 @@
   the commanded thrust as input.
 
 - :mod:`breve.navigation.navigator`: the filters flying along a mission (``navigation.enabled``),
-  logging their errors against the truth; the controller, guidance and keep-out still read the
-  true state (with ``uncertainty.*``'s offsets).
+  logging their errors against the truth, and the estimated state the controller and guidance
+  fly on under ``navigation.control``.
 """
 
 from breve.navigation.attitude import AttitudeMEKF, chi2_interval, lag1_bound, nees

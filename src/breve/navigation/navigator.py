@@ -17,8 +17,10 @@ At ``k = 0`` the estimates start from the truth displaced by draws of their init
 (the start the filters claim). The sensors draw from their own stream of the run's seed
 (``SeedSequence(seed, spawn_key=(1,))``), so turning navigation on changes no other draw.
 
-The record is the estimates' errors against the truth and their sigmas; the controller,
-guidance and keep-out still read the true state (this part only rides along).
+The record is the estimates' errors against the truth and their sigmas. With
+``navigation.control`` the controller and guidance fly on :meth:`Navigator.estimated_state`
+(the loop builds the circumcentroidal terms of the estimated state for them); otherwise they
+read the truth and this part only rides along.
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ class Navigator(Carries):
         seed: the run's seed.
     """
 
-    CARRIED = ("rng", "gyro", "attitude", "relative", "force_W", "R_prev", "k")
+    CARRIED = ("rng", "gyro", "attitude", "relative", "force_W", "R_prev", "omega_meas", "q_read", "motor_read",
+               "qdot_read", "k")
 
     def __init__(self, nav, mass: float, dt: float, seed: int):
         s = nav.sensors
@@ -68,6 +71,8 @@ class Navigator(Carries):
                                    np.asarray(st.boresight, dtype=float), tuple(tuple(w) for w in st.outages))
         self.tracker_every = _every(st.period, dt)
         self.encoders = JointEncoders(2.0 * math.pi / 2 ** s.encoders.bits)
+        self.motor = JointEncoders(2.0 * math.pi / 2 ** s.encoders.bits / s.encoders.gear_ratio)
+        self.controls = bool(nav.control)
         r = s.relative
         self.sensor = RelativePosition(r.sigma_0, r.sigma_per_m, r.dropout)
         self.relative_every = _every(r.period, dt)
@@ -75,6 +80,8 @@ class Navigator(Carries):
         self.relative: RelativeKF | None = None
         self.force_W = np.zeros(3)
         self.R_prev: np.ndarray | None = None
+        self.omega_meas = np.zeros(3)        # the last gyro sample [rad/s] (none before the first period)
+        self.q_read = self.motor_read = self.qdot_read = None   # the encoders' last readings [rad, rad/s]
         self.k = 0
 
     def _start(self, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray) -> None:
@@ -105,7 +112,8 @@ class Navigator(Carries):
         R_WB = np.array(R_WB, dtype=float)
         if k > 0:
             omega_mean_B = pin.log3(self.R_prev.T @ R_WB) / self.dt
-            att.propagate(self.gyro.measure(omega_mean_B, self.dt, rng), self.dt)
+            self.omega_meas = self.gyro.measure(omega_mean_B, self.dt, rng)
+            att.propagate(self.omega_meas, self.dt)
             rel.propagate(self.force_W, self.mass, self.dt)
         if k % self.tracker_every == 0 and k > 0:
             R_meas = self.tracker.measure(R_WB, t, rng)
@@ -118,6 +126,9 @@ class Navigator(Carries):
                 rel.update(z, self.sensor.sigma(float(np.linalg.norm(z))))
                 lidar = True
         q_read = self.encoders.measure(q_arm)
+        motor = self.motor.measure(q_arm)
+        self.qdot_read = np.zeros_like(motor) if self.motor_read is None else (motor - self.motor_read) / self.dt
+        self.q_read, self.motor_read = q_read, motor
         self.R_prev = R_WB
         self.k = k + 1
         e_att = att.error(R_WB, self.gyro.bias)
@@ -135,6 +146,30 @@ class Navigator(Carries):
             "nav_star_tracker": star,
             "nav_relative_sample": lidar,
         }
+
+    def estimated_state(self, robot, data) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, v, p_c, v_c)``: the state the controller flies on under ``navigation.control``,
+        built from the estimates of this period (after :meth:`step`).
+
+        The bus attitude is the MEKF's, its rate the gyro's last sample less the estimated bias;
+        the joint angles are the joint encoders' and their rates the motor encoders' counts over
+        the period; the bus position and (bus-frame) linear velocity are those that put the
+        system CoM where the relative filter has it, at the velocity it has (the CoM of the
+        estimated configuration, ``data`` being scratch Pinocchio data for it).
+        """
+        att = self.attitude
+        R = att.R_WB
+        q = np.zeros(robot.nq)
+        q[3:7] = pin.Quaternion(R).coeffs()   # x, y, z, w: Pinocchio's order
+        q[7:] = self.q_read
+        v = np.zeros(robot.nv)
+        v[3:6] = self.omega_meas - att.bias
+        v[6:] = self.qdot_read
+        pin.centerOfMass(robot.model, data, q, v)   # with the bus at the origin, not translating
+        p_c, v_c = self.relative.x[:3].copy(), self.relative.x[3:].copy()
+        q[0:3] = p_c - data.com[0]
+        v[0:3] = R.T @ (v_c - data.vcom[0])
+        return q, v, p_c, v_c
 
     def command(self, force_W: np.ndarray) -> None:
         """The CoM force [N] the controller commanded this period: the relative filter's input over it."""

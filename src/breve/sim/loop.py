@@ -210,6 +210,7 @@ class Mission:
         self.dt = spec.controller.dt
         self.resources = setup.resources or _resource_tracker(spec, robot)
         self._data = robot.create_data()
+        self._data_estimate = robot.create_data()   # the estimated state's terms (navigation.control)
         self.freeze_floor = spec.controller.arm.null_space.freeze_floor
         self._stability_limit = setup.damping_law.stability_limit  # the law's own limit (2, 2 N, none)
         self.k = 0
@@ -304,12 +305,18 @@ class Mission:
             self.keep_out_record = {"keep_out_distance": ko.distance, "keep_out_body": ko.body}
         noise.tick()
         p_c, v_c = noise.state(dyn.com, dyn.v_c)  # navigation: what guidance and control see
-        nav_record = {} if s.navigation is None else \
-            s.navigation.step(k, self._data.oMi[1].rotation, dyn.com, dyn.v_c, q[7:])
+        dyn_flown = dyn   # the terms the controller flies on: the truth's, or the estimate's
+        nav_record = {}
+        if s.navigation is not None:
+            nav_record = s.navigation.step(k, self._data.oMi[1].rotation, dyn.com, dyn.v_c, q[7:])
+            if s.navigation.controls:   # navigation.control: guidance and control act on the estimate
+                q_est, v_est, p_c, v_c = s.navigation.estimated_state(robot, self._data_estimate)
+                dyn_flown = circumcentroidal(robot, q_est, v_est, self._data_estimate, self.null_basis,
+                                             self.freeze_floor)
         ref = guidance.update(t, p_c, dt)
         if sim.termination == "orbit_complete" and ref.complete:
             return None
-        decision = controller.decide(dyn, ref, p_c, v_c, noise.force_offset, wheels)  # actuation noise after saturation
+        decision = controller.decide(dyn_flown, ref, p_c, v_c, noise.force_offset, wheels)  # actuation noise after saturation
         ctrl = decision.ctrl
         red = ctrl.reduced
         if s.navigation is not None:

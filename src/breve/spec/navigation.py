@@ -3,7 +3,8 @@
 With ``navigation.enabled`` false (the default) nothing is drawn, nothing is logged and the spec
 dumps (and hashes) as before the section existed. With it on, the filters of
 :mod:`breve.navigation` fly along the mission on the sensors below and log their estimates'
-errors against the truth; the controller, guidance and keep-out still read the true state.
+errors against the truth; with ``navigation.control`` the controller and guidance act on the
+estimate.
 
 The defaults are the presets of :mod:`breve.navigation.sensors` (HG4930 gyro, BCT NST star
 tracker, 18-bit encoders, a close-range lidar), where each number's source is given.
@@ -57,6 +58,9 @@ class StarTrackerSpec(StrictModel):
 
 class EncoderSpec(StrictModel):
     bits: Annotated[int, Field(ge=4, le=32)] = Field(18, description="counts per turn as a power of two")
+    gear_ratio: PositiveFloat = Field(
+        100.0, description="motor turns per joint turn: the joint rates are the motor-side encoder's counts "
+        "(bits, on the motor) differenced over a control period (UR-class harmonic drives: about 100)")
 
 
 class RelativeSensorSpec(StrictModel):
@@ -78,6 +82,10 @@ class NavigationSensorsSpec(StrictModel):
 
 class NavigationSpec(StrictModel):
     enabled: bool = Field(False, description="fly the navigation filters along the mission (nothing is drawn when false)")
+    control: bool = Field(
+        False, description="the controller and guidance act on the estimate (bus attitude and rate from the MEKF "
+        "and the gyro, joint angles and rates from the encoders, the CoM from the relative filter; "
+        "uncertainty.state_* do not apply then); false: the filters ride along, the controller reads the truth")
     sensors: NavigationSensorsSpec = NavigationSensorsSpec()
     initial_attitude: PositiveFloat = Field(0.1, description="1-sigma per axis of the attitude estimate's start [deg]")
     initial_position: PositiveFloat = Field(0.05, description="1-sigma per axis of the CoM position estimate's start [m]")

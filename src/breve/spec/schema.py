@@ -645,6 +645,13 @@ class MissionSpec(StrictModel):
         return self
 
     @model_validator(mode="after")
+    def _navigation_control_needs_navigation(self):
+        if self.navigation.control and not self.navigation.enabled:
+            raise ValueError("navigation.control: the controller can act on the estimate only with "
+                             "navigation.enabled true")
+        return self
+
+    @model_validator(mode="after")
     def _scan_needs_coverage(self):
         if self.guidance.camera.aim == "scan" and not self.inspection.enabled:
             raise ValueError("guidance.camera.aim: 'scan' aims at the area not yet seen, which needs the "
