@@ -163,3 +163,24 @@ def test_the_filters_are_consistent_over_a_50_seed_campaign(tmp_path):
     for name in ("nav_nees_attitude", "nav_nees_relative"):
         final = [float(open_run(result.run_dir(r["case_id"])).signal(name)[-1]) for r in result.records]
         assert lo <= np.mean(final) <= hi, (name, np.mean(final), (lo, hi))
+
+
+@pytest.mark.slow
+def test_the_sensor_grade_campaign_orders_the_camera_error_by_the_lidar(tmp_path):
+    """``specs/campaigns/navigation_grades.yaml`` (6 whole missions, about 3 min on 2 workers):
+    the camera's true position error follows the lidar's grade (measured p99 4.9, 13.5, 28.5,
+    62.8 mm for 0.3x, 1x, 3x, 10x its noise), the 10x lidar fails the CoM estimate's gate and the
+    consumer gyro the attitude estimate's (0.0202 deg); coverage is 0.9999 in every case."""
+    import warnings
+
+    from breve.campaign import run_campaign
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = run_campaign(SPECS / "campaigns" / "navigation_grades.yaml", tmp_path / "c", workers=2)
+    rows = result.records
+    cam = [r["camera_position_error_p99"] for r in rows]
+    assert cam[1] < cam[0] < cam[2] < cam[3]
+    assert [r["gates_passed"] for r in rows] == [True, True, True, False, True, False]
+    assert rows[3]["nav_position_error_p99"] > 0.05 and rows[5]["nav_attitude_error_p99"] > 0.02
+    assert min(r["coverage_final"] for r in rows) > 0.9999
