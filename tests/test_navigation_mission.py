@@ -104,6 +104,24 @@ def test_navigation_control_without_navigation_is_refused():
         load_spec(SPECS / "inspection.yaml", ["navigation.control=true"])
 
 
+def test_the_report_draws_the_estimates_against_the_truth_in_their_3_sigma_bands(flown):
+    """``navigation.png``: per axis the error (truth less estimate) and the filter's +-3 sigma;
+    the figure's titles give the fraction inside, which the logged signals reproduce (measured
+    99.97 % attitude, 99.2 % position on this 40 s run)."""
+    from breve.diagnostics.figures import navigation_figure
+
+    run = flown["on"]
+    path = navigation_figure(run, run.path.parent / "figs")
+    assert path.name == "navigation.png" and path.stat().st_size > 20_000
+    e = np.asarray(run.signal("nav_attitude_error_B_deg"))
+    sig = np.asarray(run.signal("nav_attitude_sigma_deg"))
+    assert np.mean(np.abs(e) <= 3 * sig) > 0.97
+    e = np.asarray(run.signal("nav_position_error_W"))
+    sig = np.asarray(run.signal("nav_position_sigma"))
+    assert np.mean(np.abs(e) <= 3 * sig) > 0.97
+    assert np.allclose(np.linalg.norm(e, axis=1), run.signal("nav_position_error"), rtol=0, atol=1e-15)
+
+
 def test_the_estimates_stay_inside_their_covariance_on_the_mission(flown):
     """Over the run's second half: the attitude error's NEES (6 dof: attitude and gyro bias) and
     the relative state's (6 dof) average inside chi-square's band for a time average of

@@ -47,6 +47,8 @@ def expected_figures(run_dir: Path) -> set[str]:
         names.discard(FILE_NAMES["coverage"])
     if "wheel_momentum" not in signals:   # the idealised bus: no hardware to draw
         names.discard(FILE_NAMES["hardware"])
+    if "nav_attitude_error_B_deg" not in signals:   # navigation off
+        names.discard(FILE_NAMES["navigation"])
     return names
 
 

@@ -22,7 +22,9 @@ Figures (key: file name):
   capacity, each thruster's on-time per period, and the propellant over its budget;
 - ``bus_rate``: ``bus_rate_window.png``: ``omega_b`` over the diagnosis window and a ~60-step zoom
   with the diagnosed signal projected on its dominant direction (the period-2 alternation);
-- ``lag1``: ``lag1_directions.png``: lag-1 correlation per SVD direction of the diagnosed signal.
+- ``lag1``: ``lag1_directions.png``: lag-1 correlation per SVD direction of the diagnosed signal;
+- ``navigation``: ``navigation.png``: with ``navigation.enabled``, the attitude and CoM position
+  estimates' errors per axis against the truth, inside the filters' own +-3 sigma bands.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ FILE_NAMES: dict[str, str] = {
     "hardware": "bus_hardware.png",
     "bus_rate": "bus_rate_window.png",
     "lag1": "lag1_directions.png",
+    "navigation": "navigation.png",
 }
 DPI = 100
 ZOOM_STEPS = 60
@@ -619,6 +622,33 @@ def lag1_figure(reader, out_dir: Path, diagnosis: Diagnosis) -> Path:
 
 
 #: Figure key -> (function, needs the diagnosis). Report order.
+def navigation_figure(reader, out_dir: Path) -> Path:
+    """The navigation estimates' errors (truth less estimate) per axis with the filters' +-3 sigma:
+    attitude [arcsec] per bus axis, CoM position [mm] per world axis (runs with navigation)."""
+    s = _need(reader, "t", "nav_attitude_error_B_deg", "nav_attitude_sigma_deg", "nav_position_error_W",
+              "nav_position_sigma")
+    t = s["t"]
+    fig = _new_figure((10.0, 6.4))
+    panels = (("nav_attitude_error_B_deg", "nav_attitude_sigma_deg", 3600.0, "attitude error [arcsec]", "bus"),
+              ("nav_position_error_W", "nav_position_sigma", 1000.0, "CoM position error [mm]", "world"))
+    axes = fig.subplots(2, 1, sharex=True)
+    for ax, (err_name, sig_name, scale, ylabel, frame) in zip(axes, panels):
+        e = s[err_name].reshape(len(t), 3) * scale
+        sig = s[sig_name].reshape(len(t), 3) * scale
+        inside = float(np.mean(np.abs(e) <= 3.0 * sig))
+        for j, axis in enumerate("xyz"):
+            color = _COLORS[j]
+            ax.fill_between(t, -3.0 * sig[:, j], 3.0 * sig[:, j], color=color, alpha=0.12, lw=0)
+            ax.plot(t, e[:, j], lw=0.8, color=color, label=f"{axis} ({frame})")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{ylabel.split(' [')[0]}: {100 * inside:.1f} % of samples inside +-3 sigma (bands)")
+        ax.grid(True, alpha=0.3)
+        _legend(ax)
+    axes[-1].set_xlabel("time t [s]")
+    fig.suptitle(f"navigation estimates against the truth: {_run_label(reader)}")
+    return _save(fig, out_dir, "navigation")
+
+
 FIGURES: dict[str, tuple[Callable[..., Path], bool]] = {
     "pose_errors": (pose_errors_figure, False),
     "pointing": (pointing_figure, False),
@@ -629,6 +659,7 @@ FIGURES: dict[str, tuple[Callable[..., Path], bool]] = {
     "hardware": (hardware_figure, False),
     "bus_rate": (bus_rate_figure, True),
     "lag1": (lag1_figure, True),
+    "navigation": (navigation_figure, False),
 }
 
 __all__ = [

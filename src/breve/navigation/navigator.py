@@ -135,6 +135,8 @@ class Navigator(Carries):
         e_rel = np.concatenate([p_c, v_c]) - rel.x
         return {
             "nav_attitude_error_deg": math.degrees(float(np.linalg.norm(e_att[:3]))),
+            "nav_attitude_error_B_deg": np.degrees(e_att[:3]),     # per bus axis, truth less estimate
+            "nav_position_error_W": e_rel[:3].copy(),               # per world axis [m], truth less estimate
             "nav_attitude_sigma_deg": att.sigma_deg(),
             "nav_gyro_bias_error_deg_h": e_att[3:] / DEG_PER_HOUR,
             "nav_position_error": float(np.linalg.norm(e_rel[:3])),
