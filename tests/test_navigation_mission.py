@@ -196,9 +196,9 @@ def test_the_sensor_grade_campaign_orders_the_camera_error_by_the_lidar(tmp_path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = run_campaign(SPECS / "campaigns" / "navigation_grades.yaml", tmp_path / "c", workers=2)
-    rows = result.records
+    rows = [r["scorecard"] for r in result.records]
     cam = [r["camera_position_error_p99"] for r in rows]
     assert cam[1] < cam[0] < cam[2] < cam[3]
-    assert [r["gates_passed"] for r in rows] == [True, True, True, False, True, False]
+    assert [r["gates_passed"] for r in result.records] == [True, True, True, False, True, False]
     assert rows[3]["nav_position_error_p99"] > 0.05 and rows[5]["nav_attitude_error_p99"] > 0.02
     assert min(r["coverage_final"] for r in rows) > 0.9999
