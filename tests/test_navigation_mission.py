@@ -202,3 +202,26 @@ def test_the_sensor_grade_campaign_orders_the_camera_error_by_the_lidar(tmp_path
     assert [r["gates_passed"] for r in result.records] == [True, True, True, False, True, False]
     assert rows[3]["nav_position_error_p99"] > 0.05 and rows[5]["nav_attitude_error_p99"] > 0.02
     assert min(r["coverage_final"] for r in rows) > 0.9999
+
+
+def test_the_keep_out_on_the_estimate_is_the_true_one_within_the_estimate_error(tmp_path):
+    """Under ``navigation.control`` the robot's distance is also taken on the estimated
+    configuration (its own pruned bounds): it differs from the true distance by no more than the
+    CoM estimate's error plus 2 mm (the distance is 1-Lipschitz in each body's displacement, which
+    is the bus's translation error plus what its attitude and the joints' errors swing; measured:
+    |difference| - error at most -0.12 mm, the difference up to 29.6 mm in the first 40 s, where
+    the error reaches 58.5 mm), and the gate's margin
+    is that distance less keep_out.distance and 3 sigma of the CoM estimate."""
+    result = breve.run(SPECS / "inspection_nav.yaml", out=tmp_path / "n",
+                       overrides=short(40.0) + ["metrics.window_start=20"])
+    run = open_run(tmp_path / "n")
+    est, true = np.asarray(run.signal("nav_keep_out_distance")), np.asarray(run.signal("keep_out_distance"))
+    err = np.asarray(run.signal("nav_position_error"))
+    every = 5   # keep_out.every: both are taken at the same steps and held between
+    at = np.arange(0, run.n_steps, every)
+    assert np.all(np.abs(est[at] - true[at]) <= err[at] + 2e-3)
+    sigma = np.asarray(run.signal("nav_position_sigma")).max(axis=1)
+    margin = np.asarray(run.signal("nav_keep_out_margin"))
+    np.testing.assert_allclose(margin[at], est[at] - (0.3 + 3.0 * sigma[at]), rtol=0, atol=1e-12)
+    rows = {r.name: r for r in result.scorecard.rows}
+    assert rows["nav_keep_out_margin_min"].status == "pass" and rows["keep_out_min"].value == true.min()

@@ -83,6 +83,38 @@ class Navigator(Carries):
         self.omega_meas = np.zeros(3)        # the last gyro sample [rad/s] (none before the first period)
         self.q_read = self.motor_read = self.qdot_read = None   # the encoders' last readings [rad, rad/s]
         self.k = 0
+        self.keep_out = None            # the robot's distance on the estimate (navigation.control)
+        self.keep_out_limit = 0.0
+        self.keep_out_record: dict = {}
+
+    def attach_keep_out(self, keep_out, distance: float) -> None:
+        """Keep the robot ``distance`` [m] plus ``navigation.keep_out_sigmas`` of the CoM estimate's
+        sigma from the target, on the estimated configuration (``keep_out``: a
+        :class:`~breve.inspection.keepout.KeepOut` of its own: its bounds follow the estimate)."""
+        self.keep_out, self.keep_out_limit = keep_out, float(distance)
+
+    def carried_state(self) -> dict:
+        state = super().carried_state()
+        state["keep_out_record"] = dict(self.keep_out_record)
+        state["keep_out"] = None if self.keep_out is None else self.keep_out.carried_state()
+        return state
+
+    def load_carried_state(self, state: dict) -> None:
+        super().load_carried_state(state)
+        self.keep_out_record = dict(state.get("keep_out_record") or {})
+        if self.keep_out is not None:
+            self.keep_out.load_carried_state(state["keep_out"])
+
+    def keep_out_step(self, data_estimate) -> dict:
+        """The keep-out on the estimate (``data_estimate``'s placements, the estimated
+        configuration's): its distance [m] and its margin over ``keep_out.distance`` plus
+        ``keep_out_sigmas`` times the CoM estimate's largest position sigma [m] (held between
+        calls, as the true keep-out is)."""
+        ko = self.keep_out.update(data_estimate)
+        sigma = float(np.sqrt(np.max(np.diag(self.relative.P)[:3])))
+        kept = self.keep_out_limit + self.nav.keep_out_sigmas * sigma
+        self.keep_out_record = {"nav_keep_out_distance": ko.distance, "nav_keep_out_margin": ko.distance - kept}
+        return self.keep_out_record
 
     def _start(self, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray) -> None:
         nav, rng = self.nav, self.rng

@@ -150,6 +150,8 @@ def prepare(spec, robot, target) -> MissionSetup:
         from breve.navigation.navigator import Navigator
 
         navigation = Navigator(spec.navigation, robot.mass, spec.controller.dt, spec.simulation.seed)
+        if spec.navigation.control and keep_out_on:   # the keep-out the estimate keeps, on its own bounds
+            navigation.attach_keep_out(KeepOut(robot, target), spec.keep_out.distance)
     return MissionSetup(guidance, controller, damping_law, plant, q, v, noise, camera, coverage,
                         _resource_tracker(spec, robot), keep_out=keep_out,
                         wheels0=_bus_hardware(spec, controller, plant), navigation=navigation)
@@ -313,6 +315,10 @@ class Mission:
                 q_est, v_est, p_c, v_c = s.navigation.estimated_state(robot, self._data_estimate)
                 dyn_flown = circumcentroidal(robot, q_est, v_est, self._data_estimate, self.null_basis,
                                              self.freeze_floor)
+                if s.navigation.keep_out is not None:   # the estimate's data.oMi is at q_est here
+                    held = s.navigation.keep_out_step(self._data_estimate) if k % spec.keep_out.every == 0 \
+                        else s.navigation.keep_out_record
+                    nav_record = {**nav_record, **held}
         ref = guidance.update(t, p_c, dt)
         if sim.termination == "orbit_complete" and ref.complete:
             return None

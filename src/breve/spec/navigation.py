@@ -90,6 +90,10 @@ class NavigationSpec(StrictModel):
     initial_attitude: PositiveFloat = Field(0.1, description="1-sigma per axis of the attitude estimate's start [deg]")
     initial_position: PositiveFloat = Field(0.05, description="1-sigma per axis of the CoM position estimate's start [m]")
     initial_velocity: PositiveFloat = Field(0.005, description="1-sigma per axis of the CoM velocity estimate's start [m/s]")
+    keep_out_sigmas: NonNegFloat = Field(
+        3.0, description="with navigation.control: the keep-out the estimate must keep is keep_out.distance plus "
+        "this many of the CoM estimate's position sigma (its largest axis), gated on the robot's distance in "
+        "the estimated configuration; the scorecard's keep_out_min stays the true distance")
     attitude_error_limit: PositiveFloat = Field(
         0.02, description="gate: the attitude estimate's error, 99th percentile, under this [deg] (the reference "
         "mission: 0.0074)")

@@ -601,11 +601,18 @@ class MissionSpec(StrictModel):
     @property
     def scored_gates(self) -> list[GateSpec]:
         """The gates a run is scored on: ``metrics.gates``, and with navigation on its two
-        (the attitude and position estimates' errors, ``navigation.*_error_limit``)."""
+        (the attitude and position estimates' errors, ``navigation.*_error_limit``), and with
+        ``navigation.control`` and the keep-out on, the keep-out the estimate keeps
+        (``navigation.keep_out_sigmas``)."""
         if not self.navigation.enabled:
             return list(self.metrics.gates)
         nav = self.navigation
-        return [*self.metrics.gates,
+        keep_out_on = self.inspection.enabled if self.keep_out.enabled is None else self.keep_out.enabled
+        kept = [GateSpec(name="nav_keep_out_margin_min", signal="nav_keep_out_margin", reduction="min", op=">",
+                         limit=0.0, unit="m", window_start=0.0,
+                         label=f"robot-to-target distance on the estimate less {nav.keep_out_sigmas:g} sigma of the "
+                         "CoM estimate, over keep_out.distance, min")] if nav.control and keep_out_on else []
+        return [*self.metrics.gates, *kept,
                 GateSpec(name="nav_attitude_error_p99", signal="nav_attitude_error_deg", reduction="p99", op="<",
                          limit=nav.attitude_error_limit, unit="deg", label="attitude estimate's error, 99th percentile"),
                 GateSpec(name="nav_position_error_p99", signal="nav_position_error", reduction="p99", op="<",
