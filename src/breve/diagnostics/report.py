@@ -95,6 +95,10 @@ CAPTIONS: dict[str, tuple[str, str]] = {
     "lag1": ("Lag-1 per SVD direction",
              "Lag-1 correlation coefficient of the diagnosed signal projected on each SVD direction of the "
              "window; bars below -0.5 (period-2) are red, above +0.5 (smooth) green."),
+    "navigation": ("Navigation estimates",
+                   "With navigation.enabled: the attitude estimate's error per bus axis [arcsec] and the CoM "
+                   "position estimate's per world axis [mm] (truth less estimate), inside the filters' own "
+                   "+-3 sigma bands (shaded). Not drawn without navigation."),
 }
 
 _STATUS_TEXT = {
