@@ -13,20 +13,11 @@ comes from is in :mod:`breve.hardware.presets`.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Literal
 
 from pydantic import Field, field_validator, model_serializer, model_validator
 
-from breve.spec.schema_base import FiniteFloat, NonNegFloat, PositiveFloat, StrictModel
-
-Vec3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
-
-
-def _unit(v: list[float], what: str) -> list[float]:
-    n = math.sqrt(sum(x * x for x in v))
-    if not n > 0:
-        raise ValueError(f"{what} must be a non-zero vector, got {v}")
-    return v
+from breve.spec.schema_base import NonNegFloat, PositiveFloat, StrictModel, Vec3, nonzero_vector
 
 
 class ThrusterSpec(StrictModel):
@@ -41,7 +32,7 @@ class ThrusterSpec(StrictModel):
     @field_validator("direction")
     @classmethod
     def _nonzero(cls, v):
-        return _unit(v, "direction")
+        return nonzero_vector(v, "direction")
 
 
 class WheelSpec(StrictModel):
@@ -55,7 +46,7 @@ class WheelSpec(StrictModel):
     @field_validator("axis")
     @classmethod
     def _nonzero(cls, v):
-        return _unit(v, "axis")
+        return nonzero_vector(v, "axis")
 
     @property
     def capacity(self) -> float:

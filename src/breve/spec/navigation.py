@@ -12,14 +12,11 @@ tracker, 18-bit encoders, a close-range lidar), where each number's source is gi
 
 from __future__ import annotations
 
-import math
 from typing import Annotated
 
 from pydantic import Field, field_validator
 
-from breve.spec.schema_base import FiniteFloat, NonNegFloat, PositiveFloat, StrictModel
-
-Vec3 = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+from breve.spec.schema_base import NonNegFloat, PositiveFloat, StrictModel, Vec3, nonzero_vector
 
 
 class GyroSpec(StrictModel):
@@ -43,9 +40,7 @@ class StarTrackerSpec(StrictModel):
     @field_validator("boresight")
     @classmethod
     def _nonzero(cls, v):
-        if not math.sqrt(sum(x * x for x in v)) > 0:
-            raise ValueError(f"must be a non-zero vector, got {v}")
-        return v
+        return nonzero_vector(v, "the boresight")
 
     @field_validator("outages")
     @classmethod
