@@ -57,6 +57,16 @@ class AttitudeMEKF:
         self.P = np.asarray(self.P, dtype=float).copy()
         self.bias = np.asarray(self.bias, dtype=float).copy()
 
+    @classmethod
+    def started(cls, R_WB_true: np.ndarray, sigma_attitude: float, sigma_bias: float, gyro,
+                rng: np.random.Generator) -> AttitudeMEKF:
+        """A consistent start: the truth displaced by one draw of ``N(0, sigma_attitude^2 I)``
+        [rad] (three normals from ``rng``), the bias estimate at zero with ``sigma_bias`` [rad/s],
+        the covariance they imply, and the noise of ``gyro`` (the gyro the filter assumes)."""
+        R_hat = np.asarray(R_WB_true, dtype=float) @ pin.exp3(sigma_attitude * rng.standard_normal(3))
+        return cls(R_hat, np.diag([sigma_attitude ** 2] * 3 + [sigma_bias ** 2] * 3),
+                   gyro.angle_random_walk, gyro.rate_random_walk)
+
     def propagate(self, omega_meas: np.ndarray, dt: float) -> None:
         """Advance the estimate and its covariance over ``dt`` [s] with the gyro rate held."""
         w = (np.asarray(omega_meas, dtype=float) - self.bias) * dt

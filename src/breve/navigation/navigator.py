@@ -32,14 +32,12 @@ import pinocchio as pin
 
 from breve.carried import Carries
 from breve.navigation.attitude import AttitudeMEKF, nees
-from breve.navigation.sensors import ARCSEC, DEG_PER_RT_HOUR, Gyro, JointEncoders, RelativePosition, StarTracker
+from breve.navigation.sensors import (ARCSEC, DEG_PER_HOUR, DEG_PER_RT_HOUR, Gyro, JointEncoders, RelativePosition,
+                                     StarTracker)
 from breve.navigation.translation import RelativeKF
 
 #: The spawn key of the navigation sensors' random stream (the uncertainty model has the seed's own).
 NAVIGATION_STREAM = 1
-
-#: 1 deg/h [rad/s].
-DEG_PER_HOUR = math.radians(1.0) / 3600.0
 
 
 def _every(period: float, dt: float) -> int:
@@ -105,11 +103,13 @@ class Navigator(Carries):
         if self.keep_out is not None:
             self.keep_out.load_carried_state(state["keep_out"])
 
-    def keep_out_step(self, data_estimate) -> dict:
+    def keep_out_step(self, k: int, every: int, data_estimate) -> dict:
         """The keep-out on the estimate (``data_estimate``'s placements, the estimated
-        configuration's): its distance [m] and its margin over ``keep_out.distance`` plus
-        ``keep_out_sigmas`` times the CoM estimate's largest position sigma [m] (held between
-        calls, as the true keep-out is)."""
+        configuration's) at period ``k``: its distance [m] and its margin over
+        ``keep_out.distance`` plus ``keep_out_sigmas`` times the CoM estimate's largest position
+        sigma [m]; taken every ``every`` periods and held between, as the true keep-out is."""
+        if k % every:
+            return self.keep_out_record
         ko = self.keep_out.update(data_estimate)
         sigma = float(np.sqrt(np.max(np.diag(self.relative.P)[:3])))
         kept = self.keep_out_limit + self.nav.keep_out_sigmas * sigma
@@ -119,13 +119,9 @@ class Navigator(Carries):
     def _start(self, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray) -> None:
         nav, rng = self.nav, self.rng
         self.gyro.bias = self.sigma_bias0 * rng.standard_normal(3)
-        s_att = math.radians(nav.initial_attitude)
-        R_hat = R_WB @ pin.exp3(s_att * rng.standard_normal(3))
-        self.attitude = AttitudeMEKF(R_hat, np.diag([s_att ** 2] * 3 + [self.sigma_bias0 ** 2] * 3),
-                                     self.gyro.angle_random_walk, self.gyro.rate_random_walk)
+        self.attitude = AttitudeMEKF.started(R_WB, math.radians(nav.initial_attitude), self.sigma_bias0, self.gyro, rng)
         sig = np.array([nav.initial_position] * 3 + [nav.initial_velocity] * 3)
-        x0 = np.concatenate([p_c, v_c]) + sig * rng.standard_normal(6)
-        self.relative = RelativeKF(x0, np.diag(sig ** 2), nav.sensors.relative.accel_psd)
+        self.relative = RelativeKF.started(np.concatenate([p_c, v_c]), sig, nav.sensors.relative.accel_psd, rng)
 
     def step(self, k: int, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray, q_arm: np.ndarray) -> dict:
         """Period ``k``'s sensing and filtering on the truth at its start (module docstring);

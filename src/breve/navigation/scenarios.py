@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from breve.navigation.attitude import AttitudeMEKF, nees
-from breve.navigation.sensors import Gyro, RelativePosition, StarTracker
+from breve.navigation.sensors import DEG_PER_HOUR, Gyro, RelativePosition, StarTracker
 from breve.navigation.translation import RelativeKF
 
 
@@ -44,7 +44,7 @@ def _run(rows: list, innovations: list) -> FilterRun:
 
 def attitude_run(seed: int, gyro: Gyro, tracker: StarTracker, duration: float = 300.0, dt: float = 0.1,
                  tracker_every: int = 10, omega_B: np.ndarray = np.radians([0.2, -0.1, 0.5]),
-                 sigma_attitude0: float = math.radians(0.1), sigma_bias0: float = math.radians(10.0 / 3600.0),
+                 sigma_attitude0: float = math.radians(0.1), sigma_bias0: float = 10.0 * DEG_PER_HOUR,
                  bias_step: tuple[float, np.ndarray] | None = None, filter_gyro: Gyro | None = None) -> FilterRun:
     """The MEKF on a bus turning at a constant ``omega_B`` [rad/s]: the gyro every ``dt`` [s], the
     star tracker every ``tracker_every``-th sample (outside its outages).
@@ -60,9 +60,7 @@ def attitude_run(seed: int, gyro: Gyro, tracker: StarTracker, duration: float = 
     gyro = Gyro(gyro.angle_random_walk, gyro.rate_random_walk, sigma_bias0 * rng.standard_normal(3))
     assumed = filter_gyro or gyro
     R = pin.exp3(rng.standard_normal(3))
-    R_hat = R @ pin.exp3(sigma_attitude0 * rng.standard_normal(3))
-    f = AttitudeMEKF(R_hat, np.diag([sigma_attitude0 ** 2] * 3 + [sigma_bias0 ** 2] * 3),
-                     assumed.angle_random_walk, assumed.rate_random_walk)
+    f = AttitudeMEKF.started(R, sigma_attitude0, sigma_bias0, assumed, rng)
     omega = np.asarray(omega_B, dtype=float)
     rows, innovations = [], []
     step_k = None if bias_step is None else int(round(bias_step[0] / dt))
@@ -104,8 +102,7 @@ def relative_run(seed: int, sensor: RelativePosition, duration: float = 300.0, d
     r0 = float(np.linalg.norm(p0_W[:2]))
     rate = 0.005   # [rad/s]: the circle's angular rate, ~0.01 m/s at the reference orbit's 2.2 m
     x = np.concatenate([p0_W, [0.0, rate * r0, 0.0]])
-    P0 = np.diag([sigma_p0 ** 2] * 3 + [sigma_v0 ** 2] * 3)
-    f = RelativeKF(x + np.sqrt(np.diag(P0)) * rng.standard_normal(6), P0, accel_psd)
+    f = RelativeKF.started(x, np.array([sigma_p0] * 3 + [sigma_v0] * 3), accel_psd, rng)
     rows, innovations = [], []
     for k in range(1, int(round(duration / dt)) + 1):
         p = x[:3]

@@ -30,6 +30,8 @@ import pinocchio as pin
 ARCSEC = math.pi / (180.0 * 3600.0)
 #: 1 degree per square-root hour [rad / s^0.5].
 DEG_PER_RT_HOUR = math.radians(1.0) / 60.0
+#: 1 degree per hour [rad/s].
+DEG_PER_HOUR = math.radians(1.0) / 3600.0
 
 
 @dataclass
@@ -64,7 +66,7 @@ class Gyro:
 #: sigma_u = 0.25 deg/h / sqrt(1000 s) makes the bias wander by its instability over ~1000 s.
 def hg4930() -> Gyro:
     return Gyro(angle_random_walk=0.04 * DEG_PER_RT_HOUR,
-                rate_random_walk=math.radians(0.25 / 3600.0) / math.sqrt(1000.0))
+                rate_random_walk=0.25 * DEG_PER_HOUR / math.sqrt(1000.0))
 
 
 @dataclass

@@ -42,6 +42,13 @@ class RelativeKF:
         self.x = np.asarray(self.x, dtype=float).copy()
         self.P = np.asarray(self.P, dtype=float).copy()
 
+    @classmethod
+    def started(cls, x_true: np.ndarray, sigma: np.ndarray, accel_psd: float, rng: np.random.Generator) -> RelativeKF:
+        """A consistent start: the truth (6,) displaced by one draw of ``N(0, diag(sigma^2))``
+        (six normals from ``rng``), with that covariance."""
+        sigma = np.asarray(sigma, dtype=float)
+        return cls(np.asarray(x_true, dtype=float) + sigma * rng.standard_normal(6), np.diag(sigma ** 2), accel_psd)
+
     @staticmethod
     def transition(dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(F, B, Q / q_a)`` over ``dt`` (module docstring)."""

@@ -212,7 +212,8 @@ class Mission:
         self.dt = spec.controller.dt
         self.resources = setup.resources or _resource_tracker(spec, robot)
         self._data = robot.create_data()
-        self._data_estimate = robot.create_data()   # the estimated state's terms (navigation.control)
+        nav = setup.navigation   # the estimated state's terms (navigation.control) need data of their own
+        self._data_estimate = robot.create_data() if nav is not None and nav.controls else None
         self.freeze_floor = spec.controller.arm.null_space.freeze_floor
         self._stability_limit = setup.damping_law.stability_limit  # the law's own limit (2, 2 N, none)
         self.k = 0
@@ -316,9 +317,8 @@ class Mission:
                 dyn_flown = circumcentroidal(robot, q_est, v_est, self._data_estimate, self.null_basis,
                                              self.freeze_floor)
                 if s.navigation.keep_out is not None:   # the estimate's data.oMi is at q_est here
-                    held = s.navigation.keep_out_step(self._data_estimate) if k % spec.keep_out.every == 0 \
-                        else s.navigation.keep_out_record
-                    nav_record = {**nav_record, **held}
+                    nav_record = {**nav_record, **s.navigation.keep_out_step(k, spec.keep_out.every,
+                                                                               self._data_estimate)}
         ref = guidance.update(t, p_c, dt)
         if sim.termination == "orbit_complete" and ref.complete:
             return None
