@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
+import pytest
 
 from breve.navigation import Gyro, JointEncoders, RelativePosition, StarTracker, chi2_interval, lag1_bound
 from breve.navigation.scenarios import attitude_run, relative_run
@@ -106,6 +107,48 @@ def test_the_relative_filter_is_consistent_over_50_runs():
     optimistic = RelativePosition(lidar.sigma_0 / 3, lidar.sigma_per_m / 3, lidar.dropout)
     wrong = [relative_run(seed, lidar, filter_sensor=optimistic) for seed in range(20)]
     assert _in_band(wrong, 6)[0] == 0.0
+
+
+def test_a_late_sample_fused_at_its_time_gives_the_on_time_estimate():
+    """A star tracker 0.2 s late (2 gyro steps) and a lidar 0.5 s late (5 steps): fused at the
+    time each sample was taken (LateFusion), the estimate is, bit for bit, the estimate of the
+    same samples on time at every step no sample is in flight, and so are the innovations (the
+    replay runs the on-time filter's own operations). Fused as if taken on arrival, both filters
+    are inconsistent over 20 runs (measured: average NEES 3076 for the attitude, outside the band
+    at every checked time, the bus turning 0.11 deg in 0.2 s against 6 arcsec of noise; 9.3 for
+    the relative filter, the CoM moving 5 mm in 0.5 s, in the band at 1 of 30 times)."""
+    for seed in range(3):
+        on_time = attitude_run(seed, hg4930(), bct_nst(), duration=60.0)
+        late = attitude_run(seed, hg4930(), bct_nst(), duration=60.0, latency=2)
+        settled = np.arange(1, len(late.t) + 1) % 10 >= 2       # a sample taken at k % 10 == 0 lands at + 2
+        np.testing.assert_array_equal(late.error[settled], on_time.error[settled])
+        np.testing.assert_array_equal(late.sigma[settled], on_time.sigma[settled])
+        np.testing.assert_array_equal(late.innovation, on_time.innovation[:-1])   # the last lands after the end
+        assert np.any(late.error[~settled] != on_time.error[~settled])   # in flight: the estimate without it
+        on_time = relative_run(seed, close_range_lidar(), duration=60.0)
+        late = relative_run(seed, close_range_lidar(), duration=60.0, latency=5)
+        settled = np.arange(1, len(late.t) + 1) % 10 >= 5
+        np.testing.assert_array_equal(late.error[settled], on_time.error[settled])
+        np.testing.assert_array_equal(late.innovation, on_time.innovation[:len(late.innovation)])
+    naive = [attitude_run(seed, hg4930(), bct_nst(), duration=200.0, latency=2, compensate=False) for seed in range(20)]
+    assert _in_band(naive, 6)[0] == 0.0
+    naive = [relative_run(seed, close_range_lidar(), latency=5, compensate=False) for seed in range(20)]
+    fraction, mean, band = _in_band(naive, 6)
+    assert fraction <= 0.1 and mean > band[1]   # measured: 1 of 30 times in the band, grand mean 9.3 (band 4.6-7.6)
+
+
+def test_a_sample_older_than_the_kept_history_is_refused():
+    """LateFusion keeps ``horizon`` periods: a sample older than that cannot be fused at its
+    time, and is refused rather than fused at the wrong one."""
+    from breve.navigation.delayed import LateFusion
+    from breve.navigation.translation import RelativeKF
+
+    fusion = LateFusion(RelativeKF(np.zeros(6), np.eye(6), 1e-8), horizon=3)
+    for k in range(1, 11):
+        fusion.propagate(k, np.zeros(3), 10.0, 0.1)
+    fusion.update(7, np.zeros(3), 0.01)     # 3 periods late: kept
+    with pytest.raises(ValueError, match="older than the 3 periods kept"):
+        fusion.update(5, np.zeros(3), 0.01)
 
 
 def test_a_gyro_bias_step_is_tracked():

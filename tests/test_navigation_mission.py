@@ -57,10 +57,11 @@ def test_navigation_adds_its_two_gates_to_the_scorecard(flown):
 
 @pytest.mark.slow
 def test_the_reference_mission_flown_on_its_navigation_passes_its_gates(tmp_path):
-    """``specs/inspection_nav.yaml`` (655 s, the controller on the estimate): every gate passes,
-    the navigation rows too (measured: attitude estimate's error p99 0.0074 deg, position 0.013
-    m), and the camera's true position error is the CoM estimate's (p99 12.9 mm against 0.32 mm
-    on the truth): what the navigation costs the camera."""
+    """``specs/inspection_nav.yaml`` (655 s, the controller on the estimate, the star tracker's
+    samples 0.1 s late and the lidar's 0.2 s): every gate passes, the navigation rows too
+    (measured: attitude estimate's error p99 0.0074 deg, position 0.013 m), and the camera's true
+    position error is the CoM estimate's (p99 12.2 mm against 0.32 mm on the truth): what the
+    navigation costs the camera."""
     result = breve.run(SPECS / "inspection_nav.yaml", out=tmp_path / "nav")
     rows = {r.name: r for r in result.scorecard.rows}
     assert result.scorecard.passed
@@ -165,7 +166,9 @@ def test_the_filters_are_consistent_over_a_50_seed_campaign(tmp_path):
     """50 seeds of the reference mission (10 s each) on a real 2-worker Dask cluster, the
     campaign machinery's own seeding: the average of the runs' final NEES (6 dof each: runs are
     independent, the final time of each is one draw) inside the two-sided 95 % chi-square band
-    for 50 runs (5.08-7.00). Measured: attitude 6.19, relative 5.81."""
+    for 50 runs (5.08-7.00); the fused samples' normalised innovations (each sensor's, arriving
+    after its latency, 0.1 and 0.2 s) have unit mean square and are white (lag-1), pooled over
+    the runs. Measured: NEES attitude 5.89, relative 5.79."""
     import warnings
 
     from breve.campaign import run_campaign
@@ -177,18 +180,43 @@ def test_the_filters_are_consistent_over_a_50_seed_campaign(tmp_path):
         warnings.simplefilter("ignore")
         result = run_campaign(campaign, tmp_path / "c", workers=2)
     assert result.ok and len(result.records) == 50
+    runs = [open_run(result.run_dir(r["case_id"])) for r in result.records]
     lo, hi = chi2_interval(6, 50)
     for name in ("nav_nees_attitude", "nav_nees_relative"):
-        final = [float(open_run(result.run_dir(r["case_id"])).signal(name)[-1]) for r in result.records]
+        final = [float(run.signal(name)[-1]) for run in runs]
         assert lo <= np.mean(final) <= hi, (name, np.mean(final), (lo, hi))
+    for flag, name in (("nav_star_tracker", "nav_star_innovation"), ("nav_relative_sample", "nav_relative_innovation")):
+        pooled = _pooled_innovations(runs, flag, name)
+        # measured: mean squares 1.092 1.086 1.026 (star tracker, 450 samples; bound +0.180) and
+        # 1.033 0.993 1.025 (lidar, 442); lag-1 -0.051 0.051 -0.016 and -0.037 -0.051 -0.015 (bound 0.129)
+        assert np.all(np.abs(pooled["mean_square"] - 1.0) <= pooled["mean_square_bound"]), (name, pooled)
+        assert np.all(np.abs(pooled["lag1"]) <= pooled["lag1_bound"]), (name, pooled)
+
+
+def _pooled_innovations(runs, flag: str, name: str) -> dict:
+    """The fused samples' normalised innovations (``name``, at the periods ``flag`` is set) of
+    independent runs, pooled per axis: their mean square (1 for an honest predicted covariance;
+    its two-sided 99 % band for that many chi-square(1) draws) and their lag-1 autocorrelation
+    (the consecutive pairs of each run, pooled: white within ``lag1_bound(pairs, 0.99)``). The
+    bounds are 99 % ones because six statistics are checked at once."""
+    from breve.navigation import chi2_interval, lag1_bound
+
+    seqs = [np.asarray(run.signal(name))[np.asarray(run.signal(flag), dtype=bool)] for run in runs]
+    x = np.concatenate(seqs)
+    num = sum((s[:-1] * s[1:]).sum(axis=0) for s in seqs)
+    pairs = sum(len(s) - 1 for s in seqs)
+    lo, hi = chi2_interval(1, len(x), p=0.99)
+    mean_square = (x * x).mean(axis=0)
+    return {"samples": len(x), "mean_square": mean_square, "mean_square_bound": np.where(mean_square > 1, hi - 1, 1 - lo),
+            "lag1": num / (x * x).sum(axis=0), "lag1_bound": lag1_bound(pairs, 0.99)}
 
 
 @pytest.mark.slow
 def test_the_sensor_grade_campaign_orders_the_camera_error_by_the_lidar(tmp_path):
     """``specs/campaigns/navigation_grades.yaml`` (6 whole missions, about 3 min on 2 workers):
-    the camera's true position error follows the lidar's grade (measured p99 4.9, 13.5, 28.5,
-    62.8 mm for 0.3x, 1x, 3x, 10x its noise), the 10x lidar fails the CoM estimate's gate and the
-    consumer gyro the attitude estimate's (0.0202 deg); coverage is 0.9999 in every case."""
+    the camera's true position error follows the lidar's grade (measured p99 5.0, 13.6, 30.8,
+    63.1 mm for 0.3x, 1x, 3x, 10x its noise), the 10x lidar fails the CoM estimate's gate and the
+    consumer gyro the attitude estimate's (0.0209 deg); coverage is 0.9999 in every case."""
     import warnings
 
     from breve.campaign import run_campaign

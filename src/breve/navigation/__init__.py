@@ -8,6 +8,8 @@
 - :mod:`breve.navigation.translation`: the Kalman filter of the CoM relative to the target, with
   the commanded thrust as input.
 
+- :mod:`breve.navigation.delayed`: samples that arrive late (a sensor's latency), fused at the
+  time they were taken by re-running the filter from there;
 - :mod:`breve.navigation.navigator`: the filters flying along a mission (``navigation.enabled``),
   logging their errors against the truth, and the estimated state the controller and guidance
   fly on under ``navigation.control``.

@@ -67,6 +67,13 @@ class AttitudeMEKF:
         return cls(R_hat, np.diag([sigma_attitude ** 2] * 3 + [sigma_bias ** 2] * 3),
                    gyro.angle_random_walk, gyro.rate_random_walk)
 
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of ``(R_WB, bias, P)`` (what :class:`~breve.navigation.delayed.LateFusion` goes back to)."""
+        return self.R_WB.copy(), self.bias.copy(), self.P.copy()
+
+    def restore(self, snapshot: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        self.R_WB, self.bias, self.P = (a.copy() for a in snapshot)
+
     def propagate(self, omega_meas: np.ndarray, dt: float) -> None:
         """Advance the estimate and its covariance over ``dt`` [s] with the gyro rate held."""
         w = (np.asarray(omega_meas, dtype=float) - self.bias) * dt

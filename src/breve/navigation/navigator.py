@@ -6,18 +6,23 @@ Every control period ``k`` (time ``t = k dt``), before the controller:
    attitude's increment over the period, ``log(R_{k-1}^T R_k) / dt``; the bus's rate jitters
    under the thrusters' pulses within a period, which a sample at ``t`` would alias) and the
    MEKF propagates over it;
-2. every ``star_tracker.period`` the star tracker samples the true attitude (outside its outages)
-   and the MEKF updates;
+2. every ``star_tracker.period`` the star tracker samples the true attitude (outside its outages);
+   the sample reaches the MEKF ``star_tracker.latency`` later, and is fused at the time it was
+   taken (:class:`~breve.navigation.delayed.LateFusion`: the filter goes back to that time and
+   re-propagates on the gyro samples since);
 3. the relative filter propagates over the period before with the force the controller commanded
-   then (:meth:`Navigator.command`), and every ``relative.period`` updates on the sensor's
-   position of the CoM (unless the sample is lost);
+   then (:meth:`Navigator.command`), and every ``relative.period`` the sensor samples the CoM's
+   position (unless the sample is lost), fused ``relative.latency`` later at the time taken;
 4. the encoders read the arm's angles.
 
 At ``k = 0`` the estimates start from the truth displaced by draws of their initial covariance
 (the start the filters claim). The sensors draw from their own stream of the run's seed
 (``SeedSequence(seed, spawn_key=(1,))``), so turning navigation on changes no other draw.
 
-The record is the estimates' errors against the truth and their sigmas. With
+The record is the estimates, their errors against the truth, their sigmas (the covariances'
+diagonals), their NEES, and each fused sample's innovation divided by its predicted sigma (zero at the
+periods no sample is fused; ``nav_star_tracker`` and ``nav_relative_sample`` flag the periods
+one is: the whiteness check reads those). With
 ``navigation.control`` the controller and guidance fly on :meth:`Navigator.estimated_state`
 (the loop builds the circumcentroidal terms of the estimated state for them); otherwise they
 read the truth and this part only rides along.
@@ -32,6 +37,7 @@ import pinocchio as pin
 
 from breve.carried import Carries
 from breve.navigation.attitude import AttitudeMEKF, nees
+from breve.navigation.delayed import InFlight, LateFusion
 from breve.navigation.sensors import (ARCSEC, DEG_PER_HOUR, DEG_PER_RT_HOUR, Gyro, JointEncoders, RelativePosition,
                                      StarTracker)
 from breve.navigation.translation import RelativeKF
@@ -44,6 +50,10 @@ def _every(period: float, dt: float) -> int:
     return max(1, int(round(period / dt)))
 
 
+def _or_zeros(x: np.ndarray | None) -> np.ndarray:
+    return np.zeros(3) if x is None else x
+
+
 class Navigator(Carries):
     """Sensors and filters of one mission (module docstring).
 
@@ -54,8 +64,8 @@ class Navigator(Carries):
         seed: the run's seed.
     """
 
-    CARRIED = ("rng", "gyro", "attitude", "relative", "force_W", "R_prev", "omega_meas", "q_read", "motor_read",
-               "qdot_read", "k")
+    CARRIED = ("rng", "gyro", "attitude_fusion", "relative_fusion", "tracker_flight", "relative_flight", "force_W",
+               "R_prev", "omega_meas", "q_read", "motor_read", "qdot_read", "k")
 
     def __init__(self, nav, mass: float, dt: float, seed: int):
         s = nav.sensors
@@ -68,14 +78,16 @@ class Navigator(Carries):
         self.tracker = StarTracker(st.cross_boresight * ARCSEC, st.about_boresight * ARCSEC,
                                    np.asarray(st.boresight, dtype=float), tuple(tuple(w) for w in st.outages))
         self.tracker_every = _every(st.period, dt)
+        self.tracker_flight = InFlight(int(round(st.latency / dt)))
         self.encoders = JointEncoders(2.0 * math.pi / 2 ** s.encoders.bits)
         self.motor = JointEncoders(2.0 * math.pi / 2 ** s.encoders.bits / s.encoders.gear_ratio)
         self.controls = bool(nav.control)
         r = s.relative
         self.sensor = RelativePosition(r.sigma_0, r.sigma_per_m, r.dropout)
         self.relative_every = _every(r.period, dt)
-        self.attitude: AttitudeMEKF | None = None
-        self.relative: RelativeKF | None = None
+        self.relative_flight = InFlight(int(round(r.latency / dt)))
+        self.attitude_fusion: LateFusion | None = None   # the filters, made at the first period
+        self.relative_fusion: LateFusion | None = None
         self.force_W = np.zeros(3)
         self.R_prev: np.ndarray | None = None
         self.omega_meas = np.zeros(3)        # the last gyro sample [rad/s] (none before the first period)
@@ -84,6 +96,16 @@ class Navigator(Carries):
         self.keep_out = None            # the robot's distance on the estimate (navigation.control)
         self.keep_out_limit = 0.0
         self.keep_out_record: dict = {}
+
+    @property
+    def attitude(self) -> AttitudeMEKF | None:
+        """The attitude and gyro-bias MEKF (None before the first period)."""
+        return None if self.attitude_fusion is None else self.attitude_fusion.filter
+
+    @property
+    def relative(self) -> RelativeKF | None:
+        """The relative CoM filter (None before the first period)."""
+        return None if self.relative_fusion is None else self.relative_fusion.filter
 
     def attach_keep_out(self, keep_out, distance: float) -> None:
         """Keep the robot ``distance`` [m] plus ``navigation.keep_out_sigmas`` of the CoM estimate's
@@ -119,9 +141,11 @@ class Navigator(Carries):
     def _start(self, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray) -> None:
         nav, rng = self.nav, self.rng
         self.gyro.bias = self.sigma_bias0 * rng.standard_normal(3)
-        self.attitude = AttitudeMEKF.started(R_WB, math.radians(nav.initial_attitude), self.sigma_bias0, self.gyro, rng)
+        attitude = AttitudeMEKF.started(R_WB, math.radians(nav.initial_attitude), self.sigma_bias0, self.gyro, rng)
+        self.attitude_fusion = LateFusion(attitude, self.tracker_flight.latency)
         sig = np.array([nav.initial_position] * 3 + [nav.initial_velocity] * 3)
-        self.relative = RelativeKF.started(np.concatenate([p_c, v_c]), sig, nav.sensors.relative.accel_psd, rng)
+        relative = RelativeKF.started(np.concatenate([p_c, v_c]), sig, nav.sensors.relative.accel_psd, rng)
+        self.relative_fusion = LateFusion(relative, self.relative_flight.latency)
 
     def step(self, k: int, R_WB: np.ndarray, p_c: np.ndarray, v_c: np.ndarray, q_arm: np.ndarray) -> dict:
         """Period ``k``'s sensing and filtering on the truth at its start (module docstring);
@@ -133,26 +157,31 @@ class Navigator(Carries):
             q_arm: (n,) the true joint angles [rad].
         """
         t = k * self.dt
-        if self.attitude is None:
+        if self.attitude_fusion is None:
             self._start(R_WB, p_c, v_c)
-        att, rel, rng = self.attitude, self.relative, self.rng
-        star = lidar = False
+        att_fusion, rel_fusion, rng = self.attitude_fusion, self.relative_fusion, self.rng
+        att, rel = att_fusion.filter, rel_fusion.filter
+        star_innovation = relative_innovation = None
         R_WB = np.array(R_WB, dtype=float)
         if k > 0:
             omega_mean_B = pin.log3(self.R_prev.T @ R_WB) / self.dt
             self.omega_meas = self.gyro.measure(omega_mean_B, self.dt, rng)
-            att.propagate(self.omega_meas, self.dt)
-            rel.propagate(self.force_W, self.mass, self.dt)
+            att_fusion.propagate(k, self.omega_meas, self.dt)
+            rel_fusion.propagate(k, self.force_W, self.mass, self.dt)
         if k % self.tracker_every == 0 and k > 0:
             R_meas = self.tracker.measure(R_WB, t, rng)
             if R_meas is not None:
-                att.update(R_meas, self.tracker.covariance_B)
-                star = True
+                self.tracker_flight.put(k, R_meas)
+        for taken, R_meas in self.tracker_flight.due(k):
+            r, S = att_fusion.update(taken, R_meas, self.tracker.covariance_B)
+            star_innovation = r / np.sqrt(np.diag(S))
         if k % self.relative_every == 0 and k > 0:
             z = self.sensor.measure(p_c, rng)
             if z is not None:
-                rel.update(z, self.sensor.sigma(float(np.linalg.norm(z))))
-                lidar = True
+                self.relative_flight.put(k, z)
+        for taken, z in self.relative_flight.due(k):
+            r, S = rel_fusion.update(taken, z, self.sensor.sigma(float(np.linalg.norm(z))))
+            relative_innovation = r / np.sqrt(np.diag(S))
         q_read = self.encoders.measure(q_arm)
         motor = self.motor.measure(q_arm)
         self.qdot_read = np.zeros_like(motor) if self.motor_read is None else (motor - self.motor_read) / self.dt
@@ -161,20 +190,27 @@ class Navigator(Carries):
         self.k = k + 1
         e_att = att.error(R_WB, self.gyro.bias)
         e_rel = np.concatenate([p_c, v_c]) - rel.x
+        sigma_rel = np.sqrt(np.diag(rel.P))
         return {
+            "nav_attitude_estimate": pin.Quaternion(att.R_WB).coeffs().copy(),   # world from bus, x y z w
+            "nav_position_estimate_W": rel.x[:3].copy(),           # the CoM relative to the target [m]
             "nav_attitude_error_deg": math.degrees(float(np.linalg.norm(e_att[:3]))),
             "nav_attitude_error_B_deg": np.degrees(e_att[:3]),     # per bus axis, truth less estimate
             "nav_position_error_W": e_rel[:3].copy(),               # per world axis [m], truth less estimate
             "nav_attitude_sigma_deg": att.sigma_deg(),
             "nav_gyro_bias_error_deg_h": e_att[3:] / DEG_PER_HOUR,
             "nav_position_error": float(np.linalg.norm(e_rel[:3])),
-            "nav_position_sigma": np.sqrt(np.diag(rel.P)[:3]),
+            "nav_gyro_bias_sigma_deg_h": np.sqrt(np.diag(att.P)[3:]) / DEG_PER_HOUR,
+            "nav_position_sigma": sigma_rel[:3],
             "nav_velocity_error": float(np.linalg.norm(e_rel[3:])),
+            "nav_velocity_sigma": sigma_rel[3:],
             "nav_nees_attitude": nees(e_att, att.P),
             "nav_nees_relative": nees(e_rel, rel.P),
             "nav_encoder_error_max": float(np.abs(q_read - q_arm).max()) if len(q_arm) else 0.0,
-            "nav_star_tracker": star,
-            "nav_relative_sample": lidar,
+            "nav_star_tracker": star_innovation is not None,      # a sample was fused this period
+            "nav_relative_sample": relative_innovation is not None,
+            "nav_star_innovation": _or_zeros(star_innovation),        # per bus axis / its predicted sigma
+            "nav_relative_innovation": _or_zeros(relative_innovation),  # per world axis / its predicted sigma
         }
 
     def estimated_state(self, robot, data) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

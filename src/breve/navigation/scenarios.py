@@ -4,6 +4,10 @@ own check of a sensor grade before it flies a mission).
 Each run draws everything from ``numpy.random.default_rng(seed)``: the truth's start, the
 estimate's initial error (from the filter's own initial covariance: a consistent start), and
 every sensor sample.
+
+A sensor with ``latency`` periods delivers each sample that many filter steps after it took it;
+the filter fuses it at the time it was taken (:class:`~breve.navigation.delayed.LateFusion`), or,
+with ``compensate=False``, as if it were taken on arrival (the mistake a latency check must catch).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from breve.navigation.attitude import AttitudeMEKF, nees
+from breve.navigation.delayed import InFlight, LateFusion
 from breve.navigation.sensors import DEG_PER_HOUR, Gyro, RelativePosition, StarTracker
 from breve.navigation.translation import RelativeKF
 
@@ -45,7 +50,8 @@ def _run(rows: list, innovations: list) -> FilterRun:
 def attitude_run(seed: int, gyro: Gyro, tracker: StarTracker, duration: float = 300.0, dt: float = 0.1,
                  tracker_every: int = 10, omega_B: np.ndarray = np.radians([0.2, -0.1, 0.5]),
                  sigma_attitude0: float = math.radians(0.1), sigma_bias0: float = 10.0 * DEG_PER_HOUR,
-                 bias_step: tuple[float, np.ndarray] | None = None, filter_gyro: Gyro | None = None) -> FilterRun:
+                 bias_step: tuple[float, np.ndarray] | None = None, filter_gyro: Gyro | None = None,
+                 latency: int = 0, compensate: bool = True) -> FilterRun:
     """The MEKF on a bus turning at a constant ``omega_B`` [rad/s]: the gyro every ``dt`` [s], the
     star tracker every ``tracker_every``-th sample (outside its outages).
 
@@ -55,6 +61,8 @@ def attitude_run(seed: int, gyro: Gyro, tracker: StarTracker, duration: float = 
         bias_step: ``(t, step)``: the true bias jumps by ``step`` (3,) [rad/s] at ``t`` [s]
             (the filter is not told).
         filter_gyro: the gyro noise the filter assumes (default: the true one).
+        latency, compensate: the star tracker's latency [filter steps] and whether the filter
+            fuses its samples at the time they were taken (module docstring).
     """
     rng = np.random.default_rng(seed)
     gyro = Gyro(gyro.angle_random_walk, gyro.rate_random_walk, sigma_bias0 * rng.standard_normal(3))
@@ -62,6 +70,7 @@ def attitude_run(seed: int, gyro: Gyro, tracker: StarTracker, duration: float = 
     R = pin.exp3(rng.standard_normal(3))
     f = AttitudeMEKF.started(R, sigma_attitude0, sigma_bias0, assumed, rng)
     omega = np.asarray(omega_B, dtype=float)
+    fusion, flight = LateFusion(f, latency if compensate else 0), InFlight(latency)
     rows, innovations = [], []
     step_k = None if bias_step is None else int(round(bias_step[0] / dt))
     for k in range(1, int(round(duration / dt)) + 1):
@@ -69,12 +78,14 @@ def attitude_run(seed: int, gyro: Gyro, tracker: StarTracker, duration: float = 
         if k == step_k:
             gyro.bias = gyro.bias + np.asarray(bias_step[1], dtype=float)
         R = R @ pin.exp3(omega * dt)
-        f.propagate(gyro.measure(omega, dt, rng), dt)
+        fusion.propagate(k, gyro.measure(omega, dt, rng), dt)
         if k % tracker_every == 0:
             R_meas = tracker.measure(R, t, rng)
             if R_meas is not None:
-                r, S = f.update(R_meas, tracker.covariance_B)
-                innovations.append(r / np.sqrt(np.diag(S)))
+                flight.put(k, R_meas)
+        for taken, R_meas in flight.due(k):
+            r, S = fusion.update(taken if compensate else k, R_meas, tracker.covariance_B)
+            innovations.append(r / np.sqrt(np.diag(S)))
         e = f.error(R, gyro.bias)
         rows.append((t, nees(e, f.P), e, np.sqrt(np.diag(f.P))))
     return _run(rows, innovations)
@@ -83,7 +94,8 @@ def attitude_run(seed: int, gyro: Gyro, tracker: StarTracker, duration: float = 
 def relative_run(seed: int, sensor: RelativePosition, duration: float = 300.0, dt: float = 0.1,
                  sensor_every: int = 10, mass: float = 15.68, accel_psd: float = 1e-8,
                  p0_W: np.ndarray = np.array([2.2, 0.0, 0.3]), sigma_p0: float = 0.05,
-                 sigma_v0: float = 0.005, filter_sensor: RelativePosition | None = None) -> FilterRun:
+                 sigma_v0: float = 0.005, filter_sensor: RelativePosition | None = None,
+                 latency: int = 0, compensate: bool = True) -> FilterRun:
     """The relative KF on a CoM flown by a known force (a slow circle's centripetal pull about
     the target) plus white acceleration of density ``accel_psd`` [m^2/s^3] (the truth's and the
     filter's), measured every ``sensor_every``-th step.
@@ -93,6 +105,8 @@ def relative_run(seed: int, sensor: RelativePosition, duration: float = 300.0, d
         p0_W: the CoM's start relative to the target [m]; sigma_p0, sigma_v0: the initial
             1-sigma per axis of position [m] and velocity [m/s].
         filter_sensor: the sensor noise the filter is told (default: the true one).
+        latency, compensate: the sensor's latency [steps] and whether the filter fuses its
+            samples at the time they were taken (module docstring).
     """
     told = filter_sensor or sensor
     rng = np.random.default_rng(seed)
@@ -103,17 +117,20 @@ def relative_run(seed: int, sensor: RelativePosition, duration: float = 300.0, d
     rate = 0.005   # [rad/s]: the circle's angular rate, ~0.01 m/s at the reference orbit's 2.2 m
     x = np.concatenate([p0_W, [0.0, rate * r0, 0.0]])
     f = RelativeKF.started(x, np.array([sigma_p0] * 3 + [sigma_v0] * 3), accel_psd, rng)
+    fusion, flight = LateFusion(f, latency if compensate else 0), InFlight(latency)
     rows, innovations = [], []
     for k in range(1, int(round(duration / dt)) + 1):
         p = x[:3]
         force = -mass * rate * rate * np.array([p[0], p[1], 0.0])   # held over the step
         x = F @ x + B @ (force / mass) + Lq @ rng.standard_normal(6)
-        f.propagate(force, mass, dt)
+        fusion.propagate(k, force, mass, dt)
         if k % sensor_every == 0:
             z = sensor.measure(x[:3], rng)
             if z is not None:
-                r, S = f.update(z, told.sigma(float(np.linalg.norm(z))))
-                innovations.append(r / np.sqrt(np.diag(S)))
+                flight.put(k, z)
+        for taken, z in flight.due(k):
+            r, S = fusion.update(taken if compensate else k, z, told.sigma(float(np.linalg.norm(z))))
+            innovations.append(r / np.sqrt(np.diag(S)))
         e = x - f.x
         rows.append((k * dt, nees(e, f.P), e, np.sqrt(np.diag(f.P))))
     return _run(rows, innovations)

@@ -58,6 +58,13 @@ class RelativeKF:
         Q = np.block([[dt ** 3 / 3.0 * I, dt ** 2 / 2.0 * I], [dt ** 2 / 2.0 * I, dt * I]])
         return F, B, Q
 
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of ``(x, P)`` (what :class:`~breve.navigation.delayed.LateFusion` goes back to)."""
+        return self.x.copy(), self.P.copy()
+
+    def restore(self, snapshot: tuple[np.ndarray, np.ndarray]) -> None:
+        self.x, self.P = (a.copy() for a in snapshot)
+
     def propagate(self, force_W: np.ndarray, mass: float, dt: float) -> None:
         """Advance over ``dt`` [s] under the commanded force [N] on mass [kg]."""
         F, B, Q = self.transition(dt)

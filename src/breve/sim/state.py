@@ -88,6 +88,8 @@ _ALLOWED = frozenset({
     ("breve.navigation.sensors", "Gyro"),
     ("breve.navigation.attitude", "AttitudeMEKF"),
     ("breve.navigation.translation", "RelativeKF"),
+    ("breve.navigation.delayed", "LateFusion"),
+    ("breve.navigation.delayed", "InFlight"),
 })
 _NUMPY_MODULES = ("numpy", "numpy.core.multiarray", "numpy._core.multiarray", "numpy._core.numeric",
                   "numpy.core.numeric", "numpy.random._pickle", "numpy.random._generator", "numpy.random._pcg64",

@@ -31,6 +31,10 @@ class GyroSpec(StrictModel):
 
 class StarTrackerSpec(StrictModel):
     period: PositiveFloat = Field(1.0, description="time between samples [s], rounded to whole control periods")
+    latency: NonNegFloat = Field(
+        0.1, description="time from a sample to its arrival at the filter [s], rounded to whole control periods; "
+        "the filter fuses it at the time it was taken (0.1: the data lag Peleng's star tracker attitude system "
+        "lists as its maximum, 100 ms)")
     cross_boresight: NonNegFloat = Field(6.0, description="1-sigma noise across the boresight [arcsec] (BCT NST: 6)")
     about_boresight: NonNegFloat = Field(40.0, description="1-sigma noise about the boresight [arcsec] (BCT NST: 40)")
     boresight: Vec3 = Field([0.0, 0.0, 1.0], description="boresight in the bus frame (normalised)")
@@ -60,6 +64,10 @@ class EncoderSpec(StrictModel):
 
 class RelativeSensorSpec(StrictModel):
     period: PositiveFloat = Field(1.0, description="time between samples [s], rounded to whole control periods")
+    latency: NonNegFloat = Field(
+        0.2, description="time from a sample to its arrival at the filter [s], rounded to whole control periods; "
+        "the filter fuses it at the time it was taken (0.2: assumed, one frame's pose solution on a flight "
+        "processor; no datasheet)")
     sigma_0: NonNegFloat = Field(0.01, description="1-sigma per axis at zero range [m]")
     sigma_per_m: NonNegFloat = Field(1e-3, description="added 1-sigma per metre of range [m/m]")
     dropout: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = Field(
