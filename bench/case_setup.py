@@ -45,7 +45,7 @@ PARTS = [
     ("preflight (start and path keep-out, visibility)", "preflight", "sim/preflight.py"),
     ("provenance", "provenance", "runlog/provenance.py"),
     ("the period map at the start (the run's stability record)", "start_period_map_record",
-     "diagnostics/period_map.py"),
+     "diagnostics/start_record.py"),
     ("writer close (last segment, summary, manifest)", "close", "runlog/writer.py"),
 ]
 

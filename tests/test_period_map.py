@@ -367,3 +367,36 @@ def test_breve_stability_on_a_run_reads_the_flown_states_period_two_mode(tmp_pat
     assert record["task"][worst] == "bus attitude" and record["step"][worst] <= 14
     within("flown: largest radius - 2.8682", abs(record["radius"][worst] - 2.8682), 1e-3, 4.8e-5)
     assert "on the flown states" in capsys.readouterr().out
+
+
+def test_a_runs_recorded_start_map_is_breve_checks_whatever_the_run_flew(tmp_path):
+    """The summary's period map at the start is taken on a setup of its own, so it is the start's
+    and not the flown setup's (whose wheels end the run elsewhere): for two seeds of the reference
+    mission with noise, each equal, entry for entry, to the map on a fresh setup as ``breve
+    check`` takes it (taken on the flown setup instead, the radius moved by up to 1.5e-9 with
+    the run's seed and length). A process keeps it by content: the second seed reads the kept record, and a
+    changed gain takes a new one."""
+    import json
+
+    import breve
+    from breve.diagnostics import start_record
+    from breve.diagnostics.period_map import start_period_map, untaken
+    from breve.model.loader import robot_from_spec
+
+    noisy = ["simulation.duration=2", "uncertainty.enabled=true", "uncertainty.force_std=0.01",
+             "uncertainty.state_position_std=0.001"]
+    start_record._RECORDS = type(start_record._RECORDS)(4)
+    records = []
+    for seed in (1, 2):
+        breve.run(SPECS / "inspection.yaml", out=tmp_path / f"s{seed}", overrides=noisy + [f"simulation.seed={seed}"])
+        records.append(json.loads((tmp_path / f"s{seed}" / "summary.json").read_text())["period_map"])
+    assert len(start_record._RECORDS) == 1
+    spec = load_spec(SPECS / "inspection.yaml", noisy)
+    robot = robot_from_spec(spec.robot)
+    target = load_target(spec.target)
+    fresh, _ = untaken(start_period_map, spec, prepare(spec, robot, target), robot)
+    check = json.loads(json.dumps(fresh.record()))
+    assert records[0] == check and records[1] == check
+    breve.run(SPECS / "inspection.yaml", out=tmp_path / "gain", overrides=noisy + ["controller.rates.com=0.6"])
+    other = json.loads((tmp_path / "gain" / "summary.json").read_text())["period_map"]
+    assert len(start_record._RECORDS) == 2 and other["radius"] != check["radius"]

@@ -195,7 +195,6 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
          progress: Callable[[float, float], None] | None) -> RunResult:
     """Fly ``mission`` into the open ``writer`` (a new run, or one reopened to resume) and close
     it with its summary; ``kept`` holds the gate signals of the steps already logged (a resume)."""
-    setup = mission.setup
     start = mission.k   # 0, or the checkpoint's step when resumed
     gate_signals = {g.signal for g in spec.scored_gates} | {"t"}
     for name in gate_signals:
@@ -217,11 +216,11 @@ def _fly(spec, robot, target, mission: Mission, writer: RunWriter, kept: dict[st
         wall = time.perf_counter() - t0
         signals = {name: np.asarray(v) for name, v in kept.items() if v}
         t = signals.pop("t", np.zeros(0))
-        # The true loop's multipliers at the start (about 0.1 s), taken once the loop is over so
-        # that nothing of it can touch the run; breve check gives the same number before a run.
-        from breve.diagnostics.period_map import start_period_map_record   # the diagnostics: only at the end
+        # The true loop's multipliers at the start, on a setup of its own (breve check's number,
+        # whatever this one flew; kept per process by content), taken once the loop is over.
+        from breve.diagnostics.start_record import start_period_map_record   # the diagnostics: only at the end
 
-        pmap_record = None if outcome.status == "interrupted" else start_period_map_record(spec, setup, robot)
+        pmap_record = None if outcome.status == "interrupted" else start_period_map_record(spec, robot, target)
         scorecard = compute_scorecard(signals, t, spec.scored_gates, spec.metrics.window_start,
                                       notes={"dt_mu_max": dt_mu_max_note(spec.controller, pmap_record)})
         shortfall = _inspection_shortfall(spec, target, scorecard, signals, t, outcome.status)

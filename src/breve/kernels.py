@@ -241,9 +241,18 @@ def _warm_lapack() -> None:
     lj.generalized_eigenvalues(A, A)
 
 
+#: Set once this process has found every kernel's cache warm: a cache does not turn cold under a
+#: running process, so its later runs (a campaign worker's cases) skip reading the indexes (~4 ms).
+_seen_warm = False
+
+
 def announce_if_cold(stream=None) -> None:
     """Print one line to ``stream`` (stderr) when the next step will compile the kernels."""
+    global _seen_warm
+    if _seen_warm:
+        return
     cold = cold_kernels()
+    _seen_warm = not cold
     if cold:
         print(f"breve: compiling {len(cold)} kernels (first use after an install or an edit; "
               "one to two minutes, cached afterwards)", file=stream or sys.stderr, flush=True)

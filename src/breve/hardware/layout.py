@@ -20,6 +20,7 @@ from functools import cached_property
 
 import numpy as np
 
+from breve._kept import Kept
 from breve.hardware.presets import reference_thrusters, reference_wheels
 from breve.spec.bus_hardware import ThrusterSpec, WheelSpec
 
@@ -149,9 +150,19 @@ def bus_hardware(bus_spec) -> BusHardware | None:
     return hw
 
 
+#: :func:`positively_spanning`'s verdicts by the matrix's bytes (a linear program each, ~1.5 ms: a
+#: campaign's cases mostly share one thruster set).
+_SPANNING: Kept[bool] = Kept(8)
+
+
 def positively_spanning(B: np.ndarray) -> bool:
     """Whether non-negative combinations of the columns of ``B`` (6, n) reach every wrench: ``B``
     has rank 6 and some strictly positive ``u`` has ``B u = 0`` (a strictly positive null vector)."""
+    B = np.ascontiguousarray(B, dtype=float)
+    return _SPANNING.get((B.shape, B.tobytes()), lambda: _positively_spanning(B))
+
+
+def _positively_spanning(B: np.ndarray) -> bool:
     if np.linalg.matrix_rank(B) < B.shape[0]:
         return False
     from scipy.optimize import linprog

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from breve._kept import Kept
 from breve.errors import SpecError
 from breve.inspection.raycast import HIT_TOLERANCE, closest_points, make_ray_caster
 from breve.inspection.satellite import make_reference_satellite
@@ -359,7 +360,28 @@ def load_target(spec) -> SphereTarget | MeshTarget:
         raise SpecError(f"applies to mesh files only: the {name!r} target is not scaled ({what})", key=key)
     if name == "sphere":
         return SphereTarget(spec.radius)
+    recentre = bool(getattr(spec, "recentre", False))
     if name == "satellite":
-        return SatelliteTarget()
-    return MeshTarget.from_file(name, recentre=bool(getattr(spec, "recentre", False)), scale=scale, size=size,
-                                units=units)
+        return _TARGETS.get(("satellite",), SatelliteTarget)
+    return _TARGETS.get(_file_key(name, recentre, scale, size, units),
+                        lambda: MeshTarget.from_file(name, recentre=recentre, scale=scale, size=size, units=units))
+
+
+#: The mesh targets this process loaded, by what they are made of (the procedural satellite; a
+#: file's bytes and how it is scaled): a campaign's cases mostly share one, whose mesh, ray caster
+#: and area tables then load once (the reference satellite: ~5 ms a case). A target is not
+#: changed by a run (its cached properties are functions of its mesh).
+_TARGETS: Kept[MeshTarget] = Kept(2)
+
+
+def _file_key(name: str, recentre: bool, scale, size, units) -> tuple | None:
+    """A mesh file's content and scaling, or None where it is not kept: a file that cannot be
+    read (its load raises the error) or a ``.gltf``, whose geometry may live in other files."""
+    path = Path(name)
+    if path.suffix.lower() == ".gltf":
+        return None
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+    return ("file", name, str(path.resolve()), digest, recentre, scale, size, units)   # name: the manifest says it
