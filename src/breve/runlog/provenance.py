@@ -55,6 +55,12 @@ def package_versions() -> dict[str, str | None]:
 
 
 @functools.cache
+def _pinocchio_version() -> str | None:
+    """Once per process, as :func:`package_versions` (~0.8 ms a read)."""
+    return _version("pin", "pinocchio")
+
+
+@functools.cache
 def _package_versions() -> dict[str, str | None]:
     return {dist: _version(dist) for dist in RECORDED_PACKAGES}
 
@@ -191,7 +197,7 @@ def provenance(cwd: Path | str | None = None) -> dict:
         "python": platform.python_version(),
         "numpy": numpy.__version__,
         # Read from the distribution metadata: importing pinocchio costs ~0.5 s.
-        "pinocchio": _version("pin", "pinocchio"),
+        "pinocchio": _pinocchio_version(),
         "pyarrow": pyarrow.__version__,
         "breve": breve.__version__,
         "packages": package_versions(),
