@@ -19,7 +19,7 @@ from breve.runlog import open_run
 from breve.sim import preflight
 
 CACHES = [(targets, "_TARGETS"), (layout, "_SPANNING"), (start_record, "_RECORDS"), (guidance_mission, "_PATHS"),
-          (keepout, "_BVHS"), (preflight, "_PATH_LEAST")]
+          (keepout, "_BVHS"), (keepout, "_BODIES"), (preflight, "_PATH_LEAST")]
 
 
 def _empty_caches() -> None:

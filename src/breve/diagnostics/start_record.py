@@ -15,20 +15,12 @@ a miss).
 from __future__ import annotations
 
 import copy
-import hashlib
 
 from breve._kept import Kept
+from breve.model.fingerprint import robot_fingerprint
 
 #: The records of the last few (spec less seed and name, robot, target) this process took.
 _RECORDS: Kept[dict | None] = Kept(4)
-
-
-def robot_fingerprint(robot) -> str:
-    """sha256 of the robot's Pinocchio model (its serialised text: joints, placements, inertias,
-    limits, frames) and the frames breve reads."""
-    h = hashlib.sha256(robot.model.saveToString().encode())
-    h.update(repr((robot.name, robot.bus_frame, robot.camera_frame, robot.ee_frame)).encode())
-    return h.hexdigest()
 
 
 def start_record_key(spec, robot, target) -> tuple | None:

@@ -38,6 +38,7 @@ import trimesh
 from breve._kept import Kept
 from breve.carried import Carries
 from breve.inspection import _keepout
+from breve.model.fingerprint import robot_fingerprint
 
 #: Radius of the camera's sphere at the camera frame [m] (a small inspection camera's housing).
 CAMERA_RADIUS = 0.04
@@ -216,8 +217,18 @@ def _segment_capsule(a: np.ndarray, b: np.ndarray, radius: float) -> Primitive:
     return Primitive("capsule", pin.SE3(_z_to(d), (a + b) / 2.0), radius=radius, length=L)
 
 
+#: :func:`robot_bodies` by the robot's fingerprint, the last few in this process (a run builds
+#: them two or three times: the preflight's reach, the keep-out, the estimate's keep-out).
+_BODIES: Kept[tuple] = Kept(4)
+
+
 def robot_bodies(robot) -> list[RobotBody]:
-    """The robot's keep-out bodies (see the module docstring), each fixed to its joint."""
+    """The robot's keep-out bodies (see the module docstring), each fixed to its joint (frozen
+    values, shared between the calls on one robot)."""
+    return list(_BODIES.get(robot_fingerprint(robot), lambda: tuple(_robot_bodies(robot))))
+
+
+def _robot_bodies(robot) -> list[RobotBody]:
     model = robot.model
     bodies: list[RobotBody] = []
     bus_joint = model.frames[robot.bus_frame_id].parentJoint
