@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import importlib
 import pstats
 import statistics
 import tempfile
@@ -28,7 +29,9 @@ from pathlib import Path
 from _common import environment, write_result
 
 import breve
-from breve.runlog import provenance as _provenance
+# the module (``breve.runlog`` exports a function of the same name, which ``from breve.runlog
+# import provenance`` would give)
+_provenance = importlib.import_module("breve.runlog.provenance")
 from breve.spec import load_spec
 
 #: The worker's git reuse (a tree from before it asks git every case: measure it as it ran).
