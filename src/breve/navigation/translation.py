@@ -19,6 +19,7 @@ Update with a relative position ``z`` of noise ``sigma`` per axis (``H = [I 0]``
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,12 +52,9 @@ class RelativeKF:
 
     @staticmethod
     def transition(dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(F, B, Q / q_a)`` over ``dt`` (module docstring)."""
-        I = np.eye(3)
-        F = np.block([[I, dt * I], [np.zeros((3, 3)), I]])
-        B = np.vstack([0.5 * dt * dt * I, dt * I])
-        Q = np.block([[dt ** 3 / 3.0 * I, dt ** 2 / 2.0 * I], [dt ** 2 / 2.0 * I, dt * I]])
-        return F, B, Q
+        """``(F, B, Q / q_a)`` over ``dt`` (module docstring); read-only, made once per ``dt``
+        (``np.block`` costs ~50 us: a third of a mission's navigation when made every period)."""
+        return _transition(float(dt))
 
     def snapshot(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of ``(x, P)`` (what :class:`~breve.navigation.delayed.LateFusion` goes back to)."""
@@ -83,3 +81,14 @@ class RelativeKF:
         A = np.eye(6) - K @ H
         self.P = A @ self.P @ A.T + K @ R @ K.T
         return r, S
+
+
+@functools.lru_cache(maxsize=8)
+def _transition(dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    I = np.eye(3)
+    F = np.block([[I, dt * I], [np.zeros((3, 3)), I]])
+    B = np.vstack([0.5 * dt * dt * I, dt * I])
+    Q = np.block([[dt ** 3 / 3.0 * I, dt ** 2 / 2.0 * I], [dt ** 2 / 2.0 * I, dt * I]])
+    for a in (F, B, Q):
+        a.flags.writeable = False
+    return F, B, Q
