@@ -24,6 +24,7 @@ from breve.model import load_robot
 from breve.sim.plants.multibody import PinocchioPlant
 from breve.spec import load_spec
 from breve.spec.bus_hardware import BusHardwareSpec
+from conftest import SPECS
 from tolerance import within
 
 DT = 0.03
@@ -318,3 +319,34 @@ def test_the_compiled_pulsed_period_is_the_python_loop(hw, monkeypatch):
     within("compiled vs Python period: q", np.max(np.abs(q_c - q_p)), 1e-13, 0.0)
     within("compiled vs Python period: v", np.max(np.abs(v_c - v_p)), 1e-12, 0.0)
     within("compiled vs Python period: wheel momenta [N m s]", np.max(np.abs(h_c - h_p)), 1e-16, 0.0)
+
+
+def test_the_compiled_allocation_arithmetic_is_numpys_bit_for_bit():
+    """The allocation's arithmetic around DAQP is compiled (breve.hardware._allocation) and
+    promises NumPy's results to the bit (the logs stay identical): its matrix-vector products on
+    the reference hardware's shapes, its sums (NumPy's pairwise reduction, 0 to 128 elements) and
+    its clip (NumPy's sign of a zero at a bound) against NumPy itself on random data. Numba's own
+    ``@`` (BLAS) differs from NumPy's in the last bit on 2984 of 5000 thruster-force products
+    (measured when written), which is why the kernel sums in NumPy's order."""
+    from breve.hardware import _allocation as K
+
+    spec = load_spec(SPECS / "inspection.yaml")
+    hw = bus_hardware(spec.bus)
+    B = hw.wrench_per_newton
+    B_force, B_torque = np.ascontiguousarray(B[0:3]), np.ascontiguousarray(B[3:6])
+    A, A_pinv = hw.axis_B, np.linalg.pinv(hw.axis_B)
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        u, w, h = rng.random(hw.n_thrusters) * 0.1, rng.normal(size=3), rng.normal(size=hw.n_wheels)
+        for got, want in ((K.matvec(B_force, u), B[0:3] @ u), (K.matvec(B_torque, u), B[3:6] @ u),
+                          (K.matvec(A, h), A @ h), (K.matvec_t(A, w), A.T @ w), (K.matvec(A_pinv, w), A_pinv @ w)):
+            np.testing.assert_array_equal(got, want)
+    for n in range(129):
+        v = rng.normal(size=n) * 10.0 ** rng.uniform(-5, 5, size=n)
+        assert K.numpy_sum(v) == v.sum()
+        lo = rng.normal(size=n)
+        hi = lo + rng.random(n)
+        np.testing.assert_array_equal(K.numpy_clip(v, lo, hi), np.clip(v, lo, hi))
+    zeros = np.array([-0.0, 0.0, -0.0])
+    at = np.array([0.0, -0.0, -0.0])
+    assert np.array_equal(np.signbit(K.numpy_clip(zeros, at, np.ones(3))), np.signbit(np.clip(zeros, at, np.ones(3))))

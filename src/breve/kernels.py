@@ -37,11 +37,12 @@ def _dispatchers() -> list:
     from breve.sim.plants import _rk4 as rk4
     from breve.sim.plants import _spatial as spatial
     from breve.sim.plants import _reduced as reduced_plant
+    from breve.hardware import _allocation as allocation
     from breve.hardware import _pulses as pulses
 
     out = []
     for module in (_lapack_jit, dynamics, guidance, damping_laws, control, spatial, plant, liegroup, rk4, reduced_plant,
-                   guard, resources, raycast, keepout, pulses):
+                   guard, resources, raycast, keepout, pulses, allocation):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -66,13 +67,20 @@ def cold_kernels() -> list[str]:
 
 
 def _warm_pulses(robot, q, dt: float) -> None:
-    """A period of the reference bus hardware's pulses (breve.hardware._pulses)."""
+    """A period of the reference bus hardware's allocation and pulses (breve.hardware._allocation,
+    breve.hardware._pulses)."""
     from breve.hardware import _pulses
+    from breve.hardware.allocation import Allocator
     from breve.hardware.layout import bus_hardware
     from breve.spec import load_spec
     from breve.sim.plants import _tree
 
-    hw = bus_hardware(load_spec({"bus": {"thrusters": "reference", "wheels": "reference"}}).bus)
+    spec = load_spec({"bus": {"thrusters": "reference", "wheels": "reference"}})
+    hw = bus_hardware(spec.bus)
+    allocator = Allocator(hw, spec.bus, dt)   # its arithmetic around DAQP, with and without the modulation
+    allocator.allocate(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
+    with allocator.smooth():
+        allocator.allocate(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
     on = np.zeros(hw.n_thrusters)
     on[0] = 0.5 * dt
     none = np.full(robot.n_arm, np.inf)

@@ -46,6 +46,7 @@ import daqp
 import numpy as np
 
 from breve.carried import Carries
+from breve.hardware import _allocation
 from breve.hardware.layout import G0, BusHardware
 
 
@@ -103,7 +104,7 @@ class Allocator(Carries):
         self.gain = float(mom.gain)
         self.set_point_B = np.asarray(mom.set_point, dtype=float)
         B = hardware.wrench_per_newton
-        self._B = B
+        self._B_force, self._B_torque = np.ascontiguousarray(B[0:3]), np.ascontiguousarray(B[3:6])
         n_t, n_w = hardware.n_thrusters, hardware.n_wheels
         self._n_t, self._n_w = n_t, n_w
         A = hardware.axis_B
@@ -165,8 +166,15 @@ class Allocator(Carries):
         """
         wrench = np.concatenate([f_B, tau_star_B])
         f = -2.0 * self._w_thr * (self._G_thr.T @ T_target_B)
-        x, _, exitflag, _ = daqp.solve(self._H_eq, f, self._E, np.concatenate([self._upper, wrench]),
-                                       np.concatenate([self._lower, wrench]), self._sense_eq, primal_tol=PRIMAL_TOL)
+        x = self._qp(f_B, tau_star_B, T_target_B, f, np.concatenate([self._upper, wrench]),
+                     np.concatenate([self._lower, wrench]))
+        return np.clip(x, self._lower, self._upper)
+
+    def _qp(self, f_B, tau_star_B, T_target_B, f, upper_eq, lower_eq) -> np.ndarray:
+        """DAQP on the exact problem (the wrench as equalities, cost ``f``, bounds ``upper_eq``,
+        ``lower_eq``), else on the least squares over it; ``x`` unclipped."""
+        x, _, exitflag, _ = daqp.solve(self._H_eq, f, self._E, upper_eq, lower_eq, self._sense_eq,
+                                       primal_tol=PRIMAL_TOL)
         if exitflag != 1:   # the limits cannot give the wrench: least squares over it
             g = np.concatenate([f_B, tau_star_B, T_target_B]) * self._w
             f = -2.0 * (self._G.T @ g)
@@ -174,59 +182,33 @@ class Allocator(Carries):
                                            primal_tol=PRIMAL_TOL)
             if exitflag < 1:
                 raise RuntimeError(f"allocation: DAQP exit flag {exitflag} on f_B {f_B}, tau* {tau_star_B}")
-        return np.clip(np.asarray(x, dtype=float), self._lower, self._upper)
+        return np.asarray(x, dtype=float)
 
     def allocate(self, f_B, tau_B, r_Bc_B, omega_B, h) -> BusCommand:
-        """One period's :class:`BusCommand`.
+        """One period's :class:`BusCommand`: the QP's data (``tau* = tau_B + omega x A h``, the
+        thruster-torque target ``r_Bc x f_B - gain (A J Omega - set point)``), the QP
+        (:meth:`solve`), the residual, the pulse modulation and what it fires; the arithmetic
+        around DAQP compiled (:mod:`breve.hardware._allocation`, NumPy's results bit for bit).
 
         Args:
             f_B, tau_B: (3,) the law's bus force [N] and torque [N m] (bus frame, bus origin).
             r_Bc_B: (3,) the system CoM from the bus origin, bus frame [m].
             omega_B: (3,) bus rate [rad/s]; h: (n_w,) the wheels' absolute axial momenta [N m s].
         """
-        hw, n_t = self.hw, self._n_t
-        A = hw.axis_B
+        hw = self.hw
         f_B = np.asarray(f_B, dtype=float)
-        H_abs = A @ h
-        tau_star = np.asarray(tau_B, dtype=float) + cross3(omega_B, H_abs)
-        H_w = A @ hw.relative_momentum(h, omega_B)
-        T_target = cross3(r_Bc_B, f_B) - self.gain * (H_w - self.set_point_B)
-        x = self.solve(f_B, tau_star, T_target)
-        u, m = x[:n_t], x[n_t:]
-        B = self._B
-        wrench_wanted = np.concatenate([f_B, tau_star])
-        residual = wrench_wanted - np.concatenate([B[0:3] @ u, B[3:6] @ u - A @ m])
-        t_wanted = u / self._t_to_u
+        tau_star, T_target, f, upper_eq, lower_eq = _allocation.prepare(
+            hw.axis_B, hw.rotor_inertia, h, omega_B, f_B, np.asarray(tau_B, dtype=float), r_Bc_B, self.gain,
+            self.set_point_B, self._G_thr, self._w_thr, self._upper, self._lower)
+        x = self._qp(f_B, tau_star, T_target, f, upper_eq, lower_eq)
+        t_on, m, thrust, thr_torque, residual, mod_residual, impulse, propellant, remainder = _allocation.finish(
+            x, self._lower, self._upper, self._n_t, self._B_force, self._B_torque, hw.axis_B, self._A_pinv, f_B,
+            tau_star, self._t_to_u,
+            self.modulate, self.remainder, hw.min_on_time, self._group_of, self._n_groups, self.dt, hw.max_torque,
+            hw.max_force, self._c)
         if self.modulate:
-            t_on = self._modulate(t_wanted)
-            u_fired = t_on * self._t_to_u
-            # the wheels take the torque the pulses change, within their limits
-            m = np.clip(self._A_pinv @ (B[3:6] @ u_fired - tau_star), -hw.max_torque, hw.max_torque)
-        else:
-            t_on, u_fired = t_wanted, u
-        thrust, thr_torque = B[0:3] @ u_fired, B[3:6] @ u_fired
-        mod_residual = wrench_wanted - np.concatenate([thrust, thr_torque - A @ m])
-        impulse = hw.max_force * t_on
-        return BusCommand(t_on, m, thrust, thr_torque, residual, mod_residual,
-                          float(impulse.sum()), float((impulse / self._c).sum()))
-
-    def _modulate(self, t_wanted: np.ndarray) -> np.ndarray:
-        """Remainder pulse modulation (see the module's docstring); updates the remainder.
-
-        Thrusters pushing the same way fire together: when one of them has reached its minimum
-        on-time, every one of them with on-time owed fires, at least its minimum. Fired one at a
-        time, two such thrusters mounted either side of the CoM would take turns and kick the bus
-        with the torque of a whole pulse each time (measured: 0.028 N m against the reference
-        wheels' 0.004). A thruster that fired more than it was owed carries the excess as a
-        negative remainder, so each thruster's impulse over time is still the allocation's."""
-        t_min = self.hw.min_on_time
-        total = self.remainder + t_wanted
-        reached = np.full(self._n_groups, -np.inf)
-        np.maximum.at(reached, self._group_of, total - t_min)
-        fire = (reached[self._group_of] >= 0.0) & (total > 0.0)
-        t_on = np.where(fire, np.minimum(np.maximum(total, t_min), self.dt), 0.0)
-        self.remainder = total - t_on
-        return t_on
+            self.remainder = remainder
+        return BusCommand(t_on, m, thrust, thr_torque, residual, mod_residual, float(impulse), float(propellant))
 
 
 def same_direction_groups(direction_B: np.ndarray, tol: float = 1e-9) -> list[np.ndarray]:
@@ -239,8 +221,3 @@ def same_direction_groups(direction_B: np.ndarray, tol: float = 1e-9) -> list[np
         seen[members] = True
         groups.append(members)
     return groups
-
-
-def cross3(a, b) -> np.ndarray:
-    """``a x b`` for two (3,) vectors (NumPy's ``cross`` costs ~15 us a call on its checks)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
