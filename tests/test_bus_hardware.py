@@ -327,7 +327,8 @@ def test_the_compiled_allocation_arithmetic_is_numpys_bit_for_bit():
     the reference hardware's shapes, its sums (NumPy's pairwise reduction, 0 to 128 elements) and
     its clip (NumPy's sign of a zero at a bound) against NumPy itself on random data. Numba's own
     ``@`` (BLAS) differs from NumPy's in the last bit on 2984 of 5000 thruster-force products
-    (measured when written), which is why the kernel sums in NumPy's order."""
+    and its ``np.linalg.norm`` on 37731 of 200000 3-vectors (measured when written), which is why
+    the kernels sum in NumPy's order."""
     from breve.hardware import _allocation as K
 
     spec = load_spec(SPECS / "inspection.yaml")
@@ -341,6 +342,8 @@ def test_the_compiled_allocation_arithmetic_is_numpys_bit_for_bit():
         for got, want in ((K.matvec(B_force, u), B[0:3] @ u), (K.matvec(B_torque, u), B[3:6] @ u),
                           (K.matvec(A, h), A @ h), (K.matvec_t(A, w), A.T @ w), (K.matvec(A_pinv, w), A_pinv @ w)):
             np.testing.assert_array_equal(got, want)
+        w = w * 10.0 ** rng.uniform(-8, 3, size=3)
+        assert K.norm3(w) == np.linalg.norm(w)
     for n in range(129):
         v = rng.normal(size=n) * 10.0 ** rng.uniform(-5, 5, size=n)
         assert K.numpy_sum(v) == v.sum()

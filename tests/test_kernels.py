@@ -194,3 +194,35 @@ def test_a_first_compile_compiles_each_plant_kernel_once(tmp_path):
                          check=True)
     twice = json.loads(out.stdout.strip().splitlines()[-1])
     assert set(twice) <= _TWO_TYPES, twice
+
+
+_RUN_COUNTING_COMPILES = """
+import sys, warnings
+warnings.simplefilter("ignore")
+import breve
+from numba.core import event
+compiled = []
+class Count(event.Listener):
+    def on_start(self, e):
+        d = e.data["dispatcher"]
+        compiled.append(f"{d.py_func.__module__}.{d.py_func.__name__}")
+    def on_end(self, e):
+        pass
+with event.install_listener("numba:compile", Count()):
+    breve.run(sys.argv[1], out=sys.argv[2], overrides=["simulation.duration=2"])
+print(len(compiled), sorted(set(compiled)))
+"""
+
+
+@pytest.mark.slow
+def test_after_the_warm_up_a_mission_compiles_nothing(tmp_path):
+    """``python -m breve.kernels`` into an empty cache, then the reference mission (bus hardware,
+    coverage, keep-out) and its scan-aim variant in fresh processes: not one compilation. Before
+    the fix the first mission compiled the ray cast again for the read-only points of a kept path
+    table, and four of Numba's own helpers with it (5 compilations, measured)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    subprocess.run([sys.executable, "-m", "breve.kernels"], env=env, check=True, capture_output=True, timeout=900)
+    for spec in ("inspection.yaml", "inspection_scan.yaml"):
+        out = subprocess.run([sys.executable, "-c", _RUN_COUNTING_COMPILES, str(SPECS / spec), str(tmp_path / spec)],
+                             env=env, check=True, capture_output=True, text=True, timeout=600)
+        assert out.stdout.strip().splitlines()[-1] == "0 []", (spec, out.stdout)

@@ -82,6 +82,11 @@ def _warm_pulses(robot, q, dt: float) -> None:
     allocator.allocate(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
     with allocator.smooth():
         allocator.allocate(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
+    from breve.hardware import _allocation
+
+    w, z6 = np.zeros(hw.n_wheels), np.zeros(6)   # the bus plant's record of a period
+    _allocation.bus_diagnostics(hw.axis_B, w, dt, z6[3:6], w, z6[3:6], hw.rotor_inertia, hw.max_speed,
+                                np.ones(hw.n_thrusters), dt, z6, z6)
     on = np.zeros(hw.n_thrusters)
     on[0] = 0.5 * dt
     none = np.full(robot.n_arm, np.inf)

@@ -10,6 +10,8 @@ a vector's sum is NumPy's pairwise reduction (:func:`numpy_sum`) and a clip NumP
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -162,3 +164,31 @@ def finish(x, lower, upper, n_t, B_force, B_torque, A, A_pinv, f_B, tau_star, t_
     impulse = max_force * t_on
     return (t_on, m, thrust, thr_torque, residual, wanted - fired, numpy_sum(impulse), numpy_sum(impulse / c),
             remainder)
+
+
+@njit(cache=True)
+def norm3(x):
+    """``np.linalg.norm`` of a short vector as NumPy computes it (the square root of the
+    sequential sum of squares; equal on 100000 random 3-vectors when written)."""
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i] * x[i]
+    return math.sqrt(s)
+
+
+@njit(cache=True)
+def bus_diagnostics(A, m_dt, dt, thruster_torque_mean, h, omega_B, rotor_inertia, max_speed, on_time_total, t, residual,
+                    modulation):
+    """What the bus plant's record says of a period (:meth:`BusPlant.advance
+    <breve.hardware.plant.BusPlant.advance>`), in NumPy's arithmetic: ``(wheel_torque_B,
+    thruster_torque_B, wheel_motor_torque, wheel_momentum, wheel_speed_rpm, speed_fraction,
+    duty, force_residual, torque_residual, modulation_torque_residual)``.
+
+    ``m_dt`` (n_w,) the motor impulse over the period [N m s]; ``thruster_torque_mean`` (3,) the
+    period's mean bus torque of the thrusters and wheels together [N m]; ``h`` (n_w,) the wheels'
+    momenta at its end; ``on_time_total`` (n_t,) [s] over the time ``t`` [s] flown."""
+    Am = matvec(A, m_dt)
+    Omega = h / rotor_inertia - matvec_t(A, omega_B)
+    return (-Am / dt, thruster_torque_mean + Am / dt, m_dt / dt, rotor_inertia * Omega, Omega * 30.0 / math.pi,
+            np.max(np.abs(Omega) / max_speed), np.max(on_time_total) / t, norm3(residual[0:3]), norm3(residual[3:6]),
+            norm3(modulation[3:6]))

@@ -22,11 +22,10 @@ wrench, so the plant never steps across an edge.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from breve.carried import Carries
+from breve.hardware import _allocation
 from breve.hardware.layout import BusHardware
 from breve.sim.plants.record import PlantRecord
 
@@ -89,24 +88,25 @@ class BusPlant(Carries):
         self.t += dt
         tau_mean = np.array(held.tau, dtype=float)
         tau_mean[0:6] = wrench_dt / dt
-        omega = v[3:6]
-        Omega = hw.wheel_speed(self.h, omega)
-        diagnostics = {
-            "wheel_torque_B": -(A @ m_dt) / dt,
-            "thruster_torque_B": tau_mean[3:6] + (A @ m_dt) / dt,
-            "wheel_motor_torque": m_dt / dt,
-            "wheel_momentum": hw.rotor_inertia * Omega,
-            "wheel_speed_rpm": Omega * 30.0 / math.pi,
-            "wheel_speed_fraction": float(np.max(np.abs(Omega) / hw.max_speed)),
-            "thruster_on_time": on,
-            "thruster_duty": float(np.max(self.on_time_total) / self.t),
-        }
         # every row carries the same keys (a held zero command under a delay has no allocation)
         residual = np.zeros(6) if bus is None else bus.residual
         modulation = np.zeros(6) if bus is None else bus.modulation_residual
-        diagnostics["allocation_force_residual"] = float(np.linalg.norm(residual[0:3]))
-        diagnostics["allocation_torque_residual"] = float(np.linalg.norm(residual[3:6]))
-        diagnostics["modulation_torque_residual"] = float(np.linalg.norm(modulation[3:6]))
+        (wheel_torque, thruster_torque, motor, momentum, rpm, fraction, duty, force_res, torque_res,
+         modulation_res) = _allocation.bus_diagnostics(A, m_dt, dt, tau_mean[3:6], self.h, v[3:6], hw.rotor_inertia,
+                                                       hw.max_speed, self.on_time_total, self.t, residual, modulation)
+        diagnostics = {
+            "wheel_torque_B": wheel_torque,
+            "thruster_torque_B": thruster_torque,
+            "wheel_motor_torque": motor,
+            "wheel_momentum": momentum,
+            "wheel_speed_rpm": rpm,
+            "wheel_speed_fraction": float(fraction),
+            "thruster_on_time": on,
+            "thruster_duty": float(duty),
+            "allocation_force_residual": float(force_res),
+            "allocation_torque_residual": float(torque_res),
+            "modulation_torque_residual": float(modulation_res),
+        }
         return PlantRecord(q, v, tau_mean, held.F_breve, held.thrust_saturated, held.wheel_saturated,
                            held.joint_saturated, held.speed_limited, substeps, stopped, diagnostics,
                            wheels=self.h.copy())

@@ -98,6 +98,8 @@ class _TriangleTables:
             ``(tri (N,) int64, -1 for a miss; t (N,) [m], inf for a miss)``.
         """
         o = np.ascontiguousarray(origins, dtype=float)
+        if not o.flags.writeable:   # a kept path table's points: a read-only array is a type of its own
+            o = o.copy()            # to Numba, which would compile the kernel again in the first mission
         hits = _raycast.first_hits if o.ndim == 1 else _raycast.first_hits_from
         return hits(o, directions, np.ascontiguousarray(tri32, dtype=np.int32), self.normal, self.offset, T_MIN)
 
