@@ -19,7 +19,7 @@ from breve.errors import SpecError
 from breve.hardware.allocation import Allocator, BusCommand
 from breve.hardware.layout import bus_hardware
 from breve.hardware.plant import BusPlant
-from breve.hardware.presets import ARM, THRUSTER
+from breve.hardware.presets import THRUSTER
 from breve.model import load_robot
 from breve.sim.plants.multibody import PinocchioPlant
 from breve.spec import load_spec
