@@ -210,19 +210,28 @@ class Count(event.Listener):
         pass
 with event.install_listener("numba:compile", Count()):
     breve.run(sys.argv[1], out=sys.argv[2], overrides=["simulation.duration=2"])
+    if len(sys.argv) > 3:   # and the diagnostics that replay the run's own logged states
+        from breve.cli import app
+        for command in ("report", "stability"):
+            try:
+                app([command, sys.argv[2]], standalone_mode=False)
+            except SystemExit:
+                pass
 print(len(compiled), sorted(set(compiled)))
 """
 
 
 @pytest.mark.slow
 def test_after_the_warm_up_a_mission_compiles_nothing(tmp_path):
-    """``python -m breve.kernels`` into an empty cache, then the reference mission (bus hardware,
-    coverage, keep-out) and its scan-aim variant in fresh processes: not one compilation. Before
-    the fix the first mission compiled the ray cast again for the read-only points of a kept path
-    table, and four of Numba's own helpers with it (5 compilations, measured)."""
+    """``python -m breve.kernels`` into an empty cache, then in fresh processes the reference
+    mission (bus hardware, coverage, keep-out) with ``breve report`` and ``breve stability`` on
+    its run, and the scan-aim mission: not one compilation. Before the fixes the first mission
+    compiled the ray cast again for the read-only points of a kept path table (5 compilations,
+    measured), and the report compiled the dynamics' algebra for a run log's read-only states and
+    the guidance for the writable copies of the path tables its replay made."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     subprocess.run([sys.executable, "-m", "breve.kernels"], env=env, check=True, capture_output=True, timeout=900)
-    for spec in ("inspection.yaml", "inspection_scan.yaml"):
-        out = subprocess.run([sys.executable, "-c", _RUN_COUNTING_COMPILES, str(SPECS / spec), str(tmp_path / spec)],
-                             env=env, check=True, capture_output=True, text=True, timeout=600)
+    for spec, diagnostics in (("inspection.yaml", ["diagnostics"]), ("inspection_scan.yaml", [])):
+        out = subprocess.run([sys.executable, "-c", _RUN_COUNTING_COMPILES, str(SPECS / spec), str(tmp_path / spec),
+                              *diagnostics], env=env, check=True, capture_output=True, text=True, timeout=600)
         assert out.stdout.strip().splitlines()[-1] == "0 []", (spec, out.stdout)

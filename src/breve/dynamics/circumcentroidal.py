@@ -61,6 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from breve._arrays import kernel_floats
 from breve._linalg import spd_solve
 from breve.dynamics import _kernel
 from breve.model.loader import RobotModel
@@ -212,8 +213,8 @@ def circumcentroidal(robot: RobotModel, q: np.ndarray, v: np.ndarray, data: pin.
     model = robot.model
     if data is None:
         data = model.createData()
-    q = np.asarray(q, dtype=float)
-    v = np.asarray(v, dtype=float)
+    q = kernel_floats(q)   # a run log's states are read-only (breve._arrays)
+    v = kernel_floats(v)
 
     J_cam, dJ_cam, M, C = pinocchio_calls(model, data, q, v, robot.camera_frame_id)
     oMcam = data.oMf[robot.camera_frame_id].copy()

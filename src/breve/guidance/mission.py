@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from breve._arrays import kernel_floats
 from breve._kept import Kept
 from breve.guidance import _kernel
 from breve.guidance.frames import RotationField, inward_frames
@@ -166,6 +167,23 @@ class MissionGuidance:
         self.scan = ScanPlanner(target, camera, self.spec.camera.scan)
         self.coverage = coverage
 
+    def __deepcopy__(self, memo: dict) -> MissionGuidance:
+        """A copy that shares this one's path tables (read-only, kept per process: see
+        :func:`path_tables`): copied, they would be writable arrays, a type of their own to the
+        compiled guidance, and a diagnostic's replay on a copy would compile it again."""
+        for table in (self.helix, self.bus_field):
+            for a in vars(table).values():
+                if isinstance(a, np.ndarray) and not a.flags.writeable:
+                    memo[id(a)] = a
+        for a in (self.aim_table_W, self.v_table):
+            if not a.flags.writeable:
+                memo[id(a)] = a
+        new = object.__new__(type(self))
+        memo[id(self)] = new
+        for name, value in vars(self).items():
+            setattr(new, name, copy.deepcopy(value, memo))
+        return new
+
     def carried_state(self) -> dict:
         """What guidance carries to the next period, deep-copied (the mission state's ``guidance``
         part): the reference's progress ``s_d``; under the scan aim the re-plan step, the goal, the
@@ -222,7 +240,7 @@ class MissionGuidance:
         """
         h, bf = self.helix, self.bus_field
         s_dot, s_ddot, terms = _kernel.update(
-            float(t), np.asarray(p_c_W, dtype=float), self.s_d, self.spec.startup.ramp_time, self.spec.lookahead,
+            float(t), kernel_floats(p_c_W), self.s_d, self.spec.startup.ramp_time, self.spec.lookahead,
             self.r_cam, h.s_table, h.u_table, h.du_ds, h.R_scaled, h.revolutions, h.length, self.v_table,
             bf.R, bf.w, bf.ds)
         ref = self._reference(t, self.s_d, s_dot, terms)

@@ -32,6 +32,7 @@ import warnings
 
 import numpy as np
 
+from breve._arrays import kernel_floats
 from breve.inspection import _raycast
 
 try:  # embreex is a declared dependency; the fallback exists for platforms without wheels
@@ -97,9 +98,7 @@ class _TriangleTables:
         Returns:
             ``(tri (N,) int64, -1 for a miss; t (N,) [m], inf for a miss)``.
         """
-        o = np.ascontiguousarray(origins, dtype=float)
-        if not o.flags.writeable:   # a kept path table's points: a read-only array is a type of its own
-            o = o.copy()            # to Numba, which would compile the kernel again in the first mission
+        o = kernel_floats(np.ascontiguousarray(origins, dtype=float))   # a kept path table's points are read-only
         hits = _raycast.first_hits if o.ndim == 1 else _raycast.first_hits_from
         return hits(o, directions, np.ascontiguousarray(tri32, dtype=np.int32), self.normal, self.offset, T_MIN)
 
