@@ -82,6 +82,7 @@ def _warm_pulses(robot, q, dt: float) -> None:
     allocator.allocate(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
     with allocator.smooth():
         allocator.allocate(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
+    allocator.solve(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3))   # the QP's data: its own cache entry too
     from breve.hardware import _allocation
 
     w, z6 = np.zeros(hw.n_wheels), np.zeros(6)   # the bus plant's record of a period

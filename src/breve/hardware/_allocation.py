@@ -103,6 +103,14 @@ def prepare(A, rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, gain, set_point_B,
     wheel_speed = h / rotor_inertia - matvec_t(A, omega_B)
     H_w = matvec(A, rotor_inertia * wheel_speed)
     T_target = _cross(r_Bc_B, f_B) - gain * (H_w - set_point_B)
+    f, upper_eq, lower_eq = qp_data(f_B, tau_star, T_target, G_thr, w_thr, upper, lower)
+    return tau_star, T_target, f, upper_eq, lower_eq
+
+
+@njit(cache=True)
+def qp_data(f_B, tau_star, T_target, G_thr, w_thr, upper, lower):
+    """``(f, upper_eq, lower_eq)``: the cost's linear term ``f = -2 w G_thr^T T`` and the bounds
+    (n + 6,) with the wanted wrench ``[f_B; tau*]`` as equalities."""
     f = -2.0 * w_thr * matvec_t(G_thr, T_target)
     n = upper.shape[0]
     upper_eq = np.empty(n + 6)
@@ -112,7 +120,7 @@ def prepare(A, rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, gain, set_point_B,
     upper_eq[n:n + 3] = f_B
     upper_eq[n + 3:] = tau_star
     lower_eq[n:] = upper_eq[n:]
-    return tau_star, T_target, f, upper_eq, lower_eq
+    return f, upper_eq, lower_eq
 
 
 @njit(cache=True)

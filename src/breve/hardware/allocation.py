@@ -164,11 +164,10 @@ class Allocator(Carries):
             RuntimeError: DAQP did not report an optimum (it does on every bounded, convex
                 problem of this form; the message carries its exit flag).
         """
-        wrench = np.concatenate([f_B, tau_star_B])
-        f = -2.0 * self._w_thr * (self._G_thr.T @ T_target_B)
-        x = self._qp(f_B, tau_star_B, T_target_B, f, np.concatenate([self._upper, wrench]),
-                     np.concatenate([self._lower, wrench]))
-        return np.clip(x, self._lower, self._upper)
+        f_B, tau_star_B, T_target_B = (np.asarray(a, dtype=float) for a in (f_B, tau_star_B, T_target_B))
+        f, upper_eq, lower_eq = _allocation.qp_data(f_B, tau_star_B, T_target_B, self._G_thr, self._w_thr,
+                                                    self._upper, self._lower)
+        return np.clip(self._qp(f_B, tau_star_B, T_target_B, f, upper_eq, lower_eq), self._lower, self._upper)
 
     def _qp(self, f_B, tau_star_B, T_target_B, f, upper_eq, lower_eq) -> np.ndarray:
         """DAQP on the exact problem (the wrench as equalities, cost ``f``, bounds ``upper_eq``,
