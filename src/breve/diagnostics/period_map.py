@@ -441,13 +441,6 @@ def untaken(fn, *args):
         return None, str(exc)
 
 
-def start_period_map_record(spec, setup, robot) -> dict | None:
-    """:func:`start_period_map`'s record for a run's summary, or None where there is no map or it
-    cannot be taken (:func:`untaken`)."""
-    res, _ = untaken(start_period_map, spec, setup, robot)
-    return None if res is None else res.record()
-
-
 def period_map_line(res: PeriodMapResult) -> str:
     """One line on a :class:`PeriodMapResult` (``breve check``, ``breve run``)."""
     return period_map_record_text(res.record())

@@ -38,9 +38,10 @@ def start_period_map_record(spec, robot, target) -> dict | None:
     resolved); a copy of the kept one when this process took it already (module docstring)."""
 
     def take():
-        from breve.diagnostics.period_map import start_period_map_record as on
+        from breve.diagnostics.period_map import start_period_map, untaken
         from breve.sim.loop import prepare
 
-        return on(spec, prepare(spec, robot, target), robot)
+        res, _ = untaken(start_period_map, spec, prepare(spec, robot, target), robot)
+        return None if res is None else res.record()
 
     return copy.deepcopy(_RECORDS.get(start_record_key(spec, robot, target), take))
