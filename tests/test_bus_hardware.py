@@ -321,16 +321,22 @@ def test_the_compiled_pulsed_period_is_the_python_loop(hw, monkeypatch):
     within("compiled vs Python period: wheel momenta [N m s]", np.max(np.abs(h_c - h_p)), 1e-16, 0.0)
 
 
-def test_the_compiled_allocation_arithmetic_is_numpys_bit_for_bit():
-    """The allocation's arithmetic around DAQP is compiled (breve.hardware._allocation) and
-    promises NumPy's results to the bit (the logs stay identical): its matrix-vector products on
-    the reference hardware's shapes, its sums (NumPy's pairwise reduction, 0 to 128 elements) and
-    its clip (NumPy's sign of a zero at a bound) against NumPy itself on random data. Numba's own
-    ``@`` (BLAS) differs from NumPy's in the last bit on 2984 of 5000 thruster-force products
-    and its ``np.linalg.norm`` on 37731 of 200000 3-vectors (measured when written), which is why
-    the kernels sum in NumPy's order."""
+def test_the_compiled_allocation_arithmetic_is_numpys():
+    """The allocation's arithmetic around DAQP is compiled (breve.hardware._allocation) in
+    NumPy's order, so that the logs stay bit-identical on a machine: its matrix-vector products on
+    the reference hardware's shapes, its norms, its sums (NumPy's pairwise reduction, 0 to 128
+    elements) and its clip (NumPy's sign of a zero at a bound) against NumPy itself on random data.
+
+    Bit-identity is a promise about one machine: NumPy may reach another CPU's BLAS or SIMD
+    kernels, which round otherwise. So the products, norms and sums are held to the rounding
+    bound of their length (``n eps sum |terms|``), and were bit-equal on every sample here when
+    written (measured: largest difference 0.0); Numba's own ``@`` (BLAS) differs from NumPy's in
+    the last bit on 2984 of 5000 thruster-force products and its ``np.linalg.norm`` on 37731 of
+    200000 3-vectors, which is why the kernels sum in NumPy's order. The clip rounds nothing and
+    is exact on any machine."""
     from breve.hardware import _allocation as K
 
+    eps = np.finfo(float).eps
     spec = load_spec(SPECS / "inspection.yaml")
     hw = bus_hardware(spec.bus)
     B = hw.wrench_per_newton
@@ -339,14 +345,15 @@ def test_the_compiled_allocation_arithmetic_is_numpys_bit_for_bit():
     rng = np.random.default_rng(3)
     for _ in range(2000):
         u, w, h = rng.random(hw.n_thrusters) * 0.1, rng.normal(size=3), rng.normal(size=hw.n_wheels)
-        for got, want in ((K.matvec(B_force, u), B[0:3] @ u), (K.matvec(B_torque, u), B[3:6] @ u),
-                          (K.matvec(A, h), A @ h), (K.matvec_t(A, w), A.T @ w), (K.matvec(A_pinv, w), A_pinv @ w)):
-            np.testing.assert_array_equal(got, want)
+        for got, M, x in ((K.matvec(B_force, u), B[0:3], u), (K.matvec(B_torque, u), B[3:6], u),
+                          (K.matvec(A, h), A, h), (K.matvec_t(A, w), A.T, w), (K.matvec(A_pinv, w), A_pinv, w)):
+            bound = M.shape[1] * eps * (np.abs(M) @ np.abs(x))
+            assert np.all(np.abs(got - M @ x) <= bound)   # measured 0.0
         w = w * 10.0 ** rng.uniform(-8, 3, size=3)
-        assert K.norm3(w) == np.linalg.norm(w)
+        assert abs(K.norm3(w) - np.linalg.norm(w)) <= 4 * eps * np.linalg.norm(w)   # measured 0.0
     for n in range(129):
         v = rng.normal(size=n) * 10.0 ** rng.uniform(-5, 5, size=n)
-        assert K.numpy_sum(v) == v.sum()
+        assert abs(K.numpy_sum(v) - v.sum()) <= n * eps * np.abs(v).sum()   # measured 0.0
         lo = rng.normal(size=n)
         hi = lo + rng.random(n)
         np.testing.assert_array_equal(K.numpy_clip(v, lo, hi), np.clip(v, lo, hi))
