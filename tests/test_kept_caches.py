@@ -19,7 +19,7 @@ from breve.runlog import open_run
 from breve.sim import preflight
 
 CACHES = [(targets, "_TARGETS"), (layout, "_SPANNING"), (start_record, "_RECORDS"), (guidance_mission, "_PATHS"),
-          (keepout, "_BVHS"), (keepout, "_BODIES"), (preflight, "_PATH_LEAST")]
+          (keepout, "_BVHS"), (keepout, "_BODIES"), (preflight, "_PATH_LEAST"), (preflight, "_START_NEAREST")]
 
 
 def _empty_caches() -> None:
@@ -62,3 +62,18 @@ def test_a_mesh_file_that_changes_is_read_again(tmp_path):
     second = targets.load_target(spec)
     assert second is not first
     np.testing.assert_allclose(second.bounding_radius, np.linalg.norm([1.0, 0.5, 0.5]), rtol=1e-12)
+
+
+def test_the_kept_start_distance_is_each_starts_own(capsys):
+    """The start's nearest body is kept by (robot, start, target): a start 1 mm nearer the sphere
+    is not served the kept one (0.3 m from keep_out.distance's 0.3 at clearance 0.615 on a sphere:
+    one passes, the other is refused, in either order and again after both are kept)."""
+    from breve.cli import main
+
+    _empty_caches()
+    for clearance, code in [("0.615", 0), ("0.614", 2), ("0.615", 0), ("0.614", 2)]:
+        assert main(["check", str(SPECS / "inspection_ideal.yaml"), "-q", "--set", "target.mesh=sphere",
+                     "--set", f"guidance.orbit.clearance={clearance}"]) == code, clearance
+        err = capsys.readouterr().err
+        assert ("0.299 m from the target's surface" in err) == (code == 2), err
+    assert len(preflight._START_NEAREST) == 2

@@ -29,7 +29,8 @@ Publication order makes every state a reader can observe consistent:
    folder fsynced; only then is the manifest, listing the segment with its sha256, replaced the same
    way. A crash between the two leaves an unlisted segment, which readers ignore.
 3. ``close()`` publishes the open partial segment (the same way: only whole, accepted records
-   are ever buffered), then ``summary.json``, then the final manifest.
+   are ever buffered), then ``summary.json``, then the final manifest, the first to list that
+   last segment (a manifest of its own just before would add two fsyncs and an encoding a run).
 
 A SIGKILL therefore loses at most the steps buffered since the last published segment
 (fewer than ``segment_steps``) and the run reads as ``incomplete``. A run stopped on purpose by a
@@ -473,11 +474,14 @@ class RunWriter:
 
     # ---- publishing ----------------------------------------------------------------------------
 
-    def _flush(self) -> None:
-        """Publish the buffered steps as the next segment, then the manifest listing it."""
+    def _flush(self, manifest: bool = True) -> list[str]:
+        """Publish the buffered steps as the next segment, then (``manifest``) the manifest listing
+        it. Returns the names of the older states the manifest no longer lists: deleted here once
+        it is published, or left to the caller (``manifest=False``: :meth:`close`, whose final
+        manifest follows, deletes them after it)."""
         n = self._fill
         if n == 0:
-            return
+            return []
         first_step = self._published
         fields = [pa.field("step", pa.int64(), nullable=False)]
         columns = [pa.array(np.arange(first_step, first_step + n, dtype=np.int64))]
@@ -504,8 +508,14 @@ class RunWriter:
         self._manifest["n_steps"] = first_step + n
         self._published = first_step + n
         self._fill = 0
+        if not manifest:
+            return dropped
         self._write_manifest()
-        for old in dropped:   # no longer listed: a crash before this leaves a file readers ignore
+        self._unlink_states(dropped)
+        return []
+
+    def _unlink_states(self, names: list[str]) -> None:
+        for old in names:   # no longer listed: a crash before this leaves a file readers ignore
             (self._segment_dir / old).unlink(missing_ok=True)
 
     def _publish_state(self, entry: dict) -> list[str]:
@@ -581,8 +591,11 @@ class RunWriter:
         if interrupt is not None:
             interrupt = dict(interrupt)
             self._strict_json(interrupt, "interrupt")
+        dropped: list[str] = []
         try:
-            self._flush()
+            # the last segment without a manifest of its own: the final one lists it (a crash
+            # before that loses this segment only, as a crash before any segment's manifest would)
+            dropped = self._flush(manifest=False)
             if summary_bytes is not None:
                 try:
                     publish_bytes(self.run_dir / "summary.json", summary_bytes)
@@ -606,6 +619,7 @@ class RunWriter:
                               f"{status} and reads as incomplete", self.run_dir) from exc
         finally:
             self._closed = True
+        self._unlink_states(dropped)
 
     def _close_failed(self, exc: RunLogError, status: str, error: dict | None) -> None:
         """Close as ``failed`` after a write error while closing as ``status``, then raise: the

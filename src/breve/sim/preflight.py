@@ -176,6 +176,10 @@ def visibility_warnings(spec, setup) -> list[str]:
             "guidance.orbit.clearance"]
 
 
+#: :func:`start_clearance`'s nearest body at the start, ``(distance [m], body name)``, by (robot,
+#: start configuration, target), the last few in this process.
+_START_NEAREST: Kept[tuple] = Kept(4)
+
 #: Slack [m] of the start's keep-out test: coal's distance is good to ~2e-6 m at the reference
 #: mission's scale (:data:`breve.inspection.keepout.BOUND_SLACK`), so a clearance this message
 #: proposes (rounded up to the millimetre) passes it.
@@ -222,6 +226,7 @@ def start_clearance(spec, setup, robot, target) -> float:
     import pinocchio as pin
 
     from breve.inspection.keepout import KeepOut
+    from breve.model.fingerprint import robot_fingerprint
 
     keep_out = setup.keep_out or KeepOut(robot, target)
     data = robot.create_data()
@@ -235,7 +240,11 @@ def start_clearance(spec, setup, robot, target) -> float:
 
     com = pin.centerOfMass(robot.model, data, setup.q0)
     radial = com / max(float(np.linalg.norm(com)), 1e-12)
-    d, body = nearest(0.0)
+    # a campaign's cases mostly share the robot, its start and the target: the start's distance is
+    # kept by them (every body's exact distance, ~4 ms on the reference mission)
+    fingerprint = getattr(target, "fingerprint", None)
+    key = None if fingerprint is None else (robot_fingerprint(robot), setup.q0.tobytes(), fingerprint())
+    d, body = _START_NEAREST.get(key, lambda: nearest(0.0))
     limit = spec.keep_out.distance if setup.keep_out is not None else 0.0
     if d >= limit - START_SLACK:
         return d
