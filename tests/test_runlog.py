@@ -15,6 +15,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from _runlog_writer_child import SIGNAL_NAMES, expected
 from breve.errors import BreveError
@@ -141,6 +143,33 @@ def test_each_full_segment_is_listed_by_its_own_manifest_and_the_last_by_the_fin
     assert sorted(p.name for p in (tmp_path / "run" / "segments").iterdir()) == [
         "seg_000000.parquet", "seg_000001.parquet", "seg_000001.state", "seg_000002.parquet", "seg_000002.state"]
     assert run.status == "complete" and run.n_steps == 250
+
+
+_json_scalars = st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False, allow_infinity=False) | st.text()
+_json_values = st.recursive(_json_scalars, lambda inner: st.lists(inner, max_size=4)
+                            | st.dictionaries(st.text(max_size=5), inner, max_size=4), max_leaves=20)
+
+
+@given(st.dictionaries(st.text(max_size=6) | st.integers(), _json_values, max_size=6), st.integers(0, 3))
+@settings(max_examples=300, deadline=None)
+def test_manifest_json_is_the_standard_librarys_indented_text(obj, repeats):
+    """json_bytes keeps each entry's indented text by its compact text: the bytes are
+    json.dumps(obj, indent=2)'s, on any JSON mapping (int keys, unicode, nesting, -0.0, 1 against
+    1.0 against true), the first time and when every entry is kept."""
+    from breve.runlog._atomic import json_bytes
+
+    want = (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()
+    for _ in range(1 + repeats):
+        assert json_bytes(obj) == want
+
+
+def test_manifest_json_refuses_what_strict_json_refuses():
+    from breve.runlog._atomic import json_bytes
+
+    for bad in ({"x": float("nan")}, {"x": [1.0, float("inf")]}, {"x": {1, 2}}, {(1, 2): 0}):
+        with pytest.raises((ValueError, TypeError)):
+            json_bytes(bad)
+    assert json_bytes({"one": 1}) != json_bytes({"one": 1.0}) != json_bytes({"one": True})
 
 
 def test_reader_arrays_are_read_only(tmp_path):

@@ -226,6 +226,19 @@ def test_dump_writes_the_pure_python_emitters_text():
         assert dump_spec(spec) == pure, spec.name
 
 
+def test_a_dump_emits_only_the_sections_it_has_not_kept():
+    """dump_spec keeps each top-level section's text by its content: the same spec with another
+    seed emits its simulation section only (one new text kept; the reference spec has 14)."""
+    from breve.spec import loading
+
+    loading._SECTION_YAML = type(loading._SECTION_YAML)(64)
+    first = dump_spec(load_spec(SPECS / "inspection.yaml"))
+    n = len(loading._SECTION_YAML)
+    second = dump_spec(load_spec(SPECS / "inspection.yaml", ["simulation.seed=11"]))
+    assert n == len(yaml.safe_load(first)) == 14 and len(loading._SECTION_YAML) == n + 1
+    assert [a for a, b in zip(first.splitlines(), second.splitlines()) if a != b] == ["  seed: 0"]
+
+
 def test_merge_keys(tmp_path):
     text = "controller:\n  <<: {dt: 0.5, delay: 1}\n  dt: 0.25\n"
     spec = load_spec_text(text)

@@ -11,6 +11,8 @@ import json
 import os
 from pathlib import Path
 
+from breve._kept import Kept
+
 
 def fsync_dir(path: Path) -> None:
     """fsync a directory so that renames and creations inside it are durable."""
@@ -47,5 +49,21 @@ def publish_bytes(path: Path, data: bytes) -> None:
 
 def json_bytes(obj) -> bytes:
     """Strict JSON (NaN and infinities are refused: R8 of docs/reliability.md), indented, UTF-8,
-    trailing newline."""
-    return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()
+    trailing newline: ``json.dumps(obj, indent=2)``'s text, to the byte.
+
+    The standard library indents in pure Python (~0.5 ms a manifest); its C encoder does not
+    indent but is 4x faster. A mapping's indented text is its entries' texts joined, and an
+    entry's is fixed by its compact text, so each entry's indented text is kept per process by
+    its compact one: what a run's manifests and a campaign's cases repeat (the schema, the
+    controller's record, the provenance) is indented once (0.56 -> 0.25 ms a reference manifest)."""
+    if not isinstance(obj, dict) or not obj:
+        return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()
+    parts = [_ENTRIES.get(json.dumps({key: value}, separators=(",", ":"), allow_nan=False),
+                          lambda: json.dumps({key: value}, indent=2)[2:-2])
+             for key, value in obj.items()]
+    return ("{\n" + ",\n".join(parts) + "\n}\n").encode()
+
+
+#: :func:`json_bytes`'s indented text of an entry (``"  \"key\": ..."``) by its compact text (a
+#: case adds ~20: its times, seed, counts and scores).
+_ENTRIES: Kept[str] = Kept(256)

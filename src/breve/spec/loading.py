@@ -42,6 +42,7 @@ from typing import Any
 
 import yaml
 
+from breve._kept import Kept
 from breve.errors import SpecError
 from breve.spec.deprecations import DEPRECATED_KEYS, SpecDeprecationWarning
 from breve.spec.layers import EXTENDS_KEY, load_layers, resolve_extends
@@ -174,9 +175,23 @@ def _plain(value: Any) -> Any:
 
 
 def dump_spec(spec: MissionSpec) -> str:
-    """The spec as block-style YAML, keys in schema order; ``load_spec_text`` reads it back equal."""
-    return yaml.dump(spec.model_dump(mode="json"), Dumper=SpecDumper, sort_keys=False,
-                     default_flow_style=False, allow_unicode=True)
+    """The spec as block-style YAML, keys in schema order; ``load_spec_text`` reads it back equal.
+
+    A block mapping's YAML is its top-level entries' texts one after the other, so each top-level
+    section is dumped on its own and its text kept per process by the section's canonical JSON: a
+    campaign's cases, which differ in a few sections (the seed's, a swept key's), emit only those
+    (PyYAML's representer is ~3 ms a reference spec; the text is the whole dump's, to the byte)."""
+    return "".join(_SECTION_YAML.get(json.dumps(section, separators=(",", ":"), allow_nan=False),
+                                     lambda: _dump_yaml(section))
+                   for section in ({key: value} for key, value in spec.model_dump(mode="json").items()))
+
+
+def _dump_yaml(document: Mapping[str, Any]) -> str:
+    return yaml.dump(document, Dumper=SpecDumper, sort_keys=False, default_flow_style=False, allow_unicode=True)
+
+
+#: :func:`dump_spec`'s text of a top-level section by its canonical JSON (a spec has 14 sections).
+_SECTION_YAML: Kept[str] = Kept(64)
 
 
 def spec_hash(spec: MissionSpec) -> str:
