@@ -116,11 +116,15 @@ def test_round_trip_of_two_and_a_half_segments(tmp_path):
     assert json.loads(table.schema.field("R").metadata[b"shape"]) == [3, 3]
 
 
-def test_each_full_segment_is_listed_by_its_own_manifest_and_the_last_by_the_final_one(tmp_path, monkeypatch):
+@pytest.mark.parametrize("status", ["complete", "interrupted"])
+def test_each_full_segment_is_listed_by_its_own_manifest_and_the_last_by_the_final_one(tmp_path, monkeypatch,
+                                                                                      status):
     """The order of publication (breve.runlog.writer's docstring): each full segment, its state,
-    then a manifest listing both; at close the open partial segment and its state, summary.json,
-    then the final manifest, the first to list them (one manifest fewer a run: two fsyncs and a
-    JSON encoding). Every publication is the real one, recorded on its way."""
+    then a manifest listing both; at close the open partial segment, summary.json, then the final
+    manifest, the first to list it (one manifest fewer a run: two fsyncs and an encoding). The
+    last segment has a state beside it only where a resume may continue the run (interrupted,
+    not complete: two fsyncs and the checkpoint fewer). Every publication is the real one,
+    recorded on its way."""
     from breve.runlog import writer
 
     published = []
@@ -132,17 +136,19 @@ def test_each_full_segment_is_listed_by_its_own_manifest_and_the_last_by_the_fin
     publish = writer.publish_bytes
     monkeypatch.setattr(writer, "publish_bytes", recording)
     state = iter(range(100))
-    run = write_run(tmp_path / "run", synthetic_records(250), segment_steps=100,
+    run = write_run(tmp_path / "run", synthetic_records(250), segment_steps=100, status=status,
                     checkpoint=lambda: f"state {next(state)}".encode())
+    last = ["seg_000002.state"] if status == "interrupted" else []
     assert published == ["seg_000000.parquet", "seg_000000.state", "manifest.json",
                          "seg_000001.parquet", "seg_000001.state", "manifest.json",
-                         "seg_000002.parquet", "seg_000002.state", "summary.json", "manifest.json"]
-    # the final manifest lists all three segments and the last two states (KEEP_STATES); the
-    # first state, no longer listed, is deleted once it is published
-    assert [s.get("state", {}).get("name") for s in run.segments] == [None, "seg_000001.state", "seg_000002.state"]
-    assert sorted(p.name for p in (tmp_path / "run" / "segments").iterdir()) == [
-        "seg_000000.parquet", "seg_000001.parquet", "seg_000001.state", "seg_000002.parquet", "seg_000002.state"]
-    assert run.status == "complete" and run.n_steps == 250
+                         "seg_000002.parquet", *last, "summary.json", "manifest.json"]
+    # the final manifest lists all three segments and the last two states (KEEP_STATES); a state
+    # no longer listed is deleted once the manifest is published
+    states = ["seg_000000.state", "seg_000001.state", *last][-2:]
+    assert [s["state"]["name"] for s in run.segments if "state" in s] == states
+    assert sorted(p.name for p in (tmp_path / "run" / "segments").iterdir()) == sorted(
+        ["seg_000000.parquet", "seg_000001.parquet", "seg_000002.parquet", *states])
+    assert run.status == status and run.n_steps == 250
 
 
 _json_scalars = st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False, allow_infinity=False) | st.text()

@@ -14,7 +14,8 @@ Layout of a run directory::
         ...
 
 Checkpoints. Given ``checkpoint`` (a callable returning the mission's state as bytes, or None
-when there is none to give), the writer publishes it beside each segment as ``seg_NNNNNN.state``,
+when there is none to give), the writer publishes it beside each segment as ``seg_NNNNNN.state``
+(but the last of a run closed ``complete`` or ``diverged``, which no resume continues),
 after the segment and before the manifest that lists both (the segment's record carries the
 state's name, sha256 and size); the states of the last :data:`KEEP_STATES` segments are kept, older
 ones deleted once the manifest no longer lists them. :meth:`RunWriter.reopen` continues a run from
@@ -71,6 +72,9 @@ FORMAT = "breve.runlog"
 #: (SIGINT/SIGTERM). Readers read every version up to theirs and refuse newer ones.
 FORMAT_VERSION = 2
 FINAL_STATUSES = ("complete", "diverged", "failed", "interrupted")
+#: The final statuses ``breve run --resume`` continues (a complete or diverged run it refuses):
+#: only a run closing as one of these publishes a state beside its last segment.
+RESUMABLE_STATUSES = ("failed", "interrupted")
 RESERVED_KEYS = frozenset(
     {"format", "format_version", "status", "created", "closed", "segment_steps", "schema", "n_steps",
      "segments", "error", "interrupt", "resumed"}
@@ -218,7 +222,8 @@ class RunWriter:
             if spec_yaml is not None:
                 write_synced(stage / "spec.yaml", spec_yaml.encode())
             write_synced(stage / "manifest.json", manifest_bytes)
-            write_synced(stage / RESERVE_NAME, bytes(RESERVE_BYTES))
+            # not fsynced: its bytes are never read, and the space is held from the write on
+            (stage / RESERVE_NAME).write_bytes(bytes(RESERVE_BYTES))
             fsync_dir(stage / SEGMENT_DIR)
             fsync_dir(stage)
             os.rename(stage, run_dir)   # replaces an empty run_dir; fails if it was filled meanwhile
@@ -268,7 +273,7 @@ class RunWriter:
         self._segment_dir = self.run_dir / SEGMENT_DIR
         self._reserve_bytes = 0
         try:
-            write_synced(self.run_dir / RESERVE_NAME, bytes(RESERVE_BYTES))
+            (self.run_dir / RESERVE_NAME).write_bytes(bytes(RESERVE_BYTES))
             self._reserve_bytes = RESERVE_BYTES
         except OSError:
             pass   # a full disk: the resume goes on without its reserve (a failure is still recorded if it can be)
@@ -474,9 +479,9 @@ class RunWriter:
 
     # ---- publishing ----------------------------------------------------------------------------
 
-    def _flush(self, manifest: bool = True) -> list[str]:
-        """Publish the buffered steps as the next segment, then (``manifest``) the manifest listing
-        it. Returns the names of the older states the manifest no longer lists: deleted here once
+    def _flush(self, manifest: bool = True, state: bool = True) -> list[str]:
+        """Publish the buffered steps as the next segment, with (``state``) the checkpoint's state
+        beside it, then (``manifest``) the manifest listing it. Returns the names of the older states the manifest no longer lists: deleted here once
         it is published, or left to the caller (``manifest=False``: :meth:`close`, whose final
         manifest follows, deletes them after it)."""
         n = self._fill
@@ -502,7 +507,7 @@ class RunWriter:
             raise RunLogError(f"cannot publish segment {name}: {exc}", self.run_dir) from exc
         entry = {"name": name, "first_step": first_step, "n_steps": n, "sha256": hashlib.sha256(data).hexdigest(),
                  "bytes": len(data)}
-        dropped = self._publish_state(entry)
+        dropped = self._publish_state(entry) if state else []
         self._manifest["segments"].append(entry)
         self._manifest["schema"] = {s.name: s.to_json() for s in self._specs}
         self._manifest["n_steps"] = first_step + n
@@ -595,7 +600,8 @@ class RunWriter:
         try:
             # the last segment without a manifest of its own: the final one lists it (a crash
             # before that loses this segment only, as a crash before any segment's manifest would)
-            dropped = self._flush(manifest=False)
+            # and no state beside it where the run closes as what no resume continues
+            dropped = self._flush(manifest=False, state=status in RESUMABLE_STATUSES)
             if summary_bytes is not None:
                 try:
                     publish_bytes(self.run_dir / "summary.json", summary_bytes)
