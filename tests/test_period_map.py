@@ -319,7 +319,7 @@ def test_on_the_scan_aim_the_flown_state_reads_the_com_hold_where_the_inward_sta
     """Mid-run on the scan aim (logged step 300, 9 s), the map of the mission's own step from its
     own state reads the CoM's zero-order hold 0.99295 (as at the start: the loop is stable, and the
     log does not grow); the doctor's reconstruction of the same logged state on a frozen inward
-    reference (the scan's swing left out) reads a growing camera-rotation mode (measured 1.24):
+    reference (the scan's swing left out) reads a growing camera-rotation mode (measured 1.07):
     the reason the doctor reads the loop at its operating point, and why the flown states are
     read by the mission's own step."""
     from breve.diagnostics.period_map import MissionPeriodMap
@@ -343,7 +343,8 @@ def test_on_the_scan_aim_the_flown_state_reads_the_com_hold_where_the_inward_sta
     within("flown state's radius vs the CoM's zero-order hold", abs(flown.radius - np.abs(zoh).max()), 1e-6, 2.7e-7)
     assert flown.task(0) == "CoM"
     stand_in = TrueLoop(reader.spec, reader).map_at(k)
-    assert stand_in.radius > 1.1 and stand_in.task(0) == "camera rotation"   # measured 1.2399
+    # measured 1.0700 (1.2399 when the scan spec slewed at the defaults, 6 deg/s and 3 deg/s^2)
+    assert stand_in.radius > 1.03 and stand_in.task(0) == "camera rotation"
 
 
 def test_breve_stability_on_a_run_reads_the_flown_states_period_two_mode(tmp_path, capsys):

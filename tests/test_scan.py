@@ -14,7 +14,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import SPECS, short
-from ideal_bus import failed_besides_the_wheels
 from tolerance import within
 
 import breve
@@ -172,6 +171,38 @@ def test_slew_respects_rate_acceleration_and_cone():
     within("held goal: rate at rest [rad/s]", np.linalg.norm(slew.theta_dot), 1e-12, measured=0.0)
 
 
+@pytest.mark.parametrize("rate_deg, accel_deg, warned, past_deg", [
+    (6.0, 0.3, True, 2.37),     # the swing leaves the 30 deg cone: 2.365 deg past measured
+    (2.5, 0.3, False, 0.0),     # specs/inspection_scan.yaml's limits: 28.79 deg at most measured
+    (6.0, 3.0, False, 1.7e-4),  # the scan defaults: 1.66e-4 deg past measured (the discrete braking)
+])
+def test_the_preflight_warns_of_the_slew_limits_that_let_the_swing_leave_its_cone(rate_deg, accel_deg, warned,
+                                                                                   past_deg):
+    """max_rate^2 / cone past 3/4 of max_accel: the edge braking cannot cover the outward turn of
+    crossing at full rate, and goals switched every 9 s (40000 steps, seeded) carry the swing out
+    of the cone; the preflight says so, and is silent where the slew holds it."""
+    from breve.sim.preflight import scan_slew_warnings
+
+    spec = load_spec(SCAN, [f"guidance.camera.scan.max_rate_deg={rate_deg}",
+                            f"guidance.camera.scan.max_accel_deg={accel_deg}"])
+    lines = scan_slew_warnings(spec)
+    assert bool(lines) == warned and all("guidance.camera.scan" in line for line in lines)
+    cone = math.radians(30.0)
+    cands = candidate_swings(cone, 3, 8)
+    rng = np.random.default_rng(0)
+    slew, goal, worst = AimSlew(cone, math.radians(rate_deg), math.radians(accel_deg)), cands[0], 0.0
+    for k in range(40000):
+        if k % 300 == 0:
+            goal = cands[rng.integers(len(cands))]
+        slew.advance(goal, DT)
+        worst = max(worst, math.hypot(*slew.theta))
+    past = math.degrees(worst - cone)
+    if warned:
+        assert past > 1.0, past
+    else:
+        within("swing past the cone [deg]", max(past, 0.0), 1e-3, measured=past_deg)
+
+
 # --------------------------------------------------------------------------------------------
 # The scan reference: smooth, the bus's reference untouched, deterministic
 # --------------------------------------------------------------------------------------------
@@ -274,26 +305,42 @@ def _t99(reader) -> float | None:
     return float(t[np.argmax(c >= 0.99)]) if c.max() >= 0.99 else None
 
 
+@pytest.mark.slow
+def test_at_the_scan_defaults_the_swings_fill_the_wheels(tmp_path):
+    """Why specs/inspection_scan.yaml slews gently: at the scan defaults (6 deg/s, 3 deg/s^2) the
+    arm's reaction fills the reference wheels to their capacity and turns the bus past the
+    pointing gate (~12 s)."""
+    res = breve.run(SCAN, out=tmp_path / "defaults", overrides=["guidance.camera.scan.max_rate_deg=6",
+                                                                 "guidance.camera.scan.max_accel_deg=3"])
+    card = res.scorecard
+    assert not card.passed and card.row("wheel_momentum_capacity").value >= 1.0   # measured 1.0 (saturated)
+    within("bus pointing error max [deg] past its 1 deg gate", abs(card.row("bus_pointing_error_max").value - 1.75),
+           0.25, measured=0.003)   # measured 1.753 deg
+
+
 def test_scan_mission_covers_in_three_quarters_of_the_inward_time(tmp_path, ur3):
-    """specs/inspection_scan.yaml: the scan aim on the 3-turn helix reaches coverage 0.99 in
-    0.62 of the inward aim's time on the reference 5-turn helix, every default gate passing, the
-    arm inside its joint limits and well clear of singular."""
+    """specs/inspection_scan.yaml: the scan aim on the 3-turn helix, on the reference bus
+    hardware, reaches coverage 0.99 in 0.63 of the inward aim's time on the reference 5-turn helix,
+    every gate passing (the wheels at a third of their capacity), the arm inside its joint limits
+    and well clear of singular."""
     res = breve.run(SCAN, out=tmp_path / "scan")
     reader = open_run(res.run_dir)
-    assert res.status == "complete" and not failed_besides_the_wheels(res.scorecard)  # the idealised bus
+    assert res.status == "complete" and res.scorecard.passed, [r.name for r in res.scorecard.rows if r.status in ("fail", "n/a")]
     t99 = _t99(reader)
     assert t99 is not None
-    within("scan t99 / inward t99 (goal 0.75)", t99 / INWARD_T99, 0.75, measured=240.3 / 387.3)
+    within("scan t99 / inward t99 (goal 0.75)", t99 / INWARD_T99, 0.75, measured=245.7 / 387.3)
     q = reader.signal("q")[:, 7:]
     assert np.all(q >= ur3.lower_limit) and np.all(q <= ur3.upper_limit)
     excursion = np.degrees(q.max(axis=0) - q.min(axis=0))
-    assert excursion[:4].min() > 10.0  # the arm moves: 50, 32, 33, 14, 0.1, 20 deg measured
+    assert excursion[:4].min() > 10.0  # the arm moves: 45, 25, 26, 11, 0.2, 15 deg measured
     card = res.scorecard
-    within("0.3 m / keep-out min (gate: < 1)", 0.3 / card.row("keep_out_min").value, 1.0, measured=0.3 / 0.699)
+    within("0.3 m / keep-out min (gate: < 1)", 0.3 / card.row("keep_out_min").value, 1.0, measured=0.3 / 0.712)
     within("camera position error max, whole log [m]", card.row("camera_position_error_max").value, 0.01,
-           measured=5.4e-4)
-    within("bus pointing error max, whole log [deg]", card.row("bus_pointing_error_max").value, 0.1,
-           measured=1.16e-2)
-    within("0.05 / s_min_J min over the log", 0.05 / reader.signal("s_min_J").min(), 1.0, measured=0.05 / 0.091)
+           measured=4.0e-4)
+    # the arm's reaction on the bus: 1.2e-2 deg on the idealised bus's torque, 0.47 on the wheels
+    within("bus pointing error max, whole log [deg] (gate 1)", card.row("bus_pointing_error_max").value, 1.0,
+           measured=0.470)
+    within("wheel momentum over capacity (gate 1)", card.row("wheel_momentum_capacity").value, 1.0, measured=0.339)
+    within("0.05 / s_min_J min over the log", 0.05 / reader.signal("s_min_J").min(), 1.0, measured=0.05 / 0.094)
     swing = np.degrees(np.linalg.norm(reader.signal("aim_swing"), axis=1)).max()
-    within("largest swing [deg] (cone 30)", swing, 30.0 + 1e-3, measured=28.6)
+    within("largest swing [deg] (cone 30)", swing, 30.0 + 1e-3, measured=27.2)

@@ -75,6 +75,13 @@ def swing_rate(theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
     return exp3(th) @ (pin.Jexp3(th) @ np.array([theta_dot[0], theta_dot[1], 0.0]))
 
 
+#: The least share of ``max_accel`` the slew's braking at the cone's edge counts on. Where
+#: ``max_rate^2 / cone`` (the outward acceleration of crossing at full rate near the edge) is more
+#: than the rest of it, the braking cannot cover that term and a goal switch at speed may carry the
+#: swing out of the cone (the preflight warns: :func:`breve.sim.preflight.scan_slew_warnings`).
+EDGE_ACCEL_FLOOR = 0.25
+
+
 def candidate_swings(cone: float, rings: int, per_ring: int) -> np.ndarray:
     """(1 + rings * per_ring, 2) candidate swings [rad]: the inward axis, then ring i = 1..rings
     at ``cone * i / rings``, ``per_ring`` azimuths each (ring i turned by half a step on odd i, so
@@ -106,7 +113,7 @@ class AimSlew(Carries):
         # Radial deceleration the edge braking may count on: moving across at speed w near the
         # edge turns the radial direction, which by itself adds w^2 / r of outward acceleration
         # (at most max_rate^2 / cone there); a quarter of the budget is kept at worst.
-        self.edge_accel = max(self.max_accel - self.max_rate ** 2 / self.cone, 0.25 * self.max_accel)
+        self.edge_accel = max(self.max_accel - self.max_rate ** 2 / self.cone, EDGE_ACCEL_FLOOR * self.max_accel)
         self.theta = np.zeros(2)
         self.theta_dot = np.zeros(2)
 

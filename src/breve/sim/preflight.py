@@ -407,8 +407,31 @@ def preflight_warnings(spec, setup, robot) -> list[str]:
         out.append(f"the orbit needs about {t_orbit:.0f} s at the reference's speed profile but "
                    f"simulation.duration is {spec.simulation.duration:g} s: the sweep ends early and coverage is "
                    "judged on part of it")
-    out += unit_slip_warnings(spec)
+    out += unit_slip_warnings(spec) + scan_slew_warnings(spec)
     return out
+
+
+def scan_slew_warnings(spec) -> list[str]:
+    """A line when the scan aim's slew limits cannot hold its swing inside its cone: crossing near
+    the edge at ``max_rate`` turns outward at ``max_rate^2 / cone``, and where that is more than
+    the share of ``max_accel`` the edge braking counts on (:data:`breve.guidance.scan.EDGE_ACCEL_FLOOR`)
+    a goal switch at speed carries the swing past the cone (6 deg/s at 0.3 deg/s^2 on the 30 deg
+    cone: 32.4 deg, tests/test_scan.py)."""
+    from breve.guidance.scan import EDGE_ACCEL_FLOOR
+
+    camera = spec.guidance.camera
+    if camera.aim != "scan":
+        return []
+    o = camera.scan
+    outward = o.max_rate_deg ** 2 / o.cone_deg   # [deg/s^2]: the ratio keeps its units in degrees
+    room = (1.0 - EDGE_ACCEL_FLOOR) * o.max_accel_deg
+    if outward <= room:
+        return []
+    rate = math.sqrt(room * o.cone_deg)
+    return [f"guidance.camera.scan: max_rate_deg^2 / cone_deg = {outward:.3g} deg/s^2 is more than "
+            f"{1.0 - EDGE_ACCEL_FLOOR:g} of max_accel_deg ({o.max_accel_deg:g} deg/s^2), so the slew cannot brake at the "
+            f"cone's edge in time and the swing may leave the {o.cone_deg:g} deg cone; lower max_rate_deg to "
+            f"{math.floor(rate * 100) / 100:g} or raise max_accel_deg to {math.ceil(outward / (1.0 - EDGE_ACCEL_FLOOR) * 100) / 100:g}"]
 
 
 def unit_slip_warnings(spec) -> list[str]:
