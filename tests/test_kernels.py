@@ -196,6 +196,61 @@ def test_a_first_compile_compiles_each_plant_kernel_once(tmp_path):
     assert set(twice) <= _TWO_TYPES, twice
 
 
+def test_put_copies_into_the_view_and_refuses_another_shape():
+    """breve._put's loops, compiled: the slice's parent changes, to the bit; a length or shape that
+    differs is a ValueError (Numba's setitem raises too), not a write past the end."""
+    from breve._put import put, put2
+
+    a, b = np.zeros(6), np.array([0.1, -0.0, np.nextafter(1.0, 2.0)])
+    put(a[3:], b)
+    assert a.tobytes() == np.concatenate((np.zeros(3), b)).tobytes()
+    M = np.zeros((4, 4))
+    put2(M[1:3, 2:], np.arange(4.0).reshape(2, 2))
+    assert np.array_equal(M[1:3, 2:], [[0.0, 1.0], [2.0, 3.0]]) and M.sum() == 6.0
+    put(M[3], np.ones(4))
+    assert np.array_equal(M[3], np.ones(4))
+    with pytest.raises(ValueError):
+        put(a[:2], b)
+    with pytest.raises(ValueError):
+        put2(M[:2, :2], np.ones((2, 3)))
+
+
+_HELPERS_COMPILED = """
+import collections, json
+from numba.core import event
+compiled = collections.Counter()
+class Count(event.Listener):
+    def on_start(self, e):
+        d = e.data["dispatcher"]
+        compiled[d.py_func.__module__] += 1
+    def on_end(self, e):
+        pass
+event.register("numba:compile", Count())
+import breve.kernels as K
+K.warm_up()
+print(json.dumps(compiled))
+"""
+
+
+@pytest.mark.slow
+def test_a_first_compile_formats_no_strings(tmp_path):
+    """No kernel copies an array into a slice or a row with Numba's own setitem, whose shape
+    error formats its message at run time (breve._put): in an empty cache the whole warm-up
+    compiles none of Numba's string helpers (before: 36 compilations of numba.cpython.unicode and
+    51 of its builtins, 3.1 s and 1.8 s exclusive in one process, bench/compile_cost.py, paid by
+    each of the warm-up's processes; measured now 0 and 9, the builtins other array code needs)."""
+    import json
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", _HELPERS_COMPILED], env=env, capture_output=True, text=True,
+                         timeout=900, check=True)
+    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    assert compiled.get("numba.cpython.unicode", 0) == 0, compiled
+    assert compiled.get("numba.cpython.builtins", 0) <= 12, compiled   # measured 9 (51 before)
+    # nor its quicksort: the pulses sort their cut times by insertion (6 compilations, 1.4 s before)
+    assert compiled.get("numba.misc.quicksort", 0) == 0, compiled
+
+
 _RUN_COUNTING_COMPILES = """
 import sys, warnings
 warnings.simplefilter("ignore")

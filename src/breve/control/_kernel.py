@@ -19,6 +19,7 @@ from numba import njit
 from breve.dynamics._kernel import generalized_force
 from breve.damping_laws._kernel import max_damping_rate, reduced_step
 from breve._guard import within
+from breve._put import put, put2
 from breve._lapack_jit import general_solve_columns, symmetric_eigen
 
 #: ``controller.mode`` codes.
@@ -153,10 +154,10 @@ def gains(gamma: float, K_b, D_b, K_e, D_e, n_null: int, derate_bus: bool, mode:
     nb = 9 + n_null
     K = np.zeros(nb)
     D = np.zeros(nb)
-    K[:3] = k_bus * K_b
-    D[:3] = k_bus * D_b
-    K[3:9] = gamma * K_e
-    D[3:9] = gamma * D_e
+    put(K[:3], k_bus * K_b)
+    put(D[:3], k_bus * D_b)
+    put(K[3:9], gamma * K_e)
+    put(D[3:9], gamma * D_e)
     if mode == 1:
         K[3:] = 0.0
     elif mode == 2:
@@ -169,9 +170,9 @@ def task_jacobian(J_b: np.ndarray, J_e: np.ndarray, R_W_cam: np.ndarray, n_null:
     """J_x (nb, nb) of eq. (1): ``blkdiag(J_b, I3, J_e R_e^T, I_null)``."""
     nb = 9 + n_null
     J_x = np.zeros((nb, nb))
-    J_x[0:3, 0:3] = J_b
+    put2(J_x[0:3, 0:3], J_b)
     J_x[3, 3] = J_x[4, 4] = J_x[5, 5] = 1.0
-    J_x[6:9, 6:9] = np.dot(J_e, R_W_cam.T)
+    put2(J_x[6:9, 6:9], np.dot(J_e, R_W_cam.T))
     for i in range(9, nb):
         J_x[i, i] = 1.0
     return J_x
@@ -189,7 +190,7 @@ def damping_matrix(D_diag: np.ndarray, R_W_cam: np.ndarray) -> np.ndarray:
     """D_breve (nb, nb): diagonal, with the camera's rotational block in camera axes (``R D R^T``)."""
     D = np.diag(D_diag)
     Rd = R_W_cam * D_diag[6:9]  # R diag(d) without forming diag(d)
-    D[6:9, 6:9] = np.dot(Rd, R_W_cam.T)
+    put2(D[6:9, 6:9], np.dot(Rd, R_W_cam.T))
     return D
 
 
@@ -270,16 +271,16 @@ def law(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_br
     omega_des_B = np.dot(R_err_b.T, omega_bd_D)
     x_pos = (p_cam - p_c) - r_cam * R_ed[:, 2]
     x = np.zeros(nb)
-    x[0:3] = eps_b
-    x[3:6] = x_pos
-    x[6:9] = eps_e
+    put(x[0:3], eps_b)
+    put(x[3:6], x_pos)
+    put(x[6:9], eps_e)
     if n_null > 0:
-        x[9:] = np.dot(Z.T, q_arm - theta_ref)
+        put(x[9:], np.dot(Z.T, q_arm - theta_ref))
     gamma = conditioning_ramp(s_min_G, cfg.c_low, cfg.c_high, cfg.c_floor)
     K, Dd = gains(gamma, cfg.K_b, cfg.D_b, cfg.K_e, cfg.D_e, n_null, cfg.derate_bus, mode)
     v_des = np.zeros(nb)
-    v_des[0:3] = omega_des_B
-    v_des[3:9] = nu_des
+    put(v_des[0:3], omega_des_B)
+    put(v_des[3:9], nu_des)
     if mode == 1:
         v_des[3:] = 0.0
     elif mode == 2:
@@ -290,15 +291,18 @@ def law(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_br
     if shaped:
         D = np.zeros((nb, nb))
         D_task, K_lin = modal_matrices(task_inertia(M_breve, n_null), K[:9].copy(), Dd[:9].copy())
-        D[:9, :9] = D_task
+        put2(D[:9, :9], D_task)
         # W J_x (9, nb), W = blkdiag(2 I, I, 2 R_e): the rows of the task block
         WJ = J_x[:9, :].copy()
-        WJ[0:3, 0:3] *= 2.0
-        WJ[6:9, 6:9] = 2.0 * np.dot(R_We, np.ascontiguousarray(J_x[6:9, 6:9]))
+        for i in range(3):
+            for j in range(3):
+                WJ[i, j] *= 2.0
+        put2(WJ[6:9, 6:9], 2.0 * np.dot(R_We, np.ascontiguousarray(J_x[6:9, 6:9])))
         WJ_T = np.ascontiguousarray(WJ.T)
         Wx = x[:9].copy()
-        Wx[0:3] *= 2.0
-        Wx[6:9] = 2.0 * np.dot(R_We, x[6:9].copy())
+        for i in range(3):
+            Wx[i] *= 2.0
+        put(Wx[6:9], 2.0 * np.dot(R_We, x[6:9].copy()))
         stiffness = np.dot(WJ_T, np.dot(K_lin, Wx))
     else:
         D = damping_matrix(Dd, R_We)
@@ -306,7 +310,9 @@ def law(cfg, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_min_G, M_breve, C_br
     if cfg.integ_on and mode == 0:
         # Camera position integral with anti-windup: the integrated error is clamped per axis.
         integral = np.minimum(np.maximum(integral + dt * x_pos, -cfg.integ_limit), cfg.integ_limit)
-        stiffness[3:6] += gamma * cfg.K_i * integral
+        pull = gamma * cfg.K_i * integral
+        for i in range(3):
+            stiffness[3 + i] += pull[i]
     FF = np.dot(M_breve, a_des)
     coupling = -np.dot(C_c, v_c_true)  # the plant's own CoM coupling, at the true CoM velocity
     f_explicit = -np.dot(C_breve, e) - stiffness + coupling + FF

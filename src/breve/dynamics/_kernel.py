@@ -18,6 +18,7 @@ from numba import njit
 
 import math
 
+from breve._put import put, put2
 from breve._lapack_jit import det_sign, general_solve, inverse, singular_values, spd_solve, svd
 
 #: Status codes of :func:`algebra`.
@@ -89,21 +90,21 @@ def algebra(Ag: np.ndarray, dAg: np.ndarray, J_cam: np.ndarray, dJ_cam: np.ndarr
         # eq. (6): the oriented unit kernel of J_e, its rate -J_e^+ J_e_dot z, the freeze.
         U, sv_J, Vt, info = svd(J_e)
         s_min_J = sv_J[-1]
-        z[:] = Vt[6]
+        put(z, Vt[6])
         aug = np.empty((7, 7))
-        aug[:6] = J_e
-        aug[6] = z
+        put2(aug[:6], J_e)
+        put(aug[6], z)
         if det_sign(aug) < 0.0:
-            z[:] = -z
+            put(z, -z)
         frozen = has_held and s_min_J < freeze_floor
         if has_held and not frozen and np.dot(z, held) < 0.0:
-            z[:] = -z  # along a trajectory the sign follows the previous basis
+            put(z, -z)  # along a trajectory the sign follows the previous basis
         if frozen:
-            z[:] = held
+            put(z, held)
         elif sv_J[-1] > 0.0:  # J_e^+ = Vt[:6]^T diag(1/s) U^T (exactly singular: rate left 0)
             w = np.dot(Gd[6:12, 6:].copy(), z)
-            Gd[12, 6:] = -np.dot(Vt[:6].T.copy(), np.dot(U.T.copy(), w) / sv_J)
-        G[12, 6:] = z
+            put(Gd[12, 6:], -np.dot(Vt[:6].T.copy(), np.dot(U.T.copy(), w) / sv_J))
+        put(G[12, 6:], z)
     y = np.dot(G, v)
     if info != 0:
         status = SVD_FAILED
@@ -128,8 +129,8 @@ def generalized_force(Gamma: np.ndarray, f_c: np.ndarray, F: np.ndarray) -> np.n
     one copy: the controller's command, the seed's plant and
     :func:`breve.dynamics.circumcentroidal.generalized_forces` call it."""
     wrench = np.empty(F.shape[0] + 3)
-    wrench[:3] = f_c
-    wrench[3:] = F
+    put(wrench[:3], f_c)
+    put(wrench[3:], F)
     return np.dot(Gamma.T, wrench)
 
 

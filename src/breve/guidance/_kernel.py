@@ -19,6 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
+from breve._put import put
+
 #: Pinocchio's exp3 switches to its Taylor expansion below this angle (its
 #: ``TaylorSeriesExpansion<double>::precision<3>()``, eps^(1/4)).
 _EPS = float(np.finfo(np.float64).eps)
@@ -165,8 +167,8 @@ def camera_reference(r_cam: float, p: np.ndarray, R_ed: np.ndarray, omega_ed_W: 
     z_ed = R_ed[:, 2].copy()
     p_ed = p + r_cam * z_ed
     nu = np.empty(6)
-    nu[:3] = r_cam * cross3(omega_ed_W, z_ed)
-    nu[3:] = omega_ed_W
+    put(nu[:3], r_cam * cross3(omega_ed_W, z_ed))
+    put(nu[3:], omega_ed_W)
     return p_ed, nu
 
 

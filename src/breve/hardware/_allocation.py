@@ -15,6 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
+from breve._put import put
+
 
 @njit(cache=True)
 def matvec(A, x):
@@ -115,11 +117,11 @@ def qp_data(f_B, tau_star, T_target, G_thr, w_thr, upper, lower):
     n = upper.shape[0]
     upper_eq = np.empty(n + 6)
     lower_eq = np.empty(n + 6)
-    upper_eq[:n] = upper
-    lower_eq[:n] = lower
-    upper_eq[n:n + 3] = f_B
-    upper_eq[n + 3:] = tau_star
-    lower_eq[n:] = upper_eq[n:]
+    put(upper_eq[:n], upper)
+    put(lower_eq[:n], lower)
+    put(upper_eq[n:n + 3], f_B)
+    put(upper_eq[n + 3:], tau_star)
+    put(lower_eq[n:], upper_eq[n:])
     return f, upper_eq, lower_eq
 
 
@@ -142,11 +144,11 @@ def finish(x, lower, upper, n_t, B_force, B_torque, A, A_pinv, f_B, tau_star, t_
     x = numpy_clip(x, lower, upper)
     u, m = x[:n_t], x[n_t:]
     wanted = np.empty(6)
-    wanted[:3] = f_B
-    wanted[3:] = tau_star
+    put(wanted[:3], f_B)
+    put(wanted[3:], tau_star)
     given = np.empty(6)
-    given[:3] = matvec(B_force, u)
-    given[3:] = matvec(B_torque, u) - matvec(A, m)
+    put(given[:3], matvec(B_force, u))
+    put(given[3:], matvec(B_torque, u) - matvec(A, m))
     residual = wanted - given
     t_wanted = u / t_to_u
     if modulate:
@@ -167,8 +169,8 @@ def finish(x, lower, upper, n_t, B_force, B_torque, A, A_pinv, f_B, tau_star, t_
     thrust = matvec(B_force, u_fired)
     thr_torque = matvec(B_torque, u_fired)
     fired = np.empty(6)
-    fired[:3] = thrust
-    fired[3:] = thr_torque - matvec(A, m)
+    put(fired[:3], thrust)
+    put(fired[3:], thr_torque - matvec(A, m))
     impulse = max_force * t_on
     return (t_on, m, thrust, thr_torque, residual, wanted - fired, numpy_sum(impulse), numpy_sum(impulse / c),
             remainder)

@@ -56,7 +56,16 @@ def pulsed_period(joint, body, extra, q, v, tau, on, B, F, A, m_cmd, h, J, omega
                     cuts[nc] = c
                     nc += 1
     cuts[nc] = dt
-    edges = np.sort(cuts[:nc + 1])
+    # sorted by insertion: a few dozen cut times, all in (0, dt], so the array is np.sort's to the
+    # bit (equal values are the same float); np.sort's quicksort costs ~1.4 s of the first compile
+    edges = cuts[:nc + 1].copy()
+    for a in range(1, nc + 1):
+        x = edges[a]
+        b = a - 1
+        while b >= 0 and edges[b] > x:
+            edges[b + 1] = edges[b]
+            b -= 1
+        edges[b + 1] = x
     ws, S, Jm, qs = workspace(joint.shape[0]), np.empty((10, nv)), np.empty((6, 6)), np.empty_like(q)
     q_next, v_next = np.empty_like(q), np.empty_like(v)
     tau_s = tau.copy()

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from breve._put import put
+
 
 @njit(cache=True, inline="always")
 def _dot3(a, b) -> float:
@@ -45,7 +47,7 @@ def first_hits(o: np.ndarray, u: np.ndarray, tri32: np.ndarray, normal: np.ndarr
     n = u.shape[0]
     N = np.empty((n, 3))
     for i in range(n):  # a miss reads triangle 0's plane (cheaper than compressing to the hits)
-        N[i] = normal[max(tri32[i], 0)]
+        put(N[i], normal[max(tri32[i], 0)])
     n_o = np.dot(N, o)
     tri = np.empty(n, dtype=np.int64)
     t = np.empty(n)

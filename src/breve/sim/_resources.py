@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from breve._put import put
+
 #: Layout of the tracker's state array.
 IMPULSE, IMPULSE_AXES, PROPELLANT, DELTA_V, H = 0, 1, 2, 3, 4
 STATE_SIZE = 7
@@ -69,5 +71,5 @@ def update(state: np.ndarray, thrust_B: np.ndarray, wheel_torque_B: np.ndarray, 
         state[PROPELLANT] += dm
     state[IMPULSE] += f * dt
     state[IMPULSE_AXES] += f1 * dt
-    state[H:H + 3] = wheel_step(state[H:H + 3], wheel_torque_B, omega_B, dt)
+    put(state[H:H + 3], wheel_step(state[H:H + 3], wheel_torque_B, omega_B, dt))
     return True

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from breve._lapack_jit import spd_solve
+from breve._put import put
 from breve.dynamics._kernel import com_increment, generalized_force, rate_corrected, reconstruct
 
 #: Status codes of :func:`reduced_plant_period`.
@@ -58,10 +59,11 @@ def reduced_plant_period(M, v_breve, v_breve_next, f_c, Gamma, Gamma_dot, v, C_h
             # A change of the bus generalized torque maps one-to-one onto the bus block of
             # F_breve (the tau_B column of Gamma^-T is [0; I; 0]); re-solve the step with it.
             delta = np.minimum(np.maximum(tau_b, -bus_limit), bus_limit) - tau_b
-            F[0:3] += delta
-            tau[3:6] += delta
+            for i in range(3):
+                F[i] += delta[i]
+                tau[3 + i] += delta[i]
             d = np.zeros_like(F)
-            d[0:3] = delta
+            put(d[0:3], delta)
             x, info = spd_solve(M, d)
             if info != 0:
                 return (BUS_SOLVE_FAILED, v.copy(), y[:3].copy(), F, tau, tau, bus_sat, np.zeros(n, dtype=np.bool_),
@@ -75,7 +77,7 @@ def reduced_plant_period(M, v_breve, v_breve_next, f_c, Gamma, Gamma_dot, v, C_h
     th_dot = v_new[6:]
     clipped = int(np.count_nonzero(np.abs(th_dot) > v_max))
     if clipped:
-        th_dot[:] = np.minimum(np.maximum(th_dot, -v_max), v_max)  # np.clip's order (NaN stays NaN)
+        put(th_dot, np.minimum(np.maximum(th_dot, -v_max), v_max))  # np.clip's order (NaN stays NaN)
     stopped = 0
     if stop_at_limits:
         for j in range(n):
