@@ -487,7 +487,7 @@ def test_diagnose_says_when_it_compiles_the_kernels(odd_run, tmp_path):
     proc.kill()
     proc.wait()
     assert first and first[0].startswith("breve: compiling ") and \
-        "kernels (first use after an install or an edit; one to two minutes, cached afterwards)" in first[0], first
+        "kernels (first use after an install or an edit; about half a minute, cached afterwards)" in first[0], first
 
 
 def test_diagnose_causal_prints_a_line_per_rerun_unless_no_progress(odd_run, capsys):

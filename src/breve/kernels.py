@@ -7,8 +7,8 @@ The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.
 ``breve.hardware._allocation``, with LAPACK through
 :mod:`breve._lapack_jit`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
-compiles them (about a minute: 94 kernels, 71 s in one process and 51 s in two on a 2-core AMD
-EPYC, ``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
+compiles them (about half a minute: 94 kernels, 27-29 s in two processes on a 2-core AMD EPYC,
+``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
 install (``python -m breve.kernels``: the two :data:`GROUPS` in a process each where there are
 two cores), and ``breve run`` says so when it has to compile.
@@ -109,13 +109,10 @@ def _warm_control(spec, target) -> None:
     from breve.control import _kernel as _control_kernel
     from breve.control.digital import DigitalController
     from breve.dynamics import circumcentroidal, gamma_rate_corrected, reconstruct_velocity
-    from breve.guidance import MissionGuidance
     from breve.inspection.keepout import KeepOut
     from breve.model import load_robot
     from breve.sim.plants.reduced import ReducedPlant
 
-    guidance = MissionGuidance(target, spec.guidance, samples=201)
-    ref = guidance.update(0.0, guidance.start().p_cd_W, spec.controller.dt)
     for name in ("ur3_box", "ur3_7_box"):
         robot = load_robot(name)
         q = robot.q_nominal.copy()
@@ -123,7 +120,7 @@ def _warm_control(spec, target) -> None:
         dyn = circumcentroidal(robot, q, np.zeros(robot.nv), data, np.zeros((robot.n_arm, robot.n_arm - 6)), 0.025)
         KeepOut(robot, target).update(data)  # data.oMi is at q
         controller = DigitalController(spec.controller, robot, spec.guidance.camera.standoff)
-        decision = controller.decide(dyn, ref, dyn.com, dyn.v_c)
+        decision = controller.decide(dyn, _held_reference(dyn), dyn.com, dyn.v_c)
         controller.law.matrices(dyn.M_breve, dyn.oMcam.rotation)  # the manifest's
         _control_kernel.modal_matrices(_control_kernel.task_inertia(dyn.M_breve, robot.n_arm - 6), np.ones(9),
                                        np.ones(9))  # controller.gains: auto
@@ -131,6 +128,19 @@ def _warm_control(spec, target) -> None:
         ReducedPlant(robot, controller.damping, spec.controller).advance(q, rest, dyn, decision, dt)
         reconstruct_velocity(dyn, gamma_rate_corrected(dyn, dyn.y, dt))
     _warm_lapack()
+
+
+def _held_reference(dyn):
+    """A reference that holds the robot where it is (the CoM, the bus level, the camera as it
+    is), of the guidance's own array types (float64, C order, writable: numba types them as the
+    guidance kernels' outputs): the controller's half of the warm-up flies on it without compiling
+    the guidance, which the plants' half compiles (the first compile's longer half, by ~5 s)."""
+    from breve.guidance.mission import Reference
+
+    z = np.zeros(3)
+    return Reference(0.0, 0.0, 0.0, 0.0, False, dyn.com.copy(), z.copy(), z.copy(), np.eye(3), z.copy(),
+                     np.array(dyn.oMcam.rotation, order="C"), z.copy(), np.array(dyn.oMcam.translation, order="C"),
+                     np.zeros(6), z.copy())
 
 
 def _warm_plants(spec, target) -> None:
@@ -270,7 +280,7 @@ def announce_if_cold(stream=None) -> None:
     _seen_warm = not cold
     if cold:
         print(f"breve: compiling {len(cold)} kernels (first use after an install or an edit; "
-              "one to two minutes, cached afterwards)", file=stream or sys.stderr, flush=True)
+              "about half a minute, cached afterwards)", file=stream or sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
