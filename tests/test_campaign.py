@@ -180,6 +180,29 @@ def test_jobqueue_is_optional_and_the_folder_is_locked(tmp_path):
             run_campaign(spec, tmp_path / "out", scheduler="synchronous")
 
 
+_UNGUARDED = """
+import sys
+from breve.campaign import run_campaign
+run_campaign({"name": "g", "base": sys.argv[2], "grid": {"simulation.seed": [0, 1]},
+              "overrides": ["simulation.duration=0.1", "simulation.termination=duration"]},
+             out_dir=sys.argv[1], workers=1)
+"""
+
+
+def test_a_script_calling_run_campaign_unguarded_is_told_to_guard_it(tmp_path):
+    """A real LocalCluster's worker process imports the driving script again (as ``__mp_main__``):
+    called at the script's top level, run_campaign would start a second driver there, which used
+    to stop on the folder's lock ("another campaign driver is running"). It now names the script
+    and the fix, and the driver exits non-zero (measured 2.4 s)."""
+    script = tmp_path / "unguarded.py"
+    script.write_text(_UNGUARDED)
+    done = subprocess.run([sys.executable, str(script), str(tmp_path / "out"), str(ROOT / "specs" / "inspection.yaml")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode != 0
+    assert f"{script}: run_campaign was called while a worker process imported this script" in done.stderr
+    assert 'put the call under `if __name__ == "__main__":`' in done.stderr
+
+
 def test_ripple_verdict_reads_the_coefficient_not_the_autocorrelation(tmp_path):
     """A growing period-2 (rho = -1.05) reads lag-1 = -1.000 (the classical autocorrelation would
     read 1/rho = -0.95 only because |rho| is close to 1); a slow sine reads +1.000."""

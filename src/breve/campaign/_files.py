@@ -66,7 +66,8 @@ class DirLock:
             except BlockingIOError:
                 os.close(fd)
                 raise CampaignError(f"{self.path.parent}: another campaign driver is running into this folder; "
-                                    "wait for it or choose another out_dir") from None
+                                    "wait for it or choose another out_dir (a script that calls run_campaign at its top level starts "
+                                    "one in each Dask worker: put the call under `if __name__ == \"__main__\":`)") from None
             if self._names(fd):
                 break
             os.close(fd)   # locked a file its holder had already removed: open the new one

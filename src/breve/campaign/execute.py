@@ -523,6 +523,23 @@ def _connect(workers: int | None, scheduler, max_attempts: int):
     return client, [client, cluster], f"LocalCluster({len(cluster.workers)} workers)"
 
 
+def _refuse_a_spawned_import() -> None:
+    """A CampaignError when this call comes from the top level of a script that a spawned process
+    is importing: Dask's worker processes import the script that started them again, as module
+    ``__mp_main__``, so a script that calls :func:`run_campaign` outside an
+    ``if __name__ == "__main__":`` block would start a second driver in every worker."""
+    import sys
+
+    frame = sys._getframe(2)   # the caller of run_campaign, then outward
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") == "__mp_main__":
+            where = frame.f_globals.get("__file__") or "the script"
+            raise CampaignError(f"{where}: run_campaign was called while a worker process imported this script; "
+                                "put the call under `if __name__ == \"__main__\":` (Dask's worker processes import "
+                                "the script that started them again)")
+        frame = frame.f_back
+
+
 def run_campaign(
     campaign: str | PathLike[str] | Mapping | CampaignSpec,
     out_dir: str | PathLike[str],
@@ -557,6 +574,7 @@ def run_campaign(
         CampaignError: ``out_dir`` holds another campaign or another driver is using it.
     """
     t_start = time.perf_counter()
+    _refuse_a_spawned_import()
     if workers is not None:
         _check_workers(workers)   # before anything is written
     spec = load_campaign(campaign)
