@@ -77,3 +77,15 @@ def test_the_kept_start_distance_is_each_starts_own(capsys):
         err = capsys.readouterr().err
         assert ("0.299 m from the target's surface" in err) == (code == 2), err
     assert len(preflight._START_NEAREST) == 2
+
+
+def test_a_meshs_fingerprint_follows_an_edit_of_its_arrays():
+    """MeshTarget.fingerprint keeps its sha256 while trimesh's tracked arrays are unwritten: an
+    edit in place (a vertex moved 1 um, then back) is a new fingerprint, then the first again."""
+    box = targets.MeshTarget(trimesh.creation.box(extents=(1.0, 1.0, 1.0)))
+    first = box.fingerprint()
+    assert box.fingerprint() == first
+    box.mesh.vertices[0, 0] += 1e-6
+    moved = box.fingerprint()
+    box.mesh.vertices[0, 0] -= 1e-6
+    assert moved != first and box.fingerprint() == first

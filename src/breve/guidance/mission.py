@@ -106,9 +106,10 @@ _PATHS: Kept[tuple] = Kept(4)
 
 
 def path_tables(target, orbit, samples: int) -> tuple:
-    """``(helix, bus_field, aim_table_W, v_table)`` of a mission: the helix of ``orbit`` around
-    ``target``, the bus frame field along it (the inward aim's camera frame too), the aim points on
-    the target and the speed profile. Built once per ``(target.fingerprint(), orbit, samples)`` in a
+    """``(helix, bus_field, aim_table_W, v_table, aim_gap)`` of a mission: the helix of ``orbit``
+    around ``target``, the bus frame field along it (the inward aim's camera frame too), the aim
+    points on the target, the speed profile and each path point's distance to its aim point [m]
+    (what the preflight's camera reach reads, :func:`breve.sim.preflight.camera_nearest_approach`). Built once per ``(target.fingerprint(), orbit, samples)`` in a
     process (targets without ``fingerprint`` are never reused); the arrays are read-only.
     """
     fingerprint = getattr(target, "fingerprint", None)
@@ -124,10 +125,11 @@ def _build_path_tables(target, orbit, samples: int) -> tuple:
     # points lie on that axis: they name what it looks at and how far, never turn it.
     aim_table_W = target.aim_points(pts)
     v_table = speed_profile(helix.s_table, helix.curvature_table(), orbit.cruise_speed, orbit.max_acceleration)
+    aim_gap = np.linalg.norm(aim_table_W - pts, axis=1)
     for a in (helix.u_table, helix.s_table, helix.du_ds, helix.points_W, helix.R_scaled, helix.R_tilt,
-              bus_field.s, bus_field.R, bus_field.w, bus_field.ds, aim_table_W, v_table):
+              bus_field.s, bus_field.R, bus_field.w, bus_field.ds, aim_table_W, v_table, aim_gap):
         a.flags.writeable = False
-    return helix, bus_field, aim_table_W, v_table
+    return helix, bus_field, aim_table_W, v_table, aim_gap
 
 
 class MissionGuidance:
@@ -141,7 +143,7 @@ class MissionGuidance:
 
     def __init__(self, target, spec, samples: int = 20001):
         self.spec = spec
-        self.helix, self.bus_field, self.aim_table_W, self.v_table = path_tables(
+        self.helix, self.bus_field, self.aim_table_W, self.v_table, self.aim_gap = path_tables(
             target, spec.orbit, samples)
         self.r_cam = spec.camera.standoff
         self.s_d = 0.0
@@ -175,7 +177,7 @@ class MissionGuidance:
             for a in vars(table).values():
                 if isinstance(a, np.ndarray) and not a.flags.writeable:
                     memo[id(a)] = a
-        for a in (self.aim_table_W, self.v_table):
+        for a in (self.aim_table_W, self.v_table, self.aim_gap):
             if not a.flags.writeable:
                 memo[id(a)] = a
         new = object.__new__(type(self))

@@ -287,10 +287,20 @@ class MeshTarget(_TriangleTables):
 
     def fingerprint(self) -> tuple:
         """What guidance's path tables depend on (:func:`breve.guidance.mission.path_tables`):
-        the mesh's vertices and faces and the ray-casting backend."""
-        h = hashlib.sha256(np.ascontiguousarray(self.mesh.vertices, dtype=float).tobytes())
-        h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
-        return ("mesh", h.hexdigest(), self._backend)
+        the mesh's vertices and faces and the ray-casting backend.
+
+        The sha256 is made again only when trimesh's own hash of the vertices or faces changed
+        (tracked arrays: it is kept until they are written): a run asks five times, and a NASA
+        model's arrays are megabytes."""
+        try:
+            changed = (hash(self.mesh.vertices), hash(self.mesh.faces))
+        except TypeError:   # plain arrays (not trimesh's tracked ones): no way to tell, hash them
+            changed = None
+        if changed is None or getattr(self, "_fingerprint_of", None) != changed:
+            h = hashlib.sha256(np.ascontiguousarray(self.mesh.vertices, dtype=float).tobytes())
+            h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
+            self._fingerprint_of, self._fingerprint = changed, h.hexdigest()
+        return ("mesh", self._fingerprint, self._backend)
 
     @cached_property
     def bounding_radius(self) -> float:

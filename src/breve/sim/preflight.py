@@ -339,7 +339,7 @@ def camera_nearest_approach(setup, robot) -> tuple[float, np.ndarray, float]:
     import pinocchio as pin
 
     g = setup.guidance
-    gap = np.linalg.norm(np.asarray(g.aim_table_W) - np.asarray(g.helix.points_W), axis=1)
+    gap = g.aim_gap   # kept with the path tables: a campaign's cases share it
     data = robot.create_data()
     pin.framesForwardKinematics(robot.model, data, setup.q0)
     com = pin.centerOfMass(robot.model, data, setup.q0)
