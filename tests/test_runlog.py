@@ -185,7 +185,7 @@ def test_reader_arrays_are_read_only(tmp_path):
 
 
 def test_a_zero_step_run_reads_back_empty(tmp_path):
-    with RunWriter(tmp_path / "run", SPEC, {}) as w:
+    with RunWriter(tmp_path / "run", SPEC, {}):
         pass
     run = open_run(tmp_path / "run")
     assert run.status == "complete" and run.n_steps == 0 and run.signals() == []
