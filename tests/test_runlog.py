@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -176,6 +177,36 @@ def test_manifest_json_refuses_what_strict_json_refuses():
         with pytest.raises((ValueError, TypeError)):
             json_bytes(bad)
     assert json_bytes({"one": 1}) != json_bytes({"one": 1.0}) != json_bytes({"one": True})
+
+
+def test_the_opening_files_are_written_and_synced_together(tmp_path):
+    """write_all_synced (the run directory's opening: three files and two folders fsynced from a
+    thread each) writes every file's bytes, and an error (a folder that is not there) is raised
+    once every fsync has finished, with no descriptor left open."""
+    from breve.runlog._atomic import write_all_synced
+
+    files = [(tmp_path / f"f{i}", bytes([i]) * (1000 * i + 1)) for i in range(3)]
+    write_all_synced(files, [tmp_path])
+    assert [p.read_bytes() for p, _ in files] == [data for _, data in files]
+    open_fds = len(os.listdir("/proc/self/fd"))
+    with pytest.raises(FileNotFoundError):
+        write_all_synced(files, [tmp_path, tmp_path / "missing"])
+    assert len(os.listdir("/proc/self/fd")) == open_fds
+    # a forked child inherits the pool without its threads: it makes its own (else it would hang)
+    pid = os.fork()
+    if pid == 0:
+        try:
+            write_all_synced([(tmp_path / "child", b"c")], [tmp_path])
+        finally:
+            os._exit(0 if (tmp_path / "child").read_bytes() == b"c" else 1)
+    deadline = time.monotonic() + 60.0   # the inherited pool's hang (measured: forever) fails, not blocks
+    while (done := os.waitpid(pid, os.WNOHANG))[0] == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    if done[0] == 0:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+        pytest.fail("the forked child's fsyncs hung")
+    assert os.waitstatus_to_exitcode(done[1]) == 0
 
 
 def test_reader_arrays_are_read_only(tmp_path):

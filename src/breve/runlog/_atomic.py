@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+from concurrent.futures import wait
 from pathlib import Path
 
 from breve._kept import Kept
@@ -33,6 +34,45 @@ def write_synced(path: Path, data: bytes) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def write_all_synced(files: list[tuple[Path, bytes]], folders: list[Path]) -> None:
+    """Write each ``(path, data)`` (created or truncated), then fsync the files and ``folders``
+    together, from a thread each: the flushes overlap on the disk (three small files and two
+    folders in ~2 flushes' time instead of 5). Returns once every one is durable; the first error
+    is raised after all have finished. Not atomic on its own."""
+    fds = []
+    try:
+        for path, data in files:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            fds.append(fd)
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+        for folder in folders:
+            fds.append(os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)))
+        futures = [_syncing().submit(os.fsync, fd) for fd in fds]
+        wait(futures)   # every fsync done before any descriptor is closed, whichever failed
+        for future in futures:
+            future.result()
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+_POOL = None
+_POOL_PID = None
+
+
+def _syncing():
+    """The threads :func:`write_all_synced` fsyncs from (made on first use; fsync releases the
+    GIL), made again in a forked child, which inherits the pool but not its threads."""
+    global _POOL, _POOL_PID
+    if _POOL is None or _POOL_PID != os.getpid():
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL, _POOL_PID = ThreadPoolExecutor(max_workers=6, thread_name_prefix="breve-fsync"), os.getpid()
+    return _POOL
 
 
 def publish_bytes(path: Path, data: bytes) -> None:

@@ -63,7 +63,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from breve.runlog._atomic import fsync_dir, json_bytes, publish_bytes, write_synced
+from breve.runlog._atomic import fsync_dir, json_bytes, publish_bytes, write_all_synced
 from breve.runlog.errors import NonFiniteRecordError, RecordSchemaError, RunLogError
 from breve.runlog.schema import SignalSpec, infer_signal, to_arrow
 
@@ -218,14 +218,12 @@ class RunWriter:
         try:
             stage.mkdir()
             (stage / SEGMENT_DIR).mkdir()
-            write_synced(stage / "spec.json", spec_bytes)
-            if spec_yaml is not None:
-                write_synced(stage / "spec.yaml", spec_yaml.encode())
-            write_synced(stage / "manifest.json", manifest_bytes)
             # not fsynced: its bytes are never read, and the space is held from the write on
             (stage / RESERVE_NAME).write_bytes(bytes(RESERVE_BYTES))
-            fsync_dir(stage / SEGMENT_DIR)
-            fsync_dir(stage)
+            files = [(stage / "spec.json", spec_bytes), (stage / "manifest.json", manifest_bytes)]
+            if spec_yaml is not None:
+                files.insert(1, (stage / "spec.yaml", spec_yaml.encode()))
+            write_all_synced(files, [stage / SEGMENT_DIR, stage])   # all durable before the rename
             os.rename(stage, run_dir)   # replaces an empty run_dir; fails if it was filled meanwhile
         except OSError as exc:
             shutil.rmtree(stage, ignore_errors=True)
