@@ -5,7 +5,7 @@ The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.
 ``breve.sim.plants._reduced``, ``breve._guard``, ``breve.sim._resources``,
 ``breve.inspection._raycast``, ``breve.inspection._keepout``, ``breve.hardware._pulses``,
 ``breve.hardware._allocation``, with LAPACK through
-:mod:`breve._lapack_jit`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
+:mod:`breve._lapack_jit` and array copies through :mod:`breve._put`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
 compiles them (about half a minute: 94 kernels, 27-29 s in two processes on a 2-core AMD EPYC,
 ``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
