@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from breve._put import put
+from breve.guidance._kernel import cross3   # the compiled 3-vector cross product's one copy
 
 
 @njit(cache=True)
@@ -90,21 +91,16 @@ def numpy_clip(x, lower, upper):
 
 
 @njit(cache=True)
-def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-@njit(cache=True)
 def prepare(A, rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, gain, set_point_B, G_thr, w_thr, upper, lower):
     """The QP's data: ``(tau_star, T_target, f, upper_eq, lower_eq)``.
 
     ``tau* = tau_B + omega x A h`` (3,) [N m], the thruster-torque target ``T = r_Bc x f_B -
     gain (A J Omega - set point)`` (3,) [N m], the cost's linear term ``f = -2 w G_thr^T T`` and
     the bounds with the wanted wrench as equalities (n + 6,)."""
-    tau_star = tau_B + _cross(omega_B, matvec(A, h))
+    tau_star = tau_B + cross3(omega_B, matvec(A, h))
     wheel_speed = h / rotor_inertia - matvec_t(A, omega_B)
     H_w = matvec(A, rotor_inertia * wheel_speed)
-    T_target = _cross(r_Bc_B, f_B) - gain * (H_w - set_point_B)
+    T_target = cross3(r_Bc_B, f_B) - gain * (H_w - set_point_B)
     f, upper_eq, lower_eq = qp_data(f_B, tau_star, T_target, G_thr, w_thr, upper, lower)
     return tau_star, T_target, f, upper_eq, lower_eq
 

@@ -270,6 +270,7 @@ class MeshTarget(_TriangleTables):
         self.watertight = bool(mesh.is_watertight)
         self._backend = backend
         self.n_aim_misses = 0          # rays toward the origin that missed in the last aim_points call
+        self._fingerprint_of = self._fingerprint = None   # fingerprint(): trimesh's hashes it was made at
 
     @classmethod
     def from_file(cls, path: str | Path, recentre: bool = False, scale: float | None = None,
@@ -296,7 +297,7 @@ class MeshTarget(_TriangleTables):
             changed = (hash(self.mesh.vertices), hash(self.mesh.faces))
         except TypeError:   # plain arrays (not trimesh's tracked ones): no way to tell, hash them
             changed = None
-        if changed is None or getattr(self, "_fingerprint_of", None) != changed:
+        if changed is None or self._fingerprint_of != changed:
             h = hashlib.sha256(np.ascontiguousarray(self.mesh.vertices, dtype=float).tobytes())
             h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
             self._fingerprint_of, self._fingerprint = changed, h.hexdigest()

@@ -15,25 +15,38 @@ from pathlib import Path
 from breve._kept import Kept
 
 
-def fsync_dir(path: Path) -> None:
-    """fsync a directory so that renames and creations inside it are durable."""
-    fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+def _open_dir(path: Path) -> int:
+    return os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
 
 
-def write_synced(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` (created or truncated) and fsync it; not atomic on its own."""
+def _written(path: Path, data: bytes) -> int:
+    """A descriptor of ``path`` (created or truncated) with ``data`` written, not yet fsynced."""
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     try:
         view = memoryview(data)
         while view:
             view = view[os.write(fd, view):]
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def _synced(fd: int) -> None:
+    try:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def fsync_dir(path: Path) -> None:
+    """fsync a directory so that renames and creations inside it are durable."""
+    _synced(_open_dir(path))
+
+
+def write_synced(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` (created or truncated) and fsync it; not atomic on its own."""
+    _synced(_written(path, data))
 
 
 def write_all_synced(files: list[tuple[Path, bytes]], folders: list[Path]) -> None:
@@ -44,13 +57,9 @@ def write_all_synced(files: list[tuple[Path, bytes]], folders: list[Path]) -> No
     fds = []
     try:
         for path, data in files:
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            fds.append(fd)
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view):]
+            fds.append(_written(path, data))
         for folder in folders:
-            fds.append(os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)))
+            fds.append(_open_dir(folder))
         futures = [_syncing().submit(os.fsync, fd) for fd in fds]
         wait(futures)   # every fsync done before any descriptor is closed, whichever failed
         for future in futures:
