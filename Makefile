@@ -19,7 +19,7 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-# After an install the compiled kernels are built once (about half a minute, two processes) and cached on disk, so that
+# After an install the compiled kernels are built once (about twenty seconds, two processes) and cached on disk, so that
 # no mission, test or Dask worker pays for it by surprise (see breve.kernels).
 $(RUN_STAMP): pyproject.toml $(LOCK) | $(VENV)/bin/python
 	$(BIN)/python -m pip install --quiet -c $(LOCK) -e .

@@ -7,7 +7,7 @@ The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.
 ``breve.hardware._allocation``, with LAPACK through
 :mod:`breve._lapack_jit` and array copies through :mod:`breve._put`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
-compiles them (about half a minute: 94 kernels, 27-29 s in two processes on a 2-core AMD EPYC,
+compiles them (about twenty seconds: 94 kernels, 19.5-19.9 s in two processes on a 2-core AMD EPYC,
 ``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
 install (``python -m breve.kernels``: the two :data:`GROUPS` in a process each where there are
@@ -97,10 +97,20 @@ def _warm_pulses(robot, q, dt: float) -> None:
 
 
 #: The warm-up's two halves, compiled by two processes at once where there are two cores (their
-#: kernels barely overlap): the dynamics, the controller, the seed's plant, guidance, the ray casts,
-#: coverage and keep-out; and the multibody plants, the bus hardware's pulses and the bookkeeping
-#: (57 s and 80 s with coverage in the second; this split is the measured balance).
+#: kernels barely overlap): the dynamics, the controller, the seed's plant, keep-out and LAPACK's
+#: bridges; and the multibody plants, the bus hardware's pulses and allocation, guidance, the ray
+#: casts and the bookkeeping (23.0 and 16.5 s alone at LLVM's -O3 here).
 GROUPS = ("control", "plants")
+
+#: LLVM's optimisation level (``NUMBA_OPT``) each group's process of :func:`warm_up_parallel`
+#: compiles at, unless ``NUMBA_OPT`` is set already. The controller's kernels are branchy
+#: small-matrix code in which -O3's extra passes buy nothing measurable (the reference mission's
+#: controller 81-82 us a step at -O2 against 83 at -O3, ``bench/mission_breakdown.py``) and cost
+#: their half 3.6 s (19.4 against 23.0 s); the plant's ABA and RK4 loops lose ~8 % at -O2 and stay
+#: at -O3. No level changes a bit of a result: without fast-math flags LLVM neither reassociates
+#: nor contracts floating-point arithmetic (``bench/log_hashes.py``: every case identical). A
+#: kernel compiled later in another process (the cache gone stale) takes that process's level.
+GROUP_OPT = {"control": "2", "plants": None}
 
 
 def _warm_control(spec, target) -> None:
@@ -219,9 +229,10 @@ def warm_up(report: Callable[[str], None] | None = None, group: str | None = Non
 
 
 def warm_up_parallel(report: Callable[[str], None] | None = None, processes: int | None = None) -> float:
-    """:func:`warm_up` with its :data:`GROUPS` compiled by one process each at once (Numba
-    compiles on one core), then every kernel loaded here (anything still cold is compiled here);
-    serial where there is one core. Returns the wall time [s].
+    """:func:`warm_up` with its :data:`GROUPS` compiled at once (Numba compiles on one core): the
+    group at this process's own optimisation level here, each other one by a process of its own
+    at its :data:`GROUP_OPT`; then every kernel loaded here (anything still cold is compiled
+    here). Serial where there is one core. Returns the wall time [s].
 
     Raises:
         RuntimeError: a group's process failed (its output is on stderr).
@@ -233,8 +244,15 @@ def warm_up_parallel(report: Callable[[str], None] | None = None, processes: int
     n = min(len(GROUPS), cores if processes is None else processes)
     start = time.perf_counter()
     if n > 1:
-        procs = {g: subprocess.Popen([sys.executable, "-m", "breve.kernels", "--group", g]) for g in GROUPS}
-        failed = [g for g, p in procs.items() if p.wait() != 0]
+        # One group here rather than in a process of its own: that saves a process's imports
+        # (~1.1 s), and the loading pass below then finds everything imported.
+        here = next((g for g in GROUPS if GROUP_OPT[g] is None), GROUPS[-1])
+        procs = {g: subprocess.Popen([sys.executable, "-m", "breve.kernels", "--group", g], env=_group_env(g))
+                 for g in GROUPS if g != here}
+        try:
+            warm_up(group=here)
+        finally:
+            failed = [g for g, p in procs.items() if p.wait() != 0]
         if failed:
             raise RuntimeError(f"compiling the kernels failed in group {', '.join(failed)} (see above)")
     warm_up()
@@ -242,6 +260,17 @@ def warm_up_parallel(report: Callable[[str], None] | None = None, processes: int
     if report is not None:
         report(f"breve: kernels ready in {wall:.1f} s" + (f" ({n} processes)" if n > 1 else ""))
     return wall
+
+
+def _group_env(group: str) -> dict:
+    """The environment of ``group``'s warm-up process: this one's, with its :data:`GROUP_OPT`
+    level where ``NUMBA_OPT`` is not set."""
+    import os
+
+    env = dict(os.environ)
+    if GROUP_OPT[group] is not None and "NUMBA_OPT" not in env:
+        env["NUMBA_OPT"] = GROUP_OPT[group]
+    return env
 
 
 def _warm_lapack() -> None:
