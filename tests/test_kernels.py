@@ -290,3 +290,16 @@ def test_after_the_warm_up_a_mission_compiles_nothing(tmp_path):
         out = subprocess.run([sys.executable, "-c", _RUN_COUNTING_COMPILES, str(SPECS / spec), str(tmp_path / spec),
                               *diagnostics], env=env, check=True, capture_output=True, text=True, timeout=600)
         assert out.stdout.strip().splitlines()[-1] == "0 []", (spec, out.stdout)
+
+
+def test_group_processes_take_their_level_unless_numba_opt_is_set(monkeypatch):
+    """The controller's group compiles at -O2 and the plants' at the process's own level; a
+    ``NUMBA_OPT`` the user set reaches every group unchanged."""
+    from breve import kernels
+
+    monkeypatch.delenv("NUMBA_OPT", raising=False)
+    assert kernels._group_env("control")["NUMBA_OPT"] == "2"
+    assert "NUMBA_OPT" not in kernels._group_env("plants")
+    monkeypatch.setenv("NUMBA_OPT", "3")
+    assert kernels._group_env("control")["NUMBA_OPT"] == "3"
+    assert kernels._group_env("plants")["NUMBA_OPT"] == "3"

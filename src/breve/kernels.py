@@ -108,8 +108,10 @@ GROUPS = ("control", "plants")
 #: controller 81-82 us a step at -O2 against 83 at -O3, ``bench/mission_breakdown.py``) and cost
 #: their half 3.6 s (19.4 against 23.0 s); the plant's ABA and RK4 loops lose ~8 % at -O2 and stay
 #: at -O3. No level changes a bit of a result: without fast-math flags LLVM neither reassociates
-#: nor contracts floating-point arithmetic (``bench/log_hashes.py``: every case identical). A
-#: kernel compiled later in another process (the cache gone stale) takes that process's level.
+#: nor contracts floating-point arithmetic (``bench/log_hashes.py``: every case identical; the
+#: tests' interpreted-fallback check holds the installed cache, built this way, to the interpreter's
+#: bits). A kernel compiled later in another process (the cache gone stale) takes that process's
+#: level.
 GROUP_OPT = {"control": "2", "plants": None}
 
 
