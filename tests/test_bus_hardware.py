@@ -360,3 +360,61 @@ def test_the_compiled_allocation_arithmetic_is_numpys():
     zeros = np.array([-0.0, 0.0, -0.0])
     at = np.array([0.0, -0.0, -0.0])
     assert np.array_equal(np.signbit(K.numpy_clip(zeros, at, np.ones(3))), np.signbit(np.clip(zeros, at, np.ones(3))))
+
+
+@pytest.mark.skipif(not __import__("breve.hardware._daqp", fromlist=["AVAILABLE"]).AVAILABLE,
+                    reason="another daqp than the compiled call's structure layout")
+def test_the_compiled_daqp_call_is_the_wrappers_to_the_bit():
+    """``breve.hardware._daqp.quadprog`` fills DAQP's C structures itself and calls the solver
+    ``daqp.solve`` calls: on 1500 random problems of the allocation's kind (simple bounds, then
+    rows as equalities or as two-sided inequalities, feasible or not) the exit flag is the
+    wrapper's on all, and where it is optimal (1262 of them, measured) every bit of ``x`` is. A
+    wrong field offset would show here as other solutions, flags or a crash."""
+    import daqp
+
+    from breve.hardware import _daqp
+
+    settings = _daqp.settings(1e-14)
+    rng = np.random.default_rng(11)
+    optimal = 0
+    for k in range(1500):
+        n, mA = int(rng.integers(3, 16)), int(rng.integers(0, 7))
+        G = rng.normal(size=(n + 3, n))
+        H = G.T @ G + 1e-3 * np.eye(n)
+        f, A = rng.normal(size=n), rng.normal(size=(mA, n))
+        upper = np.concatenate([rng.uniform(0.1, 2.0, n), rng.normal(size=mA)])
+        equal = k % 2 == 0
+        lower = np.concatenate([-rng.uniform(0.0, 2.0, n), upper[n:] - (0.0 if equal else rng.uniform(0.0, 1.0, mA))])
+        sense = np.concatenate([np.zeros(n, np.int32), np.full(mA, 5 if equal else 0, np.int32)])
+        x_ref, _, flag_ref, _ = daqp.solve(H, f, A, upper.copy(), lower.copy(), sense.copy(), primal_tol=1e-14)
+        x = np.empty(n)
+        flag = _daqp.quadprog(H, f, A, upper.copy(), lower.copy(), sense.copy(), settings, x)
+        assert flag == flag_ref, k
+        if flag == 1:
+            optimal += 1
+            assert x.tobytes() == np.asarray(x_ref).tobytes(), k
+    assert optimal > 300   # both kinds occur (measured: 1262 optimal)
+
+
+def test_the_one_call_allocation_is_the_three_calls(spec, hw):
+    """``Allocator.allocate`` in one compiled call (prepare, DAQP, finish) against the same
+    allocator on the wrapper's path, period after period with the modulation's remainder carried:
+    every field of every command to the bit, on wrenches the thrusters can give and on ones they
+    cannot (the least squares' path; measured: 40 of 400 periods)."""
+    one, three = Allocator(hw, spec.bus, DT), Allocator(hw, spec.bus, DT)
+    if one._daqp_settings is None:
+        pytest.skip("another daqp than the compiled call's structure layout")
+    three._daqp_settings = None
+    rng = np.random.default_rng(5)
+    beyond = 0
+    for k in range(400):
+        scale = 50.0 if k % 10 == 0 else 0.05   # every tenth beyond the thrusters
+        args = (rng.normal(size=3) * scale, rng.normal(size=3) * 1e-3, rng.normal(size=3) * 0.1,
+                rng.normal(size=3) * 1e-3, rng.normal(size=hw.n_wheels) * 1e-2)
+        a, b = one.allocate(*args), three.allocate(*args)
+        beyond += bool(np.abs(a.residual).max() > 1e-6)
+        for name in ("on_time", "motor_torque", "thrust_B", "thruster_torque_B", "residual", "modulation_residual"):
+            assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), (k, name)
+        assert (a.fired_impulse, a.propellant) == (b.fired_impulse, b.propellant), k
+        assert one.remainder.tobytes() == three.remainder.tobytes(), k
+    assert beyond >= 30   # measured 40

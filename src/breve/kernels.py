@@ -39,11 +39,12 @@ def _dispatchers() -> list:
     from breve.sim.plants import _spatial as spatial
     from breve.sim.plants import _reduced as reduced_plant
     from breve.hardware import _allocation as allocation
+    from breve.hardware import _daqp as daqp_jit
     from breve.hardware import _pulses as pulses
 
     out = []
     for module in (_lapack_jit, dynamics, guidance, damping_laws, control, spatial, plant, liegroup, rk4, reduced_plant,
-                   guard, resources, raycast, keepout, pulses, allocation):
+                   guard, resources, raycast, keepout, pulses, daqp_jit, allocation):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
             if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
@@ -83,7 +84,19 @@ def _warm_pulses(robot, q, dt: float) -> None:
     with allocator.smooth():
         allocator.allocate(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
     allocator.solve(np.full(3, 1e-3), np.full(3, 1e-4), np.zeros(3))   # the QP's data: its own cache entry too
-    from breve.hardware import _allocation
+    # a wrench beyond the thrusters (the least squares' path, finish by itself), and the
+    # one-call allocation's parts by themselves (their own cache entries)
+    allocator.allocate(np.full(3, 1e3), np.full(3, 1e-4), np.zeros(3), np.zeros(3), np.zeros(hw.n_wheels))
+    from breve.hardware import _allocation, _daqp
+
+    f_B, tau_star = np.full(3, 1e-3), np.full(3, 1e-4)
+    f, upper_eq, lower_eq = _allocation.prepare(hw.axis_B, hw.rotor_inertia, np.zeros(hw.n_wheels), np.zeros(3), f_B,
+                                                tau_star, np.zeros(3), allocator.gain, allocator.set_point_B,
+                                                allocator._G_thr, allocator._w_thr, allocator._upper,
+                                                allocator._lower)[2:]
+    if _daqp.AVAILABLE:
+        _daqp.quadprog(allocator._H_eq, f, allocator._E, upper_eq, lower_eq, allocator._sense_eq.copy(),
+                       _daqp.settings(1e-14), np.empty(f.shape[0]))
 
     w, z6 = np.zeros(hw.n_wheels), np.zeros(6)   # the bus plant's record of a period
     _allocation.bus_diagnostics(hw.axis_B, w, dt, z6[3:6], w, z6[3:6], hw.rotor_inertia, hw.max_speed,

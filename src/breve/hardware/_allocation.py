@@ -17,6 +17,7 @@ from numba import njit
 
 from breve._put import put
 from breve.guidance._kernel import cross3   # the compiled 3-vector cross product's one copy
+from breve.hardware._daqp import quadprog
 
 
 @njit(cache=True)
@@ -170,6 +171,31 @@ def finish(x, lower, upper, n_t, B_force, B_torque, A, A_pinv, f_B, tau_star, t_
     impulse = max_force * t_on
     return (t_on, m, thrust, thr_torque, residual, wanted - fired, numpy_sum(impulse), numpy_sum(impulse / c),
             remainder)
+
+
+@njit(cache=True)
+def allocate_period(A, rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, gain, set_point_B, G_thr, w_thr, upper, lower,
+                    H_eq, E, sense_eq, settings, n_t, B_force, B_torque, A_pinv, t_to_u, modulate, remainder, t_min,
+                    group_of, n_groups, dt, max_torque, max_force, c):
+    """One period's allocation in one call: :func:`prepare`, DAQP on the exact problem (the
+    wanted wrench as equalities; :func:`breve.hardware._daqp.quadprog`, ``daqp.solve``'s
+    solution to the bit) and :func:`finish`.
+
+    Returns:
+        ``(flag, tau_star, T_target, outputs)``: DAQP's exit flag; where it is 1, ``outputs`` are
+        :func:`finish`'s; otherwise (the limits cannot give the wrench) they are empty, and the
+        caller solves the least squares over the wrench and calls :func:`finish` itself.
+    """
+    tau_star, T_target, f, upper_eq, lower_eq = prepare(A, rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, gain,
+                                                        set_point_B, G_thr, w_thr, upper, lower)
+    x = np.empty(upper.shape[0])
+    flag = quadprog(H_eq, f, E, upper_eq, lower_eq, sense_eq, settings, x)
+    if flag != 1:
+        z, zb = np.zeros(0), np.zeros(0)
+        return flag, tau_star, T_target, (z, z, z, z, zb, zb, 0.0, 0.0, remainder)
+    return flag, tau_star, T_target, finish(x, lower, upper, n_t, B_force, B_torque, A, A_pinv, f_B, tau_star, t_to_u,
+                                            modulate, remainder, t_min, group_of, n_groups, dt, max_torque,
+                                            max_force, c)
 
 
 @njit(cache=True)

@@ -46,7 +46,7 @@ import daqp
 import numpy as np
 
 from breve.carried import Carries
-from breve.hardware import _allocation
+from breve.hardware import _allocation, _daqp
 from breve.hardware.layout import G0, BusHardware
 
 
@@ -133,6 +133,9 @@ class Allocator(Carries):
         self._lower = np.concatenate([np.zeros(n_t), -hardware.max_torque])
         self._A_empty = np.zeros((0, n_t + n_w))
         self._sense = np.zeros(n_t + n_w, dtype=np.int32)
+        # DAQP's settings as its C structure, for the compiled call (None: another daqp than the
+        # layout's, the wrapper's path)
+        self._daqp_settings = _daqp.settings(PRIMAL_TOL) if _daqp.AVAILABLE else None
         self._t_to_u = hardware.max_force / self.dt       # mean force per second of on-time [N/s]
         self._c = hardware.isp * G0                       # exhaust velocity [m/s]
         self._A_pinv = np.linalg.pinv(A)
@@ -175,12 +178,18 @@ class Allocator(Carries):
         x, _, exitflag, _ = daqp.solve(self._H_eq, f, self._E, upper_eq, lower_eq, self._sense_eq,
                                        primal_tol=PRIMAL_TOL)
         if exitflag != 1:   # the limits cannot give the wrench: least squares over it
-            g = np.concatenate([f_B, tau_star_B, T_target_B]) * self._w
-            f = -2.0 * (self._G.T @ g)
-            x, _, exitflag, _ = daqp.solve(self._H, f, self._A_empty, self._upper, self._lower, self._sense,
-                                           primal_tol=PRIMAL_TOL)
-            if exitflag < 1:
-                raise RuntimeError(f"allocation: DAQP exit flag {exitflag} on f_B {f_B}, tau* {tau_star_B}")
+            return self._least_squares(f_B, tau_star_B, T_target_B)
+        return np.asarray(x, dtype=float)
+
+    def _least_squares(self, f_B, tau_star_B, T_target_B) -> np.ndarray:
+        """DAQP on the weighted least squares over the wrench and the thruster-torque target,
+        within the limits; ``x`` unclipped."""
+        g = np.concatenate([f_B, tau_star_B, T_target_B]) * self._w
+        f = -2.0 * (self._G.T @ g)
+        x, _, exitflag, _ = daqp.solve(self._H, f, self._A_empty, self._upper, self._lower, self._sense,
+                                       primal_tol=PRIMAL_TOL)
+        if exitflag < 1:
+            raise RuntimeError(f"allocation: DAQP exit flag {exitflag} on f_B {f_B}, tau* {tau_star_B}")
         return np.asarray(x, dtype=float)
 
     def allocate(self, f_B, tau_B, r_Bc_B, omega_B, h) -> BusCommand:
@@ -196,18 +205,34 @@ class Allocator(Carries):
         """
         hw = self.hw
         f_B = np.asarray(f_B, dtype=float)
-        tau_star, T_target, f, upper_eq, lower_eq = _allocation.prepare(
-            hw.axis_B, hw.rotor_inertia, h, omega_B, f_B, np.asarray(tau_B, dtype=float), r_Bc_B, self.gain,
-            self.set_point_B, self._G_thr, self._w_thr, self._upper, self._lower)
-        x = self._qp(f_B, tau_star, T_target, f, upper_eq, lower_eq)
-        t_on, m, thrust, thr_torque, residual, mod_residual, impulse, propellant, remainder = _allocation.finish(
-            x, self._lower, self._upper, self._n_t, self._B_force, self._B_torque, hw.axis_B, self._A_pinv, f_B,
-            tau_star, self._t_to_u,
-            self.modulate, self.remainder, hw.min_on_time, self._group_of, self._n_groups, self.dt, hw.max_torque,
-            hw.max_force, self._c)
+        tau_B = np.asarray(tau_B, dtype=float)
+        if self._daqp_settings is not None:
+            # prepare, DAQP and finish in one compiled call (the same numbers as the path below)
+            flag, tau_star, T_target, out = _allocation.allocate_period(
+                hw.axis_B, hw.rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, self.gain, self.set_point_B,
+                self._G_thr, self._w_thr, self._upper, self._lower, self._H_eq, self._E, self._sense_eq,
+                self._daqp_settings, self._n_t, self._B_force, self._B_torque, self._A_pinv, self._t_to_u,
+                self.modulate, self.remainder, hw.min_on_time, self._group_of, self._n_groups, self.dt,
+                hw.max_torque, hw.max_force, self._c)
+            if flag != 1:   # the limits cannot give the wrench: least squares over it
+                out = self._finish(self._least_squares(f_B, tau_star, T_target), f_B, tau_star)
+        else:
+            tau_star, T_target, f, upper_eq, lower_eq = _allocation.prepare(
+                hw.axis_B, hw.rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, self.gain,
+                self.set_point_B, self._G_thr, self._w_thr, self._upper, self._lower)
+            out = self._finish(self._qp(f_B, tau_star, T_target, f, upper_eq, lower_eq), f_B, tau_star)
+        t_on, m, thrust, thr_torque, residual, mod_residual, impulse, propellant, remainder = out
         if self.modulate:
             self.remainder = remainder
         return BusCommand(t_on, m, thrust, thr_torque, residual, mod_residual, float(impulse), float(propellant))
+
+    def _finish(self, x, f_B, tau_star) -> tuple:
+        """:func:`breve.hardware._allocation.finish` on the QP's ``x``."""
+        hw = self.hw
+        return _allocation.finish(x, self._lower, self._upper, self._n_t, self._B_force, self._B_torque, hw.axis_B,
+                                  self._A_pinv, f_B, tau_star, self._t_to_u, self.modulate, self.remainder,
+                                  hw.min_on_time, self._group_of, self._n_groups, self.dt, hw.max_torque,
+                                  hw.max_force, self._c)
 
 
 def same_direction_groups(direction_B: np.ndarray, tol: float = 1e-9) -> list[np.ndarray]:
