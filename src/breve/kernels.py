@@ -4,10 +4,10 @@ The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.
 ``breve.damping_laws._kernel``, ``breve.control._kernel``, ``breve.sim.plants._aba`` (and its ``_spatial``, ``_liegroup``, ``_rk4``),
 ``breve.sim.plants._reduced``, ``breve._guard``, ``breve.sim._resources``,
 ``breve.inspection._raycast``, ``breve.inspection._keepout``, ``breve.hardware._pulses``,
-``breve.hardware._allocation``, with LAPACK through
+``breve.hardware._allocation``, with DAQP through :mod:`breve.hardware._daqp`, LAPACK through
 :mod:`breve._lapack_jit` and array copies through :mod:`breve._put`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
-compiles them (about twenty seconds: 94 kernels, 19.5-19.9 s in two processes on a 2-core AMD EPYC,
+compiles them (about twenty seconds: 96 kernels, 19.5-19.9 s in two processes on a 2-core AMD EPYC,
 ``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
 install (``python -m breve.kernels``: the two :data:`GROUPS` in a process each where there are
