@@ -7,7 +7,7 @@ The step's arithmetic is compiled by Numba (``breve.dynamics._kernel``, ``breve.
 ``breve.hardware._allocation``, with DAQP through :mod:`breve.hardware._daqp`, LAPACK through
 :mod:`breve._lapack_jit` and array copies through :mod:`breve._put`) and cached on disk beside the sources (``__pycache__``; Numba falls back to a user cache folder where that is not
 writable, or uses ``NUMBA_CACHE_DIR``). The first use after an install or an edit of a kernel
-compiles them (about twenty seconds: 96 kernels, 19.5-19.9 s in two processes on a 2-core AMD EPYC,
+compiles them (about twenty seconds: 98 kernels, 19.5-19.9 s in two processes on a 2-core AMD EPYC,
 ``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
 install (``python -m breve.kernels``: the two :data:`GROUPS` in a process each where there are
@@ -42,12 +42,16 @@ def _dispatchers() -> list:
     from breve.hardware import _daqp as daqp_jit
     from breve.hardware import _pulses as pulses
 
+    # With another daqp than the compiled call's layout the allocation takes daqp.solve's path, and
+    # the kernels of the compiled call are never compiled: not counted, or they would read cold.
+    unused = set() if daqp_jit.AVAILABLE else {daqp_jit.quadprog, allocation.allocate_period}
     out = []
     for module in (_lapack_jit, dynamics, guidance, damping_laws, control, spatial, plant, liegroup, rk4, reduced_plant,
                    guard, resources, raycast, keepout, pulses, daqp_jit, allocation):
         for name in sorted(vars(module)):
             obj = getattr(module, name)
-            if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__:
+            if hasattr(obj, "py_func") and getattr(obj, "_cache", None) is not None and obj.__module__ == module.__name__ \
+                    and obj not in unused:
                 out.append(obj)
     return out
 
