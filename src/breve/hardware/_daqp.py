@@ -17,8 +17,9 @@ does for LAPACK, so that Numba's on-disk cache stays valid in the next process.
 from __future__ import annotations
 
 import ctypes
+import functools
 import inspect
-from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
 import llvmlite.binding as llvm
 import numpy as np
@@ -30,8 +31,11 @@ LAYOUT_VERSION = "0.11.0"
 try:
     import daqp
 
-    AVAILABLE = version("daqp") == LAYOUT_VERSION
-except (ImportError, PackageNotFoundError):
+    # The installed distribution's metadata folder beside the module: one stat, where
+    # importlib.metadata.version scans every installed distribution (~40 ms at start-up). Another
+    # layout of the install reads as another version: the wrapper's path, never a wrong structure.
+    AVAILABLE = (Path(daqp.__file__).parent / f"daqp-{LAYOUT_VERSION}.dist-info").is_dir()
+except ImportError:
     AVAILABLE = False
 
 # DAQPProblem (80 bytes): int n, m, ms; then (from byte 16) the pointers H, f, A, bupper, blower,
@@ -56,8 +60,7 @@ def settings(primal_tol: float) -> np.ndarray:
     """(17,) float64, DAQPSettings' bytes: ``daqp.solve``'s defaults with ``primal_tol``."""
     if not AVAILABLE:
         raise RuntimeError(f"breve's compiled DAQP call needs daqp {LAYOUT_VERSION}")
-    defaults = {k: p.default for k, p in inspect.signature(daqp.solve).parameters.items()}
-    values = {**defaults, "primal_tol": primal_tol}
+    values = {**_wrapper_defaults(), "primal_tol": primal_tol}
     buf = np.zeros(_S_SLOTS)
     ints = buf.view(np.int32)
     for i, name in enumerate(_S_DOUBLES):
@@ -69,6 +72,12 @@ def settings(primal_tol: float) -> np.ndarray:
     for i, name in enumerate(_S_INTS_B):
         ints[32 + i] = int(values[name])
     return buf
+
+
+@functools.cache
+def _wrapper_defaults() -> dict:
+    """``daqp.solve``'s keyword defaults (read once: a signature costs ~0.1 ms)."""
+    return {k: p.default for k, p in inspect.signature(daqp.solve).parameters.items()}
 
 
 def _external():
