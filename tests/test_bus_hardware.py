@@ -16,6 +16,7 @@ import pytest
 
 from breve.control.digital import ActuatorCommand
 from breve.errors import SpecError
+from breve.hardware import _daqp
 from breve.hardware.allocation import Allocator, BusCommand
 from breve.hardware.layout import bus_hardware
 from breve.hardware.plant import BusPlant
@@ -362,8 +363,7 @@ def test_the_compiled_allocation_arithmetic_is_numpys():
     assert np.array_equal(np.signbit(K.numpy_clip(zeros, at, np.ones(3))), np.signbit(np.clip(zeros, at, np.ones(3))))
 
 
-@pytest.mark.skipif(not __import__("breve.hardware._daqp", fromlist=["AVAILABLE"]).AVAILABLE,
-                    reason="another daqp than the compiled call's structure layout")
+@pytest.mark.skipif(not _daqp.AVAILABLE, reason="another daqp than the compiled call's structure layout")
 def test_the_compiled_daqp_call_is_the_wrappers_to_the_bit():
     """``breve.hardware._daqp.quadprog`` fills DAQP's C structures itself and calls the solver
     ``daqp.solve`` calls: on 1500 random problems of the allocation's kind (simple bounds, then
@@ -371,8 +371,6 @@ def test_the_compiled_daqp_call_is_the_wrappers_to_the_bit():
     wrapper's on all, and where it is optimal (1262 of them, measured) every bit of ``x`` is. A
     wrong field offset would show here as other solutions, flags or a crash."""
     import daqp
-
-    from breve.hardware import _daqp
 
     settings = _daqp.settings(1e-14)
     rng = np.random.default_rng(11)

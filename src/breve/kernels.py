@@ -98,9 +98,9 @@ def _warm_pulses(robot, q, dt: float) -> None:
                                                 tau_star, np.zeros(3), allocator.gain, allocator.set_point_B,
                                                 allocator._G_thr, allocator._w_thr, allocator._upper,
                                                 allocator._lower)[2:]
-    if _daqp.AVAILABLE:
+    if allocator._daqp_settings is not None:   # the pinned daqp: the compiled call's path
         _daqp.quadprog(allocator._H_eq, f, allocator._E, upper_eq, lower_eq, allocator._sense_eq.copy(),
-                       _daqp.settings(1e-14), np.empty(f.shape[0]))
+                       allocator._daqp_settings, np.empty(f.shape[0]))
 
     w, z6 = np.zeros(hw.n_wheels), np.zeros(6)   # the bus plant's record of a period
     _allocation.bus_diagnostics(hw.axis_B, w, dt, z6[3:6], w, z6[3:6], hw.rotor_inertia, hw.max_speed,

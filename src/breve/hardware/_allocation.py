@@ -191,8 +191,8 @@ def allocate_period(A, rotor_inertia, h, omega_B, f_B, tau_B, r_Bc_B, gain, set_
     x = np.empty(upper.shape[0])
     flag = quadprog(H_eq, f, E, upper_eq, lower_eq, sense_eq, settings, x)
     if flag != 1:
-        z, zb = np.zeros(0), np.zeros(0)
-        return flag, tau_star, T_target, (z, z, z, z, zb, zb, 0.0, 0.0, remainder)
+        z = np.zeros(0)
+        return flag, tau_star, T_target, (z, z, z, z, z, z, 0.0, 0.0, remainder)
     return flag, tau_star, T_target, finish(x, lower, upper, n_t, B_force, B_torque, A, A_pinv, f_B, tau_star, t_to_u,
                                             modulate, remainder, t_min, group_of, n_groups, dt, max_torque,
                                             max_force, c)

@@ -42,7 +42,7 @@ except ImportError:
 # sense, break_points; int nh, problem_type at bytes 72, 76. As int64 slots:
 _P_SLOTS = 10
 # DAQPSettings (136 bytes) as float64 slots: five tolerances, then cycle_tol and iter_limit as two
-# int32 at bytes 40 and 44, then nine doubles from byte 48, then eq_reduction and presolve as two
+# int32 at bytes 40 and 44, then ten doubles from byte 48, then eq_reduction and presolve as two
 # int32 at bytes 128 and 132.
 _S_SLOTS = 17
 _S_DOUBLES = ("primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol")
