@@ -263,6 +263,7 @@ class DigitalController:
             damping=-1 if self.damping.kernel_code is None else int(self.damping.kernel_code),
             substeps=int(self.damping.substeps), absurd=float(ABSURD), joint_limit=self._joint_limit,
             speed_limit=self._speed_limit)
+        self._config_flat = _kernel.flat_config(self._config)
 
     def decide(self, dyn, ref, p_c: np.ndarray, v_c: np.ndarray, force_offset: np.ndarray | None = None,
                wheels: np.ndarray | None = None) -> Decision:
@@ -293,7 +294,7 @@ class DigitalController:
         prev, has_prev, integral = law.carried()
         noisy = force_offset is not None
         status, info, which, out = _kernel.controller_period(
-            self._config, dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
+            self._config_flat, dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
             dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c, dyn.v_breve,
             q_arm, dyn.Z, dyn.C_hat[3:], dyn.y, dyn.Gamma, dyn.v[6:], ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
             ref.R_W_bd, ref.omega_bd_D, ref.R_W_ed, ref.nu_e_plus_des,

@@ -183,6 +183,10 @@ def _resource_tracker(spec, robot) -> ResourceTracker:
                            propellant_budget=spec.bus.propellant_mass, thrust_limit=spec.controller.base.thrust_limit)
 
 
+#: The residuals' columns, in place for a plant whose diagnostics give their values.
+_RESIDUAL_PLACES = {"allocation_force_residual": 0.0, "allocation_torque_residual": 0.0}
+
+
 def _clip_residual(held) -> dict:
     """What the idealised bus's limits withheld of the law's bus wrench (its "allocation
     residual"; a bus with hardware logs its allocation's own)."""
@@ -399,7 +403,10 @@ class Mission:
                 "bus_torque_saturated": step.wheel_saturated,
                 "arm_torque_saturated": step.joint_saturated,
                 "joint_speed_limited": step.speed_limited,
-                **_clip_residual(decision.held),   # a bus with hardware: its diagnostics below
+                # a bus with hardware logs its allocation's own residuals (its diagnostics below,
+                # which keep these columns' place)
+                **(_RESIDUAL_PLACES if "allocation_force_residual" in step.diagnostics
+                   else _clip_residual(decision.held)),
                 "plant_substeps": step.substeps,
                 "joint_stops": step.limit_stopped,
                 **step.diagnostics,   # the plant's own signals (the seed's plant: its reconstruction)

@@ -43,6 +43,8 @@ hardware (:mod:`breve.hardware`) the plant's thrusters and wheels give them inst
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from breve.carried import Carries
@@ -148,7 +150,8 @@ class ResourceTracker(Carries):
         pulses burn under 1e-5 of the mass a period: the rocket equation's difference is below
         that squared)."""
         st = self._state
-        f = float(np.linalg.norm(thrust_B))
+        thrust_B = np.asarray(thrust_B, dtype=float)
+        f = math.sqrt(float(thrust_B @ thrust_B))   # np.linalg.norm's value (its dot, then sqrt), without its 2 us
         m = self.mass0 - st[_resources.PROPELLANT]
         if propellant >= m:
             raise ValueError(f"propellant exhausted the mass ({m} kg left, {propellant} kg asked)")

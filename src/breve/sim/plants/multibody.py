@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from breve.hardware import _pulses   # the bus hardware's compiled period (its imports: numba and this package's kernels)
 from breve.sim.plants import _liegroup, _rk4, _tree
 from breve.sim.plants.record import PlantRecord, held_record
 
@@ -169,9 +170,6 @@ class PinocchioPlant:
             (q, v, h, substeps, joint-stop events, the actuators' bus wrench integrated (6,),
             the motor torques integrated (n_w,)).
         """
-        from breve.hardware import _pulses
-        from breve.hardware.plant import pulse_pieces
-
         hw = bus.hw
         if self.integrator_name == "rk4":
             ok, q_c, v_c, h_c, substeps, wrench_dt, m_dt = _pulses.pulsed_period(
@@ -180,6 +178,8 @@ class PinocchioPlant:
                 self._run_lower, self._run_upper)
             if ok:
                 return q_c, v_c, h_c, substeps, 0, wrench_dt, m_dt
+        from breve.hardware.plant import pulse_pieces   # the joint stops' path (and Euler's) only
+
         A, B, h = hw.axis_B, hw.wrench_per_newton, bus.h.copy()
         substeps, stopped = 0, 0
         wrench_dt = np.zeros(6)
