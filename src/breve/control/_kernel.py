@@ -384,35 +384,93 @@ def command(M, v, v_next, dt, C_hat_rows, y, Gamma, f_c, thrust_limit, thrust_li
 PERIOD_OK, PERIOD_STEP_FAILED, PERIOD_EIG_FAILED = 0, 1, 2
 
 
-class PeriodOutput(NamedTuple):
-    """What :func:`controller_period` returns: the law's outputs, the reduced step and the command."""
+#: What :func:`controller_period` returns packed, in this order: its float outputs in one (L,)
+#: array (each (m, m) matrix row by row) and its flags in one bool array. Numba boxes every
+#: array a kernel returns to Python at ~0.45 us each (a Python-level call to fetch the array's
+#: type, here), while a slice of one returned array costs ~0.18: 21 arrays a period made the
+#: period's return its dearest part. The lengths are in :func:`period_slices`.
+PERIOD_FLOATS = (
+    "f_c",          # (3,) CoM force [N], after its limit
+    "D",            # (nb, nb) damping matrix
+    "f_explicit",   # (nb,) the explicit forces of the reduced step
+    "v_des",        # (nb,) desired reduced velocity
+    "S",            # (nb, nb) linearised stiffness ((0, 0) unless with_stiffness)
+    "F_law",        # (nb,) the law's reduced wrench
+    "x",            # (nb,) task errors
+    "e",            # (nb,) velocity errors
+    "K",            # (nb,) stiffness after the ramp and mode
+    "Dd",           # (nb,) damping after the ramp and mode
+    "integral",     # (3,) the camera position integral, updated
+    "f_applied",    # (3,) the CoM force with actuation noise
+    "v_next",       # (nb,) the damping law's next reduced velocity
+    "tau",          # (nv,) the command [f_B; tau_B; tau_arm], limited
+    "demand",       # (nv,) the command before the limits
+    "F",            # (nb,) the reduced wrench the command gives
+)
+PERIOD_FLAGS = (
+    "thrust_sat",   # (3,) thrust limited per bus axis
+    "wheel_sat",    # (3,) wheel torque limited per bus axis
+    "joint_sat",    # (n,) joint torque limited
+    "speed_lim",    # (n,) joint at its rated speed
+)
 
-    f_c: np.ndarray          # (3,) CoM force [N], after its limit
-    f_sat: bool              # the CoM force was limited
-    D: np.ndarray            # (nb, nb) damping matrix
-    f_explicit: np.ndarray   # (nb,) the explicit forces of the reduced step
-    v_des: np.ndarray        # (nb,) desired reduced velocity
-    S: np.ndarray            # (nb, nb) linearised stiffness ((0, 0) unless with_stiffness)
-    F_law: np.ndarray        # (nb,) the law's reduced wrench
-    x: np.ndarray            # (nb,) task errors
-    e: np.ndarray            # (nb,) velocity errors
-    K: np.ndarray            # (nb,) stiffness after the ramp and mode
-    Dd: np.ndarray           # (nb,) damping after the ramp and mode
-    integral: np.ndarray     # (3,) the camera position integral, updated
-    gamma: float             # conditioning ramp
-    z_b: float               # bus pointing error [deg]
-    z_e: float               # camera pointing error [deg]
-    f_applied: np.ndarray    # (3,) the CoM force with actuation noise
-    v_next: np.ndarray       # (nb,) the damping law's next reduced velocity
-    tau: np.ndarray          # (nv,) the command [f_B; tau_B; tau_arm], limited
-    demand: np.ndarray       # (nv,) the command before the limits
-    F: np.ndarray            # (nb,) the reduced wrench the command gives
-    thrust_sat: np.ndarray   # (3,) thrust limited per bus axis
-    wheel_sat: np.ndarray    # (3,) wheel torque limited per bus axis
-    joint_sat: np.ndarray    # (n,) joint torque limited
-    speed_lim: np.ndarray    # (n,) joint at its rated speed
-    mu_max: float            # fastest damping rate of (M, D) [1/s]
-    sound: bool              # the outputs are finite and within cfg.absurd
+
+def period_slices(nb: int, nv: int, with_stiffness: bool) -> tuple[tuple[slice, ...], tuple[slice, ...]]:
+    """The slices of :data:`PERIOD_FLOATS` in the packed float array and of :data:`PERIOD_FLAGS`
+    in the packed flags, for ``nb`` reduced coordinates, ``nv`` velocities (``n = nv - 6`` joints)."""
+    n = nv - 6
+    lengths = {"f_c": 3, "D": nb * nb, "S": nb * nb if with_stiffness else 0, "integral": 3, "f_applied": 3,
+               "tau": nv, "demand": nv, "thrust_sat": 3, "wheel_sat": 3, "joint_sat": n, "speed_lim": n}
+
+    def cut(names):
+        out, at = [], 0
+        for name in names:
+            size = lengths.get(name, nb)
+            out.append(slice(at, at + size))
+            at += size
+        return tuple(out)
+
+    return cut(PERIOD_FLOATS), cut(PERIOD_FLAGS)
+
+
+@njit(cache=True)
+def _put_at(buf, at, a):
+    """Copy the (m,) or (m, k) array ``a`` (row by row) into ``buf`` from ``at``; the next offset."""
+    for value in a.flat:
+        buf[at] = value
+        at += 1
+    return at
+
+
+@njit(cache=True)
+def _packed(f_c, D, f_explicit, v_des, S, F_law, x, e, K, Dd, integral, f_applied, v_next, tau, demand, F,
+            thrust_sat, wheel_sat, joint_sat, speed_lim):
+    """:data:`PERIOD_FLOATS` and :data:`PERIOD_FLAGS` packed (copies: the same values)."""
+    floats = np.empty(f_c.size + D.size + f_explicit.size + v_des.size + S.size + F_law.size + x.size + e.size
+                      + K.size + Dd.size + integral.size + f_applied.size + v_next.size + tau.size + demand.size
+                      + F.size)
+    at = _put_at(floats, 0, f_c)
+    at = _put_at(floats, at, D)
+    at = _put_at(floats, at, f_explicit)
+    at = _put_at(floats, at, v_des)
+    at = _put_at(floats, at, S)
+    at = _put_at(floats, at, F_law)
+    at = _put_at(floats, at, x)
+    at = _put_at(floats, at, e)
+    at = _put_at(floats, at, K)
+    at = _put_at(floats, at, Dd)
+    at = _put_at(floats, at, integral)
+    at = _put_at(floats, at, f_applied)
+    at = _put_at(floats, at, v_next)
+    at = _put_at(floats, at, tau)
+    at = _put_at(floats, at, demand)
+    _put_at(floats, at, F)
+    flags = np.empty(thrust_sat.size + wheel_sat.size + joint_sat.size + speed_lim.size, np.bool_)
+    at = _put_at(flags, 0, thrust_sat)
+    at = _put_at(flags, at, wheel_sat)
+    at = _put_at(flags, at, joint_sat)
+    _put_at(flags, at, speed_lim)
+    return floats, flags
 
 
 def flat_config(cfg: PeriodConfig) -> tuple:
@@ -442,9 +500,13 @@ def controller_period(cfg_flat, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_m
     ``tau``) are finite and within ``cfg.absurd``.
 
     Returns:
-        ``(status, info, which, out)``: ``out`` the outputs (a :class:`PeriodOutput`); ``status``
-        says which stage failed (``info`` its LAPACK info, ``which`` the factored matrix of a
-        failed reduced step; the outputs after that stage are then empty).
+        ``(status, info, which, floats, flags, f_sat, gamma, z_b, z_e, mu_max, sound)``: the array
+        outputs packed (:data:`PERIOD_FLOATS`, :data:`PERIOD_FLAGS`, cut by
+        :func:`period_slices`); ``f_sat`` the CoM force was limited, ``gamma`` the conditioning
+        ramp, ``z_b``, ``z_e`` the bus and camera pointing errors [deg], ``mu_max`` the fastest
+        damping rate of ``(M, D)`` [1/s], ``sound`` the outputs are finite and within
+        ``cfg.absurd``. ``status`` says which stage failed (``info`` its LAPACK info, ``which``
+        the factored matrix of a failed reduced step); the outputs are then empty.
     """
     cfg = PeriodConfig(LawConfig(*cfg_flat[0]), *cfg_flat[1:])
     lc = cfg.law
@@ -455,10 +517,7 @@ def controller_period(cfg_flat, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_m
     f_applied = f_c + force_offset if force_noisy else f_c
     v_next, info, which = reduced_step(cfg.damping, cfg.substeps, M_breve, D, S, f_explicit, v, v_des, dt)
     if info != 0:
-        return PERIOD_STEP_FAILED, info, which, PeriodOutput(
-            f_c, f_sat, D, f_explicit, v_des, S, F_law, x, e, K, Dd, integral_next, gamma, z_b, z_e, f_applied,
-            v_next, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(3, np.bool_), np.zeros(3, np.bool_),
-            np.zeros(0, np.bool_), np.zeros(0, np.bool_), 0.0, False)
+        return PERIOD_STEP_FAILED, info, which, np.zeros(0), np.zeros(0, np.bool_), f_sat, gamma, z_b, z_e, 0.0, False
     tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim = command(
         M_breve, v, v_next, dt, C_hat_rows, y, Gamma, f_applied, cfg.thrust_limit, cfg.thrust_limited,
         cfg.wheel_limit, cfg.wheel_limited, cfg.joint_limit, cfg.speed_limit, theta_dot)
@@ -470,8 +529,8 @@ def controller_period(cfg_flat, mass, p_c, v_c, v_c_true, R_WB, R_We, p_cam, s_m
         mu_max, info = float(np.max(Dd[:9])), 0
     else:
         mu_max, info = max_damping_rate(M_breve, D)
-    out = PeriodOutput(f_c, f_sat, D, f_explicit, v_des, S, F_law, x, e, K, Dd, integral_next, gamma, z_b, z_e,
-                       f_applied, v_next, tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim, mu_max, sound)
     if info != 0:
-        return PERIOD_EIG_FAILED, info, 0, out
-    return PERIOD_OK, 0, 0, out
+        return PERIOD_EIG_FAILED, info, 0, np.zeros(0), np.zeros(0, np.bool_), f_sat, gamma, z_b, z_e, 0.0, False
+    floats, flags = _packed(f_c, D, f_explicit, v_des, S, F_law, x, e, K, Dd, integral_next, f_applied, v_next, tau,
+                            demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim)
+    return PERIOD_OK, 0, 0, floats, flags, f_sat, gamma, z_b, z_e, mu_max, sound

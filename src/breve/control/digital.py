@@ -251,6 +251,7 @@ class DigitalController:
                           and type(self.damping)._step_impl is DampingLaw._step_impl)
         self._configure()
         self._nb = 9 + law.n_null
+        self._float_slices, self._flag_slices = _kernel.period_slices(self._nb, robot.nv, law.with_stiffness)
         self._zero3 = np.zeros(3)
 
     def _configure(self) -> None:
@@ -293,7 +294,7 @@ class DigitalController:
         q_arm = dyn.q[7:]
         prev, has_prev, integral = law.carried()
         noisy = force_offset is not None
-        status, info, which, out = _kernel.controller_period(
+        status, info, which, floats, flags, f_sat, gamma, z_b, z_e, mu_max, sound = _kernel.controller_period(
             self._config_flat, dyn.mass, np.asarray(p_c, dtype=float), np.asarray(v_c, dtype=float), dyn.v_c, dyn.oMbus.rotation,
             dyn.oMcam.rotation, dyn.oMcam.translation, dyn.s_min_G, dyn.M_breve, dyn.C_breve, dyn.C_c, dyn.v_breve,
             q_arm, dyn.Z, dyn.C_hat[3:], dyn.y, dyn.Gamma, dyn.v[6:], ref.p_cd_W, ref.v_cd_W, ref.a_cd_W,
@@ -307,14 +308,17 @@ class DigitalController:
         damping.n_steps += 1  # as DampingLaw.step counts: a step that raised is not counted
         if status == _kernel.PERIOD_EIG_FAILED:
             raise damping_rate_error(info, self._nb)
-        law.carry(out.v_des, out.integral)
-        reduced = ReducedDynamics.trusted(dyn.M_breve, out.D, out.f_explicit, dyn.v_breve, out.v_des,
-                                          out.S if law.with_stiffness else None)
-        ctrl = ControlOutput(out.f_c, out.f_sat, reduced, out.F_law, out.x, out.e, out.gamma, out.K, out.Dd,
-                             out.z_b, out.z_e)
-        command = ActuatorCommand(out.tau, out.demand, out.F, out.thrust_sat, out.wheel_sat, out.joint_sat,
-                                  out.speed_lim)
-        return self._decision(ctrl, command, out.v_next, out.f_applied, out.mu_max, out.sound)
+        # the packed outputs cut into views (breve.control._kernel.PERIOD_FLOATS, PERIOD_FLAGS)
+        (f_c, D, f_explicit, v_des, S, F_law, x, e, K, Dd, integral, f_applied, v_next, tau, demand,
+         F) = map(floats.__getitem__, self._float_slices)
+        thrust_sat, wheel_sat, joint_sat, speed_lim = map(flags.__getitem__, self._flag_slices)
+        nb = self._nb
+        law.carry(v_des, integral)
+        reduced = ReducedDynamics.trusted(dyn.M_breve, D.reshape(nb, nb), f_explicit, dyn.v_breve, v_des,
+                                          S.reshape(nb, nb) if law.with_stiffness else None)
+        ctrl = ControlOutput(f_c, f_sat, reduced, F_law, x, e, gamma, K, Dd, z_b, z_e)
+        command = ActuatorCommand(tau, demand, F, thrust_sat, wheel_sat, joint_sat, speed_lim)
+        return self._decision(ctrl, command, v_next, f_applied, mu_max, sound)
 
     def _decide_stepwise(self, dyn, ref, p_c, v_c, force_offset) -> Decision:
         """:meth:`decide` for a damping law with no compiled update (the same stages, each

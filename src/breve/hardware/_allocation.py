@@ -1,11 +1,19 @@
 """The allocation's arithmetic around its QP, compiled: what :meth:`Allocator.allocate
 <breve.hardware.allocation.Allocator.allocate>` does before DAQP and after it.
 
-Every operation is NumPy's, in NumPy's order, so the results are NumPy's bit for bit (the logs
-are: ``bench/log_hashes.py``): the small matrix-vector products are NumPy's own loop for these
-shapes (a sequential sum per row from zero; the BLAS that Numba's ``@`` calls rounds otherwise),
-a vector's sum is NumPy's pairwise reduction (:func:`numpy_sum`) and a clip NumPy's ties
-(:func:`numpy_clip`).
+Every operation is NumPy's, in NumPy's order: the small matrix-vector products sum per row from
+zero in column order (what NumPy gave for the reference hardware's arrays as Python passes them
+here; the BLAS that Numba's ``@`` calls rounds otherwise), a vector's sum is NumPy's pairwise
+reduction (:func:`numpy_sum`) and a clip NumPy's ties (:func:`numpy_clip`). So the logs are
+those the NumPy code gave, bit for bit, on this machine (``bench/log_hashes.py``).
+
+That is a fact about one machine and these layouts, not a law: NumPy hands a C-contiguous
+matrix to its BLAS, whose kernels (chosen per CPU) may sum with FMA or in another order. Here
+``np.ascontiguousarray(B[0:3]) @ u`` for the reference thrusters' force rows differed from the
+sequential sum in the last bit on 4308 of 5000 samples, and ``R.T @ x`` for a Pinocchio rotation
+on 70989 of 100000. The tests hold each kernel to the rounding bound of its length against
+NumPy (``tests/test_bus_hardware.py``; bit-equal on every sample of the shapes it flies when
+measured), and across machines the logs agree to a tolerance, not to the bit.
 """
 
 from __future__ import annotations
