@@ -1,7 +1,7 @@
 """Benchmark: wall time of one full control step against its Pinocchio floor, and mission speed.
 
     python bench/step_cost.py [--spec specs/inspection.yaml] [--steps 2000] [--missions 3]
-                              [--out bench/results/step_cost.json]
+                              [--rounds 15] [--out bench/results/step_cost.json]
 
 Reports medians [us] of: the whole control step (dynamics pass, guidance, the digital
 controller's compiled period (law, damping law, actuator commands and the stability number
@@ -77,7 +77,53 @@ def _median_us(samples_ns) -> float:
     return statistics.median(samples_ns) / 1e3
 
 
-def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3, spec_path: Path = SPEC) -> dict:
+def _paired_rounds(spec, robot, target, states, substeps: int, rounds: int, chunk: int) -> list[dict]:
+    """The mission's cost per step against its floor, measured in ``rounds`` interleaved pairs.
+
+    One mission (the run log written, coverage and keep-out on, as ``breve.run`` flies it: its
+    :class:`~breve.sim.loop.Mission` stepping into a :class:`~breve.runlog.writer.RunWriter`)
+    flies ``chunk`` steps a round, and right after each chunk the floors are timed over the
+    stored states (median of each). A shared machine's speed drifts within seconds (a 2 s mission
+    run read 9.8x to 16.1x its floor in one hour): a round's two figures are taken within about a
+    second of each other, so the drift mostly cancels in their ratio, and the median of the
+    rounds' ratios is the figure.
+    """
+    from breve.runlog.writer import RunWriter
+    from breve.sim.loop import Mission, prepare
+
+    model, cam, dt = robot.model, robot.camera_frame_id, spec.controller.dt
+    data, plant_data, tau = robot.create_data(), model.createData(), np.zeros(model.nv)
+    clock = time.perf_counter_ns
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        mission = Mission(spec, robot, prepare(spec, robot, target))
+        writer = RunWriter(Path(tmp) / "run", spec.model_dump(mode="json"), {}, spec.logging.segment_steps,
+                           checkpoint=mission.checkpoint)
+        for _ in range(200):   # past the start (and the first record's schema)
+            writer.append(mission.step(True))
+        for _ in range(rounds):
+            t0 = clock()
+            for _ in range(chunk):
+                writer.append(mission.step(True))
+            mission_us = (clock() - t0) / chunk / 1e3
+            floor, plant_floor = [], []
+            for q, v, *_ in states:
+                t1 = clock()
+                pinocchio_calls(model, data, q, v, cam)
+                pin.integrate(model, q, v * dt)
+                t2 = clock()
+                _plant_pinocchio_calls(model, plant_data, q, v, tau, substeps)
+                plant_floor.append(clock() - t2)
+                floor.append(t2 - t1)
+            f, pf = _median_us(floor), _median_us(plant_floor)
+            out.append({"mission_us": round(mission_us, 1), "floor_us": round(f, 2), "plant_floor_us": round(pf, 2),
+                        "ratio": round(mission_us / (f + pf), 2)})
+        writer.close("complete")
+    return out
+
+
+def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3, spec_path: Path = SPEC,
+        rounds: int = 15, chunk: int = 400) -> dict:
     spec = load_spec(spec_path)
     robot = load_robot(spec.robot.model)
     target = load_target(spec.target)
@@ -123,6 +169,8 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3, sp
                             overrides=[f"simulation.duration={mission_seconds}", "simulation.termination=duration"])
             walls.append(res.wall_time)
     wall = statistics.median(walls)
+    paired = _paired_rounds(spec, robot, target, states[:300], substeps, rounds, chunk)
+    ratios = sorted(r["ratio"] for r in paired)
     mission = {"steps": res.outcome.n_steps, "wall_s": round(wall, 3), "wall_s_runs": [round(w, 3) for w in walls],
                "steps_per_s": round(res.outcome.n_steps / wall, 1),
                "us_per_step_with_logging": round(wall / res.outcome.n_steps * 1e6, 1)}
@@ -138,6 +186,10 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3, sp
         "ratio_mission_to_floor_with_plant": round(mission["us_per_step_with_logging"]
                                                    / (med["floor"] + med["plant_floor"]), 1),
         "mission": mission,
+        # the same ratio from interleaved rounds (_paired_rounds): the load-robust figure
+        "ratio_mission_to_floor_with_plant_paired": round(statistics.median(ratios), 2),
+        "ratio_paired_quartiles": [ratios[len(ratios) // 4], ratios[(3 * len(ratios)) // 4]],
+        "paired_rounds": paired,
         "samples": len(states),
         "spec": spec_path.name,
         "plant": f"{spec.plant.model} {plant.backend} {plant.integrator_name}".strip(),
@@ -151,9 +203,10 @@ def main() -> None:
     parser.add_argument("--spec", type=Path, default=SPEC, help="mission spec (default the reference mission)")
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--missions", type=int, default=3, help="mission runs (the median is reported)")
+    parser.add_argument("--rounds", type=int, default=15, help="interleaved rounds of the paired ratio")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "step_cost.json")
     args = parser.parse_args()
-    result = run(args.steps, missions=args.missions, spec_path=args.spec)
+    result = run(args.steps, missions=args.missions, spec_path=args.spec, rounds=args.rounds)
     med = result["median_us"]
     print(f"one control step on the {result['plant']} plant (median over {result['samples']} mission states):")
     for k in ("step", "control", "dynamics", "guidance", "controller", "plant", "floor", "plant_floor"):
@@ -166,6 +219,9 @@ def main() -> None:
     print(f"mission with logging (median of {len(m['wall_s_runs'])} runs): {m['steps']} steps in {m['wall_s']} s = {m['steps_per_s']} steps/s "
           f"({m['us_per_step_with_logging']} us/step; {result['ratio_mission_to_floor']}x the floor, "
           f"{result['ratio_mission_to_floor_with_plant']}x with the plant's calls)")
+    lo, hi = result["ratio_paired_quartiles"]
+    print(f"the same, {len(result['paired_rounds'])} interleaved rounds of mission steps and floors: median "
+          f"{result['ratio_mission_to_floor_with_plant_paired']}x with the plant's calls (quartiles {lo}-{hi})")
     write_result(result, args.out)
 
 
