@@ -45,6 +45,7 @@ bench: $(TEST_STAMP)
 	$(BIN)/python bench/dynamics_cost.py
 	$(BIN)/python bench/step_cost.py
 	$(BIN)/python bench/mission_breakdown.py
+	$(BIN)/python bench/kernel_boundary.py
 	$(BIN)/python bench/plant_cost.py
 	$(BIN)/python bench/coverage_cost.py
 	$(BIN)/python bench/campaign_scaling.py
