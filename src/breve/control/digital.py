@@ -174,7 +174,7 @@ class DigitalController:
         self._wheel_limit = 0.0 if self.wheel_limit is None else float(self.wheel_limit)
         self._joint_limit = np.ascontiguousarray(robot.effort_limit, dtype=float)
         self._speed_limit = np.ascontiguousarray(robot.velocity_limit, dtype=float)
-        self._config = None
+        self._config_flat = None
         self.delay = spec.delay
         self._pending = ActuatorCommand.zero(robot.nv)
         self._period_setup(robot)
@@ -255,16 +255,16 @@ class DigitalController:
         self._zero3 = np.zeros(3)
 
     def _configure(self) -> None:
-        """The :class:`~breve.control._kernel.PeriodConfig` the compiled period reads (again after a
-        joint limit is set)."""
-        self._config = _kernel.PeriodConfig(
+        """The :class:`~breve.control._kernel.PeriodConfig` the compiled period reads, kept as
+        :func:`~breve.control._kernel.flat_config` flattens it (again after a joint limit is set)."""
+        config = _kernel.PeriodConfig(
             law=self.law.config, dt=float(self.dt), thrust_limit=self._thrust_limit,
             thrust_limited=self.thrust_limit is not None, wheel_limit=self._wheel_limit,
             wheel_limited=self.wheel_limit is not None,
             damping=-1 if self.damping.kernel_code is None else int(self.damping.kernel_code),
             substeps=int(self.damping.substeps), absurd=float(ABSURD), joint_limit=self._joint_limit,
             speed_limit=self._speed_limit)
-        self._config_flat = _kernel.flat_config(self._config)
+        self._config_flat = _kernel.flat_config(config)
 
     def decide(self, dyn, ref, p_c: np.ndarray, v_c: np.ndarray, force_offset: np.ndarray | None = None,
                wheels: np.ndarray | None = None) -> Decision:
