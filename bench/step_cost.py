@@ -73,6 +73,18 @@ def _plant_pinocchio_calls(model, data, q, v, tau, substeps: int) -> None:
         pin.integrate(model, q, v)
 
 
+def _floors_ns(model, data, plant_data, q, v, tau, cam: int, dt: float, substeps: int) -> tuple[int, int]:
+    """One state's two floors [ns]: the dynamics pass's Pinocchio calls with the Lie-group
+    integrate, and the plant's (:func:`_plant_pinocchio_calls`)."""
+    clock = time.perf_counter_ns
+    t0 = clock()
+    pinocchio_calls(model, data, q, v, cam)
+    pin.integrate(model, q, v * dt)
+    t1 = clock()
+    _plant_pinocchio_calls(model, plant_data, q, v, tau, substeps)
+    return t1 - t0, clock() - t1
+
+
 def _median_us(samples_ns) -> float:
     return statistics.median(samples_ns) / 1e3
 
@@ -108,13 +120,9 @@ def _paired_rounds(spec, robot, target, states, substeps: int, rounds: int, chun
             mission_us = (clock() - t0) / chunk / 1e3
             floor, plant_floor = [], []
             for q, v, *_ in states:
-                t1 = clock()
-                pinocchio_calls(model, data, q, v, cam)
-                pin.integrate(model, q, v * dt)
-                t2 = clock()
-                _plant_pinocchio_calls(model, plant_data, q, v, tau, substeps)
-                plant_floor.append(clock() - t2)
-                floor.append(t2 - t1)
+                a, b = _floors_ns(model, data, plant_data, q, v, tau, cam, dt, substeps)
+                floor.append(a)
+                plant_floor.append(b)
             f, pf = _median_us(floor), _median_us(plant_floor)
             out.append({"mission_us": round(mission_us, 1), "floor_us": round(f, 2), "plant_floor_us": round(pf, 2),
                         "ratio": round(mission_us / (f + pf), 2)})
@@ -153,13 +161,9 @@ def run(steps: int = 2000, mission_seconds: float = 120.0, missions: int = 3, sp
         parts["plant"].append(t5 - t3)
         parts["control"].append(t3 - t0)
         parts["step"].append(t5 - t0)
-        t6 = clock()
-        pinocchio_calls(model, data, q, v, cam)
-        pin.integrate(model, q, v * dt)
-        parts["floor"].append(clock() - t6)
-        t7 = clock()
-        _plant_pinocchio_calls(model, plant_data, q, v, tau, substeps)
-        parts["plant_floor"].append(clock() - t7)
+        floor, plant_floor = _floors_ns(model, data, plant_data, q, v, tau, cam, dt, substeps)
+        parts["floor"].append(floor)
+        parts["plant_floor"].append(plant_floor)
     med = {k: round(_median_us(v), 1) for k, v in parts.items()}
 
     walls = []
