@@ -17,7 +17,7 @@ from breve.control.digital import dt_mu_max_note
 from breve.errors import ResumeError, RunInterrupted, SpecError
 from breve.guidance.plan import plan_orbit
 from breve.inspection import load_target
-from breve.kernels import announce_if_cold
+from breve.kernels import ensure_warm
 from breve.metrics import Scorecard, compute_scorecard
 from breve.model import robot_from_spec
 from breve.runlog import RunWriter, open_run, provenance
@@ -156,7 +156,7 @@ def run(
     if spec.robot.initial_arm is not None and len(spec.robot.initial_arm) != robot.n_arm:
         raise SpecError(f"needs {robot.n_arm} joint angles, got {len(spec.robot.initial_arm)}", key="robot.initial_arm")
     target = load_target(spec.target)
-    announce_if_cold()  # the compiled kernels' first use after an install says so (stderr)
+    ensure_warm()  # the compiled kernels' first use after an install: compiled now, saying so (stderr)
     spec, plan = plan_orbit(spec, target, planning)  # auto -> the orbit the prediction needs
     setup = prepare(spec, robot, target)  # unknown damping law, unreachable camera pose, ...
     # breve check's checks: a robot starting inside the keep-out raises; the warnings it would
@@ -294,7 +294,7 @@ def resume(run_dir: str | Path, force: bool = False,
     keep, state = checkpoint_of(reader)
     robot = robot_from_spec(spec.robot)
     target = load_target(spec.target)
-    announce_if_cold()
+    ensure_warm()
     setup = prepare(spec, robot, target)
     mission = Mission(spec, robot, setup)
     try:

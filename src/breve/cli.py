@@ -487,10 +487,10 @@ def diagnose_command(run_dir: str, window: str | None = None, signal: str = "v_b
     from rich.table import Table
 
     from breve import diagnostics
-    from breve.kernels import announce_if_cold
+    from breve.kernels import ensure_warm
 
     win = diagnostics.parse_window(window)
-    announce_if_cold()   # the diagnosis rebuilds the dynamics with the compiled kernels
+    ensure_warm()   # the diagnosis rebuilds the dynamics with the compiled kernels
     if causal:
         progress = _rerun_lines() if show_progress else None
         res = diagnostics.causal(run_dir, win, signal, progress=progress)
@@ -722,12 +722,12 @@ def report_command(run_dir: str, out: str | None = None, window: str | None = No
     from breve import diagnostics
     from breve.diagnostics.report import write_report
 
-    from breve.kernels import announce_if_cold
+    from breve.kernels import ensure_warm
 
     win = diagnostics.parse_window(window)
     if win != (None, None):   # a window given is checked as breve diagnose checks it, before any output
         diagnostics.check_window(run_dir, win)
-    announce_if_cold()   # the report's diagnosis rebuilds the dynamics with the compiled kernels
+    ensure_warm()   # the report's diagnosis rebuilds the dynamics with the compiled kernels
     paths = write_report(run_dir, out, win, signal, embed=embed)
     typer.echo(f"report: {paths.html}")
     typer.echo(f"markdown: {paths.markdown}")

@@ -11,7 +11,8 @@ compiles them (about twenty seconds: 100 kernels, 19.5-19.9 s in two processes o
 ``bench/compile_cost.py``); afterwards they load in a fraction of a second, in every
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
 install (``python -m breve.kernels``: the two :data:`GROUPS` in a process each where there are
-two cores), and ``breve run`` says so when it has to compile.
+two cores), and ``breve run`` and the others compile a cold cache the same way before their first
+step, saying so (:func:`ensure_warm`).
 """
 
 from __future__ import annotations
@@ -319,16 +320,35 @@ def _warm_lapack() -> None:
 _seen_warm = False
 
 
-def announce_if_cold(stream=None) -> None:
-    """Print one line to ``stream`` (stderr) when the next step will compile the kernels."""
+def announce_if_cold(stream=None) -> list[str]:
+    """Print one line to ``stream`` (stderr) when some kernels are cold; returns their names
+    (empty when every kernel's cache is warm)."""
     global _seen_warm
     if _seen_warm:
-        return
+        return []
     cold = cold_kernels()
     _seen_warm = not cold
     if cold:
-        print(f"breve: compiling {len(cold)} kernels (first use after an install or an edit; "
-              "about half a minute, cached afterwards)", file=stream or sys.stderr, flush=True)
+        print(f"breve: compiling {len(cold)} kernels (first use after an install or an edit; about twenty "
+              "seconds on two cores, cached afterwards)", file=stream or sys.stderr, flush=True)
+    return cold
+
+
+def ensure_warm(stream=None) -> None:
+    """Compile the cold kernels now, as ``make`` does at install (:func:`warm_up_parallel`: a
+    process per group where there are the cores, each at its :data:`GROUP_OPT`), saying so on
+    ``stream`` (stderr); nothing when the cache is warm.
+
+    What a mission, a diagnosis or a campaign's driver calls before its first compiled step. Left
+    to compile on first use, the kernels a mission calls would compile one after another in its
+    own process, every one at that process's level: 46-54 s for the reference mission here,
+    against the warm-up's ~20 s in two processes (``bench/compile_cost.py``)."""
+    global _seen_warm
+    if not announce_if_cold(stream):
+        return
+    out = stream or sys.stderr
+    warm_up_parallel(lambda line: print(line, file=out, flush=True))
+    _seen_warm = True
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -90,7 +90,7 @@ from breve.campaign._files import CampaignError, DirLock, fsync_dir, jsonable, r
 from breve.campaign.results import case_metrics, render_summary, results_table, write_results
 from breve.campaign.spec import Case, CampaignSpec, load_campaign, plan_cases
 from breve.errors import BreveError
-from breve.kernels import announce_if_cold, cold_kernels, warm_up
+from breve.kernels import ensure_warm
 
 __all__ = ["run_campaign", "CampaignResult", "local_cluster", "jobqueue_cluster", "MAX_ATTEMPTS",
            "CASES_DIR", "FINAL_STATUSES", "run_case"]
@@ -607,10 +607,10 @@ def run_campaign(
 
         total = len(cases)
         done_count = len(records)
-        if pending and cold_kernels():
-            # Compile once here, so that the workers load the cache instead of each compiling.
-            announce_if_cold()
-            warm_up()
+        if pending:
+            # Compile once here (a process per group), so that the workers load the cache
+            # instead of each compiling.
+            ensure_warm()
         if progress is not None:
             progress(done_count, total, None)
         payloads = [{"case_id": c.case_id, "index": c.index, "values": c.values, "seed": c.seed,

@@ -1,0 +1,159 @@
+"""Benchmark: what one compiled caller of the step's kernels costs to compile, and whether it caches.
+
+    python bench/link_cost.py [--out bench/results/link_cost.json]
+
+The measurement behind "one compiled call per period" (the speed issue's first deliverable).
+Numba links every kernel a compiled function calls into the caller's LLVM module and optimises
+and generates the whole module again, at the caller's process's level (``NUMBA_OPT``). This
+flies the reference mission 50 periods, takes one real call's arguments of the controller's
+period (``breve.control._kernel.controller_period``) and of the pulsed plant
+(``breve.hardware._pulses.pulsed_period``), and in a child process per level compiles a caller
+that makes that call in a loop, two ways:
+
+* ``global``: the kernel called by name, as any kernel calls another;
+* ``linked``: through an intrinsic that emits the call to the kernel's compiled code, so that the
+  caller's IR holds no Python object for the kernel.
+
+Printed per level and way: the caller's compile time [s] (the callees load from the installed
+cache), whether Numba could cache it (a caller whose IR keeps a pointer to a Python object,
+"dynamic globals", is never cached: at -O0 the unused load of the called dispatcher survives),
+and the caller's time per call against the kernel's own from Python [us].
+
+Measured here (2-core AMD EPYC, loaded hour): -O0 1.0-1.3 s for both callers and the same run
+time as the kernels' own optimised code (within 2 %, from the cache in a fresh process), but
+cacheable only ``linked``; -O1 to -O3 5.6-6.2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+from _common import write_result  # bench/ is on sys.path when run as a script
+
+SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
+KERNELS = ("controller_period", "pulsed_period")
+LEVELS = ("0", "1", "2", "3")
+
+_CHILD = r'''
+import json, pickle, sys, time, warnings
+import numpy as np
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.typing import signature
+from numba.extending import intrinsic
+from breve.control._kernel import controller_period
+from breve.hardware._pulses import pulsed_period
+
+def linked(dispatcher):
+    fnty = types.Dispatcher(dispatcher)
+
+    @intrinsic
+    def call(typingctx, args):
+        inner = typingctx.resolve_function_type(fnty, tuple(args.types), {})
+
+        def codegen(context, builder, sig, llargs):
+            values = cgutils.unpack_tuple(builder, llargs[0], len(args.types))
+            return context.get_function(fnty, inner)(builder, values)
+
+        return signature(inner.return_type, args), codegen
+
+    return call
+
+kernels = {"controller_period": controller_period, "pulsed_period": pulsed_period}
+args = pickle.load(open(sys.argv[1], "rb"))
+rows = {}
+for name, f in kernels.items():
+    via = linked(f)
+
+    @njit
+    def by_global(n, a):
+        for _ in range(n):
+            out = f(*a)
+        return out
+
+    @njit
+    def by_link(n, a):
+        for _ in range(n):
+            out = via(a)
+        return out
+
+    for way, caller in (("global", by_global), ("linked", by_link)):
+        t0 = time.perf_counter()
+        caller(1, args[name])
+        compile_s = time.perf_counter() - t0
+        library = next(iter(caller.overloads.values())).library
+        best, best_py = float("inf"), float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter(); caller(300, args[name]); best = min(best, (time.perf_counter() - t0) / 300)
+            t0 = time.perf_counter()
+            for _ in range(300):
+                f(*args[name])
+            best_py = min(best_py, (time.perf_counter() - t0) / 300)
+        rows[f"{name} {way}"] = {"compile_s": round(compile_s, 2), "cacheable": not library.has_dynamic_globals,
+                                 "caller_us": round(best * 1e6, 2), "from_python_us": round(best_py * 1e6, 2)}
+print(json.dumps(rows))
+'''
+
+
+def capture(path: Path) -> None:
+    """One real call's arguments of each of :data:`KERNELS`, pickled to ``path``."""
+    from breve.control import _kernel as control
+    from breve.hardware import _pulses as pulses
+    from breve.inspection import load_target
+    from breve.model import load_robot
+    from breve.sim import loop
+    from breve.spec import load_spec
+
+    spec = load_spec(SPEC, ["simulation.termination=duration"])
+    robot, target = load_robot(spec.robot.model), load_target(spec.target)
+    mission = loop.Mission(spec, robot, loop.prepare(spec, robot, target))
+    for _ in range(50):
+        mission.step(True)
+    captured, modules = {}, {"controller_period": control, "pulsed_period": pulses}
+    originals = {name: getattr(m, name) for name, m in modules.items()}
+    for name, m in modules.items():
+        def spy(*a, _f=originals[name], _name=name):
+            captured.setdefault(_name, a)
+            return _f(*a)
+        setattr(m, name, spy)
+    try:
+        for _ in range(5):
+            mission.step(True)
+    finally:
+        for name, m in modules.items():
+            setattr(m, name, originals[name])
+    path.write_bytes(pickle.dumps(captured))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "link_cost.json")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    result = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "args.pkl"
+        capture(path)
+        for level in LEVELS:
+            env = {**os.environ, "NUMBA_OPT": level}
+            child = subprocess.run([sys.executable, "-c", _CHILD, str(path)], env=env, capture_output=True, text=True,
+                                   check=True)
+            result[f"O{level}"] = json.loads(child.stdout.strip().splitlines()[-1])
+    print(f"{'level':<6}{'caller':<28}{'compile [s]':>12}{'cacheable':>11}{'caller [us]':>13}{'from Python [us]':>18}")
+    for level, rows in result.items():
+        for name, r in rows.items():
+            print(f"{level:<6}{name:<28}{r['compile_s']:>12.2f}{str(r['cacheable']):>11}{r['caller_us']:>13.1f}"
+                  f"{r['from_python_us']:>18.1f}")
+    write_result(result, args.out)
+
+
+if __name__ == "__main__":
+    main()
