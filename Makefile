@@ -46,6 +46,7 @@ bench: $(TEST_STAMP)
 	$(BIN)/python bench/step_cost.py
 	$(BIN)/python bench/mission_breakdown.py
 	$(BIN)/python bench/kernel_boundary.py
+	$(BIN)/python bench/link_cost.py
 	$(BIN)/python bench/plant_cost.py
 	$(BIN)/python bench/coverage_cost.py
 	$(BIN)/python bench/campaign_scaling.py

@@ -2,8 +2,7 @@
 
     python bench/link_cost.py [--out bench/results/link_cost.json]
 
-The measurement behind "one compiled call per period" (the speed issue's first deliverable).
-Numba links every kernel a compiled function calls into the caller's LLVM module and optimises
+The measurement behind compiling a whole control period as one call. Numba links every kernel a compiled function calls into the caller's LLVM module and optimises
 and generates the whole module again, at the caller's process's level (``NUMBA_OPT``). This
 flies the reference mission 50 periods, takes one real call's arguments of the controller's
 period (``breve.control._kernel.controller_period``) and of the pulsed plant
@@ -17,11 +16,25 @@ that makes that call in a loop, two ways:
 Printed per level and way: the caller's compile time [s] (the callees load from the installed
 cache), whether Numba could cache it (a caller whose IR keeps a pointer to a Python object,
 "dynamic globals", is never cached: at -O0 the unused load of the called dispatcher survives),
-and the caller's time per call against the kernel's own from Python [us].
+and the time a call [us] inside the caller's own loop, of the caller called once from Python, and
+of the kernel alone from Python.
 
-Measured here (2-core AMD EPYC, loaded hour): -O0 1.0-1.3 s for both callers and the same run
-time as the kernels' own optimised code (within 2 %, from the cache in a fresh process), but
-cacheable only ``linked``; -O1 to -O3 5.6-6.2 s.
+Measured here (2-core AMD EPYC, loaded hours), what it says of one compiled call per period:
+
+* -O0 links the controller's period in 0.65-0.96 s and the pulsed plant in 0.27-0.37 s, against
+  3.1-5.7 s and 1.1-1.7 s at -O1 to -O3; inside its loop the linked code runs as fast as the
+  kernels' own (17.4 against 16.6-17.7 us). Only the ``linked`` caller caches at -O0.
+* But the caller's Python wrapper (unboxing its arguments, boxing its results) is compiled at the
+  caller's level too: at -O0 a call from Python costs 3.6-4.7 us more than the kernel's own
+  for the controller's 32 arguments (0.4-0.9 at -O1 to -O3). A caller of the controller's period
+  and the allocation (61 arguments, 20 results; tried and not kept) took 81.7 us a call against
+  66.7 for the two kernels called from Python; at -O1 and -O2 (its process 8.5-9.2 s, 4.9 at -O0) 41.5
+  against 41.5, the same: the boundary is paid per argument and result crossing it, not per call.
+
+So chaining kernels with the same arguments saves nothing; a compiled period pays only where what
+crosses into Python shrinks: the state kept in arrays the compiled side owns, the logged signals
+written into the run log's own buffers, a handful of arguments (which also keeps an -O0 wrapper
+cheap).
 """
 
 from __future__ import annotations
@@ -90,15 +103,20 @@ for name, f in kernels.items():
         caller(1, args[name])
         compile_s = time.perf_counter() - t0
         library = next(iter(caller.overloads.values())).library
-        best, best_py = float("inf"), float("inf")
+        best, best_once, best_py = float("inf"), float("inf"), float("inf")
         for _ in range(5):
             t0 = time.perf_counter(); caller(300, args[name]); best = min(best, (time.perf_counter() - t0) / 300)
+            t0 = time.perf_counter()
+            for _ in range(300):
+                caller(1, args[name])
+            best_once = min(best_once, (time.perf_counter() - t0) / 300)
             t0 = time.perf_counter()
             for _ in range(300):
                 f(*args[name])
             best_py = min(best_py, (time.perf_counter() - t0) / 300)
         rows[f"{name} {way}"] = {"compile_s": round(compile_s, 2), "cacheable": not library.has_dynamic_globals,
-                                 "caller_us": round(best * 1e6, 2), "from_python_us": round(best_py * 1e6, 2)}
+                                 "caller_us": round(best * 1e6, 2), "caller_once_us": round(best_once * 1e6, 2),
+                                 "from_python_us": round(best_py * 1e6, 2)}
 print(json.dumps(rows))
 '''
 
@@ -147,11 +165,12 @@ def main() -> None:
             child = subprocess.run([sys.executable, "-c", _CHILD, str(path)], env=env, capture_output=True, text=True,
                                    check=True)
             result[f"O{level}"] = json.loads(child.stdout.strip().splitlines()[-1])
-    print(f"{'level':<6}{'caller':<28}{'compile [s]':>12}{'cacheable':>11}{'caller [us]':>13}{'from Python [us]':>18}")
+    print(f"{'level':<6}{'caller':<28}{'compile [s]':>12}{'cacheable':>11}{'in its loop':>13}{'called once':>13}"
+          f"{'kernel alone':>14}  [us a call; the last two from Python]")
     for level, rows in result.items():
         for name, r in rows.items():
             print(f"{level:<6}{name:<28}{r['compile_s']:>12.2f}{str(r['cacheable']):>11}{r['caller_us']:>13.1f}"
-                  f"{r['from_python_us']:>18.1f}")
+                  f"{r['caller_once_us']:>13.1f}{r['from_python_us']:>14.1f}")
     write_result(result, args.out)
 
 

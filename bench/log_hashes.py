@@ -1,7 +1,8 @@
-"""Bit-identity of the run logs across a change: the sha256 of every logged signal of seven short runs
+"""Bit-identity of the run logs across a change: the sha256 of every logged signal of eight short runs
 that between them reach every part that carries state (the bus hardware with pulses and wheels,
-navigation and actuation noise, the scan aim, the seed's reduced plant, a one-period delay, MuJoCo
-with the hardware's rotors, a redundant arm).
+with and without a one-period delay, navigation and actuation noise, the scan aim, the seed's
+reduced plant, a one-period delay on the idealised bus, MuJoCo with the hardware's rotors, a
+redundant arm).
 
     .venv/bin/python bench/log_hashes.py OUT              # runs under OUT/, hashes to OUT.json
     .venv/bin/python bench/log_hashes.py --compare A.json B.json
@@ -33,6 +34,7 @@ CASES = {
     "scan": ("inspection_scan.yaml", ["simulation.duration=60", *D]),
     "reduced": ("legacy_explicit.yaml", ["simulation.duration=20", *D]),
     "delay": ("inspection_ideal.yaml", ["simulation.duration=20", *D, "controller.delay=1"]),
+    "hardware_delay": ("inspection.yaml", ["simulation.duration=20", *D, "controller.delay=1"]),
     "mujoco_hw": ("inspection.yaml", ["simulation.duration=20", *D, "plant.backend=mujoco"]),
     "ur3_7": ("inspection_ideal.yaml", ["simulation.duration=30", *D, "robot.model=ur3_7_box"]),
 }
