@@ -348,6 +348,9 @@ def check_command(spec: str, overrides: list[str] | None = None, quiet: bool = F
     resolved = load_spec(spec, overrides)
     robot = robot_from_spec(resolved.robot)
     target = load_target(resolved.target)
+    from breve.kernels import ensure_warm
+
+    ensure_warm()   # the period maps fly the loop's kernels: compiled now where they are cold
     from breve.guidance.plan import plan_orbit
 
     resolved, plan = plan_orbit(resolved, target, lambda line: typer.echo(f"# {line}", err=True))
@@ -430,8 +433,12 @@ def tune_command(spec: str, overrides: list[str] | None = None, write: str | Non
     from breve.model import robot_from_spec
     from breve.spec import load_spec
 
+    from breve.kernels import ensure_warm
+
     given = load_spec(spec, overrides)
-    report = tune_report(given, robot_from_spec(given.robot), load_target(given.target))
+    robot, target = robot_from_spec(given.robot), load_target(given.target)
+    ensure_warm()   # the tuning flies the loop's kernels: compiled now where they are cold
+    report = tune_report(given, robot, target)
     lines = list(report.lines)
     if write:
         lines.append(f"wrote {report.write(write)}")
@@ -594,6 +601,9 @@ def stability_command(source: str, samples: int = 400, seed: int = 0, out: str |
         spec = load_spec(reader.spec)
     else:
         spec = load_spec(src)
+    from breve.kernels import ensure_warm
+
+    ensure_warm()   # the dynamics and the period maps: compiled now where they are cold
     sets = [sm.sample_configurations(spec, samples, seed)]
     if reader is not None:
         sets.append(sm.from_run(reader, spec.controller.dt))

@@ -339,10 +339,11 @@ def ensure_warm(stream=None) -> None:
     process per group where there are the cores, each at its :data:`GROUP_OPT`), saying so on
     ``stream`` (stderr); nothing when the cache is warm.
 
-    What a mission, a diagnosis or a campaign's driver calls before its first compiled step. Left
-    to compile on first use, the kernels a mission calls would compile one after another in its
-    own process, every one at that process's level: 46-54 s for the reference mission here,
-    against the warm-up's ~20 s in two processes (``bench/compile_cost.py``)."""
+    What a mission, ``breve check``, ``tune``, ``stability``, a diagnosis or a campaign's driver
+    calls before its first compiled step. Left to compile on first use, the kernels a mission calls
+    would compile one after another in its own process, every one at that process's level: a cold
+    ``breve run specs/inspection.yaml`` of 20 s took 77.4-78.5 s so and 42.8-47.9 s after this
+    warm-up (three alternated pairs in a loaded hour, the warm-up 38.5-42.1 s of it)."""
     global _seen_warm
     if not announce_if_cold(stream):
         return
