@@ -471,23 +471,26 @@ def test_report_refuses_the_windows_diagnose_refuses_with_the_same_message(odd_r
 
 def test_diagnose_says_when_it_compiles_the_kernels(odd_run, tmp_path):
     """On an empty kernel cache (NUMBA_CACHE_DIR) the first stderr line is breve run's cold-start
-    line; the process is stopped once it is read (the compile itself takes a minute)."""
+    line; the process and the warm-up's processes it started are stopped once it is read (the
+    compile itself takes twenty seconds or more)."""
     import os
+    import signal
     import subprocess
     import sys
     import threading
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache")}
     proc = subprocess.Popen([sys.executable, "-m", "breve.cli", "diagnose", str(odd_run)], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     first: list[str] = []
     reader = threading.Thread(target=lambda: first.append(proc.stderr.readline()), daemon=True)
     reader.start()
     reader.join(timeout=120)
-    proc.kill()
+    os.killpg(proc.pid, signal.SIGKILL)   # the warm-up's group processes too
     proc.wait()
     assert first and first[0].startswith("breve: compiling ") and \
-        "kernels (first use after an install or an edit; about half a minute, cached afterwards)" in first[0], first
+        "kernels (first use after an install or an edit; about twenty seconds on two cores, cached afterwards)" \
+        in first[0], first
 
 
 def test_diagnose_causal_prints_a_line_per_rerun_unless_no_progress(odd_run, capsys):
