@@ -34,10 +34,14 @@ $(TEST_STAMP): pyproject.toml $(LOCK) | $(VENV)/bin/python
 demo: $(RUN_STAMP)
 	$(BIN)/breve run specs/inspection.yaml
 
+# The kernels are warmed again first (about 3 s when they are): after an edit of a kernel source
+# the tests then fly the new code, compiled at the install's levels (breve.kernels).
 test: $(TEST_STAMP)
+	$(BIN)/python -m breve.kernels
 	$(BIN)/python -m pytest -m "not slow"
 
 test-all: $(TEST_STAMP)
+	$(BIN)/python -m breve.kernels
 	$(BIN)/python -m pytest
 
 # Benchmarks print figures and ratios (and write bench/results/*.json); tests never time anything.

@@ -8,9 +8,11 @@ compiled and the interpreted runs of one source must agree.
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -372,6 +374,60 @@ def test_missions_beyond_the_warm_up_compile_nothing():
     out = subprocess.run([sys.executable, "-c", _FLY_VARIANTS, json.dumps(cases)], capture_output=True, text=True,
                          timeout=600, check=True)
     assert json.loads(out.stdout.strip().splitlines()[-1]) == {}
+
+
+def test_a_kernel_source_other_than_the_warm_ups_makes_every_kernel_cold():
+    """The warm-up records the kernel sources it compiled (their sha256, beside the cache): with
+    the record saying other sources, every kernel reads cold, since a kernel carries copies of the
+    kernels it calls in other modules and Numba checks its own file only. The record put back,
+    the cache is warm again."""
+    from pathlib import Path
+
+    from breve import kernels
+
+    dispatchers = kernels._dispatchers()
+    record = Path(dispatchers[0]._cache._cache_path) / kernels.SOURCES_RECORD
+    kept = record.read_text()
+    assert kept.strip() == kernels._sources_digest(dispatchers)
+    assert cold_kernels() == []
+    try:
+        record.write_text("0" * 64 + "\n")
+        assert len(cold_kernels()) == len(dispatchers)   # measured 100
+    finally:
+        record.write_text(kept)
+    assert cold_kernels() == []
+
+
+@pytest.mark.slow
+def test_an_edit_of_a_called_kernel_compiles_its_callers_again(tmp_path):
+    """A copy of the package, warmed into its own cache; then a comment appended to
+    ``damping_laws/_kernel.py``, whose damping step the controller's period calls. Numba alone
+    would load the period's cached copy of the old step (it did: 1 hit, 0 misses); here every
+    kernel reads cold, and the next warm-up compiles the period again."""
+    import shutil
+
+    src = tmp_path / "src"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "src" / "breve", src / "breve",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    env = {**os.environ, "PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    probe = ("from breve import kernels; from breve.control import _kernel as k; import json; "
+             "c = kernels.cold_kernels(); print(json.dumps([len(c), 'breve.control._kernel.controller_period' in c]))")
+
+    def run(*args):
+        return subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True, timeout=900,
+                              check=True, cwd=tmp_path).stdout.strip().splitlines()[-1]
+
+    run("-m", "breve.kernels")
+    assert run("-c", probe) == "[0, false]"
+    with open(src / "breve" / "damping_laws" / "_kernel.py", "a") as f:
+        f.write("# an edit\n")
+    n_cold, period_cold = json.loads(run("-c", probe))
+    assert period_cold and n_cold >= 90   # measured 100: every kernel
+    run("-m", "breve.kernels")
+    assert run("-c", probe) == "[0, false]"
+    counted = ("from breve.control import _kernel as k; from breve import kernels; kernels.warm_up(group='control'); "
+               "print(sum(k.controller_period.stats.cache_misses.values()), sum(k.controller_period.stats.cache_hits.values()))")
+    assert run("-c", counted) == "0 1"   # loaded, not compiled, now that the edit has been warmed
 
 
 def test_group_processes_take_their_level_unless_numba_opt_is_set(monkeypatch):

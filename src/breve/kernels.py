@@ -12,7 +12,9 @@ compiles them (about twenty seconds: 100 kernels, 19.5-19.9 s in two processes o
 process: CLI runs, tests, Dask workers. ``make demo`` and ``make test`` warm the cache at
 install (``python -m breve.kernels``: the two :data:`GROUPS` in a process each where there are
 two cores), and ``breve run`` and the others compile a cold cache the same way before their first
-step, saying so (:func:`ensure_warm`).
+step, saying so (:func:`ensure_warm`). An edit of any kernel source makes every kernel cold
+(:func:`_sources_changed`: a kernel carries copies of the kernels it calls in other modules, which
+Numba does not check).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -57,11 +60,72 @@ def _dispatchers() -> list:
     return out
 
 
+#: The record, in the first kernel's cache folder, of the kernel sources the cache was last warmed
+#: from (:func:`_record_sources`).
+SOURCES_RECORD = "breve-kernel-sources.sha256"
+
+
+def _sources_digest(dispatchers) -> str:
+    """sha256 over every kernel module's name and source text."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for module, path in sorted({(d.py_func.__module__, d.py_func.__code__.co_filename) for d in dispatchers}):
+        h.update(module.encode())
+        h.update(Path(path).read_bytes())
+    return h.hexdigest()
+
+
+def _sources_changed(dispatchers) -> bool:
+    """Whether the cache was last warmed from other kernel sources than these.
+
+    Numba stamps a cached function with its own file's content only, and a kernel that calls one
+    in another module carries a copy of it: after an edit of ``breve/damping_laws/_kernel.py`` the
+    controller's period loaded its cached copy of the old damping step (checked). So a change to
+    any kernel source makes every kernel cold. No record (a cache warmed before there was one, or
+    in a folder that cannot be written) says nothing: False."""
+    try:
+        recorded = (Path(dispatchers[0]._cache._cache_path) / SOURCES_RECORD).read_text().strip()
+    except (OSError, AttributeError, IndexError):
+        return False
+    return recorded != _sources_digest(dispatchers)
+
+
+def _drop_if_sources_changed() -> bool:
+    """Remove every kernel's cache index where :func:`_sources_changed` (so that the warm-up
+    compiles them all again); whether it did."""
+    dispatchers = _dispatchers()
+    if not _sources_changed(dispatchers):
+        return False
+    for d in dispatchers:
+        Path(d._cache._cache_file._index_path).unlink(missing_ok=True)
+    return True
+
+
+def _record_sources() -> None:
+    """Record the kernel sources the cache is now warm for (nothing where the folder cannot be
+    written: the cache is then trusted as Numba trusts it)."""
+    import os
+
+    dispatchers = _dispatchers()
+    try:
+        folder = Path(dispatchers[0]._cache._cache_path)
+        tmp = folder / f".{SOURCES_RECORD}.{os.getpid()}"
+        tmp.write_text(_sources_digest(dispatchers) + "\n")
+        os.replace(tmp, folder / SOURCES_RECORD)
+    except (OSError, AttributeError, IndexError):
+        pass
+
+
 def cold_kernels() -> list[str]:
     """Names of the kernels with no valid entry in their on-disk cache (those the next use will
-    compile). Empty when the cache cannot be inspected."""
+    compile): all of them when a kernel source changed since the last warm-up
+    (:func:`_sources_changed`). Empty when the cache cannot be inspected."""
     cold = []
-    for d in _dispatchers():
+    dispatchers = _dispatchers()
+    if _sources_changed(dispatchers):
+        return [f"{d.py_func.__module__}.{d.py_func.__name__}" for d in dispatchers]
+    for d in dispatchers:
         try:
             # Numba's own index of the function's cached compilations: empty when it is missing or
             # stale for this source (Numba checks the source's stamp when it loads it).
@@ -263,6 +327,7 @@ def warm_up_parallel(report: Callable[[str], None] | None = None, processes: int
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     n = min(len(GROUPS), cores if processes is None else processes)
     start = time.perf_counter()
+    _drop_if_sources_changed()
     if n > 1:
         # One group here rather than in a process of its own: that saves a process's imports
         # (~1.1 s), and the loading pass below then finds everything imported.
@@ -276,6 +341,7 @@ def warm_up_parallel(report: Callable[[str], None] | None = None, processes: int
         if failed:
             raise RuntimeError(f"compiling the kernels failed in group {', '.join(failed)} (see above)")
     warm_up()
+    _record_sources()
     wall = time.perf_counter() - start
     if report is not None:
         report(f"breve: kernels ready in {wall:.1f} s" + (f" ({n} processes)" if n > 1 else ""))
@@ -366,7 +432,12 @@ def main(argv: list[str] | None = None) -> int:
         warm_up(group=args.group)
         return 0
     announce_if_cold(sys.stdout)
-    (warm_up if args.serial else warm_up_parallel)(print)
+    if args.serial:
+        _drop_if_sources_changed()
+        warm_up(print)
+        _record_sources()
+    else:
+        warm_up_parallel(print)
     return 0
 
 
