@@ -58,3 +58,39 @@ def fly(spec, n_periods: int):
         yield robot, setup, (k, q, v, dyn, ref, decision)
         step = setup.plant.advance(q, v, dyn, decision, dt)
         q, v = step.q, step.v
+
+
+def captured_kernel_args(spec_path: Path, kernels, warm: int, steps: int, around=None) -> dict:
+    """One real call's arguments of each kernel ``(module, name)`` of ``kernels`` as the reference
+    mission of ``spec_path`` makes it: the mission flies ``warm`` periods, then ``steps`` more with
+    each module attribute replaced by a spy that keeps its first call's arguments (put back
+    after), inside the context manager ``around`` where one is given. A kernel the step does not
+    call from Python is missing from the result."""
+    import contextlib
+
+    from breve.inspection import load_target
+    from breve.model import load_robot
+    from breve.sim import loop
+    from breve.spec import load_spec
+
+    spec = load_spec(spec_path, ["simulation.termination=duration"])
+    robot, target = load_robot(spec.robot.model), load_target(spec.target)
+    mission = loop.Mission(spec, robot, loop.prepare(spec, robot, target))
+    for _ in range(warm):
+        mission.step(True)
+    captured = {}
+    originals = [(module, name, getattr(module, name)) for module, name in kernels]
+    for module, name, f in originals:
+        def spy(*args, _f=f, _name=name):
+            captured.setdefault(_name, args)
+            return _f(*args)
+
+        setattr(module, name, spy)
+    try:
+        with around if around is not None else contextlib.nullcontext():
+            for _ in range(steps):
+                mission.step(True)
+    finally:
+        for module, name, f in originals:
+            setattr(module, name, f)
+    return captured

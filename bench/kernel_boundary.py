@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from _common import write_result  # bench/ is on sys.path when run as a script
+from _common import captured_kernel_args, write_result  # bench/ is on sys.path when run as a script
 from breve.kernels import _group_env
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
@@ -98,39 +98,20 @@ class _UnpickleCount:
         if event == "call" and frame.f_code is self.code:
             self.n += 1
 
+    def __enter__(self):
+        sys.setprofile(self)
+        return self
+
+    def __exit__(self, *exc):
+        sys.setprofile(None)
+
 
 def run(spec_path: Path = SPEC, group: str | None = None) -> dict:
     """The boundaries of the kernels of ``group`` (None: all, at this process's level)."""
-    from breve.inspection import load_target
-    from breve.model import load_robot
-    from breve.sim import loop
-    from breve.spec import load_spec
-
-    spec = load_spec(spec_path, ["simulation.termination=duration"])
-    robot, target = load_robot(spec.robot.model), load_target(spec.target)
-    mission = loop.Mission(spec, robot, loop.prepare(spec, robot, target))
-    for _ in range(300):
-        mission.step(True)
-
-    # one real call's arguments per kernel (the module attribute is what the step calls)
-    captured, originals = {}, {}
-    for module, name in _kernels():
-        f = originals[name] = getattr(module, name)
-
-        def spy(*args, _f=f, _name=name):
-            captured.setdefault(_name, args)
-            return _f(*args)
-
-        setattr(module, name, spy)
     count = _UnpickleCount()
-    sys.setprofile(count)
-    try:
-        for _ in range(10):
-            mission.step(True)
-    finally:
-        sys.setprofile(None)
-        for module, name in _kernels():
-            setattr(module, name, originals[name])
+    # one real call's arguments per kernel (the module attribute is what the step calls)
+    captured = captured_kernel_args(spec_path, _kernels(), warm=300, steps=10, around=count)
+    originals = {name: getattr(module, name) for module, name in _kernels()}
 
     rows = {}
     for _, name in _kernels():

@@ -49,7 +49,7 @@ import tempfile
 import warnings
 from pathlib import Path
 
-from _common import write_result  # bench/ is on sys.path when run as a script
+from _common import captured_kernel_args, write_result  # bench/ is on sys.path when run as a script
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "inspection.yaml"
 KERNELS = ("controller_period", "pulsed_period")
@@ -125,29 +125,9 @@ def capture(path: Path) -> None:
     """One real call's arguments of each of :data:`KERNELS`, pickled to ``path``."""
     from breve.control import _kernel as control
     from breve.hardware import _pulses as pulses
-    from breve.inspection import load_target
-    from breve.model import load_robot
-    from breve.sim import loop
-    from breve.spec import load_spec
 
-    spec = load_spec(SPEC, ["simulation.termination=duration"])
-    robot, target = load_robot(spec.robot.model), load_target(spec.target)
-    mission = loop.Mission(spec, robot, loop.prepare(spec, robot, target))
-    for _ in range(50):
-        mission.step(True)
-    captured, modules = {}, {"controller_period": control, "pulsed_period": pulses}
-    originals = {name: getattr(m, name) for name, m in modules.items()}
-    for name, m in modules.items():
-        def spy(*a, _f=originals[name], _name=name):
-            captured.setdefault(_name, a)
-            return _f(*a)
-        setattr(m, name, spy)
-    try:
-        for _ in range(5):
-            mission.step(True)
-    finally:
-        for name, m in modules.items():
-            setattr(m, name, originals[name])
+    captured = captured_kernel_args(SPEC, ((control, "controller_period"), (pulses, "pulsed_period")), warm=50,
+                                    steps=5)
     path.write_bytes(pickle.dumps(captured))
 
 
