@@ -76,6 +76,11 @@ def _sources_digest(dispatchers) -> str:
     return h.hexdigest()
 
 
+def _sources_record(dispatchers) -> Path:
+    """Where :data:`SOURCES_RECORD` is kept: the first kernel's cache folder."""
+    return Path(dispatchers[0]._cache._cache_path) / SOURCES_RECORD
+
+
 def _sources_changed(dispatchers) -> bool:
     """Whether the cache was last warmed from other kernel sources than these.
 
@@ -85,21 +90,19 @@ def _sources_changed(dispatchers) -> bool:
     any kernel source makes every kernel cold. No record (a cache warmed before there was one, or
     in a folder that cannot be written) says nothing: False."""
     try:
-        recorded = (Path(dispatchers[0]._cache._cache_path) / SOURCES_RECORD).read_text().strip()
+        recorded = _sources_record(dispatchers).read_text().strip()
     except (OSError, AttributeError, IndexError):
         return False
     return recorded != _sources_digest(dispatchers)
 
 
-def _drop_if_sources_changed() -> bool:
-    """Remove every kernel's cache index where :func:`_sources_changed` (so that the warm-up
-    compiles them all again); whether it did."""
+def _drop_if_sources_changed() -> None:
+    """Remove every kernel's cache index where :func:`_sources_changed`, so that the warm-up
+    compiles them all again."""
     dispatchers = _dispatchers()
-    if not _sources_changed(dispatchers):
-        return False
-    for d in dispatchers:
-        Path(d._cache._cache_file._index_path).unlink(missing_ok=True)
-    return True
+    if _sources_changed(dispatchers):
+        for d in dispatchers:
+            Path(d._cache._cache_file._index_path).unlink(missing_ok=True)
 
 
 def _record_sources() -> None:
@@ -109,10 +112,10 @@ def _record_sources() -> None:
 
     dispatchers = _dispatchers()
     try:
-        folder = Path(dispatchers[0]._cache._cache_path)
-        tmp = folder / f".{SOURCES_RECORD}.{os.getpid()}"
+        record = _sources_record(dispatchers)
+        tmp = record.with_name(f".{record.name}.{os.getpid()}")
         tmp.write_text(_sources_digest(dispatchers) + "\n")
-        os.replace(tmp, folder / SOURCES_RECORD)
+        os.replace(tmp, record)
     except (OSError, AttributeError, IndexError):
         pass
 
@@ -316,7 +319,9 @@ def warm_up_parallel(report: Callable[[str], None] | None = None, processes: int
     """:func:`warm_up` with its :data:`GROUPS` compiled at once (Numba compiles on one core): the
     group at this process's own optimisation level here, each other one by a process of its own
     at its :data:`GROUP_OPT`; then every kernel loaded here (anything still cold is compiled
-    here). Serial where there is one core. Returns the wall time [s].
+    here). Serial where there is one core or ``processes`` is 1. Where a kernel source changed
+    since the last warm-up every kernel is compiled again, and the sources are recorded once all
+    are warm (:func:`_sources_changed`). Returns the wall time [s].
 
     Raises:
         RuntimeError: a group's process failed (its output is on stderr).
@@ -432,12 +437,7 @@ def main(argv: list[str] | None = None) -> int:
         warm_up(group=args.group)
         return 0
     announce_if_cold(sys.stdout)
-    if args.serial:
-        _drop_if_sources_changed()
-        warm_up(print)
-        _record_sources()
-    else:
-        warm_up_parallel(print)
+    warm_up_parallel(print, processes=1 if args.serial else None)
     return 0
 
 
